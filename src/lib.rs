@@ -1,1 +1,12 @@
-pub fn _placeholder() {}
+#![doc = include_str!("../README.md")]
+#![warn(missing_docs)]
+
+pub mod cli;
+pub mod config;
+pub mod control;
+pub mod env;
+pub mod error;
+pub mod task;
+pub mod tissue;
+
+pub use error::{Error, Result};

@@ -1,0 +1,67 @@
+//! The `neuroretract` command line: one file per subcommand.
+
+mod eval;
+mod optimum;
+
+use std::path::PathBuf;
+
+use clap::{Parser, Subcommand};
+
+use crate::config::Config;
+use crate::error::Result;
+use crate::task::Preset;
+
+/// Robotic brain retraction: physics co-simulation, optimal control and DDPG.
+#[derive(Debug, Parser)]
+#[command(name = "neuroretract", version, about)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run a controller for one episode and report its cost against Eq. 1.
+    Eval(eval::EvalArgs),
+    /// Solve a task by dynamic programming and compare Eq. 1 with the optimum.
+    Optimum(optimum::OptimumArgs),
+}
+
+/// Options every task-running subcommand shares.
+#[derive(Debug, clap::Args)]
+pub struct TaskArgs {
+    /// Task preset.
+    #[arg(long, value_enum, default_value = "variational")]
+    pub preset: Preset,
+    /// TOML file patching the preset (its own `preset` key wins).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Override the target displacement, m.
+    #[arg(long = "x-desired")]
+    pub x_desired_m: Option<f64>,
+}
+
+impl TaskArgs {
+    /// The validated configuration these options describe.
+    pub fn resolve(&self) -> Result<Config> {
+        let mut config = match &self.config {
+            Some(path) => Config::load(path, self.preset)?,
+            None => Config::preset(self.preset),
+        };
+        if let Some(x_d_m) = self.x_desired_m {
+            config.task.target = crate::task::Target::Fixed { x_d_m };
+        }
+        config.validate()?;
+        Ok(config)
+    }
+}
+
+/// Run the parsed command line.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Eval(args) => eval::run(args),
+        Command::Optimum(args) => optimum::run(args),
+    }
+}

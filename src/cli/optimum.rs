@@ -1,0 +1,63 @@
+//! `neuroretract optimum`: the dynamic-programming optimum of a task on the
+//! kinematic model, against the Eq. 1 law.
+
+use serde_json::json;
+
+use super::TaskArgs;
+use crate::control::{optimum, rollout, DpGrid, Eq1};
+use crate::env::{Env, KinematicEnv};
+
+/// Options of `optimum`.
+#[derive(Debug, clap::Args)]
+pub struct OptimumArgs {
+    /// The task.
+    #[command(flatten)]
+    pub task: TaskArgs,
+    /// Position grid cells between 0 and `x_d`.
+    #[arg(long, default_value_t = DpGrid::default().cells_to_target)]
+    pub cells: usize,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Run `optimum`.
+pub fn run(args: OptimumArgs) -> anyhow::Result<()> {
+    let config = args.task.resolve()?;
+    if args.cells < 10 || args.cells > 20_000 {
+        return Err(crate::Error::Invalid {
+            field: "--cells".into(),
+            value: args.cells.to_string(),
+            reason: "must be between 10 and 20000".into(),
+        }
+        .into());
+    }
+    let tissue = config.tissue.build()?;
+    let mut env = KinematicEnv::new(config.task.clone(), tissue.clone());
+    let eq1 = rollout(&mut env, &mut Eq1::for_task(&config.task), 0);
+    let dp = optimum(
+        &config.task,
+        &tissue,
+        eq1.x_d_m,
+        DpGrid {
+            cells_to_target: args.cells,
+        },
+    );
+    let report = json!({
+        "x_d": eq1.x_d_m,
+        "J_opt": dp.j_opt,
+        "J_eq1": eq1.j,
+        "J_eq1_over_J_opt": eq1.j / dp.j_opt,
+        "J_star_continuous": env.core().j_star(),
+        "cells": args.cells,
+        "cell_m": dp.cell_m,
+    });
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        for (k, v) in report.as_object().into_iter().flatten() {
+            println!("{k:>20}  {v}");
+        }
+    }
+    Ok(())
+}

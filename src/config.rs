@@ -1,0 +1,272 @@
+//! Run configuration: a preset, optionally patched by a TOML file, validated
+//! once at the edge. The resolved configuration is what a run writes to
+//! `config.toml`, and reading that file back gives the same run.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::task::{Preset, Task};
+use crate::tissue::{ForceTable, Ogden, ParameterSet, Prony, Tissue, TissueLaw};
+
+/// Which elastic law the tissue follows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LawKind {
+    /// One-term Ogden with `mu_pa` and `alpha` (or a named `parameter_set`).
+    Ogden,
+    /// The normalised force table in `table_csv`, scaled by `table_p_max_pa`.
+    Table,
+}
+
+/// The tissue as configured.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TissueConfig {
+    /// Elastic law. Default `ogden`.
+    pub law: LawKind,
+    /// A named literature set; `custom` uses `mu_pa` and `alpha`. Default `miller_chinzei2002`.
+    pub parameter_set: String,
+    /// Ogden initial shear modulus, Pa (with `parameter_set = "custom"`).
+    pub mu_pa: f64,
+    /// Ogden exponent (with `parameter_set = "custom"`).
+    pub alpha: f64,
+    /// CSV of `stretch,force_norm` (with `law = "table"`), relative to the working directory.
+    pub table_csv: PathBuf,
+    /// Pressure that scales the table's normalised force, Pa (seed Eq. 5).
+    pub table_p_max_pa: f64,
+    /// Undeformed tissue length `L0`, m. Default 0.02.
+    pub l0_m: f64,
+    /// Blade contact area, m^2. Default 8e-4 (20 x 40 mm).
+    pub area_m2: f64,
+    /// Quasi-linear viscoelastic relaxation on. Default off.
+    pub viscoelastic: bool,
+    /// The relaxation function when `viscoelastic` (Miller-Chinzei, unverified).
+    pub prony: Prony,
+}
+
+impl Default for TissueConfig {
+    fn default() -> Self {
+        let mc = ParameterSet::MillerChinzei2002.ogden();
+        Self {
+            law: LawKind::Ogden,
+            parameter_set: "miller_chinzei2002".into(),
+            mu_pa: mc.mu_pa,
+            alpha: mc.alpha,
+            table_csv: PathBuf::from("assets/ogden_miller_chinzei.csv"),
+            table_p_max_pa: mc.nominal_stress_pa(2.0),
+            l0_m: 0.020,
+            area_m2: 8.0e-4,
+            viscoelastic: false,
+            prony: Prony::miller_chinzei(),
+        }
+    }
+}
+
+fn invalid(field: &str, value: impl ToString, reason: &str) -> Error {
+    Error::Invalid {
+        field: field.into(),
+        value: value.to_string(),
+        reason: reason.into(),
+    }
+}
+
+impl TissueConfig {
+    /// Build the tissue, loading a table if configured.
+    pub fn build(&self) -> Result<Tissue> {
+        for (field, v) in [("tissue.l0_m", self.l0_m), ("tissue.area_m2", self.area_m2)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(invalid(field, v, "must be a positive finite number"));
+            }
+        }
+        let law = match self.law {
+            LawKind::Ogden => {
+                let ogden = if self.parameter_set == "custom" {
+                    Ogden {
+                        mu_pa: self.mu_pa,
+                        alpha: self.alpha,
+                    }
+                } else {
+                    let set: ParameterSet = serde_json::from_value(serde_json::Value::String(
+                        self.parameter_set.clone(),
+                    ))
+                    .map_err(|_| {
+                        invalid(
+                            "tissue.parameter_set",
+                            &self.parameter_set,
+                            "unknown set (custom, miller_chinzei2002, budday2017_cortex_tension, \
+                             budday2017_cortex_compression, budday2017_basal_ganglia_tension, \
+                             budday2017_corona_radiata_tension, budday2017_corpus_callosum_tension, \
+                             rashid2013, in_vivo_human)",
+                        )
+                    })?;
+                    set.ogden()
+                };
+                if !(ogden.mu_pa.is_finite() && ogden.mu_pa > 0.0) {
+                    return Err(invalid("tissue.mu_pa", ogden.mu_pa, "must be positive"));
+                }
+                if !(ogden.alpha.is_finite() && ogden.alpha != 0.0) {
+                    return Err(invalid(
+                        "tissue.alpha",
+                        ogden.alpha,
+                        "must be finite and non-zero",
+                    ));
+                }
+                TissueLaw::Ogden(ogden)
+            }
+            LawKind::Table => {
+                TissueLaw::Table(ForceTable::load(&self.table_csv, self.table_p_max_pa)?)
+            }
+        };
+        let viscoelastic = if self.viscoelastic {
+            let p = &self.prony;
+            if p.g.len() != p.tau_s.len() || p.g.is_empty() {
+                return Err(invalid(
+                    "tissue.prony",
+                    format!("{} g, {} tau_s", p.g.len(), p.tau_s.len()),
+                    "needs as many g as tau_s, at least one",
+                ));
+            }
+            if p.g.iter().any(|g| !(g.is_finite() && *g > 0.0)) || p.g_inf() <= 0.0 {
+                return Err(invalid(
+                    "tissue.prony.g",
+                    format!("{:?}", p.g),
+                    "each in (0, 1), sum below 1",
+                ));
+            }
+            if p.tau_s.iter().any(|t| !(t.is_finite() && *t > 0.0)) {
+                return Err(invalid(
+                    "tissue.prony.tau_s",
+                    format!("{:?}", p.tau_s),
+                    "each positive",
+                ));
+            }
+            Some(p.clone())
+        } else {
+            None
+        };
+        Ok(Tissue {
+            law,
+            l0_m: self.l0_m,
+            area_m2: self.area_m2,
+            viscoelastic,
+        })
+    }
+}
+
+/// Everything a run needs, resolved from a preset and a config file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    /// The preset the rest was patched onto.
+    pub preset: Preset,
+    /// The task.
+    pub task: Task,
+    /// The tissue.
+    pub tissue: TissueConfig,
+}
+
+impl Config {
+    /// A preset's configuration. The `paper` preset uses the tabulated
+    /// Miller-Chinzei curve (the seed's `OgdenModelData` route).
+    pub fn preset(preset: Preset) -> Self {
+        let mut tissue = TissueConfig::default();
+        if preset == Preset::Paper {
+            tissue.law = LawKind::Table;
+        }
+        Self {
+            preset,
+            task: Task::preset(preset),
+            tissue,
+        }
+    }
+
+    /// Load a TOML file: its `preset` key (or `default_preset`) gives the
+    /// base, its other keys patch it. Unknown keys and wrong types are
+    /// errors naming the file and the key.
+    pub fn load(path: &Path, default_preset: Preset) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::Io {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })?;
+        Self::parse(&text, &path.display().to_string(), default_preset)
+    }
+
+    /// Parse TOML text; `source` names it in errors.
+    pub fn parse(text: &str, source: &str, default_preset: Preset) -> Result<Self> {
+        let cfg_err = |message: String| Error::Config {
+            path: source.into(),
+            message,
+        };
+        let user: toml::Table = text
+            .parse()
+            .map_err(|e: toml::de::Error| cfg_err(e.message().to_string()))?;
+        let preset = match user.get("preset") {
+            None => default_preset,
+            Some(toml::Value::String(s)) => s.parse()?,
+            Some(v) => return Err(cfg_err(format!("`preset` must be a string, found {v}"))),
+        };
+        let base = Self::preset(preset);
+        let mut merged = toml::Table::try_from(&base).map_err(|e| cfg_err(e.to_string()))?;
+        merge(&mut merged, &user, "").map_err(cfg_err)?;
+        let config: Config = toml::Value::Table(merged)
+            .try_into()
+            .map_err(|e: toml::de::Error| cfg_err(e.message().to_string()))?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Check every field.
+    pub fn validate(&self) -> Result<()> {
+        self.task.validate()?;
+        self.tissue.build()?;
+        Ok(())
+    }
+
+    /// The resolved configuration as TOML.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a config always serialises")
+    }
+}
+
+/// Patch `base` with `user`, checking every key exists and keeps its type.
+/// A table holding one key is an enum variant: the user may switch it.
+fn merge(
+    base: &mut toml::Table,
+    user: &toml::Table,
+    prefix: &str,
+) -> std::result::Result<(), String> {
+    let is_variant = base.len() == 1;
+    if is_variant && user.len() == 1 && !base.contains_key(user.keys().next().unwrap()) {
+        base.clear();
+        base.extend(user.clone());
+        return Ok(());
+    }
+    for (key, value) in user {
+        let path = if prefix.is_empty() {
+            key.clone()
+        } else {
+            format!("{prefix}.{key}")
+        };
+        let Some(slot) = base.get_mut(key) else {
+            let known: Vec<&String> = base.keys().collect();
+            return Err(format!("unknown key `{path}` (known here: {known:?})"));
+        };
+        match (slot, value) {
+            (toml::Value::Table(b), toml::Value::Table(u)) => merge(b, u, &path)?,
+            (slot @ toml::Value::Float(_), toml::Value::Integer(i)) => {
+                *slot = toml::Value::Float(*i as f64)
+            }
+            (slot, value) if slot.same_type(value) => *slot = value.clone(),
+            (slot, value) => {
+                return Err(format!(
+                    "`{path}` expects a {}, found {} `{value}`",
+                    slot.type_str(),
+                    value.type_str()
+                ))
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,187 @@
+//! Controllers that map an observation to a blade speed, the rollout that
+//! measures them, and the dynamic-programming optimum they are judged by.
+
+mod dp;
+
+pub use dp::{optimum, DpGrid, DpSolution};
+
+use serde::Serialize;
+
+use crate::env::{Env, Obs};
+use crate::task::{CostWeights, Task, Termination};
+
+/// A feedback law: observation in, blade speed (m/s) out.
+pub trait Controller {
+    /// The commanded speed, m/s (the environment clamps it to `[0, v_max]`).
+    fn act(&mut self, obs: &Obs) -> f64;
+    /// Forget any internal state before an episode.
+    fn reset(&mut self) {}
+}
+
+/// The predecessor's optimal speed law, seed Eq. 1, fed the measured force,
+/// so it adapts to whatever tissue it pushes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Eq1 {
+    /// The cost weights the law was derived for.
+    pub weights: CostWeights,
+    /// Sampled-data guard: with a control period `Ts` (s), never command a
+    /// step past the target (`v <= e / Ts`). The continuous law knows no
+    /// `Ts`; on stiff tissue (Budday's cortex, `alpha` = -43.6) its speed
+    /// near the target exceeds `e / Ts` and the sampled law overshoots. On
+    /// the default tissue the guard never binds.
+    pub ts_s: Option<f64>,
+}
+
+impl Eq1 {
+    /// The continuous law for `weights`, without the sampled-data guard.
+    pub fn new(weights: CostWeights) -> Self {
+        Self {
+            weights,
+            ts_s: None,
+        }
+    }
+
+    /// The law as run on a task: its weights, guarded by its `Ts`.
+    pub fn for_task(task: &Task) -> Self {
+        Self {
+            weights: task.weights,
+            ts_s: Some(task.ts_s),
+        }
+    }
+}
+
+impl Controller for Eq1 {
+    #[inline]
+    fn act(&mut self, obs: &Obs) -> f64 {
+        let e = obs.x_d_m - obs.x_m;
+        let v = self.weights.eq1_speed_m_s(e, obs.force_n);
+        match self.ts_s {
+            Some(ts) => v.min(e.max(0.0) / ts),
+            None => v,
+        }
+    }
+}
+
+/// Constant speed until the target, then stop: the "full speed, then stop"
+/// reference the seed's agent learned (with `speed = v_max`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ConstantSpeed {
+    /// The speed, m/s.
+    pub speed_m_s: f64,
+    /// Control period, s (to stop exactly on the target).
+    pub ts_s: f64,
+}
+
+impl Controller for ConstantSpeed {
+    fn act(&mut self, obs: &Obs) -> f64 {
+        let remaining = (obs.x_d_m - obs.x_m).max(0.0);
+        self.speed_m_s.min(remaining / self.ts_s)
+    }
+}
+
+/// One recorded control step.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct StepRecord {
+    /// Time at the end of the step, s.
+    pub t_s: f64,
+    /// Displacement after the step, m.
+    pub x_m: f64,
+    /// Force after the step, N.
+    pub force_n: f64,
+    /// Pressure after the step, Pa.
+    pub pressure_pa: f64,
+    /// Commanded (clamped) speed, m/s.
+    pub v_cmd_m_s: f64,
+    /// Measured speed over the step, m/s.
+    pub v_m_s: f64,
+    /// The Eq. 1 law's speed at the state the command was chosen in, m/s.
+    pub v_eq1_m_s: f64,
+    /// Reward.
+    pub reward: f64,
+}
+
+/// The outcome of one episode.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Rollout {
+    /// Target, m.
+    pub x_d_m: f64,
+    /// Every step.
+    pub steps: Vec<StepRecord>,
+    /// The episode's cost `J` (raw, not normalised).
+    pub j: f64,
+    /// Undiscounted return.
+    pub episode_return: f64,
+    /// Final displacement, m.
+    pub x_end_m: f64,
+    /// Ended within the success tolerance without termination.
+    pub success: bool,
+    /// Why it terminated, if it did.
+    pub termination: Option<Termination>,
+    /// Largest force, N.
+    pub peak_force_n: f64,
+    /// Largest pressure, Pa.
+    pub peak_pressure_pa: f64,
+    /// NaN actions replaced by a stop.
+    pub nan_actions: usize,
+    /// The episode ended on a physics fault.
+    pub faulted: bool,
+}
+
+/// Run `controller` for one episode of `env` from `reset(seed)`.
+pub fn rollout<E: Env + ?Sized, C: Controller + ?Sized>(
+    env: &mut E,
+    controller: &mut C,
+    seed: u64,
+) -> Rollout {
+    let mut obs = env.reset(seed);
+    controller.reset();
+    let task = env.task().clone();
+    let mut r = Rollout {
+        x_d_m: obs.x_d_m,
+        steps: Vec::with_capacity(task.horizon_steps),
+        j: 0.0,
+        episode_return: 0.0,
+        x_end_m: obs.x_m,
+        success: false,
+        termination: None,
+        peak_force_n: 0.0,
+        peak_pressure_pa: 0.0,
+        nan_actions: 0,
+        faulted: false,
+    };
+    loop {
+        let v_eq1 = task
+            .weights
+            .eq1_speed_m_s(obs.x_d_m - obs.x_m, obs.force_n)
+            .min(task.v_max_m_s);
+        let action = controller.act(&obs);
+        let step = env.step(action);
+        let i = &step.info;
+        r.j += i.cost_j;
+        r.episode_return += step.reward;
+        r.peak_force_n = r.peak_force_n.max(i.force_n);
+        r.peak_pressure_pa = r.peak_pressure_pa.max(i.pressure_pa);
+        match &i.fault {
+            Some(crate::env::Fault::NanAction) => r.nan_actions += 1,
+            Some(crate::env::Fault::PhysicsBlowUp(_)) => r.faulted = true,
+            None => {}
+        }
+        r.steps.push(StepRecord {
+            t_s: r.steps.len() as f64 * task.ts_s + task.ts_s,
+            x_m: i.x_m,
+            force_n: i.force_n,
+            pressure_pa: i.pressure_pa,
+            v_cmd_m_s: i.v_cmd_m_s,
+            v_m_s: i.v_m_s,
+            v_eq1_m_s: v_eq1,
+            reward: step.reward,
+        });
+        r.x_end_m = i.x_m;
+        r.termination = i.termination;
+        obs = step.obs;
+        if step.done() {
+            r.success = task.success(r.x_d_m, r.x_end_m, step.terminated);
+            return r;
+        }
+    }
+}

@@ -1,0 +1,282 @@
+//! Gymnasium-style environments (`reset`, `step`, `terminated` vs `truncated`)
+//! sharing one task and one tissue. [`EpisodeCore`] is the per-step
+//! bookkeeping every environment shares, so observations, rewards and
+//! terminal conditions are computed identically from the measured state.
+
+mod kinematic;
+
+pub use kinematic::KinematicEnv;
+
+use serde::Serialize;
+
+use crate::task::{CostToGo, RewardMode, Task, Termination};
+use crate::tissue::Tissue;
+
+/// Most observation features any preset uses.
+pub const MAX_OBS: usize = 3;
+
+/// Reference target for the goal observation `x_d / X_D_REF_M`, m.
+pub const X_D_REF_M: f64 = 0.010;
+
+/// What the controller sees after a reset or a step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Obs {
+    /// Measured blade displacement along the retraction axis, m.
+    pub x_m: f64,
+    /// Measured tissue force on the blade, N.
+    pub force_n: f64,
+    /// This episode's target, m.
+    pub x_d_m: f64,
+    /// Normalised policy input: `x / x_d`, `F / F(x_d)` (nominal tissue), and
+    /// with a target in the observation `x_d / 10 mm`. Only `..dim` is used.
+    pub features: [f64; MAX_OBS],
+    /// Number of features in use.
+    pub dim: usize,
+}
+
+impl Obs {
+    /// The policy input.
+    #[inline]
+    pub fn features(&self) -> &[f64] {
+        &self.features[..self.dim]
+    }
+}
+
+/// A fault the environment handled instead of propagating.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Fault {
+    /// The action was NaN: the blade was stopped for this step.
+    NanAction,
+    /// The physics diverged (NaN or runaway velocity); the episode ended.
+    PhysicsBlowUp(String),
+}
+
+/// Diagnostics of one step, in SI units.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StepInfo {
+    /// Displacement after the step, m.
+    pub x_m: f64,
+    /// Force after the step, N.
+    pub force_n: f64,
+    /// Contact pressure after the step, Pa.
+    pub pressure_pa: f64,
+    /// Commanded speed after clamping to `[0, v_max]`, m/s.
+    pub v_cmd_m_s: f64,
+    /// Measured mean speed over the step, `(x' - x) / Ts`, m/s.
+    pub v_m_s: f64,
+    /// This step's contribution to `J`.
+    pub cost_j: f64,
+    /// Why the episode terminated, if it did.
+    pub termination: Option<Termination>,
+    /// A fault handled during the step.
+    pub fault: Option<Fault>,
+}
+
+/// The result of one step (Gymnasium semantics).
+#[must_use]
+#[derive(Clone, Debug, PartialEq)]
+pub struct Step {
+    /// Observation after the step.
+    pub obs: Obs,
+    /// Reward for the step.
+    pub reward: f64,
+    /// The task ended (overshoot, invalid state, fault): do not bootstrap.
+    pub terminated: bool,
+    /// The time limit was reached: bootstrap through it.
+    pub truncated: bool,
+    /// Diagnostics.
+    pub info: StepInfo,
+}
+
+impl Step {
+    /// Whether the episode is over either way.
+    pub fn done(&self) -> bool {
+        self.terminated || self.truncated
+    }
+}
+
+/// A retraction environment.
+pub trait Env {
+    /// The task being solved.
+    fn task(&self) -> &Task;
+    /// Number of observation features.
+    fn obs_dim(&self) -> usize {
+        if self.task().target_in_observation {
+            3
+        } else {
+            2
+        }
+    }
+    /// Action bounds, m/s: `[0, v_max]`.
+    fn action_bounds_m_s(&self) -> (f64, f64) {
+        (0.0, self.task().v_max_m_s)
+    }
+    /// Start an episode; `seed` fixes the target draw and any noise.
+    fn reset(&mut self, seed: u64) -> Obs;
+    /// Apply a blade speed (m/s) for one control period `Ts`.
+    fn step(&mut self, action_m_s: f64) -> Step;
+    /// This episode's target, m.
+    fn x_d_m(&self) -> f64;
+    /// The shared bookkeeping (cost-to-go, normalisation).
+    fn core(&self) -> &EpisodeCore;
+}
+
+/// Per-episode bookkeeping shared by every environment.
+#[derive(Clone, Debug)]
+pub struct EpisodeCore {
+    task: Task,
+    nominal: Tissue,
+    cost_to_go: CostToGo,
+    x_d_m: f64,
+    j_star: f64,
+    force_ref_n: f64,
+    x_prev_m: f64,
+    steps: usize,
+}
+
+impl EpisodeCore {
+    /// Bookkeeping for `task` with the `nominal` tissue (the one the reward's
+    /// shaping and the observation's normalisation assume).
+    pub fn new(task: Task, nominal: Tissue) -> Self {
+        let cost_to_go = CostToGo::new(&nominal, &task.weights, task.deformation_limit_m);
+        let x_d_m = task.target.nominal_m();
+        let mut core = Self {
+            task,
+            nominal,
+            cost_to_go,
+            x_d_m,
+            j_star: 1.0,
+            force_ref_n: 1.0,
+            x_prev_m: 0.0,
+            steps: 0,
+        };
+        core.set_target(x_d_m);
+        core
+    }
+
+    /// The task.
+    pub fn task(&self) -> &Task {
+        &self.task
+    }
+
+    /// The nominal tissue.
+    pub fn nominal_tissue(&self) -> &Tissue {
+        &self.nominal
+    }
+
+    /// The Eq. 1 cost-to-go on the nominal tissue.
+    pub fn cost_to_go(&self) -> &CostToGo {
+        &self.cost_to_go
+    }
+
+    /// This episode's target, m.
+    pub fn x_d_m(&self) -> f64 {
+        self.x_d_m
+    }
+
+    /// `J*` of this episode's target (the reward's scale).
+    pub fn j_star(&self) -> f64 {
+        self.j_star
+    }
+
+    /// Steps taken this episode.
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+
+    /// Begin an episode aimed at `x_d_m`, from displacement `x0_m`.
+    pub fn begin(&mut self, x_d_m: f64, x0_m: f64, force0_n: f64) -> Obs {
+        self.set_target(x_d_m);
+        self.x_prev_m = x0_m;
+        self.steps = 0;
+        self.observe(x0_m, force0_n)
+    }
+
+    fn set_target(&mut self, x_d_m: f64) {
+        self.x_d_m = x_d_m;
+        self.j_star = self.cost_to_go.optimum(x_d_m).max(f64::MIN_POSITIVE);
+        self.force_ref_n = self.nominal.elastic_force_n(x_d_m).max(1e-9);
+    }
+
+    /// The observation of a measured state.
+    #[inline]
+    pub fn observe(&self, x_m: f64, force_n: f64) -> Obs {
+        let mut features = [0.0; MAX_OBS];
+        features[0] = x_m / self.x_d_m;
+        features[1] = force_n / self.force_ref_n;
+        let dim = if self.task.target_in_observation {
+            features[2] = self.x_d_m / X_D_REF_M;
+            3
+        } else {
+            2
+        };
+        Obs {
+            x_m,
+            force_n,
+            x_d_m: self.x_d_m,
+            features,
+            dim,
+        }
+    }
+
+    /// Clamp an action to `[0, v_max]`; NaN becomes a stop and a fault.
+    #[inline]
+    pub fn clamp_action(&self, action_m_s: f64) -> (f64, Option<Fault>) {
+        if action_m_s.is_nan() {
+            (0.0, Some(Fault::NanAction))
+        } else {
+            (action_m_s.clamp(0.0, self.task.v_max_m_s), None)
+        }
+    }
+
+    /// Close a step given the measured post-step state: cost, reward,
+    /// terminal conditions, observation.
+    pub fn finish_step(
+        &mut self,
+        x_m: f64,
+        force_n: f64,
+        v_cmd_m_s: f64,
+        fault: Option<Fault>,
+    ) -> Step {
+        let task = &self.task;
+        let x_prev = self.x_prev_m;
+        let v_m_s = (x_m - x_prev) / task.ts_s;
+        let cost_j = task.step_cost(self.x_d_m, x_m, force_n, v_m_s);
+        let termination = task.terminal(self.x_d_m, x_prev, x_m);
+        let blow_up = matches!(fault, Some(Fault::PhysicsBlowUp(_)));
+        let terminated = termination.is_some() || blow_up;
+        let reward = match task.reward {
+            RewardMode::Paper(p) => p.value(self.x_d_m - x_m, force_n, v_m_s, terminated),
+            RewardMode::Variational(r) => {
+                let shaping = self.cost_to_go.value(x_prev, self.x_d_m)
+                    - self.cost_to_go.value(x_m, self.x_d_m);
+                let base = -(cost_j - (1.0 + r.end_weight) * shaping) / self.j_star;
+                if terminated {
+                    base + r.penalty
+                } else {
+                    base
+                }
+            }
+        };
+        self.steps += 1;
+        self.x_prev_m = x_m;
+        let truncated = !terminated && self.steps >= task.horizon_steps;
+        Step {
+            obs: self.observe(x_m, force_n),
+            reward,
+            terminated,
+            truncated,
+            info: StepInfo {
+                x_m,
+                force_n,
+                pressure_pa: self.nominal.pressure_pa(force_n),
+                v_cmd_m_s,
+                v_m_s,
+                cost_j,
+                termination,
+                fault,
+            },
+        }
+    }
+}

@@ -1,0 +1,52 @@
+//! The library's error type. Variants carry the file, field and value at
+//! fault; `main` is the only place that prints them (exit code 2).
+
+/// Everything that can go wrong before or while running a retraction.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// A file could not be read or written.
+    #[error("{path}: {message}")]
+    Io {
+        /// The file.
+        path: String,
+        /// What the operating system said.
+        message: String,
+    },
+    /// A malformed CSV table.
+    #[error("{path}: line {line}: {message}")]
+    Csv {
+        /// The file.
+        path: String,
+        /// 1-based line number (0: the file as a whole).
+        line: usize,
+        /// What is wrong.
+        message: String,
+    },
+    /// A malformed configuration file.
+    #[error("{path}: {message}")]
+    Config {
+        /// The file.
+        path: String,
+        /// What is wrong, naming the field.
+        message: String,
+    },
+    /// A setting out of its valid range.
+    #[error("invalid {field} = {value}: {reason}")]
+    Invalid {
+        /// Dotted field name, as in the config file (`task.ts_s`).
+        field: String,
+        /// The offending value.
+        value: String,
+        /// The rule it breaks.
+        reason: String,
+    },
+    /// A preset name that does not exist.
+    #[error("unknown preset `{name}` (expected one of: paper, variational, goal)")]
+    UnknownPreset {
+        /// The name given.
+        name: String,
+    },
+}
+
+/// Shorthand for library results.
+pub type Result<T, E = Error> = std::result::Result<T, E>;

@@ -1,0 +1,117 @@
+//! The tissue's constitutive law: pure functions of the fold's displacement
+//! and a small state for viscoelastic memory. No physics engine here.
+
+mod ogden;
+mod params;
+mod table;
+mod viscoelastic;
+
+pub use ogden::Ogden;
+pub use params::ParameterSet;
+pub use table::ForceTable;
+pub use viscoelastic::{Prony, QlvState};
+
+/// Pascals per millimetre of mercury.
+pub const PA_PER_MMHG: f64 = 133.322;
+
+/// Convert a pressure from Pa to mmHg.
+pub fn pa_to_mmhg(pressure_pa: f64) -> f64 {
+    pressure_pa / PA_PER_MMHG
+}
+
+/// The elastic law relating stretch to nominal stress.
+#[derive(Clone, Debug, PartialEq)]
+pub enum TissueLaw {
+    /// One-term Ogden (analytic).
+    Ogden(Ogden),
+    /// A tabulated normalised force curve (seed Eqs. 3-5).
+    Table(ForceTable),
+}
+
+/// A tissue fold under a retractor blade.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Tissue {
+    /// The elastic law.
+    pub law: TissueLaw,
+    /// Undeformed length of the retracted tissue `L0`, m (stretch `l = 1 + x / L0`).
+    pub l0_m: f64,
+    /// Blade contact area `A`, m^2 (force `F = A P`).
+    pub area_m2: f64,
+    /// Quasi-linear viscoelastic relaxation, if any.
+    pub viscoelastic: Option<Prony>,
+}
+
+impl Default for Tissue {
+    /// Miller-Chinzei tissue, `L0` = 20 mm, 8 cm^2 blade, elastic.
+    fn default() -> Self {
+        Self {
+            law: TissueLaw::Ogden(ParameterSet::MillerChinzei2002.ogden()),
+            l0_m: 0.020,
+            area_m2: 8.0e-4,
+            viscoelastic: None,
+        }
+    }
+}
+
+impl Tissue {
+    /// Stretch at displacement `x_m`: `l = 1 + x / L0`.
+    #[inline]
+    pub fn stretch(&self, x_m: f64) -> f64 {
+        1.0 + x_m / self.l0_m
+    }
+
+    /// Nominal stress at displacement `x_m`, Pa (instantaneous elastic response).
+    #[inline]
+    pub fn stress_pa(&self, x_m: f64) -> f64 {
+        let l = self.stretch(x_m);
+        match &self.law {
+            TissueLaw::Ogden(o) => o.nominal_stress_pa(l),
+            // Seed Algorithm 3 subtracts the force at x = 0 so the table starts at zero.
+            TissueLaw::Table(t) => t.p_max_pa * (t.force_norm_at(l) - t.force_norm_at(1.0)),
+        }
+    }
+
+    /// Elastic (instantaneous) reaction force at displacement `x_m`, N: `F = A P(l)`.
+    #[inline]
+    pub fn elastic_force_n(&self, x_m: f64) -> f64 {
+        self.area_m2 * self.stress_pa(x_m)
+    }
+
+    /// Contact pressure of a force on the blade, Pa.
+    #[inline]
+    pub fn pressure_pa(&self, force_n: f64) -> f64 {
+        force_n / self.area_m2
+    }
+}
+
+/// A tissue's time-dependent state: the viscoelastic memory, if any.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct TissueState {
+    qlv: Option<QlvState>,
+}
+
+impl TissueState {
+    /// A relaxed, undeformed state for `tissue`.
+    pub fn new(tissue: &Tissue) -> Self {
+        Self {
+            qlv: tissue.viscoelastic.as_ref().map(QlvState::new),
+        }
+    }
+
+    /// Forget all history.
+    pub fn reset(&mut self) {
+        if let Some(q) = &mut self.qlv {
+            q.reset();
+        }
+    }
+
+    /// Advance `dt_s` seconds to displacement `x_m` (reached linearly) and
+    /// return the reaction force, N (relaxed when viscoelastic).
+    pub fn advance(&mut self, tissue: &Tissue, x_m: f64, dt_s: f64) -> f64 {
+        let elastic = tissue.elastic_force_n(x_m);
+        match (&mut self.qlv, &tissue.viscoelastic) {
+            (Some(q), Some(p)) => q.advance(p, elastic, dt_s),
+            _ => elastic,
+        }
+    }
+}
