@@ -40,6 +40,14 @@ pub enum Error {
         /// The rule it breaks.
         reason: String,
     },
+    /// A recording or a plot could not be written or sent.
+    #[error("{target}: {message}")]
+    Record {
+        /// Where it was going: a file path, `--spawn`, or the `--connect` URL.
+        target: String,
+        /// What went wrong.
+        message: String,
+    },
     /// A preset name that does not exist.
     #[error("unknown preset `{name}` (expected one of: paper, variational, goal)")]
     UnknownPreset {

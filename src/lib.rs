@@ -6,6 +6,8 @@ pub mod config;
 pub mod control;
 pub mod env;
 pub mod error;
+pub mod plot;
+pub mod record;
 pub mod task;
 pub mod tissue;
 

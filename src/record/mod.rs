@@ -1,0 +1,39 @@
+//! Everything rerun sees, in the layout of DESIGN.md ("rerun entity
+//! layout"): the static scene (`world/arm/<link>`, `world/tissue/*`), each
+//! recorded episode (link transforms, fold displacement, the force arrow and
+//! the `plots/*` series on timelines `sim_time` and `episode`) and the
+//! training curves (`training/*` on `episode`).
+//!
+//! The simulation fills plain data ([`Scene`], [`Frame`], [`LinkPose`]);
+//! the recorder buffers an episode and sends one column batch per entity.
+//! Plot series are in display units: mm, N, mm/s, mmHg.
+//!
+//! ```no_run
+//! use neuroretract::config::Config;
+//! use neuroretract::control::{rollout, Eq1};
+//! use neuroretract::env::KinematicEnv;
+//! use neuroretract::record::{RecordOptions, Recorder, Scene, Sink};
+//! use neuroretract::task::Preset;
+//!
+//! let config = Config::preset(Preset::Variational);
+//! let mut env = KinematicEnv::new(config.task.clone(), config.tissue.build()?);
+//! let r = rollout(&mut env, &mut Eq1::for_task(&config.task), 0);
+//! let mut recorder = Recorder::open(
+//!     Sink::File("runs/eq1.rrd".into()),
+//!     Scene::kinematic(),
+//!     RecordOptions::for_task(&config.task),
+//! )?;
+//! recorder.record_episode(0, &r, None)?;
+//! recorder.finish()?;
+//! # Ok::<(), neuroretract::Error>(())
+//! ```
+
+mod layout;
+mod recorder;
+mod sink;
+
+pub use layout::{
+    entity, timeline, Frame, LinkPose, LinkVisual, Pose, Scene, Shape, TrainingPoint,
+};
+pub use recorder::{default_blueprint, figure_path, kinematic_frames, RecordOptions, Recorder};
+pub use sink::{partial_path, viewer_installed, Sink, SinkArgs, DEFAULT_CONNECT_URL};
