@@ -71,6 +71,17 @@ fn y_range(curves: &[Curve<'_>], floor: Option<f64>) -> (f64, f64) {
     (lo, hi + pad)
 }
 
+/// A tick label without float noise or trailing zeros: `50`, `0.25`.
+fn tick(v: f64) -> String {
+    let s = format!("{v:.3}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s == "-0" {
+        "0".into()
+    } else {
+        s.into()
+    }
+}
+
 /// Draw one panel of line curves with axis labels and a legend.
 fn panel(
     area: &DrawingArea<BitMapBackend<'_>, Shift>,
@@ -94,6 +105,8 @@ fn panel(
         .y_desc(y_desc)
         .label_style((FAMILY, 15))
         .axis_desc_style((FAMILY, 17))
+        .x_label_formatter(&|x| tick(*x))
+        .y_label_formatter(&|y| tick(*y))
         .light_line_style(RGBColor(235, 235, 235))
         .draw()
         .map_err(|e| draw_error(path, e))?;
@@ -106,7 +119,9 @@ fn panel(
             ))
             .map_err(|e| draw_error(path, e))?
             .label(*label)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(3)));
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(3))
+            });
     }
     chart
         .configure_series_labels()
@@ -122,7 +137,12 @@ fn panel(
 /// Write `path` (PNG): a policy's episode against the Eq. 1 law's, three
 /// stacked panels over time (s): position (mm), force (N), velocity (mm/s).
 /// Each curve starts at the rest state `(0, 0)`.
-pub fn episode_figure(path: &Path, policy: &Rollout, policy_label: &str, eq1: &Rollout) -> Result<()> {
+pub fn episode_figure(
+    path: &Path,
+    policy: &Rollout,
+    policy_label: &str,
+    eq1: &Rollout,
+) -> Result<()> {
     register_font()?;
     let series = |r: &Rollout, f: fn(&crate::control::StepRecord) -> f64| -> Vec<(f64, f64)> {
         std::iter::once((0.0, 0.0))
@@ -224,7 +244,7 @@ pub fn training_figure(path: &Path, points: &[TrainingPoint]) -> Result<()> {
         (0.0, x_end),
         &[
             ("eval J / J_eq1", RGBColor(214, 39, 40), evals),
-            ("Eq. 1", EQ1, unity),
+            ("Eq. 1 law (1.0)", EQ1, unity),
         ],
         None,
     )?;

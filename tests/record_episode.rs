@@ -47,9 +47,14 @@ fn recording_chunks(path: &Path) -> Vec<Chunk> {
 fn by_entity(chunks: &[Chunk]) -> BTreeMap<String, Vec<&Chunk>> {
     let mut map: BTreeMap<String, Vec<&Chunk>> = BTreeMap::new();
     for c in chunks {
-        map.entry(c.entity_path().to_string().trim_start_matches('/').to_string())
-            .or_default()
-            .push(c);
+        map.entry(
+            c.entity_path()
+                .to_string()
+                .trim_start_matches('/')
+                .to_string(),
+        )
+        .or_default()
+        .push(c);
     }
     map
 }
@@ -115,7 +120,10 @@ fn recorded_episode_reads_back_with_the_layout_entities_moving_links_and_one_for
     ];
     let present: BTreeSet<&str> = entities.keys().map(String::as_str).collect();
     for e in &expected {
-        assert!(present.contains(e.as_str()), "missing {e}; have {present:?}");
+        assert!(
+            present.contains(e.as_str()),
+            "missing {e}; have {present:?}"
+        );
     }
 
     let steps = r.steps.len();
@@ -176,7 +184,10 @@ fn training_curves_are_batched_on_the_episode_timeline() {
         .filter(|c| !c.is_static())
         .count();
     assert_eq!(reward_chunks, 3);
-    for c in entities[entity::EPISODE_REWARD].iter().filter(|c| !c.is_static()) {
+    for c in entities[entity::EPISODE_REWARD]
+        .iter()
+        .filter(|c| !c.is_static())
+    {
         let names: Vec<String> = c.timelines().keys().map(|t| t.to_string()).collect();
         assert_eq!(names, [timeline::EPISODE]);
     }
@@ -223,7 +234,14 @@ fn episodes_are_laid_end_to_end_on_sim_time() {
     let mut ends: Vec<i64> = force
         .iter()
         .filter(|c| !c.is_static())
-        .map(|c| c.timelines()[&sim_time].times_raw().iter().copied().max().unwrap())
+        .map(|c| {
+            c.timelines()[&sim_time]
+                .times_raw()
+                .iter()
+                .copied()
+                .max()
+                .unwrap()
+        })
         .collect();
     ends.sort_unstable();
     let duration_ns = (r.steps.last().unwrap().t_s * 1e9).round() as i64;

@@ -7,6 +7,7 @@ use serde_json::json;
 use super::TaskArgs;
 use crate::control::{rollout, ConstantSpeed, Controller, Eq1, Rollout};
 use crate::env::{Env, KinematicEnv};
+use crate::record::{figure_path, RecordOptions, Recorder, Scene, SinkArgs};
 
 /// Which controller to evaluate.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -45,11 +46,16 @@ pub struct EvalArgs {
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
+    /// Where to record the episode and its Eq. 1 reference (none by
+    /// default); a file recording gets `NAME_episode.png` beside it.
+    #[command(flatten)]
+    pub sink: SinkArgs,
 }
 
 /// Run `eval`.
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let config = args.task.resolve()?;
+    args.sink.validate()?;
     let tissue = config.tissue.build()?;
     let mut env = match args.env {
         EnvKind::Kinematic => KinematicEnv::new(config.task.clone(), tissue),
@@ -76,6 +82,22 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let r = rollout(&mut env, controller.as_mut(), args.seed);
     let wall_s = start.elapsed().as_secs_f64();
     let reference = rollout(&mut env, &mut Eq1::for_task(&config.task), args.seed);
+    if let Some(sink) = args.sink.sink() {
+        let label = match args.controller {
+            ControllerKind::Eq1 => "Eq. 1",
+            ControllerKind::Constant => "constant speed",
+        };
+        let mut recorder = Recorder::open(
+            sink,
+            Scene::kinematic(),
+            RecordOptions::for_task(&config.task),
+        )?;
+        recorder.record_episode(0, &r, None)?;
+        recorder.record_episode(1, &reference, None)?;
+        if let Some(path) = recorder.finish()? {
+            crate::plot::episode_figure(&figure_path(&path, "episode"), &r, label, &reference)?;
+        }
+    }
     let report = report_json(&r, &reference, wall_s, &env);
     if args.json {
         println!("{}", serde_json::to_string(&report)?);

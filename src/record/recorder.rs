@@ -138,13 +138,14 @@ impl Recorder {
     /// Errors: a file that cannot be created, `--spawn` without the
     /// `rerun` command installed, a `--connect` URL that does not parse.
     pub fn open(sink: Sink, scene: Scene, options: RecordOptions) -> Result<Self> {
-        let app_id = rerun::ApplicationId::try_new(options.application_id.clone()).map_err(|e| {
-            Error::Invalid {
-                field: "application_id".into(),
-                value: options.application_id.clone(),
-                reason: e.to_string(),
-            }
-        })?;
+        let app_id =
+            rerun::ApplicationId::try_new(options.application_id.clone()).map_err(|e| {
+                Error::Invalid {
+                    field: "application_id".into(),
+                    value: options.application_id.clone(),
+                    reason: e.to_string(),
+                }
+            })?;
         let builder = RecordingStreamBuilder::new(app_id)
             .enabled(true)
             .with_blueprint(default_blueprint());
@@ -276,8 +277,14 @@ impl Recorder {
         };
         let limit_mmhg = pa_to_mmhg(self.options.pressure_limit_pa);
         let series: [(&str, Vec<f64>); 8] = [
-            (entity::X, rollout.steps.iter().map(|s| s.x_m * 1e3).collect()),
-            (entity::FORCE, rollout.steps.iter().map(|s| s.force_n).collect()),
+            (
+                entity::X,
+                rollout.steps.iter().map(|s| s.x_m * 1e3).collect(),
+            ),
+            (
+                entity::FORCE,
+                rollout.steps.iter().map(|s| s.force_n).collect(),
+            ),
             (
                 entity::PRESSURE,
                 rollout
@@ -299,7 +306,10 @@ impl Recorder {
                 entity::EQ1_VELOCITY,
                 rollout.steps.iter().map(|s| s.v_eq1_m_s * 1e3).collect(),
             ),
-            (entity::REWARD, rollout.steps.iter().map(|s| s.reward).collect()),
+            (
+                entity::REWARD,
+                rollout.steps.iter().map(|s| s.reward).collect(),
+            ),
         ];
         for (path, values) in series {
             let columns = rerun::Scalars::new(values)
@@ -380,11 +390,7 @@ impl Recorder {
         }
 
         let fold = rerun::Transform3D::update_fields()
-            .with_many_translation(
-                frames
-                    .iter()
-                    .map(|f| along(f.fold_displacement_m as f32)),
-            )
+            .with_many_translation(frames.iter().map(|f| along(f.fold_displacement_m as f32)))
             .columns_of_unit_batches()
             .map_err(|e| self.err(e))?;
         self.rec
@@ -441,11 +447,13 @@ impl Recorder {
         };
         send(entity::EPISODE_REWARD, &all, |p| p.episode_reward)?;
         send(entity::AVERAGE_REWARD, &all, |p| p.average_reward)?;
-        let evals: Vec<&TrainingPoint> = points.iter().filter(|p| p.eval_j_ratio.is_some()).collect();
+        let evals: Vec<&TrainingPoint> =
+            points.iter().filter(|p| p.eval_j_ratio.is_some()).collect();
         send(entity::EVAL_J_RATIO, &evals, |p| {
             p.eval_j_ratio.unwrap_or(f64::NAN)
         })?;
-        let losses: Vec<&TrainingPoint> = points.iter().filter(|p| p.critic_loss.is_some()).collect();
+        let losses: Vec<&TrainingPoint> =
+            points.iter().filter(|p| p.critic_loss.is_some()).collect();
         send(entity::CRITIC_LOSS, &losses, |p| {
             p.critic_loss.unwrap_or(f64::NAN)
         })?;

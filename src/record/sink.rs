@@ -80,7 +80,8 @@ impl SinkArgs {
     /// The sink the options ask for, or a file at `default_file` (what
     /// `train` does with `DIR/recording.rrd`).
     pub fn sink_or(&self, default_file: impl Into<PathBuf>) -> Sink {
-        self.sink().unwrap_or_else(|| Sink::File(default_file.into()))
+        self.sink()
+            .unwrap_or_else(|| Sink::File(default_file.into()))
     }
 
     /// Check the options at the edge: a `--record` path must name an
