@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::task::{Preset, Task};
-use crate::tissue::{ForceTable, Ogden, ParameterSet, Prony, Tissue, TissueLaw};
+use crate::tissue::{ForceTable, Ogden, ParameterSet, Prony, Randomization, Tissue, TissueLaw};
 
 /// Which elastic law the tissue follows.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -165,6 +165,8 @@ pub struct Config {
     pub task: Task,
     /// The tissue.
     pub tissue: TissueConfig,
+    /// Per-episode tissue and sensor draws (off except in `robust`).
+    pub randomization: Randomization,
 }
 
 impl Config {
@@ -179,6 +181,10 @@ impl Config {
             preset,
             task: Task::preset(preset),
             tissue,
+            randomization: Randomization {
+                enabled: preset == Preset::Robust,
+                ..Randomization::default()
+            },
         }
     }
 
@@ -221,6 +227,7 @@ impl Config {
     pub fn validate(&self) -> Result<()> {
         self.task.validate()?;
         self.tissue.build()?;
+        self.randomization.validate("randomization")?;
         Ok(())
     }
 

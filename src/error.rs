@@ -41,7 +41,7 @@ pub enum Error {
         reason: String,
     },
     /// A preset name that does not exist.
-    #[error("unknown preset `{name}` (expected one of: paper, variational, goal)")]
+    #[error("unknown preset `{name}` (expected one of: paper, variational, goal, robust)")]
     UnknownPreset {
         /// The name given.
         name: String,

@@ -6,6 +6,7 @@ pub mod config;
 pub mod control;
 pub mod env;
 pub mod error;
+pub mod safety;
 pub mod task;
 pub mod tissue;
 

@@ -245,6 +245,8 @@ pub enum Preset {
     Variational,
     /// As `variational`, `x_d` drawn from [5, 15] mm, given to the policy.
     Goal,
+    /// As `goal`, on a randomised tissue and noisy sensors every episode.
+    Robust,
 }
 
 impl std::str::FromStr for Preset {
@@ -254,6 +256,7 @@ impl std::str::FromStr for Preset {
             "paper" => Ok(Preset::Paper),
             "variational" => Ok(Preset::Variational),
             "goal" => Ok(Preset::Goal),
+            "robust" => Ok(Preset::Robust),
             _ => Err(Error::UnknownPreset { name: s.into() }),
         }
     }
@@ -266,6 +269,7 @@ impl Preset {
             Preset::Paper => "paper",
             Preset::Variational => "variational",
             Preset::Goal => "goal",
+            Preset::Robust => "robust",
         }
     }
 }
@@ -296,7 +300,7 @@ impl Task {
     pub fn preset(preset: Preset) -> Self {
         match preset {
             Preset::Variational => Self::default(),
-            Preset::Goal => Self {
+            Preset::Goal | Preset::Robust => Self {
                 target: Target::Uniform {
                     min_m: 0.005,
                     max_m: 0.015,

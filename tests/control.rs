@@ -86,32 +86,35 @@ fn refining_the_dp_grid_changes_the_optimum_by_under_a_tenth_of_a_percent() {
 }
 
 #[test]
-fn eq1_adapts_to_other_tissues_and_targets() {
+fn eq1_adapts_to_other_tissues_and_targets_within_the_pressure_limit() {
     let (task, _) = variational();
+    let mut reachable = 0;
     for set in neuroretract::tissue::ParameterSet::ALL {
-        for x_d in [0.005, 0.015] {
+        for x_d in [0.005, 0.010, 0.015] {
             let tissue = neuroretract::tissue::Tissue {
                 law: neuroretract::tissue::TissueLaw::Ogden(set.ogden()),
                 ..Default::default()
             };
+            let task = neuroretract::task::Task {
+                target: neuroretract::task::Target::Fixed { x_d_m: x_d },
+                ..task.clone()
+            };
             let mut env = KinematicEnv::new(task.clone(), tissue.clone());
             let r = rollout(&mut env, &mut Eq1::for_task(&task), 0);
-            let r2 = {
-                let mut e = KinematicEnv::new(
-                    neuroretract::task::Task {
-                        target: neuroretract::task::Target::Fixed { x_d_m: x_d },
-                        ..task.clone()
-                    },
-                    tissue.clone(),
+            let p_target = tissue.pressure_pa(tissue.elastic_force_n(x_d));
+            if p_target < 0.95 * task.pressure_limit_pa {
+                reachable += 1;
+                assert!(r.success, "{set:?} x_d={x_d}: ends at {}", r.x_end_m);
+            } else {
+                // The shield holds the pressure at the limit instead.
+                assert!(!r.success, "{set:?} x_d={x_d}");
+                assert!(
+                    r.peak_pressure_pa <= 1.02 * task.pressure_limit_pa,
+                    "{set:?} x_d={x_d}: {} Pa",
+                    r.peak_pressure_pa
                 );
-                rollout(&mut e, &mut Eq1::for_task(&task), 0)
-            };
-            assert!(
-                r.success && r2.success,
-                "{set:?} x_d={x_d}: ends {} / {}",
-                r.x_end_m,
-                r2.x_end_m
-            );
+            }
         }
     }
+    assert!(reachable >= 4, "only {reachable} reachable cases");
 }

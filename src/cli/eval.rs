@@ -1,11 +1,12 @@
-//! `neuroretract eval`: one episode of a controller, its cost against Eq. 1.
+//! `neuroretract eval`: episodes of a controller, their cost against Eq. 1.
 
 use std::time::Instant;
 
 use serde_json::json;
 
 use super::TaskArgs;
-use crate::control::{rollout, ConstantSpeed, Controller, Eq1, Rollout};
+use crate::config::Config;
+use crate::control::{optimum, rollout, ConstantSpeed, Controller, DpGrid, Eq1, Rollout};
 use crate::env::{Env, KinematicEnv};
 
 /// Which controller to evaluate.
@@ -39,21 +40,93 @@ pub struct EvalArgs {
     /// Speed of the constant controller, m/s (default: the task's v_max).
     #[arg(long = "speed")]
     pub speed_m_s: Option<f64>,
-    /// Episode seed (target draw, noise).
+    /// Seed of the first episode (target draw, tissue draw, noise); episode
+    /// `k` uses `seed + k`.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Print one JSON object.
+    /// Episodes to run; more than one prints an aggregate.
+    #[arg(long, default_value_t = 1)]
+    pub episodes: u64,
+    /// Draw a new tissue and sensor noise every episode (the config's
+    /// `[randomization]` ranges).
+    #[arg(long)]
+    pub randomize: bool,
+    /// Also solve each episode's tissue by dynamic programming (elastic
+    /// tissue only) and report the gap to the optimum.
+    #[arg(long)]
+    pub dp_gap: bool,
+    /// Print JSON.
     #[arg(long)]
     pub json: bool,
 }
 
+/// The environment an `eval` runs in.
+pub fn make_env(config: &Config, kind: EnvKind) -> crate::Result<Box<dyn Env>> {
+    let tissue = config.tissue.build()?;
+    Ok(match kind {
+        EnvKind::Kinematic => Box::new(
+            KinematicEnv::new(config.task.clone(), tissue)
+                .with_randomization(config.randomization.clone()),
+        ),
+    })
+}
+
+/// One evaluated episode beside the Eq. 1 law on the same environment.
+#[derive(Debug, Clone)]
+pub struct Evaluated {
+    /// The controller's episode.
+    pub rollout: Rollout,
+    /// The Eq. 1 law's episode with the same seed.
+    pub eq1: Rollout,
+    /// Time spent stepping the controller's episode, s.
+    pub wall_s: f64,
+    /// The DP optimum on this episode's tissue, if asked and applicable.
+    pub j_opt: Option<f64>,
+}
+
+/// Run `controller` and the Eq. 1 law for `episodes` seeds.
+pub fn evaluate(
+    env: &mut dyn Env,
+    controller: &mut dyn Controller,
+    first_seed: u64,
+    episodes: u64,
+    dp_gap: bool,
+) -> Vec<Evaluated> {
+    let task = env.task().clone();
+    (0..episodes)
+        .map(|k| {
+            let seed = first_seed.wrapping_add(k);
+            let start = Instant::now();
+            let r = rollout(env, controller, seed);
+            let wall_s = start.elapsed().as_secs_f64();
+            let eq1 = rollout(env, &mut Eq1::for_task(&task), seed);
+            let j_opt = (dp_gap && env.tissue().is_some_and(|t| t.viscoelastic.is_none()))
+                .then(|| optimum(&task, env.tissue().unwrap(), r.x_d_m, DpGrid::default()).j_opt);
+            Evaluated {
+                rollout: r,
+                eq1,
+                wall_s,
+                j_opt,
+            }
+        })
+        .collect()
+}
+
 /// Run `eval`.
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
-    let config = args.task.resolve()?;
-    let tissue = config.tissue.build()?;
-    let mut env = match args.env {
-        EnvKind::Kinematic => KinematicEnv::new(config.task.clone(), tissue),
-    };
+    let mut config = args.task.resolve()?;
+    if args.randomize {
+        config.randomization.enabled = true;
+    }
+    if args.episodes == 0 {
+        return Err(crate::Error::Invalid {
+            field: "--episodes".into(),
+            value: "0".into(),
+            reason: "must be at least 1".into(),
+        }
+        .into());
+    }
+    let mut env = make_env(&config, args.env)?;
     let mut controller: Box<dyn Controller> = match args.controller {
         ControllerKind::Eq1 => Box::new(Eq1::for_task(&config.task)),
         ControllerKind::Constant => {
@@ -72,27 +145,38 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             })
         }
     };
-    let start = Instant::now();
-    let r = rollout(&mut env, controller.as_mut(), args.seed);
-    let wall_s = start.elapsed().as_secs_f64();
-    let reference = rollout(&mut env, &mut Eq1::for_task(&config.task), args.seed);
-    let report = report_json(&r, &reference, wall_s, &env);
+    let results = evaluate(
+        env.as_mut(),
+        controller.as_mut(),
+        args.seed,
+        args.episodes,
+        args.dp_gap,
+    );
+    let report = if results.len() == 1 {
+        episode_json(&results[0], env.as_ref())
+    } else {
+        aggregate_json(&results, config.task.pressure_limit_pa)
+    };
     if args.json {
         println!("{}", serde_json::to_string(&report)?);
     } else {
-        print_human(&report);
+        for (k, v) in report.as_object().into_iter().flatten() {
+            println!("{k:>24}  {v}");
+        }
     }
     Ok(())
 }
 
-/// The JSON every `eval` prints: `J`, `J_eq1`, `J_ratio`, ... in SI units.
-pub fn report_json<E: Env>(r: &Rollout, eq1: &Rollout, wall_s: f64, env: &E) -> serde_json::Value {
+/// The JSON of one episode: `J`, `J_eq1`, `J_ratio`, ... in SI units.
+pub fn episode_json(e: &Evaluated, env: &dyn Env) -> serde_json::Value {
+    let r = &e.rollout;
     json!({
         "x_d": r.x_d_m,
         "J": r.j,
-        "J_eq1": eq1.j,
-        "J_ratio": r.j / eq1.j,
+        "J_eq1": e.eq1.j,
+        "J_ratio": r.j / e.eq1.j,
         "J_star": env.core().j_star(),
+        "J_opt": e.j_opt,
         "x_end": r.x_end_m,
         "success": r.success,
         "termination": r.termination,
@@ -102,14 +186,57 @@ pub fn report_json<E: Env>(r: &Rollout, eq1: &Rollout, wall_s: f64, env: &E) -> 
         "episode_return": r.episode_return,
         "steps": r.steps.len(),
         "nan_actions": r.nan_actions,
-        "wall_s": wall_s,
+        "shield_interventions": r.interventions,
+        "faulted": r.faulted,
+        "wall_s": e.wall_s,
     })
 }
 
-fn print_human(v: &serde_json::Value) {
-    if let Some(map) = v.as_object() {
-        for (k, val) in map {
-            println!("{k:>20}  {val}");
-        }
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
     }
+    let i = ((sorted.len() - 1) as f64 * p).round() as usize;
+    sorted[i]
+}
+
+/// The JSON of many episodes: success rate, `J_ratio` distribution, peak
+/// pressure, shield interventions.
+pub fn aggregate_json(results: &[Evaluated], pressure_limit_pa: f64) -> serde_json::Value {
+    let n = results.len() as f64;
+    let mut ratios: Vec<f64> = results.iter().map(|e| e.rollout.j / e.eq1.j).collect();
+    ratios.sort_by(f64::total_cmp);
+    let mut gaps: Vec<f64> = results
+        .iter()
+        .filter_map(|e| e.j_opt.map(|o| e.rollout.j / o))
+        .collect();
+    gaps.sort_by(f64::total_cmp);
+    let peak = results
+        .iter()
+        .map(|e| e.rollout.peak_pressure_pa)
+        .fold(0.0, f64::max);
+    let count = |f: &dyn Fn(&Evaluated) -> bool| results.iter().filter(|e| f(e)).count();
+    let beats = count(&|e| e.rollout.j < e.eq1.j);
+    json!({
+        "episodes": results.len(),
+        "success_rate": count(&|e| e.rollout.success) as f64 / n,
+        "eq1_success_rate": count(&|e| e.eq1.success) as f64 / n,
+        "J_ratio": percentile(&ratios, 0.5),
+        "J_ratio_p05": percentile(&ratios, 0.05),
+        "J_ratio_p50": percentile(&ratios, 0.5),
+        "J_ratio_p95": percentile(&ratios, 0.95),
+        "J_ratio_max": ratios.last().copied().unwrap_or(f64::NAN),
+        "beats_eq1_fraction": beats as f64 / n,
+        "J_over_J_opt_p50": percentile(&gaps, 0.5),
+        "J_over_J_opt_p95": percentile(&gaps, 0.95),
+        "dp_episodes": gaps.len(),
+        "peak_pressure_Pa": peak,
+        "peak_pressure_mmHg": crate::tissue::pa_to_mmhg(peak),
+        "pressure_limit_Pa": pressure_limit_pa,
+        "over_pressure_limit_episodes": count(&|e| e.rollout.peak_pressure_pa > pressure_limit_pa),
+        "shield_interventions": results.iter().map(|e| e.rollout.interventions).sum::<usize>(),
+        "nan_actions": results.iter().map(|e| e.rollout.nan_actions).sum::<usize>(),
+        "faulted_episodes": count(&|e| e.rollout.faulted),
+        "wall_s": results.iter().map(|e| e.wall_s).sum::<f64>(),
+    })
 }

@@ -123,6 +123,8 @@ pub struct Rollout {
     pub peak_pressure_pa: f64,
     /// NaN actions replaced by a stop.
     pub nan_actions: usize,
+    /// Commands the safety shield changed.
+    pub interventions: usize,
     /// The episode ended on a physics fault.
     pub faulted: bool,
 }
@@ -147,6 +149,7 @@ pub fn rollout<E: Env + ?Sized, C: Controller + ?Sized>(
         peak_force_n: 0.0,
         peak_pressure_pa: 0.0,
         nan_actions: 0,
+        interventions: 0,
         faulted: false,
     };
     loop {
@@ -161,6 +164,7 @@ pub fn rollout<E: Env + ?Sized, C: Controller + ?Sized>(
         r.episode_return += step.reward;
         r.peak_force_n = r.peak_force_n.max(i.force_n);
         r.peak_pressure_pa = r.peak_pressure_pa.max(i.pressure_pa);
+        r.interventions += usize::from(i.intervention.is_some());
         match &i.fault {
             Some(crate::env::Fault::NanAction) => r.nan_actions += 1,
             Some(crate::env::Fault::PhysicsBlowUp(_)) => r.faulted = true,

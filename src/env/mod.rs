@@ -9,6 +9,7 @@ pub use kinematic::KinematicEnv;
 
 use serde::Serialize;
 
+use crate::safety::{Intervention, Shield};
 use crate::task::{CostToGo, RewardMode, Task, Termination};
 use crate::tissue::Tissue;
 
@@ -52,13 +53,19 @@ pub enum Fault {
     PhysicsBlowUp(String),
 }
 
-/// Diagnostics of one step, in SI units.
+/// Diagnostics of one step, in SI units. Position and force are the true
+/// (simulated) values, which the cost `J` uses; the observation carries the
+/// sensed ones, which the controller uses.
 #[derive(Clone, Debug, PartialEq)]
 pub struct StepInfo {
     /// Displacement after the step, m.
     pub x_m: f64,
     /// Force after the step, N.
     pub force_n: f64,
+    /// Sensed displacement after the step, m.
+    pub sensed_x_m: f64,
+    /// Sensed force after the step, N.
+    pub sensed_force_n: f64,
     /// Contact pressure after the step, Pa.
     pub pressure_pa: f64,
     /// Commanded speed after clamping to `[0, v_max]`, m/s.
@@ -71,6 +78,28 @@ pub struct StepInfo {
     pub termination: Option<Termination>,
     /// A fault handled during the step.
     pub fault: Option<Fault>,
+    /// The safety shield changed the command.
+    pub intervention: Option<Intervention>,
+}
+
+/// A measured (or true) state: displacement and force.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Measurement {
+    /// Blade displacement along the retraction axis, m.
+    pub x_m: f64,
+    /// Tissue force on the blade, N.
+    pub force_n: f64,
+}
+
+/// A command after the safety shield.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Command {
+    /// The speed to apply, m/s, in `[0, v_max]`.
+    pub v_m_s: f64,
+    /// A NaN command (stopped instead).
+    pub fault: Option<Fault>,
+    /// What the shield changed.
+    pub intervention: Option<Intervention>,
 }
 
 /// The result of one step (Gymnasium semantics).
@@ -120,6 +149,11 @@ pub trait Env {
     fn x_d_m(&self) -> f64;
     /// The shared bookkeeping (cost-to-go, normalisation).
     fn core(&self) -> &EpisodeCore;
+    /// The tissue of the current episode, where the environment has one law
+    /// for it (used for the DP gap).
+    fn tissue(&self) -> Option<&Tissue> {
+        None
+    }
 }
 
 /// Per-episode bookkeeping shared by every environment.
@@ -133,6 +167,7 @@ pub struct EpisodeCore {
     force_ref_n: f64,
     x_prev_m: f64,
     steps: usize,
+    shield: Shield,
 }
 
 impl EpisodeCore {
@@ -150,6 +185,7 @@ impl EpisodeCore {
             force_ref_n: 1.0,
             x_prev_m: 0.0,
             steps: 0,
+            shield: Shield::default(),
         };
         core.set_target(x_d_m);
         core
@@ -185,12 +221,19 @@ impl EpisodeCore {
         self.steps
     }
 
-    /// Begin an episode aimed at `x_d_m`, from displacement `x0_m`.
-    pub fn begin(&mut self, x_d_m: f64, x0_m: f64, force0_n: f64) -> Obs {
+    /// Shield interventions this episode.
+    pub fn interventions(&self) -> usize {
+        self.shield.interventions()
+    }
+
+    /// Begin an episode aimed at `x_d_m` from a true and a sensed state.
+    pub fn begin(&mut self, x_d_m: f64, truth: Measurement, sensed: Measurement) -> Obs {
         self.set_target(x_d_m);
-        self.x_prev_m = x0_m;
+        self.x_prev_m = truth.x_m;
         self.steps = 0;
-        self.observe(x0_m, force0_n)
+        self.shield
+            .reset(sensed.x_m, self.nominal.pressure_pa(sensed.force_n));
+        self.observe(sensed.x_m, sensed.force_n)
     }
 
     fn set_target(&mut self, x_d_m: f64) {
@@ -220,25 +263,34 @@ impl EpisodeCore {
         }
     }
 
-    /// Clamp an action to `[0, v_max]`; NaN becomes a stop and a fault.
+    /// Pass an action through the safety shield: within `[0, v_max]`, no
+    /// step past the pressure or deformation limit; NaN becomes a stop and a
+    /// fault.
     #[inline]
-    pub fn clamp_action(&self, action_m_s: f64) -> (f64, Option<Fault>) {
-        if action_m_s.is_nan() {
-            (0.0, Some(Fault::NanAction))
-        } else {
-            (action_m_s.clamp(0.0, self.task.v_max_m_s), None)
+    pub fn command(&mut self, action_m_s: f64) -> Command {
+        let (v_m_s, intervention) = self.shield.filter(&self.task, action_m_s);
+        Command {
+            v_m_s,
+            fault: action_m_s.is_nan().then_some(Fault::NanAction),
+            intervention,
         }
     }
 
-    /// Close a step given the measured post-step state: cost, reward,
-    /// terminal conditions, observation.
+    /// Close a step given the true and sensed post-step states: cost,
+    /// reward and terminal conditions from the truth, the observation from
+    /// the sensors.
     pub fn finish_step(
         &mut self,
-        x_m: f64,
-        force_n: f64,
-        v_cmd_m_s: f64,
+        truth: Measurement,
+        sensed: Measurement,
+        command: Command,
         fault: Option<Fault>,
     ) -> Step {
+        let Measurement { x_m, force_n } = truth;
+        let v_cmd_m_s = command.v_m_s;
+        let fault = fault.or(command.fault.clone());
+        self.shield
+            .observe(sensed.x_m, self.nominal.pressure_pa(sensed.force_n));
         let task = &self.task;
         let x_prev = self.x_prev_m;
         let v_m_s = (x_m - x_prev) / task.ts_s;
@@ -263,19 +315,22 @@ impl EpisodeCore {
         self.x_prev_m = x_m;
         let truncated = !terminated && self.steps >= task.horizon_steps;
         Step {
-            obs: self.observe(x_m, force_n),
+            obs: self.observe(sensed.x_m, sensed.force_n),
             reward,
             terminated,
             truncated,
             info: StepInfo {
                 x_m,
                 force_n,
+                sensed_x_m: sensed.x_m,
+                sensed_force_n: sensed.force_n,
                 pressure_pa: self.nominal.pressure_pa(force_n),
                 v_cmd_m_s,
                 v_m_s,
                 cost_j,
                 termination,
                 fault,
+                intervention: command.intervention,
             },
         }
     }

@@ -3,11 +3,13 @@
 
 mod ogden;
 mod params;
+mod randomize;
 mod table;
 mod viscoelastic;
 
 pub use ogden::Ogden;
 pub use params::ParameterSet;
+pub use randomize::{Randomization, SensorNoise};
 pub use table::ForceTable;
 pub use viscoelastic::{Prony, QlvState};
 

@@ -1,0 +1,171 @@
+//! Domain randomisation: a different patient every episode.
+
+use rand::Rng;
+use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
+
+use super::{Ogden, ParameterSet, Prony, Tissue, TissueLaw};
+
+/// Per-episode draws of the tissue and the sensors. Ranges are `[min, max]`,
+/// drawn uniformly.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Randomization {
+    /// Draw a new tissue every episode. Default off.
+    pub enabled: bool,
+    /// Factor on the nominal shear modulus `mu`. Default [0.5, 2].
+    pub mu_scale: [f64; 2],
+    /// Ogden exponent `alpha`. Default [-6, -3.5] (around Miller-Chinzei's -4.7).
+    pub alpha: [f64; 2],
+    /// Undeformed length `L0`, m. Default [0.015, 0.025].
+    pub l0_m: [f64; 2],
+    /// Probability of drawing a named literature set instead (then `mu_scale`
+    /// and `alpha` are not applied). Default 0: at `L0` = 20 mm most published
+    /// sets other than Miller-Chinzei pass 20 mmHg before 10 mm of opening,
+    /// where the shield stops the blade.
+    pub literature_probability: f64,
+    /// The sets drawn from with `literature_probability`.
+    pub literature_sets: Vec<ParameterSet>,
+    /// Probability the tissue is viscoelastic (Miller-Chinzei Prony series).
+    /// Default 0.5.
+    pub viscoelastic_probability: f64,
+    /// Force sensor noise, standard deviation, N. Default 0.002.
+    pub force_noise_std_n: f64,
+    /// Position sensor noise, standard deviation, m. Default 1e-5.
+    pub position_noise_std_m: f64,
+}
+
+impl Default for Randomization {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            mu_scale: [0.5, 2.0],
+            alpha: [-6.0, -3.5],
+            l0_m: [0.015, 0.025],
+            literature_probability: 0.0,
+            literature_sets: ParameterSet::ALL.to_vec(),
+            viscoelastic_probability: 0.5,
+            force_noise_std_n: 0.002,
+            position_noise_std_m: 1e-5,
+        }
+    }
+}
+
+/// Measurement noise of one episode.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SensorNoise {
+    /// Force noise standard deviation, N.
+    pub force_std_n: f64,
+    /// Position noise standard deviation, m.
+    pub position_std_m: f64,
+}
+
+impl SensorNoise {
+    /// A noisy reading of `(x, F)`.
+    pub fn sense<R: Rng>(&self, rng: &mut R, x_m: f64, force_n: f64) -> (f64, f64) {
+        let draw = |rng: &mut R, std: f64| {
+            if std > 0.0 {
+                Normal::new(0.0, std).map(|n| n.sample(rng)).unwrap_or(0.0)
+            } else {
+                0.0
+            }
+        };
+        let dx = draw(rng, self.position_std_m);
+        let df = draw(rng, self.force_std_n);
+        (x_m + dx, force_n + df)
+    }
+}
+
+fn uniform<R: Rng>(rng: &mut R, [lo, hi]: [f64; 2]) -> f64 {
+    lo + (hi - lo) * rng.random::<f64>()
+}
+
+impl Randomization {
+    /// Draw one episode's tissue around `nominal` and its sensor noise.
+    pub fn draw<R: Rng>(&self, rng: &mut R, nominal: &Tissue) -> (Tissue, SensorNoise) {
+        let mut t = nominal.clone();
+        let literature =
+            !self.literature_sets.is_empty() && rng.random::<f64>() < self.literature_probability;
+        let ogden = if literature {
+            let i = rng.random_range(0..self.literature_sets.len());
+            self.literature_sets[i].ogden()
+        } else {
+            let base = match &nominal.law {
+                TissueLaw::Ogden(o) => *o,
+                TissueLaw::Table(_) => ParameterSet::MillerChinzei2002.ogden(),
+            };
+            Ogden {
+                mu_pa: base.mu_pa * uniform(rng, self.mu_scale),
+                alpha: uniform(rng, self.alpha),
+            }
+        };
+        t.law = TissueLaw::Ogden(ogden);
+        t.l0_m = uniform(rng, self.l0_m);
+        t.viscoelastic = if rng.random::<f64>() < self.viscoelastic_probability {
+            Some(
+                nominal
+                    .viscoelastic
+                    .clone()
+                    .unwrap_or_else(Prony::miller_chinzei),
+            )
+        } else {
+            None
+        };
+        let noise = SensorNoise {
+            force_std_n: self.force_noise_std_n,
+            position_std_m: self.position_noise_std_m,
+        };
+        (t, noise)
+    }
+
+    /// Check the ranges; `field` prefixes the names in errors.
+    pub fn validate(&self, field: &str) -> crate::Result<()> {
+        let range = |name: &str, [lo, hi]: [f64; 2], positive: bool| {
+            if lo.is_finite() && hi.is_finite() && lo <= hi && (!positive || lo > 0.0) {
+                Ok(())
+            } else {
+                Err(crate::Error::Invalid {
+                    field: format!("{field}.{name}"),
+                    value: format!("[{lo}, {hi}]"),
+                    reason: "needs finite min <= max".to_string()
+                        + if positive { ", min > 0" } else { "" },
+                })
+            }
+        };
+        range("mu_scale", self.mu_scale, true)?;
+        range("l0_m", self.l0_m, true)?;
+        range("alpha", self.alpha, false)?;
+        if self.alpha[0] <= 0.0 && self.alpha[1] >= 0.0 {
+            return Err(crate::Error::Invalid {
+                field: format!("{field}.alpha"),
+                value: format!("{:?}", self.alpha),
+                reason: "must not include 0".into(),
+            });
+        }
+        for (name, p) in [
+            ("literature_probability", self.literature_probability),
+            ("viscoelastic_probability", self.viscoelastic_probability),
+        ] {
+            if !(0.0..=1.0).contains(&p) {
+                return Err(crate::Error::Invalid {
+                    field: format!("{field}.{name}"),
+                    value: p.to_string(),
+                    reason: "must be a probability in [0, 1]".into(),
+                });
+            }
+        }
+        for (name, s) in [
+            ("force_noise_std_n", self.force_noise_std_n),
+            ("position_noise_std_m", self.position_noise_std_m),
+        ] {
+            if !(s.is_finite() && s >= 0.0) {
+                return Err(crate::Error::Invalid {
+                    field: format!("{field}.{name}"),
+                    value: s.to_string(),
+                    reason: "must be a non-negative standard deviation".into(),
+                });
+            }
+        }
+        Ok(())
+    }
+}

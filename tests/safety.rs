@@ -1,0 +1,141 @@
+//! The safety shield and domain randomisation on the kinematic model:
+//! worst-case policies never pass the pressure or deformation limit.
+
+use neuroretract::config::Config;
+use neuroretract::control::{rollout, Controller, Eq1};
+use neuroretract::env::{KinematicEnv, Obs};
+use neuroretract::task::{Preset, Target, Task};
+use neuroretract::tissue::{ParameterSet, Randomization, Tissue, TissueLaw};
+
+/// A policy from a fixed list of hostile commands.
+struct Hostile(f64);
+
+impl Controller for Hostile {
+    fn act(&mut self, _obs: &Obs) -> f64 {
+        self.0
+    }
+}
+
+/// Alternates between every hostile command.
+struct Chaos(usize);
+
+impl Controller for Chaos {
+    fn act(&mut self, _obs: &Obs) -> f64 {
+        self.0 += 1;
+        [f64::NAN, -1.0, 1e9, f64::INFINITY, 0.05, f64::NEG_INFINITY][self.0 % 6]
+    }
+}
+
+fn stiff_task() -> (Task, Tissue) {
+    // Rashid 2013 tissue passes 20 mmHg near 9.5 mm; aim at 18 mm.
+    let task = Task {
+        target: Target::Fixed { x_d_m: 0.018 },
+        ..Task::preset(Preset::Variational)
+    };
+    let tissue = Tissue {
+        law: TissueLaw::Ogden(ParameterSet::Rashid2013.ogden()),
+        ..Tissue::default()
+    };
+    (task, tissue)
+}
+
+/// The shield's stated tolerance on the pressure limit.
+const PRESSURE_TOLERANCE: f64 = 0.02;
+
+#[test]
+fn worst_case_policies_never_pass_the_pressure_or_deformation_limit() {
+    let (task, tissue) = stiff_task();
+    let limit = task.pressure_limit_pa;
+    let mut env = KinematicEnv::new(task.clone(), tissue);
+    let mut policies: Vec<(String, Box<dyn Controller>)> = vec![
+        ("full speed".into(), Box::new(Hostile(0.05))),
+        ("huge".into(), Box::new(Hostile(1e9))),
+        ("infinite".into(), Box::new(Hostile(f64::INFINITY))),
+        ("NaN".into(), Box::new(Hostile(f64::NAN))),
+        ("negative".into(), Box::new(Hostile(-0.05))),
+        ("chaos".into(), Box::new(Chaos(0))),
+        ("Eq. 1".into(), Box::new(Eq1::for_task(&task))),
+    ];
+    for (name, policy) in policies.iter_mut() {
+        let r = rollout(&mut env, policy.as_mut(), 0);
+        for s in &r.steps {
+            assert!(
+                s.x_m.is_finite() && s.force_n.is_finite() && s.reward.is_finite(),
+                "{name}"
+            );
+            assert!(
+                s.x_m <= task.deformation_limit_m + 1e-12,
+                "{name}: x {}",
+                s.x_m
+            );
+            assert!(
+                s.v_cmd_m_s >= 0.0 && s.v_cmd_m_s <= task.v_max_m_s,
+                "{name}"
+            );
+        }
+        assert!(
+            r.peak_pressure_pa <= limit * (1.0 + PRESSURE_TOLERANCE),
+            "{name}: {} Pa against the {limit} Pa limit",
+            r.peak_pressure_pa
+        );
+    }
+    // Full speed on this tissue needs the shield, and it stops near the limit.
+    let r = rollout(&mut env, &mut Hostile(0.05), 0);
+    assert!(r.interventions > 0);
+    assert!(
+        r.peak_pressure_pa > 0.9 * limit,
+        "stops short: {}",
+        r.peak_pressure_pa
+    );
+}
+
+#[test]
+fn the_shield_leaves_eq1_alone_on_the_default_tissue() {
+    let config = Config::preset(Preset::Variational);
+    let mut env = KinematicEnv::new(config.task.clone(), config.tissue.build().unwrap());
+    let r = rollout(&mut env, &mut Eq1::for_task(&config.task), 0);
+    assert_eq!(r.interventions, 0);
+    assert!(r.success);
+}
+
+#[test]
+fn randomised_episodes_are_reproducible_and_differ_between_seeds() {
+    let config = Config::preset(Preset::Robust);
+    assert!(config.randomization.enabled);
+    let make = || {
+        KinematicEnv::new(config.task.clone(), config.tissue.build().unwrap())
+            .with_randomization(config.randomization.clone())
+    };
+    let (mut a, mut b) = (make(), make());
+    let mut law = Eq1::for_task(&config.task);
+    let ra = rollout(&mut a, &mut law, 7);
+    let rb = rollout(&mut b, &mut law, 7);
+    assert_eq!(ra, rb, "same seed, same tissue, same noise");
+    let rc = rollout(&mut a, &mut law, 8);
+    assert_ne!(ra.steps, rc.steps);
+    // Eq. 1 adapts through the measured force: it succeeds on almost every patient.
+    let n = 200;
+    let ok = (0..n)
+        .filter(|&s| rollout(&mut a, &mut law, s).success)
+        .count();
+    assert!(ok as f64 / n as f64 >= 0.95, "Eq. 1 succeeds on {ok}/{n}");
+}
+
+#[test]
+fn randomization_ranges_are_validated() {
+    let bad = Randomization {
+        mu_scale: [2.0, 0.5],
+        ..Randomization::default()
+    };
+    let e = bad.validate("randomization").unwrap_err().to_string();
+    assert!(e.contains("randomization.mu_scale"), "{e}");
+    let bad = Randomization {
+        viscoelastic_probability: 1.5,
+        ..Randomization::default()
+    };
+    assert!(bad
+        .validate("randomization")
+        .unwrap_err()
+        .to_string()
+        .contains("viscoelastic_probability"));
+}
