@@ -260,3 +260,38 @@ fn invalid_tasks_are_rejected_with_the_field_named() {
     })
     .contains("task.target"));
 }
+
+#[test]
+fn under_eq6_full_speed_then_stop_wins_and_the_seed_threshold_is_out_of_reach() {
+    // Sum_t l2 v_t = l2 x_T / Ts whatever the speed profile, so every policy
+    // that reaches x_d = 0.1 (seed units) scores at most -0.2 * 0.1 / 0.02 = -1:
+    // the seed's save threshold of -0.3605 cannot be met by one that finishes.
+    let config = Config::preset(Preset::Paper);
+    let task = config.task.clone();
+    let mut env = KinematicEnv::new(task.clone(), config.tissue.build().unwrap());
+    let bang = rollout(
+        &mut env,
+        &mut ConstantSpeed {
+            speed_m_s: task.v_max_m_s,
+            ts_s: task.ts_s,
+        },
+        0,
+    );
+    let eq1 = rollout(&mut env, &mut Eq1::for_task(&task), 0);
+    let slow = rollout(
+        &mut env,
+        &mut ConstantSpeed {
+            speed_m_s: 0.01,
+            ts_s: task.ts_s,
+        },
+        0,
+    );
+    for r in [&bang, &eq1, &slow] {
+        assert!(r.success);
+        assert!(r.episode_return <= -1.0 + 1e-9, "{}", r.episode_return);
+    }
+    // Dividing by v rewards speed: full speed then stop beats the optimal law.
+    assert!(bang.episode_return > slow.episode_return);
+    assert!(bang.episode_return > eq1.episode_return + 0.3);
+    assert!(bang.episode_return > -1.02);
+}
