@@ -8,6 +8,7 @@ pub mod env;
 pub mod error;
 pub mod plot;
 pub mod record;
+pub mod safety;
 pub mod task;
 pub mod tissue;
 
