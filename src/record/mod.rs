@@ -5,7 +5,8 @@
 //! training curves (`training/*` on `episode`).
 //!
 //! The simulation fills plain data ([`Scene`], [`Frame`], [`LinkPose`]);
-//! the recorder buffers an episode and sends one column batch per entity.
+//! the recorder takes a finished episode and, on its own thread, sends one
+//! column batch per entity.
 //! Plot series are in display units: mm, N, mm/s, mmHg.
 //!
 //! ```no_run
@@ -31,9 +32,11 @@
 mod layout;
 mod recorder;
 mod sink;
+mod writer;
 
 pub use layout::{
     entity, timeline, Frame, LinkPose, LinkVisual, Pose, Scene, Shape, TrainingPoint,
 };
-pub use recorder::{default_blueprint, figure_path, kinematic_frames, RecordOptions, Recorder};
+pub use recorder::{default_blueprint, figure_path, RecordOptions, Recorder};
 pub use sink::{partial_path, viewer_installed, Sink, SinkArgs, DEFAULT_CONNECT_URL};
+pub use writer::kinematic_frames;
