@@ -1,0 +1,20 @@
+//! The arm co-simulation: a URDF arm in rapier3d pushing a tissue fold.
+//!
+//! [`ArmModel`] loads and validates the URDF; [`kinematics`] holds the
+//! engine-independent forward kinematics, blade-point Jacobian and inverse
+//! kinematics; [`ArmWorld`] is the rapier world (arm multibody, fold, skull,
+//! contact sensing) stepped by resolved-rate blade velocity control.
+
+mod control;
+mod error;
+pub mod kinematics;
+mod model;
+mod world;
+
+pub use control::{clamp_rates, resolved_rate, RateIntegral, ResolvedRateParams, RetractionLine};
+pub use error::ArmError;
+pub use model::{urdf_pose, ArmModel, BLADE_LINK, DEFAULT_URDF, DEFAULT_URDF_PATH};
+pub use world::{
+    ArmParams, ArmWorld, ContactParams, FoldParams, LinkPose, NoTissue, Sensing, SensorParams,
+    TissueLoad,
+};
