@@ -162,7 +162,7 @@ fn identical_runs_are_bit_identical() {
     let a: Vec<u64> = (0..20)
         .map(|_| w.step_blade_velocity(0.02, &mut Ogden).force_n.to_bits())
         .collect();
-    w.reset(0).expect("reset");
+    w.reset(0);
     let b: Vec<u64> = (0..20)
         .map(|_| w.step_blade_velocity(0.02, &mut Ogden).force_n.to_bits())
         .collect();

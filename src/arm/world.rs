@@ -144,6 +144,11 @@ pub struct ArmParams {
     pub gravity_m_s2: f64,
     /// Control period, s. Default 0.02 (the seed's Ts).
     pub ts_s: f64,
+    /// Resolution of the measured displacement, m. Default 1e-6: rapier's
+    /// state is `f32`, so joint angles resolve to about 1e-7 rad and the blade
+    /// position to about 0.1 um; a controller must not read motion below this
+    /// as real (the arm environment widens the task's closing tolerance to it).
+    pub position_resolution_m: f64,
     /// Control steps the arm holds the start pose at each reset before time 0,
     /// so the episode starts from a settled arm. Default 5 (0.1 s); the first
     /// reset settles 10 times longer and later resets start from its state.
@@ -167,6 +172,7 @@ impl Default for ArmParams {
             gravity_m_s2: 9.81,
             ts_s: 0.02,
             settle_steps: 5,
+            position_resolution_m: 1e-6,
         }
     }
 }
@@ -342,19 +348,21 @@ impl ArmWorld {
         world.settle(10 * world.params.settle_steps.max(1));
         world.q_settled = world.joint_state().0;
         world.integral_settled = world.integral;
-        world.reset(0)?;
+        world.reset(0);
         Ok(world)
     }
 
     /// Rebuilds the world in the start pose, settles it and sets time to 0
     /// (bit-identical for equal seeds). `seed` drives only the sensor noise.
-    pub fn reset(&mut self, seed: u64) -> Result<(), ArmError> {
-        self.rebuild(seed)?;
+    pub fn reset(&mut self, seed: u64) {
+        if let Err(e) = self.rebuild(seed) {
+            // `new` built this world from the same template, so rebuilding cannot fail.
+            unreachable!("rebuilding a validated world failed: {e}");
+        }
         self.settle(self.params.settle_steps);
         self.rest_fold();
         self.time_s = 0.0;
         self.last = self.measure(0.0, 0.0);
-        Ok(())
     }
 
     fn settle(&mut self, steps: u32) {

@@ -6,7 +6,8 @@ use serde_json::json;
 
 use super::TaskArgs;
 use crate::control::{rollout, ConstantSpeed, Controller, Eq1, Rollout};
-use crate::env::{Env, KinematicEnv};
+use crate::arm::{ArmModel, ArmParams};
+use crate::env::{ArmEnv, ArmEpisodeStats, Env, KinematicEnv};
 
 /// Which controller to evaluate.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -22,6 +23,8 @@ pub enum ControllerKind {
 pub enum EnvKind {
     /// Seed Eq. 2.
     Kinematic,
+    /// The rapier arm co-simulation.
+    Arm,
 }
 
 /// Options of `eval`.
@@ -39,6 +42,9 @@ pub struct EvalArgs {
     /// Speed of the constant controller, m/s (default: the task's v_max).
     #[arg(long = "speed")]
     pub speed_m_s: Option<f64>,
+    /// Arm URDF for `--env arm` (default: the project's `urdf/retractor_arm.urdf`).
+    #[arg(long)]
+    pub urdf: Option<std::path::PathBuf>,
     /// Episode seed (target draw, noise).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -51,9 +57,6 @@ pub struct EvalArgs {
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let config = args.task.resolve()?;
     let tissue = config.tissue.build()?;
-    let mut env = match args.env {
-        EnvKind::Kinematic => KinematicEnv::new(config.task.clone(), tissue),
-    };
     let mut controller: Box<dyn Controller> = match args.controller {
         ControllerKind::Eq1 => Box::new(Eq1::for_task(&config.task)),
         ControllerKind::Constant => {
@@ -72,17 +75,51 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             })
         }
     };
-    let start = Instant::now();
-    let r = rollout(&mut env, controller.as_mut(), args.seed);
-    let wall_s = start.elapsed().as_secs_f64();
-    let reference = rollout(&mut env, &mut Eq1::for_task(&config.task), args.seed);
-    let report = report_json(&r, &reference, wall_s, &env);
+    let report = match args.env {
+        EnvKind::Kinematic => {
+            let mut env = KinematicEnv::new(config.task.clone(), tissue);
+            evaluate(&mut env, controller.as_mut(), args.seed, |_| None)
+        }
+        EnvKind::Arm => {
+            let model = match &args.urdf {
+                Some(path) => ArmModel::load(path)?,
+                None => ArmModel::default_arm(),
+            };
+            let mut env = ArmEnv::new(config.task.clone(), tissue, model, ArmParams::default())?;
+            evaluate(&mut env, controller.as_mut(), args.seed, |e| Some(*e.stats()))
+        }
+    };
     if args.json {
         println!("{}", serde_json::to_string(&report)?);
     } else {
         print_human(&report);
     }
     Ok(())
+}
+
+/// One episode of `controller` and one of Eq. 1 on `env`; `arm_stats` reads
+/// the arm's tracking statistics of the controller's episode, if any.
+fn evaluate<E: Env>(
+    env: &mut E,
+    controller: &mut dyn Controller,
+    seed: u64,
+    arm_stats: impl Fn(&E) -> Option<ArmEpisodeStats>,
+) -> serde_json::Value {
+    let task = env.task().clone();
+    let start = Instant::now();
+    let r = rollout(env, controller, seed);
+    let wall_s = start.elapsed().as_secs_f64();
+    let stats = arm_stats(env);
+    let reference = rollout(env, &mut Eq1::for_task(&task), seed);
+    let mut report = report_json(&r, &reference, wall_s, env);
+    if let (Some(st), Some(map)) = (stats, report.as_object_mut()) {
+        map.insert("track_rms_mm_s".into(), json!(st.track_rms_mm_s));
+        map.insert("lateral_max_mm".into(), json!(st.lateral_max_mm));
+        map.insert("orientation_max_deg".into(), json!(st.orientation_max_deg));
+        map.insert("force_sensor_err_rel".into(), json!(st.force_sensor_err_rel));
+        map.insert("fold_gap_max_mm".into(), json!(st.fold_gap_max_mm));
+    }
+    report
 }
 
 /// The JSON every `eval` prints: `J`, `J_eq1`, `J_ratio`, ... in SI units.

@@ -2,6 +2,7 @@
 
 mod eval;
 mod optimum;
+mod urdf_info;
 
 use std::path::PathBuf;
 
@@ -27,6 +28,8 @@ pub enum Command {
     Eval(eval::EvalArgs),
     /// Solve a task by dynamic programming and compare Eq. 1 with the optimum.
     Optimum(optimum::OptimumArgs),
+    /// Show the links, joints and blade pose the co-simulation reads from a URDF.
+    UrdfInfo(urdf_info::UrdfInfoArgs),
 }
 
 /// Options every task-running subcommand shares.
@@ -63,5 +66,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Eval(args) => eval::run(args),
         Command::Optimum(args) => optimum::run(args),
+        Command::UrdfInfo(args) => urdf_info::run(args),
     }
 }

@@ -3,8 +3,10 @@
 //! bookkeeping every environment shares, so observations, rewards and
 //! terminal conditions are computed identically from the measured state.
 
+mod arm;
 mod kinematic;
 
+pub use arm::{ArmEnv, ArmEpisodeStats, FoldTissue};
 pub use kinematic::KinematicEnv;
 
 use serde::Serialize;

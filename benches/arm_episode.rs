@@ -1,0 +1,73 @@
+//! Speed of the arm co-simulation: one 4 s Eq. 1 episode on the `variational`
+//! task at the default physics settings, and the cost of one physics substep.
+//!
+//! Run: `cargo bench --bench arm_episode`. Besides criterion's statistics it
+//! prints the wall time per episode, the real-time factor and the cost per
+//! physics step for the default and a few alternative settings.
+//!
+//! History (this machine, 2 cores, rapier 0.36.1):
+//! - see the `arm` issue notes for the figures measured when the defaults were chosen.
+
+use std::time::Instant;
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use neuroretract::arm::{ArmModel, ArmParams};
+use neuroretract::config::Config;
+use neuroretract::control::{rollout, Eq1};
+use neuroretract::env::ArmEnv;
+use neuroretract::task::Preset;
+
+fn env(params: ArmParams) -> ArmEnv {
+    let c = Config::preset(Preset::Variational);
+    match ArmEnv::new(c.task.clone(), c.tissue.build().expect("tissue"), ArmModel::default_arm(), params) {
+        Ok(e) => e,
+        Err(e) => panic!("arm environment: {e}"),
+    }
+}
+
+/// A full-horizon episode: Eq. 1 reaches the target in about 1.5 s and then
+/// holds, so every one of the 200 control steps is simulated.
+fn episode(e: &mut ArmEnv, task: &neuroretract::task::Task) -> usize {
+    rollout(e, &mut Eq1::for_task(task), 0).steps.len()
+}
+
+fn report(label: &str, params: ArmParams) {
+    let task = Config::preset(Preset::Variational).task;
+    let mut e = env(params.clone());
+    let _ = episode(&mut e, &task);
+    let n = 10;
+    let start = Instant::now();
+    let mut steps = 0;
+    for _ in 0..n {
+        steps += episode(&mut e, &task);
+    }
+    let wall = start.elapsed().as_secs_f64() / f64::from(n);
+    let sim_s = steps as f64 / f64::from(n) * task.ts_s;
+    let physics_steps = steps as f64 / f64::from(n) * f64::from(params.substeps);
+    println!(
+        "{label}: {} substeps x {} iterations: {:.2} ms per episode ({:.2} s simulated, {:.0}x real time), {:.1} us per physics step",
+        params.substeps,
+        params.solver_iterations,
+        wall * 1e3,
+        sim_s,
+        sim_s / wall,
+        wall / physics_steps * 1e6
+    );
+}
+
+fn bench(c: &mut Criterion) {
+    report("default", ArmParams::default());
+    for (s, i) in [(40, 4), (20, 1), (10, 2), (5, 1)] {
+        report("alternative", ArmParams { substeps: s, solver_iterations: i, ..Default::default() });
+    }
+    let task = Config::preset(Preset::Variational).task;
+    let mut e = env(ArmParams::default());
+    c.bench_function("arm_episode_4s_default", |b| b.iter(|| episode(&mut e, &task)));
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().sample_size(10);
+    targets = bench
+}
+criterion_main!(benches);

@@ -1,0 +1,168 @@
+//! The co-simulation environment: the same task, observations and rewards as
+//! [`KinematicEnv`](super::KinematicEnv), with `x` and `F` measured on the
+//! rapier arm pushing the tissue fold (DESIGN.md, "The co-simulation").
+
+use serde::Serialize;
+
+use super::{Env, EpisodeCore, Fault, Obs, Step};
+use crate::arm::{ArmError, ArmModel, ArmParams, ArmWorld, TissueLoad};
+use crate::task::Task;
+use crate::tissue::{Tissue, TissueState};
+
+/// The tissue law as the fold's load: elastic force plus viscoelastic memory,
+/// advanced every physics substep.
+#[derive(Clone, Debug)]
+pub struct FoldTissue {
+    /// The tissue.
+    pub tissue: Tissue,
+    /// Its viscoelastic state.
+    pub state: TissueState,
+}
+
+impl FoldTissue {
+    /// A relaxed fold of `tissue`.
+    pub fn new(tissue: Tissue) -> Self {
+        let state = TissueState::new(&tissue);
+        Self { tissue, state }
+    }
+}
+
+impl TissueLoad for FoldTissue {
+    fn reset(&mut self) {
+        self.state.reset();
+    }
+
+    #[inline]
+    fn advance(&mut self, x_m: f64, dt_s: f64) -> f64 {
+        self.state.advance(&self.tissue, x_m, dt_s)
+    }
+}
+
+/// How faithfully the arm carried out the commands during one episode.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct ArmEpisodeStats {
+    /// RMS over the steps of measured minus commanded blade speed, mm/s.
+    pub track_rms_mm_s: f64,
+    /// Largest distance of the blade from the retraction line, mm.
+    pub lateral_max_mm: f64,
+    /// Largest orientation error of the blade, degrees.
+    pub orientation_max_deg: f64,
+    /// Largest |sensed contact force - tissue force applied to the fold| over
+    /// the episode, relative to the episode's peak tissue force.
+    pub force_sensor_err_rel: f64,
+    /// Largest |fold displacement - blade displacement|, mm (contact gap or penetration).
+    pub fold_gap_max_mm: f64,
+    /// Steps taken.
+    pub steps: usize,
+    sum_sq_track: f64,
+    max_force_err_n: f64,
+    peak_tissue_n: f64,
+}
+
+impl ArmEpisodeStats {
+    fn record(&mut self, v_cmd: f64, v: f64, s: &crate::arm::Sensing) {
+        self.steps += 1;
+        self.sum_sq_track += (v - v_cmd).powi(2);
+        self.track_rms_mm_s = (self.sum_sq_track / self.steps as f64).sqrt() * 1e3;
+        self.lateral_max_mm = self.lateral_max_mm.max(s.lateral_m * 1e3);
+        self.orientation_max_deg = self.orientation_max_deg.max(s.angle_error_rad.to_degrees());
+        self.max_force_err_n = self.max_force_err_n.max((s.force_true_n - s.tissue_force_n).abs());
+        self.peak_tissue_n = self.peak_tissue_n.max(s.tissue_force_n.abs());
+        self.force_sensor_err_rel = if self.peak_tissue_n > 0.0 { self.max_force_err_n / self.peak_tissue_n } else { 0.0 };
+        self.fold_gap_max_mm = self.fold_gap_max_mm.max((s.fold_x_m - s.x_true_m).abs() * 1e3);
+    }
+}
+
+/// The arm co-simulation as an [`Env`].
+pub struct ArmEnv {
+    core: EpisodeCore,
+    world: ArmWorld,
+    fold: FoldTissue,
+    x_prev_m: f64,
+    stats: ArmEpisodeStats,
+}
+
+impl ArmEnv {
+    /// An arm environment whose actual tissue is the nominal one.
+    pub fn new(task: Task, tissue: Tissue, model: ArmModel, params: ArmParams) -> Result<Self, ArmError> {
+        Self::with_nominal(task, tissue.clone(), tissue, model, params)
+    }
+
+    /// An arm environment whose actual `tissue` may differ from the `nominal`
+    /// one the reward and observation assume. The control period and the
+    /// fold's travel are taken from the task; the task's closing tolerance is
+    /// widened to the arm's position resolution, since a sensed position
+    /// jitters by fractions of a micrometre when the blade holds still.
+    pub fn with_nominal(
+        mut task: Task,
+        tissue: Tissue,
+        nominal: Tissue,
+        model: ArmModel,
+        mut params: ArmParams,
+    ) -> Result<Self, ArmError> {
+        params.ts_s = task.ts_s;
+        task.closing_tolerance_m = task.closing_tolerance_m.max(params.position_resolution_m);
+        params.fold.travel_limit_m = task.deformation_limit_m;
+        let world = ArmWorld::new(model, params)?;
+        Ok(Self { core: EpisodeCore::new(task, nominal), world, fold: FoldTissue::new(tissue), x_prev_m: 0.0, stats: ArmEpisodeStats::default() })
+    }
+
+    /// The project arm with default parameters.
+    pub fn default_arm(task: Task, tissue: Tissue) -> Result<Self, ArmError> {
+        Self::new(task, tissue, ArmModel::default_arm(), ArmParams::default())
+    }
+
+    /// The simulated world (poses, contact, fold, for recorders and tests).
+    pub fn world(&self) -> &ArmWorld {
+        &self.world
+    }
+
+    /// This episode's tracking and sensing statistics.
+    pub fn stats(&self) -> &ArmEpisodeStats {
+        &self.stats
+    }
+
+    /// Start an episode with a given target, m; `seed` drives sensor noise.
+    pub fn reset_to(&mut self, x_d_m: f64, seed: u64) -> Obs {
+        self.world.reset(seed);
+        self.fold.reset();
+        self.stats = ArmEpisodeStats::default();
+        let s = *self.world.sensing();
+        self.x_prev_m = s.x_m;
+        self.core.begin(x_d_m, s.x_m, s.force_n)
+    }
+}
+
+impl Env for ArmEnv {
+    fn task(&self) -> &Task {
+        self.core.task()
+    }
+
+    fn reset(&mut self, seed: u64) -> Obs {
+        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(seed);
+        let x_d = self.core.task().draw_target(&mut rng);
+        self.reset_to(x_d, seed)
+    }
+
+    fn step(&mut self, action_m_s: f64) -> Step {
+        let (v, mut fault) = self.core.clamp_action(action_m_s);
+        let s = self.world.step_blade_velocity(v, &mut self.fold);
+        let (x, f) = if s.x_m.is_finite() && s.force_n.is_finite() {
+            (s.x_m, s.force_n)
+        } else {
+            fault = Some(Fault::PhysicsBlowUp(format!("non-finite sensing x = {} m, F = {} N", s.x_m, s.force_n)));
+            (self.x_prev_m, 0.0)
+        };
+        self.stats.record(v, (x - self.x_prev_m) / self.core.task().ts_s, &s);
+        self.x_prev_m = x;
+        self.core.finish_step(x, f, v, fault)
+    }
+
+    fn x_d_m(&self) -> f64 {
+        self.core.x_d_m()
+    }
+
+    fn core(&self) -> &EpisodeCore {
+        &self.core
+    }
+}
