@@ -1,6 +1,7 @@
 #![doc = include_str!("../README.md")]
 #![warn(missing_docs)]
 
+pub mod arm;
 pub mod cli;
 pub mod config;
 pub mod control;

@@ -7,7 +7,8 @@ use serde_json::json;
 use super::TaskArgs;
 use crate::config::Config;
 use crate::control::{optimum, rollout, ConstantSpeed, Controller, DpGrid, Eq1, Rollout};
-use crate::env::{Env, KinematicEnv};
+use crate::arm::{ArmModel, ArmParams};
+use crate::env::{ArmEnv, ArmEpisodeStats, Env, KinematicEnv};
 use crate::record::{figure_path, RecordOptions, Recorder, Scene, SinkArgs};
 
 /// Which controller to evaluate.
@@ -24,6 +25,8 @@ pub enum ControllerKind {
 pub enum EnvKind {
     /// Seed Eq. 2.
     Kinematic,
+    /// The rapier arm co-simulation.
+    Arm,
 }
 
 /// Options of `eval`.
@@ -41,6 +44,9 @@ pub struct EvalArgs {
     /// Speed of the constant controller, m/s (default: the task's v_max).
     #[arg(long = "speed")]
     pub speed_m_s: Option<f64>,
+    /// Arm URDF for `--env arm` (default: the project's `urdf/retractor_arm.urdf`).
+    #[arg(long)]
+    pub urdf: Option<std::path::PathBuf>,
     /// Seed of the first episode (target draw, tissue draw, noise); episode
     /// `k` uses `seed + k`.
     #[arg(long, default_value_t = 0)]
@@ -67,14 +73,28 @@ pub struct EvalArgs {
     pub sink: SinkArgs,
 }
 
-/// The environment an `eval` runs in.
-pub fn make_env(config: &Config, kind: EnvKind) -> crate::Result<Box<dyn Env>> {
+/// The environment an `eval` runs in; `urdf` replaces the project arm.
+pub fn make_env(
+    config: &Config,
+    kind: EnvKind,
+    urdf: Option<&std::path::Path>,
+) -> crate::Result<Box<dyn Env>> {
     let tissue = config.tissue.build()?;
     Ok(match kind {
         EnvKind::Kinematic => Box::new(
             KinematicEnv::new(config.task.clone(), tissue)
                 .with_randomization(config.randomization.clone()),
         ),
+        EnvKind::Arm => {
+            let model = match urdf {
+                Some(path) => ArmModel::load(path)?,
+                None => ArmModel::default_arm(),
+            };
+            Box::new(
+                ArmEnv::new(config.task.clone(), tissue, model, ArmParams::default())?
+                    .with_randomization(config.randomization.clone()),
+            )
+        }
     })
 }
 
@@ -89,6 +109,8 @@ pub struct Evaluated {
     pub wall_s: f64,
     /// The DP optimum on this episode's tissue, if asked and applicable.
     pub j_opt: Option<f64>,
+    /// The arm's tracking of the controller's episode (arm only).
+    pub arm: Option<ArmEpisodeStats>,
 }
 
 /// Run `controller` and the Eq. 1 law for `episodes` seeds.
@@ -106,6 +128,7 @@ pub fn evaluate(
             let start = Instant::now();
             let r = rollout(env, controller, seed);
             let wall_s = start.elapsed().as_secs_f64();
+            let arm = env.arm_stats();
             let eq1 = rollout(env, &mut Eq1::for_task(&task), seed);
             let j_opt = (dp_gap && env.tissue().is_some_and(|t| t.viscoelastic.is_none()))
                 .then(|| optimum(&task, env.tissue().unwrap(), r.x_d_m, DpGrid::default()).j_opt);
@@ -114,6 +137,7 @@ pub fn evaluate(
                 eq1,
                 wall_s,
                 j_opt,
+                arm,
             }
         })
         .collect()
@@ -134,7 +158,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         }
         .into());
     }
-    let mut env = make_env(&config, args.env)?;
+    let mut env = make_env(&config, args.env, args.urdf.as_deref())?;
     let mut controller: Box<dyn Controller> = match args.controller {
         ControllerKind::Eq1 => Box::new(Eq1::for_task(&config.task)),
         ControllerKind::Constant => {
@@ -213,7 +237,7 @@ fn record(
 /// The JSON of one episode: `J`, `J_eq1`, `J_ratio`, ... in SI units.
 pub fn episode_json(e: &Evaluated, env: &dyn Env) -> serde_json::Value {
     let r = &e.rollout;
-    json!({
+    let mut report = json!({
         "x_d": r.x_d_m,
         "J": r.j,
         "J_eq1": e.eq1.j,
@@ -232,7 +256,15 @@ pub fn episode_json(e: &Evaluated, env: &dyn Env) -> serde_json::Value {
         "shield_interventions": r.interventions,
         "faulted": r.faulted,
         "wall_s": e.wall_s,
-    })
+    });
+    if let (Some(st), Some(map)) = (e.arm, report.as_object_mut()) {
+        map.insert("track_rms_mm_s".into(), json!(st.track_rms_mm_s));
+        map.insert("lateral_max_mm".into(), json!(st.lateral_max_mm));
+        map.insert("orientation_max_deg".into(), json!(st.orientation_max_deg));
+        map.insert("force_sensor_err_rel".into(), json!(st.force_sensor_err_rel));
+        map.insert("fold_gap_max_mm".into(), json!(st.fold_gap_max_mm));
+    }
+    report
 }
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {

@@ -3,8 +3,10 @@
 //! bookkeeping every environment shares, so observations, rewards and
 //! terminal conditions are computed identically from the measured state.
 
+mod arm;
 mod kinematic;
 
+pub use arm::{ArmEnv, ArmEpisodeStats, FoldTissue};
 pub use kinematic::KinematicEnv;
 
 use serde::Serialize;
@@ -152,6 +154,11 @@ pub trait Env {
     /// The tissue of the current episode, where the environment has one law
     /// for it (used for the DP gap).
     fn tissue(&self) -> Option<&Tissue> {
+        None
+    }
+    /// How faithfully an arm carried out this episode's commands (arm
+    /// environments only).
+    fn arm_stats(&self) -> Option<ArmEpisodeStats> {
         None
     }
 }
