@@ -1,0 +1,348 @@
+//! Agent checkpoints in safetensors (`agent.safetensors`), loadable from
+//! Python's `safetensors.numpy.load_file`.
+//!
+//! Tensors: `actor.*`, `actor_target.*`, `critic.*`, `critic_target.*` and,
+//! with twin critics, `critic2.*`, `critic2_target.*`; each layer as
+//! `<net>.<layer>.weight` (`[out, in]`, row major, F64) and `<net>.<layer>.bias`
+//! (`[out]`). The header's `__metadata__` records the architecture, so a
+//! checkpoint of another shape is refused by name instead of misread.
+
+use std::collections::HashMap;
+use std::fs;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use safetensors::tensor::{Dtype, SafeTensors, TensorView};
+
+use super::ddpg::Ddpg;
+use super::mlp::{Actor, ActorArch, ActorOutput, CriticArch, Real, TensorSpec};
+
+/// Value of the `format` metadata key.
+pub const FORMAT: &str = "neuroretract-agent-v1";
+
+/// Why a checkpoint could not be written or read.
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    /// The file could not be read or written.
+    #[error("checkpoint {path}: {source}")]
+    Io {
+        /// File concerned.
+        path: PathBuf,
+        /// Underlying error.
+        source: std::io::Error,
+    },
+    /// The bytes are not a valid safetensors file (e.g. truncated).
+    #[error("checkpoint {path} is not a valid safetensors file: {reason}")]
+    Format {
+        /// File concerned.
+        path: PathBuf,
+        /// Parser message.
+        reason: String,
+    },
+    /// Metadata is missing or describes another architecture.
+    #[error("checkpoint {path}: metadata `{key}` is {found:?}, expected {expected:?}")]
+    Architecture {
+        /// File concerned.
+        path: PathBuf,
+        /// Metadata key that differs.
+        key: String,
+        /// Value in the file (`None` when absent).
+        found: Option<String>,
+        /// Value this agent needs.
+        expected: String,
+    },
+    /// A tensor the agent needs is absent.
+    #[error("checkpoint {path}: tensor `{tensor}` is missing")]
+    MissingTensor {
+        /// File concerned.
+        path: PathBuf,
+        /// Tensor name.
+        tensor: String,
+    },
+    /// A tensor has the wrong shape or element type.
+    #[error("checkpoint {path}: tensor `{tensor}` is {found}, expected {expected}")]
+    Tensor {
+        /// File concerned.
+        path: PathBuf,
+        /// Tensor name.
+        tensor: String,
+        /// dtype and shape found.
+        found: String,
+        /// dtype and shape expected.
+        expected: String,
+    },
+}
+
+/// Writes `bytes` to `path` atomically: a temporary file in the same folder,
+/// synced, then renamed over `path` (a reader never sees a partial file).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
+    let result = (|| {
+        let mut f = fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        fs::rename(&tmp, path)
+    })();
+    if result.is_err() {
+        let _ = fs::remove_file(&tmp);
+    }
+    result
+}
+
+fn hidden_str(h: &[usize]) -> String {
+    h.iter()
+        .map(|w| w.to_string())
+        .collect::<Vec<_>>()
+        .join(",")
+}
+
+/// Architecture metadata of an agent, as stored in the header.
+fn metadata(agent: &Ddpg) -> HashMap<String, String> {
+    let mut m = HashMap::new();
+    m.insert("format".into(), FORMAT.into());
+    m.insert("obs_dim".into(), agent.actor.obs_dim().to_string());
+    m.insert(
+        "actor_hidden".into(),
+        hidden_str(&agent.actor.arch().hidden),
+    );
+    m.insert(
+        "actor_output".into(),
+        agent.actor.arch().output.as_str().into(),
+    );
+    m.insert(
+        "critic_hidden".into(),
+        agent.critic.net.arch().hidden.to_string(),
+    );
+    m.insert("twin_critics".into(), agent.critic2.is_some().to_string());
+    m
+}
+
+/// Every network of an agent as `(prefix, tensors, params)`.
+fn networks(agent: &Ddpg) -> Vec<(&'static str, &[TensorSpec], &[Real])> {
+    let mut v: Vec<(&'static str, &[TensorSpec], &[Real])> = vec![
+        ("actor", agent.actor.tensors(), &agent.actor.params),
+        (
+            "actor_target",
+            agent.actor_target.tensors(),
+            &agent.actor_target.params,
+        ),
+        (
+            "critic",
+            agent.critic.net.tensors(),
+            &agent.critic.net.params,
+        ),
+        (
+            "critic_target",
+            agent.critic.target.tensors(),
+            &agent.critic.target.params,
+        ),
+    ];
+    if let Some(c2) = &agent.critic2 {
+        v.push(("critic2", c2.net.tensors(), &c2.net.params));
+        v.push(("critic2_target", c2.target.tensors(), &c2.target.params));
+    }
+    v
+}
+
+/// Saves every network of `agent` to `path` (atomically).
+pub fn save(agent: &Ddpg, path: &Path) -> Result<(), CheckpointError> {
+    let mut blobs: Vec<(String, Vec<usize>, Vec<u8>)> = Vec::new();
+    for (prefix, tensors, params) in networks(agent) {
+        for t in tensors {
+            let bytes = params[t.offset..t.offset + t.len()]
+                .iter()
+                .flat_map(|v| v.to_le_bytes())
+                .collect();
+            blobs.push((format!("{prefix}.{}", t.name), t.shape.clone(), bytes));
+        }
+    }
+    let views = blobs.iter().map(|(n, s, b)| {
+        (
+            n.clone(),
+            TensorView::new(Dtype::F64, s.clone(), b).expect("shape matches byte length"),
+        )
+    });
+    let bytes = safetensors::serialize(views, Some(metadata(agent))).map_err(|e| {
+        CheckpointError::Format {
+            path: path.into(),
+            reason: e.to_string(),
+        }
+    })?;
+    write_atomic(path, &bytes).map_err(|source| CheckpointError::Io {
+        path: path.into(),
+        source,
+    })
+}
+
+fn read(path: &Path) -> Result<Vec<u8>, CheckpointError> {
+    fs::read(path).map_err(|source| CheckpointError::Io {
+        path: path.into(),
+        source,
+    })
+}
+
+fn parse<'a>(
+    path: &Path,
+    bytes: &'a [u8],
+) -> Result<(SafeTensors<'a>, HashMap<String, String>), CheckpointError> {
+    let st = SafeTensors::deserialize(bytes).map_err(|e| CheckpointError::Format {
+        path: path.into(),
+        reason: e.to_string(),
+    })?;
+    let (_, meta) = SafeTensors::read_metadata(bytes).map_err(|e| CheckpointError::Format {
+        path: path.into(),
+        reason: e.to_string(),
+    })?;
+    Ok((st, meta.metadata().clone().unwrap_or_default()))
+}
+
+fn check_meta(
+    path: &Path,
+    meta: &HashMap<String, String>,
+    key: &str,
+    expected: &str,
+) -> Result<(), CheckpointError> {
+    match meta.get(key) {
+        Some(v) if v == expected => Ok(()),
+        found => Err(CheckpointError::Architecture {
+            path: path.into(),
+            key: key.into(),
+            found: found.cloned(),
+            expected: expected.into(),
+        }),
+    }
+}
+
+/// Copies the tensors `prefix.*` into `params`, checking names, dtype and shapes.
+fn fill(
+    path: &Path,
+    st: &SafeTensors<'_>,
+    prefix: &str,
+    tensors: &[TensorSpec],
+    params: &mut [Real],
+) -> Result<(), CheckpointError> {
+    for t in tensors {
+        let name = format!("{prefix}.{}", t.name);
+        let view = st
+            .tensor(&name)
+            .map_err(|_| CheckpointError::MissingTensor {
+                path: path.into(),
+                tensor: name.clone(),
+            })?;
+        if view.dtype() != Dtype::F64 || view.shape() != t.shape.as_slice() {
+            return Err(CheckpointError::Tensor {
+                path: path.into(),
+                tensor: name,
+                found: format!("{:?} {:?}", view.dtype(), view.shape()),
+                expected: format!("F64 {:?}", t.shape),
+            });
+        }
+        for (p, chunk) in params[t.offset..t.offset + t.len()]
+            .iter_mut()
+            .zip(view.data().chunks_exact(8))
+        {
+            *p = Real::from_le_bytes(chunk.try_into().expect("8-byte chunk"));
+        }
+    }
+    Ok(())
+}
+
+/// Loads every network of a checkpoint into `agent`, which must have the
+/// same architecture (the optimiser moments are not stored and restart at 0).
+pub fn load_into(agent: &mut Ddpg, path: &Path) -> Result<(), CheckpointError> {
+    let bytes = read(path)?;
+    let (st, meta) = parse(path, &bytes)?;
+    for (k, v) in metadata(agent) {
+        check_meta(path, &meta, &k, &v)?;
+    }
+    let t_actor = agent.actor.tensors().to_vec();
+    let t_critic = agent.critic.net.tensors().to_vec();
+    fill(path, &st, "actor", &t_actor, &mut agent.actor.params)?;
+    fill(
+        path,
+        &st,
+        "actor_target",
+        &t_actor,
+        &mut agent.actor_target.params,
+    )?;
+    fill(path, &st, "critic", &t_critic, &mut agent.critic.net.params)?;
+    fill(
+        path,
+        &st,
+        "critic_target",
+        &t_critic,
+        &mut agent.critic.target.params,
+    )?;
+    if let Some(c2) = agent.critic2.as_mut() {
+        fill(path, &st, "critic2", &t_critic, &mut c2.net.params)?;
+        fill(
+            path,
+            &st,
+            "critic2_target",
+            &t_critic,
+            &mut c2.target.params,
+        )?;
+    }
+    Ok(())
+}
+
+/// Loads only the policy (`actor.*`) of a checkpoint, building its
+/// architecture from the header metadata.
+pub fn load_actor(path: &Path) -> Result<Actor, CheckpointError> {
+    let bytes = read(path)?;
+    let (st, meta) = parse(path, &bytes)?;
+    check_meta(path, &meta, "format", FORMAT)?;
+    let bad = |key: &str| CheckpointError::Architecture {
+        path: path.into(),
+        key: key.into(),
+        found: meta.get(key).cloned(),
+        expected: "a valid value".into(),
+    };
+    let obs_dim: usize = meta
+        .get("obs_dim")
+        .and_then(|v| v.parse().ok())
+        .ok_or_else(|| bad("obs_dim"))?;
+    let hidden: Vec<usize> = meta
+        .get("actor_hidden")
+        .and_then(|v| {
+            v.split(',')
+                .map(|w| w.parse().ok())
+                .collect::<Option<Vec<_>>>()
+        })
+        .ok_or_else(|| bad("actor_hidden"))?;
+    let output = match meta.get("actor_output").map(String::as_str) {
+        Some("relu_clamp") => ActorOutput::ReluClamp,
+        Some("tanh_scaled") => ActorOutput::TanhScaled,
+        _ => return Err(bad("actor_output")),
+    };
+    let arch = ActorArch { hidden, output };
+    // Initialisation is overwritten by the file; any seed will do.
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
+    let mut actor = Actor::new(obs_dim, &arch, &mut rng);
+    let tensors = actor.tensors().to_vec();
+    fill(path, &st, "actor", &tensors, &mut actor.params)?;
+    Ok(actor)
+}
+
+/// The critic architecture recorded in a checkpoint's header, if readable.
+pub fn critic_arch(path: &Path) -> Result<CriticArch, CheckpointError> {
+    let bytes = read(path)?;
+    let (_, meta) = parse(path, &bytes)?;
+    meta.get("critic_hidden")
+        .and_then(|v| v.parse().ok())
+        .map(|hidden| CriticArch { hidden })
+        .ok_or_else(|| CheckpointError::Architecture {
+            path: path.into(),
+            key: "critic_hidden".into(),
+            found: meta.get("critic_hidden").cloned(),
+            expected: "a width".into(),
+        })
+}

@@ -1,0 +1,270 @@
+//! DDPG (Lillicrap et al. 2016) with the TD3 refinements (Fujimoto et al.
+//! 2018) as options: twin critics with a min, a delayed actor update, target
+//! policy smoothing. With the options off the update is plain DDPG; each
+//! option is one marked block, so the code reads as the diff between them.
+
+use nalgebra::{DMatrix, DVector};
+use rand::Rng;
+use rand_distr::StandardNormal;
+use serde::{Deserialize, Serialize};
+
+use super::adam::{Adam, AdamConfig};
+use super::mlp::{
+    soft_update, Actor, ActorArch, ActorCache, Critic, CriticArch, CriticCache, Real,
+};
+use super::replay::Batch;
+
+/// Agent hyperparameters (networks, optimisers, the TD target, TD3 options).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DdpgConfig {
+    /// Actor topology. Default: the seed's `[10, 10, 10]`, `relu_clamp`.
+    pub actor: ActorArch,
+    /// Critic topology. Default: the seed's width 10.
+    pub critic: CriticArch,
+    /// Actor optimiser. Default Adam, lr 1e-3.
+    pub actor_adam: AdamConfig,
+    /// Critic optimiser. Default Adam, lr 1e-3.
+    pub critic_adam: AdamConfig,
+    /// Discount factor per step, dimensionless. Default 0.99.
+    pub gamma: Real,
+    /// Soft target update factor per update, dimensionless. Default 0.005.
+    pub tau: Real,
+    /// Transitions per gradient step. Default 64.
+    pub batch_size: usize,
+    /// TD3: learn two critics and bootstrap from their minimum. Default false.
+    pub twin_critics: bool,
+    /// TD3: update the actor and the targets every this many critic updates
+    /// (1 = DDPG). Default 1.
+    pub policy_delay: usize,
+    /// TD3: std of the Gaussian noise added to the target action, in action
+    /// ranges (0 = DDPG). Default 0.
+    pub target_noise: Real,
+    /// TD3: clip of the target action noise, in action ranges. Default 0.5.
+    pub target_noise_clip: Real,
+}
+
+impl Default for DdpgConfig {
+    fn default() -> Self {
+        Self {
+            actor: ActorArch::default(),
+            critic: CriticArch::default(),
+            actor_adam: AdamConfig::default(),
+            critic_adam: AdamConfig::default(),
+            gamma: 0.99,
+            tau: 0.005,
+            batch_size: 64,
+            twin_critics: false,
+            policy_delay: 1,
+            target_noise: 0.0,
+            target_noise_clip: 0.5,
+        }
+    }
+}
+
+impl DdpgConfig {
+    /// The TD3 settings of Fujimoto et al. (twin critics, delay 2, target
+    /// noise 0.2 clipped at 0.5) on top of `self`.
+    pub fn td3(mut self) -> Self {
+        self.twin_critics = true;
+        self.policy_delay = 2;
+        self.target_noise = 0.2;
+        self.target_noise_clip = 0.5;
+        self
+    }
+}
+
+/// What one gradient step measured.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct UpdateStats {
+    /// Mean squared TD error of the (first) critic before its step.
+    pub critic_loss: Real,
+    /// `-mean Q(s, pi(s))` before the actor step, when the actor was updated.
+    pub actor_loss: Option<Real>,
+}
+
+/// A critic with its target copy, optimiser and caches.
+#[derive(Clone, Debug)]
+pub struct CriticSet {
+    /// Learned network.
+    pub net: Critic,
+    /// Slowly tracking target copy.
+    pub target: Critic,
+    /// Optimiser state.
+    pub adam: Adam,
+    cache: CriticCache,
+    target_cache: CriticCache,
+    grads: Vec<Real>,
+}
+
+impl CriticSet {
+    fn new<R: Rng>(obs_dim: usize, cfg: &DdpgConfig, rng: &mut R) -> Self {
+        let net = Critic::new(obs_dim, &cfg.critic, rng);
+        let n = net.params.len();
+        Self {
+            target: net.clone(),
+            net,
+            adam: Adam::new(n, cfg.critic_adam.clone()),
+            cache: CriticCache::default(),
+            target_cache: CriticCache::default(),
+            grads: vec![0.0; n],
+        }
+    }
+
+    /// One regression step of `Q(obs, act)` towards `y`; returns the loss before it.
+    fn regress(&mut self, batch: &Batch, y: &DVector<Real>, dq: &mut DMatrix<Real>) -> Real {
+        self.net.forward(&batch.obs, &batch.act, &mut self.cache);
+        let n = y.len() as Real;
+        let mut loss = 0.0;
+        for (i, (&q, &y)) in self.cache.q().iter().zip(y.iter()).enumerate() {
+            let e = q - y;
+            loss += e * e / n;
+            dq[(i, 0)] = 2.0 * e / n;
+        }
+        self.net
+            .backward(&mut self.cache, dq, Some(&mut self.grads), None);
+        self.adam.step(&mut self.net.params, &mut self.grads);
+        loss
+    }
+}
+
+/// The learner: actor, critic(s), their targets and optimisers, and every
+/// workspace an update needs (no allocation per update).
+#[derive(Clone, Debug)]
+pub struct Ddpg {
+    /// Hyperparameters.
+    pub config: DdpgConfig,
+    /// Learned policy.
+    pub actor: Actor,
+    /// Target policy.
+    pub actor_target: Actor,
+    /// Actor optimiser state.
+    pub actor_adam: Adam,
+    /// First critic.
+    pub critic: CriticSet,
+    /// TD3's second critic (`twin_critics`).
+    pub critic2: Option<CriticSet>,
+    /// Gradient steps taken.
+    pub gradient_steps: u64,
+    actor_cache: ActorCache,
+    actor_target_cache: ActorCache,
+    act_cache: ActorCache,
+    act_input: DMatrix<Real>,
+    actor_grads: Vec<Real>,
+    next_act: DMatrix<Real>,
+    y: DVector<Real>,
+    dq: DMatrix<Real>,
+    da: DMatrix<Real>,
+}
+
+impl Ddpg {
+    /// A fresh agent for `obs_dim` observation features, initialised from `rng`.
+    pub fn new<R: Rng>(obs_dim: usize, config: DdpgConfig, rng: &mut R) -> Self {
+        let actor = Actor::new(obs_dim, &config.actor, rng);
+        let critic = CriticSet::new(obs_dim, &config, rng);
+        let critic2 = config
+            .twin_critics
+            .then(|| CriticSet::new(obs_dim, &config, rng));
+        let n_actor = actor.params.len();
+        let b = config.batch_size;
+        Self {
+            actor_target: actor.clone(),
+            actor_adam: Adam::new(n_actor, config.actor_adam.clone()),
+            actor,
+            critic,
+            critic2,
+            gradient_steps: 0,
+            actor_cache: ActorCache::default(),
+            actor_target_cache: ActorCache::default(),
+            act_cache: ActorCache::default(),
+            act_input: DMatrix::zeros(1, obs_dim),
+            actor_grads: vec![0.0; n_actor],
+            next_act: DMatrix::zeros(b, 1),
+            y: DVector::zeros(b),
+            dq: DMatrix::zeros(b, 1),
+            da: DMatrix::zeros(b, 1),
+            config,
+        }
+    }
+
+    /// Greedy normalised action in `[0, 1]` for one observation.
+    pub fn act(&mut self, features: &[Real]) -> Real {
+        self.act_input.copy_from_slice(features);
+        self.actor.forward(&self.act_input, &mut self.act_cache);
+        self.act_cache.action()[(0, 0)]
+    }
+
+    /// One gradient step on a batch: critic(s), then (every `policy_delay`
+    /// steps) actor and soft target update.
+    pub fn update<R: Rng>(&mut self, batch: &Batch, rng: &mut R) -> UpdateStats {
+        let cfg = &self.config;
+        // TD target y = r + gamma * (1 - terminated) * Q'(s', pi'(s')).
+        self.actor_target
+            .forward(&batch.next_obs, &mut self.actor_target_cache);
+        self.next_act.copy_from(self.actor_target_cache.action());
+        if cfg.target_noise > 0.0 {
+            // TD3: target policy smoothing.
+            let c = cfg.target_noise_clip;
+            for a in self.next_act.iter_mut() {
+                let z: Real = rng.sample(StandardNormal);
+                *a = (*a + (cfg.target_noise * z).clamp(-c, c)).clamp(0.0, 1.0);
+            }
+        }
+        let c1 = &mut self.critic;
+        c1.target
+            .forward(&batch.next_obs, &self.next_act, &mut c1.target_cache);
+        self.y.copy_from(c1.target_cache.q());
+        if let Some(c2) = self.critic2.as_mut() {
+            // TD3: clipped double Q.
+            c2.target
+                .forward(&batch.next_obs, &self.next_act, &mut c2.target_cache);
+            self.y
+                .zip_apply(c2.target_cache.q(), |y, q2| *y = y.min(q2));
+        }
+        for ((y, &r), &m) in self
+            .y
+            .iter_mut()
+            .zip(batch.reward.iter())
+            .zip(batch.not_terminated.iter())
+        {
+            *y = r + cfg.gamma * m * *y;
+        }
+
+        // Critic regression.
+        let critic_loss = self.critic.regress(batch, &self.y, &mut self.dq);
+        if let Some(c2) = self.critic2.as_mut() {
+            // TD3: the twin regresses to the same target.
+            c2.regress(batch, &self.y, &mut self.dq);
+        }
+        self.gradient_steps += 1;
+
+        // Actor ascent on Q(s, pi(s)) and soft target update.
+        let mut actor_loss = None;
+        if self.gradient_steps % cfg.policy_delay.max(1) as u64 == 0 {
+            self.actor.forward(&batch.obs, &mut self.actor_cache);
+            let c1 = &mut self.critic;
+            c1.net
+                .forward(&batch.obs, self.actor_cache.action(), &mut c1.cache);
+            let n = batch.len() as Real;
+            actor_loss = Some(-c1.cache.q().sum() / n);
+            self.dq.fill(-1.0 / n);
+            c1.net
+                .backward(&mut c1.cache, &self.dq, None, Some(&mut self.da));
+            self.actor
+                .backward(&mut self.actor_cache, &self.da, &mut self.actor_grads);
+            self.actor_adam
+                .step(&mut self.actor.params, &mut self.actor_grads);
+
+            let tau = cfg.tau;
+            soft_update(&mut self.actor_target.params, &self.actor.params, tau);
+            soft_update(&mut self.critic.target.params, &self.critic.net.params, tau);
+            if let Some(c2) = self.critic2.as_mut() {
+                soft_update(&mut c2.target.params, &c2.net.params, tau);
+            }
+        }
+        UpdateStats {
+            critic_loss,
+            actor_loss,
+        }
+    }
+}

@@ -1,0 +1,551 @@
+//! Actor and critic networks with hand-written, batched forward and backward
+//! passes on nalgebra.
+//!
+//! Layout: a batch is a `B x features` matrix (one row per sample, column
+//! major), so a layer is one `gemm` per batch: `Z = X Wt + 1 b^T`. Every
+//! network keeps all its parameters in one flat vector (Adam, the soft target
+//! update and the checkpoint each become one loop); a layer's weight is stored
+//! as the column-major `in x out` matrix `Wt`, whose bytes are exactly the
+//! row-major `[out, in]` tensor PyTorch calls `weight`.
+
+use nalgebra::{DMatrix, DMatrixView, DMatrixViewMut, Dyn, MatrixView};
+use rand::Rng;
+use rand_distr::StandardNormal;
+use serde::{Deserialize, Serialize};
+
+/// The scalar type of every network, optimiser and replay buffer.
+///
+/// `f64`: measured against `f32` on the throughput bench (see
+/// `benches/train_throughput.rs`), the networks are too small for the wider
+/// SIMD lanes to pay, and `f64` keeps the finite-difference gradient checks
+/// exact to 1e-7.
+pub type Real = f64;
+
+/// One named tensor inside a network's flat parameter vector.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct TensorSpec {
+    /// Name as stored in the checkpoint, e.g. `fc1.weight` (the network prefix,
+    /// such as `actor.`, is added by the checkpoint).
+    pub name: String,
+    /// Row-major shape: `[out, in]` for a weight, `[out]` for a bias.
+    pub shape: Vec<usize>,
+    /// Offset of the first element in the flat parameter vector.
+    pub offset: usize,
+}
+
+impl TensorSpec {
+    /// Number of elements.
+    pub fn len(&self) -> usize {
+        self.shape.iter().product()
+    }
+
+    /// True when the tensor has no elements.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// Half-width of the uniform initialisation of output layers (Lillicrap et al. 2016).
+const OUTPUT_INIT: Real = 3e-3;
+
+/// How a fully connected layer's weights are drawn.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Init {
+    /// He (Kaiming) normal, std `sqrt(2 / fan_in)`: the usual choice before a ReLU.
+    He,
+    /// Uniform in `[-lim, lim]`: DDPG's (Lillicrap et al.) small output layer,
+    /// so the first policy and values are nearly constant and not saturated.
+    Uniform(Real),
+}
+
+/// A fully connected layer: where its weight and bias live in the flat vector.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Linear {
+    /// Input width.
+    pub n_in: usize,
+    /// Output width.
+    pub n_out: usize,
+    /// Offset of `Wt` (`n_in x n_out`, column major).
+    pub w_off: usize,
+    /// Offset of the bias (`n_out`).
+    pub b_off: usize,
+}
+
+impl Linear {
+    /// Appends a layer called `name` to a parameter layout.
+    fn push(
+        tensors: &mut Vec<TensorSpec>,
+        len: &mut usize,
+        name: &str,
+        n_in: usize,
+        n_out: usize,
+    ) -> Self {
+        let w_off = *len;
+        tensors.push(TensorSpec {
+            name: format!("{name}.weight"),
+            shape: vec![n_out, n_in],
+            offset: w_off,
+        });
+        *len += n_in * n_out;
+        let b_off = *len;
+        tensors.push(TensorSpec {
+            name: format!("{name}.bias"),
+            shape: vec![n_out],
+            offset: b_off,
+        });
+        *len += n_out;
+        Self {
+            n_in,
+            n_out,
+            w_off,
+            b_off,
+        }
+    }
+
+    fn wt<'a>(&self, p: &'a [Real]) -> DMatrixView<'a, Real> {
+        DMatrixView::from_slice(
+            &p[self.w_off..self.w_off + self.n_in * self.n_out],
+            self.n_in,
+            self.n_out,
+        )
+    }
+
+    /// `W = Wt^T` as a strided view (no copy).
+    fn w<'a>(&self, p: &'a [Real]) -> MatrixView<'a, Real, Dyn, Dyn, Dyn, Dyn> {
+        DMatrixView::from_slice_with_strides(
+            &p[self.w_off..self.w_off + self.n_in * self.n_out],
+            self.n_out,
+            self.n_in,
+            self.n_in,
+            1,
+        )
+    }
+
+    fn init<R: Rng>(&self, p: &mut [Real], init: Init, bias: Real, rng: &mut R) {
+        let w = &mut p[self.w_off..self.w_off + self.n_in * self.n_out];
+        match init {
+            Init::He => {
+                let std = (2.0 / self.n_in as Real).sqrt();
+                for v in w {
+                    let z: Real = rng.sample(StandardNormal);
+                    *v = std * z;
+                }
+            }
+            Init::Uniform(lim) => {
+                for v in w {
+                    *v = rng.random_range(-lim..lim);
+                }
+            }
+        }
+        p[self.b_off..self.b_off + self.n_out].fill(bias);
+    }
+
+    /// `z = x Wt + 1 b^T`: one matrix product for the whole batch.
+    pub fn forward(&self, p: &[Real], x: &DMatrix<Real>, z: &mut DMatrix<Real>) {
+        z.gemm(1.0, x, &self.wt(p), 0.0);
+        for (j, &b) in p[self.b_off..self.b_off + self.n_out].iter().enumerate() {
+            z.column_mut(j).add_scalar_mut(b);
+        }
+    }
+
+    /// `z += x Wt + 1 b^T`: the second branch of a sum node.
+    fn forward_add(&self, p: &[Real], x: &DMatrix<Real>, z: &mut DMatrix<Real>) {
+        z.gemm(1.0, x, &self.wt(p), 1.0);
+        for (j, &b) in p[self.b_off..self.b_off + self.n_out].iter().enumerate() {
+            z.column_mut(j).add_scalar_mut(b);
+        }
+    }
+
+    /// Parameter gradients `dWt = x^T dz`, `db = 1^T dz` (overwritten).
+    pub fn backward_params(&self, g: &mut [Real], x: &DMatrix<Real>, dz: &DMatrix<Real>) {
+        let mut dwt = DMatrixViewMut::from_slice(
+            &mut g[self.w_off..self.w_off + self.n_in * self.n_out],
+            self.n_in,
+            self.n_out,
+        );
+        dwt.gemm_tr(1.0, x, dz, 0.0);
+        for (j, db) in g[self.b_off..self.b_off + self.n_out]
+            .iter_mut()
+            .enumerate()
+        {
+            *db = dz.column(j).sum();
+        }
+    }
+
+    /// Input gradient `dx = dz W` (overwritten).
+    pub fn backward_input(&self, p: &[Real], dz: &DMatrix<Real>, dx: &mut DMatrix<Real>) {
+        dx.gemm(1.0, dz, &self.w(p), 0.0);
+    }
+}
+
+/// Resizes a cache matrix to `rows x cols` (allocates only when the shape changes).
+fn ensure(m: &mut DMatrix<Real>, rows: usize, cols: usize) {
+    if m.shape() != (rows, cols) {
+        *m = DMatrix::zeros(rows, cols);
+    }
+}
+
+/// In-place ReLU.
+fn relu(z: &mut DMatrix<Real>) {
+    z.apply(|v| *v = v.max(0.0));
+}
+
+/// `dz = dh` where the ReLU output `h` was positive, else 0 (in place on `dh`).
+fn relu_backward(h: &DMatrix<Real>, dh: &mut DMatrix<Real>) {
+    dh.zip_apply(h, |d, h| {
+        if h <= 0.0 {
+            *d = 0.0
+        }
+    });
+}
+
+/// How the actor maps its last layer to a normalised action in `[0, 1]`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ActorOutput {
+    /// The seed's ReLU output, clamped to 1 (= `v_max`): zero gradient when
+    /// saturated at either end.
+    ReluClamp,
+    /// `(tanh(z) + 1) / 2`: smooth, never exactly 0 or 1.
+    TanhScaled,
+}
+
+impl ActorOutput {
+    /// Name used in checkpoint metadata.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::ReluClamp => "relu_clamp",
+            Self::TanhScaled => "tanh_scaled",
+        }
+    }
+}
+
+/// Actor topology.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ActorArch {
+    /// Hidden layer widths, each followed by a ReLU. Default (the seed's): `[10, 10, 10]`.
+    pub hidden: Vec<usize>,
+    /// Output squashing. Default (the seed's): `relu_clamp`.
+    pub output: ActorOutput,
+}
+
+impl Default for ActorArch {
+    fn default() -> Self {
+        Self {
+            hidden: vec![10, 10, 10],
+            output: ActorOutput::ReluClamp,
+        }
+    }
+}
+
+/// Critic topology: observation path `obs -> h -> ReLU -> h`, action path
+/// `1 -> h`, their sum, ReLU, `h`, ReLU, `1` (the seed's shape, width `h`).
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CriticArch {
+    /// Width `h` of every hidden layer. Default (the seed's): 10.
+    pub hidden: usize,
+}
+
+impl Default for CriticArch {
+    fn default() -> Self {
+        Self { hidden: 10 }
+    }
+}
+
+/// Forward activations and backward scratch of an actor for one batch size.
+#[derive(Clone, Debug, Default)]
+pub struct ActorCache {
+    /// Input copy (`B x obs_dim`).
+    x: DMatrix<Real>,
+    /// Post-activation output of every layer; the last is the action (`B x 1`).
+    h: Vec<DMatrix<Real>>,
+    /// Gradient scratch, one per layer output.
+    dh: Vec<DMatrix<Real>>,
+}
+
+impl ActorCache {
+    /// The actions of the last forward pass (`B x 1`).
+    pub fn action(&self) -> &DMatrix<Real> {
+        self.h.last().expect("actor has an output layer")
+    }
+}
+
+/// The policy network: observation features -> normalised action in `[0, 1]`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Actor {
+    arch: ActorArch,
+    obs_dim: usize,
+    layers: Vec<Linear>,
+    tensors: Vec<TensorSpec>,
+    /// All parameters, flat (see the module doc for the layout).
+    pub params: Vec<Real>,
+}
+
+impl Actor {
+    /// A freshly initialised actor (He before ReLUs, uniform +-3e-3 at the
+    /// output; zero biases except the `relu_clamp` output's, 0.5, so the
+    /// policy starts mid-range with a live output unit).
+    pub fn new<R: Rng>(obs_dim: usize, arch: &ActorArch, rng: &mut R) -> Self {
+        let mut tensors = Vec::new();
+        let mut len = 0;
+        let mut layers = Vec::new();
+        let mut n_in = obs_dim;
+        for (i, &w) in arch.hidden.iter().enumerate() {
+            layers.push(Linear::push(
+                &mut tensors,
+                &mut len,
+                &format!("fc{}", i + 1),
+                n_in,
+                w,
+            ));
+            n_in = w;
+        }
+        layers.push(Linear::push(&mut tensors, &mut len, "act1", n_in, 1));
+        let mut params = vec![0.0; len];
+        let n = layers.len();
+        for (i, l) in layers.iter().enumerate() {
+            if i + 1 < n {
+                l.init(&mut params, Init::He, 0.0, rng);
+            } else {
+                let bias = match arch.output {
+                    ActorOutput::ReluClamp => 0.5,
+                    ActorOutput::TanhScaled => 0.0,
+                };
+                l.init(&mut params, Init::Uniform(OUTPUT_INIT), bias, rng);
+            }
+        }
+        Self {
+            arch: arch.clone(),
+            obs_dim,
+            layers,
+            tensors,
+            params,
+        }
+    }
+
+    /// Topology.
+    pub fn arch(&self) -> &ActorArch {
+        &self.arch
+    }
+
+    /// Observation width.
+    pub fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+
+    /// Named tensors of the flat parameter vector.
+    pub fn tensors(&self) -> &[TensorSpec] {
+        &self.tensors
+    }
+
+    /// Batched forward pass; the actions are `cache.action()`.
+    pub fn forward(&self, x: &DMatrix<Real>, cache: &mut ActorCache) {
+        let b = x.nrows();
+        let n = self.layers.len();
+        if cache.h.len() != n {
+            cache.h = vec![DMatrix::zeros(0, 0); n];
+            cache.dh = vec![DMatrix::zeros(0, 0); n];
+        }
+        ensure(&mut cache.x, b, self.obs_dim);
+        cache.x.copy_from(x);
+        for (i, l) in self.layers.iter().enumerate() {
+            let (prev, rest) = cache.h.split_at_mut(i);
+            let input = if i == 0 { &cache.x } else { &prev[i - 1] };
+            let z = &mut rest[0];
+            ensure(z, b, l.n_out);
+            l.forward(&self.params, input, z);
+            if i + 1 < n {
+                relu(z);
+            } else {
+                match self.arch.output {
+                    ActorOutput::ReluClamp => z.apply(|v| *v = v.clamp(0.0, 1.0)),
+                    ActorOutput::TanhScaled => z.apply(|v| *v = 0.5 * (v.tanh() + 1.0)),
+                }
+            }
+        }
+    }
+
+    /// Backward pass from `da = dL/da` (`B x 1`) of the last forward pass:
+    /// writes `dL/dparams` into `grads` (same layout as `params`).
+    pub fn backward(&self, cache: &mut ActorCache, da: &DMatrix<Real>, grads: &mut [Real]) {
+        let n = self.layers.len();
+        let b = da.nrows();
+        {
+            let a = &cache.h[n - 1];
+            let dz = &mut cache.dh[n - 1];
+            ensure(dz, b, 1);
+            match self.arch.output {
+                ActorOutput::ReluClamp => dz.zip_zip_apply(da, a, |d, g, a| {
+                    *d = if a > 0.0 && a < 1.0 { g } else { 0.0 }
+                }),
+                ActorOutput::TanhScaled => {
+                    dz.zip_zip_apply(da, a, |d, g, a| *d = g * 2.0 * a * (1.0 - a))
+                }
+            }
+        }
+        for i in (0..n).rev() {
+            let l = &self.layers[i];
+            let input = if i == 0 { &cache.x } else { &cache.h[i - 1] };
+            l.backward_params(grads, input, &cache.dh[i]);
+            if i > 0 {
+                let (lo, hi) = cache.dh.split_at_mut(i);
+                let dprev = &mut lo[i - 1];
+                ensure(dprev, b, l.n_in);
+                l.backward_input(&self.params, &hi[0], dprev);
+                relu_backward(&cache.h[i - 1], dprev);
+            }
+        }
+    }
+}
+
+/// Forward activations and backward scratch of a critic for one batch size.
+#[derive(Clone, Debug, Default)]
+pub struct CriticCache {
+    obs: DMatrix<Real>,
+    act: DMatrix<Real>,
+    h1: DMatrix<Real>,
+    h2: DMatrix<Real>,
+    h3: DMatrix<Real>,
+    q: DMatrix<Real>,
+    dh3: DMatrix<Real>,
+    dh2: DMatrix<Real>,
+    dh1: DMatrix<Real>,
+}
+
+impl CriticCache {
+    /// The values of the last forward pass (`B x 1`).
+    pub fn q(&self) -> &DMatrix<Real> {
+        &self.q
+    }
+}
+
+/// The action-value network `Q(obs, a)`, the seed's two-path topology.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Critic {
+    arch: CriticArch,
+    obs_dim: usize,
+    fc1: Linear,
+    fc2: Linear,
+    fact: Linear,
+    fc3: Linear,
+    value: Linear,
+    tensors: Vec<TensorSpec>,
+    /// All parameters, flat (see the module doc for the layout).
+    pub params: Vec<Real>,
+}
+
+impl Critic {
+    /// A freshly initialised critic (He before ReLUs, uniform +-3e-3 for `value`, zero biases).
+    pub fn new<R: Rng>(obs_dim: usize, arch: &CriticArch, rng: &mut R) -> Self {
+        let h = arch.hidden;
+        let mut tensors = Vec::new();
+        let mut len = 0;
+        let fc1 = Linear::push(&mut tensors, &mut len, "fc1", obs_dim, h);
+        let fc2 = Linear::push(&mut tensors, &mut len, "fc2", h, h);
+        let fact = Linear::push(&mut tensors, &mut len, "fact", 1, h);
+        let fc3 = Linear::push(&mut tensors, &mut len, "fc3", h, h);
+        let value = Linear::push(&mut tensors, &mut len, "value", h, 1);
+        let mut params = vec![0.0; len];
+        for l in [&fc1, &fc2, &fact, &fc3] {
+            l.init(&mut params, Init::He, 0.0, rng);
+        }
+        value.init(&mut params, Init::Uniform(OUTPUT_INIT), 0.0, rng);
+        Self {
+            arch: arch.clone(),
+            obs_dim,
+            fc1,
+            fc2,
+            fact,
+            fc3,
+            value,
+            tensors,
+            params,
+        }
+    }
+
+    /// Topology.
+    pub fn arch(&self) -> &CriticArch {
+        &self.arch
+    }
+
+    /// Observation width.
+    pub fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+
+    /// Named tensors of the flat parameter vector.
+    pub fn tensors(&self) -> &[TensorSpec] {
+        &self.tensors
+    }
+
+    /// Batched forward pass; the values are `cache.q()`.
+    pub fn forward(&self, obs: &DMatrix<Real>, act: &DMatrix<Real>, cache: &mut CriticCache) {
+        let b = obs.nrows();
+        let h = self.arch.hidden;
+        let p = &self.params;
+        ensure(&mut cache.obs, b, self.obs_dim);
+        ensure(&mut cache.act, b, 1);
+        ensure(&mut cache.h1, b, h);
+        ensure(&mut cache.h2, b, h);
+        ensure(&mut cache.h3, b, h);
+        ensure(&mut cache.q, b, 1);
+        cache.obs.copy_from(obs);
+        cache.act.copy_from(act);
+        self.fc1.forward(p, &cache.obs, &mut cache.h1);
+        relu(&mut cache.h1);
+        self.fc2.forward(p, &cache.h1, &mut cache.h2);
+        self.fact.forward_add(p, &cache.act, &mut cache.h2);
+        relu(&mut cache.h2);
+        self.fc3.forward(p, &cache.h2, &mut cache.h3);
+        relu(&mut cache.h3);
+        self.value.forward(p, &cache.h3, &mut cache.q);
+    }
+
+    /// Backward pass from `dq = dL/dQ` (`B x 1`) of the last forward pass.
+    /// Writes `dL/dparams` into `grads` when given and `dL/da` (`B x 1`) into
+    /// `d_action` when given (the actor update needs only the latter).
+    pub fn backward(
+        &self,
+        cache: &mut CriticCache,
+        dq: &DMatrix<Real>,
+        mut grads: Option<&mut [Real]>,
+        d_action: Option<&mut DMatrix<Real>>,
+    ) {
+        let b = dq.nrows();
+        let h = self.arch.hidden;
+        let p = &self.params;
+        ensure(&mut cache.dh3, b, h);
+        ensure(&mut cache.dh2, b, h);
+        ensure(&mut cache.dh1, b, h);
+        if let Some(g) = grads.as_deref_mut() {
+            self.value.backward_params(g, &cache.h3, dq);
+        }
+        self.value.backward_input(p, dq, &mut cache.dh3);
+        relu_backward(&cache.h3, &mut cache.dh3);
+        if let Some(g) = grads.as_deref_mut() {
+            self.fc3.backward_params(g, &cache.h2, &cache.dh3);
+        }
+        self.fc3.backward_input(p, &cache.dh3, &mut cache.dh2);
+        relu_backward(&cache.h2, &mut cache.dh2);
+        if let Some(da) = d_action {
+            ensure(da, b, 1);
+            self.fact.backward_input(p, &cache.dh2, da);
+        }
+        if let Some(g) = grads {
+            self.fact.backward_params(g, &cache.act, &cache.dh2);
+            self.fc2.backward_params(g, &cache.h1, &cache.dh2);
+            self.fc2.backward_input(p, &cache.dh2, &mut cache.dh1);
+            relu_backward(&cache.h1, &mut cache.dh1);
+            self.fc1.backward_params(g, &cache.obs, &cache.dh1);
+        }
+    }
+}
+
+/// `target <- tau * source + (1 - tau) * target`, element-wise (Polyak averaging).
+pub fn soft_update(target: &mut [Real], source: &[Real], tau: Real) {
+    for (t, &s) in target.iter_mut().zip(source) {
+        *t += tau * (s - *t);
+    }
+}

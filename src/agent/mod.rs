@@ -1,0 +1,20 @@
+//! The learner: DDPG with optional TD3 refinements on small hand-written
+//! networks (nalgebra, batched forward and backward passes), Adam, uniform
+//! replay, OU and Gaussian exploration noise, safetensors checkpoints.
+
+mod adam;
+pub mod checkpoint;
+mod ddpg;
+mod mlp;
+mod noise;
+mod replay;
+
+pub use adam::{Adam, AdamConfig};
+pub use checkpoint::CheckpointError;
+pub use ddpg::{CriticSet, Ddpg, DdpgConfig, UpdateStats};
+pub use mlp::{
+    soft_update, Actor, ActorArch, ActorCache, ActorOutput, Critic, CriticArch, CriticCache,
+    Linear, Real, TensorSpec,
+};
+pub use noise::{Noise, NoiseConfig, NoiseKind};
+pub use replay::{Batch, ReplayBuffer};

@@ -1,0 +1,129 @@
+//! Uniform experience replay: a ring buffer of transitions in flat vectors.
+
+use nalgebra::{DMatrix, DVector};
+use rand::Rng;
+
+use super::mlp::Real;
+
+/// One sampled mini-batch, preallocated once and refilled in place.
+#[derive(Clone, Debug)]
+pub struct Batch {
+    /// Observation features, `B x obs_dim`.
+    pub obs: DMatrix<Real>,
+    /// Normalised actions in `[0, 1]`, `B x 1`.
+    pub act: DMatrix<Real>,
+    /// Rewards.
+    pub reward: DVector<Real>,
+    /// Next observation features, `B x obs_dim`.
+    pub next_obs: DMatrix<Real>,
+    /// `1 - terminated`: the bootstrap mask (truncation does not mask).
+    pub not_terminated: DVector<Real>,
+}
+
+impl Batch {
+    /// A zeroed batch of `batch_size` transitions.
+    pub fn new(batch_size: usize, obs_dim: usize) -> Self {
+        Self {
+            obs: DMatrix::zeros(batch_size, obs_dim),
+            act: DMatrix::zeros(batch_size, 1),
+            reward: DVector::zeros(batch_size),
+            next_obs: DMatrix::zeros(batch_size, obs_dim),
+            not_terminated: DVector::zeros(batch_size),
+        }
+    }
+
+    /// Number of transitions.
+    pub fn len(&self) -> usize {
+        self.reward.len()
+    }
+
+    /// True when the batch holds no transitions.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// Ring buffer of `(obs, action, reward, next_obs, terminated)`; the oldest
+/// transition is overwritten when full.
+#[derive(Clone, Debug)]
+pub struct ReplayBuffer {
+    capacity: usize,
+    obs_dim: usize,
+    len: usize,
+    next: usize,
+    obs: Vec<Real>,
+    act: Vec<Real>,
+    reward: Vec<Real>,
+    next_obs: Vec<Real>,
+    not_terminated: Vec<Real>,
+}
+
+impl ReplayBuffer {
+    /// An empty buffer holding at most `capacity` transitions.
+    pub fn new(capacity: usize, obs_dim: usize) -> Self {
+        assert!(capacity > 0, "replay capacity must be positive");
+        Self {
+            capacity,
+            obs_dim,
+            len: 0,
+            next: 0,
+            obs: vec![0.0; capacity * obs_dim],
+            act: vec![0.0; capacity],
+            reward: vec![0.0; capacity],
+            next_obs: vec![0.0; capacity * obs_dim],
+            not_terminated: vec![0.0; capacity],
+        }
+    }
+
+    /// Transitions stored.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// True when nothing is stored.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Maximum transitions stored.
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+
+    /// Stores one transition (`action` normalised to `[0, 1]`).
+    pub fn push(
+        &mut self,
+        obs: &[Real],
+        action: Real,
+        reward: Real,
+        next_obs: &[Real],
+        terminated: bool,
+    ) {
+        let d = self.obs_dim;
+        let i = self.next;
+        self.obs[i * d..(i + 1) * d].copy_from_slice(obs);
+        self.next_obs[i * d..(i + 1) * d].copy_from_slice(next_obs);
+        self.act[i] = action;
+        self.reward[i] = reward;
+        self.not_terminated[i] = if terminated { 0.0 } else { 1.0 };
+        self.next = (i + 1) % self.capacity;
+        self.len = (self.len + 1).min(self.capacity);
+    }
+
+    /// Fills `batch` with transitions drawn uniformly with replacement.
+    /// Panics if the buffer is empty.
+    pub fn sample_into<R: Rng>(&self, rng: &mut R, batch: &mut Batch) {
+        assert!(self.len > 0, "sampling an empty replay buffer");
+        let d = self.obs_dim;
+        for row in 0..batch.len() {
+            let i = rng.random_range(0..self.len);
+            for k in 0..d {
+                batch.obs[(row, k)] = self.obs[i * d + k];
+                batch.next_obs[(row, k)] = self.next_obs[i * d + k];
+            }
+            batch.act[(row, 0)] = self.act[i];
+            batch.reward[row] = self.reward[i];
+            batch.not_terminated[row] = self.not_terminated[i];
+        }
+    }
+}

@@ -1,0 +1,168 @@
+//! `agent.safetensors`: the round trip is exact, the header is plain
+//! safetensors JSON (readable without the safetensors crate, as Python
+//! reads it), and a damaged or mismatched file is a named error, not a panic.
+
+use std::path::Path;
+
+use neuroretract::agent::checkpoint::{load_actor, load_into, save};
+use neuroretract::agent::{ActorArch, ActorOutput, CheckpointError, CriticArch, Ddpg, DdpgConfig};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+fn agent(cfg: DdpgConfig, seed: u64) -> Ddpg {
+    Ddpg::new(2, cfg, &mut ChaCha8Rng::seed_from_u64(seed))
+}
+
+fn header(path: &Path) -> serde_json::Value {
+    let bytes = std::fs::read(path).unwrap();
+    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    serde_json::from_slice(&bytes[8..8 + n]).unwrap()
+}
+
+#[test]
+fn round_trip_restores_every_network_exactly() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("agent.safetensors");
+    let cfg = DdpgConfig::default().td3();
+    let a = agent(cfg.clone(), 1);
+    save(&a, &path).unwrap();
+    let mut b = agent(cfg, 2);
+    assert_ne!(a.actor.params, b.actor.params);
+    load_into(&mut b, &path).unwrap();
+    assert_eq!(a.actor.params, b.actor.params);
+    assert_eq!(a.actor_target.params, b.actor_target.params);
+    assert_eq!(a.critic.net.params, b.critic.net.params);
+    assert_eq!(a.critic.target.params, b.critic.target.params);
+    assert_eq!(
+        a.critic2.as_ref().unwrap().net.params,
+        b.critic2.as_ref().unwrap().net.params
+    );
+    let actor = load_actor(&path).unwrap();
+    assert_eq!(actor.params, a.actor.params);
+    assert_eq!(actor.arch(), a.actor.arch());
+    // No temporary file is left beside it.
+    let names: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(names, vec![std::ffi::OsString::from("agent.safetensors")]);
+}
+
+#[test]
+fn header_is_plain_json_with_pytorch_shaped_named_tensors() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("agent.safetensors");
+    let a = agent(DdpgConfig::default(), 3);
+    save(&a, &path).unwrap();
+    let h = header(&path);
+    assert_eq!(h["__metadata__"]["actor_hidden"], "10,10,10");
+    assert_eq!(h["__metadata__"]["actor_output"], "relu_clamp");
+    for (name, shape) in [
+        ("actor.fc1.weight", vec![10, 2]),
+        ("actor.fc1.bias", vec![10]),
+        ("actor.fc3.weight", vec![10, 10]),
+        ("actor.act1.weight", vec![1, 10]),
+        ("actor_target.act1.bias", vec![1]),
+        ("critic.fc1.weight", vec![10, 2]),
+        ("critic.fc2.weight", vec![10, 10]),
+        ("critic.fact.weight", vec![10, 1]),
+        ("critic.fc3.weight", vec![10, 10]),
+        ("critic.value.weight", vec![1, 10]),
+        ("critic_target.value.bias", vec![1]),
+    ] {
+        assert_eq!(h[name]["dtype"], "F64", "{name}");
+        assert_eq!(h[name]["shape"], serde_json::json!(shape), "{name}");
+    }
+    assert!(h.get("critic2.fc1.weight").is_none());
+    // Row-major [out, in]: element (o, i) of fc1 is Wt(i, o) of the actor.
+    let bytes = std::fs::read(&path).unwrap();
+    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let start = h["actor.fc1.weight"]["data_offsets"][0].as_u64().unwrap() as usize + 8 + n;
+    let row0_col1 = f64::from_le_bytes(bytes[start + 8..start + 16].try_into().unwrap());
+    let spec = &a.actor.tensors()[0];
+    assert_eq!(spec.name, "fc1.weight");
+    // Wt is (in=2) x (out=10) column major: Wt(1, 0) is params[1] = W[0][1].
+    assert_eq!(row0_col1, a.actor.params[spec.offset + 1]);
+}
+
+#[test]
+fn truncated_file_is_a_format_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("agent.safetensors");
+    save(&agent(DdpgConfig::default(), 4), &path).unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    for len in [0, 5, bytes.len() / 2, bytes.len() - 1] {
+        std::fs::write(&path, &bytes[..len]).unwrap();
+        let err = load_actor(&path).unwrap_err();
+        assert!(
+            matches!(err, CheckpointError::Format { .. }),
+            "len {len}: {err}"
+        );
+        assert!(err.to_string().contains("agent.safetensors"));
+    }
+}
+
+#[test]
+fn other_architecture_is_refused_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("agent.safetensors");
+    let wide = DdpgConfig {
+        actor: ActorArch {
+            hidden: vec![64, 64],
+            output: ActorOutput::TanhScaled,
+        },
+        critic: CriticArch { hidden: 64 },
+        ..DdpgConfig::default()
+    };
+    save(&agent(wide, 5), &path).unwrap();
+    let mut paper = agent(DdpgConfig::default(), 6);
+    let err = load_into(&mut paper, &path).unwrap_err();
+    match &err {
+        CheckpointError::Architecture { key, .. } => {
+            assert!(key == "actor_hidden" || key == "actor_output" || key == "critic_hidden")
+        }
+        other => panic!("unexpected {other}"),
+    }
+    // The policy alone still loads: its shape comes from the header.
+    assert_eq!(load_actor(&path).unwrap().arch().hidden, vec![64, 64]);
+}
+
+#[test]
+fn wrong_shape_tensor_is_named() {
+    // A file whose metadata claims the paper architecture but whose critic
+    // is wider: the first mismatching tensor is named.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("agent.safetensors");
+    save(
+        &agent(
+            DdpgConfig {
+                critic: CriticArch { hidden: 12 },
+                ..DdpgConfig::default()
+            },
+            7,
+        ),
+        &path,
+    )
+    .unwrap();
+    let mut bytes = std::fs::read(&path).unwrap();
+    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let text = String::from_utf8(bytes[8..8 + n].to_vec()).unwrap();
+    let patched = text.replace("\"critic_hidden\":\"12\"", "\"critic_hidden\":\"10\"");
+    assert_eq!(patched.len(), text.len());
+    bytes[8..8 + n].copy_from_slice(patched.as_bytes());
+    std::fs::write(&path, &bytes).unwrap();
+    let mut paper = agent(DdpgConfig::default(), 8);
+    let err = load_into(&mut paper, &path).unwrap_err();
+    match &err {
+        CheckpointError::Tensor { tensor, .. } => {
+            assert!(tensor.starts_with("critic.fc1"), "{tensor}")
+        }
+        other => panic!("unexpected {other}"),
+    }
+}
+
+#[test]
+fn missing_file_is_an_io_error() {
+    let err = load_actor(Path::new("/nonexistent/agent.safetensors")).unwrap_err();
+    assert!(matches!(err, CheckpointError::Io { .. }));
+}

@@ -1,0 +1,160 @@
+//! Central finite-difference checks of every hand-written backward pass:
+//! the fully connected layer, the ReLU, both actor outputs, the whole actor
+//! and the whole critic (w.r.t. its parameters and its action input, which
+//! the actor update uses).
+
+use nalgebra::DMatrix;
+use neuroretract::agent::{
+    Actor, ActorArch, ActorCache, ActorOutput, Critic, CriticArch, CriticCache, Linear,
+};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+const H: f64 = 1e-6;
+
+fn random_matrix(rng: &mut ChaCha8Rng, r: usize, c: usize, lo: f64, hi: f64) -> DMatrix<f64> {
+    DMatrix::from_fn(r, c, |_, _| rng.random_range(lo..hi))
+}
+
+fn assert_close(analytic: f64, numeric: f64, what: &str) {
+    let err = (analytic - numeric).abs();
+    assert!(
+        err <= 1e-6 * (1.0 + analytic.abs().max(numeric.abs())),
+        "{what}: analytic {analytic} vs numeric {numeric}"
+    );
+}
+
+/// Central difference of `f` w.r.t. `x[i]`.
+fn numeric<F: FnMut(&[f64]) -> f64>(x: &mut [f64], i: usize, mut f: F) -> f64 {
+    let x0 = x[i];
+    x[i] = x0 + H;
+    let fp = f(x);
+    x[i] = x0 - H;
+    let fm = f(x);
+    x[i] = x0;
+    (fp - fm) / (2.0 * H)
+}
+
+#[test]
+fn linear_layer_gradients_match_finite_differences() {
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let (b, n_in, n_out) = (7, 4, 3);
+    let layer = Linear {
+        n_in,
+        n_out,
+        w_off: 0,
+        b_off: n_in * n_out,
+    };
+    let mut p: Vec<f64> = (0..n_in * n_out + n_out)
+        .map(|_| rng.random_range(-1.0..1.0))
+        .collect();
+    let mut x = random_matrix(&mut rng, b, n_in, -1.0, 1.0);
+    let c = random_matrix(&mut rng, b, n_out, -1.0, 1.0);
+    let loss = |p: &[f64], x: &DMatrix<f64>| {
+        let mut z = DMatrix::zeros(b, n_out);
+        layer.forward(p, x, &mut z);
+        z.component_mul(&c).sum()
+    };
+    let mut g = vec![0.0; p.len()];
+    layer.backward_params(&mut g, &x, &c);
+    let mut dx = DMatrix::zeros(b, n_in);
+    layer.backward_input(&p, &c, &mut dx);
+    for i in 0..p.len() {
+        let xc = x.clone();
+        assert_close(
+            g[i],
+            numeric(&mut p, i, |p| loss(p, &xc)),
+            &format!("param {i}"),
+        );
+    }
+    for i in 0..b * n_in {
+        let pc = p.clone();
+        let xs = x.as_mut_slice();
+        let fd = numeric(xs, i, |xs| {
+            loss(&pc, &DMatrix::from_column_slice(b, n_in, xs))
+        });
+        assert_close(dx.as_slice()[i], fd, &format!("input {i}"));
+    }
+}
+
+fn check_actor(output: ActorOutput, hidden: Vec<usize>, seed: u64) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let arch = ActorArch { hidden, output };
+    let mut actor = Actor::new(3, &arch, &mut rng);
+    let b = 16;
+    let x = random_matrix(&mut rng, b, 3, 0.0, 1.5);
+    let c = random_matrix(&mut rng, b, 1, -1.0, 1.0);
+    let mut cache = ActorCache::default();
+    actor.forward(&x, &mut cache);
+    let live = cache
+        .action()
+        .iter()
+        .filter(|&&a| a > 0.0 && a < 1.0)
+        .count();
+    assert!(
+        live > b / 4,
+        "too few unsaturated outputs ({live}) for a meaningful check"
+    );
+    let mut g = vec![0.0; actor.params.len()];
+    actor.backward(&mut cache, &c, &mut g);
+    let mut params = actor.params.clone();
+    for i in 0..params.len() {
+        let fd = numeric(&mut params, i, |p| {
+            actor.params.copy_from_slice(p);
+            let mut cache = ActorCache::default();
+            actor.forward(&x, &mut cache);
+            cache.action().component_mul(&c).sum()
+        });
+        assert_close(g[i], fd, &format!("{output:?} actor param {i}"));
+    }
+}
+
+#[test]
+fn actor_relu_clamp_gradients_match_finite_differences() {
+    check_actor(ActorOutput::ReluClamp, vec![10, 10, 10], 2);
+}
+
+#[test]
+fn actor_tanh_scaled_gradients_match_finite_differences() {
+    check_actor(ActorOutput::TanhScaled, vec![16, 8], 3);
+}
+
+#[test]
+fn critic_gradients_match_finite_differences_for_params_and_action() {
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    let mut critic = Critic::new(2, &CriticArch { hidden: 10 }, &mut rng);
+    let b = 16;
+    let obs = random_matrix(&mut rng, b, 2, 0.0, 1.5);
+    let mut act = random_matrix(&mut rng, b, 1, 0.0, 1.0);
+    let c = random_matrix(&mut rng, b, 1, -1.0, 1.0);
+    let mut cache = CriticCache::default();
+    critic.forward(&obs, &act, &mut cache);
+    let mut g = vec![0.0; critic.params.len()];
+    let mut da = DMatrix::zeros(b, 1);
+    critic.backward(&mut cache, &c, Some(&mut g), Some(&mut da));
+
+    // The action-only path must give the same dQ/da as the full backward pass.
+    let mut da_only = DMatrix::zeros(b, 1);
+    critic.backward(&mut cache, &c, None, Some(&mut da_only));
+    assert_eq!(da, da_only);
+
+    let mut params = critic.params.clone();
+    for i in 0..params.len() {
+        let fd = numeric(&mut params, i, |p| {
+            critic.params.copy_from_slice(p);
+            let mut cache = CriticCache::default();
+            critic.forward(&obs, &act, &mut cache);
+            cache.q().component_mul(&c).sum()
+        });
+        assert_close(g[i], fd, &format!("critic param {i}"));
+    }
+    critic.params.copy_from_slice(&params);
+    for i in 0..b {
+        let fd = numeric(act.as_mut_slice(), i, |a| {
+            let mut cache = CriticCache::default();
+            critic.forward(&obs, &DMatrix::from_column_slice(b, 1, a), &mut cache);
+            cache.q().component_mul(&c).sum()
+        });
+        assert_close(da[(i, 0)], fd, &format!("critic action input {i}"));
+    }
+}
