@@ -10,5 +10,6 @@ pub mod error;
 pub mod safety;
 pub mod task;
 pub mod tissue;
+pub mod train;
 
 pub use error::{Error, Result};

@@ -7,6 +7,7 @@ pub mod checkpoint;
 mod ddpg;
 mod mlp;
 mod noise;
+mod policy;
 mod replay;
 
 pub use adam::{Adam, AdamConfig};
@@ -17,4 +18,5 @@ pub use mlp::{
     Linear, Real, TensorSpec,
 };
 pub use noise::{Noise, NoiseConfig, NoiseKind};
+pub use policy::Policy;
 pub use replay::{Batch, ReplayBuffer};

@@ -2,6 +2,7 @@
 
 mod eval;
 mod optimum;
+mod train;
 
 use std::path::PathBuf;
 
@@ -27,6 +28,8 @@ pub enum Command {
     Eval(eval::EvalArgs),
     /// Solve a task by dynamic programming and compare Eq. 1 with the optimum.
     Optimum(optimum::OptimumArgs),
+    /// Train a DDPG agent on a preset.
+    Train(train::TrainArgs),
 }
 
 /// Options every task-running subcommand shares.
@@ -63,5 +66,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Eval(args) => eval::run(args),
         Command::Optimum(args) => optimum::run(args),
+        Command::Train(args) => train::run(args),
     }
 }

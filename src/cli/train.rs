@@ -1,0 +1,153 @@
+//! `neuroretract train`: train an agent on a preset and write
+//! `agent.safetensors`, `config.toml` and `summary.json` to `--out`.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::agent::checkpoint::{load_into, save, write_atomic};
+use crate::agent::Ddpg;
+use crate::config::Config;
+use crate::env::KinematicEnv;
+use crate::error::Error;
+use crate::task::{Preset, Target};
+use crate::train::{train, Progress, TrainConfig};
+
+/// Options of `train`.
+#[derive(Debug, clap::Args)]
+pub struct TrainArgs {
+    /// Task preset (also selects the tuned training settings).
+    #[arg(long, value_enum, default_value = "variational")]
+    pub preset: Preset,
+    /// TOML file patching the preset: run keys as for `eval`, training keys
+    /// under `[train]` (a run's `config.toml` is such a file).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Override the target displacement, m.
+    #[arg(long = "x-desired")]
+    pub x_desired_m: Option<f64>,
+    /// The one seed every random draw derives from.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Output folder.
+    #[arg(long, default_value = "runs/train")]
+    pub out: PathBuf,
+    /// Override the maximum number of episodes.
+    #[arg(long)]
+    pub max_episodes: Option<usize>,
+    /// Continue from the `agent.safetensors` in this folder.
+    #[arg(long)]
+    pub resume: Option<PathBuf>,
+}
+
+/// Patch `base` with `user` key by key (unknown keys surface when the result
+/// is deserialised with `deny_unknown_fields`).
+fn overlay(base: &mut toml::Table, user: &toml::Table) {
+    for (k, v) in user {
+        match (base.get_mut(k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(u)) => overlay(b, u),
+            (Some(toml::Value::Float(_)), toml::Value::Integer(i)) => {
+                base.insert(k.clone(), toml::Value::Float(*i as f64));
+            }
+            _ => {
+                base.insert(k.clone(), v.clone());
+            }
+        }
+    }
+}
+
+/// The run and training configuration of `args`, validated.
+pub fn resolve(args: &TrainArgs) -> crate::Result<(Config, TrainConfig)> {
+    let (mut config, user_train) = match &args.config {
+        None => (Config::preset(args.preset), None),
+        Some(path) => {
+            let source = path.display().to_string();
+            let text = std::fs::read_to_string(path).map_err(|e| Error::Io {
+                path: source.clone(),
+                message: e.to_string(),
+            })?;
+            let mut table: toml::Table = text.parse().map_err(|e: toml::de::Error| Error::Config {
+                path: source.clone(),
+                message: e.message().to_string(),
+            })?;
+            let train = match table.remove("train") {
+                None => None,
+                Some(toml::Value::Table(t)) => Some(t),
+                Some(v) => {
+                    return Err(Error::Config { path: source, message: format!("`train` must be a table, found {v}") })
+                }
+            };
+            let rest = toml::to_string(&table).expect("a parsed table serialises");
+            (Config::parse(&rest, &source, args.preset)?, train.map(|t| (t, source)))
+        }
+    };
+    if let Some(x_d_m) = args.x_desired_m {
+        config.task.target = Target::Fixed { x_d_m };
+    }
+    config.validate()?;
+    let mut train_cfg = TrainConfig::preset(config.preset);
+    if let Some((user, source)) = user_train {
+        let mut base = toml::Table::try_from(&train_cfg).expect("a train config serialises");
+        overlay(&mut base, &user);
+        train_cfg = toml::Value::Table(base)
+            .try_into()
+            .map_err(|e: toml::de::Error| Error::Config { path: source, message: format!("[train]: {}", e.message()) })?;
+    }
+    if let Some(n) = args.max_episodes {
+        train_cfg.max_episodes = n;
+    }
+    if train_cfg.agent.batch_size == 0 || train_cfg.replay_capacity == 0 || train_cfg.score_window == 0 {
+        return Err(Error::Invalid {
+            field: "train".into(),
+            value: "0".into(),
+            reason: "agent.batch_size, replay_capacity and score_window must be positive".into(),
+        });
+    }
+    Ok((config, train_cfg))
+}
+
+/// The resolved configuration as one TOML file (`config.toml`).
+pub fn config_toml(config: &Config, train_cfg: &TrainConfig) -> String {
+    let mut table = toml::Table::try_from(config).expect("a config serialises");
+    table.insert("train".into(), toml::Value::Table(toml::Table::try_from(train_cfg).expect("serialises")));
+    toml::to_string(&table).expect("a table serialises")
+}
+
+/// Run `train`.
+pub fn run(args: TrainArgs) -> anyhow::Result<()> {
+    let (config, train_cfg) = resolve(&args)?;
+    let tissue = config.tissue.build()?;
+    let mut env = KinematicEnv::new(config.task.clone(), tissue).with_randomization(config.randomization.clone());
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    let resume = match &args.resume {
+        None => None,
+        Some(dir) => {
+            let obs_dim = crate::env::Env::obs_dim(&env);
+            let mut agent = Ddpg::new(obs_dim, train_cfg.agent.clone(), &mut ChaCha8Rng::seed_from_u64(args.seed));
+            load_into(&mut agent, &dir.join("agent.safetensors"))?;
+            Some(agent)
+        }
+    };
+    let mut progress = Progress::new(train_cfg.max_episodes);
+    let outcome = train(&mut env, &train_cfg, args.seed, resume, &mut progress);
+    drop(progress);
+    write(&args.out, &config, &train_cfg, &outcome)?;
+    println!("{}", serde_json::to_string(&outcome.summary)?);
+    Ok(())
+}
+
+/// Write a run's files to `dir`.
+pub fn write(dir: &Path, config: &Config, train_cfg: &TrainConfig, outcome: &crate::train::Outcome) -> anyhow::Result<()> {
+    save(outcome.kept(), &dir.join("agent.safetensors"))?;
+    if let Some(saved) = &outcome.saved {
+        save(saved, &dir.join("saved_agent.safetensors"))?;
+    }
+    let io = |p: PathBuf| move |e| anyhow::Error::new(e).context(format!("writing {}", p.display()));
+    let path = dir.join("config.toml");
+    write_atomic(&path, config_toml(config, train_cfg).as_bytes()).map_err(io(path.clone()))?;
+    let path = dir.join("summary.json");
+    write_atomic(&path, serde_json::to_string_pretty(&outcome.summary)?.as_bytes()).map_err(io(path.clone()))?;
+    Ok(())
+}

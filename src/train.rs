@@ -1,0 +1,518 @@
+//! The training loop: collect, store, sample, critic update, actor update,
+//! soft target update, log; with the seed's Table 3 options (episodes, steps,
+//! averaging window, stop and save criteria) and periodic greedy evaluation
+//! on the true cost `J`, keeping the best agent. Everything random is drawn
+//! from one seed. Logging and checkpoints stay outside: the loop reports to
+//! an [`Observer`].
+
+use std::collections::VecDeque;
+use std::time::Instant;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::agent::{
+    ActorArch, ActorOutput, AdamConfig, Batch, CriticArch, Ddpg, DdpgConfig, Noise, NoiseConfig, NoiseKind, Policy,
+    ReplayBuffer,
+};
+use crate::control::{rollout, Eq1};
+use crate::env::{Env, KinematicEnv, Obs};
+use crate::task::Preset;
+
+/// Training settings (the seed's Table 3 plus what a modern loop needs).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainConfig {
+    /// Table 3 "Maximum Episodes". Default 5000.
+    pub max_episodes: usize,
+    /// Table 3 "Maximum Steps Per Episode" (the task's horizon also ends an
+    /// episode). Default 200.
+    pub max_steps_per_episode: usize,
+    /// Table 3 "Score Averaging Window Length", episodes. Default 250.
+    pub score_window: usize,
+    /// Table 3 stop criterion: stop when the windowed average episode reward
+    /// is at least this. Default `None` (the seed's: -1e-3).
+    pub stop_average_reward: Option<f64>,
+    /// Table 3 save criterion: keep the agent of an episode whose reward is at
+    /// least this (the best such). Default `None` (the seed's: -0.3605).
+    pub save_episode_reward: Option<f64>,
+    /// Uniformly random actions for this many first environment steps. Default 1000.
+    pub warmup_steps: usize,
+    /// Gradient steps per environment step (once the buffer holds a batch). Default 1.
+    pub updates_per_step: usize,
+    /// Replay capacity, transitions. Default 100 000.
+    pub replay_capacity: usize,
+    /// Greedy evaluation on the true `J` every this many episodes (0: never). Default 10.
+    pub eval_every_episodes: usize,
+    /// Evaluation targets, m; empty evaluates one episode of the task's own
+    /// target draw (seed 0). Default empty.
+    pub eval_targets_m: Vec<f64>,
+    /// Stop once an evaluation succeeds everywhere with mean `J/J_eq1` at most
+    /// this. Default `None`.
+    pub stop_eval_j_ratio: Option<f64>,
+    /// Stop after this many environment steps. Default `None`.
+    pub max_env_steps: Option<u64>,
+    /// Exploration noise, in action ranges.
+    pub noise: NoiseConfig,
+    /// The agent.
+    pub agent: DdpgConfig,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            max_episodes: 5000,
+            max_steps_per_episode: 200,
+            score_window: 250,
+            stop_average_reward: None,
+            save_episode_reward: None,
+            warmup_steps: 1000,
+            updates_per_step: 1,
+            replay_capacity: 100_000,
+            eval_every_episodes: 10,
+            eval_targets_m: Vec::new(),
+            stop_eval_j_ratio: None,
+            max_env_steps: None,
+            noise: NoiseConfig::default(),
+            agent: DdpgConfig::default(),
+        }
+    }
+}
+
+impl TrainConfig {
+    /// The tuned settings of a preset. `paper` is the seed's setup (Table 3
+    /// criteria, its networks, MATLAB's OU noise and discount); `variational`,
+    /// `goal` and `robust` use the settings measured to reach the Eq. 1 cost
+    /// fastest (see the crate README).
+    pub fn preset(preset: Preset) -> Self {
+        match preset {
+            Preset::Paper => Self {
+                stop_average_reward: Some(-1e-3),
+                save_episode_reward: Some(-0.3605),
+                warmup_steps: 0,
+                replay_capacity: 10_000,
+                eval_every_episodes: 50,
+                noise: NoiseConfig {
+                    kind: NoiseKind::OrnsteinUhlenbeck,
+                    sigma: 0.3,
+                    theta: 0.15,
+                    ..NoiseConfig::default()
+                },
+                agent: DdpgConfig {
+                    actor_adam: AdamConfig { lr: 1e-3, ..AdamConfig::default() },
+                    critic_adam: AdamConfig { lr: 1e-3, ..AdamConfig::default() },
+                    gamma: 0.99,
+                    tau: 1e-3,
+                    ..DdpgConfig::default()
+                },
+                ..Self::default()
+            },
+            Preset::Variational => Self::tuned(),
+            Preset::Goal | Preset::Robust => Self {
+                eval_targets_m: vec![0.005, 0.0075, 0.010, 0.0125, 0.015],
+                ..Self::tuned()
+            },
+        }
+    }
+
+    fn tuned() -> Self {
+        Self {
+            max_episodes: 1000,
+            warmup_steps: 1000,
+            eval_every_episodes: 5,
+            stop_eval_j_ratio: Some(1.01),
+            noise: NoiseConfig { kind: NoiseKind::Gaussian, sigma: 0.1, ..NoiseConfig::default() },
+            agent: DdpgConfig {
+                actor: ActorArch { hidden: vec![32, 32], output: ActorOutput::TanhScaled },
+                critic: CriticArch { hidden: 32 },
+                gamma: 0.9,
+                tau: 0.01,
+                ..DdpgConfig::default()
+            },
+            ..Self::default()
+        }
+    }
+}
+
+/// One finished training episode, as the observer sees it.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct EpisodeLog {
+    /// Episode index, from 0.
+    pub episode: usize,
+    /// Environment steps so far.
+    pub env_steps: u64,
+    /// This episode's (exploring) undiscounted reward.
+    pub reward: f64,
+    /// Mean reward over the last `score_window` episodes.
+    pub average_reward: f64,
+    /// Steps in this episode.
+    pub steps: usize,
+    /// Mean critic loss over this episode's gradient steps, if any.
+    pub critic_loss: Option<f64>,
+}
+
+/// One greedy evaluation on the true cost.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct EvalLog {
+    /// Episode after which it ran.
+    pub episode: usize,
+    /// Environment steps so far.
+    pub env_steps: u64,
+    /// Mean `J` over the evaluation targets.
+    #[serde(rename = "J")]
+    pub j: f64,
+    /// Mean `J` of the Eq. 1 law on the same episodes.
+    #[serde(rename = "J_eq1")]
+    pub j_eq1: f64,
+    /// Mean of the per-episode ratios `J / J_eq1`.
+    #[serde(rename = "J_ratio")]
+    pub j_ratio: f64,
+    /// Every evaluation episode succeeded.
+    pub success: bool,
+    /// Final displacement of the first evaluation episode, m.
+    pub x_end: f64,
+    /// Wall time since training started, s.
+    pub wall_s: f64,
+    /// This evaluation is the best so far (kept).
+    pub best: bool,
+}
+
+/// Hooks the loop calls; the default methods do nothing.
+pub trait Observer {
+    /// After every episode.
+    fn on_episode(&mut self, _log: &EpisodeLog) {}
+    /// After every evaluation.
+    fn on_eval(&mut self, _log: &EvalLog) {}
+}
+
+/// An observer that ignores everything.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Quiet;
+
+impl Observer for Quiet {}
+
+impl<A: Observer, B: Observer> Observer for (A, B) {
+    fn on_episode(&mut self, log: &EpisodeLog) {
+        self.0.on_episode(log);
+        self.1.on_episode(log);
+    }
+    fn on_eval(&mut self, log: &EvalLog) {
+        self.0.on_eval(log);
+        self.1.on_eval(log);
+    }
+}
+
+/// An `indicatif` progress bar (episode, average reward, best `J/J_eq1`); it
+/// draws nothing when stderr is not a terminal.
+pub struct Progress {
+    bar: indicatif::ProgressBar,
+    best: Option<f64>,
+}
+
+impl Progress {
+    /// A bar over `max_episodes`.
+    pub fn new(max_episodes: usize) -> Self {
+        let bar = indicatif::ProgressBar::new(max_episodes as u64);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:30}] ep {pos}/{len} {msg}")
+                .expect("valid template"),
+        );
+        Self { bar, best: None }
+    }
+}
+
+impl Observer for Progress {
+    fn on_episode(&mut self, log: &EpisodeLog) {
+        self.bar.set_position(log.episode as u64 + 1);
+        let best = self.best.map_or("-".into(), |b| format!("{b:.4}"));
+        self.bar.set_message(format!("avg reward {:.4}  best J/J_eq1 {best}", log.average_reward));
+    }
+    fn on_eval(&mut self, log: &EvalLog) {
+        if log.success {
+            self.best = Some(self.best.map_or(log.j_ratio, |b: f64| b.min(log.j_ratio)));
+        }
+    }
+}
+
+impl Drop for Progress {
+    fn drop(&mut self) {
+        self.bar.finish_and_clear();
+    }
+}
+
+/// Why training stopped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StopReason {
+    /// `max_episodes` reached.
+    MaxEpisodes,
+    /// `max_env_steps` reached.
+    MaxEnvSteps,
+    /// Table 3's average-reward criterion met.
+    AverageReward,
+    /// The evaluation `J/J_eq1` criterion met.
+    EvalJRatio,
+}
+
+/// Counters and results of a run (`summary.json`).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Summary {
+    /// Episodes run.
+    pub episodes: usize,
+    /// Environment steps taken.
+    pub env_steps: u64,
+    /// Gradient steps taken.
+    pub gradient_steps: u64,
+    /// Wall time, s.
+    pub wall_s: f64,
+    /// Environment steps per second of wall time (updates included).
+    pub env_steps_per_s: f64,
+    /// Best exploring episode reward.
+    pub best_episode_reward: f64,
+    /// Episode of the best episode reward.
+    pub best_episode: usize,
+    /// Last windowed average reward.
+    pub final_average_reward: f64,
+    /// Why it stopped.
+    pub stopped_by: StopReason,
+    /// The kept agent's evaluation (best by evaluation), if any ran.
+    pub eval: Option<EvalLog>,
+    /// Wall time to the first evaluation that met `stop_eval_j_ratio`, s.
+    pub wall_s_to_target: Option<f64>,
+    /// Episode reward of the agent kept by the save criterion, if it fired.
+    pub saved_episode_reward: Option<f64>,
+}
+
+/// What training produced.
+#[derive(Clone, Debug)]
+pub struct Outcome {
+    /// The agent at the end.
+    pub last: Ddpg,
+    /// The agent of the best evaluation (successful, lowest `J/J_eq1`).
+    pub best: Option<Ddpg>,
+    /// The agent of the best episode meeting the save criterion.
+    pub saved: Option<Ddpg>,
+    /// Counters and results.
+    pub summary: Summary,
+}
+
+impl Outcome {
+    /// The agent to keep: best by evaluation, else the saved one, else the last.
+    pub fn kept(&self) -> &Ddpg {
+        self.best.as_ref().or(self.saved.as_ref()).unwrap_or(&self.last)
+    }
+}
+
+/// Greedy evaluation of `agent` on `targets_m` (or the task's own draw).
+pub fn evaluate<E: ResetTo + ?Sized>(env: &mut E, agent: &Ddpg, targets_m: &[f64]) -> (f64, f64, f64, bool, f64) {
+    let mut policy = Policy::new(agent.actor.clone(), env.action_bounds_m_s());
+    let task = env.task().clone();
+    let mut eq1 = Eq1::for_task(&task);
+    let runs: Vec<_> = if targets_m.is_empty() {
+        vec![(rollout(env, &mut policy, 0), rollout(env, &mut eq1, 0))]
+    } else {
+        targets_m
+            .iter()
+            .map(|&x_d| {
+                let mut fixed = FixedTarget { env: &mut *env, x_d_m: x_d };
+                (rollout(&mut fixed, &mut policy, 0), rollout(&mut fixed, &mut eq1, 0))
+            })
+            .collect()
+    };
+    let n = runs.len() as f64;
+    let j = runs.iter().map(|(r, _)| r.j).sum::<f64>() / n;
+    let j_eq1 = runs.iter().map(|(_, e)| e.j).sum::<f64>() / n;
+    let ratio = runs.iter().map(|(r, e)| r.j / e.j).sum::<f64>() / n;
+    let success = runs.iter().all(|(r, _)| r.success);
+    (j, j_eq1, ratio, success, runs[0].0.x_end_m)
+}
+
+/// An environment that can start an episode at a chosen target (the
+/// evaluation of a `goal` agent at fixed depths needs it).
+pub trait ResetTo: Env {
+    /// Start an episode aimed at `x_d_m`, m; `seed` fixes any other draw.
+    fn reset_to_target(&mut self, x_d_m: f64, seed: u64) -> Obs;
+}
+
+impl ResetTo for KinematicEnv {
+    fn reset_to_target(&mut self, x_d_m: f64, seed: u64) -> Obs {
+        self.reset_to(x_d_m, seed)
+    }
+}
+
+/// An environment whose every reset aims at one target.
+struct FixedTarget<'a, E: ResetTo + ?Sized> {
+    env: &'a mut E,
+    x_d_m: f64,
+}
+
+impl<E: ResetTo + ?Sized> Env for FixedTarget<'_, E> {
+    fn task(&self) -> &crate::task::Task {
+        self.env.task()
+    }
+    fn obs_dim(&self) -> usize {
+        self.env.obs_dim()
+    }
+    fn action_bounds_m_s(&self) -> (f64, f64) {
+        self.env.action_bounds_m_s()
+    }
+    fn reset(&mut self, seed: u64) -> Obs {
+        self.env.reset_to_target(self.x_d_m, seed)
+    }
+    fn step(&mut self, action_m_s: f64) -> crate::env::Step {
+        self.env.step(action_m_s)
+    }
+    fn x_d_m(&self) -> f64 {
+        self.env.x_d_m()
+    }
+    fn core(&self) -> &crate::env::EpisodeCore {
+        self.env.core()
+    }
+    fn tissue(&self) -> Option<&crate::tissue::Tissue> {
+        self.env.tissue()
+    }
+}
+
+/// Train a fresh agent (or continue `resume`) on `env`, all randomness from `seed`.
+pub fn train<E: ResetTo + ?Sized>(
+    env: &mut E,
+    cfg: &TrainConfig,
+    seed: u64,
+    resume: Option<Ddpg>,
+    observer: &mut dyn Observer,
+) -> Outcome {
+    let start = Instant::now();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let obs_dim = env.obs_dim();
+    let (lo, hi) = env.action_bounds_m_s();
+    let ts = env.task().ts_s;
+    let mut agent = resume.unwrap_or_else(|| Ddpg::new(obs_dim, cfg.agent.clone(), &mut rng));
+    let mut replay = ReplayBuffer::new(cfg.replay_capacity, obs_dim);
+    let mut batch = Batch::new(cfg.agent.batch_size, obs_dim);
+    let mut noise = Noise::new(cfg.noise.clone());
+    let mut window: VecDeque<f64> = VecDeque::with_capacity(cfg.score_window.max(1));
+    let (mut env_steps, mut best_reward, mut best_episode) = (0u64, f64::NEG_INFINITY, 0);
+    let (mut best, mut best_ratio, mut best_eval) = (None, f64::INFINITY, None);
+    let (mut saved, mut saved_reward) = (None::<Ddpg>, None::<f64>);
+    let mut wall_s_to_target = None;
+    let mut stopped_by = StopReason::MaxEpisodes;
+    let mut episodes = 0;
+    let mut average = f64::NEG_INFINITY;
+
+    'episodes: for episode in 0..cfg.max_episodes {
+        let mut obs = env.reset(rng.random());
+        noise.reset();
+        let (mut ep_reward, mut steps, mut loss_sum, mut n_updates) = (0.0, 0, 0.0, 0);
+        for _ in 0..cfg.max_steps_per_episode {
+            // Collect: random during warm-up, then the actor plus noise.
+            let a = if (env_steps as usize) < cfg.warmup_steps {
+                rng.random::<f64>()
+            } else {
+                (agent.act(obs.features()) + noise.sample(&mut rng, ts)).clamp(0.0, 1.0)
+            };
+            let step = env.step(lo + a * (hi - lo));
+            // Store; only termination masks the bootstrap.
+            replay.push(obs.features(), a, step.reward, step.obs.features(), step.terminated);
+            env_steps += 1;
+            steps += 1;
+            ep_reward += step.reward;
+            // Sample and update: critic, (delayed) actor, soft targets.
+            if replay.len() >= cfg.agent.batch_size && env_steps as usize >= cfg.warmup_steps {
+                for _ in 0..cfg.updates_per_step {
+                    replay.sample_into(&mut rng, &mut batch);
+                    loss_sum += agent.update(&batch, &mut rng).critic_loss;
+                    n_updates += 1;
+                }
+            }
+            obs = step.obs;
+            if step.terminated || step.truncated {
+                break;
+            }
+        }
+        episodes = episode + 1;
+
+        // Log: Table 3's windowed average, save criterion.
+        if window.len() == cfg.score_window.max(1) {
+            window.pop_front();
+        }
+        window.push_back(ep_reward);
+        average = window.iter().sum::<f64>() / window.len() as f64;
+        if ep_reward > best_reward {
+            (best_reward, best_episode) = (ep_reward, episode);
+        }
+        if let Some(threshold) = cfg.save_episode_reward {
+            if ep_reward >= threshold && saved_reward.is_none_or(|s| ep_reward > s) {
+                saved = Some(agent.clone());
+                saved_reward = Some(ep_reward);
+            }
+        }
+        observer.on_episode(&EpisodeLog {
+            episode,
+            env_steps,
+            reward: ep_reward,
+            average_reward: average,
+            steps,
+            critic_loss: (n_updates > 0).then(|| loss_sum / n_updates as f64),
+        });
+
+        // Evaluate greedily on the true cost; keep the best agent.
+        let mut target_met = false;
+        if cfg.eval_every_episodes > 0 && (episode + 1) % cfg.eval_every_episodes == 0 {
+            let (j, j_eq1, j_ratio, success, x_end) = evaluate(env, &agent, &cfg.eval_targets_m);
+            let is_best = success && j_ratio < best_ratio;
+            let log = EvalLog {
+                episode,
+                env_steps,
+                j,
+                j_eq1,
+                j_ratio,
+                success,
+                x_end,
+                wall_s: start.elapsed().as_secs_f64(),
+                best: is_best,
+            };
+            observer.on_eval(&log);
+            if is_best {
+                best_ratio = j_ratio;
+                best = Some(agent.clone());
+                best_eval = Some(log.clone());
+            }
+            target_met = success && cfg.stop_eval_j_ratio.is_some_and(|t| j_ratio <= t);
+            if target_met && wall_s_to_target.is_none() {
+                wall_s_to_target = Some(log.wall_s);
+            }
+        }
+
+        // Stop criteria.
+        if target_met {
+            stopped_by = StopReason::EvalJRatio;
+            break 'episodes;
+        }
+        if cfg.stop_average_reward.is_some_and(|t| average >= t) {
+            stopped_by = StopReason::AverageReward;
+            break 'episodes;
+        }
+        if cfg.max_env_steps.is_some_and(|m| env_steps >= m) {
+            stopped_by = StopReason::MaxEnvSteps;
+            break 'episodes;
+        }
+    }
+
+    let wall_s = start.elapsed().as_secs_f64();
+    let summary = Summary {
+        episodes,
+        env_steps,
+        gradient_steps: agent.gradient_steps,
+        wall_s,
+        env_steps_per_s: env_steps as f64 / wall_s.max(1e-9),
+        best_episode_reward: best_reward,
+        best_episode,
+        final_average_reward: average,
+        stopped_by,
+        eval: best_eval,
+        wall_s_to_target,
+        saved_episode_reward: saved_reward,
+    };
+    Outcome { last: agent, best, saved, summary }
+}
