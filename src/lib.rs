@@ -2,6 +2,7 @@
 #![warn(missing_docs)]
 
 pub mod arm;
+pub mod agent;
 pub mod cli;
 pub mod config;
 pub mod control;
@@ -12,5 +13,6 @@ pub mod record;
 pub mod safety;
 pub mod task;
 pub mod tissue;
+pub mod train;
 
 pub use error::{Error, Result};

@@ -3,6 +3,7 @@
 mod eval;
 mod optimum;
 mod urdf_info;
+mod train;
 
 use std::path::PathBuf;
 
@@ -30,6 +31,8 @@ pub enum Command {
     Optimum(optimum::OptimumArgs),
     /// Show the links, joints and blade pose the co-simulation reads from a URDF.
     UrdfInfo(urdf_info::UrdfInfoArgs),
+    /// Train a DDPG agent on a preset.
+    Train(train::TrainArgs),
 }
 
 /// Options every task-running subcommand shares.
@@ -67,5 +70,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Eval(args) => eval::run(args),
         Command::Optimum(args) => optimum::run(args),
         Command::UrdfInfo(args) => urdf_info::run(args),
+        Command::Train(args) => train::run(args),
     }
 }
