@@ -54,6 +54,12 @@ pub enum Error {
         /// The name given.
         name: String,
     },
+    /// The arm description or co-simulation settings.
+    #[error(transparent)]
+    Arm(#[from] crate::arm::ArmError),
+    /// A checkpoint file.
+    #[error(transparent)]
+    Checkpoint(#[from] crate::agent::CheckpointError),
 }
 
 /// Shorthand for library results.

@@ -14,5 +14,6 @@ pub mod safety;
 pub mod task;
 pub mod tissue;
 pub mod train;
+pub mod train_arm;
 
 pub use error::{Error, Result};

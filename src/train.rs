@@ -53,6 +53,9 @@ pub struct TrainConfig {
     pub stop_eval_j_ratio: Option<f64>,
     /// Stop after this many environment steps. Default `None`.
     pub max_env_steps: Option<u64>,
+    /// Hand the agent to the observer's checkpoint hook every this many
+    /// episodes (0: never). Default 25.
+    pub checkpoint_every_episodes: usize,
     /// Exploration noise, in action ranges.
     pub noise: NoiseConfig,
     /// The agent.
@@ -74,6 +77,7 @@ impl Default for TrainConfig {
             eval_targets_m: Vec::new(),
             stop_eval_j_ratio: None,
             max_env_steps: None,
+            checkpoint_every_episodes: 25,
             noise: NoiseConfig::default(),
             agent: DdpgConfig::default(),
         }
@@ -184,6 +188,25 @@ pub trait Observer {
     fn on_episode(&mut self, _log: &EpisodeLog) {}
     /// After every evaluation.
     fn on_eval(&mut self, _log: &EvalLog) {}
+    /// A new best agent by evaluation (the one `Outcome::kept` returns).
+    fn on_best(&mut self, _agent: &Ddpg, _log: &EvalLog) {}
+    /// Every `checkpoint_every_episodes` episodes: the agent as it is.
+    fn on_checkpoint(&mut self, _agent: &Ddpg, _episodes: usize) {}
+}
+
+impl<T: Observer + ?Sized> Observer for &mut T {
+    fn on_episode(&mut self, log: &EpisodeLog) {
+        (**self).on_episode(log);
+    }
+    fn on_eval(&mut self, log: &EvalLog) {
+        (**self).on_eval(log);
+    }
+    fn on_best(&mut self, agent: &Ddpg, log: &EvalLog) {
+        (**self).on_best(agent, log);
+    }
+    fn on_checkpoint(&mut self, agent: &Ddpg, episodes: usize) {
+        (**self).on_checkpoint(agent, episodes);
+    }
 }
 
 /// An observer that ignores everything.
@@ -200,6 +223,14 @@ impl<A: Observer, B: Observer> Observer for (A, B) {
     fn on_eval(&mut self, log: &EvalLog) {
         self.0.on_eval(log);
         self.1.on_eval(log);
+    }
+    fn on_best(&mut self, agent: &Ddpg, log: &EvalLog) {
+        self.0.on_best(agent, log);
+        self.1.on_best(agent, log);
+    }
+    fn on_checkpoint(&mut self, agent: &Ddpg, episodes: usize) {
+        self.0.on_checkpoint(agent, episodes);
+        self.1.on_checkpoint(agent, episodes);
     }
 }
 
@@ -282,6 +313,9 @@ pub struct Summary {
     pub wall_s_to_target: Option<f64>,
     /// Episode reward of the agent kept by the save criterion, if it fired.
     pub saved_episode_reward: Option<f64>,
+    /// Episodes the watchdog ended with a physics fault: their last
+    /// transition is not stored and their reward is not averaged.
+    pub faulted_episodes: usize,
 }
 
 /// What training produced.
@@ -341,6 +375,13 @@ impl ResetTo for KinematicEnv {
     }
 }
 
+impl ResetTo for crate::env::ArmEnv {
+    fn reset_to_target(&mut self, x_d_m: f64, seed: u64) -> Obs {
+        self.reset_to(x_d_m, seed)
+    }
+}
+
+
 /// An environment whose every reset aims at one target.
 struct FixedTarget<'a, E: ResetTo + ?Sized> {
     env: &'a mut E,
@@ -399,11 +440,13 @@ pub fn train<E: ResetTo + ?Sized>(
     let mut stopped_by = StopReason::MaxEpisodes;
     let mut episodes = 0;
     let mut average = f64::NEG_INFINITY;
+    let mut faulted_episodes = 0;
 
     'episodes: for episode in 0..cfg.max_episodes {
         let mut obs = env.reset(rng.random());
         noise.reset();
         let (mut ep_reward, mut steps, mut loss_sum, mut n_updates) = (0.0, 0, 0.0, 0);
+        let mut faulted = false;
         for _ in 0..cfg.max_steps_per_episode {
             // Collect: random during warm-up, then the actor plus noise.
             let a = if (env_steps as usize) < cfg.warmup_steps {
@@ -412,6 +455,11 @@ pub fn train<E: ResetTo + ?Sized>(
                 (agent.act(obs.features()) + noise.sample(&mut rng, ts)).clamp(0.0, 1.0)
             };
             let step = env.step(lo + a * (hi - lo));
+            if matches!(step.info.fault, Some(crate::env::Fault::PhysicsBlowUp(_))) {
+                faulted = true;
+                env_steps += 1;
+                break;
+            }
             // Store; only termination masks the bootstrap.
             replay.push(obs.features(), a, step.reward, step.obs.features(), step.terminated);
             env_steps += 1;
@@ -431,6 +479,10 @@ pub fn train<E: ResetTo + ?Sized>(
             }
         }
         episodes = episode + 1;
+        if faulted {
+            faulted_episodes += 1;
+            continue 'episodes;
+        }
 
         // Log: Table 3's windowed average, save criterion.
         if window.len() == cfg.score_window.max(1) {
@@ -474,6 +526,7 @@ pub fn train<E: ResetTo + ?Sized>(
             };
             observer.on_eval(&log);
             if is_best {
+                observer.on_best(&agent, &log);
                 best_ratio = j_ratio;
                 best = Some(agent.clone());
                 best_eval = Some(log.clone());
@@ -482,6 +535,10 @@ pub fn train<E: ResetTo + ?Sized>(
             if target_met && wall_s_to_target.is_none() {
                 wall_s_to_target = Some(log.wall_s);
             }
+        }
+
+        if cfg.checkpoint_every_episodes > 0 && episodes % cfg.checkpoint_every_episodes == 0 {
+            observer.on_checkpoint(&agent, episodes);
         }
 
         // Stop criteria.
@@ -513,6 +570,7 @@ pub fn train<E: ResetTo + ?Sized>(
         eval: best_eval,
         wall_s_to_target,
         saved_episode_reward: saved_reward,
+        faulted_episodes,
     };
     Outcome { last: agent, best, saved, summary }
 }

@@ -53,3 +53,111 @@ fn default_physics_settings_match_a_2_khz_4_iteration_reference() {
     println!("J default {:.6e} reference (2 kHz, 4 it) {:.6e}: {:+.4}%", d.j, r.j, rel * 100.0);
     assert!(rel.abs() < 0.005, "default settings off the reference by {rel}");
 }
+
+/// A policy that always commands one value.
+struct Hostile(f64);
+
+impl neuroretract::control::Controller for Hostile {
+    fn act(&mut self, _obs: &neuroretract::env::Obs) -> f64 {
+        self.0
+    }
+}
+
+/// Cycles through every hostile command.
+struct Chaos(usize);
+
+impl neuroretract::control::Controller for Chaos {
+    fn act(&mut self, _obs: &neuroretract::env::Obs) -> f64 {
+        self.0 += 1;
+        [f64::NAN, -1.0, 1e9, f64::INFINITY, 0.05, f64::NEG_INFINITY][self.0 % 6]
+    }
+}
+
+/// The shield's stated tolerance on the pressure limit in the arm: the
+/// blade needs a few milliseconds to stop, and the force it senses is the
+/// contact's, not the law's.
+const ARM_PRESSURE_TOLERANCE: f64 = 0.05;
+
+#[test]
+fn worst_case_policies_through_the_arm_never_pass_the_limits() {
+    use neuroretract::task::{Target, Task};
+    use neuroretract::tissue::{ParameterSet, Tissue, TissueLaw};
+    // Rashid 2013 tissue passes 20 mmHg near 9.5 mm; aim at 18 mm.
+    let task = Task {
+        target: Target::Fixed { x_d_m: 0.018 },
+        ..Task::preset(Preset::Variational)
+    };
+    let tissue = Tissue {
+        law: TissueLaw::Ogden(ParameterSet::Rashid2013.ogden()),
+        ..Tissue::default()
+    };
+    let limit = task.pressure_limit_pa;
+    let mut env = ArmEnv::new(
+        task.clone(),
+        tissue,
+        ArmModel::default_arm(),
+        ArmParams::default(),
+    )
+    .expect("arm env");
+    let policies: Vec<(&str, Box<dyn neuroretract::control::Controller>)> = vec![
+        ("full speed", Box::new(Hostile(0.05))),
+        ("huge", Box::new(Hostile(1e9))),
+        ("NaN", Box::new(Hostile(f64::NAN))),
+        ("negative", Box::new(Hostile(-0.05))),
+        ("chaos", Box::new(Chaos(0))),
+    ];
+    for (name, mut policy) in policies {
+        let r = rollout(&mut env, policy.as_mut(), 0);
+        assert!(!r.faulted, "{name}: watchdog fired");
+        for s in &r.steps {
+            assert!(
+                s.x_m.is_finite() && s.force_n.is_finite() && s.reward.is_finite(),
+                "{name}"
+            );
+            assert!(s.x_m <= task.deformation_limit_m + 1e-4, "{name}: x {}", s.x_m);
+            assert!(s.v_cmd_m_s >= 0.0 && s.v_cmd_m_s <= task.v_max_m_s, "{name}");
+        }
+        println!(
+            "{name}: peak {:.3} mmHg (limit {:.1}), interventions {}, NaN actions {}",
+            r.peak_pressure_pa / neuroretract::tissue::PA_PER_MMHG,
+            limit / neuroretract::tissue::PA_PER_MMHG,
+            r.interventions,
+            r.nan_actions
+        );
+        assert!(
+            r.peak_pressure_pa <= limit * (1.0 + ARM_PRESSURE_TOLERANCE),
+            "{name}: {} Pa against the {limit} Pa limit",
+            r.peak_pressure_pa
+        );
+        let ws = env.world().limits().to_vec();
+        let (q, _) = env.world().joint_state();
+        for (qi, l) in q.iter().zip(&ws) {
+            assert!(*qi >= l.lower - 1e-3 && *qi <= l.upper + 1e-3, "{name}: joint {qi}");
+        }
+    }
+}
+
+#[test]
+fn randomised_arm_episodes_stay_finite_and_below_the_pressure_limit() {
+    let mut c = Config::preset(Preset::Robust);
+    c.randomization.enabled = true;
+    let mut env = ArmEnv::new(
+        c.task.clone(),
+        c.tissue.build().unwrap(),
+        ArmModel::default_arm(),
+        ArmParams::default(),
+    )
+    .unwrap()
+    .with_randomization(c.randomization.clone());
+    let limit = c.task.pressure_limit_pa;
+    for seed in 0..4 {
+        let r = rollout(&mut env, &mut Eq1::for_task(&c.task), seed);
+        assert!(!r.faulted && r.nan_actions == 0, "seed {seed}");
+        assert!(r.steps.iter().all(|s| s.x_m.is_finite() && s.force_n.is_finite()));
+        assert!(
+            r.peak_pressure_pa <= limit * (1.0 + ARM_PRESSURE_TOLERANCE),
+            "seed {seed}: {} Pa",
+            r.peak_pressure_pa
+        );
+    }
+}

@@ -18,6 +18,8 @@ pub enum ControllerKind {
     Eq1,
     /// Constant speed (`--speed`), stopping at the target.
     Constant,
+    /// A trained agent (`--agent DIR`, its `agent.safetensors`).
+    Agent,
 }
 
 /// Which environment to run in.
@@ -44,6 +46,9 @@ pub struct EvalArgs {
     /// Speed of the constant controller, m/s (default: the task's v_max).
     #[arg(long = "speed")]
     pub speed_m_s: Option<f64>,
+    /// Run folder (or `.safetensors` file) of the agent for `--controller agent`.
+    #[arg(long)]
+    pub agent: Option<std::path::PathBuf>,
     /// Arm URDF for `--env arm` (default: the project's `urdf/retractor_arm.urdf`).
     #[arg(long)]
     pub urdf: Option<std::path::PathBuf>,
@@ -176,6 +181,35 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
                 ts_s: config.task.ts_s,
             })
         }
+        ControllerKind::Agent => {
+            let Some(dir) = &args.agent else {
+                return Err(crate::Error::Invalid {
+                    field: "--agent".into(),
+                    value: "(missing)".into(),
+                    reason: "--controller agent needs --agent DIR (a run folder)".into(),
+                }
+                .into());
+            };
+            let path = if dir.is_dir() {
+                dir.join("agent.safetensors")
+            } else {
+                dir.clone()
+            };
+            let actor = crate::agent::checkpoint::load_actor(&path)?;
+            if actor.obs_dim() != env.obs_dim() {
+                return Err(crate::Error::Invalid {
+                    field: format!("{}: actor input", path.display()),
+                    value: actor.obs_dim().to_string(),
+                    reason: format!(
+                        "the {} task observes {} features (was the agent trained on another preset?)",
+                        config.preset.name(),
+                        env.obs_dim()
+                    ),
+                }
+                .into());
+            }
+            Box::new(crate::agent::Policy::new(actor, env.action_bounds_m_s()))
+        }
     };
     let results = evaluate(
         env.as_mut(),
@@ -188,6 +222,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         let label = match args.controller {
             ControllerKind::Eq1 => "Eq. 1",
             ControllerKind::Constant => "constant speed",
+            ControllerKind::Agent => "agent",
         };
         record(sink, &config, &results, label)?;
     }

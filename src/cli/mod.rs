@@ -1,9 +1,9 @@
 //! The `neuroretract` command line: one file per subcommand.
 
-mod eval;
-mod optimum;
-mod urdf_info;
-mod train;
+pub mod eval;
+pub mod optimum;
+pub mod urdf_info;
+pub mod train;
 
 use std::path::PathBuf;
 

@@ -13,7 +13,7 @@ use crate::config::Config;
 use crate::env::KinematicEnv;
 use crate::error::Error;
 use crate::task::{Preset, Target};
-use crate::train::{train, Progress, TrainConfig};
+use crate::train::{train, Observer, Progress, TrainConfig};
 
 /// Options of `train`.
 #[derive(Debug, clap::Args)]
@@ -37,9 +37,59 @@ pub struct TrainArgs {
     /// Override the maximum number of episodes.
     #[arg(long)]
     pub max_episodes: Option<usize>,
-    /// Continue from the `agent.safetensors` in this folder.
+    /// Continue from the checkpoint in this folder (`last.safetensors`, the
+    /// periodic one, else `agent.safetensors`).
     #[arg(long)]
     pub resume: Option<PathBuf>,
+    /// Overwrite an existing run in `--out`.
+    #[arg(long)]
+    pub force: bool,
+    /// Where to record the training curves and the kept agent's greedy
+    /// episode against Eq. 1 (default: `OUT/recording.rrd`).
+    #[command(flatten)]
+    pub sink: crate::record::SinkArgs,
+}
+
+/// Writes checkpoints as training goes: `agent.safetensors` at every new
+/// best evaluation, `last.safetensors` periodically. Each write is atomic
+/// (temporary file, then rename), so a killed run leaves loadable files.
+struct Checkpoints {
+    dir: PathBuf,
+    error: Option<String>,
+    curve: Vec<crate::record::TrainingPoint>,
+}
+
+impl Checkpoints {
+    fn keep(&mut self, agent: &Ddpg, name: &str) {
+        if self.error.is_none() {
+            if let Err(e) = save(agent, &self.dir.join(name)) {
+                self.error = Some(e.to_string());
+            }
+        }
+    }
+}
+
+impl Observer for Checkpoints {
+    fn on_episode(&mut self, log: &crate::train::EpisodeLog) {
+        self.curve.push(crate::record::TrainingPoint {
+            episode: log.episode as u64,
+            episode_reward: log.reward,
+            average_reward: log.average_reward,
+            eval_j_ratio: None,
+            critic_loss: log.critic_loss,
+        });
+    }
+    fn on_eval(&mut self, log: &crate::train::EvalLog) {
+        if let Some(p) = self.curve.last_mut() {
+            p.eval_j_ratio = Some(log.j_ratio);
+        }
+    }
+    fn on_best(&mut self, agent: &Ddpg, _log: &crate::train::EvalLog) {
+        self.keep(agent, "agent.safetensors");
+    }
+    fn on_checkpoint(&mut self, agent: &Ddpg, _episodes: usize) {
+        self.keep(agent, "last.safetensors");
+    }
 }
 
 /// Patch `base` with `user` key by key (unknown keys surface when the result
@@ -118,23 +168,86 @@ pub fn config_toml(config: &Config, train_cfg: &TrainConfig) -> String {
 /// Run `train`.
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let (config, train_cfg) = resolve(&args)?;
+    args.sink.validate()?;
     let tissue = config.tissue.build()?;
-    let mut env = KinematicEnv::new(config.task.clone(), tissue).with_randomization(config.randomization.clone());
-    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    let mut env = KinematicEnv::new(config.task.clone(), tissue)
+        .with_randomization(config.randomization.clone());
+    let obs_dim = crate::env::Env::obs_dim(&env);
+    // Load the checkpoint before touching `--out`: a bad one changes nothing.
     let resume = match &args.resume {
         None => None,
         Some(dir) => {
-            let obs_dim = crate::env::Env::obs_dim(&env);
-            let mut agent = Ddpg::new(obs_dim, train_cfg.agent.clone(), &mut ChaCha8Rng::seed_from_u64(args.seed));
-            load_into(&mut agent, &dir.join("agent.safetensors"))?;
+            let last = dir.join("last.safetensors");
+            let path = if last.exists() {
+                last
+            } else {
+                dir.join("agent.safetensors")
+            };
+            let mut agent = Ddpg::new(
+                obs_dim,
+                train_cfg.agent.clone(),
+                &mut ChaCha8Rng::seed_from_u64(args.seed),
+            );
+            load_into(&mut agent, &path)?;
             Some(agent)
         }
     };
-    let mut progress = Progress::new(train_cfg.max_episodes);
-    let outcome = train(&mut env, &train_cfg, args.seed, resume, &mut progress);
-    drop(progress);
+    let resuming_in_place = args.resume.as_ref().is_some_and(|d| same_dir(d, &args.out));
+    crate::train_arm::prepare_out_dir(&args.out, args.force || resuming_in_place)?;
+    let config_path = args.out.join("config.toml");
+    write_atomic(&config_path, config_toml(&config, &train_cfg).as_bytes())
+        .with_context(|| format!("writing {}", config_path.display()))?;
+    let mut checkpoints = Checkpoints {
+        dir: args.out.clone(),
+        error: None,
+        curve: Vec::new(),
+    };
+    let outcome = {
+        let mut observer = (Progress::new(train_cfg.max_episodes), &mut checkpoints);
+        train(&mut env, &train_cfg, args.seed, resume, &mut observer)
+    };
+    if let Some(e) = checkpoints.error.take() {
+        anyhow::bail!("writing a checkpoint in {}: {e}", args.out.display());
+    }
     write(&args.out, &config, &train_cfg, &outcome)?;
+    let _ = std::fs::remove_file(args.out.join("last.safetensors"));
+    let sink = args.sink.sink_or(args.out.join("recording.rrd"));
+    record(sink, &mut env, &outcome, &checkpoints.curve)?;
     println!("{}", serde_json::to_string(&outcome.summary)?);
+    Ok(())
+}
+
+fn same_dir(a: &Path, b: &Path) -> bool {
+    match (a.canonicalize(), b.canonicalize()) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => a == b,
+    }
+}
+
+/// Record the training curves and the kept agent's greedy episode beside the
+/// Eq. 1 law's, with the training and episode figures beside a file.
+fn record(
+    sink: crate::record::Sink,
+    env: &mut KinematicEnv,
+    outcome: &crate::train::Outcome,
+    curve: &[crate::record::TrainingPoint],
+) -> anyhow::Result<()> {
+    use crate::env::Env;
+    use crate::record::{figure_path, RecordOptions, Recorder, Scene};
+    let task = env.task().clone();
+    let mut recorder = Recorder::open(sink, Scene::kinematic(), RecordOptions::for_task(&task))?;
+    for p in curve {
+        recorder.record_training(*p)?;
+    }
+    let mut policy = crate::agent::Policy::new(outcome.kept().actor.clone(), env.action_bounds_m_s());
+    let r = crate::control::rollout(env, &mut policy, 0);
+    let e = crate::control::rollout(env, &mut crate::control::Eq1::for_task(&task), 0);
+    recorder.record_episode(0, &r, None)?;
+    recorder.record_episode(1, &e, None)?;
+    if let Some(path) = recorder.finish()? {
+        crate::plot::episode_figure(&figure_path(&path, "episode"), &r, "agent", &e)?;
+        crate::plot::training_figure(&figure_path(&path, "training"), curve)?;
+    }
     Ok(())
 }
 

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use serde_json::json;
 
-use crate::arm::{ArmModel, ArmParams, ArmWorld, DEFAULT_URDF_PATH};
+use crate::arm::{ArmModel, ArmParams, ArmWorld};
 
 /// Options of `urdf-info`.
 #[derive(Debug, clap::Args)]
@@ -23,8 +23,10 @@ pub struct UrdfInfoArgs {
 
 /// Run `urdf-info`.
 pub fn run(args: UrdfInfoArgs) -> anyhow::Result<()> {
-    let path = args.path.unwrap_or_else(|| PathBuf::from(DEFAULT_URDF_PATH));
-    let model = ArmModel::load(&path)?;
+    let model = match &args.path {
+        Some(path) => ArmModel::load(path)?,
+        None => ArmModel::default_arm(),
+    };
     let q = match args.joints {
         Some(q) => {
             let n = model.chain.dof();
@@ -68,7 +70,7 @@ pub fn run(args: UrdfInfoArgs) -> anyhow::Result<()> {
         })
         .collect();
     let report = json!({
-        "path": path.display().to_string(),
+        "path": model.path.display().to_string(),
         "robot": model.robot.name,
         "links": links,
         "joints": joints,
@@ -82,7 +84,7 @@ pub fn run(args: UrdfInfoArgs) -> anyhow::Result<()> {
     if args.json {
         println!("{}", serde_json::to_string(&report)?);
     } else {
-        println!("{} ({})", model.robot.name, path.display());
+        println!("{} ({})", model.robot.name, model.path.display());
         println!("links:");
         for l in &model.robot.links {
             println!("  {:<16} {:>8.4} kg", l.name, l.inertial.mass.value);

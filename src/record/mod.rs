@@ -29,11 +29,13 @@
 //! # Ok::<(), neuroretract::Error>(())
 //! ```
 
+mod arm;
 mod layout;
 mod recorder;
 mod sink;
 mod writer;
 
+pub use arm::{arm_frame, arm_scene, filmed_rollout};
 pub use layout::{
     entity, timeline, Frame, LinkPose, LinkVisual, Pose, Scene, Shape, TrainingPoint,
 };

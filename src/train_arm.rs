@@ -1,0 +1,402 @@
+//! The main job (`cargo run --release --example train_arm`): one `goal`
+//! agent for every depth, trained with the arm in the loop, evaluated in the
+//! arm co-simulation against the Eq. 1 law through the same arm.
+//!
+//! 1. **Warm start** on the kinematic environment (seed Eq. 2): microseconds
+//!    per episode, so the agent reaches the Eq. 1 cost in seconds.
+//! 2. **Arm fine-tuning**: training goes on in the rapier co-simulation
+//!    (blade speed through resolved-rate control, force from the contact
+//!    impulses), with greedy evaluations in the arm at the five depths; the
+//!    kept agent is the best by that evaluation, the warm-started one
+//!    included (so fine-tuning can only help).
+//! 3. **Evaluation** in the arm at `x_d` = 5, 7.5, 10, 12.5, 15 mm against
+//!    the Eq. 1 law on the same arm and tissue: a table, `summary.json`, a
+//!    rerun recording of every evaluated episode (3D arm, fold, force
+//!    arrow, time series, training curves) and PNG figures.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use serde::Serialize;
+
+use crate::agent::checkpoint::{save, write_atomic};
+use crate::agent::Policy;
+use crate::arm::{ArmModel, ArmParams};
+use crate::config::Config;
+use crate::control::{Eq1, Rollout};
+use crate::env::{ArmEnv, Env, KinematicEnv};
+use crate::error::Error;
+use crate::plot::{episode_figure, training_figure};
+use crate::record::{
+    arm_scene, figure_path, filmed_rollout, RecordOptions, Recorder, SinkArgs, TrainingPoint,
+};
+use crate::task::Preset;
+use crate::tissue::pa_to_mmhg;
+use crate::train::{evaluate, train, EpisodeLog, EvalLog, Observer, Progress, Summary, TrainConfig};
+
+/// The evaluation depths, m.
+pub const DEPTHS_M: [f64; 5] = [0.005, 0.0075, 0.010, 0.0125, 0.015];
+
+/// Options of the main job.
+#[derive(Debug, Clone, clap::Args)]
+pub struct TrainArmArgs {
+    /// The one seed every random draw derives from.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Output folder (agent.safetensors, config.toml, summary.json,
+    /// recording.rrd, figures).
+    #[arg(long, default_value = "runs/train_arm")]
+    pub out: PathBuf,
+    /// Most warm-start episodes on the kinematic environment (it stops
+    /// earlier once the agent is within 1% of Eq. 1 at every depth).
+    #[arg(long, default_value_t = 1000)]
+    pub episodes: usize,
+    /// Training episodes in the arm co-simulation after the warm start.
+    #[arg(long, default_value_t = 30)]
+    pub arm_episodes: usize,
+    /// Greedy evaluation in the arm every this many arm episodes.
+    #[arg(long, default_value_t = 10)]
+    pub arm_eval_every: usize,
+    /// Overwrite an existing run in `--out`.
+    #[arg(long)]
+    pub force: bool,
+    /// Where to record (default: `OUT/recording.rrd`).
+    #[command(flatten)]
+    pub sink: SinkArgs,
+}
+
+/// One evaluation depth in the arm: the agent against Eq. 1.
+#[derive(Clone, Debug, Serialize)]
+pub struct DepthResult {
+    /// Target, m.
+    pub x_d: f64,
+    /// The agent's cost.
+    #[serde(rename = "J")]
+    pub j: f64,
+    /// The Eq. 1 law's cost through the same arm.
+    #[serde(rename = "J_eq1")]
+    pub j_eq1: f64,
+    /// `J / J_eq1`.
+    #[serde(rename = "J_ratio")]
+    pub j_ratio: f64,
+    /// The agent succeeded (within 0.1 mm of `x_d`, no termination).
+    pub success: bool,
+    /// The Eq. 1 law succeeded.
+    pub eq1_success: bool,
+    /// The agent's final displacement, m.
+    pub x_end: f64,
+    /// The agent's peak contact pressure, mmHg.
+    #[serde(rename = "peak_pressure_mmHg")]
+    pub peak_pressure_mmhg: f64,
+    /// RMS of measured minus commanded blade speed, mm/s.
+    pub track_rms_mm_s: f64,
+    /// Largest distance of the blade from the retraction line, mm.
+    pub lateral_max_mm: f64,
+}
+
+/// What the main job produced (`summary.json`).
+#[derive(Clone, Debug, Serialize)]
+pub struct TrainArmReport {
+    /// Warm start on the kinematic environment.
+    pub kinematic: Summary,
+    /// Fine-tuning in the arm.
+    pub arm: Option<Summary>,
+    /// The warm-started agent's evaluation in the arm, before fine-tuning.
+    pub arm_eval_warm_start: EvalLog,
+    /// Which agent was kept: `warm_start` or `arm_fine_tuned`.
+    pub kept: &'static str,
+    /// The kept agent at each depth, in the arm.
+    pub results: Vec<DepthResult>,
+    /// Every depth succeeded.
+    pub all_success: bool,
+    /// Mean `J / J_eq1` over the depths.
+    #[serde(rename = "mean_J_ratio")]
+    pub mean_j_ratio: f64,
+    /// Largest `J / J_eq1` over the depths.
+    #[serde(rename = "max_J_ratio")]
+    pub max_j_ratio: f64,
+    /// Wall time of the whole job, s.
+    pub wall_s: f64,
+    /// Files written.
+    pub files: Vec<PathBuf>,
+}
+
+/// Refuse to write into a folder that holds a run unless `force`; create it
+/// and check it is writable. Nothing is overwritten on error.
+pub fn prepare_out_dir(dir: &Path, force: bool) -> crate::Result<()> {
+    let marker = ["agent.safetensors", "summary.json", "config.toml"]
+        .iter()
+        .map(|f| dir.join(f))
+        .find(|p| p.exists());
+    if let (Some(existing), false) = (marker, force) {
+        return Err(Error::Invalid {
+            field: "--out".into(),
+            value: dir.display().to_string(),
+            reason: format!(
+                "already holds a run ({}); pass --force to overwrite it",
+                existing.display()
+            ),
+        });
+    }
+    std::fs::create_dir_all(dir).map_err(|e| Error::Io {
+        path: dir.display().to_string(),
+        message: format!("cannot create the output folder: {e}"),
+    })?;
+    let probe = dir.join(".write-probe");
+    std::fs::write(&probe, b"").map_err(|e| Error::Io {
+        path: dir.display().to_string(),
+        message: format!("output folder is not writable: {e}"),
+    })?;
+    let _ = std::fs::remove_file(probe);
+    Ok(())
+}
+
+/// Collects the training curve (`training/*`, the training figure).
+#[derive(Default)]
+struct Curve {
+    offset: u64,
+    points: Vec<TrainingPoint>,
+}
+
+impl Observer for Curve {
+    fn on_episode(&mut self, log: &EpisodeLog) {
+        self.points.push(TrainingPoint {
+            episode: self.offset + log.episode as u64,
+            episode_reward: log.reward,
+            average_reward: log.average_reward,
+            eval_j_ratio: None,
+            critic_loss: log.critic_loss,
+        });
+    }
+    fn on_eval(&mut self, log: &EvalLog) {
+        if let Some(p) = self.points.last_mut() {
+            p.eval_j_ratio = Some(log.j_ratio);
+        }
+    }
+}
+
+/// The arm co-simulation for `config` with the project arm.
+fn arm_env(config: &Config) -> crate::Result<ArmEnv> {
+    let tissue = config.tissue.build()?;
+    Ok(ArmEnv::new(
+        config.task.clone(),
+        tissue,
+        ArmModel::default_arm(),
+        ArmParams::default(),
+    )?)
+}
+
+/// Run the main job. Prints a progress bar on a terminal and the results
+/// table at the end.
+pub fn run(args: &TrainArmArgs) -> anyhow::Result<TrainArmReport> {
+    let start = Instant::now();
+    args.sink.validate()?;
+    prepare_out_dir(&args.out, args.force)?;
+    let config = Config::preset(Preset::Goal);
+    let mut train_cfg = TrainConfig::preset(Preset::Goal);
+    train_cfg.max_episodes = args.episodes;
+    train_cfg.eval_targets_m = DEPTHS_M.to_vec();
+
+    // 1. Warm start on the kinematic environment.
+    eprintln!("[1/3] warm start: kinematic environment (seed Eq. 2)");
+    let mut kin = KinematicEnv::new(config.task.clone(), config.tissue.build()?);
+    let mut curve = Curve::default();
+    let warm = {
+        let mut observer = (Progress::new(train_cfg.max_episodes), &mut curve);
+        train(&mut kin, &train_cfg, args.seed, None, &mut observer)
+    };
+    let mut kept = warm.kept().clone();
+    eprintln!(
+        "      {} episodes, {:.1} s, kinematic J/J_eq1 {}",
+        warm.summary.episodes,
+        warm.summary.wall_s,
+        warm.summary
+            .eval
+            .as_ref()
+            .map_or("-".into(), |e| format!("{:.4}", e.j_ratio))
+    );
+
+    // 2. Fine-tuning in the arm.
+    eprintln!("[2/3] arm co-simulation: evaluate the warm start, then fine-tune");
+    let mut arm = arm_env(&config)?;
+    let (j, j_eq1, j_ratio, success, x_end) = evaluate(&mut arm, &kept, &DEPTHS_M);
+    let warm_eval = EvalLog {
+        episode: warm.summary.episodes.saturating_sub(1),
+        env_steps: warm.summary.env_steps,
+        j,
+        j_eq1,
+        j_ratio,
+        success,
+        x_end,
+        wall_s: start.elapsed().as_secs_f64(),
+        best: true,
+    };
+    eprintln!(
+        "      warm start in the arm: J/J_eq1 {:.4}, success {}",
+        warm_eval.j_ratio, warm_eval.success
+    );
+    let mut kept_label = "warm_start";
+    let arm_summary = if args.arm_episodes > 0 {
+        let arm_cfg = TrainConfig {
+            max_episodes: args.arm_episodes,
+            warmup_steps: 0,
+            eval_every_episodes: args.arm_eval_every.max(1),
+            eval_targets_m: DEPTHS_M.to_vec(),
+            stop_eval_j_ratio: None,
+            stop_average_reward: None,
+            noise: crate::agent::NoiseConfig {
+                sigma: train_cfg.noise.sigma * 0.5,
+                ..train_cfg.noise.clone()
+            },
+            ..train_cfg.clone()
+        };
+        curve.offset = warm.summary.episodes as u64;
+        let tuned = {
+            let mut observer = (Progress::new(arm_cfg.max_episodes), &mut curve);
+            train(
+                &mut arm,
+                &arm_cfg,
+                args.seed.wrapping_add(1),
+                Some(kept.clone()),
+                &mut observer,
+            )
+        };
+        if let (Some(best), Some(eval)) = (&tuned.best, &tuned.summary.eval) {
+            let better = eval.success && (!warm_eval.success || eval.j_ratio < warm_eval.j_ratio);
+            if better {
+                kept = best.clone();
+                kept_label = "arm_fine_tuned";
+            }
+        }
+        eprintln!(
+            "      {} arm episodes, {:.1} s, best arm J/J_eq1 {}",
+            tuned.summary.episodes,
+            tuned.summary.wall_s,
+            tuned
+                .summary
+                .eval
+                .as_ref()
+                .map_or("-".into(), |e| format!("{:.4}", e.j_ratio))
+        );
+        Some(tuned.summary)
+    } else {
+        None
+    };
+
+    // 3. Evaluation in the arm, recorded.
+    eprintln!("[3/3] evaluation in the arm at 5, 7.5, 10, 12.5, 15 mm against Eq. 1");
+    let sink = args.sink.sink_or(args.out.join("recording.rrd"));
+    let mut recorder = Recorder::open(
+        sink,
+        arm_scene(arm.world()),
+        RecordOptions::for_task(&config.task),
+    )?;
+    for p in &curve.points {
+        recorder.record_training(*p)?;
+    }
+    let mut policy = Policy::new(kept.actor.clone(), arm.action_bounds_m_s());
+    let mut eq1 = Eq1::for_task(&config.task);
+    let mut results = Vec::new();
+    let mut figure_pair: Option<(Rollout, Rollout)> = None;
+    for (k, &x_d) in (0_u64..).zip(DEPTHS_M.iter()) {
+        let (r, frames) = filmed_rollout(&mut arm, &mut policy, 0, Some(x_d));
+        let stats = arm.stats().to_owned();
+        let (e, eq1_frames) = filmed_rollout(&mut arm, &mut eq1, 0, Some(x_d));
+        recorder.record_episode(2 * k, &r, Some(frames))?;
+        recorder.record_episode(2 * k + 1, &e, Some(eq1_frames))?;
+        results.push(DepthResult {
+            x_d,
+            j: r.j,
+            j_eq1: e.j,
+            j_ratio: r.j / e.j,
+            success: r.success,
+            eq1_success: e.success,
+            x_end: r.x_end_m,
+            peak_pressure_mmhg: pa_to_mmhg(r.peak_pressure_pa),
+            track_rms_mm_s: stats.track_rms_mm_s,
+            lateral_max_mm: stats.lateral_max_mm,
+        });
+        if (x_d - 0.010).abs() < 1e-9 {
+            figure_pair = Some((r, e));
+        }
+    }
+    let recording = recorder.finish()?;
+
+    let mut files = Vec::new();
+    let agent_path = args.out.join("agent.safetensors");
+    save(&kept, &agent_path)?;
+    files.push(agent_path);
+    let config_path = args.out.join("config.toml");
+    write_atomic(
+        &config_path,
+        crate::cli::train::config_toml(&config, &train_cfg).as_bytes(),
+    )
+    .map_err(|e| Error::Io {
+        path: config_path.display().to_string(),
+        message: e.to_string(),
+    })?;
+    files.push(config_path);
+    let figure_base = recording
+        .clone()
+        .unwrap_or_else(|| args.out.join("recording.rrd"));
+    if let Some((r, e)) = &figure_pair {
+        let path = figure_path(&figure_base, "episode");
+        episode_figure(&path, r, "agent (arm)", e)?;
+        files.push(path);
+    }
+    let path = figure_path(&figure_base, "training");
+    training_figure(&path, &curve.points)?;
+    files.push(path);
+    if let Some(r) = recording {
+        files.push(r);
+    }
+
+    let n = results.len() as f64;
+    let summary_path = args.out.join("summary.json");
+    files.push(summary_path.clone());
+    let report = TrainArmReport {
+        kinematic: warm.summary,
+        arm: arm_summary,
+        arm_eval_warm_start: warm_eval,
+        kept: kept_label,
+        all_success: results.iter().all(|r| r.success),
+        mean_j_ratio: results.iter().map(|r| r.j_ratio).sum::<f64>() / n,
+        max_j_ratio: results.iter().map(|r| r.j_ratio).fold(0.0, f64::max),
+        results,
+        wall_s: start.elapsed().as_secs_f64(),
+        files,
+    };
+    write_atomic(
+        &summary_path,
+        serde_json::to_string_pretty(&report)?.as_bytes(),
+    )
+    .map_err(|e| Error::Io {
+        path: summary_path.display().to_string(),
+        message: e.to_string(),
+    })?;
+    Ok(report)
+}
+
+/// The results table the main job prints.
+pub fn results_table(report: &TrainArmReport) -> String {
+    let mut s = String::from(
+        "  x_d (mm)   J agent      J Eq.1       J/J_eq1   success  peak (mmHg)  track rms (mm/s)\n",
+    );
+    for r in &report.results {
+        s.push_str(&format!(
+            "  {:>7.1}   {:.4e}   {:.4e}   {:>7.4}   {:>7}  {:>11.2}  {:>16.3}\n",
+            r.x_d * 1e3,
+            r.j,
+            r.j_eq1,
+            r.j_ratio,
+            r.success,
+            r.peak_pressure_mmhg,
+            r.track_rms_mm_s
+        ));
+    }
+    s.push_str(&format!(
+        "  mean J/J_eq1 {:.4}, max {:.4}, all succeed: {}, kept: {}, wall {:.1} s\n",
+        report.mean_j_ratio, report.max_j_ratio, report.all_success, report.kept, report.wall_s
+    ));
+    s
+}

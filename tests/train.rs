@@ -1,0 +1,122 @@
+//! The training loop on the kinematic environment: the tuned `variational`
+//! settings reach the Eq. 1 cost, one `goal` agent serves every depth, and
+//! a run is a pure function of its seed.
+
+use neuroretract::agent::Policy;
+use neuroretract::config::Config;
+use neuroretract::control::{rollout, Eq1};
+use neuroretract::env::{Env, KinematicEnv};
+use neuroretract::task::Preset;
+use neuroretract::train::{train, EpisodeLog, EvalLog, Observer, Quiet, StopReason, TrainConfig};
+
+fn env(preset: Preset) -> KinematicEnv {
+    let c = Config::preset(preset);
+    KinematicEnv::new(c.task.clone(), c.tissue.build().unwrap())
+}
+
+#[test]
+fn variational_agent_reaches_the_eq1_cost_within_2_percent() {
+    let mut env = env(Preset::Variational);
+    let cfg = TrainConfig::preset(Preset::Variational);
+    let out = train(&mut env, &cfg, 0, None, &mut Quiet);
+    let eval = out.summary.eval.clone().expect("an evaluation ran");
+    println!("{}", serde_json::to_string(&out.summary).unwrap());
+    assert!(eval.success, "greedy policy succeeds: {eval:?}");
+    assert!(eval.j_ratio <= 1.02, "J/J_eq1 = {}", eval.j_ratio);
+    // The kept agent, re-run from scratch, gives the same figure.
+    let task = env.task().clone();
+    let mut policy = Policy::new(out.kept().actor.clone(), env.action_bounds_m_s());
+    let r = rollout(&mut env, &mut policy, 0);
+    let e = rollout(&mut env, &mut Eq1::for_task(&task), 0);
+    assert!(r.success);
+    assert!((r.j / e.j - eval.j_ratio).abs() < 1e-12);
+}
+
+#[test]
+fn one_goal_agent_serves_every_depth() {
+    let mut env = env(Preset::Goal);
+    let cfg = TrainConfig::preset(Preset::Goal);
+    let out = train(&mut env, &cfg, 0, None, &mut Quiet);
+    println!("{}", serde_json::to_string(&out.summary).unwrap());
+    let task = env.task().clone();
+    let mut policy = Policy::new(out.kept().actor.clone(), env.action_bounds_m_s());
+    let mut ratios = Vec::new();
+    for x_d in [0.005, 0.0075, 0.010, 0.0125, 0.015] {
+        let r = rollout_at(&mut env, &mut policy, x_d);
+        let e = rollout_at(&mut env, &mut Eq1::for_task(&task), x_d);
+        println!("x_d {:.1} mm: J/J_eq1 {:.4} success {}", x_d * 1e3, r.j / e.j, r.success);
+        assert!(r.success, "x_d = {x_d}: {:?}", r.termination);
+        ratios.push(r.j / e.j);
+    }
+    let mean = ratios.iter().sum::<f64>() / ratios.len() as f64;
+    assert!(mean <= 1.03, "mean J/J_eq1 {mean}: {ratios:?}");
+}
+
+/// A rollout at a fixed target on an environment that draws its target.
+fn rollout_at(
+    env: &mut KinematicEnv,
+    c: &mut dyn neuroretract::control::Controller,
+    x_d: f64,
+) -> neuroretract::control::Rollout {
+    struct At<'a>(&'a mut KinematicEnv, f64);
+    impl Env for At<'_> {
+        fn task(&self) -> &neuroretract::task::Task {
+            self.0.task()
+        }
+        fn reset(&mut self, seed: u64) -> neuroretract::env::Obs {
+            self.0.reset_to(self.1, seed)
+        }
+        fn step(&mut self, a: f64) -> neuroretract::env::Step {
+            self.0.step(a)
+        }
+        fn x_d_m(&self) -> f64 {
+            self.0.x_d_m()
+        }
+        fn core(&self) -> &neuroretract::env::EpisodeCore {
+            self.0.core()
+        }
+    }
+    rollout(&mut At(env, x_d), c, 0)
+}
+
+#[derive(Default)]
+struct Log {
+    episodes: Vec<EpisodeLog>,
+    evals: Vec<EvalLog>,
+}
+
+impl Observer for Log {
+    fn on_episode(&mut self, log: &EpisodeLog) {
+        self.episodes.push(log.clone());
+    }
+    fn on_eval(&mut self, log: &EvalLog) {
+        let mut log = log.clone();
+        log.wall_s = 0.0;
+        self.evals.push(log);
+    }
+}
+
+#[test]
+fn same_seed_gives_bit_identical_weights_and_curves() {
+    let cfg = TrainConfig {
+        max_episodes: 12,
+        warmup_steps: 300,
+        eval_every_episodes: 4,
+        stop_eval_j_ratio: None,
+        ..TrainConfig::preset(Preset::Variational)
+    };
+    let run = |seed| {
+        let mut log = Log::default();
+        let out = train(&mut env(Preset::Variational), &cfg, seed, None, &mut log);
+        assert_eq!(out.summary.stopped_by, StopReason::MaxEpisodes);
+        (out.last.actor.params.clone(), out.last.critic.net.params.clone(), log)
+    };
+    let (a1, c1, l1) = run(7);
+    let (a2, c2, l2) = run(7);
+    let (a3, _, _) = run(8);
+    assert_eq!(a1, a2, "actor weights");
+    assert_eq!(c1, c2, "critic weights");
+    assert_eq!(l1.episodes, l2.episodes, "episode curve");
+    assert_eq!(l1.evals, l2.evals, "evaluation curve");
+    assert_ne!(a1, a3, "another seed trains another agent");
+}
