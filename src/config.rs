@@ -205,9 +205,12 @@ impl Config {
             path: source.into(),
             message,
         };
-        let user: toml::Table = text
+        let mut user: toml::Table = text
             .parse()
             .map_err(|e: toml::de::Error| cfg_err(e.message().to_string()))?;
+        // A run's `config.toml` also holds the training settings; they are
+        // `train`'s to read (and to check), not the run's.
+        user.remove("train");
         let preset = match user.get("preset") {
             None => default_preset,
             Some(toml::Value::String(s)) => s.parse()?,

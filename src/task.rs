@@ -177,7 +177,7 @@ impl Default for VariationalReward {
     fn default() -> Self {
         Self {
             penalty: -2.0,
-            end_weight: 0.5,
+            end_weight: 0.0,
         }
     }
 }
@@ -233,6 +233,37 @@ pub struct Task {
     /// Closing by more than this terminates (Algorithm 4's third condition), m.
     /// 0 applies the seed literally; a sensed position may need a little slack.
     pub closing_tolerance_m: f64,
+    /// How a learned policy's normalised action maps to a speed. Default
+    /// `target_fraction`; the `paper` preset uses the seed's `range`.
+    pub action_scaling: ActionScaling,
+}
+
+/// How a learner's normalised action `a` in `[0, 1]` becomes a blade speed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ActionScaling {
+    /// `v = a v_max` (the seed's, MATLAB's action bounds).
+    Range,
+    /// `v = a min(v_max, (x_d - x)+ / Ts)`: a fraction of the admissible
+    /// speed, the one that does not carry the blade past the target within
+    /// one control period (the sampled-data guard Eq. 1 also applies, see
+    /// [`crate::control::Eq1`]). Every policy of this form stops at `x_d`
+    /// by construction, so a learner spends its capacity on the speed
+    /// profile rather than on learning to output an exact zero at a
+    /// target-dependent place; Eq. 1 itself is of this form.
+    TargetFraction,
+}
+
+impl ActionScaling {
+    /// The blade speed, m/s, of normalised action `a` at the measured
+    /// displacement `x_m` with target `x_d_m`.
+    #[inline]
+    pub fn speed_m_s(self, a: f64, x_m: f64, x_d_m: f64, ts_s: f64, v_max_m_s: f64) -> f64 {
+        match self {
+            ActionScaling::Range => a * v_max_m_s,
+            ActionScaling::TargetFraction => a * v_max_m_s.min((x_d_m - x_m).max(0.0) / ts_s),
+        }
+    }
 }
 
 /// The named tasks other code relies on.
@@ -290,6 +321,7 @@ impl Default for Task {
             deformation_limit_m: 0.020,
             target_in_observation: false,
             closing_tolerance_m: 0.0,
+            action_scaling: ActionScaling::TargetFraction,
         }
     }
 }
@@ -316,10 +348,19 @@ impl Task {
                     target: Target::Fixed { x_d_m: 0.1 * u },
                     overshoot_tolerance_m: 0.01 * u,
                     reward: RewardMode::Paper(reward),
+                    action_scaling: ActionScaling::Range,
                     ..Self::default()
                 }
             }
         }
+    }
+
+    /// The blade speed, m/s, of a learner's normalised action `a` at the
+    /// measured displacement `x_m` ([`ActionScaling`]).
+    #[inline]
+    pub fn speed_of_action(&self, a: f64, x_m: f64, x_d_m: f64) -> f64 {
+        self.action_scaling
+            .speed_m_s(a, x_m, x_d_m, self.ts_s, self.v_max_m_s)
     }
 
     /// Check every field; the core trusts a validated task.

@@ -51,6 +51,9 @@ pub struct TrainConfig {
     /// Stop once an evaluation succeeds everywhere with mean `J/J_eq1` at most
     /// this. Default `None`.
     pub stop_eval_j_ratio: Option<f64>,
+    /// Stop once this many evaluations in a row bring no new best (the kept
+    /// agent is the best so far either way). Default `None`.
+    pub stop_after_stale_evals: Option<usize>,
     /// Stop after this many environment steps. Default `None`.
     pub max_env_steps: Option<u64>,
     /// Hand the agent to the observer's checkpoint hook every this many
@@ -77,6 +80,7 @@ impl Default for TrainConfig {
             eval_targets_m: Vec::new(),
             stop_eval_j_ratio: None,
             max_env_steps: None,
+            stop_after_stale_evals: None,
             checkpoint_every_episodes: 25,
             noise: NoiseConfig::default(),
             agent: DdpgConfig::default(),
@@ -126,9 +130,11 @@ impl TrainConfig {
             warmup_steps: 1000,
             eval_every_episodes: 5,
             stop_eval_j_ratio: Some(1.01),
+            stop_after_stale_evals: Some(40),
             noise: NoiseConfig { kind: NoiseKind::Gaussian, sigma: 0.1, ..NoiseConfig::default() },
             agent: DdpgConfig {
                 actor: ActorArch { hidden: vec![32, 32], output: ActorOutput::TanhScaled },
+                actor_adam: AdamConfig { lr: 3e-4, ..AdamConfig::default() },
                 critic: CriticArch { hidden: 32 },
                 gamma: 0.9,
                 tau: 0.01,
@@ -284,6 +290,8 @@ pub enum StopReason {
     AverageReward,
     /// The evaluation `J/J_eq1` criterion met.
     EvalJRatio,
+    /// `stop_after_stale_evals` evaluations without a new best.
+    StaleEvals,
 }
 
 /// Counters and results of a run (`summary.json`).
@@ -340,7 +348,7 @@ impl Outcome {
 
 /// Greedy evaluation of `agent` on `targets_m` (or the task's own draw).
 pub fn evaluate<E: ResetTo + ?Sized>(env: &mut E, agent: &Ddpg, targets_m: &[f64]) -> (f64, f64, f64, bool, f64) {
-    let mut policy = Policy::new(agent.actor.clone(), env.action_bounds_m_s());
+    let mut policy = Policy::new(agent.actor.clone(), env.task());
     let task = env.task().clone();
     let mut eq1 = Eq1::for_task(&task);
     let runs: Vec<_> = if targets_m.is_empty() {
@@ -426,8 +434,8 @@ pub fn train<E: ResetTo + ?Sized>(
     let start = Instant::now();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let obs_dim = env.obs_dim();
-    let (lo, hi) = env.action_bounds_m_s();
-    let ts = env.task().ts_s;
+    let task = env.task().clone();
+    let ts = task.ts_s;
     let mut agent = resume.unwrap_or_else(|| Ddpg::new(obs_dim, cfg.agent.clone(), &mut rng));
     let mut replay = ReplayBuffer::new(cfg.replay_capacity, obs_dim);
     let mut batch = Batch::new(cfg.agent.batch_size, obs_dim);
@@ -441,6 +449,7 @@ pub fn train<E: ResetTo + ?Sized>(
     let mut episodes = 0;
     let mut average = f64::NEG_INFINITY;
     let mut faulted_episodes = 0;
+    let mut stale_evals = 0;
 
     'episodes: for episode in 0..cfg.max_episodes {
         let mut obs = env.reset(rng.random());
@@ -454,7 +463,7 @@ pub fn train<E: ResetTo + ?Sized>(
             } else {
                 (agent.act(obs.features()) + noise.sample(&mut rng, ts)).clamp(0.0, 1.0)
             };
-            let step = env.step(lo + a * (hi - lo));
+            let step = env.step(task.speed_of_action(a, obs.x_m, obs.x_d_m));
             if matches!(step.info.fault, Some(crate::env::Fault::PhysicsBlowUp(_))) {
                 faulted = true;
                 env_steps += 1;
@@ -525,6 +534,7 @@ pub fn train<E: ResetTo + ?Sized>(
                 best: is_best,
             };
             observer.on_eval(&log);
+            stale_evals = if is_best { 0 } else { stale_evals + 1 };
             if is_best {
                 observer.on_best(&agent, &log);
                 best_ratio = j_ratio;
@@ -548,6 +558,10 @@ pub fn train<E: ResetTo + ?Sized>(
         }
         if cfg.stop_average_reward.is_some_and(|t| average >= t) {
             stopped_by = StopReason::AverageReward;
+            break 'episodes;
+        }
+        if best.is_some() && cfg.stop_after_stale_evals.is_some_and(|n| stale_evals >= n) {
+            stopped_by = StopReason::StaleEvals;
             break 'episodes;
         }
         if cfg.max_env_steps.is_some_and(|m| env_steps >= m) {

@@ -25,7 +25,7 @@ fn variational_agent_reaches_the_eq1_cost_within_2_percent() {
     assert!(eval.j_ratio <= 1.02, "J/J_eq1 = {}", eval.j_ratio);
     // The kept agent, re-run from scratch, gives the same figure.
     let task = env.task().clone();
-    let mut policy = Policy::new(out.kept().actor.clone(), env.action_bounds_m_s());
+    let mut policy = Policy::new(out.kept().actor.clone(), env.task());
     let r = rollout(&mut env, &mut policy, 0);
     let e = rollout(&mut env, &mut Eq1::for_task(&task), 0);
     assert!(r.success);
@@ -39,7 +39,7 @@ fn one_goal_agent_serves_every_depth() {
     let out = train(&mut env, &cfg, 0, None, &mut Quiet);
     println!("{}", serde_json::to_string(&out.summary).unwrap());
     let task = env.task().clone();
-    let mut policy = Policy::new(out.kept().actor.clone(), env.action_bounds_m_s());
+    let mut policy = Policy::new(out.kept().actor.clone(), env.task());
     let mut ratios = Vec::new();
     for x_d in [0.005, 0.0075, 0.010, 0.0125, 0.015] {
         let r = rollout_at(&mut env, &mut policy, x_d);

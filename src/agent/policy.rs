@@ -5,26 +5,30 @@ use nalgebra::DMatrix;
 use super::mlp::{Actor, ActorCache, Real};
 use crate::control::Controller;
 use crate::env::Obs;
+use crate::task::Task;
 
-/// A greedy policy: the actor's normalised action mapped onto the speed
-/// range `[lo, hi]`, m/s.
+/// A greedy policy: the actor's normalised action mapped to a speed as the
+/// task says ([`Task::speed_of_action`]).
 #[derive(Clone, Debug)]
 pub struct Policy {
     /// The network.
     pub actor: Actor,
-    /// Speed at action 0, m/s.
-    pub lo_m_s: f64,
-    /// Speed at action 1, m/s.
-    pub hi_m_s: f64,
+    /// The task whose action scaling, `Ts` and `v_max` apply.
+    pub task: Task,
     input: DMatrix<Real>,
     cache: ActorCache,
 }
 
 impl Policy {
-    /// A policy over the speed range `(lo, hi)`, m/s (an env's `action_bounds_m_s`).
-    pub fn new(actor: Actor, (lo_m_s, hi_m_s): (f64, f64)) -> Self {
+    /// The greedy policy of `actor` on `task`.
+    pub fn new(actor: Actor, task: &Task) -> Self {
         let input = DMatrix::zeros(1, actor.obs_dim());
-        Self { actor, lo_m_s, hi_m_s, input, cache: ActorCache::default() }
+        Self {
+            actor,
+            task: task.clone(),
+            input,
+            cache: ActorCache::default(),
+        }
     }
 
     /// The normalised action in `[0, 1]` for observation features.
@@ -38,6 +42,6 @@ impl Policy {
 impl Controller for Policy {
     fn act(&mut self, obs: &Obs) -> f64 {
         let a = self.action(obs.features());
-        self.lo_m_s + a * (self.hi_m_s - self.lo_m_s)
+        self.task.speed_of_action(a, obs.x_m, obs.x_d_m)
     }
 }

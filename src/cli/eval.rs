@@ -208,7 +208,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
                 }
                 .into());
             }
-            Box::new(crate::agent::Policy::new(actor, env.action_bounds_m_s()))
+            Box::new(crate::agent::Policy::new(actor, env.task()))
         }
     };
     let results = evaluate(

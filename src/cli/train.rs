@@ -239,7 +239,7 @@ fn record(
     for p in curve {
         recorder.record_training(*p)?;
     }
-    let mut policy = crate::agent::Policy::new(outcome.kept().actor.clone(), env.action_bounds_m_s());
+    let mut policy = crate::agent::Policy::new(outcome.kept().actor.clone(), env.task());
     let r = crate::control::rollout(env, &mut policy, 0);
     let e = crate::control::rollout(env, &mut crate::control::Eq1::for_task(&task), 0);
     recorder.record_episode(0, &r, None)?;
