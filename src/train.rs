@@ -136,7 +136,7 @@ impl TrainConfig {
                 actor: ActorArch { hidden: vec![32, 32], output: ActorOutput::TanhScaled },
                 actor_adam: AdamConfig { lr: 3e-4, ..AdamConfig::default() },
                 critic: CriticArch { hidden: 32 },
-                gamma: 0.9,
+                gamma: 0.99,
                 tau: 0.01,
                 ..DdpgConfig::default()
             },

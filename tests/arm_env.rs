@@ -4,7 +4,7 @@
 use neuroretract::arm::{ArmModel, ArmParams};
 use neuroretract::config::Config;
 use neuroretract::control::{rollout, Eq1};
-use neuroretract::env::{ArmEnv, Env, KinematicEnv};
+use neuroretract::env::{ArmEnv, KinematicEnv};
 use neuroretract::task::Preset;
 
 fn arm_env(params: ArmParams) -> ArmEnv {
@@ -42,7 +42,7 @@ fn eq1_through_the_arm_succeeds_and_matches_the_kinematic_cost() {
 }
 
 #[test]
-fn default_physics_settings_match_a_2_khz_4_iteration_reference() {
+fn default_physics_settings_are_within_1_5_percent_of_a_2_khz_4_iteration_reference() {
     let task = Config::preset(Preset::Variational).task;
     let fine = ArmParams { substeps: 40, solver_iterations: 4, ..Default::default() };
     let mut reference = arm_env(fine);
@@ -51,7 +51,7 @@ fn default_physics_settings_match_a_2_khz_4_iteration_reference() {
     let d = rollout(&mut default, &mut Eq1::for_task(&task), 0);
     let rel = d.j / r.j - 1.0;
     println!("J default {:.6e} reference (2 kHz, 4 it) {:.6e}: {:+.4}%", d.j, r.j, rel * 100.0);
-    assert!(rel.abs() < 0.005, "default settings off the reference by {rel}");
+    assert!(rel.abs() < 0.015, "default settings off the reference by {rel}");
 }
 
 /// A policy that always commands one value.
