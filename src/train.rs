@@ -39,6 +39,11 @@ pub struct TrainConfig {
     pub save_episode_reward: Option<f64>,
     /// Uniformly random actions for this many first environment steps. Default 1000.
     pub warmup_steps: usize,
+    /// During the warm-up, act with the (resumed) agent plus noise instead of
+    /// uniformly random actions: fills the replay with the agent's own
+    /// experience before any update (fine-tuning in a new environment).
+    /// Default false.
+    pub warmup_with_policy: bool,
     /// Gradient steps per environment step (once the buffer holds a batch). Default 1.
     pub updates_per_step: usize,
     /// Replay capacity, transitions. Default 100 000.
@@ -74,6 +79,7 @@ impl Default for TrainConfig {
             stop_average_reward: None,
             save_episode_reward: None,
             warmup_steps: 1000,
+            warmup_with_policy: false,
             updates_per_step: 1,
             replay_capacity: 100_000,
             eval_every_episodes: 10,
@@ -458,7 +464,7 @@ pub fn train<E: ResetTo + ?Sized>(
         let mut faulted = false;
         for _ in 0..cfg.max_steps_per_episode {
             // Collect: random during warm-up, then the actor plus noise.
-            let a = if (env_steps as usize) < cfg.warmup_steps {
+            let a = if (env_steps as usize) < cfg.warmup_steps && !cfg.warmup_with_policy {
                 rng.random::<f64>()
             } else {
                 (agent.act(obs.features()) + noise.sample(&mut rng, ts)).clamp(0.0, 1.0)

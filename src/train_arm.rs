@@ -239,14 +239,28 @@ pub fn run(args: &TrainArmArgs) -> anyhow::Result<TrainArmReport> {
     let arm_summary = if args.arm_episodes > 0 {
         let arm_cfg = TrainConfig {
             max_episodes: args.arm_episodes,
-            warmup_steps: 0,
+            // Five episodes of the warm-started agent's own (noisy) arm
+            // experience before the first update, then gentle steps.
+            warmup_steps: 1000,
+            warmup_with_policy: true,
             eval_every_episodes: args.arm_eval_every.max(1),
             eval_targets_m: DEPTHS_M.to_vec(),
             stop_eval_j_ratio: None,
             stop_average_reward: None,
             noise: crate::agent::NoiseConfig {
-                sigma: train_cfg.noise.sigma * 0.5,
+                sigma: train_cfg.noise.sigma * 0.3,
                 ..train_cfg.noise.clone()
+            },
+            agent: crate::agent::DdpgConfig {
+                actor_adam: crate::agent::AdamConfig {
+                    lr: train_cfg.agent.actor_adam.lr * 0.3,
+                    ..train_cfg.agent.actor_adam
+                },
+                critic_adam: crate::agent::AdamConfig {
+                    lr: train_cfg.agent.critic_adam.lr * 0.3,
+                    ..train_cfg.agent.critic_adam
+                },
+                ..train_cfg.agent.clone()
             },
             ..train_cfg.clone()
         };

@@ -12,7 +12,7 @@ use std::thread::JoinHandle;
 use rerun::blueprint::{Blueprint, Horizontal, Spatial3DView, Tabs, TimeSeriesView, Vertical};
 use rerun::RecordingStreamBuilder;
 
-use super::layout::{entity, Frame, Scene, TrainingPoint};
+use super::layout::{entity, timeline, Frame, Scene, TrainingPoint};
 use super::sink::{partial_path, viewer_installed, Sink};
 use super::writer::Writer;
 use crate::control::Rollout;
@@ -103,7 +103,10 @@ pub fn default_blueprint() -> Blueprint {
         series("critic loss", &[entity::CRITIC_LOSS]),
     ])
     .with_name("training");
+    // Episodes play on `sim_time` (seconds); the training curves live on
+    // `episode` and show on it whichever timeline is active.
     Blueprint::new(Tabs::new([episode.into(), training.into()]))
+        .with_time_panel(rerun::blueprint::TimePanel::new().with_timeline(timeline::SIM_TIME))
 }
 
 /// Work for the recorder's thread.
