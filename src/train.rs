@@ -53,6 +53,9 @@ pub struct TrainConfig {
     /// Evaluation targets, m; empty evaluates one episode of the task's own
     /// target draw (seed 0). Default empty.
     pub eval_targets_m: Vec<f64>,
+    /// Episode seeds per evaluation target (tissue draws when randomised).
+    /// Default 1.
+    pub eval_seeds: u64,
     /// Stop once an evaluation succeeds everywhere with mean `J/J_eq1` at most
     /// this. Default `None`.
     pub stop_eval_j_ratio: Option<f64>,
@@ -84,6 +87,7 @@ impl Default for TrainConfig {
             replay_capacity: 100_000,
             eval_every_episodes: 10,
             eval_targets_m: Vec::new(),
+            eval_seeds: 1,
             stop_eval_j_ratio: None,
             max_env_steps: None,
             stop_after_stale_evals: None,
@@ -123,8 +127,18 @@ impl TrainConfig {
                 ..Self::default()
             },
             Preset::Variational => Self::tuned(),
-            Preset::Goal | Preset::Robust => Self {
+            Preset::Goal => Self {
                 eval_targets_m: vec![0.005, 0.0075, 0.010, 0.0125, 0.015],
+                ..Self::tuned()
+            },
+            // Every evaluation over four tissue draws per depth, and more
+            // patience: the kept agent must do well on tissues, not one.
+            Preset::Robust => Self {
+                max_episodes: 2000,
+                eval_every_episodes: 10,
+                eval_targets_m: vec![0.005, 0.010, 0.015],
+                eval_seeds: 4,
+                stop_after_stale_evals: Some(60),
                 ..Self::tuned()
             },
         }
@@ -353,21 +367,31 @@ impl Outcome {
 }
 
 /// Greedy evaluation of `agent` on `targets_m` (or the task's own draw).
-pub fn evaluate<E: ResetTo + ?Sized>(env: &mut E, agent: &Ddpg, targets_m: &[f64]) -> (f64, f64, f64, bool, f64) {
+///
+/// Each target is run with episode seeds `0..seeds` (the tissue draw and
+/// sensor noise of a randomised environment), agent and Eq. 1 alike.
+pub fn evaluate<E: ResetTo + ?Sized>(
+    env: &mut E,
+    agent: &Ddpg,
+    targets_m: &[f64],
+    seeds: u64,
+) -> (f64, f64, f64, bool, f64) {
     let mut policy = Policy::new(agent.actor.clone(), env.task());
     let task = env.task().clone();
     let mut eq1 = Eq1::for_task(&task);
-    let runs: Vec<_> = if targets_m.is_empty() {
-        vec![(rollout(env, &mut policy, 0), rollout(env, &mut eq1, 0))]
-    } else {
-        targets_m
-            .iter()
-            .map(|&x_d| {
-                let mut fixed = FixedTarget { env: &mut *env, x_d_m: x_d };
-                (rollout(&mut fixed, &mut policy, 0), rollout(&mut fixed, &mut eq1, 0))
-            })
-            .collect()
-    };
+    let mut runs = Vec::new();
+    for seed in 0..seeds.max(1) {
+        if targets_m.is_empty() {
+            runs.push((rollout(env, &mut policy, seed), rollout(env, &mut eq1, seed)));
+        }
+        for &x_d in targets_m {
+            let mut fixed = FixedTarget { env: &mut *env, x_d_m: x_d };
+            runs.push((
+                rollout(&mut fixed, &mut policy, seed),
+                rollout(&mut fixed, &mut eq1, seed),
+            ));
+        }
+    }
     let n = runs.len() as f64;
     let j = runs.iter().map(|(r, _)| r.j).sum::<f64>() / n;
     let j_eq1 = runs.iter().map(|(_, e)| e.j).sum::<f64>() / n;
@@ -526,7 +550,7 @@ pub fn train<E: ResetTo + ?Sized>(
         // Evaluate greedily on the true cost; keep the best agent.
         let mut target_met = false;
         if cfg.eval_every_episodes > 0 && (episode + 1) % cfg.eval_every_episodes == 0 {
-            let (j, j_eq1, j_ratio, success, x_end) = evaluate(env, &agent, &cfg.eval_targets_m);
+            let (j, j_eq1, j_ratio, success, x_end) = evaluate(env, &agent, &cfg.eval_targets_m, cfg.eval_seeds);
             let is_best = success && j_ratio < best_ratio;
             let log = EvalLog {
                 episode,

@@ -219,7 +219,7 @@ pub fn run(args: &TrainArmArgs) -> anyhow::Result<TrainArmReport> {
     // 2. Fine-tuning in the arm.
     eprintln!("[2/3] arm co-simulation: evaluate the warm start, then fine-tune");
     let mut arm = arm_env(&config)?;
-    let (j, j_eq1, j_ratio, success, x_end) = evaluate(&mut arm, &kept, &DEPTHS_M);
+    let (j, j_eq1, j_ratio, success, x_end) = evaluate(&mut arm, &kept, &DEPTHS_M, 1);
     let warm_eval = EvalLog {
         episode: warm.summary.episodes.saturating_sub(1),
         env_steps: warm.summary.env_steps,
