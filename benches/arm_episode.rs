@@ -19,7 +19,12 @@ use neuroretract::task::Preset;
 
 fn env(params: ArmParams) -> ArmEnv {
     let c = Config::preset(Preset::Variational);
-    match ArmEnv::new(c.task.clone(), c.tissue.build().expect("tissue"), ArmModel::default_arm(), params) {
+    match ArmEnv::new(
+        c.task.clone(),
+        c.tissue.build().expect("tissue"),
+        ArmModel::default_arm(),
+        params,
+    ) {
         Ok(e) => e,
         Err(e) => panic!("arm environment: {e}"),
     }
@@ -58,11 +63,20 @@ fn report(label: &str, params: ArmParams) {
 fn bench(c: &mut Criterion) {
     report("default", ArmParams::default());
     for (s, i) in [(40, 4), (20, 1), (10, 2), (5, 1)] {
-        report("alternative", ArmParams { substeps: s, solver_iterations: i, ..Default::default() });
+        report(
+            "alternative",
+            ArmParams {
+                substeps: s,
+                solver_iterations: i,
+                ..Default::default()
+            },
+        );
     }
     let task = Config::preset(Preset::Variational).task;
     let mut e = env(ArmParams::default());
-    c.bench_function("arm_episode_4s_default", |b| b.iter(|| episode(&mut e, &task)));
+    c.bench_function("arm_episode_4s_default", |b| {
+        b.iter(|| episode(&mut e, &task))
+    });
 }
 
 criterion_group! {

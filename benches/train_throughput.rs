@@ -14,7 +14,13 @@ fn filled_replay(rng: &mut ChaCha8Rng) -> ReplayBuffer {
     let mut replay = ReplayBuffer::new(10_000, 2);
     for _ in 0..10_000 {
         let o = [rng.random_range(0.0..1.0), rng.random_range(0.0..1.0)];
-        replay.push(&o, rng.random_range(0.0..1.0), -rng.random_range(0.0..1.0), &o, false);
+        replay.push(
+            &o,
+            rng.random_range(0.0..1.0),
+            -rng.random_range(0.0..1.0),
+            &o,
+            false,
+        );
     }
     replay
 }
@@ -52,7 +58,10 @@ fn update(c: &mut Criterion) {
         neuroretract::train::TrainConfig::preset(neuroretract::task::Preset::Variational).agent,
         100_000,
     );
-    for (name, cfg) in [("ddpg", DdpgConfig::default()), ("td3", DdpgConfig::default().td3())] {
+    for (name, cfg) in [
+        ("ddpg", DdpgConfig::default()),
+        ("td3", DdpgConfig::default().td3()),
+    ] {
         let mut rng = ChaCha8Rng::seed_from_u64(0);
         let replay = filled_replay(&mut rng);
         let mut agent = Ddpg::new(2, cfg, &mut rng);

@@ -1,8 +1,8 @@
 #![doc = include_str!("../README.md")]
 #![warn(missing_docs)]
 
-pub mod arm;
 pub mod agent;
+pub mod arm;
 pub mod cli;
 pub mod config;
 pub mod control;

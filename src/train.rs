@@ -13,8 +13,8 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::agent::{
-    ActorArch, ActorOutput, AdamConfig, Batch, CriticArch, Ddpg, DdpgConfig, Noise, NoiseConfig, NoiseKind, Policy,
-    ReplayBuffer,
+    ActorArch, ActorOutput, AdamConfig, Batch, CriticArch, Ddpg, DdpgConfig, Noise, NoiseConfig,
+    NoiseKind, Policy, ReplayBuffer,
 };
 use crate::control::{rollout, Eq1};
 use crate::env::{Env, KinematicEnv, Obs};
@@ -118,8 +118,14 @@ impl TrainConfig {
                     ..NoiseConfig::default()
                 },
                 agent: DdpgConfig {
-                    actor_adam: AdamConfig { lr: 1e-3, ..AdamConfig::default() },
-                    critic_adam: AdamConfig { lr: 1e-3, ..AdamConfig::default() },
+                    actor_adam: AdamConfig {
+                        lr: 1e-3,
+                        ..AdamConfig::default()
+                    },
+                    critic_adam: AdamConfig {
+                        lr: 1e-3,
+                        ..AdamConfig::default()
+                    },
                     gamma: 0.99,
                     tau: 1e-3,
                     ..DdpgConfig::default()
@@ -151,10 +157,20 @@ impl TrainConfig {
             eval_every_episodes: 5,
             stop_eval_j_ratio: Some(1.01),
             stop_after_stale_evals: Some(40),
-            noise: NoiseConfig { kind: NoiseKind::Gaussian, sigma: 0.1, ..NoiseConfig::default() },
+            noise: NoiseConfig {
+                kind: NoiseKind::Gaussian,
+                sigma: 0.1,
+                ..NoiseConfig::default()
+            },
             agent: DdpgConfig {
-                actor: ActorArch { hidden: vec![32, 32], output: ActorOutput::TanhScaled },
-                actor_adam: AdamConfig { lr: 3e-4, ..AdamConfig::default() },
+                actor: ActorArch {
+                    hidden: vec![32, 32],
+                    output: ActorOutput::TanhScaled,
+                },
+                actor_adam: AdamConfig {
+                    lr: 3e-4,
+                    ..AdamConfig::default()
+                },
                 critic: CriticArch { hidden: 32 },
                 gamma: 0.99,
                 tau: 0.01,
@@ -272,8 +288,10 @@ impl Progress {
     pub fn new(max_episodes: usize) -> Self {
         let bar = indicatif::ProgressBar::new(max_episodes as u64);
         bar.set_style(
-            indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:30}] ep {pos}/{len} {msg}")
-                .expect("valid template"),
+            indicatif::ProgressStyle::with_template(
+                "{elapsed_precise} [{bar:30}] ep {pos}/{len} {msg}",
+            )
+            .expect("valid template"),
         );
         Self { bar, best: None }
     }
@@ -283,7 +301,10 @@ impl Observer for Progress {
     fn on_episode(&mut self, log: &EpisodeLog) {
         self.bar.set_position(log.episode as u64 + 1);
         let best = self.best.map_or("-".into(), |b| format!("{b:.4}"));
-        self.bar.set_message(format!("avg reward {:.4}  best J/J_eq1 {best}", log.average_reward));
+        self.bar.set_message(format!(
+            "avg reward {:.4}  best J/J_eq1 {best}",
+            log.average_reward
+        ));
     }
     fn on_eval(&mut self, log: &EvalLog) {
         if log.success {
@@ -362,7 +383,10 @@ pub struct Outcome {
 impl Outcome {
     /// The agent to keep: best by evaluation, else the saved one, else the last.
     pub fn kept(&self) -> &Ddpg {
-        self.best.as_ref().or(self.saved.as_ref()).unwrap_or(&self.last)
+        self.best
+            .as_ref()
+            .or(self.saved.as_ref())
+            .unwrap_or(&self.last)
     }
 }
 
@@ -382,10 +406,16 @@ pub fn evaluate<E: ResetTo + ?Sized>(
     let mut runs = Vec::new();
     for seed in 0..seeds.max(1) {
         if targets_m.is_empty() {
-            runs.push((rollout(env, &mut policy, seed), rollout(env, &mut eq1, seed)));
+            runs.push((
+                rollout(env, &mut policy, seed),
+                rollout(env, &mut eq1, seed),
+            ));
         }
         for &x_d in targets_m {
-            let mut fixed = FixedTarget { env: &mut *env, x_d_m: x_d };
+            let mut fixed = FixedTarget {
+                env: &mut *env,
+                x_d_m: x_d,
+            };
             runs.push((
                 rollout(&mut fixed, &mut policy, seed),
                 rollout(&mut fixed, &mut eq1, seed),
@@ -418,7 +448,6 @@ impl ResetTo for crate::env::ArmEnv {
         self.reset_to(x_d_m, seed)
     }
 }
-
 
 /// An environment whose every reset aims at one target.
 struct FixedTarget<'a, E: ResetTo + ?Sized> {
@@ -500,7 +529,13 @@ pub fn train<E: ResetTo + ?Sized>(
                 break;
             }
             // Store; only termination masks the bootstrap.
-            replay.push(obs.features(), a, step.reward, step.obs.features(), step.terminated);
+            replay.push(
+                obs.features(),
+                a,
+                step.reward,
+                step.obs.features(),
+                step.terminated,
+            );
             env_steps += 1;
             steps += 1;
             ep_reward += step.reward;
@@ -550,7 +585,8 @@ pub fn train<E: ResetTo + ?Sized>(
         // Evaluate greedily on the true cost; keep the best agent.
         let mut target_met = false;
         if cfg.eval_every_episodes > 0 && (episode + 1) % cfg.eval_every_episodes == 0 {
-            let (j, j_eq1, j_ratio, success, x_end) = evaluate(env, &agent, &cfg.eval_targets_m, cfg.eval_seeds);
+            let (j, j_eq1, j_ratio, success, x_end) =
+                evaluate(env, &agent, &cfg.eval_targets_m, cfg.eval_seeds);
             let is_best = success && j_ratio < best_ratio;
             let log = EvalLog {
                 episode,
@@ -616,5 +652,10 @@ pub fn train<E: ResetTo + ?Sized>(
         saved_episode_reward: saved_reward,
         faulted_episodes,
     };
-    Outcome { last: agent, best, saved, summary }
+    Outcome {
+        last: agent,
+        best,
+        saved,
+        summary,
+    }
 }

@@ -32,7 +32,9 @@ use crate::record::{
 };
 use crate::task::Preset;
 use crate::tissue::pa_to_mmhg;
-use crate::train::{evaluate, train, EpisodeLog, EvalLog, Observer, Progress, Summary, TrainConfig};
+use crate::train::{
+    evaluate, train, EpisodeLog, EvalLog, Observer, Progress, Summary, TrainConfig,
+};
 
 /// The evaluation depths, m.
 pub const DEPTHS_M: [f64; 5] = [0.005, 0.0075, 0.010, 0.0125, 0.015];

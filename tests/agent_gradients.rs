@@ -3,6 +3,9 @@
 //! and the whole critic (w.r.t. its parameters and its action input, which
 //! the actor update uses).
 
+// Finite differences perturb parameter `i` in place while reading gradient `i`.
+#![allow(clippy::needless_range_loop)]
+
 use nalgebra::DMatrix;
 use neuroretract::agent::{
     Actor, ActorArch, ActorCache, ActorOutput, Critic, CriticArch, CriticCache, Linear,

@@ -9,7 +9,13 @@ use neuroretract::task::Preset;
 
 fn arm_env(params: ArmParams) -> ArmEnv {
     let c = Config::preset(Preset::Variational);
-    ArmEnv::new(c.task.clone(), c.tissue.build().expect("tissue"), ArmModel::default_arm(), params).expect("arm env")
+    ArmEnv::new(
+        c.task.clone(),
+        c.tissue.build().expect("tissue"),
+        ArmModel::default_arm(),
+        params,
+    )
+    .expect("arm env")
 }
 
 #[test]
@@ -44,14 +50,26 @@ fn eq1_through_the_arm_succeeds_and_matches_the_kinematic_cost() {
 #[test]
 fn default_physics_settings_are_within_1_5_percent_of_a_2_khz_4_iteration_reference() {
     let task = Config::preset(Preset::Variational).task;
-    let fine = ArmParams { substeps: 40, solver_iterations: 4, ..Default::default() };
+    let fine = ArmParams {
+        substeps: 40,
+        solver_iterations: 4,
+        ..Default::default()
+    };
     let mut reference = arm_env(fine);
     let r = rollout(&mut reference, &mut Eq1::for_task(&task), 0);
     let mut default = arm_env(ArmParams::default());
     let d = rollout(&mut default, &mut Eq1::for_task(&task), 0);
     let rel = d.j / r.j - 1.0;
-    println!("J default {:.6e} reference (2 kHz, 4 it) {:.6e}: {:+.4}%", d.j, r.j, rel * 100.0);
-    assert!(rel.abs() < 0.015, "default settings off the reference by {rel}");
+    println!(
+        "J default {:.6e} reference (2 kHz, 4 it) {:.6e}: {:+.4}%",
+        d.j,
+        r.j,
+        rel * 100.0
+    );
+    assert!(
+        rel.abs() < 0.015,
+        "default settings off the reference by {rel}"
+    );
 }
 
 /// A policy that always commands one value.
@@ -114,8 +132,15 @@ fn worst_case_policies_through_the_arm_never_pass_the_limits() {
                 s.x_m.is_finite() && s.force_n.is_finite() && s.reward.is_finite(),
                 "{name}"
             );
-            assert!(s.x_m <= task.deformation_limit_m + 1e-4, "{name}: x {}", s.x_m);
-            assert!(s.v_cmd_m_s >= 0.0 && s.v_cmd_m_s <= task.v_max_m_s, "{name}");
+            assert!(
+                s.x_m <= task.deformation_limit_m + 1e-4,
+                "{name}: x {}",
+                s.x_m
+            );
+            assert!(
+                s.v_cmd_m_s >= 0.0 && s.v_cmd_m_s <= task.v_max_m_s,
+                "{name}"
+            );
         }
         println!(
             "{name}: peak {:.3} mmHg (limit {:.1}), interventions {}, NaN actions {}",
@@ -132,7 +157,10 @@ fn worst_case_policies_through_the_arm_never_pass_the_limits() {
         let ws = env.world().limits().to_vec();
         let (q, _) = env.world().joint_state();
         for (qi, l) in q.iter().zip(&ws) {
-            assert!(*qi >= l.lower - 1e-3 && *qi <= l.upper + 1e-3, "{name}: joint {qi}");
+            assert!(
+                *qi >= l.lower - 1e-3 && *qi <= l.upper + 1e-3,
+                "{name}: joint {qi}"
+            );
         }
     }
 }
@@ -153,7 +181,10 @@ fn randomised_arm_episodes_stay_finite_and_below_the_pressure_limit() {
     for seed in 0..4 {
         let r = rollout(&mut env, &mut Eq1::for_task(&c.task), seed);
         assert!(!r.faulted && r.nan_actions == 0, "seed {seed}");
-        assert!(r.steps.iter().all(|s| s.x_m.is_finite() && s.force_n.is_finite()));
+        assert!(r
+            .steps
+            .iter()
+            .all(|s| s.x_m.is_finite() && s.force_n.is_finite()));
         assert!(
             r.peak_pressure_pa <= limit * (1.0 + ARM_PRESSURE_TOLERANCE),
             "seed {seed}: {} Pa",

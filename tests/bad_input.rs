@@ -47,7 +47,11 @@ fn bad_urdf_files_are_named_with_the_link_or_joint() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let missing = d.join("missing.urdf").display().to_string();
-    let malformed = write(d, "malformed.urdf", "<robot name=\"x\"><link name=\"a\"></robot>");
+    let malformed = write(
+        d,
+        "malformed.urdf",
+        "<robot name=\"x\"><link name=\"a\"></robot>",
+    );
     let no_blade = write(
         d,
         "no_blade.urdf",
@@ -80,7 +84,10 @@ fn bad_urdf_files_are_named_with_the_link_or_joint() {
     let mut cases = Vec::new();
     for (file, needles) in [
         (missing.clone(), vec![missing.clone()]),
-        (malformed.clone(), vec![malformed.clone(), "malformed".into()]),
+        (
+            malformed.clone(),
+            vec![malformed.clone(), "malformed".into()],
+        ),
         (no_blade.clone(), vec![no_blade.clone(), "blade".into()]),
         (
             massless.clone(),
@@ -154,27 +161,54 @@ fn bad_checkpoints_and_output_folders_exit_2_and_change_nothing() {
             s(&["eval", "--controller", "agent", "--agent", &garbage]),
             vec![garbage.clone()],
         ),
-        (
-            s(&["eval", "--controller", "agent"]),
-            s(&["--agent"]),
-        ),
+        (s(&["eval", "--controller", "agent"]), s(&["--agent"])),
         (
             // The paper actor sees 2 features; the goal task gives 3.
-            s(&["eval", "--preset", "goal", "--controller", "agent", "--agent", &paper_s]),
+            s(&[
+                "eval",
+                "--preset",
+                "goal",
+                "--controller",
+                "agent",
+                "--agent",
+                &paper_s,
+            ]),
             s(&["actor input", "2", "3"]),
         ),
         (
             // Resuming a variational run from the paper's networks.
-            s(&["train", "--preset", "variational", "--resume", &paper_s, "--out", &resumed_out]),
+            s(&[
+                "train",
+                "--preset",
+                "variational",
+                "--resume",
+                &paper_s,
+                "--out",
+                &resumed_out,
+            ]),
             s(&["paper", "agent.safetensors"]),
         ),
         (
             // An existing run is never overwritten without --force.
-            s(&["train", "--preset", "variational", "--max-episodes", "1", "--out", &run_s]),
+            s(&[
+                "train",
+                "--preset",
+                "variational",
+                "--max-episodes",
+                "1",
+                "--out",
+                &run_s,
+            ]),
             vec![run_s.clone(), "--force".into()],
         ),
         (
-            s(&["train", "--max-episodes", "1", "--out", &format!("{a_file}/run")]),
+            s(&[
+                "train",
+                "--max-episodes",
+                "1",
+                "--out",
+                &format!("{a_file}/run"),
+            ]),
             vec![a_file.clone()],
         ),
     ]);
@@ -184,5 +218,8 @@ fn bad_checkpoints_and_output_folders_exit_2_and_change_nothing() {
         summary_before,
         "summary untouched"
     );
-    assert!(!Path::new(&resumed_out).exists(), "a failed resume creates nothing");
+    assert!(
+        !Path::new(&resumed_out).exists(),
+        "a failed resume creates nothing"
+    );
 }

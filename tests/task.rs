@@ -216,7 +216,7 @@ fn shaping_leaves_eq1_the_best_of_a_perturbed_family() {
     // with K = 0 the shaped reward is Eq. 1's advantage, so whatever member
     // wins is Eq. 1 or costs at most 0.5% more (discretisation)...
     let with_eq1 = ("Eq. 1".to_string(), eq1.clone());
-    for gamma in [0.99] {
+    for gamma in [0.98, 0.99] {
         let (winner, w) = family
             .iter()
             .chain(std::iter::once(&with_eq1))

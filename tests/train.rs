@@ -44,7 +44,12 @@ fn one_goal_agent_serves_every_depth() {
     for x_d in [0.005, 0.0075, 0.010, 0.0125, 0.015] {
         let r = rollout_at(&mut env, &mut policy, x_d);
         let e = rollout_at(&mut env, &mut Eq1::for_task(&task), x_d);
-        println!("x_d {:.1} mm: J/J_eq1 {:.4} success {}", x_d * 1e3, r.j / e.j, r.success);
+        println!(
+            "x_d {:.1} mm: J/J_eq1 {:.4} success {}",
+            x_d * 1e3,
+            r.j / e.j,
+            r.success
+        );
         assert!(r.success, "x_d = {x_d}: {:?}", r.termination);
         ratios.push(r.j / e.j);
     }
@@ -109,7 +114,11 @@ fn same_seed_gives_bit_identical_weights_and_curves() {
         let mut log = Log::default();
         let out = train(&mut env(Preset::Variational), &cfg, seed, None, &mut log);
         assert_eq!(out.summary.stopped_by, StopReason::MaxEpisodes);
-        (out.last.actor.params.clone(), out.last.critic.net.params.clone(), log)
+        (
+            out.last.actor.params.clone(),
+            out.last.critic.net.params.clone(),
+            log,
+        )
     };
     let (a1, c1, l1) = run(7);
     let (a2, c2, l2) = run(7);

@@ -29,7 +29,11 @@ fn by_entity(path: &Path) -> BTreeMap<String, Vec<Chunk>> {
         if let LogMsg::ArrowMsg(store, arrow) = msg.unwrap() {
             if store.is_recording() {
                 let c = Chunk::from_arrow_msg(&arrow).unwrap();
-                let name = c.entity_path().to_string().trim_start_matches('/').to_string();
+                let name = c
+                    .entity_path()
+                    .to_string()
+                    .trim_start_matches('/')
+                    .to_string();
                 map.entry(name).or_default().push(c);
             }
         }
@@ -107,22 +111,43 @@ fn train_arm_succeeds_at_every_depth_within_5_percent_of_eq1_and_records_the_arm
     }
     let summary: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
-    for key in ["kinematic", "arm_eval_warm_start", "results", "mean_J_ratio", "wall_s"] {
+    for key in [
+        "kinematic",
+        "arm_eval_warm_start",
+        "results",
+        "mean_J_ratio",
+        "wall_s",
+    ] {
         assert!(summary.get(key).is_some(), "summary.json has {key}");
     }
     assert_eq!(summary["results"].as_array().unwrap().len(), 5);
     // The saved agent drives the arm from the command line to the same figure.
     let agent = out.join("agent.safetensors");
     let eval = std::process::Command::new(env!("CARGO_BIN_EXE_neuroretract"))
-        .args(["eval", "--env", "arm", "--preset", "goal", "--x-desired", "0.01"])
+        .args([
+            "eval",
+            "--env",
+            "arm",
+            "--preset",
+            "goal",
+            "--x-desired",
+            "0.01",
+        ])
         .args(["--controller", "agent", "--json", "--agent"])
         .arg(&agent)
         .output()
         .unwrap();
-    assert!(eval.status.success(), "{}", String::from_utf8_lossy(&eval.stderr));
+    assert!(
+        eval.status.success(),
+        "{}",
+        String::from_utf8_lossy(&eval.stderr)
+    );
     let e: serde_json::Value = serde_json::from_slice(&eval.stdout).unwrap();
     let at_10 = &report.results[2];
-    assert!((e["J_ratio"].as_f64().unwrap() - at_10.j_ratio).abs() < 1e-9, "{e}");
+    assert!(
+        (e["J_ratio"].as_f64().unwrap() - at_10.j_ratio).abs() < 1e-9,
+        "{e}"
+    );
 
     // A second run into the same folder is refused without --force.
     let err = run(&args).unwrap_err().to_string();
@@ -164,7 +189,10 @@ fn train_arm_succeeds_at_every_depth_within_5_percent_of_eq1_and_records_the_arm
         .map(String::from),
     );
     for e in &expected {
-        assert!(present.contains(e.as_str()), "missing {e}; have {present:?}");
+        assert!(
+            present.contains(e.as_str()),
+            "missing {e}; have {present:?}"
+        );
     }
     // 5 depths x (agent, Eq. 1) episodes of 200 control steps each.
     let steps = 2 * DEPTHS_M.len() * 200;
@@ -172,7 +200,12 @@ fn train_arm_succeeds_at_every_depth_within_5_percent_of_eq1_and_records_the_arm
     // Every moving link moves; the base does not.
     for link in model.robot.links.iter().skip(1) {
         let t = translations(&entities[&entity::link(&link.name)]);
-        assert_eq!(t.len(), steps + 2 * DEPTHS_M.len(), "{}: one pose per step and at rest", link.name);
+        assert_eq!(
+            t.len(),
+            steps + 2 * DEPTHS_M.len(),
+            "{}: one pose per step and at rest",
+            link.name
+        );
         if link.name != "base_link" && link.name != "shoulder_link" {
             assert!(t.windows(2).any(|w| w[0] != w[1]), "{} moves", link.name);
         }

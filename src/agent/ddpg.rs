@@ -240,7 +240,10 @@ impl Ddpg {
 
         // Actor ascent on Q(s, pi(s)) and soft target update.
         let mut actor_loss = None;
-        if self.gradient_steps.is_multiple_of(cfg.policy_delay.max(1) as u64) {
+        if self
+            .gradient_steps
+            .is_multiple_of(cfg.policy_delay.max(1) as u64)
+        {
             self.actor.forward(&batch.obs, &mut self.actor_cache);
             let c1 = &mut self.critic;
             c1.net

@@ -378,7 +378,7 @@ impl ArmWorld {
         let physics = &mut self.physics;
         if let Some((mb, link_id)) = physics.multibody_joints.get_mut(self.fold_joint) {
             let x = mb.link(link_id).map_or(0.0, |l| l.joint.coords()[0]);
-            let mut disp = vec![0.0 as Real; mb.ndofs()];
+            let mut disp = vec![0.0; mb.ndofs()];
             if let Some(l) = mb.link(link_id) {
                 disp[l.assembly_id()] = -x;
             }
@@ -486,7 +486,7 @@ impl ArmWorld {
 
         // Start pose: joints are inserted at zero; displace them to the IK solution.
         if let Some((mb, _)) = physics.multibody_joints.get_mut(arm_joint) {
-            let mut disp = vec![0.0 as Real; mb.ndofs()];
+            let mut disp = vec![0.0; mb.ndofs()];
             for (&link_id, &q) in dof_links.iter().zip(&self.q_settled) {
                 if let Some(l) = mb.link(link_id) {
                     disp[l.assembly_id()] = q as Real;
@@ -851,6 +851,11 @@ fn iso_of(p: &Pose) -> Isometry3<f64> {
     )
 }
 
+/// Finite and above zero (NaN is not).
+fn positive(x: f64) -> bool {
+    x.is_finite() && x > 0.0
+}
+
 fn validate_params(model: &ArmModel, p: &ArmParams) -> Result<(), ArmError> {
     let bad = |name: &'static str, value: String, reason: &str| {
         Err(ArmError::InvalidParameter {
@@ -869,7 +874,7 @@ fn validate_params(model: &ArmModel, p: &ArmParams) -> Result<(), ArmError> {
             "at least 1",
         );
     }
-    if !(p.ts_s > 0.0) {
+    if !positive(p.ts_s) {
         return bad("ts_s", p.ts_s.to_string(), "must be positive");
     }
     if p.ik_seed_rad.len() != model.chain.dof() {
@@ -879,9 +884,9 @@ fn validate_params(model: &ArmModel, p: &ArmParams) -> Result<(), ArmError> {
             "one value per actuated joint",
         );
     }
-    if !(p.fold.mass_kg > 0.0)
-        || !(p.fold.travel_limit_m > 0.0)
-        || p.fold.size_m.iter().any(|s| !(*s > 0.0))
+    if !positive(p.fold.mass_kg)
+        || !positive(p.fold.travel_limit_m)
+        || p.fold.size_m.iter().any(|s| !positive(*s))
     {
         return bad(
             "fold",

@@ -5,9 +5,9 @@ use std::time::Instant;
 use serde_json::json;
 
 use super::TaskArgs;
+use crate::arm::{ArmModel, ArmParams};
 use crate::config::Config;
 use crate::control::{optimum, rollout, ConstantSpeed, Controller, DpGrid, Eq1, Rollout};
-use crate::arm::{ArmModel, ArmParams};
 use crate::env::{ArmEnv, ArmEpisodeStats, Env, KinematicEnv};
 use crate::record::{figure_path, RecordOptions, Recorder, Scene, SinkArgs};
 
@@ -296,7 +296,10 @@ pub fn episode_json(e: &Evaluated, env: &dyn Env) -> serde_json::Value {
         map.insert("track_rms_mm_s".into(), json!(st.track_rms_mm_s));
         map.insert("lateral_max_mm".into(), json!(st.lateral_max_mm));
         map.insert("orientation_max_deg".into(), json!(st.orientation_max_deg));
-        map.insert("force_sensor_err_rel".into(), json!(st.force_sensor_err_rel));
+        map.insert(
+            "force_sensor_err_rel".into(),
+            json!(st.force_sensor_err_rel),
+        );
         map.insert("fold_gap_max_mm".into(), json!(st.fold_gap_max_mm));
     }
     report

@@ -2,8 +2,8 @@
 
 pub mod eval;
 pub mod optimum;
-pub mod urdf_info;
 pub mod train;
+pub mod urdf_info;
 
 use std::path::PathBuf;
 

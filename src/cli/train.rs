@@ -118,19 +118,26 @@ pub fn resolve(args: &TrainArgs) -> crate::Result<(Config, TrainConfig)> {
                 path: source.clone(),
                 message: e.to_string(),
             })?;
-            let mut table: toml::Table = text.parse().map_err(|e: toml::de::Error| Error::Config {
-                path: source.clone(),
-                message: e.message().to_string(),
-            })?;
+            let mut table: toml::Table =
+                text.parse().map_err(|e: toml::de::Error| Error::Config {
+                    path: source.clone(),
+                    message: e.message().to_string(),
+                })?;
             let train = match table.remove("train") {
                 None => None,
                 Some(toml::Value::Table(t)) => Some(t),
                 Some(v) => {
-                    return Err(Error::Config { path: source, message: format!("`train` must be a table, found {v}") })
+                    return Err(Error::Config {
+                        path: source,
+                        message: format!("`train` must be a table, found {v}"),
+                    })
                 }
             };
             let rest = toml::to_string(&table).expect("a parsed table serialises");
-            (Config::parse(&rest, &source, args.preset)?, train.map(|t| (t, source)))
+            (
+                Config::parse(&rest, &source, args.preset)?,
+                train.map(|t| (t, source)),
+            )
         }
     };
     if let Some(x_d_m) = args.x_desired_m {
@@ -143,12 +150,18 @@ pub fn resolve(args: &TrainArgs) -> crate::Result<(Config, TrainConfig)> {
         overlay(&mut base, &user);
         train_cfg = toml::Value::Table(base)
             .try_into()
-            .map_err(|e: toml::de::Error| Error::Config { path: source, message: format!("[train]: {}", e.message()) })?;
+            .map_err(|e: toml::de::Error| Error::Config {
+                path: source,
+                message: format!("[train]: {}", e.message()),
+            })?;
     }
     if let Some(n) = args.max_episodes {
         train_cfg.max_episodes = n;
     }
-    if train_cfg.agent.batch_size == 0 || train_cfg.replay_capacity == 0 || train_cfg.score_window == 0 {
+    if train_cfg.agent.batch_size == 0
+        || train_cfg.replay_capacity == 0
+        || train_cfg.score_window == 0
+    {
         return Err(Error::Invalid {
             field: "train".into(),
             value: "0".into(),
@@ -161,7 +174,10 @@ pub fn resolve(args: &TrainArgs) -> crate::Result<(Config, TrainConfig)> {
 /// The resolved configuration as one TOML file (`config.toml`).
 pub fn config_toml(config: &Config, train_cfg: &TrainConfig) -> String {
     let mut table = toml::Table::try_from(config).expect("a config serialises");
-    table.insert("train".into(), toml::Value::Table(toml::Table::try_from(train_cfg).expect("serialises")));
+    table.insert(
+        "train".into(),
+        toml::Value::Table(toml::Table::try_from(train_cfg).expect("serialises")),
+    );
     toml::to_string(&table).expect("a table serialises")
 }
 
@@ -252,15 +268,25 @@ fn record(
 }
 
 /// Write a run's files to `dir`.
-pub fn write(dir: &Path, config: &Config, train_cfg: &TrainConfig, outcome: &crate::train::Outcome) -> anyhow::Result<()> {
+pub fn write(
+    dir: &Path,
+    config: &Config,
+    train_cfg: &TrainConfig,
+    outcome: &crate::train::Outcome,
+) -> anyhow::Result<()> {
     save(outcome.kept(), &dir.join("agent.safetensors"))?;
     if let Some(saved) = &outcome.saved {
         save(saved, &dir.join("saved_agent.safetensors"))?;
     }
-    let io = |p: PathBuf| move |e| anyhow::Error::new(e).context(format!("writing {}", p.display()));
+    let io =
+        |p: PathBuf| move |e| anyhow::Error::new(e).context(format!("writing {}", p.display()));
     let path = dir.join("config.toml");
     write_atomic(&path, config_toml(config, train_cfg).as_bytes()).map_err(io(path.clone()))?;
     let path = dir.join("summary.json");
-    write_atomic(&path, serde_json::to_string_pretty(&outcome.summary)?.as_bytes()).map_err(io(path.clone()))?;
+    write_atomic(
+        &path,
+        serde_json::to_string_pretty(&outcome.summary)?.as_bytes(),
+    )
+    .map_err(io(path.clone()))?;
     Ok(())
 }

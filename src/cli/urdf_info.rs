@@ -34,13 +34,18 @@ pub fn run(args: UrdfInfoArgs) -> anyhow::Result<()> {
                 return Err(crate::Error::Invalid {
                     field: "--joints".into(),
                     value: format!("{q:?}"),
-                    reason: format!("{n} finite joint values (rad) in chain order: {}", model.joint_names().join(",")),
+                    reason: format!(
+                        "{n} finite joint values (rad) in chain order: {}",
+                        model.joint_names().join(",")
+                    ),
                 }
                 .into());
             }
             q
         }
-        None => ArmWorld::new(model.clone(), ArmParams::default())?.start_joints_rad().to_vec(),
+        None => ArmWorld::new(model.clone(), ArmParams::default())?
+            .start_joints_rad()
+            .to_vec(),
     };
     let st = model.chain.evaluate(&q);
     let p = st.tool_link_pose.translation.vector;
@@ -103,8 +108,14 @@ pub fn run(args: UrdfInfoArgs) -> anyhow::Result<()> {
             );
         }
         println!("joint values (rad): {q:?}");
-        println!("blade link position (m): [{:.6}, {:.6}, {:.6}]", p.x, p.y, p.z);
-        println!("blade link quaternion (xyzw): [{:.6}, {:.6}, {:.6}, {:.6}]", r.i, r.j, r.k, r.w);
+        println!(
+            "blade link position (m): [{:.6}, {:.6}, {:.6}]",
+            p.x, p.y, p.z
+        );
+        println!(
+            "blade link quaternion (xyzw): [{:.6}, {:.6}, {:.6}, {:.6}]",
+            r.i, r.j, r.k, r.w
+        );
     }
     Ok(())
 }

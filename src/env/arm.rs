@@ -69,10 +69,18 @@ impl ArmEpisodeStats {
         self.track_rms_mm_s = (self.sum_sq_track / self.steps as f64).sqrt() * 1e3;
         self.lateral_max_mm = self.lateral_max_mm.max(s.lateral_m * 1e3);
         self.orientation_max_deg = self.orientation_max_deg.max(s.angle_error_rad.to_degrees());
-        self.max_force_err_n = self.max_force_err_n.max((s.force_true_n - s.tissue_force_n).abs());
+        self.max_force_err_n = self
+            .max_force_err_n
+            .max((s.force_true_n - s.tissue_force_n).abs());
         self.peak_tissue_n = self.peak_tissue_n.max(s.tissue_force_n.abs());
-        self.force_sensor_err_rel = if self.peak_tissue_n > 0.0 { self.max_force_err_n / self.peak_tissue_n } else { 0.0 };
-        self.fold_gap_max_mm = self.fold_gap_max_mm.max((s.fold_x_m - s.x_true_m).abs() * 1e3);
+        self.force_sensor_err_rel = if self.peak_tissue_n > 0.0 {
+            self.max_force_err_n / self.peak_tissue_n
+        } else {
+            0.0
+        };
+        self.fold_gap_max_mm = self
+            .fold_gap_max_mm
+            .max((s.fold_x_m - s.x_true_m).abs() * 1e3);
     }
 }
 
@@ -118,9 +126,7 @@ impl ArmEnv {
         mut params: ArmParams,
     ) -> Result<Self, ArmError> {
         params.ts_s = task.ts_s;
-        task.closing_tolerance_m = task
-            .closing_tolerance_m
-            .max(params.position_resolution_m);
+        task.closing_tolerance_m = task.closing_tolerance_m.max(params.position_resolution_m);
         params.fold.travel_limit_m = task.deformation_limit_m;
         let world = ArmWorld::new(model, params)?;
         let last = *world.sensing();
@@ -239,7 +245,9 @@ impl Env for ArmEnv {
 
     fn step(&mut self, action_m_s: f64) -> Step {
         let command = self.core.command(action_m_s);
-        let s = self.world.step_blade_velocity(command.v_m_s, &mut self.fold);
+        let s = self
+            .world
+            .step_blade_velocity(command.v_m_s, &mut self.fold);
         let fault = self.check(&s);
         let (truth, sensed) = if fault.is_some() {
             // Keep the episode's books finite: the last good state.
