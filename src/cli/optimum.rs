@@ -33,6 +33,17 @@ pub fn run(args: OptimumArgs) -> anyhow::Result<()> {
         .into());
     }
     let tissue = config.tissue.build()?;
+    if tissue.viscoelastic.is_some() {
+        return Err(crate::Error::Invalid {
+            field: "tissue.viscoelastic".into(),
+            value: "true".into(),
+            reason: "the dynamic-programming optimum is over the position alone, so it \
+                     applies to elastic tissue only (a viscoelastic state carries its \
+                     relaxation history)"
+                .into(),
+        }
+        .into());
+    }
     let mut env = KinematicEnv::new(config.task.clone(), tissue.clone());
     let eq1 = rollout(&mut env, &mut Eq1::for_task(&config.task), 0);
     let dp = optimum(
