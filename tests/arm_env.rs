@@ -48,7 +48,7 @@ fn eq1_through_the_arm_succeeds_and_matches_the_kinematic_cost() {
 }
 
 #[test]
-fn default_physics_settings_are_within_1_5_percent_of_a_2_khz_4_iteration_reference() {
+fn default_physics_settings_match_a_2_khz_4_iteration_reference() {
     let task = Config::preset(Preset::Variational).task;
     let fine = ArmParams {
         substeps: 40,

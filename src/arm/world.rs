@@ -112,10 +112,14 @@ pub struct SensorParams {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ArmParams {
-    /// Physics substeps per control step. Default 10 (500 Hz at Ts = 0.02 s),
-    /// chosen by the accuracy/speed measurement in `benches/arm_episode.rs`.
+    /// Physics substeps per control step. Default 20 (1 kHz at Ts = 0.02 s):
+    /// the slowest rate whose Eq. 1 `J` is within 0.5% of a 2 kHz,
+    /// 4-iteration reference (measured: 500 Hz -1.02%, 1 kHz -0.33%,
+    /// 2 kHz +0.01%, whatever the iteration count; `tests/arm_env.rs`,
+    /// `benches/arm_episode.rs`).
     pub substeps: u32,
-    /// Solver iterations per substep. Default 1 (see `substeps`).
+    /// Solver iterations per substep. Default 1: 2 or 4 change `J` by under
+    /// 0.02% at 1 kHz and cost 1.7x and 2.6x the time.
     pub solver_iterations: usize,
     /// Blade face centre at `x = 0` (touching the fold), m, world. Default (0.35, 0, 0.12).
     pub start_position_m: [f64; 3],
@@ -158,7 +162,7 @@ pub struct ArmParams {
 impl Default for ArmParams {
     fn default() -> Self {
         Self {
-            substeps: 10,
+            substeps: 20,
             solver_iterations: 1,
             start_position_m: [0.35, 0.0, 0.12],
             retraction_axis: [0.0, 1.0, 0.0],
