@@ -153,6 +153,12 @@ pub struct ArmParams {
     /// position to about 0.1 um; a controller must not read motion below this
     /// as real (the arm environment widens the task's closing tolerance to it).
     pub position_resolution_m: f64,
+    /// Retreat of the blade below which the arm environment does not apply
+    /// the seed's "closing again" termination, m. Default 1e-5: stopping
+    /// from speed, the arm rebounds by up to about 5 um (the contact and
+    /// the position loop settling; measured with the `robust` agent), which
+    /// is the arm's dynamics, not the policy closing the fold.
+    pub closing_tolerance_m: f64,
     /// Control steps the arm holds the start pose at each reset before time 0,
     /// so the episode starts from a settled arm. Default 5 (0.1 s); the first
     /// reset settles 10 times longer and later resets start from its state.
@@ -177,6 +183,7 @@ impl Default for ArmParams {
             ts_s: 0.02,
             settle_steps: 5,
             position_resolution_m: 1e-6,
+            closing_tolerance_m: 1e-5,
         }
     }
 }

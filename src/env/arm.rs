@@ -116,8 +116,8 @@ impl ArmEnv {
     /// An arm environment whose actual `tissue` may differ from the `nominal`
     /// one the reward and observation assume. The control period and the
     /// fold's travel are taken from the task; the task's closing tolerance is
-    /// widened to the arm's position resolution, since a sensed position
-    /// jitters by fractions of a micrometre when the blade holds still.
+    /// widened to the arm's position resolution and its stopping rebound
+    /// ([`ArmParams::closing_tolerance_m`]).
     pub fn with_nominal(
         mut task: Task,
         tissue: Tissue,
@@ -126,7 +126,10 @@ impl ArmEnv {
         mut params: ArmParams,
     ) -> Result<Self, ArmError> {
         params.ts_s = task.ts_s;
-        task.closing_tolerance_m = task.closing_tolerance_m.max(params.position_resolution_m);
+        task.closing_tolerance_m = task
+            .closing_tolerance_m
+            .max(params.position_resolution_m)
+            .max(params.closing_tolerance_m);
         params.fold.travel_limit_m = task.deformation_limit_m;
         let world = ArmWorld::new(model, params)?;
         let last = *world.sensing();
