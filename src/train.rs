@@ -251,6 +251,35 @@ impl<T: Observer + ?Sized> Observer for &mut T {
     }
 }
 
+/// Collects the training curve (`training/*` in a recording, the training
+/// figure): one point per episode, the evaluation's `J/J_eq1` on the
+/// episode after which it ran; `offset` shifts the episode numbers (a
+/// second training phase continues the first's).
+#[derive(Clone, Debug, Default)]
+pub struct TrainingCurve {
+    /// Added to every episode index.
+    pub offset: u64,
+    /// The points so far.
+    pub points: Vec<crate::record::TrainingPoint>,
+}
+
+impl Observer for TrainingCurve {
+    fn on_episode(&mut self, log: &EpisodeLog) {
+        self.points.push(crate::record::TrainingPoint {
+            episode: self.offset + log.episode as u64,
+            episode_reward: log.reward,
+            average_reward: log.average_reward,
+            eval_j_ratio: None,
+            critic_loss: log.critic_loss,
+        });
+    }
+    fn on_eval(&mut self, log: &EvalLog) {
+        if let Some(p) = self.points.last_mut() {
+            p.eval_j_ratio = Some(log.j_ratio);
+        }
+    }
+}
+
 /// An observer that ignores everything.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Quiet;

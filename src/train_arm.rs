@@ -27,14 +27,10 @@ use crate::control::{Eq1, Rollout};
 use crate::env::{ArmEnv, Env, KinematicEnv};
 use crate::error::Error;
 use crate::plot::{episode_figure, training_figure};
-use crate::record::{
-    arm_scene, figure_path, filmed_rollout, RecordOptions, Recorder, SinkArgs, TrainingPoint,
-};
+use crate::record::{arm_scene, figure_path, filmed_rollout, RecordOptions, Recorder, SinkArgs};
 use crate::task::Preset;
 use crate::tissue::pa_to_mmhg;
-use crate::train::{
-    evaluate, train, EpisodeLog, EvalLog, Observer, Progress, Summary, TrainConfig,
-};
+use crate::train::{evaluate, train, EvalLog, Progress, Summary, TrainConfig, TrainingCurve};
 
 /// The evaluation depths, m.
 pub const DEPTHS_M: [f64; 5] = [0.005, 0.0075, 0.010, 0.0125, 0.015];
@@ -153,30 +149,6 @@ pub fn prepare_out_dir(dir: &Path, force: bool) -> crate::Result<()> {
     Ok(())
 }
 
-/// Collects the training curve (`training/*`, the training figure).
-#[derive(Default)]
-struct Curve {
-    offset: u64,
-    points: Vec<TrainingPoint>,
-}
-
-impl Observer for Curve {
-    fn on_episode(&mut self, log: &EpisodeLog) {
-        self.points.push(TrainingPoint {
-            episode: self.offset + log.episode as u64,
-            episode_reward: log.reward,
-            average_reward: log.average_reward,
-            eval_j_ratio: None,
-            critic_loss: log.critic_loss,
-        });
-    }
-    fn on_eval(&mut self, log: &EvalLog) {
-        if let Some(p) = self.points.last_mut() {
-            p.eval_j_ratio = Some(log.j_ratio);
-        }
-    }
-}
-
 /// The arm co-simulation for `config` with the project arm.
 fn arm_env(config: &Config) -> crate::Result<ArmEnv> {
     let tissue = config.tissue.build()?;
@@ -202,7 +174,7 @@ pub fn run(args: &TrainArmArgs) -> anyhow::Result<TrainArmReport> {
     // 1. Warm start on the kinematic environment.
     eprintln!("[1/3] warm start: kinematic environment (seed Eq. 2)");
     let mut kin = KinematicEnv::new(config.task.clone(), config.tissue.build()?);
-    let mut curve = Curve::default();
+    let mut curve = TrainingCurve::default();
     let warm = {
         let mut observer = (Progress::new(train_cfg.max_episodes), &mut curve);
         train(&mut kin, &train_cfg, args.seed, None, &mut observer)

@@ -170,7 +170,10 @@ fn replay_ring_overwrites_the_oldest_and_samples_only_stored() {
         let i = batch.reward[r] as usize;
         seen[i] = true;
         assert_eq!(batch.obs[(r, 0)], i as f64);
-        assert_eq!(batch.not_terminated[r], if i.is_multiple_of(2) { 0.0 } else { 1.0 });
+        assert_eq!(
+            batch.not_terminated[r],
+            if i.is_multiple_of(2) { 0.0 } else { 1.0 }
+        );
     }
     assert_eq!(seen, [false, false, true, true, true, true]);
 }

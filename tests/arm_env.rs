@@ -1,6 +1,8 @@
 //! The arm environment against the kinematic one: Eq. 1 through the arm, the
 //! physics settings against a fine reference.
 
+mod common;
+use common::{Chaos, Hostile};
 use neuroretract::arm::{ArmModel, ArmParams};
 use neuroretract::config::Config;
 use neuroretract::control::{rollout, Eq1};
@@ -70,25 +72,6 @@ fn default_physics_settings_match_a_2_khz_4_iteration_reference() {
         rel.abs() < 0.015,
         "default settings off the reference by {rel}"
     );
-}
-
-/// A policy that always commands one value.
-struct Hostile(f64);
-
-impl neuroretract::control::Controller for Hostile {
-    fn act(&mut self, _obs: &neuroretract::env::Obs) -> f64 {
-        self.0
-    }
-}
-
-/// Cycles through every hostile command.
-struct Chaos(usize);
-
-impl neuroretract::control::Controller for Chaos {
-    fn act(&mut self, _obs: &neuroretract::env::Obs) -> f64 {
-        self.0 += 1;
-        [f64::NAN, -1.0, 1e9, f64::INFINITY, 0.05, f64::NEG_INFINITY][self.0 % 6]
-    }
 }
 
 /// The shield's stated tolerance on the pressure limit in the arm: the

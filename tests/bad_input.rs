@@ -3,22 +3,10 @@
 //! value, never panics, and leaves what was there untouched.
 
 use std::path::Path;
-use std::process::Command;
+mod common;
+use common::neuroretract;
 
 use neuroretract::arm::DEFAULT_URDF;
-
-fn neuroretract(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_neuroretract"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("the binary runs");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
 
 fn write(dir: &Path, name: &str, text: &str) -> String {
     let p = dir.join(name);

@@ -1,20 +1,8 @@
 //! The command line: JSON contracts and bad input (exit code 2, a message
 //! naming the file, field and value, never a panic).
 
-use std::process::Command;
-
-fn neuroretract(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_neuroretract"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("the binary runs");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
+mod common;
+use common::neuroretract;
 
 #[test]
 fn eval_prints_the_contract_json() {

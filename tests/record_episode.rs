@@ -4,8 +4,7 @@
 //! control step. The episode's recording is also kept at
 //! `<target>/test-recordings/episode.rrd` for `rerun rrd verify` in CI.
 
-use std::collections::{BTreeMap, BTreeSet};
-use std::path::{Path, PathBuf};
+use std::collections::BTreeSet;
 
 use neuroretract::config::Config;
 use neuroretract::control::{rollout, Eq1, Rollout};
@@ -14,70 +13,13 @@ use neuroretract::record::{
     entity, partial_path, timeline, RecordOptions, Recorder, Scene, Sink, TrainingPoint,
 };
 use neuroretract::task::Preset;
-use rerun::external::re_log_encoding::DecoderApp;
-use rerun::log::{Chunk, LogMsg};
-
-/// Where the suite keeps recordings for CI's `rerun rrd verify`.
-fn kept_recordings_dir() -> PathBuf {
-    let tmp = Path::new(env!("CARGO_TARGET_TMPDIR"));
-    tmp.parent().unwrap_or(tmp).join("test-recordings")
-}
+mod common;
+use common::{by_entity, kept_recordings_dir, recording_chunks, temporal_rows, translations};
 
 fn eq1_episode() -> Rollout {
     let config = Config::preset(Preset::Variational);
     let mut env = KinematicEnv::new(config.task.clone(), config.tissue.build().unwrap());
     rollout(&mut env, &mut Eq1::for_task(&config.task), 0)
-}
-
-/// Every data chunk of the recording (not the blueprint), decoded.
-fn recording_chunks(path: &Path) -> Vec<Chunk> {
-    let file = std::fs::File::open(path).unwrap();
-    let decoder = DecoderApp::decode_eager(std::io::BufReader::new(file)).unwrap();
-    let mut chunks = Vec::new();
-    for msg in decoder {
-        if let LogMsg::ArrowMsg(store, arrow) = msg.unwrap() {
-            if store.is_recording() {
-                chunks.push(Chunk::from_arrow_msg(&arrow).unwrap());
-            }
-        }
-    }
-    chunks
-}
-
-fn by_entity(chunks: &[Chunk]) -> BTreeMap<String, Vec<&Chunk>> {
-    let mut map: BTreeMap<String, Vec<&Chunk>> = BTreeMap::new();
-    for c in chunks {
-        map.entry(
-            c.entity_path()
-                .to_string()
-                .trim_start_matches('/')
-                .to_string(),
-        )
-        .or_default()
-        .push(c);
-    }
-    map
-}
-
-fn temporal_rows(chunks: &[&Chunk]) -> usize {
-    chunks
-        .iter()
-        .filter(|c| !c.is_static())
-        .map(|c| c.num_rows())
-        .sum()
-}
-
-fn translations(chunks: &[&Chunk]) -> Vec<[f32; 3]> {
-    let component = rerun::Transform3D::descriptor_translation().component;
-    chunks
-        .iter()
-        .filter(|c| !c.is_static())
-        .flat_map(|c| {
-            c.iter_component::<rerun::components::Translation3D>(component)
-                .flat_map(|batch| batch.iter().map(|t| t.0 .0).collect::<Vec<_>>())
-                .collect::<Vec<_>>()
-        })
-        .collect()
 }
 
 #[test]

@@ -1,30 +1,13 @@
 //! The safety shield and domain randomisation on the kinematic model:
 //! worst-case policies never pass the pressure or deformation limit.
 
+mod common;
+use common::{Chaos, Hostile};
 use neuroretract::config::Config;
 use neuroretract::control::{rollout, Controller, Eq1};
-use neuroretract::env::{KinematicEnv, Obs};
+use neuroretract::env::KinematicEnv;
 use neuroretract::task::{Preset, Target, Task};
 use neuroretract::tissue::{ParameterSet, Randomization, Tissue, TissueLaw};
-
-/// A policy from a fixed list of hostile commands.
-struct Hostile(f64);
-
-impl Controller for Hostile {
-    fn act(&mut self, _obs: &Obs) -> f64 {
-        self.0
-    }
-}
-
-/// Alternates between every hostile command.
-struct Chaos(usize);
-
-impl Controller for Chaos {
-    fn act(&mut self, _obs: &Obs) -> f64 {
-        self.0 += 1;
-        [f64::NAN, -1.0, 1e9, f64::INFINITY, 0.05, f64::NEG_INFINITY][self.0 % 6]
-    }
-}
 
 fn stiff_task() -> (Task, Tissue) {
     // Rashid 2013 tissue passes 20 mmHg near 9.5 mm; aim at 18 mm.

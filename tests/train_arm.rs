@@ -7,60 +7,13 @@
 //! is kept at `<target>/test-recordings/train_arm.rrd` for CI's
 //! `rerun rrd verify`.
 
-use std::collections::{BTreeMap, BTreeSet};
-use std::path::{Path, PathBuf};
+use std::collections::BTreeSet;
 
 use neuroretract::arm::ArmModel;
 use neuroretract::record::{entity, SinkArgs};
 use neuroretract::train_arm::{run, TrainArmArgs, DEPTHS_M};
-use rerun::external::re_log_encoding::DecoderApp;
-use rerun::log::{Chunk, LogMsg};
-
-fn kept_recordings_dir() -> PathBuf {
-    let tmp = Path::new(env!("CARGO_TARGET_TMPDIR"));
-    tmp.parent().unwrap_or(tmp).join("test-recordings")
-}
-
-fn by_entity(path: &Path) -> BTreeMap<String, Vec<Chunk>> {
-    let file = std::fs::File::open(path).unwrap();
-    let decoder = DecoderApp::decode_eager(std::io::BufReader::new(file)).unwrap();
-    let mut map: BTreeMap<String, Vec<Chunk>> = BTreeMap::new();
-    for msg in decoder {
-        if let LogMsg::ArrowMsg(store, arrow) = msg.unwrap() {
-            if store.is_recording() {
-                let c = Chunk::from_arrow_msg(&arrow).unwrap();
-                let name = c
-                    .entity_path()
-                    .to_string()
-                    .trim_start_matches('/')
-                    .to_string();
-                map.entry(name).or_default().push(c);
-            }
-        }
-    }
-    map
-}
-
-fn temporal_rows(chunks: &[Chunk]) -> usize {
-    chunks
-        .iter()
-        .filter(|c| !c.is_static())
-        .map(|c| c.num_rows())
-        .sum()
-}
-
-fn translations(chunks: &[Chunk]) -> Vec<[f32; 3]> {
-    let component = rerun::Transform3D::descriptor_translation().component;
-    chunks
-        .iter()
-        .filter(|c| !c.is_static())
-        .flat_map(|c| {
-            c.iter_component::<rerun::components::Translation3D>(component)
-                .flat_map(|batch| batch.iter().map(|t| t.0 .0).collect::<Vec<_>>())
-                .collect::<Vec<_>>()
-        })
-        .collect()
-}
+mod common;
+use common::{by_entity, kept_recordings_dir, recording_chunks, temporal_rows, translations};
 
 #[test]
 fn train_arm_succeeds_at_every_depth_within_5_percent_of_eq1_and_records_the_arm() {
@@ -158,7 +111,8 @@ fn train_arm_succeeds_at_every_depth_within_5_percent_of_eq1_and_records_the_arm
     let kept = kept_recordings_dir();
     std::fs::create_dir_all(&kept).unwrap();
     std::fs::copy(&rrd, kept.join("train_arm.rrd")).unwrap();
-    let entities = by_entity(&rrd);
+    let chunks = recording_chunks(&rrd);
+    let entities = by_entity(&chunks);
     let present: BTreeSet<&str> = entities.keys().map(String::as_str).collect();
     let model = ArmModel::default_arm();
     let mut expected: Vec<String> = model

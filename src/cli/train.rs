@@ -56,7 +56,7 @@ pub struct TrainArgs {
 struct Checkpoints {
     dir: PathBuf,
     error: Option<String>,
-    curve: Vec<crate::record::TrainingPoint>,
+    curve: crate::train::TrainingCurve,
 }
 
 impl Checkpoints {
@@ -71,18 +71,10 @@ impl Checkpoints {
 
 impl Observer for Checkpoints {
     fn on_episode(&mut self, log: &crate::train::EpisodeLog) {
-        self.curve.push(crate::record::TrainingPoint {
-            episode: log.episode as u64,
-            episode_reward: log.reward,
-            average_reward: log.average_reward,
-            eval_j_ratio: None,
-            critic_loss: log.critic_loss,
-        });
+        self.curve.on_episode(log);
     }
     fn on_eval(&mut self, log: &crate::train::EvalLog) {
-        if let Some(p) = self.curve.last_mut() {
-            p.eval_j_ratio = Some(log.j_ratio);
-        }
+        self.curve.on_eval(log);
     }
     fn on_best(&mut self, agent: &Ddpg, _log: &crate::train::EvalLog) {
         self.keep(agent, "agent.safetensors");
@@ -216,7 +208,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let mut checkpoints = Checkpoints {
         dir: args.out.clone(),
         error: None,
-        curve: Vec::new(),
+        curve: crate::train::TrainingCurve::default(),
     };
     let outcome = {
         let mut observer = (Progress::new(train_cfg.max_episodes), &mut checkpoints);
@@ -228,7 +220,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     write(&args.out, &config, &train_cfg, &outcome)?;
     let _ = std::fs::remove_file(args.out.join("last.safetensors"));
     let sink = args.sink.sink_or(args.out.join("recording.rrd"));
-    record(sink, &mut env, &outcome, &checkpoints.curve)?;
+    record(sink, &mut env, &outcome, &checkpoints.curve.points)?;
     println!("{}", serde_json::to_string(&outcome.summary)?);
     Ok(())
 }

@@ -200,15 +200,11 @@ impl ArmEnv {
     }
 
     fn sense(&mut self, s: &Sensing) -> Measurement {
-        if self.noise == SensorNoise::default() {
-            Measurement {
-                x_m: s.x_m,
-                force_n: s.force_n,
-            }
-        } else {
-            let (x_m, force_n) = self.noise.sense(&mut self.rng, s.x_m, s.force_n);
-            Measurement { x_m, force_n }
-        }
+        let reading = Measurement {
+            x_m: s.x_m,
+            force_n: s.force_n,
+        };
+        reading.sensed(&self.noise, &mut self.rng)
     }
 
     /// The watchdog: a non-finite or runaway state is a blow-up.

@@ -88,12 +88,7 @@ impl Env for KinematicEnv {
             x_m: self.x_m,
             force_n,
         };
-        let sensed = if self.noise == SensorNoise::default() {
-            truth
-        } else {
-            let (x_m, force_n) = self.noise.sense(&mut self.rng, truth.x_m, truth.force_n);
-            Measurement { x_m, force_n }
-        };
+        let sensed = truth.sensed(&self.noise, &mut self.rng);
         self.core.finish_step(truth, sensed, command, None)
     }
 

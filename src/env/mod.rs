@@ -93,6 +93,19 @@ pub struct Measurement {
     pub force_n: f64,
 }
 
+impl Measurement {
+    /// This state as read through noisy sensors (itself, exactly, when
+    /// `noise` is zero: no random draw is made then).
+    pub fn sensed<R: rand::Rng>(self, noise: &crate::tissue::SensorNoise, rng: &mut R) -> Self {
+        if *noise == crate::tissue::SensorNoise::default() {
+            self
+        } else {
+            let (x_m, force_n) = noise.sense(rng, self.x_m, self.force_n);
+            Self { x_m, force_n }
+        }
+    }
+}
+
 /// A command after the safety shield.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Command {

@@ -1,0 +1,101 @@
+//! Helpers shared by the integration tests: the command line, rerun's
+//! decoder, hostile policies. Each test binary uses a part of it.
+#![allow(dead_code)]
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use neuroretract::control::Controller;
+use neuroretract::env::Obs;
+use rerun::external::re_log_encoding::DecoderApp;
+use rerun::log::{Chunk, LogMsg};
+
+/// Run the `neuroretract` binary from the crate root: exit code, stdout, stderr.
+pub fn neuroretract(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_neuroretract"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("the binary runs");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// Where the suite keeps recordings for CI's `rerun rrd verify`.
+pub fn kept_recordings_dir() -> PathBuf {
+    let tmp = Path::new(env!("CARGO_TARGET_TMPDIR"));
+    tmp.parent().unwrap_or(tmp).join("test-recordings")
+}
+
+/// Every data chunk of a recording (not the blueprint), decoded by rerun.
+pub fn recording_chunks(path: &Path) -> Vec<Chunk> {
+    let file = std::fs::File::open(path).unwrap();
+    let decoder = DecoderApp::decode_eager(std::io::BufReader::new(file)).unwrap();
+    let mut chunks = Vec::new();
+    for msg in decoder {
+        if let LogMsg::ArrowMsg(store, arrow) = msg.unwrap() {
+            if store.is_recording() {
+                chunks.push(Chunk::from_arrow_msg(&arrow).unwrap());
+            }
+        }
+    }
+    chunks
+}
+
+/// Chunks by entity path (without the leading `/`).
+pub fn by_entity(chunks: &[Chunk]) -> BTreeMap<String, Vec<&Chunk>> {
+    let mut map: BTreeMap<String, Vec<&Chunk>> = BTreeMap::new();
+    for c in chunks {
+        let name = c.entity_path().to_string();
+        map.entry(name.trim_start_matches('/').to_string())
+            .or_default()
+            .push(c);
+    }
+    map
+}
+
+/// Rows on a timeline (static rows excluded).
+pub fn temporal_rows(chunks: &[&Chunk]) -> usize {
+    chunks
+        .iter()
+        .filter(|c| !c.is_static())
+        .map(|c| c.num_rows())
+        .sum()
+}
+
+/// Every logged `Transform3D` translation, in order.
+pub fn translations(chunks: &[&Chunk]) -> Vec<[f32; 3]> {
+    let component = rerun::Transform3D::descriptor_translation().component;
+    chunks
+        .iter()
+        .filter(|c| !c.is_static())
+        .flat_map(|c| {
+            c.iter_component::<rerun::components::Translation3D>(component)
+                .flat_map(|batch| batch.iter().map(|t| t.0 .0).collect::<Vec<_>>())
+                .collect::<Vec<_>>()
+        })
+        .collect()
+}
+
+/// A policy that always commands one value, m/s.
+pub struct Hostile(pub f64);
+
+impl Controller for Hostile {
+    fn act(&mut self, _obs: &Obs) -> f64 {
+        self.0
+    }
+}
+
+/// Cycles through every hostile command: NaN, negative, huge, infinite.
+pub struct Chaos(pub usize);
+
+impl Controller for Chaos {
+    fn act(&mut self, _obs: &Obs) -> f64 {
+        self.0 += 1;
+        [f64::NAN, -1.0, 1e9, f64::INFINITY, 0.05, f64::NEG_INFINITY][self.0 % 6]
+    }
+}
