@@ -175,3 +175,50 @@ fn randomised_arm_episodes_stay_finite_and_below_the_pressure_limit() {
         );
     }
 }
+
+#[test]
+fn a_physics_blow_up_ends_the_episode_with_a_fault_and_training_skips_it() {
+    use neuroretract::arm::FoldParams;
+    use neuroretract::env::{Env, Fault};
+    use neuroretract::tissue::{Ogden, Tissue, TissueLaw};
+    use neuroretract::train::{train, Quiet, TrainConfig};
+    // A fold a million times stiffer than brain on a 1 ug body: the
+    // explicit tissue force diverges within the first substeps.
+    let c = Config::preset(Preset::Variational);
+    let tissue = Tissue {
+        law: TissueLaw::Ogden(Ogden {
+            mu_pa: 1e9,
+            alpha: -4.7,
+        }),
+        ..Tissue::default()
+    };
+    let params = ArmParams {
+        fold: FoldParams {
+            mass_kg: 1e-9,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let mut env = ArmEnv::new(c.task.clone(), tissue, ArmModel::default_arm(), params).unwrap();
+    env.reset(0);
+    let step = env.step(0.05);
+    assert!(step.terminated, "a blow-up terminates");
+    match &step.info.fault {
+        Some(Fault::PhysicsBlowUp(message)) => {
+            println!("watchdog: {message}");
+            assert!(message.contains("non-finite") || message.contains("runaway"));
+        }
+        other => panic!("expected a physics fault, got {other:?}"),
+    }
+    assert!(step.reward.is_finite() && step.obs.x_m.is_finite() && step.obs.force_n.is_finite());
+    let cfg = TrainConfig {
+        max_episodes: 3,
+        warmup_steps: 10,
+        eval_every_episodes: 0,
+        checkpoint_every_episodes: 0,
+        ..TrainConfig::preset(Preset::Variational)
+    };
+    let out = train(&mut env, &cfg, 0, None, &mut Quiet);
+    assert_eq!(out.summary.faulted_episodes, 3);
+    assert!(out.last.actor.params.iter().all(|p| p.is_finite()));
+}
