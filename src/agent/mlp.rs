@@ -8,7 +8,7 @@
 //! as the column-major `in x out` matrix `Wt`, whose bytes are exactly the
 //! row-major `[out, in]` tensor PyTorch calls `weight`.
 
-use nalgebra::{DMatrix, DMatrixView, DMatrixViewMut, Dyn, MatrixView};
+use nalgebra::DMatrix;
 use rand::Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
@@ -102,25 +102,6 @@ impl Linear {
         }
     }
 
-    fn wt<'a>(&self, p: &'a [Real]) -> DMatrixView<'a, Real> {
-        DMatrixView::from_slice(
-            &p[self.w_off..self.w_off + self.n_in * self.n_out],
-            self.n_in,
-            self.n_out,
-        )
-    }
-
-    /// `W = Wt^T` as a strided view (no copy).
-    fn w<'a>(&self, p: &'a [Real]) -> MatrixView<'a, Real, Dyn, Dyn, Dyn, Dyn> {
-        DMatrixView::from_slice_with_strides(
-            &p[self.w_off..self.w_off + self.n_in * self.n_out],
-            self.n_out,
-            self.n_in,
-            self.n_in,
-            1,
-        )
-    }
-
     fn init<R: Rng>(&self, p: &mut [Real], init: Init, bias: Real, rng: &mut R) {
         let w = &mut p[self.w_off..self.w_off + self.n_in * self.n_out];
         match init {
@@ -140,42 +121,92 @@ impl Linear {
         p[self.b_off..self.b_off + self.n_out].fill(bias);
     }
 
-    /// `z = x Wt + 1 b^T`: one matrix product for the whole batch.
+    /// `z = x Wt + 1 b^T` for the whole batch (`z` is `batch x n_out`).
     pub fn forward(&self, p: &[Real], x: &DMatrix<Real>, z: &mut DMatrix<Real>) {
-        z.gemm(1.0, x, &self.wt(p), 0.0);
-        for (j, &b) in p[self.b_off..self.b_off + self.n_out].iter().enumerate() {
-            z.column_mut(j).add_scalar_mut(b);
-        }
+        self.affine(p, x, z, false);
     }
 
     /// `z += x Wt + 1 b^T`: the second branch of a sum node.
     fn forward_add(&self, p: &[Real], x: &DMatrix<Real>, z: &mut DMatrix<Real>) {
-        z.gemm(1.0, x, &self.wt(p), 1.0);
-        for (j, &b) in p[self.b_off..self.b_off + self.n_out].iter().enumerate() {
-            z.column_mut(j).add_scalar_mut(b);
+        self.affine(p, x, z, true);
+    }
+
+    /// The batched affine map, column by column: each output column is its
+    /// bias plus `n_in` scaled input columns (contiguous `axpy`s over the
+    /// batch, which the compiler vectorises). For these widths (1-64) this
+    /// is several times faster than a general packed `gemm`.
+    fn affine(&self, p: &[Real], x: &DMatrix<Real>, z: &mut DMatrix<Real>, add: bool) {
+        let b = x.nrows();
+        debug_assert_eq!(x.ncols(), self.n_in);
+        debug_assert_eq!(z.shape(), (b, self.n_out));
+        let xs = x.as_slice();
+        let wt = &p[self.w_off..self.w_off + self.n_in * self.n_out];
+        let bias = &p[self.b_off..self.b_off + self.n_out];
+        for (j, zc) in z.as_mut_slice().chunks_exact_mut(b).enumerate() {
+            if add {
+                zc.iter_mut().for_each(|v| *v += bias[j]);
+            } else {
+                zc.fill(bias[j]);
+            }
+            for (xc, &w) in xs
+                .chunks_exact(b)
+                .zip(&wt[j * self.n_in..(j + 1) * self.n_in])
+            {
+                axpy(w, xc, zc);
+            }
         }
     }
 
     /// Parameter gradients `dWt = x^T dz`, `db = 1^T dz` (overwritten).
     pub fn backward_params(&self, g: &mut [Real], x: &DMatrix<Real>, dz: &DMatrix<Real>) {
-        let mut dwt = DMatrixViewMut::from_slice(
-            &mut g[self.w_off..self.w_off + self.n_in * self.n_out],
-            self.n_in,
-            self.n_out,
-        );
-        dwt.gemm_tr(1.0, x, dz, 0.0);
-        for (j, db) in g[self.b_off..self.b_off + self.n_out]
-            .iter_mut()
-            .enumerate()
-        {
-            *db = dz.column(j).sum();
+        let b = x.nrows();
+        let xs = x.as_slice();
+        let (gw, gb) = g[self.w_off..self.b_off + self.n_out].split_at_mut(self.b_off - self.w_off);
+        for (j, dzc) in dz.as_slice().chunks_exact(b).enumerate() {
+            for (k, xc) in xs.chunks_exact(b).enumerate() {
+                gw[j * self.n_in + k] = dot(xc, dzc);
+            }
+            gb[j] = dzc.iter().sum();
         }
     }
 
     /// Input gradient `dx = dz W` (overwritten).
     pub fn backward_input(&self, p: &[Real], dz: &DMatrix<Real>, dx: &mut DMatrix<Real>) {
-        dx.gemm(1.0, dz, &self.w(p), 0.0);
+        let b = dz.nrows();
+        debug_assert_eq!(dx.shape(), (b, self.n_in));
+        let wt = &p[self.w_off..self.w_off + self.n_in * self.n_out];
+        let dzs = dz.as_slice();
+        for (k, dxc) in dx.as_mut_slice().chunks_exact_mut(b).enumerate() {
+            dxc.fill(0.0);
+            for (j, dzc) in dzs.chunks_exact(b).enumerate() {
+                axpy(wt[j * self.n_in + k], dzc, dxc);
+            }
+        }
     }
+}
+
+/// `y += a x` over equal-length slices.
+#[inline(always)]
+fn axpy(a: Real, x: &[Real], y: &mut [Real]) {
+    for (yi, xi) in y.iter_mut().zip(x) {
+        *yi += a * xi;
+    }
+}
+
+/// `x . y` with four partial sums (so the loop vectorises without
+/// reassociating a single sum).
+#[inline(always)]
+fn dot(x: &[Real], y: &[Real]) -> Real {
+    let mut acc = [0.0; 4];
+    let (xc, xr) = x.split_at(x.len() - x.len() % 4);
+    let (yc, yr) = y.split_at(xc.len());
+    for (a, b) in xc.chunks_exact(4).zip(yc.chunks_exact(4)) {
+        for i in 0..4 {
+            acc[i] += a[i] * b[i];
+        }
+    }
+    let tail: Real = xr.iter().zip(yr).map(|(a, b)| a * b).sum();
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
 
 /// Resizes a cache matrix to `rows x cols` (allocates only when the shape changes).
