@@ -8,7 +8,7 @@
 //! as the column-major `in x out` matrix `Wt`, whose bytes are exactly the
 //! row-major `[out, in]` tensor PyTorch calls `weight`.
 
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, DMatrixView, DMatrixViewMut, Dyn, MatrixView};
 use rand::Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
@@ -131,11 +131,46 @@ impl Linear {
         self.affine(p, x, z, true);
     }
 
-    /// The batched affine map, column by column: each output column is its
-    /// bias plus `n_in` scaled input columns (contiguous `axpy`s over the
-    /// batch, which the compiler vectorises). For these widths (1-64) this
-    /// is several times faster than a general packed `gemm`.
+    /// Layers at least this wide on both sides use nalgebra's packed `gemm`
+    /// (matrixmultiply); narrower ones the column kernels below, which beat
+    /// it there (measured: the seed's 10-wide networks update in 50 us
+    /// instead of 59, the 32-wide ones are faster packed).
+    const PACKED_MIN: usize = 16;
+
+    fn packed(&self) -> bool {
+        self.n_in >= Self::PACKED_MIN && self.n_out >= Self::PACKED_MIN
+    }
+
+    fn wt<'a>(&self, p: &'a [Real]) -> DMatrixView<'a, Real> {
+        DMatrixView::from_slice(
+            &p[self.w_off..self.w_off + self.n_in * self.n_out],
+            self.n_in,
+            self.n_out,
+        )
+    }
+
+    /// `W = Wt^T` as a strided view (no copy).
+    fn w<'a>(&self, p: &'a [Real]) -> MatrixView<'a, Real, Dyn, Dyn, Dyn, Dyn> {
+        DMatrixView::from_slice_with_strides(
+            &p[self.w_off..self.w_off + self.n_in * self.n_out],
+            self.n_out,
+            self.n_in,
+            self.n_in,
+            1,
+        )
+    }
+
+    /// The batched affine map. Narrow layers go column by column: each
+    /// output column is its bias plus `n_in` scaled input columns
+    /// (contiguous `axpy`s over the batch, which the compiler vectorises).
     fn affine(&self, p: &[Real], x: &DMatrix<Real>, z: &mut DMatrix<Real>, add: bool) {
+        if self.packed() {
+            z.gemm(1.0, x, &self.wt(p), if add { 1.0 } else { 0.0 });
+            for (j, &b) in p[self.b_off..self.b_off + self.n_out].iter().enumerate() {
+                z.column_mut(j).add_scalar_mut(b);
+            }
+            return;
+        }
         let b = x.nrows();
         debug_assert_eq!(x.ncols(), self.n_in);
         debug_assert_eq!(z.shape(), (b, self.n_out));
@@ -159,6 +194,21 @@ impl Linear {
 
     /// Parameter gradients `dWt = x^T dz`, `db = 1^T dz` (overwritten).
     pub fn backward_params(&self, g: &mut [Real], x: &DMatrix<Real>, dz: &DMatrix<Real>) {
+        if self.packed() {
+            let mut dwt = DMatrixViewMut::from_slice(
+                &mut g[self.w_off..self.w_off + self.n_in * self.n_out],
+                self.n_in,
+                self.n_out,
+            );
+            dwt.gemm_tr(1.0, x, dz, 0.0);
+            for (j, db) in g[self.b_off..self.b_off + self.n_out]
+                .iter_mut()
+                .enumerate()
+            {
+                *db = dz.column(j).sum();
+            }
+            return;
+        }
         let b = x.nrows();
         let xs = x.as_slice();
         let (gw, gb) = g[self.w_off..self.b_off + self.n_out].split_at_mut(self.b_off - self.w_off);
@@ -172,6 +222,10 @@ impl Linear {
 
     /// Input gradient `dx = dz W` (overwritten).
     pub fn backward_input(&self, p: &[Real], dz: &DMatrix<Real>, dx: &mut DMatrix<Real>) {
+        if self.packed() {
+            dx.gemm(1.0, dz, &self.w(p), 0.0);
+            return;
+        }
         let b = dz.nrows();
         debug_assert_eq!(dx.shape(), (b, self.n_in));
         let wt = &p[self.w_off..self.w_off + self.n_in * self.n_out];
