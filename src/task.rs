@@ -477,8 +477,17 @@ impl Task {
     }
 
     /// Whether an episode that ended at `x_end_m` succeeded.
+    ///
+    /// Under the seed's reward (`paper`) success is the seed's own: the
+    /// episode ends in `[x_d, x_d + dx]` without termination.
     pub fn success(&self, x_d_m: f64, x_end_m: f64, terminated: bool) -> bool {
-        !terminated && (x_end_m - x_d_m).abs() <= self.success_tolerance_m
+        !terminated
+            && match self.reward {
+                RewardMode::Paper(_) => {
+                    x_end_m >= x_d_m - 1e-12 && x_end_m <= x_d_m + self.overshoot_tolerance_m
+                }
+                RewardMode::Variational(_) => (x_end_m - x_d_m).abs() <= self.success_tolerance_m,
+            }
     }
 }
 

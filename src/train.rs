@@ -110,7 +110,7 @@ impl TrainConfig {
                 save_episode_reward: Some(-0.3605),
                 warmup_steps: 0,
                 replay_capacity: 10_000,
-                eval_every_episodes: 50,
+                eval_every_episodes: 10,
                 noise: NoiseConfig {
                     kind: NoiseKind::OrnsteinUhlenbeck,
                     sigma: 0.3,
