@@ -129,3 +129,24 @@ fn same_seed_gives_bit_identical_weights_and_curves() {
     assert_eq!(l1.evals, l2.evals, "evaluation curve");
     assert_ne!(a1, a3, "another seed trains another agent");
 }
+
+#[test]
+fn paper_setup_keeps_an_agent_that_ends_within_the_seeds_window() {
+    // The seed's setup to the letter (Eq. 6, Algorithm 4, Table 3 criteria,
+    // OU noise), cut at 400 episodes: the kept agent (best greedy
+    // evaluation) ends in [x_d, x_d + dx].
+    let mut env = env(Preset::Paper);
+    let cfg = TrainConfig {
+        max_episodes: 400,
+        ..TrainConfig::preset(Preset::Paper)
+    };
+    let out = train(&mut env, &cfg, 0, None, &mut Quiet);
+    let eval = out.summary.eval.clone().expect("a successful evaluation");
+    let task = env.task().clone();
+    let x_d = task.target.nominal_m();
+    println!("paper: {eval:?}");
+    assert!(eval.x_end >= x_d && eval.x_end <= x_d + task.overshoot_tolerance_m);
+    // Table 3's save threshold is out of reach (see tests/task.rs).
+    assert!(out.summary.saved_episode_reward.is_none());
+    assert!(out.summary.best_episode_reward < -1.0 + 1e-9);
+}
