@@ -5,8 +5,11 @@
 //! prints the wall time per episode, the real-time factor and the cost per
 //! physics step for the default and a few alternative settings.
 //!
-//! History (this machine, 2 cores, rapier 0.36.1):
-//! - see the `arm` issue notes for the figures measured when the defaults were chosen.
+//! Measured on a 2-core machine (rapier 0.36.1, release, 2026-12-13):
+//! default 20 substeps x 1 iteration 61.8 ms per episode (65x real time,
+//! 15.4 us per physics step); 40 x 4 327 ms; 10 x 2 47 ms; 5 x 1 15.8 ms.
+//! Eq. 1's `J` against the 40 x 4 reference: 10 substeps -1.02%, 20 -0.33%,
+//! 40 +0.01% (solver iterations change it by under 0.02%).
 
 use std::time::Instant;
 

@@ -1,5 +1,5 @@
 //! The recording layout survives a round trip through rerun's own decoder:
-//! a short episode recorded to a file has every entity of DESIGN.md's
+//! a short episode recorded to a file has every entity of the recording
 //! layout, link transforms that change over time, and one force row per
 //! control step. The episode's recording is also kept at
 //! `<target>/test-recordings/episode.rrd` for `rerun rrd verify` in CI.

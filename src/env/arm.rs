@@ -1,6 +1,6 @@
 //! The co-simulation environment: the same task, observations and rewards as
 //! [`KinematicEnv`](super::KinematicEnv), with `x` and `F` measured on the
-//! rapier arm pushing the tissue fold (DESIGN.md, "The co-simulation").
+//! rapier arm pushing the tissue fold (see [`crate::arm`]).
 
 use serde::Serialize;
 

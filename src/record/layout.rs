@@ -1,5 +1,5 @@
 //! What the recorder draws, as plain data: the entity paths of the layout
-//! (DESIGN.md, "rerun entity layout"), the static scene, and the per-frame
+//! ([`entity`], [`timeline`]), the static scene, and the per-frame
 //! poses a simulation fills in. Nothing here depends on a physics engine, so
 //! the arm co-simulation and the kinematic environment feed the same types.
 

@@ -1,5 +1,4 @@
-//! Everything rerun sees, in the layout of DESIGN.md ("rerun entity
-//! layout"): the static scene (`world/arm/<link>`, `world/tissue/*`), each
+//! Everything rerun sees, in one entity layout: the static scene (`world/arm/<link>`, `world/tissue/*`), each
 //! recorded episode (link transforms, fold displacement, the force arrow and
 //! the `plots/*` series on timelines `sim_time` and `episode`) and the
 //! training curves (`training/*` on `episode`).

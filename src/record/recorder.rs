@@ -119,7 +119,7 @@ enum Job {
     Training(Vec<TrainingPoint>),
 }
 
-/// Records episodes and training curves in the DESIGN.md layout.
+/// Records episodes and training curves in the layout of [`super::entity`].
 ///
 /// Open it once, call [`Recorder::record_episode`] for each episode worth
 /// keeping and [`Recorder::record_training`] once per training episode, then

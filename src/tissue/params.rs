@@ -1,5 +1,5 @@
-//! Named literature parameter sets for one-term Ogden brain tissue
-//! (REFERENCES.md). Each variant's doc gives its source.
+//! Named literature parameter sets for one-term Ogden brain tissue. Each
+//! variant's doc gives its source.
 
 use serde::{Deserialize, Serialize};
 

@@ -22,7 +22,7 @@ pub struct Prony {
 impl Prony {
     /// Miller & Chinzei's two-term series as commonly quoted: `g = [0.450, 0.365]`,
     /// `tau = [0.5, 50] s`. **Unverified** against the original paper
-    /// (REFERENCES.md); a plausible default, configurable.
+    /// as quoted; a plausible default, configurable.
     pub fn miller_chinzei() -> Self {
         Self {
             g: vec![0.450, 0.365],
