@@ -153,14 +153,21 @@ impl PaperReward {
 /// condition). Every policy that finishes earns the same bonus, so among
 /// them the ranking is by `J` alone and Eq. 1 is the best; one that stands
 /// still forfeits `K + 1`, step by step as it fails to progress rather than
-/// at the (discounted) end. With `K = 0` the per-step reward is exactly
-/// `-Ts 2 lambda_v (v - v_eq1(x))^2 / J*` up to discretisation (because `V`
-/// solves the Hamilton-Jacobi equation), optimal for every discount, but then
-/// finishing is worth only what it costs and standing still at `x = 0` is a
-/// near tie. `K > 0` breaks the tie; under a discount `gamma` it rewards
-/// earlier progress a little, biasing the discounted optimum to speeds about
-/// `1 + (1 - gamma) K t_mean / Ts` times Eq. 1's (`t_mean` ~ 0.3 s). The
-/// default `K = 0.5` costs under 0.5% of `J` at `gamma = 0.99` (a test).
+/// at the (discounted) end. With `K = 0` (the default) the per-step reward
+/// is `-Ts 2 lambda_v (v - v_eq1(x))^2 / J*` up to discretisation (because
+/// `V` solves the Hamilton-Jacobi equation): minus Eq. 1's advantage, about
+/// zero along Eq. 1 and negative elsewhere, and standing still loses
+/// `g(x) Ts / J*` for every step it stands. Undiscounted, Eq. 1 is the
+/// optimum; at the learner's `gamma` = 0.99 (and 0.98) it is still the best
+/// of a family of perturbed policies (a test), while at `gamma` = 0.9 a
+/// policy that stops short wins the discounted score, because the small
+/// discretisation terms then outweigh the heavily discounted cost of the
+/// unfinished retraction. `K > 0` pays extra for progress, which a
+/// discounting learner takes early: it biases the discounted optimum to
+/// speeds about `1 + (1 - gamma) K t_mean / Ts` times Eq. 1's (`t_mean` ~
+/// 0.3 s). Measured with DDPG (tuned settings): `K` = 0.5 rushes the start
+/// and plateaus at `J/J_eq1` 1.03, `K` = 0.05 at 1.024, `K` = 0 reaches
+/// 1.002-1.010 over five seeds.
 /// Termination adds `penalty`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -169,7 +176,7 @@ pub struct VariationalReward {
     /// overshoot costs as much as two optimal retractions.
     pub penalty: f64,
     /// End-condition weight `K`: finishing earns `K J*` beyond its cost.
-    /// Default 0.5.
+    /// Default 0.
     pub end_weight: f64,
 }
 
