@@ -213,6 +213,25 @@ pub fn training_figure(path: &Path, points: &[TrainingPoint]) -> Result<()> {
     root.fill(&WHITE).map_err(|e| draw_error(path, e))?;
     let (top, bottom) = root.split_vertically((TRAINING_SIZE_PX.1 * 3) / 5);
     let ep = |p: &TrainingPoint| p.episode as f64;
+    // Under Eq. 6 a standing step costs thousands: clamp the episode rewards
+    // to the 1st percentile (or the average's low) so the curve stays readable
+    // and inside its panel.
+    let mut sorted: Vec<f64> = points
+        .iter()
+        .map(|p| p.episode_reward)
+        .filter(|r| r.is_finite())
+        .collect();
+    sorted.sort_by(f64::total_cmp);
+    let avg_low = points
+        .iter()
+        .map(|p| p.average_reward)
+        .filter(|r| r.is_finite())
+        .fold(f64::INFINITY, f64::min);
+    let floor = sorted
+        .get(sorted.len() / 100)
+        .copied()
+        .unwrap_or(f64::NEG_INFINITY)
+        .min(avg_low);
     panel(
         &top,
         path,
@@ -222,7 +241,10 @@ pub fn training_figure(path: &Path, points: &[TrainingPoint]) -> Result<()> {
             (
                 "episode reward",
                 RGBColor(160, 190, 230),
-                points.iter().map(|p| (ep(p), p.episode_reward)).collect(),
+                points
+                    .iter()
+                    .map(|p| (ep(p), p.episode_reward.max(floor)))
+                    .collect(),
             ),
             (
                 "average reward",
