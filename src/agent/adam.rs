@@ -82,15 +82,16 @@ impl Adam {
         let t = self.t as i32;
         let step = c.lr * (1.0 - c.beta2.powi(t)).sqrt() / (1.0 - c.beta1.powi(t));
         let eps_hat = c.eps * (1.0 - c.beta2.powi(t)).sqrt();
-        for (((p, &g), m), v) in params
-            .iter_mut()
-            .zip(grads.iter())
-            .zip(self.m.iter_mut())
-            .zip(self.v.iter_mut())
-        {
-            *m = c.beta1 * *m + (1.0 - c.beta1) * g;
-            *v = c.beta2 * *v + (1.0 - c.beta2) * g * g;
-            *p -= step * *m / (v.sqrt() + eps_hat);
+        // Constants in locals and equal-length slices: the loop vectorises.
+        let (b1, b2) = (c.beta1, c.beta2);
+        let (k1, k2) = (1.0 - b1, 1.0 - b2);
+        let n = params.len();
+        let (grads, m, v) = (&grads[..n], &mut self.m[..n], &mut self.v[..n]);
+        for i in 0..n {
+            let g = grads[i];
+            m[i] = b1 * m[i] + k1 * g;
+            v[i] = b2 * v[i] + k2 * g * g;
+            params[i] -= step * m[i] / (v[i].sqrt() + eps_hat);
         }
     }
 }

@@ -272,16 +272,18 @@ fn ensure(m: &mut DMatrix<Real>, rows: usize, cols: usize) {
 
 /// In-place ReLU.
 fn relu(z: &mut DMatrix<Real>) {
-    z.apply(|v| *v = v.max(0.0));
+    // A plain slice loop: `max` lowers to a vector instruction.
+    for v in z.as_mut_slice() {
+        *v = v.max(0.0);
+    }
 }
 
 /// `dz = dh` where the ReLU output `h` was positive, else 0 (in place on `dh`).
 fn relu_backward(h: &DMatrix<Real>, dh: &mut DMatrix<Real>) {
-    dh.zip_apply(h, |d, h| {
-        if h <= 0.0 {
-            *d = 0.0
-        }
-    });
+    // Branch-free select over slices, so the loop vectorises.
+    for (d, &h) in dh.as_mut_slice().iter_mut().zip(h.as_slice()) {
+        *d = if h > 0.0 { *d } else { 0.0 };
+    }
 }
 
 /// How the actor maps its last layer to a normalised action in `[0, 1]`.
