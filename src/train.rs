@@ -17,7 +17,7 @@ use crate::agent::{
     NoiseKind, Policy, ReplayBuffer,
 };
 use crate::control::{rollout, Eq1};
-use crate::env::{Env, KinematicEnv, Obs};
+use crate::env::{Env, FixedTarget};
 use crate::task::Preset;
 
 /// Training settings (the seed's Table 3 plus what a modern loop needs).
@@ -419,100 +419,76 @@ impl Outcome {
     }
 }
 
-/// Greedy evaluation of `agent` on `targets_m` (or the task's own draw).
-///
-/// Each target is run with episode seeds `0..seeds` (the tissue draw and
-/// sensor noise of a randomised environment), agent and Eq. 1 alike.
-pub fn evaluate<E: ResetTo + ?Sized>(
+/// The evaluation episodes of `controller`: for each seed in `0..seeds`
+/// (the tissue draw and sensor noise of a randomised environment), one
+/// episode per target in `targets_m`, or one of the task's own target draw
+/// when there are none.
+fn eval_rollouts<E: Env + ?Sized>(
+    env: &mut E,
+    controller: &mut dyn crate::control::Controller,
+    targets_m: &[f64],
+    seeds: u64,
+) -> Vec<crate::control::Rollout> {
+    let mut runs = Vec::new();
+    for seed in 0..seeds.max(1) {
+        if targets_m.is_empty() {
+            runs.push(rollout(env, controller, seed));
+        }
+        for &x_d in targets_m {
+            runs.push(rollout(
+                &mut FixedTarget::new(&mut *env, x_d),
+                controller,
+                seed,
+            ));
+        }
+    }
+    runs
+}
+
+/// The Eq. 1 law's rollouts on the evaluation episodes. Every reset
+/// rebuilds the environment from its seed, so they are the same at every
+/// evaluation of a run: compute them once.
+pub fn eq1_reference<E: Env + ?Sized>(
+    env: &mut E,
+    targets_m: &[f64],
+    seeds: u64,
+) -> Vec<crate::control::Rollout> {
+    let mut eq1 = Eq1::for_task(env.task());
+    eval_rollouts(env, &mut eq1, targets_m, seeds)
+}
+
+/// Greedy evaluation of `agent` on `targets_m` (or the task's own draw),
+/// seeds `0..seeds`, against Eq. 1 on the same episodes.
+pub fn evaluate<E: Env + ?Sized>(
     env: &mut E,
     agent: &Ddpg,
     targets_m: &[f64],
     seeds: u64,
 ) -> (f64, f64, f64, bool, f64) {
+    let reference = eq1_reference(env, targets_m, seeds);
+    evaluate_against(env, agent, targets_m, seeds, &reference)
+}
+
+/// [`evaluate`] with the Eq. 1 rollouts of [`eq1_reference`] given.
+pub fn evaluate_against<E: Env + ?Sized>(
+    env: &mut E,
+    agent: &Ddpg,
+    targets_m: &[f64],
+    seeds: u64,
+    eq1: &[crate::control::Rollout],
+) -> (f64, f64, f64, bool, f64) {
     let mut policy = Policy::new(agent.actor.clone(), env.task());
-    let task = env.task().clone();
-    let mut eq1 = Eq1::for_task(&task);
-    let mut runs = Vec::new();
-    for seed in 0..seeds.max(1) {
-        if targets_m.is_empty() {
-            runs.push((
-                rollout(env, &mut policy, seed),
-                rollout(env, &mut eq1, seed),
-            ));
-        }
-        for &x_d in targets_m {
-            let mut fixed = FixedTarget {
-                env: &mut *env,
-                x_d_m: x_d,
-            };
-            runs.push((
-                rollout(&mut fixed, &mut policy, seed),
-                rollout(&mut fixed, &mut eq1, seed),
-            ));
-        }
-    }
+    let runs = eval_rollouts(env, &mut policy, targets_m, seeds);
     let n = runs.len() as f64;
-    let j = runs.iter().map(|(r, _)| r.j).sum::<f64>() / n;
-    let j_eq1 = runs.iter().map(|(_, e)| e.j).sum::<f64>() / n;
-    let ratio = runs.iter().map(|(r, e)| r.j / e.j).sum::<f64>() / n;
-    let success = runs.iter().all(|(r, _)| r.success);
-    (j, j_eq1, ratio, success, runs[0].0.x_end_m)
-}
-
-/// An environment that can start an episode at a chosen target (the
-/// evaluation of a `goal` agent at fixed depths needs it).
-pub trait ResetTo: Env {
-    /// Start an episode aimed at `x_d_m`, m; `seed` fixes any other draw.
-    fn reset_to_target(&mut self, x_d_m: f64, seed: u64) -> Obs;
-}
-
-impl ResetTo for KinematicEnv {
-    fn reset_to_target(&mut self, x_d_m: f64, seed: u64) -> Obs {
-        self.reset_to(x_d_m, seed)
-    }
-}
-
-impl ResetTo for crate::env::ArmEnv {
-    fn reset_to_target(&mut self, x_d_m: f64, seed: u64) -> Obs {
-        self.reset_to(x_d_m, seed)
-    }
-}
-
-/// An environment whose every reset aims at one target.
-struct FixedTarget<'a, E: ResetTo + ?Sized> {
-    env: &'a mut E,
-    x_d_m: f64,
-}
-
-impl<E: ResetTo + ?Sized> Env for FixedTarget<'_, E> {
-    fn task(&self) -> &crate::task::Task {
-        self.env.task()
-    }
-    fn obs_dim(&self) -> usize {
-        self.env.obs_dim()
-    }
-    fn action_bounds_m_s(&self) -> (f64, f64) {
-        self.env.action_bounds_m_s()
-    }
-    fn reset(&mut self, seed: u64) -> Obs {
-        self.env.reset_to_target(self.x_d_m, seed)
-    }
-    fn step(&mut self, action_m_s: f64) -> crate::env::Step {
-        self.env.step(action_m_s)
-    }
-    fn x_d_m(&self) -> f64 {
-        self.env.x_d_m()
-    }
-    fn core(&self) -> &crate::env::EpisodeCore {
-        self.env.core()
-    }
-    fn tissue(&self) -> Option<&crate::tissue::Tissue> {
-        self.env.tissue()
-    }
+    let j = runs.iter().map(|r| r.j).sum::<f64>() / n;
+    let j_eq1 = eq1.iter().map(|e| e.j).sum::<f64>() / n;
+    let ratio = runs.iter().zip(eq1).map(|(r, e)| r.j / e.j).sum::<f64>() / n;
+    let success = runs.iter().all(|r| r.success);
+    (j, j_eq1, ratio, success, runs[0].x_end_m)
 }
 
 /// Train a fresh agent (or continue `resume`) on `env`, all randomness from `seed`.
-pub fn train<E: ResetTo + ?Sized>(
+pub fn train<E: Env + ?Sized>(
     env: &mut E,
     cfg: &TrainConfig,
     seed: u64,
@@ -529,6 +505,8 @@ pub fn train<E: ResetTo + ?Sized>(
     let mut batch = Batch::new(cfg.agent.batch_size, obs_dim);
     let mut noise = Noise::new(cfg.noise.clone());
     let mut window: VecDeque<f64> = VecDeque::with_capacity(cfg.score_window.max(1));
+    // Eq. 1 on the evaluation episodes, from the first evaluation on.
+    let mut eq1_runs: Option<Vec<crate::control::Rollout>> = None;
     let (mut env_steps, mut best_reward, mut best_episode) = (0u64, f64::NEG_INFINITY, 0);
     let (mut best, mut best_ratio, mut best_eval) = (None, f64::INFINITY, None);
     let (mut saved, mut saved_reward) = (None::<Ddpg>, None::<f64>);
@@ -614,8 +592,11 @@ pub fn train<E: ResetTo + ?Sized>(
         // Evaluate greedily on the true cost; keep the best agent.
         let mut target_met = false;
         if cfg.eval_every_episodes > 0 && (episode + 1) % cfg.eval_every_episodes == 0 {
+            let reference = eq1_runs.get_or_insert_with(|| {
+                eq1_reference(&mut *env, &cfg.eval_targets_m, cfg.eval_seeds)
+            });
             let (j, j_eq1, j_ratio, success, x_end) =
-                evaluate(env, &agent, &cfg.eval_targets_m, cfg.eval_seeds);
+                evaluate_against(env, &agent, &cfg.eval_targets_m, cfg.eval_seeds, reference);
             let is_best = success && j_ratio < best_ratio;
             let log = EvalLog {
                 episode,

@@ -5,7 +5,7 @@
 use neuroretract::agent::Policy;
 use neuroretract::config::Config;
 use neuroretract::control::{rollout, Eq1};
-use neuroretract::env::{Env, KinematicEnv};
+use neuroretract::env::{Env, FixedTarget, KinematicEnv};
 use neuroretract::task::Preset;
 use neuroretract::train::{train, EpisodeLog, EvalLog, Observer, Quiet, StopReason, TrainConfig};
 
@@ -63,25 +63,7 @@ fn rollout_at(
     c: &mut dyn neuroretract::control::Controller,
     x_d: f64,
 ) -> neuroretract::control::Rollout {
-    struct At<'a>(&'a mut KinematicEnv, f64);
-    impl Env for At<'_> {
-        fn task(&self) -> &neuroretract::task::Task {
-            self.0.task()
-        }
-        fn reset(&mut self, seed: u64) -> neuroretract::env::Obs {
-            self.0.reset_to(self.1, seed)
-        }
-        fn step(&mut self, a: f64) -> neuroretract::env::Step {
-            self.0.step(a)
-        }
-        fn x_d_m(&self) -> f64 {
-            self.0.x_d_m()
-        }
-        fn core(&self) -> &neuroretract::env::EpisodeCore {
-            self.0.core()
-        }
-    }
-    rollout(&mut At(env, x_d), c, 0)
+    rollout(&mut FixedTarget::new(env, x_d), c, 0)
 }
 
 #[derive(Default)]

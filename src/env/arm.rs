@@ -4,13 +4,10 @@
 
 use serde::Serialize;
 
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
-
-use super::{Env, EpisodeCore, Fault, Measurement, Obs, Step};
+use super::{Env, EpisodeCore, EpisodeDraws, Fault, Measurement, Obs, Step};
 use crate::arm::{ArmError, ArmModel, ArmParams, ArmWorld, Sensing, TissueLoad};
 use crate::task::Task;
-use crate::tissue::{Randomization, SensorNoise, Tissue, TissueState};
+use crate::tissue::{Randomization, Tissue, TissueState};
 
 /// The tissue law as the fold's load: elastic force plus viscoelastic memory,
 /// advanced every physics substep.
@@ -93,10 +90,7 @@ pub struct ArmEnv {
     core: EpisodeCore,
     world: ArmWorld,
     fold: FoldTissue,
-    nominal: Tissue,
-    randomization: Option<Randomization>,
-    noise: SensorNoise,
-    rng: ChaCha8Rng,
+    draws: EpisodeDraws,
     x_prev_m: f64,
     stats: ArmEpisodeStats,
     last: Sensing,
@@ -135,12 +129,9 @@ impl ArmEnv {
         let last = *world.sensing();
         Ok(Self {
             core: EpisodeCore::new(task, nominal.clone()),
+            draws: EpisodeDraws::new(nominal),
             world,
             fold: FoldTissue::new(tissue),
-            nominal,
-            randomization: None,
-            noise: SensorNoise::default(),
-            rng: ChaCha8Rng::seed_from_u64(0),
             x_prev_m: 0.0,
             stats: ArmEpisodeStats::default(),
             last,
@@ -157,7 +148,7 @@ impl ArmEnv {
     /// [`KinematicEnv::with_randomization`](super::KinematicEnv::with_randomization)
     /// does for the same seed.
     pub fn with_randomization(mut self, randomization: Randomization) -> Self {
-        self.randomization = randomization.enabled.then_some(randomization);
+        self.draws.randomize(randomization);
         self
     }
 
@@ -176,35 +167,12 @@ impl ArmEnv {
         &self.last
     }
 
-    /// Start an episode with a given target, m; `seed` drives the tissue
-    /// draw (when randomised) and sensor noise.
-    pub fn reset_to(&mut self, x_d_m: f64, seed: u64) -> Obs {
-        self.rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_5eed);
-        if let Some(r) = &self.randomization {
-            let (tissue, noise) = r.draw(&mut self.rng, &self.nominal);
-            self.fold = FoldTissue::new(tissue);
-            self.noise = noise;
-        }
-        self.world.reset(seed);
-        self.fold.reset();
-        self.stats = ArmEpisodeStats::default();
-        let s = *self.world.sensing();
-        self.last = s;
-        self.x_prev_m = s.x_true_m;
-        let truth = Measurement {
-            x_m: s.x_true_m,
-            force_n: s.force_true_n,
-        };
-        let sensed = self.sense(&s);
-        self.core.begin(x_d_m, truth, sensed)
-    }
-
     fn sense(&mut self, s: &Sensing) -> Measurement {
         let reading = Measurement {
             x_m: s.x_m,
             force_n: s.force_n,
         };
-        reading.sensed(&self.noise, &mut self.rng)
+        self.draws.sense(reading)
     }
 
     /// The watchdog: a non-finite or runaway state is a blow-up.
@@ -236,10 +204,24 @@ impl Env for ArmEnv {
         self.core.task()
     }
 
-    fn reset(&mut self, seed: u64) -> Obs {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let x_d = self.core.task().draw_target(&mut rng);
-        self.reset_to(x_d, seed)
+    /// `seed` drives the tissue draw (when randomised), the world's reset
+    /// and sensor noise.
+    fn reset_to(&mut self, x_d_m: f64, seed: u64) -> Obs {
+        if let Some(tissue) = self.draws.begin(seed) {
+            self.fold = FoldTissue::new(tissue);
+        }
+        self.world.reset(seed);
+        self.fold.reset();
+        self.stats = ArmEpisodeStats::default();
+        let s = *self.world.sensing();
+        self.last = s;
+        self.x_prev_m = s.x_true_m;
+        let truth = Measurement {
+            x_m: s.x_true_m,
+            force_n: s.force_true_n,
+        };
+        let sensed = self.sense(&s);
+        self.core.begin(x_d_m, truth, sensed)
     }
 
     fn step(&mut self, action_m_s: f64) -> Step {

@@ -1,23 +1,17 @@
 //! The seed's environment, Eq. 2: the blade and the fold move together,
 //! `x' = x + v Ts`, and the force is the tissue's at `x'`.
 
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
-
-use super::{Env, EpisodeCore, Measurement, Obs, Step};
+use super::{Env, EpisodeCore, EpisodeDraws, Measurement, Obs, Step};
 use crate::task::Task;
-use crate::tissue::{Randomization, SensorNoise, Tissue, TissueState};
+use crate::tissue::{Randomization, Tissue, TissueState};
 
 /// Kinematic retraction (seed Eq. 2). Microseconds per episode.
 #[derive(Clone, Debug)]
 pub struct KinematicEnv {
     core: EpisodeCore,
-    nominal: Tissue,
     tissue: Tissue,
     state: TissueState,
-    randomization: Option<Randomization>,
-    noise: SensorNoise,
-    rng: ChaCha8Rng,
+    draws: EpisodeDraws,
     x_m: f64,
 }
 
@@ -27,12 +21,9 @@ impl KinematicEnv {
         let state = TissueState::new(&tissue);
         Self {
             core: EpisodeCore::new(task, tissue.clone()),
-            nominal: tissue.clone(),
+            draws: EpisodeDraws::new(tissue.clone()),
             tissue,
             state,
-            randomization: None,
-            noise: SensorNoise::default(),
-            rng: ChaCha8Rng::seed_from_u64(0),
             x_m: 0.0,
         }
     }
@@ -41,7 +32,7 @@ impl KinematicEnv {
     /// reset (when `randomization.enabled`). The reward's shaping and the
     /// observation's scale keep assuming the nominal tissue.
     pub fn with_randomization(mut self, randomization: Randomization) -> Self {
-        self.randomization = randomization.enabled.then_some(randomization);
+        self.draws.randomize(randomization);
         self
     }
 
@@ -50,21 +41,6 @@ impl KinematicEnv {
         self.state = TissueState::new(&tissue);
         self.tissue = tissue;
     }
-
-    /// Start an episode with a given target, m (the tissue is drawn from
-    /// `seed` when randomised).
-    pub fn reset_to(&mut self, x_d_m: f64, seed: u64) -> Obs {
-        self.rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_5eed);
-        if let Some(r) = &self.randomization {
-            let (tissue, noise) = r.draw(&mut self.rng, &self.nominal);
-            self.set_tissue(tissue);
-            self.noise = noise;
-        }
-        self.x_m = 0.0;
-        self.state.reset();
-        let truth = Measurement::default();
-        self.core.begin(x_d_m, truth, truth)
-    }
 }
 
 impl Env for KinematicEnv {
@@ -72,10 +48,15 @@ impl Env for KinematicEnv {
         self.core.task()
     }
 
-    fn reset(&mut self, seed: u64) -> Obs {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let x_d = self.core.task().draw_target(&mut rng);
-        self.reset_to(x_d, seed)
+    /// The tissue is drawn from `seed` when randomised.
+    fn reset_to(&mut self, x_d_m: f64, seed: u64) -> Obs {
+        if let Some(tissue) = self.draws.begin(seed) {
+            self.set_tissue(tissue);
+        }
+        self.x_m = 0.0;
+        self.state.reset();
+        let truth = Measurement::default();
+        self.core.begin(x_d_m, truth, truth)
     }
 
     #[inline]
@@ -88,7 +69,7 @@ impl Env for KinematicEnv {
             x_m: self.x_m,
             force_n,
         };
-        let sensed = truth.sensed(&self.noise, &mut self.rng);
+        let sensed = self.draws.sense(truth);
         self.core.finish_step(truth, sensed, command, None)
     }
 

@@ -93,6 +93,51 @@ pub struct Measurement {
     pub force_n: f64,
 }
 
+/// The random draws of an episode, the same in every environment: one
+/// stream seeded from the episode seed, from which a randomised tissue and
+/// sensor noise are drawn at the start and the noisy readings as it runs.
+/// For the same seed, every environment gets the same tissue.
+#[derive(Clone, Debug)]
+pub(crate) struct EpisodeDraws {
+    nominal: Tissue,
+    randomization: Option<crate::tissue::Randomization>,
+    noise: crate::tissue::SensorNoise,
+    rng: rand_chacha::ChaCha8Rng,
+}
+
+impl EpisodeDraws {
+    /// Draws around `nominal`, none until randomised.
+    pub(crate) fn new(nominal: Tissue) -> Self {
+        Self {
+            nominal,
+            randomization: None,
+            noise: crate::tissue::SensorNoise::default(),
+            rng: rand::SeedableRng::seed_from_u64(0),
+        }
+    }
+
+    /// Draw a tissue and sensor noise every episode when `r.enabled`.
+    pub(crate) fn randomize(&mut self, r: crate::tissue::Randomization) {
+        self.randomization = r.enabled.then_some(r);
+    }
+
+    /// Seed the stream for the episode `seed`; the tissue to use, when
+    /// randomised.
+    pub(crate) fn begin(&mut self, seed: u64) -> Option<Tissue> {
+        self.rng = rand::SeedableRng::seed_from_u64(seed ^ 0x5eed_5eed);
+        let r = self.randomization.as_ref()?;
+        let (tissue, noise) = r.draw(&mut self.rng, &self.nominal);
+        self.noise = noise;
+        Some(tissue)
+    }
+
+    /// A reading of `truth` through this episode's sensors.
+    #[inline]
+    pub(crate) fn sense(&mut self, truth: Measurement) -> Measurement {
+        truth.sensed(&self.noise, &mut self.rng)
+    }
+}
+
 impl Measurement {
     /// This state as read through noisy sensors (itself, exactly, when
     /// `noise` is zero: no random draw is made then).
@@ -156,8 +201,16 @@ pub trait Env {
     fn action_bounds_m_s(&self) -> (f64, f64) {
         (0.0, self.task().v_max_m_s)
     }
-    /// Start an episode; `seed` fixes the target draw and any noise.
-    fn reset(&mut self, seed: u64) -> Obs;
+    /// Start an episode aimed at `x_d_m`, m; `seed` fixes every other draw
+    /// (a randomised tissue, sensor noise).
+    fn reset_to(&mut self, x_d_m: f64, seed: u64) -> Obs;
+    /// Start an episode; `seed` fixes the target draw (the task's) and every
+    /// other draw, as [`Env::reset_to`] does.
+    fn reset(&mut self, seed: u64) -> Obs {
+        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(seed);
+        let x_d_m = self.task().draw_target(&mut rng);
+        self.reset_to(x_d_m, seed)
+    }
     /// Apply a blade speed (m/s) for one control period `Ts`.
     fn step(&mut self, action_m_s: f64) -> Step;
     /// This episode's target, m.
@@ -173,6 +226,54 @@ pub trait Env {
     /// environments only).
     fn arm_stats(&self) -> Option<ArmEpisodeStats> {
         None
+    }
+}
+
+/// An environment whose every episode aims at one target: `reset(seed)` is
+/// the wrapped environment's `reset_to(x_d_m, seed)` (evaluating a `goal`
+/// agent at fixed depths).
+pub struct FixedTarget<'a, E: Env + ?Sized> {
+    env: &'a mut E,
+    x_d_m: f64,
+}
+
+impl<'a, E: Env + ?Sized> FixedTarget<'a, E> {
+    /// `env` with every episode aimed at `x_d_m`, m.
+    pub fn new(env: &'a mut E, x_d_m: f64) -> Self {
+        Self { env, x_d_m }
+    }
+}
+
+impl<E: Env + ?Sized> Env for FixedTarget<'_, E> {
+    fn task(&self) -> &Task {
+        self.env.task()
+    }
+    fn obs_dim(&self) -> usize {
+        self.env.obs_dim()
+    }
+    fn action_bounds_m_s(&self) -> (f64, f64) {
+        self.env.action_bounds_m_s()
+    }
+    fn reset_to(&mut self, x_d_m: f64, seed: u64) -> Obs {
+        self.env.reset_to(x_d_m, seed)
+    }
+    fn reset(&mut self, seed: u64) -> Obs {
+        self.env.reset_to(self.x_d_m, seed)
+    }
+    fn step(&mut self, action_m_s: f64) -> Step {
+        self.env.step(action_m_s)
+    }
+    fn x_d_m(&self) -> f64 {
+        self.env.x_d_m()
+    }
+    fn core(&self) -> &EpisodeCore {
+        self.env.core()
+    }
+    fn tissue(&self) -> Option<&Tissue> {
+        self.env.tissue()
+    }
+    fn arm_stats(&self) -> Option<ArmEpisodeStats> {
+        self.env.arm_stats()
     }
 }
 

@@ -9,7 +9,7 @@ use rapier3d_urdf::urdf_rs;
 use super::layout::{Frame, LinkPose, LinkVisual, Pose, Scene, Shape};
 use crate::arm::{urdf_pose, ArmWorld, BLADE_LINK};
 use crate::control::{rollout, Controller, Rollout};
-use crate::env::{ArmEnv, Env, EpisodeCore, Obs, Step};
+use crate::env::{ArmEnv, Env, EpisodeCore, FixedTarget, Obs, Step};
 use crate::task::Task;
 use crate::tissue::Tissue;
 
@@ -150,7 +150,6 @@ pub fn arm_frame(world: &ArmWorld, t_s: f64) -> Frame {
 struct Filming<'a> {
     env: &'a mut ArmEnv,
     frames: Vec<Frame>,
-    fixed_target_m: Option<f64>,
 }
 
 impl Filming<'_> {
@@ -170,12 +169,9 @@ impl Env for Filming<'_> {
     fn action_bounds_m_s(&self) -> (f64, f64) {
         self.env.action_bounds_m_s()
     }
-    fn reset(&mut self, seed: u64) -> Obs {
+    fn reset_to(&mut self, x_d_m: f64, seed: u64) -> Obs {
         self.frames.clear();
-        let obs = match self.fixed_target_m {
-            Some(x_d) => self.env.reset_to(x_d, seed),
-            None => self.env.reset(seed),
-        };
+        let obs = self.env.reset_to(x_d_m, seed);
         self.film();
         obs
     }
@@ -206,8 +202,10 @@ pub fn filmed_rollout(
     let mut filming = Filming {
         env,
         frames: Vec::new(),
-        fixed_target_m: x_d_m,
     };
-    let r = rollout(&mut filming, controller, seed);
+    let r = match x_d_m {
+        Some(x_d) => rollout(&mut FixedTarget::new(&mut filming, x_d), controller, seed),
+        None => rollout(&mut filming, controller, seed),
+    };
     (r, filming.frames)
 }
