@@ -2,7 +2,7 @@
 //! physics settings against a fine reference.
 
 mod common;
-use common::{Chaos, Hostile};
+use common::{assert_within_limits, Chaos, Hostile};
 use neuroretract::arm::{ArmModel, ArmParams};
 use neuroretract::config::Config;
 use neuroretract::control::{rollout, Eq1};
@@ -110,21 +110,6 @@ fn worst_case_policies_through_the_arm_never_pass_the_limits() {
     for (name, mut policy) in policies {
         let r = rollout(&mut env, policy.as_mut(), 0);
         assert!(!r.faulted, "{name}: watchdog fired");
-        for s in &r.steps {
-            assert!(
-                s.x_m.is_finite() && s.force_n.is_finite() && s.reward.is_finite(),
-                "{name}"
-            );
-            assert!(
-                s.x_m <= task.deformation_limit_m + 1e-4,
-                "{name}: x {}",
-                s.x_m
-            );
-            assert!(
-                s.v_cmd_m_s >= 0.0 && s.v_cmd_m_s <= task.v_max_m_s,
-                "{name}"
-            );
-        }
         println!(
             "{name}: peak {:.3} mmHg (limit {:.1}), interventions {}, NaN actions {}",
             r.peak_pressure_pa / neuroretract::tissue::PA_PER_MMHG,
@@ -132,11 +117,7 @@ fn worst_case_policies_through_the_arm_never_pass_the_limits() {
             r.interventions,
             r.nan_actions
         );
-        assert!(
-            r.peak_pressure_pa <= limit * (1.0 + ARM_PRESSURE_TOLERANCE),
-            "{name}: {} Pa against the {limit} Pa limit",
-            r.peak_pressure_pa
-        );
+        assert_within_limits(name, &r, &task, 1e-4, ARM_PRESSURE_TOLERANCE);
         let ws = env.world().limits().to_vec();
         let (q, _) = env.world().joint_state();
         for (qi, l) in q.iter().zip(&ws) {

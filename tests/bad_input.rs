@@ -99,22 +99,27 @@ fn attr(tag: &str, name: &str) -> String {
     tag[i..j].to_string()
 }
 
+/// A one-episode run of `preset` into `out` (a valid checkpoint to spoil).
+fn train_one_episode(preset: &str, out: &str) {
+    let (code, _, err) = neuroretract(&[
+        "train",
+        "--preset",
+        preset,
+        "--max-episodes",
+        "1",
+        "--out",
+        out,
+    ]);
+    assert_eq!(code, 0, "{err}");
+}
+
 #[test]
 fn bad_checkpoints_and_output_folders_exit_2_and_change_nothing() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let run = d.join("run");
     let run_s = run.display().to_string();
-    let (code, _, err) = neuroretract(&[
-        "train",
-        "--preset",
-        "variational",
-        "--max-episodes",
-        "1",
-        "--out",
-        &run_s,
-    ]);
-    assert_eq!(code, 0, "{err}");
+    train_one_episode("variational", &run_s);
     let agent = run.join("agent.safetensors");
     let before = std::fs::read(&agent).unwrap();
     let summary_before = std::fs::read(run.join("summary.json")).unwrap();
@@ -126,16 +131,7 @@ fn bad_checkpoints_and_output_folders_exit_2_and_change_nothing() {
     let garbage = write(d, "garbage.safetensors", "not a checkpoint");
     let paper = d.join("paper");
     let paper_s = paper.display().to_string();
-    let (code, _, err) = neuroretract(&[
-        "train",
-        "--preset",
-        "paper",
-        "--max-episodes",
-        "1",
-        "--out",
-        &paper_s,
-    ]);
-    assert_eq!(code, 0, "{err}");
+    train_one_episode("paper", &paper_s);
     // A file where the output folder should be.
     let a_file = write(d, "a_file", "");
     let truncated_s = truncated.display().to_string();

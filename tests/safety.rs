@@ -2,7 +2,7 @@
 //! worst-case policies never pass the pressure or deformation limit.
 
 mod common;
-use common::{Chaos, Hostile};
+use common::{assert_within_limits, Chaos, Hostile};
 use neuroretract::config::Config;
 use neuroretract::control::{rollout, Controller, Eq1};
 use neuroretract::env::KinematicEnv;
@@ -41,26 +41,7 @@ fn worst_case_policies_never_pass_the_pressure_or_deformation_limit() {
     ];
     for (name, policy) in policies.iter_mut() {
         let r = rollout(&mut env, policy.as_mut(), 0);
-        for s in &r.steps {
-            assert!(
-                s.x_m.is_finite() && s.force_n.is_finite() && s.reward.is_finite(),
-                "{name}"
-            );
-            assert!(
-                s.x_m <= task.deformation_limit_m + 1e-12,
-                "{name}: x {}",
-                s.x_m
-            );
-            assert!(
-                s.v_cmd_m_s >= 0.0 && s.v_cmd_m_s <= task.v_max_m_s,
-                "{name}"
-            );
-        }
-        assert!(
-            r.peak_pressure_pa <= limit * (1.0 + PRESSURE_TOLERANCE),
-            "{name}: {} Pa against the {limit} Pa limit",
-            r.peak_pressure_pa
-        );
+        assert_within_limits(name, &r, &task, 1e-12, PRESSURE_TOLERANCE);
     }
     // Full speed on this tissue needs the shield, and it stops near the limit.
     let r = rollout(&mut env, &mut Hostile(0.05), 0);

@@ -6,8 +6,9 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use neuroretract::control::Controller;
+use neuroretract::control::{Controller, Rollout};
 use neuroretract::env::Obs;
+use neuroretract::task::Task;
 use rerun::external::re_log_encoding::DecoderApp;
 use rerun::log::{Chunk, LogMsg};
 
@@ -98,4 +99,38 @@ impl Controller for Chaos {
         self.0 += 1;
         [f64::NAN, -1.0, 1e9, f64::INFINITY, 0.05, f64::NEG_INFINITY][self.0 % 6]
     }
+}
+
+/// The safety limits held over a rollout of policy `name`: every step
+/// finite, the commanded speed in `[0, v_max]`, the displacement at most
+/// `x_slack_m` past the deformation limit, and the peak pressure at most
+/// `pressure_tolerance` (relative) above the task's limit.
+pub fn assert_within_limits(
+    name: &str,
+    r: &Rollout,
+    task: &Task,
+    x_slack_m: f64,
+    pressure_tolerance: f64,
+) {
+    for s in &r.steps {
+        assert!(
+            s.x_m.is_finite() && s.force_n.is_finite() && s.reward.is_finite(),
+            "{name}"
+        );
+        assert!(
+            s.x_m <= task.deformation_limit_m + x_slack_m,
+            "{name}: x {}",
+            s.x_m
+        );
+        assert!(
+            s.v_cmd_m_s >= 0.0 && s.v_cmd_m_s <= task.v_max_m_s,
+            "{name}"
+        );
+    }
+    let limit = task.pressure_limit_pa;
+    assert!(
+        r.peak_pressure_pa <= limit * (1.0 + pressure_tolerance),
+        "{name}: {} Pa against the {limit} Pa limit",
+        r.peak_pressure_pa
+    );
 }
