@@ -199,18 +199,50 @@ impl Config {
         Self::parse(&text, &path.display().to_string(), default_preset)
     }
 
-    /// Parse TOML text; `source` names it in errors.
+    /// Parse TOML text; `source` names it in errors. A `[train]` table (a
+    /// run's `config.toml` holds one) is `train`'s to read and is skipped.
     pub fn parse(text: &str, source: &str, default_preset: Preset) -> Result<Self> {
+        let mut user = Self::table(text, source)?;
+        user.remove("train");
+        Self::from_table(user, source, default_preset)
+    }
+
+    /// [`Config::load`], also returning the file's `[train]` table, if any.
+    pub fn load_with_train(
+        path: &Path,
+        default_preset: Preset,
+    ) -> Result<(Self, Option<toml::Table>)> {
+        let source = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| Error::Io {
+            path: source.clone(),
+            message: e.to_string(),
+        })?;
+        let mut user = Self::table(&text, &source)?;
+        let train = match user.remove("train") {
+            None => None,
+            Some(toml::Value::Table(t)) => Some(t),
+            Some(v) => {
+                return Err(Error::Config {
+                    path: source,
+                    message: format!("`train` must be a table, found {v}"),
+                })
+            }
+        };
+        Ok((Self::from_table(user, &source, default_preset)?, train))
+    }
+
+    fn table(text: &str, source: &str) -> Result<toml::Table> {
+        text.parse().map_err(|e: toml::de::Error| Error::Config {
+            path: source.into(),
+            message: e.message().to_string(),
+        })
+    }
+
+    fn from_table(user: toml::Table, source: &str, default_preset: Preset) -> Result<Self> {
         let cfg_err = |message: String| Error::Config {
             path: source.into(),
             message,
         };
-        let mut user: toml::Table = text
-            .parse()
-            .map_err(|e: toml::de::Error| cfg_err(e.message().to_string()))?;
-        // A run's `config.toml` also holds the training settings; they are
-        // `train`'s to read (and to check), not the run's.
-        user.remove("train");
         let preset = match user.get("preset") {
             None => default_preset,
             Some(toml::Value::String(s)) => s.parse()?,

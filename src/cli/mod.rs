@@ -38,10 +38,11 @@ pub enum Command {
 /// Options every task-running subcommand shares.
 #[derive(Debug, clap::Args)]
 pub struct TaskArgs {
-    /// Task preset.
+    /// Task preset (for `train`, also its tuned training settings).
     #[arg(long, value_enum, default_value = "variational")]
     pub preset: Preset,
-    /// TOML file patching the preset (its own `preset` key wins).
+    /// TOML file patching the preset (its own `preset` key wins); training
+    /// keys go under `[train]` (a run's `config.toml` is such a file).
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Override the target displacement, m.
@@ -52,15 +53,24 @@ pub struct TaskArgs {
 impl TaskArgs {
     /// The validated configuration these options describe.
     pub fn resolve(&self) -> Result<Config> {
-        let mut config = match &self.config {
-            Some(path) => Config::load(path, self.preset)?,
-            None => Config::preset(self.preset),
+        Ok(self.resolve_with_train()?.0)
+    }
+
+    /// [`TaskArgs::resolve`], also returning the config file's `[train]`
+    /// table with the file's name, if any.
+    pub fn resolve_with_train(&self) -> Result<(Config, Option<(toml::Table, String)>)> {
+        let (mut config, train) = match &self.config {
+            Some(path) => {
+                let (config, train) = Config::load_with_train(path, self.preset)?;
+                (config, train.map(|t| (t, path.display().to_string())))
+            }
+            None => (Config::preset(self.preset), None),
         };
         if let Some(x_d_m) = self.x_desired_m {
             config.task.target = crate::task::Target::Fixed { x_d_m };
         }
         config.validate()?;
-        Ok(config)
+        Ok((config, train))
     }
 }
 

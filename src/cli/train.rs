@@ -12,22 +12,14 @@ use crate::agent::Ddpg;
 use crate::config::Config;
 use crate::env::KinematicEnv;
 use crate::error::Error;
-use crate::task::{Preset, Target};
 use crate::train::{train, Observer, Progress, TrainConfig};
 
 /// Options of `train`.
 #[derive(Debug, clap::Args)]
 pub struct TrainArgs {
-    /// Task preset (also selects the tuned training settings).
-    #[arg(long, value_enum, default_value = "variational")]
-    pub preset: Preset,
-    /// TOML file patching the preset: run keys as for `eval`, training keys
-    /// under `[train]` (a run's `config.toml` is such a file).
-    #[arg(long)]
-    pub config: Option<PathBuf>,
-    /// Override the target displacement, m.
-    #[arg(long = "x-desired")]
-    pub x_desired_m: Option<f64>,
+    /// The task.
+    #[command(flatten)]
+    pub task: super::TaskArgs,
     /// The one seed every random draw derives from.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -102,40 +94,7 @@ fn overlay(base: &mut toml::Table, user: &toml::Table) {
 
 /// The run and training configuration of `args`, validated.
 pub fn resolve(args: &TrainArgs) -> crate::Result<(Config, TrainConfig)> {
-    let (mut config, user_train) = match &args.config {
-        None => (Config::preset(args.preset), None),
-        Some(path) => {
-            let source = path.display().to_string();
-            let text = std::fs::read_to_string(path).map_err(|e| Error::Io {
-                path: source.clone(),
-                message: e.to_string(),
-            })?;
-            let mut table: toml::Table =
-                text.parse().map_err(|e: toml::de::Error| Error::Config {
-                    path: source.clone(),
-                    message: e.message().to_string(),
-                })?;
-            let train = match table.remove("train") {
-                None => None,
-                Some(toml::Value::Table(t)) => Some(t),
-                Some(v) => {
-                    return Err(Error::Config {
-                        path: source,
-                        message: format!("`train` must be a table, found {v}"),
-                    })
-                }
-            };
-            let rest = toml::to_string(&table).expect("a parsed table serialises");
-            (
-                Config::parse(&rest, &source, args.preset)?,
-                train.map(|t| (t, source)),
-            )
-        }
-    };
-    if let Some(x_d_m) = args.x_desired_m {
-        config.task.target = Target::Fixed { x_d_m };
-    }
-    config.validate()?;
+    let (config, user_train) = args.task.resolve_with_train()?;
     let mut train_cfg = TrainConfig::preset(config.preset);
     if let Some((user, source)) = user_train {
         let mut base = toml::Table::try_from(&train_cfg).expect("a train config serialises");
