@@ -3,6 +3,7 @@
 
 pub mod agent;
 pub mod arm;
+#[cfg(feature = "rerun")]
 pub mod cli;
 pub mod config;
 pub mod control;
@@ -15,6 +16,7 @@ pub mod safety;
 pub mod task;
 pub mod tissue;
 pub mod train;
+#[cfg(feature = "rerun")]
 pub mod train_arm;
 
 pub use error::{Error, Result};

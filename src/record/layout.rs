@@ -157,8 +157,10 @@ pub struct Scene {
 }
 
 /// Fold colour, RGBA.
+#[cfg(feature = "rerun")]
 const FOLD_RGBA: [u8; 4] = [231, 150, 160, 200];
 /// Skull colour, RGBA.
+#[cfg(feature = "rerun")]
 const SKULL_RGBA: [u8; 4] = [225, 220, 200, 255];
 /// Blade colour, RGBA.
 const BLADE_RGBA: [u8; 4] = [150, 160, 175, 255];
@@ -217,6 +219,7 @@ impl Scene {
     }
 
     /// Colours of the fold and the skull, RGBA.
+    #[cfg(feature = "rerun")]
     pub(crate) fn tissue_colors() -> ([u8; 4], [u8; 4]) {
         (FOLD_RGBA, SKULL_RGBA)
     }

@@ -30,14 +30,18 @@
 
 mod arm;
 mod layout;
+#[cfg(feature = "rerun")]
 mod recorder;
 mod sink;
+#[cfg(feature = "rerun")]
 mod writer;
 
 pub use arm::{arm_frame, arm_scene, filmed_rollout};
 pub use layout::{
     entity, timeline, Frame, LinkPose, LinkVisual, Pose, Scene, Shape, TrainingPoint,
 };
+#[cfg(feature = "rerun")]
 pub use recorder::{default_blueprint, figure_path, RecordOptions, Recorder};
 pub use sink::{partial_path, viewer_installed, Sink, SinkArgs, DEFAULT_CONNECT_URL};
+#[cfg(feature = "rerun")]
 pub use writer::kinematic_frames;
