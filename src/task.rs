@@ -257,6 +257,10 @@ pub enum Termination {
     Closing,
 }
 
+/// Longest episode a task may ask for, control steps (10^7: about 4 months
+/// at the clinical 1 s period).
+pub const MAX_HORIZON_STEPS: usize = 10_000_000;
+
 /// A retraction task.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -525,11 +529,13 @@ impl Task {
                 });
             }
         }
-        if self.horizon_steps == 0 {
+        if self.horizon_steps == 0 || self.horizon_steps > MAX_HORIZON_STEPS {
             return Err(Error::Invalid {
                 field: "task.horizon_steps".into(),
-                value: "0".into(),
-                reason: "must be at least 1".into(),
+                value: self.horizon_steps.to_string(),
+                reason: format!(
+                    "must be from 1 to {MAX_HORIZON_STEPS} (an episode's steps are recorded)"
+                ),
             });
         }
         let (lo, hi, field) = match self.target {

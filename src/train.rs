@@ -182,6 +182,34 @@ impl TrainConfig {
                 return bad(field, "0".into(), "must be at least 1");
             }
         }
+        // Upper bounds: what a run on one machine can hold in memory (the
+        // replay buffer, the networks, the score window are allocated up
+        // front), far above any useful value.
+        for (field, v, max) in [
+            ("max_episodes", self.max_episodes, 10_000_000),
+            (
+                "max_steps_per_episode",
+                self.max_steps_per_episode,
+                10_000_000,
+            ),
+            ("score_window", self.score_window, 1_000_000),
+            ("updates_per_step", self.updates_per_step, 1_000),
+            ("replay_capacity", self.replay_capacity, 10_000_000),
+            ("agent.batch_size", a.batch_size, 100_000),
+            ("agent.policy_delay", a.policy_delay, 1_000),
+            ("agent.critic.hidden", a.critic.hidden, MAX_HIDDEN_UNITS),
+        ] {
+            if v > max {
+                return bad(field, v.to_string(), &format!("must be at most {max}"));
+            }
+        }
+        if a.actor.hidden.iter().any(|&h| h > MAX_HIDDEN_UNITS) {
+            return bad(
+                "agent.actor.hidden",
+                format!("{:?}", a.actor.hidden),
+                &format!("every layer at most {MAX_HIDDEN_UNITS} units"),
+            );
+        }
         if self.eval_seeds == 0 {
             return bad("eval_seeds", "0".into(), "must be at least 1");
         }
@@ -638,6 +666,9 @@ pub fn evaluate_against<E: Env + ?Sized>(
     let success = runs.iter().all(|r| r.success);
     (j, j_eq1, ratio, success, runs[0].x_end_m)
 }
+
+/// Widest hidden layer a `[train]` table may ask for.
+pub const MAX_HIDDEN_UNITS: usize = 4096;
 
 /// Train a fresh agent (or continue `resume`) on `env`, all randomness from `seed`.
 pub fn train<E: Env + ?Sized>(

@@ -77,6 +77,28 @@ pub enum ArmError {
         /// Value found.
         value: f64,
     },
+    /// A number in the URDF is not finite, has the wrong sign or is absurd.
+    #[error("URDF {path}: {element} attribute `{attribute}` = {}: {reason}", number(*.value))]
+    BadNumber {
+        /// File being loaded.
+        path: PathBuf,
+        /// The link or joint and the element, e.g. ``link `base_link` <inertial><origin>``.
+        element: String,
+        /// The attribute (with the component for vectors, e.g. `xyz[2]`).
+        attribute: String,
+        /// Value found.
+        value: f64,
+        /// What is allowed.
+        reason: String,
+    },
+    /// The loaded arm cannot hold its start pose in the physics world.
+    #[error("URDF {path}: the arm is not stable in the physics world: {reason}")]
+    Unstable {
+        /// File being loaded.
+        path: PathBuf,
+        /// What was observed.
+        reason: String,
+    },
     /// A joint type the serial-arm model does not handle.
     #[error(
         "URDF {path}: joint `{joint}` on the chain to the blade is of unsupported type {kind}"
@@ -137,4 +159,13 @@ pub enum ArmError {
         /// What is allowed.
         reason: String,
     },
+}
+
+/// A number as a user would write it: plain, or in exponent form when huge or tiny.
+fn number(v: f64) -> String {
+    if v != 0.0 && v.is_finite() && !(1e-4..1e6).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
 }

@@ -63,6 +63,7 @@ impl ArmModel {
             path: path_buf.clone(),
             message: e.to_string(),
         })?;
+        validate_numbers(&robot, path)?;
         validate_joints(&robot, path)?;
         validate_links(&robot, path)?;
         let (chain, blade_normal, blade_box_pose, blade_size_m) = build_chain(&robot, path)?;
@@ -106,6 +107,185 @@ pub fn urdf_pose(p: &urdf_rs::Pose) -> Isometry3<f64> {
         Translation3::new(p.xyz[0], p.xyz[1], p.xyz[2]),
         UnitQuaternion::from_euler_angles(p.rpy[0], p.rpy[1], p.rpy[2]),
     )
+}
+
+/// Largest length accepted anywhere in a URDF, m (an arm for a skull).
+pub const URDF_MAX_LENGTH_M: f64 = 100.0;
+/// Largest link mass accepted, kg.
+pub const URDF_MAX_MASS_KG: f64 = 1.0e4;
+/// Largest magnitude of an inertia-tensor entry accepted, kg m^2.
+pub const URDF_MAX_INERTIA_KG_M2: f64 = 1.0e4;
+/// Largest magnitude of an angle (rpy, revolute limits) accepted, rad.
+pub const URDF_MAX_ANGLE_RAD: f64 = 1.0e3;
+/// Largest joint velocity (rad/s or m/s), effort (N m or N), damping or
+/// friction accepted.
+pub const URDF_MAX_RATE: f64 = 1.0e6;
+
+/// Every number the co-simulation reads from a URDF, checked before anything
+/// uses it: finite, of the right sign, and not absurd (the bounds above).
+/// A NaN in an inertial origin would otherwise reach rapier's mass
+/// properties, a non-finite axis the inverse kinematics.
+fn validate_numbers(robot: &urdf_rs::Robot, path: &Path) -> Result<(), ArmError> {
+    let err = |element: &str, attribute: &str, value: f64, reason: &str| ArmError::BadNumber {
+        path: path.to_path_buf(),
+        element: element.to_string(),
+        attribute: attribute.to_string(),
+        value,
+        reason: reason.to_string(),
+    };
+    let within = |element: &str, attribute: &str, value: f64, max: f64| {
+        if !value.is_finite() {
+            Err(err(element, attribute, value, "must be finite"))
+        } else if value.abs() > max {
+            Err(err(
+                element,
+                attribute,
+                value,
+                &format!("magnitude above {max:e}, not a plausible value"),
+            ))
+        } else {
+            Ok(())
+        }
+    };
+    let positive = |element: &str, attribute: &str, value: f64, max: f64| {
+        within(element, attribute, value, max)?;
+        if value > 0.0 {
+            Ok(())
+        } else {
+            Err(err(element, attribute, value, "must be positive"))
+        }
+    };
+    let non_negative = |element: &str, attribute: &str, value: f64, max: f64| {
+        within(element, attribute, value, max)?;
+        if value >= 0.0 {
+            Ok(())
+        } else {
+            Err(err(element, attribute, value, "must not be negative"))
+        }
+    };
+    let pose = |element: &str, p: &urdf_rs::Pose| -> Result<(), ArmError> {
+        for (k, v) in p.xyz.iter().enumerate() {
+            within(element, &format!("xyz[{k}]"), *v, URDF_MAX_LENGTH_M)?;
+        }
+        for (k, v) in p.rpy.iter().enumerate() {
+            within(element, &format!("rpy[{k}]"), *v, URDF_MAX_ANGLE_RAD)?;
+        }
+        Ok(())
+    };
+    let geometry = |element: &str, g: &urdf_rs::Geometry| -> Result<(), ArmError> {
+        match g {
+            urdf_rs::Geometry::Box { size } => {
+                for (k, v) in size.iter().enumerate() {
+                    positive(element, &format!("size[{k}]"), *v, URDF_MAX_LENGTH_M)?;
+                }
+            }
+            urdf_rs::Geometry::Cylinder { radius, length }
+            | urdf_rs::Geometry::Capsule { radius, length } => {
+                positive(element, "radius", *radius, URDF_MAX_LENGTH_M)?;
+                positive(element, "length", *length, URDF_MAX_LENGTH_M)?;
+            }
+            urdf_rs::Geometry::Sphere { radius } => {
+                positive(element, "radius", *radius, URDF_MAX_LENGTH_M)?;
+            }
+            urdf_rs::Geometry::Mesh { scale, .. } => {
+                for (k, v) in scale.iter().flat_map(|s| s.iter()).enumerate() {
+                    positive(element, &format!("scale[{k}]"), *v, URDF_MAX_LENGTH_M)?;
+                }
+            }
+        }
+        Ok(())
+    };
+    for l in &robot.links {
+        let at = |e: &str| format!("link `{}` {e}", l.name);
+        pose(&at("<inertial><origin>"), &l.inertial.origin)?;
+        non_negative(
+            &at("<inertial><mass>"),
+            "value",
+            l.inertial.mass.value,
+            URDF_MAX_MASS_KG,
+        )?;
+        let i = &l.inertial.inertia;
+        for (name, v) in [
+            ("ixx", i.ixx),
+            ("ixy", i.ixy),
+            ("ixz", i.ixz),
+            ("iyy", i.iyy),
+            ("iyz", i.iyz),
+            ("izz", i.izz),
+        ] {
+            within(&at("<inertial><inertia>"), name, v, URDF_MAX_INERTIA_KG_M2)?;
+        }
+        for (k, v) in l.visual.iter().enumerate() {
+            pose(&at(&format!("<visual> #{k} <origin>")), &v.origin)?;
+            geometry(&at(&format!("<visual> #{k} <geometry>")), &v.geometry)?;
+        }
+        for (k, c) in l.collision.iter().enumerate() {
+            pose(&at(&format!("<collision> #{k} <origin>")), &c.origin)?;
+            geometry(&at(&format!("<collision> #{k} <geometry>")), &c.geometry)?;
+        }
+    }
+    for j in &robot.joints {
+        let at = |e: &str| format!("joint `{}` {e}", j.name);
+        pose(&at("<origin>"), &j.origin)?;
+        for (k, v) in j.axis.xyz.iter().enumerate() {
+            within(&at("<axis>"), &format!("xyz[{k}]"), *v, URDF_MAX_LENGTH_M)?;
+        }
+        let limit_max = match j.joint_type {
+            urdf_rs::JointType::Prismatic => URDF_MAX_LENGTH_M,
+            _ => URDF_MAX_ANGLE_RAD,
+        };
+        let lim = &j.limit;
+        within(&at("<limit>"), "lower", lim.lower, limit_max)?;
+        within(&at("<limit>"), "upper", lim.upper, limit_max)?;
+        non_negative(&at("<limit>"), "velocity", lim.velocity, URDF_MAX_RATE)?;
+        non_negative(&at("<limit>"), "effort", lim.effort, URDF_MAX_RATE)?;
+        if let Some(d) = &j.dynamics {
+            non_negative(&at("<dynamics>"), "damping", d.damping, URDF_MAX_RATE)?;
+            non_negative(&at("<dynamics>"), "friction", d.friction, URDF_MAX_RATE)?;
+        }
+        if let Some(m) = &j.mimic {
+            if let Some(v) = m.multiplier {
+                within(&at("<mimic>"), "multiplier", v, URDF_MAX_RATE)?;
+            }
+            if let Some(v) = m.offset {
+                within(&at("<mimic>"), "offset", v, URDF_MAX_ANGLE_RAD)?;
+            }
+        }
+        if let Some(s) = &j.safety_controller {
+            within(
+                &at("<safety_controller>"),
+                "soft_lower_limit",
+                s.soft_lower_limit,
+                limit_max,
+            )?;
+            within(
+                &at("<safety_controller>"),
+                "soft_upper_limit",
+                s.soft_upper_limit,
+                limit_max,
+            )?;
+            within(
+                &at("<safety_controller>"),
+                "k_position",
+                s.k_position,
+                URDF_MAX_RATE,
+            )?;
+            within(
+                &at("<safety_controller>"),
+                "k_velocity",
+                s.k_velocity,
+                URDF_MAX_RATE,
+            )?;
+        }
+        if let Some(c) = &j.calibration {
+            for (name, v) in [("rising", c.rising), ("falling", c.falling)] {
+                if let Some(v) = v {
+                    within(&at("<calibration>"), name, v, limit_max)?;
+                }
+            }
+        }
+    }
+    Ok(())
 }
 
 fn validate_joints(robot: &urdf_rs::Robot, path: &Path) -> Result<(), ArmError> {
@@ -160,7 +340,7 @@ fn validate_links(robot: &urdf_rs::Robot, path: &Path) -> Result<(), ArmError> {
             });
         }
         if m > 0.0 {
-            check_inertia(&link.inertial.inertia).map_err(|reason| ArmError::BadInertia {
+            check_inertia(&link.inertial.inertia, m).map_err(|reason| ArmError::BadInertia {
                 path: path.to_path_buf(),
                 link: link.name.clone(),
                 reason,
@@ -170,9 +350,14 @@ fn validate_links(robot: &urdf_rs::Robot, path: &Path) -> Result<(), ArmError> {
     Ok(())
 }
 
-/// A rigid body's inertia tensor is symmetric positive definite and its
-/// principal moments satisfy the triangle inequality.
-fn check_inertia(i: &urdf_rs::Inertia) -> Result<(), String> {
+/// Smallest radius of gyration accepted for any principal axis, m: a link
+/// that small is not a link (and drives the solver to NaN).
+pub const URDF_MIN_GYRATION_RADIUS_M: f64 = 1e-6;
+
+/// A rigid body's inertia tensor is symmetric positive definite, its
+/// principal moments satisfy the triangle inequality, and no radius of
+/// gyration `sqrt(I / m)` is below [`URDF_MIN_GYRATION_RADIUS_M`].
+fn check_inertia(i: &urdf_rs::Inertia, mass_kg: f64) -> Result<(), String> {
     let m = Matrix3::new(
         i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz,
     );
@@ -187,6 +372,14 @@ fn check_inertia(i: &urdf_rs::Inertia) -> Result<(), String> {
     if a + b + tol < c || a + c + tol < b || b + c + tol < a {
         return Err(format!(
             "principal moments {a:.3e}, {b:.3e}, {c:.3e} kg m^2 violate the triangle inequality"
+        ));
+    }
+    let smallest = a.min(b).min(c);
+    let r = (smallest / mass_kg).sqrt();
+    if r < URDF_MIN_GYRATION_RADIUS_M {
+        return Err(format!(
+            "principal moment {smallest:.3e} kg m^2 of a {mass_kg} kg link is a radius of \
+             gyration of {r:.3e} m, below {URDF_MIN_GYRATION_RADIUS_M:e} m"
         ));
     }
     Ok(())

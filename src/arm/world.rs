@@ -398,6 +398,7 @@ impl ArmWorld {
         // settled joints and integral, so its own settling is short.
         world.rebuild(0)?;
         world.settle(10 * world.params.settle_steps.max(1));
+        world.check_settled()?;
         world.q_settled = world.joint_state().0;
         world.integral_settled = world.integral;
         world.reset(0);
@@ -416,6 +417,37 @@ impl ArmWorld {
         self.time_s = 0.0;
         self.last = self.measure(0.0, 0.0);
     }
+
+    /// After the first settling the joints are finite and the blade is
+    /// within [`Self::SETTLE_TOLERANCE_M`] of the start pose; otherwise the
+    /// arm's dynamics are not usable (an implausible inertia, say).
+    fn check_settled(&self) -> Result<(), ArmError> {
+        let (q, qd) = self.joint_state();
+        let s = &self.last;
+        let finite = q.iter().chain(&qd).all(|v| v.is_finite())
+            && s.x_true_m.is_finite()
+            && s.lateral_m.is_finite();
+        if finite
+            && s.x_true_m.abs() <= Self::SETTLE_TOLERANCE_M
+            && s.lateral_m <= Self::SETTLE_TOLERANCE_M
+        {
+            return Ok(());
+        }
+        Err(ArmError::Unstable {
+            path: self.model.path.clone(),
+            reason: format!(
+                "holding the start pose, the blade drifted to x {:.3e} m, lateral {:.3e} m \
+                 (tolerance {:.0e} m; joints {q:?}); check the links' masses and inertias",
+                s.x_true_m,
+                s.lateral_m,
+                Self::SETTLE_TOLERANCE_M
+            ),
+        })
+    }
+
+    /// How far the blade may drift from the start pose while the arm settles
+    /// under gravity, m (the shipped arm drifts a few micrometres).
+    pub const SETTLE_TOLERANCE_M: f64 = 1e-3;
 
     fn settle(&mut self, steps: u32) {
         for _ in 0..steps {
@@ -812,7 +844,14 @@ impl ArmWorld {
                 };
                 self.v_guarded_m_s = v;
             }
-            self.x_ref_m = (self.x_ref_m + v * dt).clamp(x - lead, x + lead);
+            // A diverged world (non-finite x) keeps its reference; the
+            // environment reports the non-finite reading as a fault.
+            let advanced = self.x_ref_m + v * dt;
+            self.x_ref_m = if x.is_finite() && advanced.is_finite() {
+                advanced.clamp(x - lead, x + lead)
+            } else {
+                self.x_ref_m
+            };
             if guard.is_some() && v_m_s >= 0.0 {
                 // Never lead past the allowed advance, and never pull a blade
                 // that slowed down past it back (that would be closing again).

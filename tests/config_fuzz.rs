@@ -1,0 +1,213 @@
+//! Fuzz test of the configuration loader: every value of a run's resolved
+//! `config.toml` (task, tissue, randomisation and `[train]`, for four
+//! presets), one at a time, replaced with NaN, +-inf, a negative, 0, a huge
+//! or tiny number, a huge integer, a string or a boolean. Each file goes
+//! through `Config::parse` (and the `[train]` table through `TrainConfig`'s
+//! validation); whatever is accepted then runs: an Eq. 1 episode on the
+//! kinematic environment, and a two-episode training run. Nothing may panic
+//! or hang, and an accepted configuration must give finite costs.
+
+use std::sync::mpsc;
+use std::time::Duration;
+
+use neuroretract::config::Config;
+use neuroretract::control::{rollout, Eq1};
+use neuroretract::env::{Env, KinematicEnv};
+use neuroretract::task::Preset;
+use neuroretract::train::{train, Quiet, TrainConfig};
+
+const CASE_TIMEOUT: Duration = Duration::from_secs(20);
+
+fn replacements() -> Vec<toml::Value> {
+    use toml::Value::*;
+    vec![
+        Float(f64::NAN),
+        Float(f64::INFINITY),
+        Float(f64::NEG_INFINITY),
+        Integer(-1),
+        Integer(0),
+        Float(0.0),
+        Float(1e30),
+        Float(-1e30),
+        Float(1e-30),
+        Integer(i64::MAX),
+        String("x".into()),
+        Boolean(true),
+    ]
+}
+
+/// Dotted paths of every leaf (array elements as `key[i]`).
+fn leaves(v: &toml::Value, prefix: &str, out: &mut Vec<String>) {
+    match v {
+        toml::Value::Table(t) => {
+            for (k, v) in t {
+                let p = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                leaves(v, &p, out);
+            }
+        }
+        toml::Value::Array(a) if !a.is_empty() => {
+            for (i, v) in a.iter().enumerate() {
+                leaves(v, &format!("{prefix}[{i}]"), out);
+            }
+        }
+        _ => out.push(prefix.to_string()),
+    }
+}
+
+fn set(v: &mut toml::Value, path: &str, new: toml::Value) {
+    let (head, rest) = match path.find('.') {
+        Some(i) => (&path[..i], Some(&path[i + 1..])),
+        None => (path, None),
+    };
+    let (key, index) = match head.find('[') {
+        Some(i) => (
+            &head[..i],
+            head[i + 1..head.len() - 1].parse::<usize>().ok(),
+        ),
+        None => (head, None),
+    };
+    let mut slot = &mut v.as_table_mut().expect("a table")[key];
+    if let Some(i) = index {
+        slot = &mut slot.as_array_mut().expect("an array")[i];
+    }
+    match rest {
+        Some(r) => set(slot, r, new),
+        None => *slot = new,
+    }
+}
+
+#[derive(Debug)]
+enum Outcome {
+    Rejected,
+    Ran,
+    Bad(String),
+}
+
+fn run_task_case(text: String, preset: Preset) -> Outcome {
+    let config = match Config::parse(&text, "fuzz.toml", preset) {
+        Ok(c) => c,
+        Err(_) => return Outcome::Rejected,
+    };
+    let tissue = match config.tissue.build() {
+        Ok(t) => t,
+        Err(e) => return Outcome::Bad(format!("accepted, then the tissue failed: {e}")),
+    };
+    let mut env = KinematicEnv::new(config.task.clone(), tissue)
+        .with_randomization(config.randomization.clone());
+    let r = rollout(&mut env, &mut Eq1::for_task(&config.task), 0);
+    if !r.j.is_finite() {
+        return Outcome::Bad(format!("accepted, then J = {}", r.j));
+    }
+    Outcome::Ran
+}
+
+fn run_train_case(train_table: toml::Value, preset: Preset) -> Outcome {
+    let cfg: TrainConfig = match train_table.try_into() {
+        Ok(c) => c,
+        Err(_) => return Outcome::Rejected,
+    };
+    if cfg.validate().is_err() {
+        return Outcome::Rejected;
+    }
+    let config = Config::preset(preset);
+    let tissue = config.tissue.build().expect("a preset's tissue builds");
+    let mut env = KinematicEnv::new(config.task.clone(), tissue)
+        .with_randomization(config.randomization.clone());
+    let cfg = TrainConfig {
+        max_episodes: 2,
+        max_env_steps: Some(400),
+        ..cfg
+    };
+    let out = train(&mut env, &cfg, 0, None, &mut Quiet);
+    let _ = env.obs_dim();
+    if out.summary.episodes == 0 {
+        return Outcome::Bad("accepted, then trained no episode".into());
+    }
+    Outcome::Ran
+}
+
+fn guarded(f: impl FnOnce() -> Outcome + Send + 'static) -> Result<Outcome, String> {
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = tx.send(std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)));
+    });
+    match rx.recv_timeout(CASE_TIMEOUT) {
+        Ok(Ok(o)) => Ok(o),
+        Ok(Err(p)) => Err(format!(
+            "panicked: {}",
+            p.downcast_ref::<String>()
+                .cloned()
+                .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
+                .unwrap_or_default()
+        )),
+        Err(_) => Err(format!("no answer within {CASE_TIMEOUT:?} (a hang)")),
+    }
+}
+
+#[test]
+fn a_thousand_mutated_configs_never_panic_or_hang() {
+    let presets = [
+        Preset::Variational,
+        Preset::Robust,
+        Preset::Clinical,
+        Preset::ClinicalRobust,
+    ];
+    let (mut cases, mut rejected, mut ran) = (0, 0, 0);
+    let mut failures = Vec::new();
+    for preset in presets {
+        let base = toml::Value::try_from(Config::preset(preset)).expect("serialises");
+        let mut paths = Vec::new();
+        leaves(&base, "", &mut paths);
+        paths.retain(|p| p != "preset");
+        for path in &paths {
+            for r in replacements() {
+                let mut v = base.clone();
+                set(&mut v, path, r.clone());
+                let text = toml::to_string(&v).expect("serialises");
+                cases += 1;
+                match guarded(move || run_task_case(text, preset)) {
+                    Ok(Outcome::Rejected) => rejected += 1,
+                    Ok(Outcome::Ran) => ran += 1,
+                    Ok(Outcome::Bad(why)) => {
+                        failures.push(format!("{preset:?} {path} = {r}: {why}"))
+                    }
+                    Err(why) => failures.push(format!("{preset:?} {path} = {r}: {why}")),
+                }
+            }
+        }
+        let train_base = toml::Value::try_from(TrainConfig::preset(preset)).expect("serialises");
+        let mut paths = Vec::new();
+        leaves(&train_base, "", &mut paths);
+        for path in &paths {
+            for r in replacements() {
+                let mut v = train_base.clone();
+                set(&mut v, path, r.clone());
+                cases += 1;
+                match guarded(move || run_train_case(v, preset)) {
+                    Ok(Outcome::Rejected) => rejected += 1,
+                    Ok(Outcome::Ran) => ran += 1,
+                    Ok(Outcome::Bad(why)) => {
+                        failures.push(format!("{preset:?} train.{path} = {r}: {why}"))
+                    }
+                    Err(why) => failures.push(format!("{preset:?} train.{path} = {r}: {why}")),
+                }
+            }
+        }
+    }
+    println!("{cases} mutated configs: {rejected} rejected, {ran} ran");
+    assert!(cases >= 1000, "only {cases} cases");
+    assert!(
+        failures.is_empty(),
+        "{} failures:\n{}",
+        failures.len(),
+        failures.join("\n")
+    );
+    assert!(
+        rejected > 100 && ran > 100,
+        "rejected {rejected}, ran {ran}"
+    );
+}
