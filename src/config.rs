@@ -39,7 +39,10 @@ pub struct TissueConfig {
     pub mu_pa: f64,
     /// Ogden exponent (with `parameter_set = "custom"`).
     pub alpha: f64,
-    /// CSV of `stretch,force_norm` (with `law = "table"`), relative to the working directory.
+    /// CSV of `stretch,force_norm` (with `law = "table"`). In a config file
+    /// a relative path is read relative to that file's folder (and stored
+    /// absolute, so a run's `config.toml` reads the same table from
+    /// anywhere); the default is the project's own Miller-Chinzei table.
     pub table_csv: PathBuf,
     /// Pressure that scales the table's normalised force, Pa (seed Eq. 5).
     pub table_p_max_pa: f64,
@@ -57,6 +60,12 @@ pub struct TissueConfig {
     pub prony: Prony,
 }
 
+/// The project's tabulated Miller-Chinzei curve (the `paper` preset's law).
+pub const DEFAULT_TABLE_CSV: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/assets/ogden_miller_chinzei.csv"
+);
+
 impl Default for TissueConfig {
     fn default() -> Self {
         let mc = ParameterSet::MillerChinzei2002.ogden();
@@ -65,7 +74,7 @@ impl Default for TissueConfig {
             parameter_set: "miller_chinzei2002".into(),
             mu_pa: mc.mu_pa,
             alpha: mc.alpha,
-            table_csv: PathBuf::from("assets/ogden_miller_chinzei.csv"),
+            table_csv: PathBuf::from(DEFAULT_TABLE_CSV),
             table_p_max_pa: mc.nominal_stress_pa(2.0),
             l0_m: 0.020,
             loading: Loading::Tension,
@@ -248,7 +257,35 @@ impl Config {
             path: path.display().to_string(),
             message: e.to_string(),
         })?;
-        Self::parse(&text, &path.display().to_string(), default_preset)
+        let source = path.display().to_string();
+        let mut user = Self::table(&text, &source)?;
+        user.remove("train");
+        Self::resolve_paths(&mut user, path);
+        Self::from_table(user, &source, default_preset)
+    }
+
+    /// A relative `tissue.table_csv` in the file at `path` names a file
+    /// beside it: made absolute from the file's own folder.
+    fn resolve_paths(user: &mut toml::Table, path: &Path) {
+        let dir = path
+            .parent()
+            .map(|d| {
+                if d.as_os_str().is_empty() {
+                    Path::new(".")
+                } else {
+                    d
+                }
+            })
+            .unwrap_or(Path::new("."));
+        let dir = std::fs::canonicalize(dir).unwrap_or_else(|_| dir.to_path_buf());
+        if let Some(toml::Value::Table(tissue)) = user.get_mut("tissue") {
+            if let Some(toml::Value::String(csv)) = tissue.get_mut("table_csv") {
+                let p = Path::new(csv.as_str());
+                if p.is_relative() {
+                    *csv = dir.join(p).display().to_string();
+                }
+            }
+        }
     }
 
     /// Parse TOML text; `source` names it in errors. A `[train]` table (a
@@ -270,6 +307,7 @@ impl Config {
             message: e.to_string(),
         })?;
         let mut user = Self::table(&text, &source)?;
+        Self::resolve_paths(&mut user, path);
         let train = match user.remove("train") {
             None => None,
             Some(toml::Value::Table(t)) => Some(t),

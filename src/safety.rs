@@ -58,7 +58,7 @@
 use serde::Serialize;
 
 use crate::task::Task;
-use crate::tissue::{Ogden, ParameterSet, Randomization, Tissue, TissueLaw};
+use crate::tissue::{Ogden, Randomization, Tissue, TissueLaw};
 
 /// Sensor noise is Gaussian truncated at this many standard deviations, so
 /// the shield has a bound on it.
@@ -287,16 +287,22 @@ impl SafetyEnvelope {
         let mut noise = noise;
         if let (Some(r), Some(nominal)) = (randomization.filter(|r| r.enabled), tissues.first()) {
             let d = direction(nominal);
-            let base = match &nominal.law {
-                TissueLaw::Ogden(o) => *o,
-                TissueLaw::Table(_) => ParameterSet::MillerChinzei2002.ogden(),
-            };
-            ogden.push(OgdenBox {
-                mu_pa: [base.mu_pa * r.mu_scale[0], base.mu_pa * r.mu_scale[1]],
-                alpha: r.alpha,
-                l0_m: r.l0_m,
-                direction: d,
-            });
+            match &nominal.law {
+                TissueLaw::Ogden(base) => ogden.push(OgdenBox {
+                    mu_pa: [base.mu_pa * r.mu_scale[0], base.mu_pa * r.mu_scale[1]],
+                    alpha: r.alpha,
+                    l0_m: r.l0_m,
+                    direction: d,
+                }),
+                // A randomised table is the same curve scaled in stiffness.
+                TissueLaw::Table(tb) => tables.push(TableBox {
+                    stretch: tb.stretch.clone(),
+                    force_norm: tb.force_norm.clone(),
+                    p_max_pa: tb.p_max_pa * r.mu_scale[1],
+                    l0_m: r.l0_m,
+                    direction: d,
+                }),
+            }
             if r.literature_probability > 0.0 {
                 for s in &r.literature_sets {
                     ogden.push(OgdenBox::point(s.ogden(), r.l0_m, d));

@@ -103,3 +103,48 @@ fn randomization_ranges_are_validated() {
         .to_string()
         .contains("viscoelastic_probability"));
 }
+
+#[test]
+fn a_randomised_table_law_stays_a_table_scaled_in_stiffness_and_the_envelope_covers_it() {
+    use neuroretract::safety::{NoiseBound, SafetyEnvelope};
+    use rand::SeedableRng;
+    let config = Config::preset(Preset::Paper);
+    let nominal = config.tissue.build().unwrap();
+    let TissueLaw::Table(nominal_table) = &nominal.law else {
+        panic!("the paper preset tabulates its law");
+    };
+    let r = Randomization {
+        enabled: true,
+        literature_probability: 0.0,
+        ..Randomization::default()
+    };
+    let envelope = SafetyEnvelope::new(&config.task, &[&nominal], Some(&r), NoiseBound::default());
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let mut scales = Vec::new();
+    for _ in 0..200 {
+        let (t, _) = r.draw(&mut rng, &nominal);
+        let TissueLaw::Table(tb) = &t.law else {
+            panic!("a randomised table law was replaced by {:?}", t.law);
+        };
+        assert_eq!(tb.stretch, nominal_table.stretch);
+        assert_eq!(tb.force_norm, nominal_table.force_norm);
+        let k = tb.p_max_pa / nominal_table.p_max_pa;
+        assert!(k >= r.mu_scale[0] && k <= r.mu_scale[1], "scale {k}");
+        assert!(t.l0_m >= r.l0_m[0] && t.l0_m <= r.l0_m[1]);
+        scales.push(k);
+        // The shield's elastic bound holds for every drawn patient.
+        for i in 1..=40 {
+            let x = config.task.deformation_limit_m * i as f64 / 40.0;
+            let p = t.pressure_pa(t.elastic_force_n(x));
+            let bound = envelope.elastic_pressure_bound_pa(x);
+            assert!(
+                p <= bound * (1.0 + 1e-9),
+                "x {x}: {p} Pa over the bound {bound}"
+            );
+        }
+    }
+    let (lo, hi) = scales
+        .iter()
+        .fold((f64::MAX, 0.0_f64), |(a, b), k| (a.min(*k), b.max(*k)));
+    assert!(lo < 0.6 && hi > 1.9, "the draws span the range: {lo}..{hi}");
+}

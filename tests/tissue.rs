@@ -661,3 +661,41 @@ fn fit_prony_rejects_bad_input_by_name() {
         assert!(e.contains(needle), "{points:?} {taus:?}: {e}");
     }
 }
+
+#[test]
+fn a_table_path_in_a_config_file_is_read_beside_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let sub = dir.path().join("study");
+    std::fs::create_dir(&sub).unwrap();
+    let csv = std::fs::read_to_string(neuroretract::config::DEFAULT_TABLE_CSV).unwrap();
+    // A table the working directory does not hold.
+    std::fs::write(sub.join("my_table.csv"), &csv).unwrap();
+    let cfg = sub.join("run.toml");
+    std::fs::write(
+        &cfg,
+        "preset = \"paper\"\n[tissue]\ntable_csv = \"my_table.csv\"\ntable_p_max_pa = 200.0\n",
+    )
+    .unwrap();
+    // The test's working directory is the crate root: no my_table.csv there.
+    assert!(!std::path::Path::new("my_table.csv").exists());
+    let config = Config::load(&cfg, Preset::Paper).expect("the table beside the file is found");
+    let expected = std::fs::canonicalize(&sub).unwrap().join("my_table.csv");
+    assert_eq!(config.tissue.table_csv, expected);
+    let t = config.tissue.build().unwrap();
+    let TissueLaw::Table(tb) = &t.law else {
+        panic!("a table law")
+    };
+    assert_eq!(tb.p_max_pa, 200.0);
+    // The resolved config (a run's config.toml) reads the same table from
+    // anywhere: its path is absolute.
+    let again = Config::parse(&config.to_toml(), "config.toml", Preset::Paper).unwrap();
+    assert_eq!(again.tissue.table_csv, expected);
+    // A missing table is an error naming the resolved path.
+    std::fs::write(
+        &cfg,
+        "preset = \"paper\"\n[tissue]\ntable_csv = \"absent.csv\"\n",
+    )
+    .unwrap();
+    let msg = Config::load(&cfg, Preset::Paper).unwrap_err().to_string();
+    assert!(msg.contains("absent.csv") && msg.contains("study"), "{msg}");
+}

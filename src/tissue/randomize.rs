@@ -13,9 +13,11 @@ use super::{Ogden, ParameterSet, Prony, Tissue, TissueLaw};
 pub struct Randomization {
     /// Draw a new tissue every episode. Default off.
     pub enabled: bool,
-    /// Factor on the nominal shear modulus `mu`. Default [0.5, 2].
+    /// Factor on the nominal shear modulus `mu` (on a table law: on its
+    /// `P_max`, the table keeping its shape). Default [0.5, 2].
     pub mu_scale: [f64; 2],
-    /// Ogden exponent `alpha`. Default [-6, -3.5] (around Miller-Chinzei's -4.7).
+    /// Ogden exponent `alpha`. Default [-6, -3.5] (around Miller-Chinzei's
+    /// -4.7). Not applied to a table law, whose shape is measured.
     pub alpha: [f64; 2],
     /// Undeformed length `L0`, m. Default [0.015, 0.025].
     pub l0_m: [f64; 2],
@@ -110,20 +112,27 @@ impl Randomization {
         let mut t = nominal.clone();
         let literature =
             !self.literature_sets.is_empty() && rng.random::<f64>() < self.literature_probability;
-        let ogden = if literature {
+        t.law = if literature {
             let i = rng.random_range(0..self.literature_sets.len());
-            self.literature_sets[i].ogden()
+            TissueLaw::Ogden(self.literature_sets[i].ogden())
         } else {
-            let base = match &nominal.law {
-                TissueLaw::Ogden(o) => *o,
-                TissueLaw::Table(_) => ParameterSet::MillerChinzei2002.ogden(),
-            };
-            Ogden {
-                mu_pa: base.mu_pa * uniform(rng, self.mu_scale),
-                alpha: uniform(rng, self.alpha),
+            let k = uniform(rng, self.mu_scale);
+            let alpha = uniform(rng, self.alpha);
+            match &nominal.law {
+                TissueLaw::Ogden(o) => TissueLaw::Ogden(Ogden {
+                    mu_pa: o.mu_pa * k,
+                    alpha,
+                }),
+                // A table keeps its measured shape: its stiffness scales by
+                // the same factor (alpha has no meaning for it and is drawn
+                // only to keep the random stream).
+                TissueLaw::Table(tb) => {
+                    let mut tb = tb.clone();
+                    tb.p_max_pa *= k;
+                    TissueLaw::Table(tb)
+                }
             }
         };
-        t.law = TissueLaw::Ogden(ogden);
         t.l0_m = uniform(rng, self.l0_m);
         t.viscoelastic = if rng.random::<f64>() < self.viscoelastic_probability {
             let mut p = nominal
