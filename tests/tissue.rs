@@ -699,3 +699,37 @@ fn a_table_path_in_a_config_file_is_read_beside_the_file() {
     let msg = Config::load(&cfg, Preset::Paper).unwrap_err().to_string();
     assert!(msg.contains("absent.csv") && msg.contains("study"), "{msg}");
 }
+
+#[test]
+fn the_relaxed_pressure_is_where_a_held_opening_settles_and_a_floor_on_the_way() {
+    let config = Config::preset(Preset::Clinical);
+    let t = config.tissue.build().unwrap();
+    let x = 0.0095;
+    let relaxed = t.relaxed_pressure_pa(x);
+    let mut state = TissueState::new(&t);
+    // Open over 60 s, then hold for 20 of the longest time constants.
+    let mut p = 0.0;
+    for k in 1..=60 {
+        p = t.pressure_pa(state.advance(&t, x * k as f64 / 60.0, 1.0));
+    }
+    for _ in 0..20_000 {
+        p = t.pressure_pa(state.advance(&t, x, 1.0));
+        assert!(
+            p >= relaxed * (1.0 - 1e-9),
+            "{p} Pa under the floor {relaxed}"
+        );
+    }
+    assert!(
+        (p - relaxed).abs() < 1e-6 * relaxed,
+        "settled at {p}, relaxed {relaxed}"
+    );
+    // Without relaxation it is the elastic pressure.
+    let elastic = Tissue {
+        viscoelastic: None,
+        ..t.clone()
+    };
+    assert_eq!(
+        elastic.relaxed_pressure_pa(x),
+        elastic.pressure_pa(elastic.elastic_force_n(x))
+    );
+}

@@ -129,6 +129,11 @@ pub struct Evaluated {
     /// Clinical tasks: the best successful `J` of the tuned baselines (Eq. 1,
     /// pressure PI, practice) on the same seed (the same patient).
     pub best_baseline_j: Option<f64>,
+    /// Clinical tasks: whether this patient's fully relaxed pressure at the
+    /// working window's lower edge is within the limit
+    /// ([`crate::tissue::Tissue::relaxed_pressure_pa`]). When it is not, no controller
+    /// that only advances can hold the exposure for ever under the limit.
+    pub relaxed_openable: Option<bool>,
 }
 
 /// Run `controller` and the Eq. 1 law for `episodes` seeds.
@@ -170,6 +175,10 @@ pub fn evaluate(
                         .map(|b| b.j)
                         .fold(f64::INFINITY, f64::min)
                 });
+            let relaxed_openable = task.clinical.as_ref().zip(env.tissue()).map(|(c, t)| {
+                t.relaxed_pressure_pa(c.exposure_m - c.exposure_tolerance_m)
+                    <= task.pressure_limit_pa
+            });
             Evaluated {
                 rollout: r,
                 eq1,
@@ -177,6 +186,7 @@ pub fn evaluate(
                 j_opt,
                 arm,
                 best_baseline_j,
+                relaxed_openable,
             }
         })
         .collect()
@@ -516,6 +526,18 @@ pub fn aggregate_json(results: &[Evaluated], pressure_limit_pa: f64) -> serde_js
             json!(percentile(&over_baseline, 0.95)),
         );
         map.insert("baseline_episodes".into(), json!(over_baseline.len()));
+        let openable: Vec<&Evaluated> = results
+            .iter()
+            .filter(|e| e.relaxed_openable == Some(true))
+            .collect();
+        map.insert("relaxed_openable_episodes".into(), json!(openable.len()));
+        map.insert(
+            "success_rate_relaxed_openable".into(),
+            json!(
+                openable.iter().filter(|e| e.rollout.success).count() as f64
+                    / openable.len().max(1) as f64
+            ),
+        );
         map.insert(
             "beats_best_baseline_fraction".into(),
             json!(over_baseline.iter().filter(|r| **r < 1.0).count() as f64 / m),

@@ -118,6 +118,14 @@ impl Tissue {
     pub fn pressure_pa(&self, force_n: f64) -> f64 {
         force_n / self.area_m2
     }
+
+    /// The pressure at `x_m` held for ever after a monotone opening, Pa:
+    /// `g_inf P_e(x)` (the elastic pressure when not viscoelastic). No
+    /// loading history that only advances reaches `x_m` with less.
+    pub fn relaxed_pressure_pa(&self, x_m: f64) -> f64 {
+        let g_inf = self.viscoelastic.as_ref().map_or(1.0, Prony::g_inf);
+        g_inf * self.pressure_pa(self.elastic_force_n(x_m))
+    }
 }
 
 /// A tissue's time-dependent state: the viscoelastic memory, if any.
