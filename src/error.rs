@@ -1,5 +1,6 @@
 //! The library's error type. Variants carry the file, field and value at
-//! fault; `main` is the only place that prints them (exit code 2).
+//! fault; `main` is the only place that prints them (exit code 2 for bad
+//! input, 1 for a runtime failure: [`Error::exit_code`]).
 
 /// Everything that can go wrong before or while running a retraction.
 #[derive(Debug, thiserror::Error)]
@@ -40,6 +41,15 @@ pub enum Error {
         /// The rule it breaks.
         reason: String,
     },
+    /// A result could not be written once work had started (a runtime
+    /// failure: exit code 1).
+    #[error("{path}: cannot write: {message}")]
+    Write {
+        /// The file.
+        path: String,
+        /// What went wrong.
+        message: String,
+    },
     /// A recording or a plot could not be written or sent.
     #[error("{target}: {message}")]
     Record {
@@ -60,6 +70,19 @@ pub enum Error {
     /// A checkpoint file.
     #[error(transparent)]
     Checkpoint(#[from] crate::agent::CheckpointError),
+}
+
+impl Error {
+    /// The command line's exit code for this error: 1 for a runtime failure
+    /// (a result or recording that could not be written or sent once work
+    /// had started), 2 for bad input (everything else: a file, field or
+    /// value the user gave).
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            Error::Write { .. } | Error::Record { .. } => 1,
+            _ => 2,
+        }
+    }
 }
 
 /// Shorthand for library results.

@@ -12,6 +12,7 @@ pub mod error;
 pub mod ischaemia;
 pub mod plot;
 pub mod record;
+pub mod run_dir;
 pub mod safety;
 pub mod task;
 pub mod tissue;

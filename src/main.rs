@@ -1,5 +1,7 @@
-//! `neuroretract`: the command line. Errors are printed here and only here;
-//! every failure exits with code 2.
+//! `neuroretract`: the command line. Errors are printed here and only here.
+//! Exit codes: 0 success, 2 bad input (a file, field or value the user gave:
+//! it is named), 1 a runtime failure (a result or recording that could not
+//! be written or sent once work had started).
 
 use std::process::ExitCode;
 
@@ -11,7 +13,7 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
-            ExitCode::from(2)
+            ExitCode::from(neuroretract::cli::exit_code(&e))
         }
     }
 }

@@ -376,6 +376,15 @@ pub struct EpisodeLog {
     pub steps: usize,
     /// Mean critic loss over this episode's gradient steps, if any.
     pub critic_loss: Option<f64>,
+    /// Mean actor loss `-mean Q(s, pi(s))` over this episode's actor steps, if any.
+    pub actor_loss: Option<f64>,
+    /// Mean critic value of the actor's own actions over the same batches
+    /// (`-actor_loss`), if any.
+    pub mean_q: Option<f64>,
+    /// Gradient steps so far.
+    pub gradient_steps: u64,
+    /// Wall time since training started, s.
+    pub wall_s: f64,
 }
 
 /// One greedy evaluation on the true cost.
@@ -704,6 +713,7 @@ pub fn train<E: Env + ?Sized>(
         let mut obs = env.reset(rng.random());
         noise.reset();
         let (mut ep_reward, mut steps, mut loss_sum, mut n_updates) = (0.0, 0, 0.0, 0);
+        let (mut actor_loss_sum, mut n_actor) = (0.0, 0);
         let mut faulted = false;
         for _ in 0..cfg.max_steps_per_episode {
             // Collect: random during warm-up, then the actor plus noise.
@@ -733,8 +743,13 @@ pub fn train<E: Env + ?Sized>(
             if replay.len() >= cfg.agent.batch_size && env_steps as usize >= cfg.warmup_steps {
                 for _ in 0..cfg.updates_per_step {
                     replay.sample_into(&mut rng, &mut batch);
-                    loss_sum += agent.update(&batch, &mut rng).critic_loss;
+                    let stats = agent.update(&batch, &mut rng);
+                    loss_sum += stats.critic_loss;
                     n_updates += 1;
+                    if let Some(a) = stats.actor_loss {
+                        actor_loss_sum += a;
+                        n_actor += 1;
+                    }
                 }
             }
             obs = step.obs;
@@ -770,6 +785,10 @@ pub fn train<E: Env + ?Sized>(
             average_reward: average,
             steps,
             critic_loss: (n_updates > 0).then(|| loss_sum / n_updates as f64),
+            actor_loss: (n_actor > 0).then(|| actor_loss_sum / n_actor as f64),
+            mean_q: (n_actor > 0).then(|| -actor_loss_sum / n_actor as f64),
+            gradient_steps: agent.gradient_steps,
+            wall_s: start.elapsed().as_secs_f64(),
         });
 
         // Evaluate greedily on the true cost; keep the best agent.

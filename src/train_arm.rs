@@ -14,20 +14,19 @@
 //!    rerun recording of every evaluated episode (3D arm, fold, force
 //!    arrow, time series, training curves) and PNG figures.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::agent::checkpoint::{save, write_atomic};
 use crate::agent::Policy;
 use crate::arm::{ArmModel, ArmParams};
 use crate::config::Config;
 use crate::control::{Eq1, Rollout};
 use crate::env::{ArmEnv, Env, KinematicEnv};
-use crate::error::Error;
 use crate::plot::{episode_figure, training_figure};
 use crate::record::{arm_scene, figure_path, filmed_rollout, RecordOptions, Recorder, SinkArgs};
+use crate::run_dir;
 use crate::task::Preset;
 use crate::tissue::pa_to_mmhg;
 use crate::train::{evaluate, train, EvalLog, Progress, Summary, TrainConfig, TrainingCurve};
@@ -119,36 +118,6 @@ pub struct TrainArmReport {
     pub files: Vec<PathBuf>,
 }
 
-/// Refuse to write into a folder that holds a run unless `force`; create it
-/// and check it is writable. Nothing is overwritten on error.
-pub fn prepare_out_dir(dir: &Path, force: bool) -> crate::Result<()> {
-    let marker = ["agent.safetensors", "summary.json", "config.toml"]
-        .iter()
-        .map(|f| dir.join(f))
-        .find(|p| p.exists());
-    if let (Some(existing), false) = (marker, force) {
-        return Err(Error::Invalid {
-            field: "--out".into(),
-            value: dir.display().to_string(),
-            reason: format!(
-                "already holds a run ({}); pass --force to overwrite it",
-                existing.display()
-            ),
-        });
-    }
-    std::fs::create_dir_all(dir).map_err(|e| Error::Io {
-        path: dir.display().to_string(),
-        message: format!("cannot create the output folder: {e}"),
-    })?;
-    let probe = dir.join(".write-probe");
-    std::fs::write(&probe, b"").map_err(|e| Error::Io {
-        path: dir.display().to_string(),
-        message: format!("output folder is not writable: {e}"),
-    })?;
-    let _ = std::fs::remove_file(probe);
-    Ok(())
-}
-
 /// The arm co-simulation for `config` with the project arm.
 fn arm_env(config: &Config) -> crate::Result<ArmEnv> {
     let tissue = config.tissue.build()?;
@@ -165,7 +134,7 @@ fn arm_env(config: &Config) -> crate::Result<ArmEnv> {
 pub fn run(args: &TrainArmArgs) -> anyhow::Result<TrainArmReport> {
     let start = Instant::now();
     args.sink.validate()?;
-    prepare_out_dir(&args.out, args.force)?;
+    run_dir::prepare(&args.out, args.force)?;
     let config = Config::preset(Preset::Goal);
     let mut train_cfg = TrainConfig::preset(Preset::Goal);
     train_cfg.max_episodes = args.episodes;
@@ -312,18 +281,9 @@ pub fn run(args: &TrainArmArgs) -> anyhow::Result<TrainArmReport> {
 
     let mut files = Vec::new();
     let agent_path = args.out.join("agent.safetensors");
-    save(&kept, &agent_path)?;
+    run_dir::save_agent(&kept, &agent_path)?;
     files.push(agent_path);
-    let config_path = args.out.join("config.toml");
-    write_atomic(
-        &config_path,
-        crate::cli::train::config_toml(&config, &train_cfg).as_bytes(),
-    )
-    .map_err(|e| Error::Io {
-        path: config_path.display().to_string(),
-        message: e.to_string(),
-    })?;
-    files.push(config_path);
+    files.push(run_dir::write_config(&args.out, &config, &train_cfg)?);
     let figure_base = recording
         .clone()
         .unwrap_or_else(|| args.out.join("recording.rrd"));
@@ -354,14 +314,7 @@ pub fn run(args: &TrainArmArgs) -> anyhow::Result<TrainArmReport> {
         wall_s: start.elapsed().as_secs_f64(),
         files,
     };
-    write_atomic(
-        &summary_path,
-        serde_json::to_string_pretty(&report)?.as_bytes(),
-    )
-    .map_err(|e| Error::Io {
-        path: summary_path.display().to_string(),
-        message: e.to_string(),
-    })?;
+    run_dir::write_json(&summary_path, &report)?;
     Ok(report)
 }
 

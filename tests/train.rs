@@ -74,7 +74,9 @@ struct Log {
 
 impl Observer for Log {
     fn on_episode(&mut self, log: &EpisodeLog) {
-        self.episodes.push(log.clone());
+        let mut log = log.clone();
+        log.wall_s = 0.0;
+        self.episodes.push(log);
     }
     fn on_eval(&mut self, log: &EvalLog) {
         let mut log = log.clone();

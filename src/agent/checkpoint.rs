@@ -9,7 +9,6 @@
 
 use std::collections::HashMap;
 use std::fs;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
@@ -71,30 +70,6 @@ pub enum CheckpointError {
         /// dtype and shape expected.
         expected: String,
     },
-}
-
-/// Writes `bytes` to `path` atomically: a temporary file in the same folder,
-/// synced, then renamed over `path` (a reader never sees a partial file).
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let dir = path
-        .parent()
-        .filter(|d| !d.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
-    let result = (|| {
-        let mut f = fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        fs::rename(&tmp, path)
-    })();
-    if result.is_err() {
-        let _ = fs::remove_file(&tmp);
-    }
-    result
 }
 
 fn hidden_str(h: &[usize]) -> String {
@@ -177,7 +152,7 @@ pub fn save(agent: &Ddpg, path: &Path) -> Result<(), CheckpointError> {
             path: path.into(),
             reason,
         })?;
-    write_atomic(path, &bytes).map_err(|source| CheckpointError::Io {
+    crate::run_dir::write_atomic_io(path, &bytes).map_err(|source| CheckpointError::Io {
         path: path.into(),
         source,
     })

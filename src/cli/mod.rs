@@ -16,7 +16,14 @@ use crate::task::Preset;
 
 /// Robotic brain retraction: physics co-simulation, optimal control and DDPG.
 #[derive(Debug, Parser)]
-#[command(name = "neuroretract", version, about)]
+#[command(
+    name = "neuroretract",
+    version,
+    about,
+    after_help = "Exit codes: 0 success; 2 bad input (the file, field and value are named); \
+                  1 a runtime failure (a result or recording that could not be written or \
+                  sent once work had started)."
+)]
 pub struct Cli {
     /// What to do.
     #[command(subcommand)]
@@ -77,6 +84,21 @@ impl TaskArgs {
         config.validate()?;
         Ok((config, train))
     }
+}
+
+/// The exit code for an error of [`run`]: the library's own errors say
+/// ([`crate::Error::exit_code`]), a URDF or checkpoint that cannot be read
+/// is bad input (2), anything else is a runtime failure (1).
+pub fn exit_code(e: &anyhow::Error) -> u8 {
+    for cause in e.chain() {
+        if let Some(err) = cause.downcast_ref::<crate::Error>() {
+            return err.exit_code();
+        }
+        if cause.is::<crate::arm::ArmError>() || cause.is::<crate::agent::CheckpointError>() {
+            return 2;
+        }
+    }
+    1
 }
 
 /// Run the parsed command line.

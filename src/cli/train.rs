@@ -1,18 +1,23 @@
-//! `neuroretract train`: train an agent on a preset and write
-//! `agent.safetensors`, `config.toml` and `summary.json` to `--out`.
+//! `neuroretract train`: train an agent on a preset, in the kinematic model
+//! or the rapier arm (`--env arm`), and write a run folder to `--out`
+//! (`crate::run_dir`: `agent.safetensors`, `config.toml`, `summary.json`,
+//! `progress.jsonl` as training goes, the recording and figures).
 
 use std::path::{Path, PathBuf};
 
-use anyhow::Context;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use crate::agent::checkpoint::{load_into, save, write_atomic};
+use super::eval::EnvKind;
+use crate::agent::checkpoint::load_into;
 use crate::agent::Ddpg;
+use crate::arm::{ArmModel, ArmParams};
 use crate::config::Config;
-use crate::env::KinematicEnv;
+use crate::env::{ArmEnv, Env, KinematicEnv};
 use crate::error::Error;
-use crate::train::{train, Observer, Progress, TrainConfig};
+use crate::record::{Recorder, Sink, TrainingPoint};
+use crate::run_dir::{self, ProgressLog};
+use crate::train::{train, Observer, Progress, TrainConfig, TrainingCurve};
 
 /// Options of `train`.
 #[derive(Debug, clap::Args)]
@@ -26,6 +31,14 @@ pub struct TrainArgs {
     /// Output folder.
     #[arg(long, default_value = "runs/train")]
     pub out: PathBuf,
+    /// Environment to train in: the kinematic model (seed Eq. 2) or the
+    /// rapier arm co-simulation (slower: each step is a physics episode's
+    /// worth of substeps).
+    #[arg(long, value_enum, default_value_t = EnvKind::Kinematic)]
+    pub env: EnvKind,
+    /// Arm URDF for `--env arm` (default: the project's `urdf/retractor_arm.urdf`).
+    #[arg(long)]
+    pub urdf: Option<PathBuf>,
     /// Override the maximum number of episodes.
     #[arg(long)]
     pub max_episodes: Option<usize>,
@@ -47,16 +60,41 @@ pub struct TrainArgs {
 /// (temporary file, then rename), so a killed run leaves loadable files.
 struct Checkpoints {
     dir: PathBuf,
-    error: Option<String>,
-    curve: crate::train::TrainingCurve,
+    error: Option<Error>,
+    curve: TrainingCurve,
+    /// With `--spawn` or `--connect`: the recorder the curve streams to
+    /// while training, and how many points it has been sent (a point is
+    /// final once the next episode starts: an evaluation amends the last).
+    live: Option<(Recorder, usize)>,
 }
 
 impl Checkpoints {
     fn keep(&mut self, agent: &Ddpg, name: &str) {
         if self.error.is_none() {
-            if let Err(e) = save(agent, &self.dir.join(name)) {
-                self.error = Some(e.to_string());
+            if let Err(e) = run_dir::save_agent(agent, &self.dir.join(name)) {
+                self.error = Some(e);
             }
+        }
+    }
+
+    /// Stream the curve's final points (all but the last, or all at the end).
+    fn stream(&mut self, all: bool) {
+        let points = &self.curve.points;
+        let Some((recorder, sent)) = self.live.as_mut() else {
+            return;
+        };
+        let upto = if all {
+            points.len()
+        } else {
+            points.len().saturating_sub(1)
+        };
+        while *sent < upto {
+            if let Err(e) = recorder.record_training(points[*sent]) {
+                self.error.get_or_insert(e);
+                self.live = None;
+                return;
+            }
+            *sent += 1;
         }
     }
 }
@@ -64,6 +102,7 @@ impl Checkpoints {
 impl Observer for Checkpoints {
     fn on_episode(&mut self, log: &crate::train::EpisodeLog) {
         self.curve.on_episode(log);
+        self.stream(false);
     }
     fn on_eval(&mut self, log: &crate::train::EvalLog) {
         self.curve.on_eval(log);
@@ -113,24 +152,62 @@ pub fn resolve(args: &TrainArgs) -> crate::Result<(Config, TrainConfig)> {
     Ok((config, train_cfg))
 }
 
-/// The resolved configuration as one TOML file (`config.toml`).
-pub fn config_toml(config: &Config, train_cfg: &TrainConfig) -> String {
-    let mut table = toml::Table::try_from(config).expect("a config serialises");
-    table.insert(
-        "train".into(),
-        toml::Value::Table(toml::Table::try_from(train_cfg).expect("serialises")),
-    );
-    toml::to_string(&table).expect("a table serialises")
+/// The environment `train` runs in.
+enum TrainEnv {
+    Kinematic(Box<KinematicEnv>),
+    Arm(Box<ArmEnv>),
+}
+
+impl TrainEnv {
+    fn build(config: &Config, args: &TrainArgs) -> crate::Result<Self> {
+        let tissue = config.tissue.build()?;
+        Ok(match args.env {
+            EnvKind::Kinematic => Self::Kinematic(Box::new(
+                KinematicEnv::new(config.task.clone(), tissue)
+                    .with_randomization(config.randomization.clone()),
+            )),
+            EnvKind::Arm => {
+                let model = match &args.urdf {
+                    Some(path) => ArmModel::load(path)?,
+                    None => ArmModel::default_arm(),
+                };
+                Self::Arm(Box::new(
+                    ArmEnv::new(config.task.clone(), tissue, model, ArmParams::default())?
+                        .with_randomization(config.randomization.clone()),
+                ))
+            }
+        })
+    }
+
+    fn env(&mut self) -> &mut dyn Env {
+        match self {
+            Self::Kinematic(e) => e.as_mut(),
+            Self::Arm(e) => e.as_mut(),
+        }
+    }
+
+    fn scene(&self) -> crate::record::Scene {
+        match self {
+            Self::Kinematic(_) => crate::record::Scene::kinematic(),
+            Self::Arm(e) => crate::record::arm_scene(e.world()),
+        }
+    }
 }
 
 /// Run `train`.
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let (config, train_cfg) = resolve(&args)?;
     args.sink.validate()?;
-    let tissue = config.tissue.build()?;
-    let mut env = KinematicEnv::new(config.task.clone(), tissue)
-        .with_randomization(config.randomization.clone());
-    let obs_dim = crate::env::Env::obs_dim(&env);
+    if let (Some(urdf), false) = (&args.urdf, args.env == EnvKind::Arm) {
+        return Err(Error::Invalid {
+            field: "--urdf".into(),
+            value: urdf.display().to_string(),
+            reason: "only with --env arm".into(),
+        }
+        .into());
+    }
+    let mut env = TrainEnv::build(&config, &args)?;
+    let obs_dim = env.env().obs_dim();
     // Load the checkpoint before touching `--out`: a bad one changes nothing.
     let resume = match &args.resume {
         None => None,
@@ -151,26 +228,49 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         }
     };
     let resuming_in_place = args.resume.as_ref().is_some_and(|d| same_dir(d, &args.out));
-    crate::train_arm::prepare_out_dir(&args.out, args.force || resuming_in_place)?;
-    let config_path = args.out.join("config.toml");
-    write_atomic(&config_path, config_toml(&config, &train_cfg).as_bytes())
-        .with_context(|| format!("writing {}", config_path.display()))?;
+    run_dir::prepare(&args.out, args.force || resuming_in_place)?;
+    run_dir::write_config(&args.out, &config, &train_cfg)?;
+    let mut log = ProgressLog::create(&args.out, resuming_in_place)?;
+    let sink = args.sink.sink_or(args.out.join("recording.rrd"));
+    let options = crate::record::RecordOptions::for_task(&config.task);
+    let live = match &sink {
+        Sink::File(_) => None,
+        Sink::Spawn | Sink::Connect(_) => Some((
+            Recorder::open(sink.clone(), env.scene(), options.clone())?,
+            0,
+        )),
+    };
     let mut checkpoints = Checkpoints {
         dir: args.out.clone(),
         error: None,
-        curve: crate::train::TrainingCurve::default(),
+        curve: TrainingCurve::default(),
+        live,
     };
     let outcome = {
-        let mut observer = (Progress::new(train_cfg.max_episodes), &mut checkpoints);
-        train(&mut env, &train_cfg, args.seed, resume, &mut observer)
+        let mut observer = (
+            Progress::new(train_cfg.max_episodes),
+            (&mut checkpoints, &mut log),
+        );
+        train(env.env(), &train_cfg, args.seed, resume, &mut observer)
     };
+    checkpoints.stream(true);
     if let Some(e) = checkpoints.error.take() {
-        anyhow::bail!("writing a checkpoint in {}: {e}", args.out.display());
+        return Err(e.into());
     }
+    log.finish()?;
     write(&args.out, &config, &train_cfg, &outcome)?;
     let _ = std::fs::remove_file(args.out.join("last.safetensors"));
-    let sink = args.sink.sink_or(args.out.join("recording.rrd"));
-    record(sink, &mut env, &outcome, &checkpoints.curve.points)?;
+    let recorder = match checkpoints.live.take() {
+        Some((recorder, _)) => recorder,
+        None => {
+            let mut recorder = Recorder::open(sink, env.scene(), options)?;
+            for p in &checkpoints.curve.points {
+                recorder.record_training(*p)?;
+            }
+            recorder
+        }
+    };
+    record(recorder, &mut env, &outcome, &checkpoints.curve.points)?;
     println!("{}", serde_json::to_string(&outcome.summary)?);
     Ok(())
 }
@@ -182,26 +282,35 @@ fn same_dir(a: &Path, b: &Path) -> bool {
     }
 }
 
-/// Record the training curves and the kept agent's greedy episode beside the
-/// Eq. 1 law's, with the training and episode figures beside a file.
+/// Record the kept agent's greedy episode beside the Eq. 1 law's (the arm
+/// filmed in 3D with `--env arm`), with the training and episode figures
+/// beside a file.
 fn record(
-    sink: crate::record::Sink,
-    env: &mut KinematicEnv,
+    mut recorder: Recorder,
+    env: &mut TrainEnv,
     outcome: &crate::train::Outcome,
-    curve: &[crate::record::TrainingPoint],
+    curve: &[TrainingPoint],
 ) -> anyhow::Result<()> {
-    use crate::env::Env;
-    use crate::record::{figure_path, RecordOptions, Recorder, Scene};
-    let task = env.task().clone();
-    let mut recorder = Recorder::open(sink, Scene::kinematic(), RecordOptions::for_task(&task))?;
-    for p in curve {
-        recorder.record_training(*p)?;
-    }
-    let mut policy = crate::agent::Policy::new(outcome.kept().actor.clone(), env.task());
-    let r = crate::control::rollout(env, &mut policy, 0);
-    let e = crate::control::rollout(env, &mut crate::control::Eq1::for_task(&task), 0);
-    recorder.record_episode(0, &r, None)?;
-    recorder.record_episode(1, &e, None)?;
+    use crate::record::figure_path;
+    let task = env.env().task().clone();
+    let mut policy = crate::agent::Policy::new(outcome.kept().actor.clone(), &task);
+    let mut eq1 = crate::control::Eq1::for_task(&task);
+    let (r, e) = match env {
+        TrainEnv::Kinematic(k) => {
+            let r = crate::control::rollout(k.as_mut(), &mut policy, 0);
+            let e = crate::control::rollout(k.as_mut(), &mut eq1, 0);
+            recorder.record_episode(0, &r, None)?;
+            recorder.record_episode(1, &e, None)?;
+            (r, e)
+        }
+        TrainEnv::Arm(a) => {
+            let (r, frames) = crate::record::filmed_rollout(a, &mut policy, 0, None);
+            let (e, eq1_frames) = crate::record::filmed_rollout(a, &mut eq1, 0, None);
+            recorder.record_episode(0, &r, Some(frames))?;
+            recorder.record_episode(1, &e, Some(eq1_frames))?;
+            (r, e)
+        }
+    };
     if let Some(path) = recorder.finish()? {
         crate::plot::episode_figure(&figure_path(&path, "episode"), &r, "agent", &e)?;
         crate::plot::training_figure(&figure_path(&path, "training"), curve)?;
@@ -216,19 +325,11 @@ pub fn write(
     train_cfg: &TrainConfig,
     outcome: &crate::train::Outcome,
 ) -> anyhow::Result<()> {
-    save(outcome.kept(), &dir.join("agent.safetensors"))?;
+    run_dir::save_agent(outcome.kept(), &dir.join("agent.safetensors"))?;
     if let Some(saved) = &outcome.saved {
-        save(saved, &dir.join("saved_agent.safetensors"))?;
+        run_dir::save_agent(saved, &dir.join("saved_agent.safetensors"))?;
     }
-    let io =
-        |p: PathBuf| move |e| anyhow::Error::new(e).context(format!("writing {}", p.display()));
-    let path = dir.join("config.toml");
-    write_atomic(&path, config_toml(config, train_cfg).as_bytes()).map_err(io(path.clone()))?;
-    let path = dir.join("summary.json");
-    write_atomic(
-        &path,
-        serde_json::to_string_pretty(&outcome.summary)?.as_bytes(),
-    )
-    .map_err(io(path.clone()))?;
+    run_dir::write_config(dir, config, train_cfg)?;
+    run_dir::write_json(&dir.join("summary.json"), &outcome.summary)?;
     Ok(())
 }

@@ -1,0 +1,212 @@
+//! One home for run folders. Every command that writes a run (`train`, the
+//! `train_arm` main job, the sweeps) prepares its folder, writes its files
+//! atomically, records its resolved configuration and logs its progress
+//! here.
+//!
+//! A run folder holds `config.toml` (the resolved task, tissue and `[train]`
+//! settings: `eval --agent DIR` and `--resume` read it), `agent.safetensors`,
+//! `summary.json`, `progress.jsonl` (one JSON object per training episode and
+//! per greedy evaluation, written as training goes), and recordings and
+//! figures.
+//!
+//! Errors: a folder that already holds a run (without `force`) or that
+//! cannot be created is bad input ([`Error::Invalid`], [`Error::Io`]); a file
+//! that cannot be written once work has started is a runtime failure
+//! ([`Error::Write`]).
+
+use std::fs;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use crate::agent::Ddpg;
+use crate::config::Config;
+use crate::error::{Error, Result};
+use crate::train::{EpisodeLog, EvalLog, Observer, TrainConfig};
+
+/// Files whose presence marks a folder as holding a run.
+pub const RUN_MARKERS: [&str; 3] = ["agent.safetensors", "summary.json", "config.toml"];
+
+/// The per-episode training log's file name.
+pub const PROGRESS_LOG: &str = "progress.jsonl";
+
+/// Refuse a folder that holds a run unless `force`; create it and check it
+/// is writable. Nothing is overwritten on error.
+pub fn prepare(dir: &Path, force: bool) -> Result<()> {
+    let marker = RUN_MARKERS.iter().map(|f| dir.join(f)).find(|p| p.exists());
+    if let (Some(existing), false) = (marker, force) {
+        return Err(Error::Invalid {
+            field: "--out".into(),
+            value: dir.display().to_string(),
+            reason: format!(
+                "already holds a run ({}); pass --force to overwrite it",
+                existing.display()
+            ),
+        });
+    }
+    fs::create_dir_all(dir).map_err(|e| Error::Io {
+        path: dir.display().to_string(),
+        message: format!("cannot create the output folder: {e}"),
+    })?;
+    let probe = dir.join(".write-probe");
+    fs::write(&probe, b"").map_err(|e| Error::Io {
+        path: dir.display().to_string(),
+        message: format!("output folder is not writable: {e}"),
+    })?;
+    let _ = fs::remove_file(probe);
+    Ok(())
+}
+
+/// Writes `bytes` to `path` atomically: a temporary file in the same folder,
+/// synced, then renamed over `path` (a reader never sees a partial file).
+pub fn write_atomic_io(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
+    let result = (|| {
+        let mut f = fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        fs::rename(&tmp, path)
+    })();
+    if result.is_err() {
+        let _ = fs::remove_file(&tmp);
+    }
+    result
+}
+
+/// [`write_atomic_io`], its failure an [`Error::Write`] naming the file.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    write_atomic_io(path, bytes).map_err(|e| write_error(path, e))
+}
+
+/// `value` as pretty JSON at `path`, atomically.
+pub fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
+    let text = serde_json::to_string_pretty(value).map_err(|e| write_error(path, e))?;
+    write_atomic(path, text.as_bytes())
+}
+
+/// An agent checkpoint at `path`, atomically; failure is an [`Error::Write`].
+pub fn save_agent(agent: &Ddpg, path: &Path) -> Result<()> {
+    crate::agent::checkpoint::save(agent, path).map_err(|e| write_error(path, e))
+}
+
+fn write_error(path: &Path, e: impl std::fmt::Display) -> Error {
+    Error::Write {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    }
+}
+
+/// The resolved configuration as one TOML file: the task, the tissue, the
+/// randomisation and a `[train]` table.
+pub fn config_toml(config: &Config, train_cfg: &TrainConfig) -> String {
+    let mut table = toml::Table::try_from(config).expect("a config serialises");
+    table.insert(
+        "train".into(),
+        toml::Value::Table(toml::Table::try_from(train_cfg).expect("serialises")),
+    );
+    toml::to_string(&table).expect("a table serialises")
+}
+
+/// Write `dir/config.toml`; its path.
+pub fn write_config(dir: &Path, config: &Config, train_cfg: &TrainConfig) -> Result<PathBuf> {
+    let path = dir.join("config.toml");
+    write_atomic(&path, config_toml(config, train_cfg).as_bytes())?;
+    Ok(path)
+}
+
+/// One line of `progress.jsonl`.
+#[derive(Serialize)]
+#[serde(tag = "event", rename_all = "snake_case")]
+enum ProgressLine<'a> {
+    Episode(&'a EpisodeLog),
+    Eval(&'a EvalLog),
+}
+
+/// Writes `progress.jsonl` as training goes: one JSON object per episode
+/// (`"event": "episode"`: episode, env and gradient steps, reward, windowed
+/// average, critic and actor losses, mean Q, wall time) and per greedy
+/// evaluation (`"event": "eval"`: `J`, `J_eq1`, `J_ratio`, success), each
+/// flushed as it is written, so a killed run keeps its curve. `offset` is
+/// added to the episode numbers (a second training phase continues the
+/// first's). The first write error is kept ([`ProgressLog::finish`]) and
+/// stops the log; training goes on.
+pub struct ProgressLog {
+    path: PathBuf,
+    file: Option<fs::File>,
+    offset: usize,
+    error: Option<Error>,
+}
+
+impl ProgressLog {
+    /// A new log at `dir/progress.jsonl`, replacing an earlier one, or
+    /// appending to it when `append` (a resumed run in place).
+    pub fn create(dir: &Path, append: bool) -> Result<Self> {
+        let path = dir.join(PROGRESS_LOG);
+        let file = fs::OpenOptions::new()
+            .create(true)
+            .write(true)
+            .append(append)
+            .truncate(!append)
+            .open(&path)
+            .map_err(|e| write_error(&path, e))?;
+        Ok(Self {
+            path,
+            file: Some(file),
+            offset: 0,
+            error: None,
+        })
+    }
+
+    /// Shift the episode numbers of what follows by `offset`.
+    pub fn set_offset(&mut self, offset: usize) {
+        self.offset = offset;
+    }
+
+    /// Where the log is.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    fn line(&mut self, line: &ProgressLine) {
+        let Some(f) = self.file.as_mut() else {
+            return;
+        };
+        let mut text = serde_json::to_string(line).unwrap_or_default();
+        text.push('\n');
+        if let Err(e) = f.write_all(text.as_bytes()).and_then(|()| f.flush()) {
+            self.error = Some(write_error(&self.path, e));
+            self.file = None;
+        }
+    }
+
+    /// The first write error, if any.
+    pub fn finish(self) -> Result<()> {
+        self.error.map_or(Ok(()), Err)
+    }
+}
+
+impl Observer for ProgressLog {
+    fn on_episode(&mut self, log: &EpisodeLog) {
+        let log = EpisodeLog {
+            episode: log.episode + self.offset,
+            ..log.clone()
+        };
+        self.line(&ProgressLine::Episode(&log));
+    }
+    fn on_eval(&mut self, log: &EvalLog) {
+        let log = EvalLog {
+            episode: log.episode + self.offset,
+            ..log.clone()
+        };
+        self.line(&ProgressLine::Eval(&log));
+    }
+}
