@@ -208,3 +208,20 @@ fn soft_update_moves_target_by_tau() {
     soft_update(&mut t, &[1.0, 1.0], 0.25);
     assert_eq!(t, vec![0.25, 1.0]);
 }
+
+#[test]
+fn td3_target_smoothing_uses_the_published_scale_of_a_minus_one_to_one_action() {
+    use neuroretract::agent::smoothed_target_action;
+    let cfg = DdpgConfig::default().td3();
+    assert_eq!((cfg.target_noise, cfg.target_noise_clip), (0.2, 0.5));
+    // On [-1, 1], z = 1 moves the action by 0.2 (a tenth of the range);
+    // on [0, 1] the same tenth is 0.1.
+    assert!((smoothed_target_action(&cfg, 0.5, 1.0) - 0.6).abs() < 1e-12);
+    assert!((smoothed_target_action(&cfg, 0.5, -1.0) - 0.4).abs() < 1e-12);
+    // The clip 0.5 is a quarter of [-1, 1]: 0.25 here.
+    assert!((smoothed_target_action(&cfg, 0.5, 100.0) - 0.75).abs() < 1e-12);
+    assert!((smoothed_target_action(&cfg, 0.5, -100.0) - 0.25).abs() < 1e-12);
+    // And the result stays an action.
+    assert_eq!(smoothed_target_action(&cfg, 0.95, 100.0), 1.0);
+    assert_eq!(smoothed_target_action(&cfg, 0.05, -100.0), 0.0);
+}

@@ -37,10 +37,12 @@ pub struct DdpgConfig {
     /// TD3: update the actor and the targets every this many critic updates
     /// (1 = DDPG). Default 1.
     pub policy_delay: usize,
-    /// TD3: std of the Gaussian noise added to the target action, in action
-    /// ranges (0 = DDPG). Default 0.
+    /// TD3: std of the Gaussian noise added to the target action (0 =
+    /// DDPG), in units of a `[-1, 1]` action as in Fujimoto et al., SB3 and
+    /// CleanRL: on this actor's `[0, 1]` output it is halved
+    /// ([`smoothed_target_action`]). Default 0.
     pub target_noise: Real,
-    /// TD3: clip of the target action noise, in action ranges. Default 0.5.
+    /// TD3: clip of the target action noise, in the same units. Default 0.5.
     pub target_noise_clip: Real,
 }
 
@@ -72,6 +74,17 @@ impl DdpgConfig {
         self.target_noise_clip = 0.5;
         self
     }
+}
+
+/// TD3's target policy smoothing of one target action `a` in `[0, 1]`
+/// with a standard normal draw `z`: noise `target_noise * z` clipped at
+/// `target_noise_clip`, both given for a `[-1, 1]` action (the published
+/// 0.2 and 0.5) and so halved on `[0, 1]`; the result is clamped to `[0, 1]`.
+pub fn smoothed_target_action(cfg: &DdpgConfig, a: Real, z: Real) -> Real {
+    // Half the action range: [0, 1] is half as wide as [-1, 1].
+    const HALF_RANGE: Real = 0.5;
+    let c = HALF_RANGE * cfg.target_noise_clip;
+    (a + (HALF_RANGE * cfg.target_noise * z).clamp(-c, c)).clamp(0.0, 1.0)
 }
 
 /// What one gradient step measured.
@@ -204,10 +217,9 @@ impl Ddpg {
         self.next_act.copy_from(self.actor_target_cache.action());
         if cfg.target_noise > 0.0 {
             // TD3: target policy smoothing.
-            let c = cfg.target_noise_clip;
             for a in self.next_act.iter_mut() {
                 let z: Real = rng.sample(StandardNormal);
-                *a = (*a + (cfg.target_noise * z).clamp(-c, c)).clamp(0.0, 1.0);
+                *a = smoothed_target_action(cfg, *a, z);
             }
         }
         let c1 = &mut self.critic;
