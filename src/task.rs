@@ -614,7 +614,15 @@ impl Task {
         Ok(())
     }
 
-    /// Draw this episode's target, m.
+    /// The targets an episode can draw, m: `(min, max)`.
+    pub fn target_range_m(&self) -> (f64, f64) {
+        match self.target {
+            Target::Fixed { x_d_m } => (x_d_m, x_d_m),
+            Target::Uniform { min_m, max_m } => (min_m, max_m),
+        }
+    }
+
+    /// Draw an episode's target, m.
     pub fn draw_target<R: Rng>(&self, rng: &mut R) -> f64 {
         match self.target {
             Target::Fixed { x_d_m } => x_d_m,

@@ -13,10 +13,10 @@ fn an_agent_is_evaluated_on_its_own_task_with_no_flag_but_agent() {
         "paper",
         "--seed",
         "0",
-        // Seed 0's first successful greedy evaluation is at episode 319 here;
-        // 1000 leaves room for another CPU's training path.
+        // Seed 0's first successful greedy evaluation is at episode 1939
+        // here; 2500 leaves some room for another CPU's training path.
         "--max-episodes",
-        "1000",
+        "2500",
         "--out",
         run.to_str().unwrap(),
         "--record",

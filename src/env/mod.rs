@@ -22,8 +22,23 @@ pub const MAX_OBS: usize = 5;
 /// s: the 5 min of accepted practice.
 pub const RELEASE_TIME_REF_S: f64 = 300.0;
 
-/// Reference target for the goal observation `x_d / X_D_REF_M`, m.
+/// Centre of the goal observation's target feature, m: the feature is
+/// `(x_d - X_D_REF_M) / X_D_HALF_RANGE_M`, -1 to 1 over the `goal` range.
 pub const X_D_REF_M: f64 = 0.010;
+
+/// Half-width of the goal presets' target range (5-15 mm), m.
+pub const X_D_HALF_RANGE_M: f64 = 0.005;
+
+/// A ratio `r` that starts at 0 (and reaches about 1 at the target) as a
+/// centred feature, `2 r - 1` in `[-1, 1]` over the working range: a
+/// first-layer ReLU unit of a network with zero biases is then active on
+/// part of every observation range (with `r >= 0` features a unit whose
+/// weights are all negative never activates, a quarter of them with two
+/// inputs, and at reset every unit outputs exactly 0).
+#[inline]
+pub fn centred(r: f64) -> f64 {
+    2.0 * r - 1.0
+}
 
 /// What the controller sees after a reset or a step.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -34,8 +49,13 @@ pub struct Obs {
     pub force_n: f64,
     /// This episode's target, m.
     pub x_d_m: f64,
-    /// Normalised policy input: `x / x_d`, `F / F(x_d)` (nominal tissue), and
-    /// with a target in the observation `x_d / 10 mm`. Only `..dim` is used.
+    /// Normalised policy input: `x / x_d` and `F / F(x_d)` (nominal tissue)
+    /// centred ([`centred`]: -1 at the start, 1 at the target); with a
+    /// target in the observation `(x_d - 10 mm) / 5 mm` (-1 to 1 over the
+    /// `goal` range); in the clinical task also `t / hold`, the time since
+    /// the last release over 5 min and the dose estimate over its 50%
+    /// infarct load, uncentred (0 at the start; unbounded, so centring them
+    /// would not make them symmetric). Only `..dim` is used.
     pub features: [f64; MAX_OBS],
     /// Number of features in use.
     pub dim: usize,
@@ -560,15 +580,15 @@ impl EpisodeCore {
     #[inline]
     pub fn observe(&self, x_m: f64, force_n: f64) -> Obs {
         let mut features = [0.0; MAX_OBS];
-        features[0] = x_m / self.x_d_m;
-        features[1] = force_n / self.force_ref_n;
+        features[0] = centred(x_m / self.x_d_m);
+        features[1] = centred(force_n / self.force_ref_n);
         let dim = if let Some(b) = &self.clinical {
             features[2] = b.time_s / b.spec.hold_s;
             features[3] = b.since_release_s / RELEASE_TIME_REF_S;
             features[4] = b.estimate.load() / b.spec.ischaemia.load_50_min;
             5
         } else if self.task.target_in_observation {
-            features[2] = self.x_d_m / X_D_REF_M;
+            features[2] = (self.x_d_m - X_D_REF_M) / X_D_HALF_RANGE_M;
             3
         } else {
             2

@@ -1,0 +1,106 @@
+//! No first-layer ReLU unit starts dead on the seed's tasks: over the
+//! observations their episodes produce (the features centred, from -1 at
+//! the start), every first-layer unit of a freshly initialised actor and
+//! critic is active somewhere, and at reset not every unit outputs 0. The
+//! clinical task's extra features are not centred; its dead fraction is
+//! bounded at the measured figure.
+
+use neuroretract::agent::{Ddpg, Real};
+use neuroretract::config::Config;
+use neuroretract::control::{Controller, Eq1};
+use neuroretract::env::{Env, KinematicEnv};
+use neuroretract::task::Preset;
+use neuroretract::train::TrainConfig;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+/// `fc1.weight` (`[out, in]`, row-major) and `fc1.bias` of a network.
+fn first_layer(
+    tensors: &[neuroretract::agent::TensorSpec],
+    params: &[Real],
+) -> (Vec<Vec<Real>>, Vec<Real>) {
+    let w = tensors.iter().find(|t| t.name == "fc1.weight").unwrap();
+    let b = tensors.iter().find(|t| t.name == "fc1.bias").unwrap();
+    let (out, inp) = (w.shape[0], w.shape[1]);
+    let rows = (0..out)
+        .map(|j| params[w.offset + j * inp..w.offset + (j + 1) * inp].to_vec())
+        .collect();
+    (rows, params[b.offset..b.offset + out].to_vec())
+}
+
+#[test]
+fn no_first_layer_unit_is_dead_over_an_episode_and_not_all_are_silent_at_reset() {
+    for preset in [
+        Preset::Paper,
+        Preset::Variational,
+        Preset::Goal,
+        Preset::Clinical,
+    ] {
+        let config = Config::preset(preset);
+        let mut env = KinematicEnv::new(config.task.clone(), config.tissue.build().unwrap());
+        // The observations of Eq. 1 episodes from the start to the target,
+        // at the ends and the middle of the task's target range.
+        let mut eq1 = Eq1::for_task(&config.task);
+        let (lo, hi) = config.task.target_range_m();
+        let mut observations: Vec<Vec<f64>> = Vec::new();
+        for x_d in [lo, 0.5 * (lo + hi), hi] {
+            let mut obs = env.reset_to(x_d, 0);
+            observations.push(obs.features().to_vec());
+            loop {
+                let step = env.step(eq1.act(&obs));
+                obs = step.obs;
+                observations.push(obs.features().to_vec());
+                if step.terminated || step.truncated {
+                    break;
+                }
+            }
+        }
+        assert!(observations.len() > 30);
+        let reset = env.reset(0).features().to_vec();
+        let cfg = TrainConfig::preset(preset).agent;
+        let (mut dead, mut units, mut silent_at_reset) = (0, 0, 0);
+        for seed in 0..50 {
+            let agent = Ddpg::new(
+                env.obs_dim(),
+                cfg.clone(),
+                &mut ChaCha8Rng::seed_from_u64(seed),
+            );
+            for (tensors, params) in [
+                (agent.actor.tensors(), &agent.actor.params),
+                (agent.critic.net.tensors(), &agent.critic.net.params),
+            ] {
+                let (w, b) = first_layer(tensors, params);
+                let mut active_at_reset = 0;
+                for (row, bias) in w.iter().zip(&b) {
+                    let pre = |o: &[f64]| bias + row.iter().zip(o).map(|(w, x)| w * x).sum::<f64>();
+                    units += 1;
+                    if observations.iter().all(|o| pre(o) <= 0.0) {
+                        dead += 1;
+                    }
+                    if pre(&reset) > 0.0 {
+                        active_at_reset += 1;
+                    }
+                }
+                if active_at_reset == 0 {
+                    silent_at_reset += 1;
+                }
+            }
+        }
+        println!("{preset:?}: {dead} of {units} first-layer units dead over Eq. 1 episodes");
+        if preset == Preset::Clinical {
+            // Its time, release and dose features are uncentred (0 at the
+            // start, unbounded): a unit whose weights are all negative on
+            // the five features is dead, 1 in 32. Measured: 107 of 3200.
+            assert!(
+                dead as f64 <= 0.04 * units as f64,
+                "Clinical: {dead} of {units} first-layer units never activate"
+            );
+        } else {
+            assert_eq!(
+                dead, 0,
+                "{preset:?}: {dead} of {units} first-layer units never activate"
+            );
+        }
+        assert_eq!(silent_at_reset, 0, "{preset:?}: a network silent at reset");
+    }
+}
