@@ -692,6 +692,7 @@ pub fn train<E: Env + ?Sized>(
     let obs_dim = env.obs_dim();
     let task = env.task().clone();
     let ts = task.ts_s;
+    let resumed = resume.is_some();
     let mut agent = resume.unwrap_or_else(|| Ddpg::new(obs_dim, cfg.agent.clone(), &mut rng));
     let mut replay = ReplayBuffer::new(cfg.replay_capacity, obs_dim);
     let mut batch = Batch::new(cfg.agent.batch_size, obs_dim);
@@ -708,6 +709,29 @@ pub fn train<E: Env + ?Sized>(
     let mut average = f64::NEG_INFINITY;
     let mut faulted_episodes = 0;
     let mut stale_evals = 0;
+    // A resumed agent is scored first: training keeps it unless it beats
+    // it, so `--resume` never replaces an agent by a worse one.
+    if resumed && cfg.eval_every_episodes > 0 {
+        let reference = eq1_runs
+            .get_or_insert_with(|| eq1_reference(&mut *env, &cfg.eval_targets_m, cfg.eval_seeds));
+        let (j, j_eq1, j_ratio, success, x_end) =
+            evaluate_against(env, &agent, &cfg.eval_targets_m, cfg.eval_seeds, reference);
+        if success {
+            best_ratio = j_ratio;
+            best = Some(agent.clone());
+            best_eval = Some(EvalLog {
+                episode: 0,
+                env_steps: 0,
+                j,
+                j_eq1,
+                j_ratio,
+                success,
+                x_end,
+                wall_s: start.elapsed().as_secs_f64(),
+                best: true,
+            });
+        }
+    }
 
     'episodes: for episode in 0..cfg.max_episodes {
         let mut obs = env.reset(rng.random());

@@ -184,3 +184,50 @@ fn a_result_that_cannot_be_written_after_training_exits_1_naming_it() {
     assert!(out.join("agent.safetensors").is_file());
     assert!(out.join("config.toml").is_file());
 }
+
+#[test]
+fn resume_never_replaces_an_agent_by_a_worse_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let first = dir.path().join("first");
+    let first_s = first.to_str().unwrap();
+    let (code, _, err) = neuroretract(&["train", "--preset", "variational", "--out", first_s]);
+    assert_eq!(code, 0, "{err}");
+    // `J` of the run's agent, and whether it reaches the target (a blade
+    // that never moves costs little and fails).
+    let j_of = |run: &std::path::Path| -> (f64, bool) {
+        let (code, out, err) = neuroretract(&["eval", "--agent", run.to_str().unwrap(), "--json"]);
+        assert_eq!(code, 0, "{err}");
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        (v["J"].as_f64().unwrap(), v["success"].as_bool().unwrap())
+    };
+    let (j_first, ok_first) = j_of(&first);
+    assert!(ok_first);
+    // Resume with a learning rate that wrecks the actor within a few
+    // updates: every evaluation of the continued run is worse.
+    let wreck = dir.path().join("wreck.toml");
+    std::fs::write(
+        &wreck,
+        "preset = \"variational\"\n[train]\nstop_eval_j_ratio = 0.5\n\
+         [train.agent.actor_adam]\nlr = 0.5\n",
+    )
+    .unwrap();
+    let second = dir.path().join("second");
+    let (code, _, err) = neuroretract(&[
+        "train",
+        "--config",
+        wreck.to_str().unwrap(),
+        "--resume",
+        first_s,
+        "--max-episodes",
+        "15",
+        "--out",
+        second.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let (j_second, ok_second) = j_of(&second);
+    assert!(ok_second, "the resumed run kept an agent that fails");
+    assert!(
+        j_second <= j_first,
+        "the resumed run kept a worse agent: J {j_second:e} > {j_first:e}"
+    );
+}
