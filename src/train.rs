@@ -747,7 +747,12 @@ pub fn train<E: Env + ?Sized>(
                 (agent.act(obs.features()) + noise.sample(&mut rng, ts)).clamp(0.0, 1.0)
             };
             let step = env.step(task.speed_of_action(a, obs.x_m, obs.x_d_m));
-            if matches!(step.info.fault, Some(crate::env::Fault::PhysicsBlowUp(_))) {
+            if step
+                .info
+                .fault
+                .as_ref()
+                .is_some_and(crate::env::Fault::ends_episode)
+            {
                 faulted = true;
                 env_steps += 1;
                 break;

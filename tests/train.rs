@@ -117,11 +117,12 @@ fn same_seed_gives_bit_identical_weights_and_curves() {
 #[test]
 fn paper_setup_keeps_an_agent_that_ends_within_the_seeds_window() {
     // The seed's setup to the letter (Eq. 6, Algorithm 4, Table 3 criteria,
-    // OU noise), cut at 400 episodes: the kept agent (best greedy
+    // OU noise), cut at 2500 episodes (seed 0's first successful greedy
+    // evaluation is at episode 1939): the kept agent (best greedy
     // evaluation) ends in [x_d, x_d + dx].
     let mut env = env(Preset::Paper);
     let cfg = TrainConfig {
-        max_episodes: 400,
+        max_episodes: 2500,
         ..TrainConfig::preset(Preset::Paper)
     };
     let out = train(&mut env, &cfg, 0, None, &mut Quiet);

@@ -32,6 +32,9 @@ pub struct ResolvedRateParams {
     /// Largest lead of the integrated command over the measured blade, m, so a
     /// blocked blade does not wind up a large step. Default 1e-3.
     pub max_lead_m: f64,
+    /// Margin inside each joint's URDF position limits where the law stops
+    /// the joint, rad (or m for a prismatic joint). Default 0.01.
+    pub limit_margin: f64,
 }
 
 impl Default for ResolvedRateParams {
@@ -44,6 +47,7 @@ impl Default for ResolvedRateParams {
             max_integral: 1e-3,
             dls_damping: 1e-3,
             max_lead_m: 1e-3,
+            limit_margin: 0.01,
         }
     }
 }
@@ -95,11 +99,31 @@ fn clamp_norm(v: Vector3<f64>, max: f64) -> Vector3<f64> {
     }
 }
 
+/// What the resolved-rate law commands: the joint rates, and the first
+/// joint its position limit stopped, if any.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RateCommand {
+    /// Joint-rate targets, rad/s or m/s, chain order.
+    pub qdot: Vec<f64>,
+    /// A joint held at its limit margin while the task asked it to go on:
+    /// `(index in chain order, its position, the limit)`.
+    pub blocked: Option<(usize, f64, f64)>,
+}
+
 /// Joint-rate targets (rad/s or m/s, chain order) for blade speed `v_m_s` along
-/// the line, with the integrated reference `x_ref_m`; advances `integral` by `dt_s`.
+/// the line, with the integrated reference `x_ref_m`, at joint positions
+/// `q`; advances `integral` by `dt_s`.
+///
+/// Joint limits: the chain has as many joints as the blade's pose has
+/// coordinates (6), so there is no null space to steer away from a limit
+/// in. Each joint's rate is cut so that within `dt_s` it stops
+/// `limit_margin` inside its URDF position limits; when a cut joint leaves
+/// the blade off its line, the law reports it ([`RateCommand::blocked`]) and
+/// the environment ends the episode with a fault.
 #[allow(clippy::too_many_arguments)]
 pub fn resolved_rate(
     state: &ChainState,
+    q: &[f64],
     line: &RetractionLine,
     limits: &[JointLimits],
     v_m_s: f64,
@@ -107,7 +131,7 @@ pub fn resolved_rate(
     p: &ResolvedRateParams,
     integral: &mut RateIntegral,
     dt_s: f64,
-) -> Vec<f64> {
+) -> RateCommand {
     let a = line.axis.into_inner();
     let e = line.origin - state.tool_point;
     let x = -a.dot(&e);
@@ -122,7 +146,43 @@ pub fn resolved_rate(
     let ang = e_rot * p.k_orient_1_s + integral.angular * p.k_integral_1_s2;
     let twist = Vector6::new(lin.x, lin.y, lin.z, ang.x, ang.y, ang.z);
     let qdot = dls_rates(&state.jacobian, &twist, p.dls_damping);
-    clamp_rates(qdot.as_slice(), limits)
+    let qdot = clamp_rates(qdot.as_slice(), limits);
+    limit_rates(q, qdot, limits, p.limit_margin, dt_s)
+}
+
+/// Cut each joint's rate so that after `dt_s` it is at least `margin` inside
+/// its position limits (joints without limits, `upper <= lower`, are left
+/// alone); report the first joint cut by more than a micro-rate.
+pub fn limit_rates(
+    q: &[f64],
+    mut qdot: Vec<f64>,
+    limits: &[JointLimits],
+    margin: f64,
+    dt_s: f64,
+) -> RateCommand {
+    let mut blocked = None;
+    for (i, ((v, &qi), l)) in qdot.iter_mut().zip(q).zip(limits).enumerate() {
+        if l.upper <= l.lower || dt_s.is_nan() || dt_s <= 0.0 {
+            continue;
+        }
+        let hi = (l.upper - margin).max(l.lower);
+        let lo = (l.lower + margin).min(hi);
+        let (max_up, max_down) = ((hi - qi) / dt_s, (qi - lo) / dt_s);
+        let cut = if *v > max_up.max(0.0) {
+            Some((max_up.max(0.0), l.upper))
+        } else if *v < -max_down.max(0.0) {
+            Some((-max_down.max(0.0), l.lower))
+        } else {
+            None
+        };
+        if let Some((allowed, limit)) = cut {
+            if (*v - allowed).abs() > 1e-6 && blocked.is_none() {
+                blocked = Some((i, qi, limit));
+            }
+            *v = allowed;
+        }
+    }
+    RateCommand { qdot, blocked }
 }
 
 /// Scales a joint-rate vector uniformly so no joint exceeds its velocity limit

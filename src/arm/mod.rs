@@ -11,10 +11,13 @@ pub mod kinematics;
 mod model;
 mod world;
 
-pub use control::{clamp_rates, resolved_rate, RateIntegral, ResolvedRateParams, RetractionLine};
+pub use control::{
+    clamp_rates, limit_rates, resolved_rate, RateCommand, RateIntegral, ResolvedRateParams,
+    RetractionLine,
+};
 pub use error::ArmError;
 pub use model::{urdf_pose, ArmModel, BLADE_LINK, DEFAULT_URDF, DEFAULT_URDF_PATH};
 pub use world::{
-    ArmParams, ArmWorld, ContactParams, FoldParams, LinkPose, NoTissue, Sensing, SensorParams,
-    SubstepGuard, SubstepRecord, TissueLoad,
+    ArmParams, ArmWorld, ContactParams, FoldParams, JointLimitBlock, LinkPose, NoTissue, Sensing,
+    SensorParams, SubstepGuard, SubstepRecord, TissueLoad,
 };

@@ -255,6 +255,12 @@ pub struct ArmWorld {
     fold_joint: MultibodyJointHandle,
     fold_collider: ColliderHandle,
     skull_body: RigidBodyHandle,
+    skull_collider: ColliderHandle,
+    /// The first joint the controller held at its limit since the reset.
+    limit_block: Option<JointLimitBlock>,
+    /// Every link collider but the blade's: sensors that detect the skull
+    /// and the fold, with their link's name.
+    link_colliders: Vec<(ColliderHandle, String)>,
     fold_rest: Isometry3<f64>,
     line: RetractionLine,
     q_start: Vec<f64>,
@@ -270,6 +276,24 @@ pub struct ArmWorld {
     last: Sensing,
     rng: ChaCha8Rng,
 }
+
+/// A joint the controller stopped at its position limit.
+#[derive(Clone, Debug, PartialEq)]
+pub struct JointLimitBlock {
+    /// The joint's URDF name.
+    pub joint: String,
+    /// Its position when stopped, rad or m.
+    pub position: f64,
+    /// The limit it was held at, rad or m.
+    pub limit: f64,
+}
+
+/// Collision groups: the blade touches the fold (its load) and the skull;
+/// the other links only sense the fold and the skull, never each other.
+const BLADE_GROUP: Group = Group::GROUP_1;
+const FOLD_GROUP: Group = Group::GROUP_2;
+const LINK_GROUP: Group = Group::GROUP_3;
+const SKULL_GROUP: Group = Group::GROUP_4;
 
 fn v3(a: [f64; 3]) -> Vector3<f64> {
     Vector3::new(a[0], a[1], a[2])
@@ -380,6 +404,9 @@ impl ArmWorld {
             fold_body: RigidBodyHandle::invalid(),
             fold_joint: MultibodyJointHandle::invalid(),
             fold_collider: ColliderHandle::invalid(),
+            skull_collider: ColliderHandle::invalid(),
+            limit_block: None,
+            link_colliders: Vec::new(),
             skull_body: RigidBodyHandle::invalid(),
             fold_rest,
             line,
@@ -500,15 +527,39 @@ impl ArmWorld {
         let robot = &self.model.robot;
         let mut link_bodies = Vec::new();
         let mut blade_collider = None;
+        let mut link_colliders = Vec::new();
+        // The instrument: the blade and the links fixed to it (its shaft).
+        // They enter the surgical corridor with the blade, so the fold's
+        // box is not a collision for them; the skull is.
+        let mut instrument = vec![BLADE_LINK.to_string()];
+        for k in (0..self.model.chain.segments.len()).rev() {
+            if !matches!(self.model.chain.segments[k].motion, JointMotion::Fixed) || k == 0 {
+                break;
+            }
+            instrument.push(self.model.chain.segments[k - 1].child_link.clone());
+        }
         for (link, h) in self.template.links.iter().zip(&handles.links) {
             let name = robot.links[link.urdf_link_index].name.clone();
             for c in &h.colliders {
                 if name == BLADE_LINK && blade_collider.is_none() {
                     blade_collider = Some(c.handle);
-                } else {
-                    // Nothing but the fold is within the arm's reach, so only the
-                    // blade needs a collider; the others would only cost broad-phase time.
-                    physics.remove_collider(c.handle);
+                } else if let Some(col) = physics.colliders.get_mut(c.handle) {
+                    // The links are solid to the skull and the fold: a sensor
+                    // that reports reaching them (a fault), never touching
+                    // each other or the blade's contact.
+                    col.set_sensor(true);
+                    let filter = if instrument.contains(&name) {
+                        SKULL_GROUP
+                    } else {
+                        FOLD_GROUP | SKULL_GROUP
+                    };
+                    col.set_collision_groups(InteractionGroups::new(
+                        LINK_GROUP,
+                        filter,
+                        InteractionTestMode::And,
+                    ));
+                    col.set_active_collision_types(ActiveCollisionTypes::all());
+                    link_colliders.push((c.handle, name.clone()));
                 }
             }
             link_bodies.push((name, h.body));
@@ -521,8 +572,8 @@ impl ArmWorld {
             c.set_friction(0.0);
             c.set_friction_combine_rule(CoefficientCombineRule::Min);
             c.set_collision_groups(InteractionGroups::new(
-                Group::GROUP_1,
-                Group::GROUP_2,
+                BLADE_GROUP,
+                FOLD_GROUP | SKULL_GROUP,
                 InteractionTestMode::And,
             ));
         }
@@ -638,11 +689,29 @@ impl ArmWorld {
                 .friction_combine_rule(CoefficientCombineRule::Min)
                 .restitution(0.0)
                 .collision_groups(InteractionGroups::new(
-                    Group::GROUP_2,
-                    Group::GROUP_1,
+                    FOLD_GROUP,
+                    BLADE_GROUP | LINK_GROUP,
                     InteractionTestMode::And,
                 )),
             Some(fold_body),
+        );
+        // The skull plate beyond the fold's travel: solid to the blade,
+        // sensed by the links.
+        let (plate_local, plate_half) = Self::skull_plate_local(p);
+        let skull_collider = physics.insert_collider(
+            ColliderBuilder::cuboid(
+                plate_half[0] as Real,
+                plate_half[1] as Real,
+                plate_half[2] as Real,
+            )
+            .position(gpose(&plate_local))
+            .friction(0.0)
+            .collision_groups(InteractionGroups::new(
+                SKULL_GROUP,
+                BLADE_GROUP | LINK_GROUP,
+                InteractionTestMode::And,
+            )),
+            Some(skull_body),
         );
         let joint = PrismaticJointBuilder::new(Vector::Y).limits([0.0, f.travel_limit_m as Real]);
         let fold_joint = physics
@@ -661,6 +730,9 @@ impl ArmWorld {
         self.fold_joint = fold_joint;
         self.fold_collider = fold_collider;
         self.skull_body = skull_body;
+        self.skull_collider = skull_collider;
+        self.limit_block = None;
+        self.link_colliders = link_colliders;
         self.x_ref_m = 0.0;
         self.v_guarded_m_s = 0.0;
         self.last_guarded_peak_pa = 0.0;
@@ -669,6 +741,44 @@ impl ArmWorld {
         self.rng = ChaCha8Rng::seed_from_u64(seed);
         self.last = self.measure(0.0, 0.0);
         Ok(())
+    }
+
+    /// The skull plate in the fold's rest frame (local Y along the
+    /// retraction axis): its pose and half extents, m. It lies beyond the
+    /// fold's far face at the end of its travel, 8 mm thick, 1.5 x the fold
+    /// across and 1.2 x along the blade.
+    fn skull_plate_local(p: &ArmParams) -> (Isometry3<f64>, [f64; 3]) {
+        let size = p.fold.size_m;
+        let centre = Vector3::y() * (0.5 * size[1] + p.fold.travel_limit_m + 0.004);
+        (
+            Isometry3::from_parts(Translation3::from(centre), UnitQuaternion::identity()),
+            [0.75 * size[0], 0.004, 0.6 * size[2]],
+        )
+    }
+
+    /// The skull plate in the world: its pose and half extents, m.
+    pub fn skull_plate(&self) -> (Isometry3<f64>, [f64; 3]) {
+        let (local, half) = Self::skull_plate_local(&self.params);
+        (self.skull_pose() * local, half)
+    }
+
+    /// The first joint the resolved-rate law held at its position limit
+    /// while the blade's task asked it to go on, since the reset.
+    pub fn joint_limit_block(&self) -> Option<&JointLimitBlock> {
+        self.limit_block.as_ref()
+    }
+
+    /// A link other than the blade inside the skull plate or the fold:
+    /// `(link, "skull" | "fold")`. The blade's own contact is the fold's
+    /// load, not a collision.
+    pub fn link_collision(&self) -> Option<(String, &'static str)> {
+        let np = &self.physics.narrow_phase;
+        self.link_colliders.iter().find_map(|(c, link)| {
+            [(self.skull_collider, "skull"), (self.fold_collider, "fold")]
+                .into_iter()
+                .find(|(other, _)| np.intersection_pair(*c, *other) == Some(true))
+                .map(|(_, what)| (link.clone(), what))
+        })
     }
 
     /// Model the world was built from.
@@ -857,8 +967,10 @@ impl ArmWorld {
                 // that slowed down past it back (that would be closing again).
                 self.x_ref_m = self.x_ref_m.min(x_cap.max(x));
             }
-            let qdot = resolved_rate(
+            let q = self.joint_state().0;
+            let command = resolved_rate(
                 &st,
+                &q,
                 &self.line,
                 &self.limits,
                 v,
@@ -867,7 +979,14 @@ impl ArmWorld {
                 &mut self.integral,
                 dt,
             );
-            self.substep(&qdot, tissue);
+            if let (Some((i, q, limit)), None) = (command.blocked, &self.limit_block) {
+                self.limit_block = Some(JointLimitBlock {
+                    joint: self.model.joint_names().get(i).cloned().unwrap_or_default(),
+                    position: q,
+                    limit,
+                });
+            }
+            self.substep(&command.qdot, tissue);
             if let Some(g) = guard {
                 let force = self.contact_force_n();
                 let p = force.unwrap_or(0.0) / g.area_m2;

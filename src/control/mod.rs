@@ -187,7 +187,8 @@ pub fn rollout<E: Env + ?Sized, C: Controller + ?Sized>(
         r.limit_breaches += u64::from(i.limit_breaches);
         match &i.fault {
             Some(crate::env::Fault::NanAction) => r.nan_actions += 1,
-            Some(crate::env::Fault::PhysicsBlowUp(_)) => r.faulted = true,
+            Some(f) if f.ends_episode() => r.faulted = true,
+            Some(_) => {}
             None => {}
         }
         r.steps.push(StepRecord {

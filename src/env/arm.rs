@@ -261,8 +261,22 @@ impl Env for ArmEnv {
         let (s, record) = self
             .world
             .step_guarded(command.v_m_s, &mut self.fold, Some(guard));
-        let fault = self.check(&s);
-        let (truth, sensed) = if fault.is_some() {
+        let fault = self
+            .check(&s)
+            .or_else(|| {
+                self.world.link_collision().map(|(link, what)| {
+                    Fault::Collision(format!("link `{link}` reached the {what}"))
+                })
+            })
+            .or_else(|| {
+                self.world.joint_limit_block().map(|b| {
+                    Fault::JointLimit(format!(
+                        "joint `{}` held at {:.4} by its limit {:.4}",
+                        b.joint, b.position, b.limit
+                    ))
+                })
+            });
+        let (truth, sensed) = if matches!(fault, Some(Fault::PhysicsBlowUp(_))) {
             // Keep the episode's books finite: the last good state.
             let held = Measurement {
                 x_m: self.x_prev_m,

@@ -77,6 +77,22 @@ pub enum Fault {
     NanAction,
     /// The physics diverged (NaN or runaway velocity); the episode ended.
     PhysicsBlowUp(String),
+    /// A link other than the blade reached the skull or the fold; the
+    /// episode ended.
+    Collision(String),
+    /// The arm's controller held a joint at its position limit while the
+    /// blade's task needed it to go on; the episode ended.
+    JointLimit(String),
+}
+
+impl Fault {
+    /// Whether the fault ends the episode (training skips and counts it).
+    pub fn ends_episode(&self) -> bool {
+        matches!(
+            self,
+            Fault::PhysicsBlowUp(_) | Fault::Collision(_) | Fault::JointLimit(_)
+        )
+    }
 }
 
 /// Diagnostics of one step, in SI units. Position and force are the true
@@ -672,7 +688,7 @@ impl EpisodeCore {
         let pressure_pa = self.nominal.pressure_pa(force_n);
         let (peak_pressure_pa, limit_breaches) =
             substeps.unwrap_or((pressure_pa, u32::from(pressure_pa > task.pressure_limit_pa)));
-        let blow_up = matches!(fault, Some(Fault::PhysicsBlowUp(_)));
+        let blow_up = fault.as_ref().is_some_and(Fault::ends_episode);
         let terminated = termination.is_some() || blow_up || clinical_done;
         if self.clinical.is_some() && (termination.is_some() || blow_up) {
             // An overshoot or a fault ends the retraction: the rest of the

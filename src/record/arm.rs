@@ -3,7 +3,7 @@
 //! episode (link poses from rapier, the fold's displacement, the contact
 //! point and force).
 
-use nalgebra::{Isometry3, Translation3, Vector3};
+use nalgebra::{Isometry3, Vector3};
 use rapier3d_urdf::urdf_rs;
 
 use super::layout::{Frame, LinkPose, LinkVisual, Pose, Scene, Shape};
@@ -104,13 +104,11 @@ pub fn arm_scene(world: &ArmWorld) -> Scene {
         },
         pose_of(&fold_rest),
     )];
-    // A plate beyond the fold's travel, in the fold's orientation.
-    let plate_centre = fold_rest.translation.vector
-        + axis * (0.5 * size[1] + world.params().fold.travel_limit_m + 0.004);
-    let plate = Isometry3::from_parts(Translation3::from(plate_centre), fold_rest.rotation);
+    // The skull plate the physics has, beyond the fold's travel.
+    let (plate, plate_half) = world.skull_plate();
     let skull = vec![(
         Shape::Box {
-            half_extents_m: [half(size[0] * 1.5), 0.004, half(size[2] * 1.2)],
+            half_extents_m: plate_half.map(|h| h as f32),
         },
         pose_of(&plate),
     )];
