@@ -1,0 +1,96 @@
+"""Throughput of the Python package against Gymnasium's Pendulum-v1, in one run.
+
+    python python/bench.py [--seconds S]
+
+Prints steps per second of:
+  1. Pendulum-v1 through gymnasium.make (the yardstick);
+  2. one kinematic environment (neuroretract/Retract-v0) stepped from Python
+     through gymnasium.make (target: >= 3x Pendulum-v1);
+  3. the vector kinematic environment at N = 256 (target: >= 50x Pendulum-v1);
+  4. the vector arm environment on 2 threads against one arm environment
+     (target: >= 1.7x).
+Episodes end and reset as they come (the resets are in the figures). The
+machine's load average is printed: other work on the cores lowers the
+figures, the parallel ones most.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import gymnasium as gym
+import numpy as np
+
+import neuroretract
+from neuroretract import RetractVectorEnv
+
+
+def rate_single(env, action, seconds):
+    env.reset(seed=0)
+    n = 0
+    t0 = time.perf_counter()
+    deadline = t0 + seconds
+    while True:
+        for _ in range(100):
+            _, _, term, trunc, _ = env.step(action)
+            if term or trunc:
+                env.reset()
+        n += 100
+        t = time.perf_counter()
+        if t >= deadline:
+            return n / (t - t0)
+
+
+def rate_vector(venv, seconds):
+    venv.reset(seed=0)
+    actions = np.full((venv.num_envs, 1), 0.5, dtype=np.float32)
+    batches = 0
+    t0 = time.perf_counter()
+    deadline = t0 + seconds
+    while True:
+        for _ in range(10):
+            venv.step(actions)
+        batches += 10
+        t = time.perf_counter()
+        if t >= deadline:
+            return batches * venv.num_envs / (t - t0)
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--seconds", type=float, default=3.0, help="time per measurement, s")
+    args = p.parse_args()
+    s = args.seconds
+    print(f"load average before: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+
+    pend = gym.make("Pendulum-v1")
+    r_pend = rate_single(pend, pend.action_space.sample(), s)
+    print(f"Pendulum-v1 (gymnasium.make)                 {r_pend:12,.0f} steps/s")
+
+    kin = gym.make("neuroretract/Retract-v0")
+    r_kin = rate_single(kin, np.array([0.5], dtype=np.float32), s)
+    print(f"Retract-v0, one env (gymnasium.make)         {r_kin:12,.0f} steps/s"
+          f"  {r_kin / r_pend:6.1f}x Pendulum (target >= 3x)  {'ok' if r_kin >= 3 * r_pend else 'MISSED'}")
+
+    for threads in (1, 2):
+        venv = RetractVectorEnv(256, num_threads=threads)
+        r_vec = rate_vector(venv, s)
+        label = f"Retract vector, N=256, {threads} thread{'s' if threads > 1 else ' '}"
+        verdict = f"(target >= 50x)  {'ok' if r_vec >= 50 * r_pend else 'MISSED'}" if threads == 2 else ""
+        print(f"{label:<44} {r_vec:12,.0f} steps/s  {r_vec / r_pend:6.1f}x Pendulum {verdict}")
+
+    arm = gym.make("neuroretract/RetractArm-v0")
+    r_arm = rate_single(arm, np.array([0.5], dtype=np.float32), s)
+    print(f"RetractArm-v0, one env (gymnasium.make)      {r_arm:12,.0f} steps/s")
+    for n in (2, 8):
+        venv = RetractVectorEnv(n, env="arm", num_threads=2)
+        r_varm = rate_vector(venv, s)
+        print(f"RetractArm vector, N={n}, 2 threads           {r_varm:12,.0f} steps/s"
+              f"  {r_varm / r_arm:6.2f}x one arm env (target >= 1.7x)  {'ok' if r_varm >= 1.7 * r_arm else 'MISSED'}")
+    print(f"load average after: {os.getloadavg()[0]:.2f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,133 @@
+"""N environments stepped in Rust, in parallel, with the GIL released."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from . import _core
+from ._common import PACKAGED_TABLE, action_space, check_kwargs, observation_space
+
+#: ``info["termination_code"]`` -> reason (index 0: none).
+TERMINATIONS = ("", "overshoot", "negative", "closing")
+#: ``info["shield_intervention_code"]`` -> what the shield changed (0: nothing).
+INTERVENTIONS = ("", "nan_command", "negative", "over_speed", "pressure", "deformation", "retreat")
+#: ``info["fault_code"]`` -> fault (0: none).
+FAULTS = ("", "nan_action", "physics_blow_up")
+
+_MODES = {AutoresetMode.NEXT_STEP: "next_step", AutoresetMode.SAME_STEP: "same_step"}
+
+
+class RetractVectorEnv(VectorEnv):
+    """``num_envs`` retraction environments stepped by a Rust thread pool.
+
+    Sub-environment ``i`` is a :class:`neuroretract.RetractEnv` built from the
+    same arguments; ``reset(seed=s)`` seeds it with ``s + i`` (as Gymnasium's
+    ``SyncVectorEnv`` does) and each later episode of it with its last seed
+    plus 1, so its trajectories equal a single environment's.
+
+    Autoreset: ``NEXT_STEP`` (default, Gymnasium's) or ``SAME_STEP``
+    (``autoreset_mode=``); declared in ``metadata["autoreset_mode"]``. Under
+    ``SAME_STEP`` the terminal observation is in ``info["final_obs"]`` (a
+    float32 array, rows valid where ``info["_final_obs"]``).
+
+    ``info`` holds one array per key (see python/README.md) and the usual
+    ``_key`` masks (all true: every environment reports every key).
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(
+        self,
+        num_envs: int,
+        env: str = "kinematic",
+        preset: str | None = None,
+        config: Any = None,
+        x_desired: float | None = None,
+        *,
+        default_preset: str = "variational",
+        num_threads: int | None = None,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        render_mode: str | None = None,
+    ):
+        if render_mode is not None:
+            raise ValueError(f"render_mode = {render_mode!r}: this environment does not render")
+        try:
+            mode = AutoresetMode(autoreset_mode)
+        except ValueError:
+            mode = None
+        if mode not in _MODES:
+            raise ValueError(f"autoreset_mode = {autoreset_mode!r}: expected AutoresetMode.NEXT_STEP or SAME_STEP")
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs = {num_envs!r}: expected a positive integer")
+        config, x_desired = check_kwargs(env, preset, config, x_desired)
+        self._core = _core.VecCore(
+            int(num_envs), env, preset, config, x_desired, default_preset, PACKAGED_TABLE,
+            num_threads, _MODES[mode],
+        )
+        self.metadata = {**type(self).metadata, "autoreset_mode": mode}
+        self.render_mode = None
+        self.num_envs = int(num_envs)
+        probe = _core.Core(env, preset, config, x_desired, default_preset, PACKAGED_TABLE)
+        self.single_observation_space = observation_space(probe.obs_dim)
+        self.single_action_space = action_space()
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._masks: dict[str, np.ndarray] = {}
+        self._seeds: np.ndarray | None = None
+
+    @property
+    def num_threads(self) -> int:
+        return self._core.num_threads
+
+    def _with_masks(self, info: dict) -> dict:
+        for k in list(info):
+            if k.startswith("_"):
+                continue
+            m = self._masks.get(k)
+            if m is None:
+                m = np.ones(self.num_envs, dtype=bool)
+                m.flags.writeable = False
+                self._masks[k] = m
+            info["_" + k] = m
+        return info
+
+    def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None):
+        if options:
+            raise ValueError(f"reset options {sorted(options)}: the vector environment takes none")
+        if seed is None:
+            if self._seeds is None:
+                base = int(self.np_random.integers(0, 2**62))
+                seeds = [base + i for i in range(self.num_envs)]
+            else:
+                seeds = None
+        elif isinstance(seed, (int, np.integer)):
+            super().reset(seed=int(seed))
+            seeds = [int(seed) + i for i in range(self.num_envs)]
+        else:
+            seeds = [int(s) for s in seed]
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"{len(seeds)} seeds for {self.num_envs} environments")
+        obs, info = self._core.reset(seeds)
+        self._seeds = np.asarray(self._core.seeds(), dtype=np.uint64)
+        return obs, self._with_masks(info)
+
+    def step(self, actions):
+        a = np.ascontiguousarray(actions, dtype=np.float64).reshape(-1)
+        obs, rew, term, trunc, info = self._core.step(a)
+        return obs, rew, term, trunc, self._with_masks(info)
+
+    def eq1_actions(self) -> np.ndarray:
+        """Every environment's Eq. 1 action, shape (num_envs, 1)."""
+        return self._core.eq1_actions().reshape(self.num_envs, 1)
+
+    @property
+    def features(self) -> np.ndarray:
+        """Every environment's current observation in float64 (num_envs x dim)."""
+        return self._core.features()
+
+    def close_extras(self, **kwargs):
+        pass
