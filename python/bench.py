@@ -18,7 +18,13 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
+
+# Run as `python python/bench.py`, this folder would shadow the installed
+# package with its sources (which lack the compiled core): drop it.
+_here = os.path.dirname(os.path.abspath(__file__))
+sys.path[:] = [p for p in sys.path if os.path.abspath(p or os.curdir) != _here]
 
 import gymnasium as gym
 import numpy as np

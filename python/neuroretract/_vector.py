@@ -85,7 +85,7 @@ class RetractVectorEnv(VectorEnv):
 
     def _with_masks(self, info: dict) -> dict:
         for k in list(info):
-            if k.startswith("_"):
+            if k.startswith("_") or "_" + k in info:
                 continue
             m = self._masks.get(k)
             if m is None:
