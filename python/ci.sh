@@ -38,6 +38,11 @@ fi
 "$PY" -m pip install --quiet --disable-pip-version-check \
     maturin==1.16.0 gymnasium==1.4.0 numpy==2.4.6 pytest==9.2.0
 
+# The build backend runs the `maturin` command: put the interpreter's
+# scripts folder (where pip put it) first on PATH.
+PATH="$("$PY" -c 'import sysconfig; print(sysconfig.get_path("scripts"))'):$PATH"
+export PATH
+
 # Build the wheel in the shared target folder (the dependencies `cargo test
 # --release` compiled are reused where their features agree) with the
 # pinned maturin, and install it.

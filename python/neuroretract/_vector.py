@@ -71,8 +71,7 @@ class RetractVectorEnv(VectorEnv):
         self.metadata = {**type(self).metadata, "autoreset_mode": mode}
         self.render_mode = None
         self.num_envs = int(num_envs)
-        probe = _core.Core(env, preset, config, x_desired, default_preset, PACKAGED_TABLE)
-        self.single_observation_space = observation_space(probe.obs_dim)
+        self.single_observation_space = observation_space(self._core.obs_dim)
         self.single_action_space = action_space()
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)

@@ -937,6 +937,12 @@ impl VecCore {
         })
     }
 
+    /// Observation features per environment.
+    #[getter]
+    fn obs_dim(&self) -> usize {
+        self.dim
+    }
+
     #[getter]
     fn num_threads(&self) -> usize {
         self.pool.current_num_threads()

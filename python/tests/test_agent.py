@@ -36,7 +36,7 @@ def test_perturbed_weights_are_caught(run_dirs):
     agent = load_agent(run_dirs["variational"])
     obs = np.random.default_rng(1).uniform(0, 1.2, size=(500, agent.obs_dim))
     rust_a = _core.policy_actions(str(agent.path), obs)
-    agent._layers[0][0][0, 0] += 1e-3
+    agent._layers[-1][1][0] += 1e-6  # the output bias: moves every action
     assert np.abs(agent.normalised(obs) - rust_a).max() > 1e-9
 
 

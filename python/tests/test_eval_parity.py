@@ -13,13 +13,23 @@ def eq1_episode(env_id, seed, **kwargs):
     env = gym.make(env_id, **kwargs)
     env.reset(seed=seed)
     core = env.unwrapped
+    v_max = core.task["v_max_m_s"]
     xs = []
+    # What the command line's shield counts: our interventions, plus the
+    # steps where the law asks for more than v_max (the command line sends
+    # that speed and the shield clamps it, an `over_speed` intervention; an
+    # action in [-1, 1] reaches v_max at most, so ours is not clamped).
+    counted = 0
     while True:
+        saturated = core.eq1_speed_m_s() > v_max
         _, _, term, trunc, info = env.step(core.eq1_action())
+        counted += info["shield_intervention"] is not None or saturated
         xs.append(info["x_m"])
         if term or trunc:
             break
-    return core.episode, info, xs
+    ep = core.episode
+    ep["cli_interventions"] = counted
+    return ep, info, xs
 
 
 CASES = [
@@ -49,7 +59,8 @@ def test_eq1_matches_cli(cli, env_id, kwargs, cli_args, seed):
     assert ep["is_success"] == ref["success"]
     assert last["termination"] == ref["termination"]
     assert ep["peak_pressure_pa"] == pytest.approx(ref["peak_pressure_Pa"], rel=1e-12)
-    assert ep["shield_interventions"] == ref["shield_interventions"]
+    assert ep["cli_interventions"] == ref["shield_interventions"]
+    assert ep["shield_interventions"] <= ref["shield_interventions"]
     assert ep["shield_retreats"] == ref["shield_retreats"]
     assert ep["limit_breaches"] == ref["limit_breaches"]
     assert ep["episode_return"] == pytest.approx(ref["episode_return"], rel=1e-9, abs=1e-12)
@@ -68,6 +79,8 @@ def test_eq1_clinical_matches_cli(cli):
     assert last["infarct_probability"] == pytest.approx(ref["infarct_probability"], rel=1e-9)
     assert last["releases"] == ref["releases"]
     assert ep["peak_pressure_pa"] == pytest.approx(ref["peak_pressure_Pa"], rel=1e-12)
+    assert ep["cli_interventions"] == ref["shield_interventions"]
+    assert ep["shield_retreats"] == ref["shield_retreats"]
 
 
 def test_eq1_differs_from_another_controller(cli):
