@@ -1,7 +1,7 @@
 //! `neuroretract._core`: the Rust side of the Python package. One
 //! [`Core`] is one environment of the library (the kinematic model or the
 //! rapier arm) with the bookkeeping `neuroretract eval` does per episode;
-//! [`VecCore`] steps many of them on a thread pool with the GIL released.
+//! [`VecCore`] steps many of them on a small spinning thread pool with the GIL released.
 //! The Python classes in `neuroretract/` wrap these in the Gymnasium API.
 //!
 //! Actions cross the boundary as `u` in `[-1, 1]`: the learner's normalised
@@ -19,6 +19,10 @@ use neuroretract::env::{ArmEnv, Env, Fault, KinematicEnv, Obs, Step, MAX_OBS};
 use neuroretract::safety::Intervention;
 use neuroretract::task::{Preset, Target, Task, Termination};
 use neuroretract::Error;
+mod pool;
+
+use pool::{block_range, SendPtr, SpinPool};
+
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyFileNotFoundError, PyOSError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
@@ -866,7 +870,7 @@ fn step_out(s: &EnvState, step: &Step) -> Out {
 #[pyclass(module = "neuroretract._core")]
 struct VecCore {
     envs: std::sync::Mutex<Vec<EnvState>>,
-    pool: rayon::ThreadPool,
+    pool: SpinPool,
     dim: usize,
     clinical: bool,
     /// Gymnasium's NEXT_STEP (true) or SAME_STEP (false) autoreset.
@@ -921,10 +925,7 @@ impl VecCore {
             None => std::thread::available_parallelism().map_or(1, |n| n.get()),
         }
         .min(num_envs);
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .thread_name(|i| format!("neuroretract-{i}"))
-            .build()
+        let pool = SpinPool::new(threads)
             .map_err(|e| PyRuntimeError::new_err(format!("thread pool: {e}")))?;
         let dim = envs[0].sim.env_ref().obs_dim();
         Ok(Self {
@@ -945,7 +946,7 @@ impl VecCore {
 
     #[getter]
     fn num_threads(&self) -> usize {
-        self.pool.current_num_threads()
+        self.pool.threads()
     }
 
     /// Reset every environment, env `i` with `seeds[i]`; returns the
@@ -974,22 +975,13 @@ impl VecCore {
                 seeds.len()
             )));
         }
-        let outs: Vec<Out> = {
+        let outs = {
             let mut guard = self.envs.lock().unwrap_or_else(|p| p.into_inner());
             let envs: &mut Vec<EnvState> = &mut guard;
-            let pool = &self.pool;
-            py.detach(|| {
-                use rayon::prelude::*;
-                pool.install(|| {
-                    envs.par_iter_mut()
-                        .zip(seeds.par_iter())
-                        .map(|(e, &seed)| {
-                            e.reset(seed, None);
-                            reset_out(e)
-                        })
-                        .collect()
-                })
-            })
+            self.run(py, envs, |e, k| {
+                e.reset(seeds[k], None);
+                reset_out(e)
+            })?
         };
         self.pending.iter_mut().for_each(|p| *p = false);
         let obs = self.obs_of(py, &outs, |o| Some(o.obs))?;
@@ -1019,35 +1011,23 @@ impl VecCore {
             if envs.iter().any(|e| e.next_seed.is_none()) {
                 return Err(PyRuntimeError::new_err("step() before reset()"));
             }
-            let pool = &self.pool;
             let pending = &self.pending;
-            let chunk = n.div_ceil(pool.current_num_threads()).max(1);
-            py.detach(|| {
-                use rayon::prelude::*;
-                pool.install(|| {
-                    envs.par_iter_mut()
-                        .zip(actions.par_iter())
-                        .zip(pending.par_iter())
-                        .with_min_len(chunk)
-                        .map(|((e, &u), &pending)| {
-                            if next_step && pending {
-                                let seed = e.next_seed.unwrap_or(0);
-                                e.reset(seed, None);
-                                return reset_out(e);
-                            }
-                            let step = e.step(u);
-                            let mut out = step_out(e, &step);
-                            if !next_step && step.done() {
-                                out.final_obs = Some(out.obs);
-                                let seed = e.next_seed.unwrap_or(0);
-                                e.reset(seed, None);
-                                out.obs = obs_array(&e.obs);
-                            }
-                            out
-                        })
-                        .collect()
-                })
-            })
+            self.run(py, envs, |e, k| {
+                if next_step && pending[k] {
+                    let seed = e.next_seed.unwrap_or(0);
+                    e.reset(seed, None);
+                    return reset_out(e);
+                }
+                let step = e.step(actions[k]);
+                let mut out = step_out(e, &step);
+                if !next_step && step.done() {
+                    out.final_obs = Some(out.obs);
+                    let seed = e.next_seed.unwrap_or(0);
+                    e.reset(seed, None);
+                    out.obs = obs_array(&e.obs);
+                }
+                out
+            })?
         };
         for (p, o) in self.pending.iter_mut().zip(&outs) {
             *p = next_step && (o.terminated || o.truncated);
@@ -1093,6 +1073,37 @@ impl VecCore {
 }
 
 impl VecCore {
+    /// `f(env, k)` for every environment `k`, in contiguous blocks on the
+    /// pool, with the GIL released.
+    fn run<F>(&self, py: Python<'_>, envs: &mut [EnvState], f: F) -> PyResult<Vec<Out>>
+    where
+        F: Fn(&mut EnvState, usize) -> Out + Sync,
+    {
+        let n = envs.len();
+        let mut outs = vec![Out::default(); n];
+        // Blocks small enough that a thread finishing early takes work from
+        // a slow one (a loaded core), large enough to cost nothing to share.
+        let blocks = if self.pool.threads() == 1 {
+            1
+        } else {
+            n.min(self.pool.threads() * 8)
+        };
+        let envs_p = SendPtr(envs.as_mut_ptr());
+        let outs_p = SendPtr(outs.as_mut_ptr());
+        let job = |b: usize| {
+            for k in block_range(b, blocks, n) {
+                // SAFETY: blocks cover disjoint index ranges of `envs` and
+                // `outs`, both alive until `broadcast` returns.
+                let (e, o) = unsafe { (&mut *envs_p.get().add(k), &mut *outs_p.get().add(k)) };
+                *o = f(e, k);
+            }
+        };
+        let pool = &self.pool;
+        py.detach(|| pool.broadcast(blocks, &job))
+            .map_err(|()| PyRuntimeError::new_err("an environment panicked while stepping"))?;
+        Ok(outs)
+    }
+
     fn obs_of<'py>(
         &self,
         py: Python<'py>,
