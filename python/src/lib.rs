@@ -229,6 +229,10 @@ struct EnvState {
     nan_actions: usize,
     peak_pressure_pa: f64,
     success: bool,
+    /// The last step's cost terms (see [`EnvState::cost_terms`]).
+    terms: [f64; 3],
+    /// Clinical: the infarct probability before the last step.
+    probability: f64,
 }
 
 /// `u` in `[-1, 1]` (clipped; NaN passes, the shield stops on it) to the
@@ -257,6 +261,8 @@ impl EnvState {
             nan_actions: 0,
             peak_pressure_pa: 0.0,
             success: false,
+            terms: [0.0; 3],
+            probability: 0.0,
         })
     }
 
@@ -282,6 +288,8 @@ impl EnvState {
         self.nan_actions = 0;
         self.peak_pressure_pa = 0.0;
         self.success = false;
+        self.terms = [0.0; 3];
+        self.probability = 0.0;
     }
 
     /// The blade speed, m/s, of action `u` at the current observation.
@@ -307,6 +315,7 @@ impl EnvState {
             self.nan_actions += 1;
         }
         self.obs = step.obs;
+        self.terms = self.cost_terms(&step);
         if step.done() {
             self.running = false;
             let clinical = self.sim.env_ref().core().clinical_outcome();
@@ -316,6 +325,33 @@ impl EnvState {
             };
         }
         step
+    }
+
+    /// The step's share of `J`, term by term. Seed tasks: `Ts lambda_F e^2
+    /// F^2`, `Ts lambda_err e^2`, `Ts 2 lambda_v v^2` (true post-step `e`,
+    /// `F` and the measured speed; their sum is `cost_j` to rounding).
+    /// Clinical: lost working time (s), the harm (`harm_weight_s` times the
+    /// infarct probability's increment, s) and 0; their sum is `cost_j`.
+    fn cost_terms(&mut self, step: &Step) -> [f64; 3] {
+        let i = &step.info;
+        let task = self.sim.env_ref().task();
+        match (task.clinical, self.sim.env_ref().core().clinical_outcome()) {
+            (Some(spec), Some(c)) => {
+                let harm = spec.harm_weight_s * (c.infarct_probability - self.probability);
+                self.probability = c.infarct_probability;
+                [i.cost_j - harm, harm, 0.0]
+            }
+            _ => {
+                let w = &task.weights;
+                let e = self.obs.x_d_m - i.x_m;
+                let ts = task.ts_s;
+                [
+                    ts * w.lambda_f * e * e * i.force_n * i.force_n,
+                    ts * w.lambda_err * e * e,
+                    ts * 2.0 * w.lambda_v * i.v_m_s * i.v_m_s,
+                ]
+            }
+        }
     }
 
     /// The action `u` in `[-1, 1]` whose speed is the Eq. 1 law's at the
@@ -505,6 +541,14 @@ fn step_info<'py>(
     d.set_item(key!(py, "v_m_s"), i.v_m_s)?;
     d.set_item(key!(py, "cost_j"), i.cost_j)?;
     d.set_item(key!(py, "j"), s.j)?;
+    if clinical {
+        d.set_item(key!(py, "cost_lost_time_s"), s.terms[0])?;
+        d.set_item(key!(py, "cost_harm_s"), s.terms[1])?;
+    } else {
+        d.set_item(key!(py, "cost_force"), s.terms[0])?;
+        d.set_item(key!(py, "cost_error"), s.terms[1])?;
+        d.set_item(key!(py, "cost_speed"), s.terms[2])?;
+    }
     d.set_item(key!(py, "termination"), termination_name(i.termination))?;
     d.set_item(key!(py, "fault"), fault_name(&i.fault))?;
     d.set_item(
@@ -790,6 +834,7 @@ struct Out {
     peak_pressure_pa: f64,
     v_cmd_m_s: f64,
     cost_j: f64,
+    terms: [f64; 3],
     j: f64,
     termination: u8,
     intervention: u8,
@@ -851,6 +896,7 @@ fn step_out(s: &EnvState, step: &Step) -> Out {
         peak_pressure_pa: i.peak_pressure_pa,
         v_cmd_m_s: i.v_cmd_m_s,
         cost_j: i.cost_j,
+        terms: s.terms,
         j: s.j,
         termination: termination_code(i.termination),
         intervention: intervention_code(i.intervention),
@@ -1138,6 +1184,14 @@ impl VecCore {
         col!("v_cmd_m_s", |o: &Out| o.v_cmd_m_s);
         col!("cost_j", |o: &Out| o.cost_j);
         col!("j", |o: &Out| o.j);
+        if self.clinical {
+            col!("cost_lost_time_s", |o: &Out| o.terms[0]);
+            col!("cost_harm_s", |o: &Out| o.terms[1]);
+        } else {
+            col!("cost_force", |o: &Out| o.terms[0]);
+            col!("cost_error", |o: &Out| o.terms[1]);
+            col!("cost_speed", |o: &Out| o.terms[2]);
+        }
         col!("termination_code", |o: &Out| o.termination);
         col!("shield_intervention_code", |o: &Out| o.intervention);
         col!("fault_code", |o: &Out| o.fault);

@@ -108,12 +108,31 @@ def test_info_keys():
               "shield_retreats", "limit_breaches", "sensed_x_m", "sensed_force_n"):
         assert k in info, k
     assert info["termination"] is None and info["cost_j"] > 0 and info["j"] == info["cost_j"]
+    # The cost terms of the step add up to its share of J.
+    seen = np.zeros(3)
+    for _ in range(60):
+        *_, info = env.step(np.array([0.3], dtype=np.float32))
+        terms = info["cost_force"] + info["cost_error"] + info["cost_speed"]
+        assert terms == pytest.approx(info["cost_j"], rel=1e-12)
+        assert min(info["cost_force"], info["cost_error"], info["cost_speed"]) >= 0
+        seen += [info["cost_force"], info["cost_error"], info["cost_speed"]]
+    assert (seen > 0).all()
     # The clinical task adds its books.
     env = gym.make("neuroretract/Clinical-v0")
     env.reset(seed=0)
     *_, info = env.step(np.array([1.0], dtype=np.float32))
     for k in ("work_s", "lost_time_s", "releases", "infarct_probability", "ischaemic_dose_min", "injury"):
         assert k in info, k
+    # Opening (not yet working): each 1 s step loses 1 s; the harm adds up
+    # to 3600 s times the infarct probability.
+    harm = info["cost_harm_s"]
+    assert info["cost_lost_time_s"] == 1.0 and info["work_s"] == 0.0
+    for _ in range(200):
+        *_, info = env.step(np.array([1.0], dtype=np.float32))
+        assert info["cost_lost_time_s"] + info["cost_harm_s"] == info["cost_j"]
+        harm += info["cost_harm_s"]
+    assert info["work_s"] > 0
+    assert harm == pytest.approx(3600.0 * info["infarct_probability"], rel=1e-9, abs=1e-12)
 
 
 def test_shield_intervention_reported():
