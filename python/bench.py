@@ -64,12 +64,35 @@ def rate_vector(venv, seconds):
             return batches * venv.num_envs / (t - t0)
 
 
+def cpu_busy_s() -> float | None:
+    """Busy CPU time of the whole machine so far, s (Linux /proc/stat)."""
+    try:
+        with open("/proc/stat") as f:
+            fields = [int(x) for x in f.readline().split()[1:]]
+    except OSError:
+        return None
+    idle = fields[3] + (fields[4] if len(fields) > 4 else 0)
+    return (sum(fields[:8]) - idle) / os.sysconf("SC_CLK_TCK")
+
+
+def others_load(busy0, self0, wall0):
+    """Cores kept busy by other processes on average since the start."""
+    busy1 = cpu_busy_s()
+    if busy0 is None or busy1 is None:
+        return float("nan")
+    t = os.times()
+    mine = t.user + t.system - self0
+    return max(0.0, (busy1 - busy0) - mine) / (time.perf_counter() - wall0)
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seconds", type=float, default=3.0, help="time per measurement, s")
     args = p.parse_args()
     s = args.seconds
     print(f"load average before: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+    busy0, t0 = cpu_busy_s(), os.times()
+    self0, wall0 = t0.user + t0.system, time.perf_counter()
 
     pend = gym.make("Pendulum-v1")
     r_pend = rate_single(pend, pend.action_space.sample(), s)
@@ -95,7 +118,8 @@ def main():
         r_varm = rate_vector(venv, s)
         print(f"RetractArm vector, N={n}, 2 threads           {r_varm:12,.0f} steps/s"
               f"  {r_varm / r_arm:6.2f}x one arm env (target >= 1.7x)  {'ok' if r_varm >= 1.7 * r_arm else 'MISSED'}")
-    print(f"load average after: {os.getloadavg()[0]:.2f}")
+    print(f"load average after: {os.getloadavg()[0]:.2f}; other processes kept "
+          f"{others_load(busy0, self0, wall0):.2f} cores busy on average during the run")
 
 
 if __name__ == "__main__":
