@@ -32,7 +32,8 @@ class RetractVectorEnv(VectorEnv):
     Autoreset: ``NEXT_STEP`` (default, Gymnasium's) or ``SAME_STEP``
     (``autoreset_mode=``); declared in ``metadata["autoreset_mode"]``. Under
     ``SAME_STEP`` the terminal observation is in ``info["final_obs"]`` (a
-    float32 array, rows valid where ``info["_final_obs"]``).
+    float32 array, rows valid where ``info["_final_obs"]``) and the finished
+    steps' info in ``info["final_info"]``.
 
     ``info`` holds one array per key (see python/README.md) and the usual
     ``_key`` masks (all true: every environment reports every key).
@@ -117,6 +118,16 @@ class RetractVectorEnv(VectorEnv):
     def step(self, actions):
         a = np.ascontiguousarray(actions, dtype=np.float64).reshape(-1)
         obs, rew, term, trunc, info = self._core.step(a)
+        if "_final_obs" in info:
+            # SAME_STEP, as Gymnasium's SyncVectorEnv lays it out: the
+            # finished environments' step info under "final_info" (here the
+            # step's own arrays, masked by which environments finished).
+            done = info["_final_obs"]
+            step_info = {k: v for k, v in info.items() if not k.startswith("_") and k != "final_obs"}
+            for k in list(step_info):
+                step_info["_" + k] = done
+            info["final_info"] = step_info
+            info["_final_info"] = done
         return obs, rew, term, trunc, self._with_masks(info)
 
     def eq1_actions(self) -> np.ndarray:

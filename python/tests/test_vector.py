@@ -64,6 +64,8 @@ def test_parallel_equals_serial_kinematic(mode, threads):
                 assert info["_final_obs"][i] == (f is not None)
                 if f is not None:
                     np.testing.assert_array_equal(info["final_obs"][i], f)
+                    assert info["_final_info"][i] and info["final_info"]["_j"][i]
+                    assert info["final_info"]["j"][i] == r_j[i] > 0
         dones += int((term | trunc).sum())
     assert dones >= 2 * n
 
