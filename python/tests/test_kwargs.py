@@ -64,6 +64,18 @@ def test_paper_preset_from_any_directory(tmp_path, monkeypatch):
     assert info["force_n"] > 0
 
 
+def test_paper_config_file_from_any_directory(tmp_path, monkeypatch):
+    """A config file naming the default table path (a paper run's
+    config.toml does) also loads outside the repository."""
+    monkeypatch.chdir(tmp_path)
+    for text in ('preset = "paper"\n',
+                 'preset = "paper"\n[tissue]\ntable_csv = "assets/ogden_miller_chinzei.csv"\n'):
+        (tmp_path / "paper.toml").write_text(text)
+        env = gym.make("neuroretract/Retract-v0", config="paper.toml")
+        assert env.unwrapped.preset == "paper"
+        env.reset(seed=0)
+
+
 def test_packaged_table_is_the_repository_asset():
     from neuroretract._common import PACKAGED_TABLE
     with open(PACKAGED_TABLE, "rb") as f:
