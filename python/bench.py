@@ -8,7 +8,7 @@ Prints steps per second of:
      through gymnasium.make (target: >= 3x Pendulum-v1);
   3. the vector kinematic environment at N = 256 (target: >= 50x Pendulum-v1);
   4. the vector arm environment on 2 threads against one arm environment
-     (target: >= 1.7x).
+     (target: >= 1.7x), in alternating rounds (median ratio).
 Episodes end and reset as they come (the resets are in the figures). The
 machine's load average is printed: other work on the cores lowers the
 figures, the parallel ones most.
@@ -110,14 +110,26 @@ def main():
         verdict = f"(target >= 50x)  {'ok' if r_vec >= 50 * r_pend else 'MISSED'}" if threads == 2 else ""
         print(f"{label:<44} {r_vec:12,.0f} steps/s  {r_vec / r_pend:6.1f}x Pendulum {verdict}")
 
+    # The arm: one environment against the vector one on 2 threads, in
+    # alternating rounds, so that load from other processes that comes and
+    # goes falls on both alike; the ratio is the median over the rounds.
     arm = gym.make("neuroretract/RetractArm-v0")
-    r_arm = rate_single(arm, np.array([0.5], dtype=np.float32), s)
+    varms = {n: RetractVectorEnv(n, env="arm", num_threads=2) for n in (2, 8)}
+    rounds = 5
+    singles, ratios = [], {n: [] for n in varms}
+    for _ in range(rounds):
+        r_arm = rate_single(arm, np.array([0.5], dtype=np.float32), s / rounds)
+        singles.append(r_arm)
+        for n, venv in varms.items():
+            ratios[n].append(rate_vector(venv, s / rounds) / r_arm)
+    r_arm = float(np.median(singles))
     print(f"RetractArm-v0, one env (gymnasium.make)      {r_arm:12,.0f} steps/s")
-    for n in (2, 8):
-        venv = RetractVectorEnv(n, env="arm", num_threads=2)
-        r_varm = rate_vector(venv, s)
-        print(f"RetractArm vector, N={n}, 2 threads           {r_varm:12,.0f} steps/s"
-              f"  {r_varm / r_arm:6.2f}x one arm env (target >= 1.7x)  {'ok' if r_varm >= 1.7 * r_arm else 'MISSED'}")
+    for n in varms:
+        q = float(np.median(ratios[n]))
+        rs = " ".join(f"{r:.2f}" for r in ratios[n])
+        print(f"RetractArm vector, N={n}, 2 threads           {q * r_arm:12,.0f} steps/s"
+              f"  {q:6.2f}x one arm env (target >= 1.7x)  {'ok' if q >= 1.7 else 'MISSED'}"
+              f"  (rounds: {rs})")
     print(f"load average after: {os.getloadavg()[0]:.2f}; other processes kept "
           f"{others_load(busy0, self0, wall0):.2f} cores busy on average during the run")
 

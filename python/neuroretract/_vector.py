@@ -76,7 +76,7 @@ class RetractVectorEnv(VectorEnv):
         self.single_action_space = action_space()
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self._masks: dict[str, np.ndarray] = {}
+        self._masks: dict[int, dict[str, np.ndarray]] = {}
         self._seeds: np.ndarray | None = None
 
     @property
@@ -84,15 +84,16 @@ class RetractVectorEnv(VectorEnv):
         return self._core.num_threads
 
     def _with_masks(self, info: dict) -> dict:
-        for k in list(info):
-            if k.startswith("_") or "_" + k in info:
-                continue
-            m = self._masks.get(k)
-            if m is None:
-                m = np.ones(self.num_envs, dtype=bool)
-                m.flags.writeable = False
-                self._masks[k] = m
-            info["_" + k] = m
+        """Add the ``_key`` masks (all true, shared read-only arrays): one
+        ``dict.update`` per step once the key set is known."""
+        # The key set depends only on the mode and the task: cache by size.
+        masks = self._masks.get(len(info))
+        if masks is None:
+            ones = np.ones(self.num_envs, dtype=bool)
+            ones.flags.writeable = False
+            masks = {"_" + k: ones for k in info if not k.startswith("_") and "_" + k not in info}
+            self._masks[len(info)] = masks
+        info.update(masks)
         return info
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None):
