@@ -155,3 +155,40 @@ def test_vector_bad_input():
         venv.step(np.zeros((3, 1)))
     with pytest.raises(ValueError, match="3 seeds for 2"):
         venv.reset(seed=[1, 2, 3])
+
+
+def test_the_gil_is_released_while_stepping():
+    """A Python thread keeps running while the vector arm environment steps:
+    the Rust steps run with the GIL released."""
+    import threading
+    import time
+
+    def count_for(seconds, stop=None):
+        c, end = 0, time.perf_counter() + seconds
+        while time.perf_counter() < end and not (stop and stop.is_set()):
+            c += 1
+        return c
+
+    # The clinical arm: a 1 s step is 1000 physics substeps, about 15 ms.
+    venv = RetractVectorEnv(4, env="arm", preset="clinical", num_threads=1)
+    venv.reset(seed=0)
+    actions = np.full((4, 1), 1.0)
+    counted = {}
+    stop = threading.Event()
+    t = threading.Thread(target=lambda: counted.setdefault("n", count_for(10.0, stop)))
+    start = time.perf_counter()
+    t.start()
+    steps = 0
+    while time.perf_counter() - start < 0.8:
+        venv.step(actions)
+        steps += 1
+    stop.set()
+    t.join()
+    wall = time.perf_counter() - start
+    alone = count_for(wall)
+    # Holding the GIL through each ~60 ms batch would leave the counting
+    # thread one 5 ms switch interval per batch (under 10% of the time);
+    # released, it runs alongside on the other core (about half of that
+    # core when a third process loads the machine).
+    assert steps >= 5
+    assert counted["n"] > 0.3 * alone, (counted["n"], alone)
