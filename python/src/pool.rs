@@ -1,8 +1,8 @@
 //! A small fixed thread pool for the vector environment's lock-step batches.
 //!
 //! A batch is `f(b)` for every block `b` in `0..blocks`: the calling thread
-//! and the workers take blocks from one atomic counter until none is left,
-//! and the call returns when every block is done. The caller never waits for
+//! and the workers take blocks (each its own share first, then the rest)
+//! until none is left, and the call returns when every block is done. The caller never waits for
 //! a worker that has not started (on a loaded machine it may not be
 //! scheduled for milliseconds): it does the blocks itself, and waits only
 //! for blocks a worker has taken. Workers spin for [`SPIN`] after a batch
@@ -30,8 +30,11 @@ struct Shared {
     state: AtomicU64,
     /// Workers inside the current batch (joined and not yet left).
     active: AtomicUsize,
-    /// The next block to take, and the number of blocks.
-    next: AtomicUsize,
+    /// Per thread (0: the caller): the next block of its home range, the
+    /// `t`-th of `threads` equal ranges of `0..blocks`. A thread takes its
+    /// own blocks first, so an environment stays on the core whose caches
+    /// hold it, then takes what is left of the others'.
+    cursors: Vec<AtomicUsize>,
     blocks: AtomicUsize,
     stop: AtomicBool,
     panicked: AtomicBool,
@@ -60,7 +63,7 @@ impl SpinPool {
         let shared = Arc::new(Shared {
             state: AtomicU64::new(0),
             active: AtomicUsize::new(0),
-            next: AtomicUsize::new(0),
+            cursors: (0..=n).map(|_| AtomicUsize::new(0)).collect(),
             blocks: AtomicUsize::new(0),
             stop: AtomicBool::new(false),
             panicked: AtomicBool::new(false),
@@ -100,7 +103,10 @@ impl SpinPool {
             *s.job.get() = Some(job);
         }
         s.blocks.store(blocks, Ordering::Relaxed);
-        s.next.store(0, Ordering::Relaxed);
+        let threads = s.cursors.len();
+        for (t, c) in s.cursors.iter().enumerate() {
+            c.store(t * blocks / threads, Ordering::Relaxed);
+        }
         let epoch = (s.state.load(Ordering::Relaxed) >> 1) + 1;
         s.state.store(2 * epoch + 1, Ordering::SeqCst);
         for (w, h) in self.workers.iter().enumerate() {
@@ -108,7 +114,7 @@ impl SpinPool {
                 h.thread().unpark();
             }
         }
-        let mine = catch_unwind(AssertUnwindSafe(|| take_blocks(s, f)));
+        let mine = catch_unwind(AssertUnwindSafe(|| take_blocks(s, f, 0)));
         s.state.store(2 * epoch, Ordering::SeqCst);
         let mut k: u32 = 0;
         while s.active.load(Ordering::SeqCst) > 0 {
@@ -132,15 +138,21 @@ impl SpinPool {
     }
 }
 
-/// Take and run blocks until none is left.
-fn take_blocks(s: &Shared, f: &(dyn Fn(usize) + Sync)) {
+/// Take and run blocks until none is left: thread `me`'s own range first,
+/// then the others'.
+fn take_blocks(s: &Shared, f: &(dyn Fn(usize) + Sync), me: usize) {
     let blocks = s.blocks.load(Ordering::Relaxed);
-    loop {
-        let b = s.next.fetch_add(1, Ordering::AcqRel);
-        if b >= blocks {
-            return;
+    let threads = s.cursors.len();
+    for j in 0..threads {
+        let r = (me + j) % threads;
+        let end = (r + 1) * blocks / threads;
+        loop {
+            let b = s.cursors[r].fetch_add(1, Ordering::AcqRel);
+            if b >= end {
+                break;
+            }
+            f(b);
         }
-        f(b);
     }
 }
 
@@ -191,12 +203,12 @@ fn worker(s: &Shared, w: usize) {
             s.sleeping[w].store(false, Ordering::SeqCst);
         };
         seen = st >> 1;
-        join(s, st);
+        join(s, st, w + 1);
     }
 }
 
 /// Join the batch whose state was `st` (open), if it still is.
-fn join(s: &Shared, st: u64) {
+fn join(s: &Shared, st: u64, me: usize) {
     // Count in, then look again (both SeqCst): if the batch is still open,
     // its close comes later in the total order, so the caller's wait sees
     // us in `active` and keeps the job alive until we leave.
@@ -205,7 +217,7 @@ fn join(s: &Shared, st: u64) {
         // SAFETY: see above.
         if let Some(job) = unsafe { *s.job.get() } {
             let f = unsafe { &*job };
-            if catch_unwind(AssertUnwindSafe(|| take_blocks(s, f))).is_err() {
+            if catch_unwind(AssertUnwindSafe(|| take_blocks(s, f, me))).is_err() {
                 s.panicked.store(true, Ordering::Release);
             }
         }
