@@ -173,7 +173,7 @@ fn worker(s: &Shared, w: usize) {
     // A batch this worker has not joined yet, open.
     let fresh = |st: u64, seen: u64| st & 1 == 1 && st >> 1 != seen;
     loop {
-        let start = Instant::now();
+        let mut start = Instant::now();
         let mut k: u32 = 0;
         let st = loop {
             if s.stop.load(Ordering::Acquire) {
@@ -201,6 +201,10 @@ fn worker(s: &Shared, w: usize) {
                 std::thread::park_timeout(Duration::from_millis(100));
             }
             s.sleeping[w].store(false, Ordering::SeqCst);
+            // Woken (perhaps for a batch the others have finished already):
+            // spin again, or a short batch would always be over before this
+            // worker wakes, and it would park again at once.
+            start = Instant::now();
         };
         seen = st >> 1;
         join(s, st, w + 1);
