@@ -2,7 +2,7 @@
 line scores an agent: J / J_eq1, the episode's cost over the Eq. 1 law's on
 the same seed (`neuroretract eval --agent RUN` prints it as `J_ratio`).
 
-    pip install ./python stable-baselines3 torch
+    pip install ./python "stable-baselines3>=2.4" torch   # SB3 2.4+ speaks Gymnasium 1.x
     python python/examples/sb3_td3.py --steps 60000 [--preset goal] [--seed 0]
 
 Not run in CI (torch is too large). TD3 sees the float32 observation and
