@@ -59,7 +59,9 @@ pub enum Error {
         message: String,
     },
     /// A preset name that does not exist.
-    #[error("unknown preset `{name}` (expected one of: paper, variational, goal, robust)")]
+    #[error(
+        "unknown preset `{name}` (expected one of: paper, variational, goal, robust, clinical, clinical-robust)"
+    )]
     UnknownPreset {
         /// The name given.
         name: String,

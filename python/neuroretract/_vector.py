@@ -16,7 +16,7 @@ TERMINATIONS = ("", "overshoot", "negative", "closing")
 #: ``info["shield_intervention_code"]`` -> what the shield changed (0: nothing).
 INTERVENTIONS = ("", "nan_command", "negative", "over_speed", "pressure", "deformation", "retreat")
 #: ``info["fault_code"]`` -> fault (0: none).
-FAULTS = ("", "nan_action", "physics_blow_up")
+FAULTS = ("", "nan_action", "physics_blow_up", "collision", "joint_limit")
 
 _MODES = {AutoresetMode.NEXT_STEP: "next_step", AutoresetMode.SAME_STEP: "same_step"}
 

@@ -439,6 +439,8 @@ fn fault_name(f: &Option<Fault>) -> Option<String> {
     f.as_ref().map(|f| match f {
         Fault::NanAction => "nan_action".to_string(),
         Fault::PhysicsBlowUp(why) => format!("physics_blow_up: {why}"),
+        Fault::Collision(why) => format!("collision: {why}"),
+        Fault::JointLimit(why) => format!("joint_limit: {why}"),
     })
 }
 
@@ -447,6 +449,8 @@ fn fault_code(f: &Option<Fault>) -> u8 {
         None => 0,
         Some(Fault::NanAction) => 1,
         Some(Fault::PhysicsBlowUp(_)) => 2,
+        Some(Fault::Collision(_)) => 3,
+        Some(Fault::JointLimit(_)) => 4,
     }
 }
 

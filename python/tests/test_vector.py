@@ -100,7 +100,7 @@ def test_next_step_autoreset_semantics():
     obs, rew, term, trunc, info = venv.step(full)
     assert info["reset"].all() and not (term | trunc).any()
     np.testing.assert_array_equal(rew, 0.0)
-    np.testing.assert_array_equal(obs[:, 0], 0.0)  # x / x_d = 0 after a reset
+    np.testing.assert_array_equal(obs[:, 0], -1.0)  # 2 x / x_d - 1 = -1 after a reset
     np.testing.assert_array_equal(info["j"], 0.0)
 
 
