@@ -382,3 +382,102 @@ pub fn clinical_figure(
     root.present().map_err(|e| draw_error(path, e))?;
     Ok(())
 }
+
+/// One configuration of a sweep as its figure shows it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SweepBar {
+    /// The configuration's label.
+    pub label: String,
+    /// Mean `J/J_eq1` over its seeds.
+    pub mean: f64,
+    /// The 95% interval of the mean, `(low, high)` (equal to the mean for one seed).
+    pub interval: (f64, f64),
+}
+
+/// `J/J_eq1` per sweep configuration: the mean and its 95% interval.
+pub fn sweep_figure(path: &Path, bars: &[SweepBar]) -> Result<()> {
+    register_font()?;
+    let n = bars.len().max(1);
+    let width = (240 + 120 * n).min(2400) as u32;
+    let root = BitMapBackend::new(path, (width, 600)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| draw_error(path, e))?;
+    let finite: Vec<f64> = bars
+        .iter()
+        .flat_map(|b| [b.interval.0, b.interval.1, b.mean])
+        .filter(|v| v.is_finite())
+        .collect();
+    let lo = finite
+        .iter()
+        .copied()
+        .fold(f64::INFINITY, f64::min)
+        .min(1.0);
+    let hi = finite
+        .iter()
+        .copied()
+        .fold(f64::NEG_INFINITY, f64::max)
+        .max(1.0);
+    let pad = ((hi - lo) * 0.1).max(1e-3);
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            "sweep: J/J_eq1 per configuration (mean, 95% interval)",
+            (FAMILY, 22),
+        )
+        .margin(15)
+        .x_label_area_size(120)
+        .y_label_area_size(70)
+        .build_cartesian_2d(-0.5..(n as f64 - 0.5), (lo - pad)..(hi + pad))
+        .map_err(|e| draw_error(path, e))?;
+    let labels: Vec<String> = bars.iter().map(|b| b.label.clone()).collect();
+    chart
+        .configure_mesh()
+        .x_labels(n)
+        .x_label_formatter(&|x| {
+            let i = x.round();
+            if (x - i).abs() < 1e-6 && i >= 0.0 {
+                labels.get(i as usize).cloned().unwrap_or_default()
+            } else {
+                String::new()
+            }
+        })
+        .y_desc("J / J_eq1")
+        .label_style((FAMILY, 13))
+        .draw()
+        .map_err(|e| draw_error(path, e))?;
+    chart
+        .draw_series(std::iter::once(PathElement::new(
+            vec![(-0.5, 1.0), (n as f64 - 0.5, 1.0)],
+            EQ1.stroke_width(2),
+        )))
+        .map_err(|e| draw_error(path, e))?
+        .label("Eq. 1")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], EQ1.stroke_width(2)));
+    for (i, b) in bars.iter().enumerate() {
+        let x = i as f64;
+        let (lo, hi) = b.interval;
+        chart
+            .draw_series([
+                PathElement::new(vec![(x, lo), (x, hi)], POLICY.stroke_width(2)),
+                PathElement::new(vec![(x - 0.12, lo), (x + 0.12, lo)], POLICY.stroke_width(2)),
+                PathElement::new(vec![(x - 0.12, hi), (x + 0.12, hi)], POLICY.stroke_width(2)),
+            ])
+            .map_err(|e| draw_error(path, e))?;
+    }
+    chart
+        .draw_series(
+            bars.iter()
+                .enumerate()
+                .map(|(i, b)| Circle::new((i as f64, b.mean), 5, POLICY.filled())),
+        )
+        .map_err(|e| draw_error(path, e))?
+        .label("agent")
+        .legend(|(x, y)| Circle::new((x + 10, y), 4, POLICY.filled()));
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font((FAMILY, 14))
+        .draw()
+        .map_err(|e| draw_error(path, e))?;
+    root.present().map_err(|e| draw_error(path, e))?;
+    Ok(())
+}

@@ -58,6 +58,14 @@ pub fn prepare(dir: &Path, force: bool) -> Result<()> {
     Ok(())
 }
 
+/// Create a folder (and its parents) for results; an error names it.
+pub fn prepare_folder(dir: &Path) -> Result<()> {
+    fs::create_dir_all(dir).map_err(|e| Error::Io {
+        path: dir.display().to_string(),
+        message: format!("cannot create the folder: {e}"),
+    })
+}
+
 /// Writes `bytes` to `path` atomically: a temporary file in the same folder,
 /// synced, then renamed over `path` (a reader never sees a partial file).
 pub fn write_atomic_io(path: &Path, bytes: &[u8]) -> std::io::Result<()> {

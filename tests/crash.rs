@@ -34,7 +34,7 @@ fn sigkill_leaves_loadable_checkpoints_and_resume_continues() {
     let config = dir.path().join("train.toml");
     std::fs::write(
         &config,
-        "[train]\ncheckpoint_every_episodes = 1\neval_every_episodes = 2\nmax_episodes = 100000\nwarmup_steps = 200\n",
+        "[train]\ncheckpoint_every_episodes = 1\neval_every_episodes = 2\nmax_episodes = 100000\nwarmup_steps = 200\nstop_eval_j_ratio = 0.5\n",
     )
     .unwrap();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(

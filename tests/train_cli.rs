@@ -23,8 +23,13 @@ fn the_training_log_grows_during_training_one_line_per_episode_and_evaluation() 
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
     let log = out.join("progress.jsonl");
+    // Never stop on the evaluation criterion: all 120 episodes run.
+    let config = dir.path().join("no_stop.toml");
+    std::fs::write(&config, "[train]\nstop_eval_j_ratio = 0.5\n").unwrap();
     let mut child = Command::new(env!("CARGO_BIN_EXE_neuroretract"))
         .args(["train", "--preset", "variational", "--max-episodes", "120"])
+        .arg("--config")
+        .arg(&config)
         .arg("--out")
         .arg(&out)
         .current_dir(env!("CARGO_MANIFEST_DIR"))
@@ -58,6 +63,7 @@ fn the_training_log_grows_during_training_one_line_per_episode_and_evaluation() 
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(episodes.len() as u64, summary["episodes"].as_u64().unwrap());
+    assert_eq!(episodes.len(), 120);
     for (k, e) in episodes.iter().enumerate() {
         assert_eq!(e["episode"].as_u64(), Some(k as u64));
         for key in [

@@ -2,6 +2,7 @@
 
 pub mod eval;
 pub mod optimum;
+pub mod sweep;
 pub mod tissue;
 pub mod train;
 pub mod urdf_info;
@@ -43,6 +44,9 @@ pub enum Command {
     Tissue(tissue::TissueArgs),
     /// Train a DDPG agent on a preset.
     Train(train::TrainArgs),
+    /// Sweeps of seeds x presets x settings: plan, run (locally or on
+    /// Slurm), report.
+    Sweep(sweep::SweepArgs),
 }
 
 /// Options every task-running subcommand shares.
@@ -109,5 +113,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::UrdfInfo(args) => urdf_info::run(args),
         Command::Tissue(args) => tissue::run(args),
         Command::Train(args) => train::run(args),
+        Command::Sweep(args) => sweep::run(args),
     }
 }

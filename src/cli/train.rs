@@ -117,7 +117,7 @@ impl Observer for Checkpoints {
 
 /// Patch `base` with `user` key by key (unknown keys surface when the result
 /// is deserialised with `deny_unknown_fields`).
-fn overlay(base: &mut toml::Table, user: &toml::Table) {
+pub(crate) fn overlay(base: &mut toml::Table, user: &toml::Table) {
     for (k, v) in user {
         match (base.get_mut(k), v) {
             (Some(toml::Value::Table(b)), toml::Value::Table(u)) => overlay(b, u),
@@ -131,20 +131,31 @@ fn overlay(base: &mut toml::Table, user: &toml::Table) {
     }
 }
 
+/// A preset's training settings patched by a `[train]` table from `source`
+/// (not yet validated).
+pub fn train_config_with(
+    preset: crate::task::Preset,
+    user: &toml::Table,
+    source: &str,
+) -> crate::Result<TrainConfig> {
+    let mut base =
+        toml::Table::try_from(TrainConfig::preset(preset)).expect("a train config serialises");
+    overlay(&mut base, user);
+    toml::Value::Table(base)
+        .try_into()
+        .map_err(|e: toml::de::Error| Error::Config {
+            path: source.into(),
+            message: format!("[train]: {}", e.message()),
+        })
+}
+
 /// The run and training configuration of `args`, validated.
 pub fn resolve(args: &TrainArgs) -> crate::Result<(Config, TrainConfig)> {
     let (config, user_train) = args.task.resolve_with_train()?;
-    let mut train_cfg = TrainConfig::preset(config.preset);
-    if let Some((user, source)) = user_train {
-        let mut base = toml::Table::try_from(&train_cfg).expect("a train config serialises");
-        overlay(&mut base, &user);
-        train_cfg = toml::Value::Table(base)
-            .try_into()
-            .map_err(|e: toml::de::Error| Error::Config {
-                path: source,
-                message: format!("[train]: {}", e.message()),
-            })?;
-    }
+    let mut train_cfg = match &user_train {
+        Some((user, source)) => train_config_with(config.preset, user, source)?,
+        None => TrainConfig::preset(config.preset),
+    };
     if let Some(n) = args.max_episodes {
         train_cfg.max_episodes = n;
     }
