@@ -423,7 +423,7 @@ pub fn sweep_figure(path: &Path, bars: &[SweepBar]) -> Result<()> {
             (FAMILY, 22),
         )
         .margin(15)
-        .x_label_area_size(120)
+        .x_label_area_size(60)
         .y_label_area_size(70)
         .build_cartesian_2d(-0.5..(n as f64 - 0.5), (lo - pad)..(hi + pad))
         .map_err(|e| draw_error(path, e))?;

@@ -743,8 +743,8 @@ pub fn report_table(report: &serde_json::Value) -> String {
         s.push_str(&format!(
             "{:<44} {:>5} {:>7} {:>10} {:>22} {:>7.1}% {:>9.2}\n",
             r["config_id"].as_str().unwrap_or(""),
-            r["runs"],
-            r["failed"],
+            r["runs"].as_u64().unwrap_or(0),
+            r["failed"].as_u64().unwrap_or(0),
             r["J_ratio_mean"]
                 .as_f64()
                 .map_or("-".into(), |v| format!("{v:.4}")),
