@@ -19,5 +19,6 @@ pub mod tissue;
 pub mod train;
 #[cfg(feature = "rerun")]
 pub mod train_arm;
+pub mod trial;
 
 pub use error::{Error, Result};

@@ -33,11 +33,10 @@ use serde::{Deserialize, Serialize};
 use serde_json::json;
 
 use crate::config::Config;
-use crate::env::Env;
 use crate::error::{Error, Result};
 use crate::run_dir;
 use crate::task::Preset;
-use crate::train::{train, Quiet, TrainConfig};
+use crate::train::TrainConfig;
 
 /// Options of `sweep`.
 #[derive(Debug, clap::Args)]
@@ -204,45 +203,10 @@ fn presets_of(v: &toml::Value, source: &str) -> Result<Vec<Preset>> {
     Ok(out)
 }
 
-/// Set a dotted key (`a.b.c`) in a nested table.
-fn set_dotted(table: &mut toml::Table, key: &str, value: toml::Value) {
-    let mut parts = key.split('.').peekable();
-    let mut t = table;
-    while let Some(p) = parts.next() {
-        if parts.peek().is_none() {
-            t.insert(p.to_string(), value);
-            return;
-        }
-        let entry = t
-            .entry(p.to_string())
-            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
-        if !entry.is_table() {
-            *entry = toml::Value::Table(toml::Table::new());
-        }
-        t = entry.as_table_mut().expect("a table");
-    }
-}
-
 /// The resolved task and training settings of a job, validated.
 pub fn job_config(job: &Job, source: &str) -> Result<(Config, TrainConfig)> {
     let preset: Preset = job.preset.parse()?;
-    let mut user = toml::Table::new();
-    user.insert("preset".into(), toml::Value::String(job.preset.clone()));
-    for (k, v) in &job.overrides {
-        set_dotted(&mut user, k, v.clone());
-    }
-    let train_table = match user.remove("train") {
-        Some(toml::Value::Table(t)) => t,
-        _ => toml::Table::new(),
-    };
-    let text = toml::to_string(&user).map_err(|e| Error::Config {
-        path: source.into(),
-        message: e.to_string(),
-    })?;
-    let config = Config::parse(&text, source, preset)?;
-    let train_cfg = super::train::train_config_with(preset, &train_table, source)?;
-    train_cfg.validate()?;
-    Ok((config, train_cfg))
+    crate::trial::resolve(preset, &job.overrides, source)
 }
 
 /// Expand `file` into `out/plan.json` and `out/jobs/I.toml`.
@@ -472,40 +436,17 @@ pub fn run_job(dir: &Path, index: usize, force: bool) -> Result<String> {
 fn train_and_evaluate(dir: &Path, job: &Job) -> Result<serde_json::Map<String, serde_json::Value>> {
     let source = dir.join("jobs").join(format!("{}.toml", job.index));
     let (config, train_cfg) = job_config(job, &source.display().to_string())?;
-    let tissue = config.tissue.build()?;
-    let mut env = crate::env::KinematicEnv::new(config.task.clone(), tissue)
-        .with_randomization(config.randomization.clone());
-    let out = train(&mut env, &train_cfg, job.seed, None, &mut Quiet);
+    let (out, result) =
+        crate::trial::train_and_evaluate(&config, &train_cfg, job.seed, job.eval_episodes)?;
     let run = dir.join("runs").join(job.index.to_string());
     run_dir::prepare(&run, true)?;
     run_dir::save_agent(out.kept(), &run.join("agent.safetensors"))?;
     run_dir::write_config(&run, &config, &train_cfg)?;
     run_dir::write_json(&run.join("summary.json"), &out.summary)?;
-    let mut policy = crate::agent::Policy::new(out.kept().actor.clone(), env.task());
-    let start = Instant::now();
-    let results = super::eval::evaluate(
-        &mut env,
-        &mut policy,
-        0,
-        job.eval_episodes,
-        false,
-        None,
-        config.tissue.area_m2,
-    );
-    let eval_wall_s = start.elapsed().as_secs_f64();
-    let n = results.len().max(1) as f64;
-    let ratios: Vec<f64> = results.iter().map(|e| e.rollout.j / e.eq1.j).collect();
-    let mut fields = serde_json::Map::new();
-    fields.insert("J_ratio".into(), json!(ratios.iter().sum::<f64>() / n));
-    fields.insert(
-        "success_rate".into(),
-        json!(results.iter().filter(|e| e.rollout.success).count() as f64 / n),
-    );
-    fields.insert("episodes".into(), json!(results.len()));
-    fields.insert("train_episodes".into(), json!(out.summary.episodes));
-    fields.insert("train_wall_s".into(), json!(out.summary.wall_s));
-    fields.insert("eval_wall_s".into(), json!(eval_wall_s));
-    Ok(fields)
+    match serde_json::to_value(&result) {
+        Ok(serde_json::Value::Object(m)) => Ok(m),
+        _ => Ok(serde_json::Map::new()),
+    }
 }
 
 /// Run every job without a result (all with `force`) over `workers`

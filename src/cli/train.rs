@@ -115,39 +115,7 @@ impl Observer for Checkpoints {
     }
 }
 
-/// Patch `base` with `user` key by key (unknown keys surface when the result
-/// is deserialised with `deny_unknown_fields`).
-pub(crate) fn overlay(base: &mut toml::Table, user: &toml::Table) {
-    for (k, v) in user {
-        match (base.get_mut(k), v) {
-            (Some(toml::Value::Table(b)), toml::Value::Table(u)) => overlay(b, u),
-            (Some(toml::Value::Float(_)), toml::Value::Integer(i)) => {
-                base.insert(k.clone(), toml::Value::Float(*i as f64));
-            }
-            _ => {
-                base.insert(k.clone(), v.clone());
-            }
-        }
-    }
-}
-
-/// A preset's training settings patched by a `[train]` table from `source`
-/// (not yet validated).
-pub fn train_config_with(
-    preset: crate::task::Preset,
-    user: &toml::Table,
-    source: &str,
-) -> crate::Result<TrainConfig> {
-    let mut base =
-        toml::Table::try_from(TrainConfig::preset(preset)).expect("a train config serialises");
-    overlay(&mut base, user);
-    toml::Value::Table(base)
-        .try_into()
-        .map_err(|e: toml::de::Error| Error::Config {
-            path: source.into(),
-            message: format!("[train]: {}", e.message()),
-        })
-}
+pub use crate::trial::train_config_with;
 
 /// The run and training configuration of `args`, validated.
 pub fn resolve(args: &TrainArgs) -> crate::Result<(Config, TrainConfig)> {
