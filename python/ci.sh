@@ -36,7 +36,7 @@ fi
 
 # The versions the package was tested with.
 "$PY" -m pip install --quiet --disable-pip-version-check \
-    maturin==1.16.0 gymnasium==1.4.0 numpy==2.4.6 pytest==9.2.0
+    maturin==1.16.0 gymnasium==1.4.0 numpy==2.4.6 pytest==9.2.0 optuna==5.1.0
 
 # The build backend runs the `maturin` command: put the interpreter's
 # scripts folder (where pip put it) first on PATH.

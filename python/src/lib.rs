@@ -1270,8 +1270,72 @@ fn resolve_config(
     .to_toml())
 }
 
+/// A Python value of an override as TOML: bool, int, float or str.
+fn toml_value(key: &str, v: &Bound<'_, PyAny>) -> PyResult<toml::Value> {
+    if let Ok(b) = v.extract::<bool>() {
+        if v.is_instance_of::<pyo3::types::PyBool>() {
+            return Ok(toml::Value::Boolean(b));
+        }
+    }
+    if v.is_instance_of::<pyo3::types::PyInt>() {
+        return Ok(toml::Value::Integer(v.extract::<i64>()?));
+    }
+    if let Ok(f) = v.extract::<f64>() {
+        return Ok(toml::Value::Float(f));
+    }
+    if let Ok(s) = v.extract::<String>() {
+        return Ok(toml::Value::String(s));
+    }
+    Err(PyValueError::new_err(format!(
+        "override `{key}`: a bool, int, float or str, found {}",
+        v.get_type().name()?
+    )))
+}
+
+/// One trial, in-process with the GIL released: `preset` patched by the
+/// dotted `overrides` (`{"train.agent.tau": 0.01}`), trained on the
+/// kinematic environment from `seed`, the kept agent evaluated on
+/// `eval_episodes` seeds of its own task against Eq. 1. Returns `J_ratio`
+/// (mean `J / J_eq1`), `success_rate`, `episodes`, `train_episodes`,
+/// `train_wall_s`, `eval_wall_s`.
+#[pyfunction]
+#[pyo3(signature = (preset, overrides=None, seed=0, eval_episodes=10))]
+fn train_eval<'py>(
+    py: Python<'py>,
+    preset: &str,
+    overrides: Option<&Bound<'py, PyDict>>,
+    seed: u64,
+    eval_episodes: u64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let preset = parse_preset(preset)?;
+    let mut map = std::collections::BTreeMap::new();
+    if let Some(d) = overrides {
+        for (k, v) in d.iter() {
+            let key: String = k.extract()?;
+            map.insert(key.clone(), toml_value(&key, &v)?);
+        }
+    }
+    let (config, train_cfg) =
+        neuroretract::trial::resolve(preset, &map, "overrides").map_err(py_err)?;
+    let result = py
+        .detach(|| {
+            neuroretract::trial::train_and_evaluate(&config, &train_cfg, seed, eval_episodes)
+        })
+        .map_err(py_err)?
+        .1;
+    let d = PyDict::new(py);
+    d.set_item("J_ratio", result.j_ratio)?;
+    d.set_item("success_rate", result.success_rate)?;
+    d.set_item("episodes", result.episodes)?;
+    d.set_item("train_episodes", result.train_episodes)?;
+    d.set_item("train_wall_s", result.train_wall_s)?;
+    d.set_item("eval_wall_s", result.eval_wall_s)?;
+    Ok(d)
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(train_eval, m)?)?;
     m.add_class::<Core>()?;
     m.add_class::<VecCore>()?;
     m.add_function(wrap_pyfunction!(policy_actions, m)?)?;
