@@ -106,6 +106,19 @@ pub fn save_agent(agent: &Ddpg, path: &Path) -> Result<()> {
     crate::agent::checkpoint::save(agent, path).map_err(|e| write_error(path, e))
 }
 
+/// [`save_agent`] with the run's resolved configuration in the checkpoint's
+/// metadata (key `config`, the text of its `config.toml`).
+pub fn save_agent_with_config(
+    agent: &Ddpg,
+    config: &Config,
+    train_cfg: &TrainConfig,
+    path: &Path,
+) -> Result<()> {
+    let text = config_toml(config, train_cfg);
+    crate::agent::checkpoint::save_with_config(agent, Some(&text), path)
+        .map_err(|e| write_error(path, e))
+}
+
 fn write_error(path: &Path, e: impl std::fmt::Display) -> Error {
     Error::Write {
         path: path.display().to_string(),

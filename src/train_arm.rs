@@ -281,7 +281,7 @@ pub fn run(args: &TrainArmArgs) -> anyhow::Result<TrainArmReport> {
 
     let mut files = Vec::new();
     let agent_path = args.out.join("agent.safetensors");
-    run_dir::save_agent(&kept, &agent_path)?;
+    run_dir::save_agent_with_config(&kept, &config, &train_cfg, &agent_path)?;
     files.push(agent_path);
     files.push(run_dir::write_config(&args.out, &config, &train_cfg)?);
     let figure_base = recording

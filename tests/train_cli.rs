@@ -237,3 +237,34 @@ fn resume_never_replaces_an_agent_by_a_worse_one() {
         "the resumed run kept a worse agent: J {j_second:e} > {j_first:e}"
     );
 }
+
+#[test]
+fn the_checkpoint_records_the_runs_resolved_configuration() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let (code, _, err) = neuroretract(&[
+        "train",
+        "--preset",
+        "goal",
+        "--max-episodes",
+        "5",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let stored = neuroretract::agent::checkpoint::read_config(&out.join("agent.safetensors"))
+        .unwrap()
+        .expect("a config in the metadata");
+    assert_eq!(
+        stored,
+        std::fs::read_to_string(out.join("config.toml")).unwrap()
+    );
+    // It is a configuration the loader reads back as the same task.
+    let back = neuroretract::config::Config::parse(
+        &stored,
+        "metadata",
+        neuroretract::task::Preset::Variational,
+    )
+    .unwrap();
+    assert_eq!(back.preset, neuroretract::task::Preset::Goal);
+}

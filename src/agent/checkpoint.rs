@@ -129,6 +129,17 @@ fn networks(agent: &Ddpg) -> Vec<(&'static str, &[TensorSpec], &[Real])> {
 
 /// Saves every network of `agent` to `path` (atomically).
 pub fn save(agent: &Ddpg, path: &Path) -> Result<(), CheckpointError> {
+    save_with_config(agent, None, path)
+}
+
+/// [`save`], with the run's resolved configuration (its `config.toml`
+/// text) under the metadata key `config`, so the file alone says which task
+/// and settings it was trained with ([`read_config`]).
+pub fn save_with_config(
+    agent: &Ddpg,
+    config_toml: Option<&str>,
+    path: &Path,
+) -> Result<(), CheckpointError> {
     let mut blobs: Vec<(String, Vec<usize>, Vec<u8>)> = Vec::new();
     for (prefix, tensors, params) in networks(agent) {
         for t in tensors {
@@ -145,7 +156,11 @@ pub fn save(agent: &Ddpg, path: &Path) -> Result<(), CheckpointError> {
             TensorView::new(Dtype::F64, s.clone(), b).expect("shape matches byte length"),
         )
     });
-    let bytes = safetensors::serialize(views, Some(metadata(agent)))
+    let mut meta = metadata(agent);
+    if let Some(c) = config_toml {
+        meta.insert("config".into(), c.to_string());
+    }
+    let bytes = safetensors::serialize(views, Some(meta))
         .map_err(|e| e.to_string())
         .and_then(|b| deterministic_header(&b))
         .map_err(|reason| CheckpointError::Format {
@@ -269,6 +284,23 @@ fn fill(
         }
     }
     Ok(())
+}
+
+/// The resolved configuration a checkpoint was saved with (the metadata key
+/// `config`), if any.
+pub fn read_config(path: &Path) -> Result<Option<String>, CheckpointError> {
+    let bytes = fs::read(path).map_err(|source| CheckpointError::Io {
+        path: path.into(),
+        source,
+    })?;
+    let (_, meta) = SafeTensors::read_metadata(&bytes).map_err(|e| CheckpointError::Format {
+        path: path.into(),
+        reason: e.to_string(),
+    })?;
+    Ok(meta
+        .metadata()
+        .as_ref()
+        .and_then(|m| m.get("config").cloned()))
 }
 
 /// Loads every network of a checkpoint into `agent`, which must have the

@@ -440,7 +440,12 @@ fn train_and_evaluate(dir: &Path, job: &Job) -> Result<serde_json::Map<String, s
         crate::trial::train_and_evaluate(&config, &train_cfg, job.seed, job.eval_episodes)?;
     let run = dir.join("runs").join(job.index.to_string());
     run_dir::prepare(&run, true)?;
-    run_dir::save_agent(out.kept(), &run.join("agent.safetensors"))?;
+    run_dir::save_agent_with_config(
+        out.kept(),
+        &config,
+        &train_cfg,
+        &run.join("agent.safetensors"),
+    )?;
     run_dir::write_config(&run, &config, &train_cfg)?;
     run_dir::write_json(&run.join("summary.json"), &out.summary)?;
     match serde_json::to_value(&result) {

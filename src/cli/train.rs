@@ -60,6 +60,8 @@ pub struct TrainArgs {
 /// (temporary file, then rename), so a killed run leaves loadable files.
 struct Checkpoints {
     dir: PathBuf,
+    /// The run's resolved configuration, stored in every checkpoint.
+    config: (Config, TrainConfig),
     error: Option<Error>,
     curve: TrainingCurve,
     /// With `--spawn` or `--connect`: the recorder the curve streams to
@@ -71,7 +73,9 @@ struct Checkpoints {
 impl Checkpoints {
     fn keep(&mut self, agent: &Ddpg, name: &str) {
         if self.error.is_none() {
-            if let Err(e) = run_dir::save_agent(agent, &self.dir.join(name)) {
+            let (config, train_cfg) = &self.config;
+            let path = self.dir.join(name);
+            if let Err(e) = run_dir::save_agent_with_config(agent, config, train_cfg, &path) {
                 self.error = Some(e);
             }
         }
@@ -221,6 +225,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     };
     let mut checkpoints = Checkpoints {
         dir: args.out.clone(),
+        config: (config.clone(), train_cfg.clone()),
         error: None,
         curve: TrainingCurve::default(),
         live,
@@ -304,9 +309,11 @@ pub fn write(
     train_cfg: &TrainConfig,
     outcome: &crate::train::Outcome,
 ) -> anyhow::Result<()> {
-    run_dir::save_agent(outcome.kept(), &dir.join("agent.safetensors"))?;
+    let agent_path = dir.join("agent.safetensors");
+    run_dir::save_agent_with_config(outcome.kept(), config, train_cfg, &agent_path)?;
     if let Some(saved) = &outcome.saved {
-        run_dir::save_agent(saved, &dir.join("saved_agent.safetensors"))?;
+        let path = dir.join("saved_agent.safetensors");
+        run_dir::save_agent_with_config(saved, config, train_cfg, &path)?;
     }
     run_dir::write_config(dir, config, train_cfg)?;
     run_dir::write_json(&dir.join("summary.json"), &outcome.summary)?;
