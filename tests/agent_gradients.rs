@@ -40,8 +40,18 @@ fn numeric<F: FnMut(&[f64]) -> f64>(x: &mut [f64], i: usize, mut f: F) -> f64 {
 
 #[test]
 fn linear_layer_gradients_match_finite_differences() {
-    let mut rng = ChaCha8Rng::seed_from_u64(1);
-    let (b, n_in, n_out) = (7, 4, 3);
+    check_linear(7, 4, 3, 1);
+}
+
+#[test]
+fn wide_linear_layer_gradients_match_finite_differences_on_the_packed_kernel() {
+    // 16 or more inputs and outputs go through the packed gemm path.
+    assert!(24 >= Linear::PACKED_MIN && 20 >= Linear::PACKED_MIN);
+    check_linear(9, 24, 20, 11);
+}
+
+fn check_linear(b: usize, n_in: usize, n_out: usize, seed: u64) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let layer = Linear {
         n_in,
         n_out,
@@ -123,9 +133,25 @@ fn actor_tanh_scaled_gradients_match_finite_differences() {
 }
 
 #[test]
+fn wide_actor_gradients_match_finite_differences_on_the_packed_kernel() {
+    // The tuned 32-32 actor: its 32 x 32 layer is packed.
+    check_actor(ActorOutput::TanhScaled, vec![32, 32], 5);
+}
+
+#[test]
 fn critic_gradients_match_finite_differences_for_params_and_action() {
-    let mut rng = ChaCha8Rng::seed_from_u64(4);
-    let mut critic = Critic::new(2, &CriticArch { hidden: 10 }, &mut rng);
+    check_critic(10, 4);
+}
+
+#[test]
+fn wide_critic_gradients_match_finite_differences_on_the_packed_kernel() {
+    // The tuned critic: its 32 x 32 layers are packed.
+    check_critic(32, 6);
+}
+
+fn check_critic(hidden: usize, seed: u64) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut critic = Critic::new(2, &CriticArch { hidden }, &mut rng);
     let b = 16;
     let obs = random_matrix(&mut rng, b, 2, 0.0, 1.5);
     let mut act = random_matrix(&mut rng, b, 1, 0.0, 1.0);

@@ -36,14 +36,26 @@ fn within_limits(w: &ArmWorld) -> bool {
 
 #[test]
 fn start_pose_touches_the_fold_at_zero() {
-    let w = world();
+    let mut w = world();
     let s = w.sensing();
     // Settled under gravity: within a few micrometres of the IK pose.
     assert!(
         s.x_true_m.abs() < 1e-5 && s.lateral_m < 1e-5 && s.angle_error_rad < 1e-4,
         "{s:?}"
     );
-    assert!(s.fold_x_m.abs() < 1e-5, "{s:?}");
+    // Touching, not pressing: holding still for a step leaves the fold at
+    // rest and the contact force near 0 ...
+    let held = w.step_blade_velocity(0.0, &mut Ogden);
+    assert!(held.fold_x_m.abs() < 1e-5, "{held:?}");
+    assert!(held.force_true_n.abs() < 1e-3, "{held:?}");
+    // ... and the first advance carries the fold with the blade at once.
+    let pushed = w.step_blade_velocity(0.005, &mut Ogden);
+    assert!(pushed.x_true_m > 0.0, "{pushed:?}");
+    assert!(
+        (pushed.fold_x_m - pushed.x_true_m).abs() < 0.2 * pushed.x_true_m,
+        "the fold follows from the first step: {pushed:?}"
+    );
+    assert!(pushed.force_true_n > 0.0, "{pushed:?}");
 }
 
 #[test]

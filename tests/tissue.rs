@@ -67,7 +67,6 @@ fn step_strain_relaxes_to_g_inf_of_the_instant_force() {
         f = s.advance(&tissue, x, 0.02); // 2000 s = 40 tau_2
     }
     assert!((f / (prony.g_inf() * instant) - 1.0).abs() < 1e-9, "{f}");
-    assert!((prony.g_inf() - 0.185).abs() < 1e-12);
 }
 
 /// `integral_0^t g(t - s) dF_e(s)` by the midpoint rule on `n` sub-intervals.

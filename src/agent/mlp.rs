@@ -135,7 +135,7 @@ impl Linear {
     /// (matrixmultiply); narrower ones the column kernels below, which beat
     /// it there (measured: the seed's 10-wide networks update in 50 us
     /// instead of 59, the 32-wide ones are faster packed).
-    const PACKED_MIN: usize = 16;
+    pub const PACKED_MIN: usize = 16;
 
     fn packed(&self) -> bool {
         self.n_in >= Self::PACKED_MIN && self.n_out >= Self::PACKED_MIN
