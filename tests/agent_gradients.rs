@@ -46,7 +46,7 @@ fn linear_layer_gradients_match_finite_differences() {
 #[test]
 fn wide_linear_layer_gradients_match_finite_differences_on_the_packed_kernel() {
     // 16 or more inputs and outputs go through the packed gemm path.
-    assert!(24 >= Linear::PACKED_MIN && 20 >= Linear::PACKED_MIN);
+    const _: () = assert!(24 >= Linear::PACKED_MIN && 20 >= Linear::PACKED_MIN);
     check_linear(9, 24, 20, 11);
 }
 
