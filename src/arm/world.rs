@@ -258,9 +258,9 @@ pub struct ArmWorld {
     skull_collider: ColliderHandle,
     /// The first joint the controller held at its limit since the reset.
     limit_block: Option<JointLimitBlock>,
-    /// Every link collider but the blade's: sensors that detect the skull
-    /// and the fold, with their link's name.
-    link_colliders: Vec<(ColliderHandle, String)>,
+    /// Every link collision shape but the blade's, tested against the
+    /// skull and the fold at each control step ([`ArmWorld::link_collision`]).
+    link_colliders: Vec<LinkShape>,
     fold_rest: Isometry3<f64>,
     line: RetractionLine,
     q_start: Vec<f64>,
@@ -275,6 +275,18 @@ pub struct ArmWorld {
     time_s: f64,
     last: Sensing,
     rng: ChaCha8Rng,
+}
+
+/// A link's collision shape, tested against the skull and the fold.
+#[derive(Clone)]
+struct LinkShape {
+    link: String,
+    body: RigidBodyHandle,
+    shape: SharedShape,
+    /// The shape's pose in its body's frame.
+    relative: Pose,
+    /// False for the instrument (the blade's shaft): only the skull counts.
+    senses_fold: bool,
 }
 
 /// A joint the controller stopped at its position limit.
@@ -543,23 +555,20 @@ impl ArmWorld {
             for c in &h.colliders {
                 if name == BLADE_LINK && blade_collider.is_none() {
                     blade_collider = Some(c.handle);
-                } else if let Some(col) = physics.colliders.get_mut(c.handle) {
-                    // The links are solid to the skull and the fold: a sensor
-                    // that reports reaching them (a fault), never touching
-                    // each other or the blade's contact.
-                    col.set_sensor(true);
-                    let filter = if instrument.contains(&name) {
-                        SKULL_GROUP
-                    } else {
-                        FOLD_GROUP | SKULL_GROUP
-                    };
-                    col.set_collision_groups(InteractionGroups::new(
-                        LINK_GROUP,
-                        filter,
-                        InteractionTestMode::And,
-                    ));
-                    col.set_active_collision_types(ActiveCollisionTypes::all());
-                    link_colliders.push((c.handle, name.clone()));
+                } else if let Some(col) = physics.colliders.get(c.handle) {
+                    // The links are solid to the skull and the fold: reaching
+                    // them is a fault. Their shapes are tested once per
+                    // control step, outside the physics pipeline (as sensors
+                    // in it they cost 15% of an arm step), so they never
+                    // touch each other or the blade's contact.
+                    link_colliders.push(LinkShape {
+                        link: name.clone(),
+                        body: h.body,
+                        shape: col.shared_shape().clone(),
+                        relative: col.position_wrt_parent().copied().unwrap_or_default(),
+                        senses_fold: !instrument.contains(&name),
+                    });
+                    physics.remove_collider(c.handle);
                 }
             }
             link_bodies.push((name, h.body));
@@ -772,12 +781,28 @@ impl ArmWorld {
     /// `(link, "skull" | "fold")`. The blade's own contact is the fold's
     /// load, not a collision.
     pub fn link_collision(&self) -> Option<(String, &'static str)> {
-        let np = &self.physics.narrow_phase;
-        self.link_colliders.iter().find_map(|(c, link)| {
-            [(self.skull_collider, "skull"), (self.fold_collider, "fold")]
-                .into_iter()
-                .find(|(other, _)| np.intersection_pair(*c, *other) == Some(true))
-                .map(|(_, what)| (link.clone(), what))
+        let obstacle = |h: ColliderHandle| self.physics.colliders.get(h);
+        let skull = obstacle(self.skull_collider)?;
+        let fold = obstacle(self.fold_collider)?;
+        self.link_colliders.iter().find_map(|l| {
+            let body = self.physics.bodies.get(l.body)?;
+            let pose = *body.position() * l.relative;
+            let hits = |c: &Collider| {
+                rapier3d::parry::query::intersection_test(
+                    &pose,
+                    l.shape.as_ref(),
+                    c.position(),
+                    c.shape(),
+                )
+                .is_ok_and(|r| r.intersecting)
+            };
+            if hits(skull) {
+                Some((l.link.clone(), "skull"))
+            } else if l.senses_fold && hits(fold) {
+                Some((l.link.clone(), "fold"))
+            } else {
+                None
+            }
         })
     }
 
@@ -917,7 +942,8 @@ impl ArmWorld {
         let mut step_peak_pa = 0.0_f64;
         let mut touching = guard.is_some_and(|g| contact_pa > 0.01 * g.stop_pressure_pa);
         for _ in 0..self.params.substeps {
-            let st = self.chain_state();
+            let q = self.joint_state().0;
+            let st = self.model.chain.evaluate(&q);
             let x = self.line.displacement_m(&st.tool_point);
             let lead = self.params.control.max_lead_m;
             if let Some(g) = guard {
@@ -967,7 +993,6 @@ impl ArmWorld {
                 // that slowed down past it back (that would be closing again).
                 self.x_ref_m = self.x_ref_m.min(x_cap.max(x));
             }
-            let q = self.joint_state().0;
             let command = resolved_rate(
                 &st,
                 &q,
