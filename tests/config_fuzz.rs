@@ -7,7 +7,8 @@
 //! kinematic environment, and a two-episode training run. Nothing may panic
 //! or hang, and an accepted configuration must give finite costs.
 
-use std::sync::mpsc;
+mod common;
+
 use std::time::Duration;
 
 use neuroretract::config::Config;
@@ -130,24 +131,6 @@ fn run_train_case(train_table: toml::Value, preset: Preset) -> Outcome {
     Outcome::Ran
 }
 
-fn guarded(f: impl FnOnce() -> Outcome + Send + 'static) -> Result<Outcome, String> {
-    let (tx, rx) = mpsc::channel();
-    std::thread::spawn(move || {
-        let _ = tx.send(std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)));
-    });
-    match rx.recv_timeout(CASE_TIMEOUT) {
-        Ok(Ok(o)) => Ok(o),
-        Ok(Err(p)) => Err(format!(
-            "panicked: {}",
-            p.downcast_ref::<String>()
-                .cloned()
-                .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
-                .unwrap_or_default()
-        )),
-        Err(_) => Err(format!("no answer within {CASE_TIMEOUT:?} (a hang)")),
-    }
-}
-
 #[test]
 fn a_thousand_mutated_configs_never_panic_or_hang() {
     let presets = [
@@ -169,7 +152,9 @@ fn a_thousand_mutated_configs_never_panic_or_hang() {
                 set(&mut v, path, r.clone());
                 let text = toml::to_string(&v).expect("serialises");
                 cases += 1;
-                match guarded(move || run_task_case(text, preset)) {
+                match common::guarded(CASE_TIMEOUT, move || run_task_case(text, preset))
+                    .map(|(o, _)| o)
+                {
                     Ok(Outcome::Rejected) => rejected += 1,
                     Ok(Outcome::Ran) => ran += 1,
                     Ok(Outcome::Bad(why)) => {
@@ -187,7 +172,9 @@ fn a_thousand_mutated_configs_never_panic_or_hang() {
                 let mut v = train_base.clone();
                 set(&mut v, path, r.clone());
                 cases += 1;
-                match guarded(move || run_train_case(v, preset)) {
+                match common::guarded(CASE_TIMEOUT, move || run_train_case(v, preset))
+                    .map(|(o, _)| o)
+                {
                     Ok(Outcome::Rejected) => rejected += 1,
                     Ok(Outcome::Ran) => ran += 1,
                     Ok(Outcome::Bad(why)) => {

@@ -9,8 +9,7 @@
 mod common;
 
 use std::path::Path;
-use std::sync::mpsc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use neuroretract::arm::{ArmError, ArmModel, ArmParams, ArmWorld, NoTissue, DEFAULT_URDF};
 
@@ -118,27 +117,6 @@ fn run_case(text: &str) -> Outcome {
     Outcome::Ran
 }
 
-/// Run a case on its own thread: its outcome, or `Err` for a panic or a hang.
-fn guarded(text: String) -> Result<(Outcome, Duration), String> {
-    let (tx, rx) = mpsc::channel();
-    let t0 = Instant::now();
-    std::thread::spawn(move || {
-        let r = std::panic::catch_unwind(|| run_case(&text));
-        let _ = tx.send(r);
-    });
-    match rx.recv_timeout(CASE_TIMEOUT) {
-        Ok(Ok(o)) => Ok((o, t0.elapsed())),
-        Ok(Err(p)) => Err(format!(
-            "panicked: {}",
-            p.downcast_ref::<String>()
-                .cloned()
-                .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
-                .unwrap_or_default()
-        )),
-        Err(_) => Err(format!("no answer within {CASE_TIMEOUT:?} (a hang)")),
-    }
-}
-
 #[test]
 fn a_thousand_mutations_of_the_shipped_urdf_never_panic_or_hang() {
     let cases = mutations(DEFAULT_URDF);
@@ -148,7 +126,10 @@ fn a_thousand_mutations_of_the_shipped_urdf_never_panic_or_hang() {
     let mut slowest = Duration::ZERO;
     let mut world_examples = Vec::new();
     for (label, text) in &cases {
-        match guarded(text.clone()) {
+        match common::guarded(CASE_TIMEOUT, {
+            let text = text.clone();
+            move || run_case(&text)
+        }) {
             Ok((o, dt)) => {
                 slowest = slowest.max(dt);
                 match o {

@@ -182,3 +182,27 @@ pub fn assert_bad_input<A: AsRef<str>, N: AsRef<str>>(cases: &[(Vec<A>, Vec<N>)]
         }
     }
 }
+
+/// Run `f` on its own thread: its value and wall time, or `Err` naming a
+/// panic or a hang (no answer within `timeout`). For the fuzz tests.
+pub fn guarded<T: Send + 'static>(
+    timeout: std::time::Duration,
+    f: impl FnOnce() -> T + Send + 'static,
+) -> Result<(T, std::time::Duration), String> {
+    let (tx, rx) = std::sync::mpsc::channel();
+    let t0 = std::time::Instant::now();
+    std::thread::spawn(move || {
+        let _ = tx.send(std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)));
+    });
+    match rx.recv_timeout(timeout) {
+        Ok(Ok(v)) => Ok((v, t0.elapsed())),
+        Ok(Err(p)) => Err(format!(
+            "panicked: {}",
+            p.downcast_ref::<String>()
+                .cloned()
+                .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
+                .unwrap_or_default()
+        )),
+        Err(_) => Err(format!("no answer within {timeout:?} (a hang)")),
+    }
+}
