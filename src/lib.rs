@@ -19,6 +19,7 @@ pub mod tissue;
 pub mod train;
 #[cfg(feature = "rerun")]
 pub mod train_arm;
+pub mod train_state;
 pub mod trial;
 
 pub use error::{Error, Result};

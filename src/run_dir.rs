@@ -23,6 +23,7 @@ use serde::Serialize;
 use crate::agent::Ddpg;
 use crate::config::Config;
 use crate::error::{Error, Result};
+use crate::record::TrainingPoint;
 use crate::train::{EpisodeLog, EvalLog, Observer, TrainConfig};
 
 /// Files whose presence marks a folder as holding a run.
@@ -185,6 +186,50 @@ impl ProgressLog {
             offset: 0,
             error: None,
         })
+    }
+
+    /// The log of a run resumed exactly in place after `episodes` episodes:
+    /// the lines of later episodes (written by the killed run after its
+    /// last checkpoint) are dropped, since the resumed run writes them again;
+    /// the curve points the kept lines hold are returned. A missing log
+    /// starts empty.
+    pub fn resume(dir: &Path, episodes: usize) -> Result<(Self, Vec<TrainingPoint>)> {
+        let path = dir.join(PROGRESS_LOG);
+        let text = match fs::read_to_string(&path) {
+            Ok(t) => t,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => String::new(),
+            Err(e) => return Err(write_error(&path, e)),
+        };
+        let mut kept = String::new();
+        let mut points: Vec<TrainingPoint> = Vec::new();
+        for line in text.lines() {
+            // A line cut short by the kill does not parse: dropped.
+            let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else {
+                continue;
+            };
+            let Some(episode) = v["episode"].as_u64().filter(|&e| e < episodes as u64) else {
+                continue;
+            };
+            kept.push_str(line);
+            kept.push('\n');
+            match v["event"].as_str() {
+                Some("episode") => points.push(TrainingPoint {
+                    episode,
+                    episode_reward: v["reward"].as_f64().unwrap_or(f64::NAN),
+                    average_reward: v["average_reward"].as_f64().unwrap_or(f64::NAN),
+                    eval_j_ratio: None,
+                    critic_loss: v["critic_loss"].as_f64(),
+                }),
+                Some("eval") => {
+                    if let Some(p) = points.last_mut().filter(|p| p.episode == episode) {
+                        p.eval_j_ratio = v["J_ratio"].as_f64();
+                    }
+                }
+                _ => {}
+            }
+        }
+        write_atomic(&path, kept.as_bytes())?;
+        Ok((Self::create(dir, true)?, points))
     }
 
     /// Shift the episode numbers of what follows by `offset`.

@@ -421,8 +421,10 @@ pub trait Observer {
     fn on_eval(&mut self, _log: &EvalLog) {}
     /// A new best agent by evaluation (the one `Outcome::kept` returns).
     fn on_best(&mut self, _agent: &Ddpg, _log: &EvalLog) {}
-    /// Every `checkpoint_every_episodes` episodes: the agent as it is.
-    fn on_checkpoint(&mut self, _agent: &Ddpg, _episodes: usize) {}
+    /// Every `checkpoint_every_episodes` episodes (unless training stops
+    /// there): the whole loop state, which [`train_resumed`] continues
+    /// exactly.
+    fn on_checkpoint(&mut self, _state: &TrainState) {}
 }
 
 impl<T: Observer + ?Sized> Observer for &mut T {
@@ -435,8 +437,8 @@ impl<T: Observer + ?Sized> Observer for &mut T {
     fn on_best(&mut self, agent: &Ddpg, log: &EvalLog) {
         (**self).on_best(agent, log);
     }
-    fn on_checkpoint(&mut self, agent: &Ddpg, episodes: usize) {
-        (**self).on_checkpoint(agent, episodes);
+    fn on_checkpoint(&mut self, state: &TrainState) {
+        (**self).on_checkpoint(state);
     }
 }
 
@@ -488,9 +490,9 @@ impl<A: Observer, B: Observer> Observer for (A, B) {
         self.0.on_best(agent, log);
         self.1.on_best(agent, log);
     }
-    fn on_checkpoint(&mut self, agent: &Ddpg, episodes: usize) {
-        self.0.on_checkpoint(agent, episodes);
-        self.1.on_checkpoint(agent, episodes);
+    fn on_checkpoint(&mut self, state: &TrainState) {
+        self.0.on_checkpoint(state);
+        self.1.on_checkpoint(state);
     }
 }
 
@@ -679,7 +681,86 @@ pub fn evaluate_against<E: Env + ?Sized>(
 /// Widest hidden layer a `[train]` table may ask for.
 pub const MAX_HIDDEN_UNITS: usize = 4096;
 
-/// Train a fresh agent (or continue `resume`) on `env`, all randomness from `seed`.
+/// Everything the training loop's future depends on, between two
+/// episodes: the agent with its optimiser moments, the replay buffer, the
+/// noise process, the random stream, the counters and the best agents so
+/// far. A run resumed from a saved state ([`train_resumed`]) ends
+/// bit-identical to the uninterrupted run, wall times aside
+/// (`crate::train_state` writes and reads it).
+#[derive(Clone, Debug)]
+pub struct TrainState {
+    /// The agent being trained.
+    pub agent: Ddpg,
+    /// Stored transitions.
+    pub replay: ReplayBuffer,
+    /// Exploration noise with its state.
+    pub noise: Noise,
+    /// The one random stream: episode seeds, warm-up actions, noise, batches.
+    pub rng: ChaCha8Rng,
+    /// The last `score_window` episode rewards.
+    pub window: VecDeque<f64>,
+    /// Episodes finished.
+    pub episodes: usize,
+    /// Environment steps taken.
+    pub env_steps: u64,
+    /// Best exploring episode reward, and its episode.
+    pub best_reward: f64,
+    /// Episode of `best_reward`.
+    pub best_episode: usize,
+    /// The agent of the best successful evaluation.
+    pub best: Option<Ddpg>,
+    /// Its `J/J_eq1` (infinite before one).
+    pub best_ratio: f64,
+    /// Its evaluation.
+    pub best_eval: Option<EvalLog>,
+    /// The agent kept by the save criterion, and its episode reward.
+    pub saved: Option<Ddpg>,
+    /// Episode reward of `saved`.
+    pub saved_reward: Option<f64>,
+    /// Wall time to the first evaluation that met `stop_eval_j_ratio`, s.
+    pub wall_s_to_target: Option<f64>,
+    /// Last windowed average reward.
+    pub average: f64,
+    /// Episodes ended by a physics fault.
+    pub faulted_episodes: usize,
+    /// Evaluations in a row without a new best.
+    pub stale_evals: usize,
+    /// Wall time spent training before this state, s.
+    pub wall_s: f64,
+}
+
+impl TrainState {
+    /// The state before the first episode: a fresh agent drawn from `seed`
+    /// (or `agent`, continued), an empty buffer.
+    pub fn new(obs_dim: usize, cfg: &TrainConfig, seed: u64, agent: Option<Ddpg>) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let agent = agent.unwrap_or_else(|| Ddpg::new(obs_dim, cfg.agent.clone(), &mut rng));
+        Self {
+            agent,
+            replay: ReplayBuffer::new(cfg.replay_capacity, obs_dim),
+            noise: Noise::new(cfg.noise.clone()),
+            rng,
+            window: VecDeque::with_capacity(cfg.score_window.max(1)),
+            episodes: 0,
+            env_steps: 0,
+            best_reward: f64::NEG_INFINITY,
+            best_episode: 0,
+            best: None,
+            best_ratio: f64::INFINITY,
+            best_eval: None,
+            saved: None,
+            saved_reward: None,
+            wall_s_to_target: None,
+            average: f64::NEG_INFINITY,
+            faulted_episodes: 0,
+            stale_evals: 0,
+            wall_s: 0.0,
+        }
+    }
+}
+
+/// Train a fresh agent (or continue `resume`'s weights, scored first) on
+/// `env`, all randomness from `seed`.
 pub fn train<E: Env + ?Sized>(
     env: &mut E,
     cfg: &TrainConfig,
@@ -687,39 +768,24 @@ pub fn train<E: Env + ?Sized>(
     resume: Option<Ddpg>,
     observer: &mut dyn Observer,
 ) -> Outcome {
-    let start = Instant::now();
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let obs_dim = env.obs_dim();
-    let task = env.task().clone();
-    let ts = task.ts_s;
     let resumed = resume.is_some();
-    let mut agent = resume.unwrap_or_else(|| Ddpg::new(obs_dim, cfg.agent.clone(), &mut rng));
-    let mut replay = ReplayBuffer::new(cfg.replay_capacity, obs_dim);
-    let mut batch = Batch::new(cfg.agent.batch_size, obs_dim);
-    let mut noise = Noise::new(cfg.noise.clone());
-    let mut window: VecDeque<f64> = VecDeque::with_capacity(cfg.score_window.max(1));
-    // Eq. 1 on the evaluation episodes, from the first evaluation on.
-    let mut eq1_runs: Option<Vec<crate::control::Rollout>> = None;
-    let (mut env_steps, mut best_reward, mut best_episode) = (0u64, f64::NEG_INFINITY, 0);
-    let (mut best, mut best_ratio, mut best_eval) = (None, f64::INFINITY, None);
-    let (mut saved, mut saved_reward) = (None::<Ddpg>, None::<f64>);
-    let mut wall_s_to_target = None;
-    let mut stopped_by = StopReason::MaxEpisodes;
-    let mut episodes = 0;
-    let mut average = f64::NEG_INFINITY;
-    let mut faulted_episodes = 0;
-    let mut stale_evals = 0;
+    let mut state = TrainState::new(env.obs_dim(), cfg, seed, resume);
+    let start = Instant::now();
     // A resumed agent is scored first: training keeps it unless it beats
     // it, so `--resume` never replaces an agent by a worse one.
     if resumed && cfg.eval_every_episodes > 0 {
-        let reference = eq1_runs
-            .get_or_insert_with(|| eq1_reference(&mut *env, &cfg.eval_targets_m, cfg.eval_seeds));
-        let (j, j_eq1, j_ratio, success, x_end) =
-            evaluate_against(env, &agent, &cfg.eval_targets_m, cfg.eval_seeds, reference);
+        let reference = eq1_reference(&mut *env, &cfg.eval_targets_m, cfg.eval_seeds);
+        let (j, j_eq1, j_ratio, success, x_end) = evaluate_against(
+            env,
+            &state.agent,
+            &cfg.eval_targets_m,
+            cfg.eval_seeds,
+            &reference,
+        );
         if success {
-            best_ratio = j_ratio;
-            best = Some(agent.clone());
-            best_eval = Some(EvalLog {
+            state.best_ratio = j_ratio;
+            state.best = Some(state.agent.clone());
+            state.best_eval = Some(EvalLog {
                 episode: 0,
                 env_steps: 0,
                 j,
@@ -732,19 +798,40 @@ pub fn train<E: Env + ?Sized>(
             });
         }
     }
+    state.wall_s = start.elapsed().as_secs_f64();
+    train_resumed(env, cfg, state, observer)
+}
 
-    'episodes: for episode in 0..cfg.max_episodes {
-        let mut obs = env.reset(rng.random());
-        noise.reset();
+/// Continue training from `state` (a fresh one, or one the observer's
+/// [`Observer::on_checkpoint`] was handed) until a stop criterion.
+pub fn train_resumed<E: Env + ?Sized>(
+    env: &mut E,
+    cfg: &TrainConfig,
+    state: TrainState,
+    observer: &mut dyn Observer,
+) -> Outcome {
+    let start = Instant::now();
+    let mut s = state;
+    let wall0 = s.wall_s;
+    let elapsed = |start: &Instant| wall0 + start.elapsed().as_secs_f64();
+    let task = env.task().clone();
+    let ts = task.ts_s;
+    let mut batch = Batch::new(cfg.agent.batch_size, env.obs_dim());
+    // Eq. 1 on the evaluation episodes, from the first evaluation on.
+    let mut eq1_runs: Option<Vec<crate::control::Rollout>> = None;
+    let mut stopped_by = StopReason::MaxEpisodes;
+    'episodes: for episode in s.episodes..cfg.max_episodes {
+        let mut obs = env.reset(s.rng.random());
+        s.noise.reset();
         let (mut ep_reward, mut steps, mut loss_sum, mut n_updates) = (0.0, 0, 0.0, 0);
         let (mut actor_loss_sum, mut n_actor) = (0.0, 0);
         let mut faulted = false;
         for _ in 0..cfg.max_steps_per_episode {
             // Collect: random during warm-up, then the actor plus noise.
-            let a = if (env_steps as usize) < cfg.warmup_steps && !cfg.warmup_with_policy {
-                rng.random::<f64>()
+            let a = if (s.env_steps as usize) < cfg.warmup_steps && !cfg.warmup_with_policy {
+                s.rng.random::<f64>()
             } else {
-                (agent.act(obs.features()) + noise.sample(&mut rng, ts)).clamp(0.0, 1.0)
+                (s.agent.act(obs.features()) + s.noise.sample(&mut s.rng, ts)).clamp(0.0, 1.0)
             };
             let step = env.step(task.speed_of_action(a, obs.x_m, obs.x_d_m));
             if step
@@ -754,25 +841,25 @@ pub fn train<E: Env + ?Sized>(
                 .is_some_and(crate::env::Fault::ends_episode)
             {
                 faulted = true;
-                env_steps += 1;
+                s.env_steps += 1;
                 break;
             }
             // Store; only termination masks the bootstrap.
-            replay.push(
+            s.replay.push(
                 obs.features(),
                 a,
                 step.reward,
                 step.obs.features(),
                 step.terminated,
             );
-            env_steps += 1;
+            s.env_steps += 1;
             steps += 1;
             ep_reward += step.reward;
             // Sample and update: critic, (delayed) actor, soft targets.
-            if replay.len() >= cfg.agent.batch_size && env_steps as usize >= cfg.warmup_steps {
+            if s.replay.len() >= cfg.agent.batch_size && s.env_steps as usize >= cfg.warmup_steps {
                 for _ in 0..cfg.updates_per_step {
-                    replay.sample_into(&mut rng, &mut batch);
-                    let stats = agent.update(&batch, &mut rng);
+                    s.replay.sample_into(&mut s.rng, &mut batch);
+                    let stats = s.agent.update(&batch, &mut s.rng);
                     loss_sum += stats.critic_loss;
                     n_updates += 1;
                     if let Some(a) = stats.actor_loss {
@@ -786,117 +873,131 @@ pub fn train<E: Env + ?Sized>(
                 break;
             }
         }
-        episodes = episode + 1;
+        s.episodes = episode + 1;
         if faulted {
-            faulted_episodes += 1;
-            continue 'episodes;
-        }
-
-        // Log: Table 3's windowed average, save criterion.
-        if window.len() == cfg.score_window.max(1) {
-            window.pop_front();
-        }
-        window.push_back(ep_reward);
-        average = window.iter().sum::<f64>() / window.len() as f64;
-        if ep_reward > best_reward {
-            (best_reward, best_episode) = (ep_reward, episode);
-        }
-        if let Some(threshold) = cfg.save_episode_reward {
-            if ep_reward >= threshold && saved_reward.is_none_or(|s| ep_reward > s) {
-                saved = Some(agent.clone());
-                saved_reward = Some(ep_reward);
+            s.faulted_episodes += 1;
+        } else {
+            // Log: Table 3's windowed average, save criterion.
+            if s.window.len() == cfg.score_window.max(1) {
+                s.window.pop_front();
             }
-        }
-        observer.on_episode(&EpisodeLog {
-            episode,
-            env_steps,
-            reward: ep_reward,
-            average_reward: average,
-            steps,
-            critic_loss: (n_updates > 0).then(|| loss_sum / n_updates as f64),
-            actor_loss: (n_actor > 0).then(|| actor_loss_sum / n_actor as f64),
-            mean_q: (n_actor > 0).then(|| -actor_loss_sum / n_actor as f64),
-            gradient_steps: agent.gradient_steps,
-            wall_s: start.elapsed().as_secs_f64(),
-        });
-
-        // Evaluate greedily on the true cost; keep the best agent.
-        let mut target_met = false;
-        if cfg.eval_every_episodes > 0 && (episode + 1) % cfg.eval_every_episodes == 0 {
-            let reference = eq1_runs.get_or_insert_with(|| {
-                eq1_reference(&mut *env, &cfg.eval_targets_m, cfg.eval_seeds)
-            });
-            let (j, j_eq1, j_ratio, success, x_end) =
-                evaluate_against(env, &agent, &cfg.eval_targets_m, cfg.eval_seeds, reference);
-            let is_best = success && j_ratio < best_ratio;
-            let log = EvalLog {
+            s.window.push_back(ep_reward);
+            s.average = s.window.iter().sum::<f64>() / s.window.len() as f64;
+            if ep_reward > s.best_reward {
+                (s.best_reward, s.best_episode) = (ep_reward, episode);
+            }
+            if let Some(threshold) = cfg.save_episode_reward {
+                if ep_reward >= threshold && s.saved_reward.is_none_or(|r| ep_reward > r) {
+                    s.saved = Some(s.agent.clone());
+                    s.saved_reward = Some(ep_reward);
+                }
+            }
+            observer.on_episode(&EpisodeLog {
                 episode,
-                env_steps,
-                j,
-                j_eq1,
-                j_ratio,
-                success,
-                x_end,
-                wall_s: start.elapsed().as_secs_f64(),
-                best: is_best,
+                env_steps: s.env_steps,
+                reward: ep_reward,
+                average_reward: s.average,
+                steps,
+                critic_loss: (n_updates > 0).then(|| loss_sum / n_updates as f64),
+                actor_loss: (n_actor > 0).then(|| actor_loss_sum / n_actor as f64),
+                mean_q: (n_actor > 0).then(|| -actor_loss_sum / n_actor as f64),
+                gradient_steps: s.agent.gradient_steps,
+                wall_s: elapsed(&start),
+            });
+
+            // Evaluate greedily on the true cost; keep the best agent.
+            let mut target_met = false;
+            if cfg.eval_every_episodes > 0 && (episode + 1) % cfg.eval_every_episodes == 0 {
+                let reference = eq1_runs.get_or_insert_with(|| {
+                    eq1_reference(&mut *env, &cfg.eval_targets_m, cfg.eval_seeds)
+                });
+                let (j, j_eq1, j_ratio, success, x_end) = evaluate_against(
+                    env,
+                    &s.agent,
+                    &cfg.eval_targets_m,
+                    cfg.eval_seeds,
+                    reference,
+                );
+                let is_best = success && j_ratio < s.best_ratio;
+                let log = EvalLog {
+                    episode,
+                    env_steps: s.env_steps,
+                    j,
+                    j_eq1,
+                    j_ratio,
+                    success,
+                    x_end,
+                    wall_s: elapsed(&start),
+                    best: is_best,
+                };
+                observer.on_eval(&log);
+                s.stale_evals = if is_best { 0 } else { s.stale_evals + 1 };
+                if is_best {
+                    observer.on_best(&s.agent, &log);
+                    s.best_ratio = j_ratio;
+                    s.best = Some(s.agent.clone());
+                    s.best_eval = Some(log.clone());
+                }
+                target_met = success && cfg.stop_eval_j_ratio.is_some_and(|t| j_ratio <= t);
+                if target_met && s.wall_s_to_target.is_none() {
+                    s.wall_s_to_target = Some(log.wall_s);
+                }
+            }
+
+            // Stop criteria.
+            let stop = if target_met {
+                Some(StopReason::EvalJRatio)
+            } else if cfg.stop_average_reward.is_some_and(|t| s.average >= t) {
+                Some(StopReason::AverageReward)
+            } else if s.best.is_some()
+                && cfg
+                    .stop_after_stale_evals
+                    .is_some_and(|n| s.stale_evals >= n)
+            {
+                Some(StopReason::StaleEvals)
+            } else {
+                None
             };
-            observer.on_eval(&log);
-            stale_evals = if is_best { 0 } else { stale_evals + 1 };
-            if is_best {
-                observer.on_best(&agent, &log);
-                best_ratio = j_ratio;
-                best = Some(agent.clone());
-                best_eval = Some(log.clone());
-            }
-            target_met = success && cfg.stop_eval_j_ratio.is_some_and(|t| j_ratio <= t);
-            if target_met && wall_s_to_target.is_none() {
-                wall_s_to_target = Some(log.wall_s);
+            if let Some(reason) = stop {
+                stopped_by = reason;
+                break 'episodes;
             }
         }
-
-        if cfg.checkpoint_every_episodes > 0 && episodes % cfg.checkpoint_every_episodes == 0 {
-            observer.on_checkpoint(&agent, episodes);
-        }
-
-        // Stop criteria.
-        if target_met {
-            stopped_by = StopReason::EvalJRatio;
-            break 'episodes;
-        }
-        if cfg.stop_average_reward.is_some_and(|t| average >= t) {
-            stopped_by = StopReason::AverageReward;
-            break 'episodes;
-        }
-        if best.is_some() && cfg.stop_after_stale_evals.is_some_and(|n| stale_evals >= n) {
-            stopped_by = StopReason::StaleEvals;
-            break 'episodes;
-        }
-        if cfg.max_env_steps.is_some_and(|m| env_steps >= m) {
+        if cfg.max_env_steps.is_some_and(|m| s.env_steps >= m) {
             stopped_by = StopReason::MaxEnvSteps;
             break 'episodes;
         }
+        // A checkpoint is a state training goes on from: after the stop
+        // criteria, so a resumed run never re-runs a finished one.
+        if cfg.checkpoint_every_episodes > 0
+            && s.episodes.is_multiple_of(cfg.checkpoint_every_episodes)
+            && s.episodes < cfg.max_episodes
+        {
+            s.wall_s = elapsed(&start);
+            observer.on_checkpoint(&s);
+        }
     }
 
-    let wall_s = start.elapsed().as_secs_f64();
+    let wall_s = elapsed(&start);
     let summary = Summary {
-        episodes,
-        env_steps,
-        gradient_steps: agent.gradient_steps,
+        episodes: s.episodes,
+        env_steps: s.env_steps,
+        gradient_steps: s.agent.gradient_steps,
         wall_s,
-        env_steps_per_s: env_steps as f64 / wall_s.max(1e-9),
-        best_episode_reward: best_reward,
-        best_episode,
-        final_average_reward: average,
+        env_steps_per_s: s.env_steps as f64 / wall_s.max(1e-9),
+        best_episode_reward: s.best_reward,
+        best_episode: s.best_episode,
+        final_average_reward: s.average,
         stopped_by,
-        eval: best_eval,
-        wall_s_to_target,
-        saved_episode_reward: saved_reward,
-        faulted_episodes,
+        eval: s.best_eval,
+        wall_s_to_target: s.wall_s_to_target,
+        saved_episode_reward: s.saved_reward,
+        faulted_episodes: s.faulted_episodes,
     };
     Outcome {
-        last: agent,
-        best,
-        saved,
+        last: s.agent,
+        best: s.best,
+        saved: s.saved,
         summary,
     }
 }

@@ -1,5 +1,6 @@
 //! Crash safety: a training killed with SIGKILL at a random moment leaves
-//! its checkpoints loadable, and `--resume` continues from them.
+//! its checkpoints loadable, and `--resume` continues from the last one to
+//! the very end the uninterrupted run reaches.
 
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -25,30 +26,79 @@ fn wait_for(path: &Path, timeout: Duration) -> bool {
     false
 }
 
+/// A run folder's results without wall times: the kept agent's bytes,
+/// `summary.json` and every line of `progress.jsonl`.
+fn results(dir: &Path) -> (Vec<u8>, serde_json::Value, Vec<serde_json::Value>) {
+    let strip = |mut v: serde_json::Value| {
+        if let Some(m) = v.as_object_mut() {
+            for k in ["wall_s", "env_steps_per_s", "wall_s_to_target"] {
+                m.remove(k);
+            }
+            if let Some(e) = m.get_mut("eval").and_then(|e| e.as_object_mut()) {
+                e.remove("wall_s");
+            }
+        }
+        v
+    };
+    let summary =
+        serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
+    let log = std::fs::read_to_string(dir.join("progress.jsonl")).unwrap();
+    (
+        std::fs::read(dir.join("agent.safetensors")).unwrap(),
+        strip(summary),
+        log.lines()
+            .map(|l| strip(serde_json::from_str(l).unwrap()))
+            .collect(),
+    )
+}
+
 #[test]
-fn sigkill_leaves_loadable_checkpoints_and_resume_continues() {
+fn sigkill_at_a_random_moment_then_resume_ends_bit_identical() {
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("run");
     // Checkpoint every episode and evaluate often, so the kill lands among
-    // checkpoint writes; never stop on the evaluation criterion.
+    // checkpoint writes; a fixed budget, no early stop.
     let config = dir.path().join("train.toml");
     std::fs::write(
         &config,
-        "[train]\ncheckpoint_every_episodes = 1\neval_every_episodes = 2\nmax_episodes = 100000\nwarmup_steps = 200\nstop_eval_j_ratio = 0.5\n",
+        "[train]\ncheckpoint_every_episodes = 1\neval_every_episodes = 2\nmax_episodes = 150\n\
+         warmup_steps = 200\nstop_eval_j_ratio = 0.5\nstop_after_stale_evals = 1000\n",
     )
     .unwrap();
+    let train = |out: &Path| {
+        let mut c = bin();
+        c.args([
+            "train",
+            "--preset",
+            "variational",
+            "--seed",
+            "5",
+            "--config",
+        ])
+        .arg(&config)
+        .arg("--out")
+        .arg(out);
+        c
+    };
+    let reference_dir = dir.path().join("reference");
+    let t0 = Instant::now();
+    let status = train(&reference_dir)
+        .stdout(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let run_time = t0.elapsed();
+    let reference = results(&reference_dir);
+
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(
         std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
             .map_or(0, |d| d.as_nanos() as u64),
     );
+    let out = dir.path().join("run");
+    let mut resumed_rounds = 0;
     for round in 0..3 {
         let _ = std::fs::remove_dir_all(&out);
-        let mut child = bin()
-            .args(["train", "--preset", "variational", "--config"])
-            .arg(&config)
-            .arg("--out")
-            .arg(&out)
+        let mut child = train(&out)
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
@@ -58,7 +108,13 @@ fn sigkill_leaves_loadable_checkpoints_and_resume_continues() {
             wait_for(&last, Duration::from_secs(120)),
             "round {round}: no checkpoint appeared"
         );
-        std::thread::sleep(Duration::from_millis(rng.random_range(0..400)));
+        // Anywhere in the first two thirds of the run.
+        let ms = rng.random_range(0..(run_time.as_millis() as u64 * 2 / 3).max(1));
+        std::thread::sleep(Duration::from_millis(ms));
+        if child.try_wait().unwrap().is_some() {
+            // Finished before the kill: nothing to resume this round.
+            continue;
+        }
         child.kill().expect("SIGKILL");
         let status = child.wait().unwrap();
         assert!(!status.success(), "killed, not finished");
@@ -71,23 +127,79 @@ fn sigkill_leaves_loadable_checkpoints_and_resume_continues() {
                 load_actor(&p).unwrap_or_else(|e| panic!("round {round}: {name}: {e}"));
             }
         }
-        let resumed = bin()
-            .args(["train", "--preset", "variational", "--config"])
-            .arg(&config)
-            .args(["--max-episodes", "3", "--resume"])
-            .arg(&out)
-            .arg("--out")
-            .arg(&out)
-            .output()
-            .unwrap();
+        let resumed = train(&out).arg("--resume").arg(&out).output().unwrap();
+        let stderr = String::from_utf8_lossy(&resumed.stderr);
         assert!(
             resumed.status.success(),
-            "round {round}: resume failed: {}",
-            String::from_utf8_lossy(&resumed.stderr)
+            "round {round}: resume failed: {stderr}"
         );
-        let summary: serde_json::Value =
-            serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
-        assert_eq!(summary["episodes"], 3, "round {round}: {summary}");
-        load_actor(&out.join("agent.safetensors")).unwrap();
+        assert!(
+            stderr.contains("exactly after episode"),
+            "round {round} (killed after {ms} ms): not an exact resume: {stderr}"
+        );
+        let got = results(&out);
+        assert!(
+            got.0 == reference.0,
+            "round {round} (killed after {ms} ms): the kept agent differs"
+        );
+        assert_eq!(got.1, reference.1, "round {round}: summary");
+        assert_eq!(got.2.len(), reference.2.len(), "round {round}: log lines");
+        assert_eq!(got.2, reference.2, "round {round}: progress.jsonl");
+        resumed_rounds += 1;
     }
+    assert!(resumed_rounds > 0, "every round finished before its kill");
+}
+
+#[test]
+fn resume_with_other_settings_fine_tunes_the_weights() {
+    // A killed run's checkpoint resumed with another seed is not continued
+    // exactly: its weights are trained on from scratch counters.
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("train.toml");
+    std::fs::write(
+        &config,
+        "[train]\ncheckpoint_every_episodes = 1\nmax_episodes = 100000\nwarmup_steps = 200\n\
+         stop_eval_j_ratio = 0.5\n",
+    )
+    .unwrap();
+    let out = dir.path().join("run");
+    let mut child = bin()
+        .args(["train", "--preset", "variational", "--config"])
+        .arg(&config)
+        .arg("--out")
+        .arg(&out)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    assert!(wait_for(
+        &out.join("last.safetensors"),
+        Duration::from_secs(120)
+    ));
+    std::thread::sleep(Duration::from_millis(200));
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let resumed = bin()
+        .args([
+            "train",
+            "--preset",
+            "variational",
+            "--seed",
+            "9",
+            "--config",
+        ])
+        .arg(&config)
+        .args(["--max-episodes", "3", "--resume"])
+        .arg(&out)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&resumed.stderr);
+    assert!(resumed.status.success(), "{stderr}");
+    assert!(stderr.contains("weights of"), "{stderr}");
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["episodes"], 3, "{summary}");
+    load_actor(&out.join("agent.safetensors")).unwrap();
 }

@@ -80,7 +80,7 @@ fn hidden_str(h: &[usize]) -> String {
 }
 
 /// Architecture metadata of an agent, as stored in the header.
-fn metadata(agent: &Ddpg) -> HashMap<String, String> {
+pub(crate) fn metadata(agent: &Ddpg) -> HashMap<String, String> {
     let mut m = HashMap::new();
     m.insert("format".into(), FORMAT.into());
     m.insert("obs_dim".into(), agent.actor.obs_dim().to_string());
@@ -101,7 +101,7 @@ fn metadata(agent: &Ddpg) -> HashMap<String, String> {
 }
 
 /// Every network of an agent as `(prefix, tensors, params)`.
-fn networks(agent: &Ddpg) -> Vec<(&'static str, &[TensorSpec], &[Real])> {
+pub(crate) fn networks(agent: &Ddpg) -> Vec<(&'static str, &[TensorSpec], &[Real])> {
     let mut v: Vec<(&'static str, &[TensorSpec], &[Real])> = vec![
         ("actor", agent.actor.tensors(), &agent.actor.params),
         (
@@ -178,7 +178,7 @@ pub fn save_with_config(
 /// run, so the same agent would give different bytes. The header is
 /// re-padded with spaces to a multiple of 8 bytes, as the format asks; the
 /// tensor data and its offsets are untouched.
-fn deterministic_header(bytes: &[u8]) -> Result<Vec<u8>, String> {
+pub(crate) fn deterministic_header(bytes: &[u8]) -> Result<Vec<u8>, String> {
     let n = bytes
         .get(..8)
         .and_then(|b| b.try_into().ok())
@@ -213,14 +213,14 @@ fn deterministic_header(bytes: &[u8]) -> Result<Vec<u8>, String> {
     Ok(out)
 }
 
-fn read(path: &Path) -> Result<Vec<u8>, CheckpointError> {
+pub(crate) fn read(path: &Path) -> Result<Vec<u8>, CheckpointError> {
     fs::read(path).map_err(|source| CheckpointError::Io {
         path: path.into(),
         source,
     })
 }
 
-fn parse<'a>(
+pub(crate) fn parse<'a>(
     path: &Path,
     bytes: &'a [u8],
 ) -> Result<(SafeTensors<'a>, HashMap<String, String>), CheckpointError> {
@@ -235,7 +235,7 @@ fn parse<'a>(
     Ok((st, meta.metadata().clone().unwrap_or_default()))
 }
 
-fn check_meta(
+pub(crate) fn check_meta(
     path: &Path,
     meta: &HashMap<String, String>,
     key: &str,
@@ -253,7 +253,7 @@ fn check_meta(
 }
 
 /// Copies the tensors `prefix.*` into `params`, checking names, dtype and shapes.
-fn fill(
+pub(crate) fn fill(
     path: &Path,
     st: &SafeTensors<'_>,
     prefix: &str,

@@ -75,6 +75,16 @@ impl Noise {
         self.sigma
     }
 
+    /// The process state `(OU value, current sigma)`, for an exact resume.
+    pub fn state(&self) -> (Real, Real) {
+        (self.x, self.sigma)
+    }
+
+    /// A process with `config` in the state [`Noise::state`] returned.
+    pub fn with_state(config: NoiseConfig, (x, sigma): (Real, Real)) -> Self {
+        Self { config, x, sigma }
+    }
+
     /// Restarts the OU state at its mean (each episode); sigma keeps its decay.
     pub fn reset(&mut self) {
         self.x = self.config.mean;

@@ -90,6 +90,70 @@ impl ReplayBuffer {
         self.capacity
     }
 
+    /// Observation width.
+    pub fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+
+    /// Ring position of the next write.
+    pub fn next_index(&self) -> usize {
+        self.next
+    }
+
+    /// The stored rows `0..len` of each array `(obs, act, reward, next_obs,
+    /// not_terminated)`, observations `len x obs_dim` row major: with the
+    /// length and ring position, everything [`ReplayBuffer::from_parts`]
+    /// needs to rebuild this buffer exactly (rows past `len` were never
+    /// written).
+    pub fn parts(&self) -> [&[Real]; 5] {
+        let (n, d) = (self.len, self.obs_dim);
+        [
+            &self.obs[..n * d],
+            &self.act[..n],
+            &self.reward[..n],
+            &self.next_obs[..n * d],
+            &self.not_terminated[..n],
+        ]
+    }
+
+    /// The buffer [`ReplayBuffer::parts`] describes, or why the parts do not
+    /// fit together (lengths, ring position, capacity).
+    pub fn from_parts(
+        capacity: usize,
+        obs_dim: usize,
+        next: usize,
+        [obs, act, reward, next_obs, not_terminated]: [&[Real]; 5],
+    ) -> Result<Self, String> {
+        let len = act.len();
+        if capacity == 0 || len > capacity {
+            return Err(format!("{len} transitions for a capacity of {capacity}"));
+        }
+        if reward.len() != len
+            || not_terminated.len() != len
+            || obs.len() != len * obs_dim
+            || next_obs.len() != len * obs_dim
+        {
+            return Err(format!(
+                "arrays of unequal length for {len} transitions of width {obs_dim}"
+            ));
+        }
+        // Filling up, the next write is at the end; once full, anywhere.
+        if (len < capacity && next != len) || next >= capacity {
+            return Err(format!(
+                "ring position {next} with {len} of {capacity} transitions"
+            ));
+        }
+        let mut b = Self::new(capacity, obs_dim);
+        b.obs[..len * obs_dim].copy_from_slice(obs);
+        b.next_obs[..len * obs_dim].copy_from_slice(next_obs);
+        b.act[..len].copy_from_slice(act);
+        b.reward[..len].copy_from_slice(reward);
+        b.not_terminated[..len].copy_from_slice(not_terminated);
+        b.len = len;
+        b.next = next;
+        Ok(b)
+    }
+
     /// Stores one transition (`action` normalised to `[0, 1]`).
     pub fn push(
         &mut self,

@@ -17,7 +17,9 @@ use crate::env::{ArmEnv, Env, KinematicEnv};
 use crate::error::Error;
 use crate::record::{Recorder, Sink, TrainingPoint};
 use crate::run_dir::{self, ProgressLog};
-use crate::train::{train, Observer, Progress, TrainConfig, TrainingCurve};
+use crate::train::{
+    train, train_resumed, Observer, Progress, TrainConfig, TrainState, TrainingCurve,
+};
 
 /// Options of `train`.
 #[derive(Debug, clap::Args)]
@@ -42,8 +44,13 @@ pub struct TrainArgs {
     /// Override the maximum number of episodes.
     #[arg(long)]
     pub max_episodes: Option<usize>,
-    /// Continue from the checkpoint in this folder (`last.safetensors`, the
-    /// periodic one, else `agent.safetensors`).
+    /// Continue from the checkpoint in this folder. A killed run's
+    /// `last.safetensors` (the periodic checkpoint: the whole training
+    /// state) with the same seed, environment and settings continues
+    /// exactly, to the end the uninterrupted run would have reached (give
+    /// `--out` the same folder); otherwise the weights of it or of
+    /// `agent.safetensors` are fine-tuned, the resumed agent scored first and
+    /// kept unless training beats it.
     #[arg(long)]
     pub resume: Option<PathBuf>,
     /// Overwrite an existing run in `--out`.
@@ -56,12 +63,15 @@ pub struct TrainArgs {
 }
 
 /// Writes checkpoints as training goes: `agent.safetensors` at every new
-/// best evaluation, `last.safetensors` periodically. Each write is atomic
+/// best evaluation, `last.safetensors` (the whole training state,
+/// `crate::train_state`) periodically. Each write is atomic
 /// (temporary file, then rename), so a killed run leaves loadable files.
 struct Checkpoints {
     dir: PathBuf,
     /// The run's resolved configuration, stored in every checkpoint.
     config: (Config, TrainConfig),
+    /// The resume identity of the run ([`resume_settings`]).
+    settings: String,
     error: Option<Error>,
     curve: TrainingCurve,
     /// With `--spawn` or `--connect`: the recorder the curve streams to
@@ -114,8 +124,18 @@ impl Observer for Checkpoints {
     fn on_best(&mut self, agent: &Ddpg, _log: &crate::train::EvalLog) {
         self.keep(agent, "agent.safetensors");
     }
-    fn on_checkpoint(&mut self, agent: &Ddpg, _episodes: usize) {
-        self.keep(agent, "last.safetensors");
+    fn on_checkpoint(&mut self, state: &TrainState) {
+        if self.error.is_none() {
+            let path = self.dir.join("last.safetensors");
+            let (config, train_cfg) = &self.config;
+            let text = run_dir::config_toml(config, train_cfg);
+            if let Err(e) = crate::train_state::save(state, Some(&text), &self.settings, &path) {
+                self.error = Some(Error::Write {
+                    path: path.display().to_string(),
+                    message: e.to_string(),
+                });
+            }
+        }
     }
 }
 
@@ -192,28 +212,23 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let mut env = TrainEnv::build(&config, &args)?;
     let obs_dim = env.env().obs_dim();
     // Load the checkpoint before touching `--out`: a bad one changes nothing.
+    let settings = resume_settings(&args, &config, &train_cfg);
     let resume = match &args.resume {
-        None => None,
-        Some(dir) => {
-            let last = dir.join("last.safetensors");
-            let path = if last.exists() {
-                last
-            } else {
-                dir.join("agent.safetensors")
-            };
-            let mut agent = Ddpg::new(
-                obs_dim,
-                train_cfg.agent.clone(),
-                &mut ChaCha8Rng::seed_from_u64(args.seed),
-            );
-            load_into(&mut agent, &path)?;
-            Some(agent)
-        }
+        None => Resume::Fresh,
+        Some(dir) => load_resume(dir, obs_dim, &args, &train_cfg, &settings)?,
     };
     let resuming_in_place = args.resume.as_ref().is_some_and(|d| same_dir(d, &args.out));
     run_dir::prepare(&args.out, args.force || resuming_in_place)?;
     run_dir::write_config(&args.out, &config, &train_cfg)?;
-    let mut log = ProgressLog::create(&args.out, resuming_in_place)?;
+    let (mut log, curve) = match &resume {
+        Resume::Exact(state) if resuming_in_place => {
+            ProgressLog::resume(&args.out, state.episodes)?
+        }
+        _ => (
+            ProgressLog::create(&args.out, resuming_in_place)?,
+            Vec::new(),
+        ),
+    };
     let sink = args.sink.sink_or(args.out.join("recording.rrd"));
     let options = crate::record::RecordOptions::for_task(&config.task);
     let live = match &sink {
@@ -226,8 +241,12 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let mut checkpoints = Checkpoints {
         dir: args.out.clone(),
         config: (config.clone(), train_cfg.clone()),
+        settings,
         error: None,
-        curve: TrainingCurve::default(),
+        curve: TrainingCurve {
+            offset: 0,
+            points: curve,
+        },
         live,
     };
     let outcome = {
@@ -235,7 +254,17 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             Progress::new(train_cfg.max_episodes),
             (&mut checkpoints, &mut log),
         );
-        train(env.env(), &train_cfg, args.seed, resume, &mut observer)
+        match resume {
+            Resume::Fresh => train(env.env(), &train_cfg, args.seed, None, &mut observer),
+            Resume::Weights(agent) => train(
+                env.env(),
+                &train_cfg,
+                args.seed,
+                Some(*agent),
+                &mut observer,
+            ),
+            Resume::Exact(state) => train_resumed(env.env(), &train_cfg, *state, &mut observer),
+        }
     };
     checkpoints.stream(true);
     if let Some(e) = checkpoints.error.take() {
@@ -257,6 +286,83 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     record(recorder, &mut env, &outcome, &checkpoints.curve.points)?;
     println!("{}", serde_json::to_string(&outcome.summary)?);
     Ok(())
+}
+
+/// How `--resume` continues.
+enum Resume {
+    /// No `--resume`.
+    Fresh,
+    /// From the agent's weights, scored first (a finished run, or a
+    /// checkpoint of other settings): fine-tuning.
+    Weights(Box<Ddpg>),
+    /// From a killed run's whole training state, to the same end.
+    Exact(Box<TrainState>),
+}
+
+/// What a run's future depends on besides its state: the seed, the
+/// environment and the resolved settings. `max_episodes` is left out, so a
+/// killed run can be resumed with a larger budget.
+fn resume_settings(args: &TrainArgs, config: &Config, train_cfg: &TrainConfig) -> String {
+    let urdf = args
+        .urdf
+        .as_ref()
+        .map(|p| p.canonicalize().unwrap_or_else(|_| p.clone()));
+    let budget_free = TrainConfig {
+        max_episodes: 0,
+        ..train_cfg.clone()
+    };
+    format!(
+        "# seed = {}, env = {:?}, urdf = {:?}\n{}",
+        args.seed,
+        args.env,
+        urdf,
+        run_dir::config_toml(config, &budget_free)
+    )
+}
+
+/// The checkpoint `--resume DIR` continues from: `DIR/last.safetensors`
+/// (written every `checkpoint_every_episodes` episodes, removed when a run
+/// finishes) exactly when it was saved with these settings, else the
+/// weights of it or of `DIR/agent.safetensors`.
+fn load_resume(
+    dir: &Path,
+    obs_dim: usize,
+    args: &TrainArgs,
+    train_cfg: &TrainConfig,
+    settings: &str,
+) -> crate::Result<Resume> {
+    let last = dir.join("last.safetensors");
+    let path = if last.exists() {
+        last
+    } else {
+        dir.join("agent.safetensors")
+    };
+    if path.exists() {
+        match crate::train_state::settings(&path)? {
+            Some(saved) if saved == settings => {
+                let state = crate::train_state::load(&path, obs_dim, train_cfg)?;
+                eprintln!(
+                    "resuming {} exactly after episode {}",
+                    path.display(),
+                    state.episodes
+                );
+                return Ok(Resume::Exact(Box::new(state)));
+            }
+            Some(_) => eprintln!(
+                "resuming the weights of {} only: it was saved with other settings \
+                 (seed, environment or configuration)",
+                path.display()
+            ),
+            None => {}
+        }
+    }
+    let mut agent = Ddpg::new(
+        obs_dim,
+        train_cfg.agent.clone(),
+        &mut ChaCha8Rng::seed_from_u64(args.seed),
+    );
+    load_into(&mut agent, &path)?;
+    Ok(Resume::Weights(Box::new(agent)))
 }
 
 fn same_dir(a: &Path, b: &Path) -> bool {
