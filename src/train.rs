@@ -318,7 +318,12 @@ impl TrainConfig {
     }
 
     fn clinical() -> Self {
+        let tuned = Self::tuned();
         Self {
+            agent: DdpgConfig {
+                init_active_at_reset: true,
+                ..tuned.agent.clone()
+            },
             max_steps_per_episode: 2400,
             max_episodes: 300,
             warmup_steps: 5000,
@@ -326,7 +331,7 @@ impl TrainConfig {
             eval_targets_m: vec![0.010],
             stop_eval_j_ratio: None,
             stop_after_stale_evals: Some(20),
-            ..Self::tuned()
+            ..tuned
         }
     }
 
@@ -770,6 +775,11 @@ pub fn train<E: Env + ?Sized>(
 ) -> Outcome {
     let resumed = resume.is_some();
     let mut state = TrainState::new(env.obs_dim(), cfg, seed, resume);
+    if !resumed && cfg.agent.init_active_at_reset {
+        // Every reset starts at the same observation (up to sensor noise).
+        let o = env.reset(0);
+        state.agent.activate_at(o.features());
+    }
     let start = Instant::now();
     // A resumed agent is scored first: training keeps it unless it beats
     // it, so `--resume` never replaces an agent by a worse one.

@@ -1,9 +1,10 @@
-//! No first-layer ReLU unit starts dead on the seed's tasks: over the
-//! observations their episodes produce (the features centred, from -1 at
-//! the start), every first-layer unit of a freshly initialised actor and
-//! critic is active somewhere, and at reset not every unit outputs 0. The
-//! clinical task's extra features are not centred; its dead fraction is
-//! bounded at the measured figure.
+//! No first-layer ReLU unit starts dead: over the observations Eq. 1
+//! episodes produce, every first-layer unit of a freshly initialised actor
+//! and critic is active somewhere, and at reset not every unit outputs 0.
+//! On the seed's tasks the centred features do it with zero biases; the
+//! clinical task's time, release and dose features start at 0 and grow, so
+//! its preset lifts the biases of units inactive at the reset observation
+//! (`init_active_at_reset`), without which 3.3% of them are dead.
 
 use neuroretract::agent::{Ddpg, Real};
 use neuroretract::config::Config;
@@ -58,13 +59,29 @@ fn no_first_layer_unit_is_dead_over_an_episode_and_not_all_are_silent_at_reset()
         assert!(observations.len() > 30);
         let reset = env.reset(0).features().to_vec();
         let cfg = TrainConfig::preset(preset).agent;
-        let (mut dead, mut units, mut silent_at_reset) = (0, 0, 0);
+        let (mut dead, mut units, mut silent_at_reset, mut dead_plain) = (0, 0, 0, 0);
         for seed in 0..50 {
-            let agent = Ddpg::new(
+            let mut agent = Ddpg::new(
                 env.obs_dim(),
                 cfg.clone(),
                 &mut ChaCha8Rng::seed_from_u64(seed),
             );
+            let plain = agent.clone();
+            if cfg.init_active_at_reset {
+                agent.activate_at(&reset);
+            }
+            for (tensors, params) in [
+                (plain.actor.tensors(), &plain.actor.params),
+                (plain.critic.net.tensors(), &plain.critic.net.params),
+            ] {
+                let (w, b) = first_layer(tensors, params);
+                for (row, bias) in w.iter().zip(&b) {
+                    let pre = |o: &[f64]| bias + row.iter().zip(o).map(|(w, x)| w * x).sum::<f64>();
+                    if observations.iter().all(|o| pre(o) <= 0.0) {
+                        dead_plain += 1;
+                    }
+                }
+            }
             for (tensors, params) in [
                 (agent.actor.tensors(), &agent.actor.params),
                 (agent.critic.net.tensors(), &agent.critic.net.params),
@@ -86,20 +103,20 @@ fn no_first_layer_unit_is_dead_over_an_episode_and_not_all_are_silent_at_reset()
                 }
             }
         }
-        println!("{preset:?}: {dead} of {units} first-layer units dead over Eq. 1 episodes");
+        println!(
+            "{preset:?}: {dead} of {units} first-layer units dead over Eq. 1 episodes \
+             ({dead_plain} with zero biases)"
+        );
+        assert_eq!(
+            dead, 0,
+            "{preset:?}: {dead} of {units} first-layer units never activate"
+        );
         if preset == Preset::Clinical {
-            // Its time, release and dose features are uncentred (0 at the
-            // start, unbounded): a unit whose weights are all negative on
-            // the five features is dead, 1 in 32. Measured: 107 of 3200.
-            assert!(
-                dead as f64 <= 0.04 * units as f64,
-                "Clinical: {dead} of {units} first-layer units never activate"
-            );
+            // The lift is what does it there (measured: 107 of 3200).
+            assert!(cfg.init_active_at_reset);
+            assert!(dead_plain > 50, "zero biases leave {dead_plain} dead");
         } else {
-            assert_eq!(
-                dead, 0,
-                "{preset:?}: {dead} of {units} first-layer units never activate"
-            );
+            assert!(!cfg.init_active_at_reset);
         }
         assert_eq!(silent_at_reset, 0, "{preset:?}: a network silent at reset");
     }

@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use super::adam::{Adam, AdamConfig};
 use super::mlp::{
-    soft_update, Actor, ActorArch, ActorCache, Critic, CriticArch, CriticCache, Real,
+    soft_update, Actor, ActorArch, ActorCache, Critic, CriticArch, CriticCache, Real, TensorSpec,
 };
 use super::replay::Batch;
 
@@ -44,7 +44,20 @@ pub struct DdpgConfig {
     pub target_noise: Real,
     /// TD3: clip of the target action noise, in the same units. Default 0.5.
     pub target_noise_clip: Real,
+    /// Start every first-layer unit active at the reset observation: a
+    /// unit whose pre-activation there is below [`ACTIVE_MARGIN`] gets the
+    /// bias that lifts it to the margin (a data-dependent bias, after
+    /// Krähenbühl et al. 2016; the weights are untouched). Every episode
+    /// starts at that observation, so no unit starts dead. For observations
+    /// with features that are 0 at the start and grow (the clinical task's
+    /// time, release and dose), where zero biases leave some units dead
+    /// over every episode. Default false.
+    pub init_active_at_reset: bool,
 }
+
+/// Pre-activation every first-layer unit has at the reset observation with
+/// `init_active_at_reset`.
+pub const ACTIVE_MARGIN: Real = 0.1;
 
 impl Default for DdpgConfig {
     fn default() -> Self {
@@ -60,6 +73,7 @@ impl Default for DdpgConfig {
             policy_delay: 1,
             target_noise: 0.0,
             target_noise_clip: 0.5,
+            init_active_at_reset: false,
         }
     }
 }
@@ -197,6 +211,34 @@ impl Ddpg {
             dq: DMatrix::zeros(b, 1),
             da: DMatrix::zeros(b, 1),
             config,
+        }
+    }
+
+    /// Raise the first-layer biases of the actor and the critic(s) so every
+    /// unit's pre-activation at `features` is at least [`ACTIVE_MARGIN`]
+    /// (`init_active_at_reset`); the targets are set to the networks again.
+    pub fn activate_at(&mut self, features: &[Real]) {
+        fn lift(tensors: &[TensorSpec], params: &mut [Real], o: &[Real]) {
+            let w = tensors.iter().find(|t| t.name == "fc1.weight");
+            let b = tensors.iter().find(|t| t.name == "fc1.bias");
+            let (Some(w), Some(b)) = (w, b) else { return };
+            let (out, inp) = (w.shape[0], w.shape[1]);
+            for j in 0..out {
+                let row = &params[w.offset + j * inp..w.offset + (j + 1) * inp];
+                let pre =
+                    params[b.offset + j] + row.iter().zip(o).map(|(w, x)| w * x).sum::<Real>();
+                if pre < ACTIVE_MARGIN {
+                    params[b.offset + j] += ACTIVE_MARGIN - pre;
+                }
+            }
+        }
+        let t = self.actor.tensors().to_vec();
+        lift(&t, &mut self.actor.params, features);
+        self.actor_target.params.clone_from(&self.actor.params);
+        for c in std::iter::once(&mut self.critic).chain(self.critic2.as_mut()) {
+            let t = c.net.tensors().to_vec();
+            lift(&t, &mut c.net.params, features);
+            c.target.params.clone_from(&c.net.params);
         }
     }
 

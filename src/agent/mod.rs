@@ -12,7 +12,7 @@ mod replay;
 
 pub use adam::{Adam, AdamConfig};
 pub use checkpoint::CheckpointError;
-pub use ddpg::{smoothed_target_action, CriticSet, Ddpg, DdpgConfig, UpdateStats};
+pub use ddpg::{smoothed_target_action, CriticSet, Ddpg, DdpgConfig, UpdateStats, ACTIVE_MARGIN};
 pub use mlp::{
     soft_update, Actor, ActorArch, ActorCache, ActorOutput, Critic, CriticArch, CriticCache,
     Linear, Real, TensorSpec,

@@ -112,7 +112,29 @@ pub fn arm_scene(world: &ArmWorld) -> Scene {
         },
         pose_of(&plate),
     )];
+    // Framed on the blade and the fold, with the arm's links within
+    // `FRAMING_ARM_REACH_M` of them (the wrist and forearm at the start
+    // pose) in view: the whole arm would make the blade a few pixels.
+    let contact = world.sensing().contact_point_m;
+    let fold_centre = fold_rest.translation.vector;
+    let target = [
+        0.5 * (contact[0] + fold_centre.x),
+        0.5 * (contact[1] + fold_centre.y),
+        0.5 * (contact[2] + fold_centre.z),
+    ];
+    let mut keep: Vec<[f64; 3]> = world
+        .link_poses()
+        .into_iter()
+        .map(|(_, t, _)| t.map(f64::from))
+        .filter(|p| {
+            let d = [p[0] - target[0], p[1] - target[1], p[2] - target[2]];
+            (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() <= FRAMING_ARM_REACH_M
+        })
+        .collect();
+    keep.push(plate.translation.vector.into());
+    let eye = crate::record::Eye3D::framing(target, axis.into(), &keep, 0.15);
     Scene {
+        eye,
         links,
         fold,
         skull,
@@ -120,6 +142,10 @@ pub fn arm_scene(world: &ArmWorld) -> Scene {
         blade_link: BLADE_LINK.into(),
     }
 }
+
+/// How far from the blade and the fold the arm's links are kept in the
+/// opening 3D view, m.
+pub const FRAMING_ARM_REACH_M: f64 = 0.3;
 
 /// The 3D state of `world` now, at `t_s` since the episode's start.
 pub fn arm_frame(world: &ArmWorld, t_s: f64) -> Frame {

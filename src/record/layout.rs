@@ -140,9 +140,81 @@ pub struct LinkPose {
     pub rotation_xyzw: [f32; 4],
 }
 
+/// Where the 3D view opens: the viewer's orbit eye and the point it turns
+/// about, in the world frame (Z up), m.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Eye3D {
+    /// Eye position, m.
+    pub position_m: [f32; 3],
+    /// Point looked at, m.
+    pub look_target_m: [f32; 3],
+}
+
+/// Half of the view angle [`Eye3D::framing`] fits the scene in, rad: below
+/// half the viewer's vertical field of view, so what must show stays clear
+/// of the edges at any window shape near square.
+pub const FRAMING_HALF_ANGLE_RAD: f64 = 0.45;
+
+impl Eye3D {
+    /// An eye looking at `target` (the blade and the fold, the part a
+    /// reviewer looks at) from above and beside the retraction `axis`, on
+    /// the side away from `keep_in_view`'s centre (so the arm does not hide
+    /// the blade), as close as keeps every point of `keep_in_view` within
+    /// [`FRAMING_HALF_ANGLE_RAD`] of the view's centre; no closer than
+    /// `min_distance_m`.
+    pub fn framing(
+        target: [f64; 3],
+        axis: [f64; 3],
+        keep_in_view: &[[f64; 3]],
+        min_distance_m: f64,
+    ) -> Self {
+        use nalgebra::Vector3;
+        let t = Vector3::from(target);
+        let a = Vector3::from(axis)
+            .try_normalize(1e-12)
+            .unwrap_or(Vector3::x());
+        let up = Vector3::z();
+        let side = up.cross(&a).try_normalize(1e-12).unwrap_or(Vector3::y());
+        let n = keep_in_view.len().max(1) as f64;
+        let centre = keep_in_view
+            .iter()
+            .map(|p| Vector3::from(*p))
+            .sum::<Vector3<f64>>()
+            / n;
+        let sign = if (centre - t).dot(&side) > 0.0 {
+            -1.0
+        } else {
+            1.0
+        };
+        // A three-quarter view: mostly from the side, raised, a little from
+        // behind the blade.
+        let dir = (side * sign + up * 0.6 - a * 0.35).normalize();
+        let fits = |d: f64| {
+            let eye = t + dir * d;
+            let view = (t - eye).normalize();
+            keep_in_view.iter().all(|p| {
+                let to = Vector3::from(*p) - eye;
+                to.norm() > 1e-9 && view.angle(&to) <= FRAMING_HALF_ANGLE_RAD
+            })
+        };
+        let mut d = min_distance_m.max(1e-3);
+        while !fits(d) && d < 20.0 {
+            d *= 1.05;
+        }
+        let eye = t + dir * d;
+        let f = |v: Vector3<f64>| [v.x as f32, v.y as f32, v.z as f32];
+        Self {
+            position_m: f(eye),
+            look_target_m: f(t),
+        }
+    }
+}
+
 /// Everything static in the 3D scene.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Scene {
+    /// Where the 3D view opens.
+    pub eye: Eye3D,
     /// One entry per arm link.
     pub links: Vec<LinkVisual>,
     /// The fold's geometry in its own frame (at zero displacement its frame
@@ -186,6 +258,18 @@ impl Scene {
             skull: Self::default_skull(),
             axis: [1.0, 0.0, 0.0],
             blade_link: "blade".into(),
+            // The blade, the fold and the skull plate fill the view.
+            eye: Eye3D::framing(
+                [0.01, 0.0, 0.0],
+                [1.0, 0.0, 0.0],
+                &[
+                    [-0.005, -0.025, -0.015],
+                    [0.04, 0.035, 0.025],
+                    [0.04, -0.035, 0.025],
+                    [-0.005, 0.025, -0.015],
+                ],
+                0.08,
+            ),
         }
     }
 

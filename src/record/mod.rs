@@ -36,12 +36,13 @@ mod sink;
 #[cfg(feature = "rerun")]
 mod writer;
 
-pub use arm::{arm_frame, arm_scene, filmed_rollout};
+pub use arm::{arm_frame, arm_scene, filmed_rollout, FRAMING_ARM_REACH_M};
 pub use layout::{
-    entity, timeline, Frame, LinkPose, LinkVisual, Pose, Scene, Shape, TrainingPoint,
+    entity, timeline, Eye3D, Frame, LinkPose, LinkVisual, Pose, Scene, Shape, TrainingPoint,
+    FRAMING_HALF_ANGLE_RAD,
 };
 #[cfg(feature = "rerun")]
-pub use recorder::{default_blueprint, figure_path, RecordOptions, Recorder};
+pub use recorder::{default_blueprint, figure_path, RecordOptions, Recorder, ViewerLayout};
 pub use sink::{partial_path, viewer_installed, Sink, SinkArgs, DEFAULT_CONNECT_URL};
 #[cfg(feature = "rerun")]
 pub use writer::kinematic_frames;

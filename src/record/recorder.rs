@@ -9,12 +9,16 @@ use std::path::{Path, PathBuf};
 use std::sync::mpsc::{sync_channel, SyncSender};
 use std::thread::JoinHandle;
 
+use rerun::blueprint::components::Eye3DKind;
 use rerun::blueprint::{
-    Blueprint, Horizontal, Spatial3DView, Tabs, TextLogView, TimeSeriesView, Vertical,
+    Blueprint, BlueprintActivation, Horizontal, Spatial3DView, Tabs, TextLogView, TimeSeriesView,
+    Vertical,
 };
+use rerun::external::re_sdk_types::blueprint::archetypes::EyeControls3D;
+use rerun::log::LogMsg;
 use rerun::RecordingStreamBuilder;
 
-use super::layout::{entity, timeline, Frame, Scene, TrainingPoint};
+use super::layout::{entity, timeline, Eye3D, Frame, Scene, TrainingPoint};
 use super::sink::{partial_path, viewer_installed, Sink};
 use super::writer::Writer;
 use crate::control::Rollout;
@@ -72,19 +76,100 @@ impl RecordOptions {
     }
 }
 
-/// The default blueprint: the 3D scene beside the position, force, velocity
-/// and pressure time series; the training curves in a second tab.
-pub fn default_blueprint() -> Blueprint {
+/// The viewer layout a recording opens with: the blueprint, and the 3D
+/// view's eye (a view property the SDK's builder does not set: it is logged
+/// into the same blueprint store by [`ViewerLayout::send`]).
+pub struct ViewerLayout {
+    /// Containers and views.
+    pub blueprint: Blueprint,
+    /// Blueprint entity of the 3D view's eye, `view/<id>/EyeControls3D`.
+    pub eye_path: Option<rerun::EntityPath>,
+    /// The eye the 3D view opens with.
+    pub eye: EyeControls3D,
+}
+
+impl ViewerLayout {
+    /// Send the layout to `rec` and make it the active and default
+    /// blueprint: the blueprint's messages (serialised by the SDK into a
+    /// scratch stream) and the eye, in one blueprint store, then one
+    /// activation command.
+    pub fn send(
+        &self,
+        rec: &rerun::RecordingStream,
+        app_id: &rerun::ApplicationId,
+    ) -> std::result::Result<(), String> {
+        let err = |e: rerun::RecordingStreamError| e.to_string();
+        let (scratch, storage) = RecordingStreamBuilder::new(app_id.clone())
+            .memory()
+            .map_err(err)?;
+        self.blueprint
+            .send(
+                &scratch,
+                BlueprintActivation {
+                    make_active: true,
+                    make_default: true,
+                },
+            )
+            .map_err(err)?;
+        let mut msgs = storage.take();
+        let cmd = msgs
+            .iter()
+            .find_map(|m| match m {
+                LogMsg::BlueprintActivationCommand(c) => Some(c.clone()),
+                _ => None,
+            })
+            .ok_or("the blueprint produced no activation command")?;
+        msgs.retain(|m| {
+            !matches!(m, LogMsg::BlueprintActivationCommand(_)) && m.store_id() == &cmd.blueprint_id
+        });
+        let (bp, bp_storage) = RecordingStreamBuilder::new(app_id.clone())
+            .recording_id(cmd.blueprint_id.recording_id().clone())
+            .blueprint()
+            .memory()
+            .map_err(err)?;
+        bp.set_time_sequence("blueprint", 0);
+        if let Some(path) = &self.eye_path {
+            bp.log(path.clone(), &self.eye).map_err(err)?;
+        }
+        bp.flush_blocking().map_err(|e| e.to_string())?;
+        msgs.extend(
+            bp_storage
+                .take()
+                .into_iter()
+                .filter(|m| matches!(m, LogMsg::ArrowMsg(..))),
+        );
+        rec.send_blueprint(msgs, cmd);
+        Ok(())
+    }
+}
+
+/// The default layout: the 3D scene (opening at `eye`) beside the
+/// position, force, velocity and pressure time series; the clinical series
+/// and the training curves in tabs of their own.
+pub fn default_blueprint(eye: &Eye3D) -> ViewerLayout {
     let series = |name: &str, contents: &[&str]| -> rerun::blueprint::ContainerLike {
         TimeSeriesView::new(name)
             .with_origin("/")
             .with_contents(contents.iter().map(|c| c.to_string()))
             .into()
     };
+    let view3d: rerun::blueprint::ContainerLike = Spatial3DView::new("retraction")
+        .with_origin(entity::WORLD)
+        .into();
+    let eye_path = match &view3d {
+        rerun::blueprint::ContainerLike::View(v) => Some(
+            v.blueprint_path()
+                .join(&rerun::EntityPath::from_single_string("EyeControls3D")),
+        ),
+        _ => None,
+    };
+    let eye = EyeControls3D::new()
+        .with_kind(Eye3DKind::Orbital)
+        .with_position(eye.position_m)
+        .with_look_target(eye.look_target_m)
+        .with_eye_up([0.0_f32, 0.0, 1.0]);
     let episode = Horizontal::new([
-        Spatial3DView::new("retraction")
-            .with_origin(entity::WORLD)
-            .into(),
+        view3d,
         Vertical::new([
             series("position (mm)", &[entity::X]),
             series("force (N)", &[entity::FORCE]),
@@ -135,12 +220,17 @@ pub fn default_blueprint() -> Blueprint {
     .with_name("training");
     // Episodes play on `sim_time` (seconds); the training curves live on
     // `episode` and show on it whichever timeline is active.
-    Blueprint::new(Tabs::new([
+    let blueprint = Blueprint::new(Tabs::new([
         episode.into(),
         clinical.into(),
         training.into(),
     ]))
-    .with_time_panel(rerun::blueprint::TimePanel::new().with_timeline(timeline::SIM_TIME))
+    .with_time_panel(rerun::blueprint::TimePanel::new().with_timeline(timeline::SIM_TIME));
+    ViewerLayout {
+        blueprint,
+        eye_path,
+        eye,
+    }
 }
 
 /// Work for the recorder's thread.
@@ -200,9 +290,8 @@ impl Recorder {
                     reason: e.to_string(),
                 }
             })?;
-        let builder = RecordingStreamBuilder::new(app_id)
-            .enabled(true)
-            .with_blueprint(default_blueprint());
+        let layout = default_blueprint(&scene.eye);
+        let builder = RecordingStreamBuilder::new(app_id.clone()).enabled(true);
         let mut partial = None;
         let rec = match &sink {
             Sink::File(path) => {
@@ -228,6 +317,10 @@ impl Recorder {
                 .connect_grpc_opts(url.as_str())
                 .map_err(|e| record_error(&sink, e))?,
         };
+        // Before any data, as `with_blueprint` would.
+        layout
+            .send(&rec, &app_id)
+            .map_err(|e| record_error(&sink, e))?;
         let training_batch = options.training_batch.max(1);
         let (tx, rx) = sync_channel::<Job>(options.queue_episodes.max(1));
         let mut writer = Writer::new(rec, sink.target(), scene, options);
