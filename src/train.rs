@@ -683,6 +683,33 @@ pub fn evaluate_against<E: Env + ?Sized>(
     (j, j_eq1, ratio, success, runs[0].x_end_m)
 }
 
+/// A greedy evaluation of `agent` on the run's evaluation episodes as the
+/// log records it (wall time 0: the caller's clock), `best` as `is_best`
+/// judges its success and `J/J_eq1`.
+fn eval_log<E: Env + ?Sized>(
+    env: &mut E,
+    cfg: &TrainConfig,
+    agent: &Ddpg,
+    eq1: &[crate::control::Rollout],
+    episode: usize,
+    env_steps: u64,
+    is_best: impl Fn(bool, f64) -> bool,
+) -> EvalLog {
+    let (j, j_eq1, j_ratio, success, x_end) =
+        evaluate_against(env, agent, &cfg.eval_targets_m, cfg.eval_seeds, eq1);
+    EvalLog {
+        episode,
+        env_steps,
+        j,
+        j_eq1,
+        j_ratio,
+        success,
+        x_end,
+        wall_s: 0.0,
+        best: is_best(success, j_ratio),
+    }
+}
+
 /// Widest hidden layer a `[train]` table may ask for.
 pub const MAX_HIDDEN_UNITS: usize = 4096;
 
@@ -785,26 +812,15 @@ pub fn train<E: Env + ?Sized>(
     // it, so `--resume` never replaces an agent by a worse one.
     if resumed && cfg.eval_every_episodes > 0 {
         let reference = eq1_reference(&mut *env, &cfg.eval_targets_m, cfg.eval_seeds);
-        let (j, j_eq1, j_ratio, success, x_end) = evaluate_against(
-            env,
-            &state.agent,
-            &cfg.eval_targets_m,
-            cfg.eval_seeds,
-            &reference,
-        );
-        if success {
-            state.best_ratio = j_ratio;
+        let log = eval_log(env, cfg, &state.agent, &reference, 0, 0, |success, _| {
+            success
+        });
+        if log.best {
+            state.best_ratio = log.j_ratio;
             state.best = Some(state.agent.clone());
             state.best_eval = Some(EvalLog {
-                episode: 0,
-                env_steps: 0,
-                j,
-                j_eq1,
-                j_ratio,
-                success,
-                x_end,
                 wall_s: start.elapsed().as_secs_f64(),
-                best: true,
+                ..log
             });
         }
     }
@@ -921,25 +937,18 @@ pub fn train_resumed<E: Env + ?Sized>(
                 let reference = eq1_runs.get_or_insert_with(|| {
                     eq1_reference(&mut *env, &cfg.eval_targets_m, cfg.eval_seeds)
                 });
-                let (j, j_eq1, j_ratio, success, x_end) = evaluate_against(
+                let best_ratio = s.best_ratio;
+                let mut log = eval_log(
                     env,
+                    cfg,
                     &s.agent,
-                    &cfg.eval_targets_m,
-                    cfg.eval_seeds,
                     reference,
-                );
-                let is_best = success && j_ratio < s.best_ratio;
-                let log = EvalLog {
                     episode,
-                    env_steps: s.env_steps,
-                    j,
-                    j_eq1,
-                    j_ratio,
-                    success,
-                    x_end,
-                    wall_s: elapsed(&start),
-                    best: is_best,
-                };
+                    s.env_steps,
+                    |success, ratio| success && ratio < best_ratio,
+                );
+                log.wall_s = elapsed(&start);
+                let (is_best, j_ratio, success) = (log.best, log.j_ratio, log.success);
                 observer.on_eval(&log);
                 s.stale_evals = if is_best { 0 } else { s.stale_evals + 1 };
                 if is_best {

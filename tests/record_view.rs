@@ -159,3 +159,48 @@ fn a_recording_opens_its_3d_view_at_the_scene_eye() {
         );
     }
 }
+
+#[test]
+fn eval_in_the_arm_records_the_arm_moving_in_3d() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("eval_arm.rrd");
+    let (code, stdout, stderr) = common::neuroretract(&[
+        "eval",
+        "--env",
+        "arm",
+        "--preset",
+        "variational",
+        "--json",
+        "--record",
+        path.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let printed: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    let chunks = common::recording_chunks(&path);
+    let entities = common::by_entity(&chunks);
+    for link in ["shoulder_link", "forearm_link", "wrist2_link", "blade"] {
+        let e = neuroretract::record::entity::link(link);
+        let rows = entities.get(&e).map_or(0, |c| common::temporal_rows(c));
+        assert!(rows > 10, "{e}: {rows} rows over time");
+        if link == "shoulder_link" {
+            // It turns about its own origin.
+            continue;
+        }
+        // The arm moves: its links' positions change over the episode.
+        let t = common::translations(&entities[&e]);
+        let first = t.first().copied().unwrap();
+        assert!(
+            t.iter()
+                .any(|p| (0..3).any(|i| (p[i] - first[i]).abs() > 1e-4)),
+            "{e} never moves"
+        );
+    }
+    // The filmed re-run is the evaluated episode: the recorded position
+    // ends where the printed result does.
+    let x = common::scalars(&entities[neuroretract::record::entity::X]);
+    let x_end_mm = printed["x_end"].as_f64().unwrap() * 1e3;
+    assert!(
+        x.iter().any(|v| (v - x_end_mm).abs() < 1e-9),
+        "x_end {x_end_mm} mm not among the recorded positions"
+    );
+}

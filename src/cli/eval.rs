@@ -356,7 +356,15 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             ControllerKind::Practice => "practice",
             ControllerKind::Optimum => "optimum",
         };
-        record(sink, &config, &results, label)?;
+        record(
+            sink,
+            &config,
+            &results,
+            label,
+            env.as_mut(),
+            controller.as_mut(),
+            args.seed,
+        )?;
     }
     let report = if results.len() == 1 {
         episode_json(&results[0], env.as_ref())
@@ -373,22 +381,39 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Record `results` to `sink` (kinematic scene) and, for a file, draw the
-/// first episode against Eq. 1 beside it.
+/// Record `results` to `sink` and, for a file, draw the first episode
+/// against Eq. 1 beside it. In the arm co-simulation each episode is run
+/// again, filmed (every run is a function of its seed), so the recording
+/// holds the arm in 3D; the kinematic model records its blade and fold.
 fn record(
     sink: crate::record::Sink,
     config: &Config,
     results: &[Evaluated],
     label: &str,
+    env: &mut dyn Env,
+    controller: &mut dyn Controller,
+    first_seed: u64,
 ) -> crate::Result<()> {
-    let mut recorder = Recorder::open(
-        sink,
-        Scene::kinematic(),
-        RecordOptions::for_task(&config.task),
-    )?;
+    let scene = match env.as_arm_mut() {
+        Some(arm) => crate::record::arm_scene(arm.world()),
+        None => Scene::kinematic(),
+    };
+    let mut recorder = Recorder::open(sink, scene, RecordOptions::for_task(&config.task))?;
     for (k, e) in (0_u64..).zip(results) {
-        recorder.record_episode(2 * k, &e.rollout, None)?;
-        recorder.record_episode(2 * k + 1, &e.eq1, None)?;
+        match env.as_arm_mut() {
+            Some(arm) => {
+                let seed = first_seed.wrapping_add(k);
+                let (r, frames) = crate::record::filmed_rollout(arm, controller, seed, None);
+                let mut eq1 = Eq1::for_task(&config.task);
+                let (q, eq1_frames) = crate::record::filmed_rollout(arm, &mut eq1, seed, None);
+                recorder.record_episode(2 * k, &r, Some(frames))?;
+                recorder.record_episode(2 * k + 1, &q, Some(eq1_frames))?;
+            }
+            None => {
+                recorder.record_episode(2 * k, &e.rollout, None)?;
+                recorder.record_episode(2 * k + 1, &e.eq1, None)?;
+            }
+        }
     }
     if let (Some(path), Some(first)) = (recorder.finish()?, results.first()) {
         crate::plot::episode_figure(

@@ -318,4 +318,8 @@ impl Env for ArmEnv {
     fn arm_stats(&self) -> Option<ArmEpisodeStats> {
         Some(self.stats)
     }
+
+    fn as_arm_mut(&mut self) -> Option<&mut ArmEnv> {
+        Some(self)
+    }
 }

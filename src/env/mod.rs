@@ -284,6 +284,11 @@ pub trait Env {
     fn arm_stats(&self) -> Option<ArmEpisodeStats> {
         None
     }
+
+    /// The rapier arm co-simulation itself, when this is one (to film it).
+    fn as_arm_mut(&mut self) -> Option<&mut ArmEnv> {
+        None
+    }
 }
 
 /// An environment whose every episode aims at one target: `reset(seed)` is

@@ -82,6 +82,19 @@ pub fn translations(chunks: &[&Chunk]) -> Vec<[f32; 3]> {
         .collect()
 }
 
+/// Every logged scalar value (`Scalars`), in order.
+pub fn scalars(chunks: &[&Chunk]) -> Vec<f64> {
+    let component = rerun::Scalars::descriptor_scalars().component;
+    chunks
+        .iter()
+        .flat_map(|c| {
+            c.iter_component::<rerun::components::Scalar>(component)
+                .flat_map(|batch| batch.iter().map(|v| v.0 .0).collect::<Vec<_>>())
+                .collect::<Vec<_>>()
+        })
+        .collect()
+}
+
 /// A policy that always commands one value, m/s.
 pub struct Hostile(pub f64);
 
