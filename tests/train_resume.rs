@@ -210,20 +210,32 @@ fn td3_with_ou_noise_a_wrapped_buffer_and_a_saved_agent_resumes_bit_identical() 
     check_resume(Preset::Robust, &cfg, 3, &[0, 1, 2]);
 }
 
-#[test]
-fn a_state_file_round_trips_exactly_and_is_also_an_agent_checkpoint() {
+/// An 8-episode `variational` run from `seed` with a checkpoint after
+/// episode 4: its folder, settings and that state file.
+fn short_run(
+    seed: u64,
+    save_episode_reward: Option<f64>,
+) -> (tempfile::TempDir, TrainConfig, PathBuf) {
     let dir = tempfile::tempdir().unwrap();
     let cfg = TrainConfig {
         max_episodes: 8,
         checkpoint_every_episodes: 4,
         eval_every_episodes: 2,
         warmup_steps: 100,
+        save_episode_reward,
         stop_eval_j_ratio: None,
         ..TrainConfig::preset(Preset::Variational)
     };
     let mut cap = Capture::new(dir.path());
-    train(&mut env(Preset::Variational), &cfg, 1, None, &mut cap);
-    let (_, path) = &cap.states[0];
+    train(&mut env(Preset::Variational), &cfg, seed, None, &mut cap);
+    let path = cap.states[0].1.clone();
+    (dir, cfg, path)
+}
+
+#[test]
+fn a_state_file_round_trips_exactly_and_is_also_an_agent_checkpoint() {
+    let (dir, cfg, path) = short_run(1, None);
+    let path = &path;
     let obs_dim = neuroretract::env::Env::obs_dim(&env(Preset::Variational));
     let state = train_state::load(path, obs_dim, &cfg).unwrap();
     let again = dir.path().join("again.safetensors");
@@ -295,19 +307,8 @@ fn without_wall_times(path: &Path) -> Vec<u8> {
 
 #[test]
 fn corrupted_state_files_are_refused_never_a_panic() {
-    let dir = tempfile::tempdir().unwrap();
-    let cfg = TrainConfig {
-        max_episodes: 8,
-        checkpoint_every_episodes: 4,
-        eval_every_episodes: 2,
-        warmup_steps: 100,
-        save_episode_reward: Some(f64::MIN),
-        stop_eval_j_ratio: None,
-        ..TrainConfig::preset(Preset::Variational)
-    };
-    let mut cap = Capture::new(dir.path());
-    train(&mut env(Preset::Variational), &cfg, 2, None, &mut cap);
-    let good = std::fs::read(&cap.states[0].1).unwrap();
+    let (dir, cfg, path) = short_run(2, Some(f64::MIN));
+    let good = std::fs::read(&path).unwrap();
     let obs_dim = neuroretract::env::Env::obs_dim(&env(Preset::Variational));
 
     let mut cases: Vec<(String, Vec<u8>)> = Vec::new();
