@@ -61,9 +61,26 @@ fn no_controller_beats_the_reference_optimum() {
     let o = clinical_reference(&config).unwrap();
     let horizon_s = config.task.horizon_steps as f64 * config.task.ts_s;
     println!(
-        "J_opt {:.3} s; best by number of releases {:?}; {} evaluations",
-        o.j_opt, o.j_by_releases, o.evaluations
+        "J_opt {:.3} s; best by number of releases {:?}; restarts {:?}; {} evaluations",
+        o.j_opt, o.j_by_releases, o.j_restarts, o.evaluations
     );
+    // Convergence evidence: independent restarts without releases agree
+    // (measured: 3 of 4 within 0.003%).
+    let restarts = o.j_restarts.len() / o.j_by_releases.len();
+    let agreeing = o.j_restarts[..restarts]
+        .iter()
+        .filter(|&&j| j <= o.j_opt * 1.0005)
+        .count();
+    assert!(
+        agreeing >= 3,
+        "{agreeing} of {restarts} restarts within 0.05% of J_opt"
+    );
+    // The optimum performs no release: the best schedule that performs one
+    // or more costs more (measured: 80.4, 94.4, 99.5 s against 69.5 s).
+    assert!(o.best.releases.is_empty());
+    for (n, j) in o.j_by_releases.iter().enumerate().skip(1) {
+        assert!(*j > o.j_opt * 1.05, "{n} releases: {j} s");
+    }
     let mut named: Vec<(String, Box<dyn Controller>)> = vec![
         ("Eq. 1".into(), Box::new(Eq1::for_task(&config.task))),
         ("pressure PI".into(), Box::new(PressureRegulator::tuned(g))),

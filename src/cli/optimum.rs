@@ -98,7 +98,7 @@ fn clinical(config: &crate::config::Config, json_out: bool) -> anyhow::Result<()
         "J_by_number_of_releases": o.j_by_releases,
         "J_restarts": o.j_restarts,
         "evaluations": o.evaluations,
-        "method": "cross-entropy search over the release-schedule family (0-3 releases, 4 restarts each, the first from riding the limit, 30 iterations of 24), then coordinate refinement",
+        "method": "cross-entropy search over the release-schedule family (0-3 performed releases, 4 restarts each: the first from riding the limit, the second from the best with one release fewer, 30 iterations of 24), each restart refined by a coordinate search",
     });
     if json_out {
         println!("{}", serde_json::to_string(&report)?);

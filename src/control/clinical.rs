@@ -299,20 +299,6 @@ impl ScheduleParams {
         )
     }
 
-    fn to_vec(&self) -> Vec<f64> {
-        let mut v = vec![
-            self.open_mmhg,
-            self.open_speed_mm_s,
-            self.hold_offset_mm,
-            self.depth_mm,
-        ];
-        for &(s, d) in &self.releases {
-            v.push(s);
-            v.push(d);
-        }
-        v
-    }
-
     fn from_vec(v: &[f64]) -> Self {
         Self {
             open_mmhg: v[0],
@@ -358,9 +344,13 @@ fn bounds(n_releases: usize, horizon_s: f64, tolerance_mm: f64) -> Vec<(f64, f64
 }
 
 /// Search the schedule family for the lowest clinical `J` on `env`
-/// (episode seed 0): the cross-entropy method for 0 to `max_releases`
-/// releases, `restarts` restarts each, then a coordinate refinement of the
-/// best. Deterministic for a `seed`.
+/// (episode seed 0): for 0 to `max_releases` releases, `restarts` restarts
+/// of the cross-entropy method, each then refined by a coordinate search.
+/// The first restart of each count starts from riding the limit at full
+/// speed (the Eq. 1 and PI baselines' opening), the second (with releases)
+/// from the best schedule with one release fewer plus one mid-hold release,
+/// the others at random. Each number of releases is the best schedule that
+/// performs exactly that many. Deterministic for a `seed`.
 pub fn clinical_optimum(
     env: &mut dyn Env,
     area_m2: f64,
@@ -373,32 +363,53 @@ pub fn clinical_optimum(
     let horizon_s = task.horizon_steps as f64 * task.ts_s;
     let tol_mm = task.clinical.map_or(0.5, |c| c.exposure_tolerance_m * 1e3);
     let mut evaluations = 0;
-    let mut run = |p: &ScheduleParams, env: &mut dyn Env| -> f64 {
+    let hold_s = task.clinical.map_or(0.0, |c| c.hold_s);
+    // A schedule is scored with the releases it performs: one of `n`
+    // releases that performs fewer (a release set after the working time
+    // ends never happens) is ranked behind every schedule that performs
+    // them, so the search for `n` releases finds the best with `n`.
+    let mut run = |v: &[f64], env: &mut dyn Env| -> f64 {
         evaluations += 1;
+        let p = ScheduleParams::from_vec(v);
         let r = rollout(env, &mut p.controller(g), 0);
+        let performed = r.clinical.as_ref().map_or(0, |c| c.releases);
         score(&r)
+            + if performed == p.releases.len() {
+                0.0
+            } else {
+                1e6
+            }
     };
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut best: Option<(f64, ScheduleParams)> = None;
+    let mut best: Option<(f64, Vec<f64>)> = None;
+    let mut best_prev: Option<Vec<f64>> = None;
     let mut j_by_releases = Vec::new();
     let mut j_restarts = Vec::new();
     for n in 0..=max_releases {
         let b = bounds(n, horizon_s, tol_mm);
-        let mut best_n = f64::INFINITY;
+        let mut best_n: Option<(f64, Vec<f64>)> = None;
         for restart in 0..restarts {
-            // The first restart starts from riding the limit at full speed
-            // (the Eq. 1 and PI baselines' opening), the others at random.
-            let mut mean: Vec<f64> = b
-                .iter()
-                .enumerate()
-                .map(|(k, (lo, hi))| match (restart, k) {
-                    (0, 0) => *hi,
-                    (0, 1) => *hi,
-                    _ => lo + (hi - lo) * rng.random::<f64>(),
-                })
-                .collect();
+            let mut mean: Vec<f64> = match (restart, &best_prev) {
+                (1, Some(prev)) => {
+                    let mut v = prev.clone();
+                    v.push(0.5 * hold_s);
+                    v.push(60.0);
+                    v
+                }
+                _ => b
+                    .iter()
+                    .enumerate()
+                    .map(|(k, (lo, hi))| match (restart, k) {
+                        (0, 0) | (0, 1) => *hi,
+                        _ => lo + (hi - lo) * rng.random::<f64>(),
+                    })
+                    .collect(),
+            };
+            for (m, (lo, hi)) in mean.iter_mut().zip(&b) {
+                *m = m.clamp(*lo, *hi);
+            }
             let mut std: Vec<f64> = b.iter().map(|(lo, hi)| 0.3 * (hi - lo)).collect();
-            let mut best_r = f64::INFINITY;
+            let mut best_r = (run(&mean, env), mean.clone());
             for _ in 0..30 {
                 let mut pop: Vec<(f64, Vec<f64>)> = (0..24)
                     .map(|_| {
@@ -411,14 +422,12 @@ pub fn clinical_optimum(
                                 (m + 1.7 * s * u).clamp(*lo, *hi)
                             })
                             .collect();
-                        let p = ScheduleParams::from_vec(&v);
-                        (run(&p, env), v)
+                        (run(&v, env), v)
                     })
                     .collect();
                 pop.sort_by(|a, c| a.0.total_cmp(&c.0));
-                best_r = best_r.min(pop[0].0);
-                if best.as_ref().is_none_or(|(j, _)| pop[0].0 < *j) {
-                    best = Some((pop[0].0, ScheduleParams::from_vec(&pop[0].1)));
+                if pop[0].0 < best_r.0 {
+                    best_r = pop[0].clone();
                 }
                 let elite = &pop[..6];
                 for k in 0..mean.len() {
@@ -428,28 +437,47 @@ pub fn clinical_optimum(
                     std[k] = var.sqrt().max(1e-3 * (b[k].1 - b[k].0));
                 }
             }
-            j_restarts.push(best_r);
-            best_n = best_n.min(best_r);
+            let refined = refine(best_r, &b, |v| run(v, env));
+            j_restarts.push(refined.0);
+            if best_n.as_ref().is_none_or(|(j, _)| refined.0 < *j) {
+                best_n = Some(refined);
+            }
         }
-        j_by_releases.push(best_n);
+        let (j_n, v_n) = best_n?;
+        j_by_releases.push(j_n);
+        if best.as_ref().is_none_or(|(j, _)| j_n < *j) {
+            best = Some((j_n, v_n.clone()));
+        }
+        best_prev = Some(v_n);
     }
-    // Refinement: coordinate search with shrinking steps around the best.
-    let (mut j, mut p) = best?;
-    let b = bounds(p.releases.len(), horizon_s, tol_mm);
-    let mut v = p.to_vec();
-    let mut step: Vec<f64> = b.iter().map(|(lo, hi)| 0.05 * (hi - lo)).collect();
+    let (j, v) = best?;
+    Some(ClinicalOptimum {
+        j_opt: j,
+        best: ScheduleParams::from_vec(&v),
+        j_by_releases,
+        j_restarts,
+        evaluations,
+    })
+}
+
+/// Coordinate search with shrinking steps from `(j, v)` within `bounds`:
+/// each coordinate moved by plus or minus its step, kept when `run` scores
+/// lower; a round without a gain halves the steps (20 rounds).
+fn refine(
+    (mut j, mut v): (f64, Vec<f64>),
+    bounds: &[(f64, f64)],
+    mut run: impl FnMut(&[f64]) -> f64,
+) -> (f64, Vec<f64>) {
+    let mut step: Vec<f64> = bounds.iter().map(|(lo, hi)| 0.05 * (hi - lo)).collect();
     for _ in 0..20 {
         let mut improved = false;
         for k in 0..v.len() {
             for dir in [-1.0, 1.0] {
                 let mut w = v.clone();
-                w[k] = (w[k] + dir * step[k]).clamp(b[k].0, b[k].1);
-                let q = ScheduleParams::from_vec(&w);
-                let jq = run(&q, env);
-                if jq < j {
-                    j = jq;
-                    v = w;
-                    p = q;
+                w[k] = (w[k] + dir * step[k]).clamp(bounds[k].0, bounds[k].1);
+                let jw = run(&w);
+                if jw < j {
+                    (j, v) = (jw, w);
                     improved = true;
                 }
             }
@@ -458,13 +486,7 @@ pub fn clinical_optimum(
             step.iter_mut().for_each(|s| *s *= 0.5);
         }
     }
-    Some(ClinicalOptimum {
-        j_opt: j,
-        best: p,
-        j_by_releases,
-        j_restarts,
-        evaluations,
-    })
+    (j, v)
 }
 
 /// The optimiser's score of a rollout: `J`, with a failed episode (no
