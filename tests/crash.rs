@@ -80,13 +80,11 @@ fn sigkill_at_a_random_moment_then_resume_ends_bit_identical() {
         c
     };
     let reference_dir = dir.path().join("reference");
-    let t0 = Instant::now();
     let status = train(&reference_dir)
         .stdout(Stdio::null())
         .status()
         .unwrap();
     assert!(status.success());
-    let run_time = t0.elapsed();
     let reference = results(&reference_dir);
 
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(
@@ -108,8 +106,19 @@ fn sigkill_at_a_random_moment_then_resume_ends_bit_identical() {
             wait_for(&last, Duration::from_secs(120)),
             "round {round}: no checkpoint appeared"
         );
-        // Anywhere in the first two thirds of the run.
-        let ms = rng.random_range(0..(run_time.as_millis() as u64 * 2 / 3).max(1));
+        // After a random episode of the first 80% of the run (by its log,
+        // not the clock: the machine's load does not move it), a few
+        // milliseconds into the next one.
+        let after = rng.random_range(1..120);
+        let log = out.join("progress.jsonl");
+        let deadline = Instant::now() + Duration::from_secs(120);
+        while std::fs::read_to_string(&log).map_or(0, |t| t.matches("\"episode\",").count()) < after
+            && Instant::now() < deadline
+            && child.try_wait().unwrap().is_none()
+        {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        let ms = rng.random_range(0..20);
         std::thread::sleep(Duration::from_millis(ms));
         if child.try_wait().unwrap().is_some() {
             // Finished before the kill: nothing to resume this round.
@@ -135,12 +144,12 @@ fn sigkill_at_a_random_moment_then_resume_ends_bit_identical() {
         );
         assert!(
             stderr.contains("exactly after episode"),
-            "round {round} (killed after {ms} ms): not an exact resume: {stderr}"
+            "round {round} (killed {ms} ms after episode {after}): not an exact resume: {stderr}"
         );
         let got = results(&out);
         assert!(
             got.0 == reference.0,
-            "round {round} (killed after {ms} ms): the kept agent differs"
+            "round {round} (killed {ms} ms after episode {after}): the kept agent differs"
         );
         assert_eq!(got.1, reference.1, "round {round}: summary");
         assert_eq!(got.2.len(), reference.2.len(), "round {round}: log lines");
