@@ -12,7 +12,7 @@ use neuroretract::control::{Controller, Eq1};
 use neuroretract::env::{Env, KinematicEnv};
 use neuroretract::task::Preset;
 use neuroretract::train::TrainConfig;
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 /// `fc1.weight` (`[out, in]`, row-major) and `fc1.bias` of a network.
@@ -60,6 +60,8 @@ fn no_first_layer_unit_is_dead_over_an_episode_and_not_all_are_silent_at_reset()
         let reset = env.reset(0).features().to_vec();
         let cfg = TrainConfig::preset(preset).agent;
         let (mut dead, mut units, mut silent_at_reset, mut dead_plain) = (0, 0, 0, 0);
+        let mut dead_torch = 0;
+        let mut bias_rng = ChaCha8Rng::seed_from_u64(99);
         for seed in 0..50 {
             let mut agent = Ddpg::new(
                 env.obs_dim(),
@@ -76,10 +78,15 @@ fn no_first_layer_unit_is_dead_over_an_episode_and_not_all_are_silent_at_reset()
             ] {
                 let (w, b) = first_layer(tensors, params);
                 for (row, bias) in w.iter().zip(&b) {
-                    let pre = |o: &[f64]| bias + row.iter().zip(o).map(|(w, x)| w * x).sum::<f64>();
-                    if observations.iter().all(|o| pre(o) <= 0.0) {
-                        dead_plain += 1;
-                    }
+                    let dead_with = |bias: f64| {
+                        observations.iter().all(|o| {
+                            bias + row.iter().zip(o).map(|(w, x)| w * x).sum::<f64>() <= 0.0
+                        })
+                    };
+                    dead_plain += usize::from(dead_with(*bias));
+                    // PyTorch's (and Lillicrap's) bias U(+-1/sqrt(fan_in)).
+                    let k = 1.0 / (env.obs_dim() as f64).sqrt();
+                    dead_torch += usize::from(dead_with(bias_rng.random_range(-k..k)));
                 }
             }
             for (tensors, params) in [
@@ -105,7 +112,13 @@ fn no_first_layer_unit_is_dead_over_an_episode_and_not_all_are_silent_at_reset()
         }
         println!(
             "{preset:?}: {dead} of {units} first-layer units dead over Eq. 1 episodes \
-             ({dead_plain} with zero biases)"
+             ({dead_plain} with zero biases, {dead_torch} with PyTorch's U(+-1/sqrt(fan_in)) biases)"
+        );
+        // The standard bias initialisation is no alternative here
+        // (measured: 94, 302, 52 and 228 dead).
+        assert!(
+            dead_torch > dead_plain,
+            "{preset:?}: {dead_torch} <= {dead_plain}"
         );
         assert_eq!(
             dead, 0,
