@@ -195,8 +195,8 @@ fn eval_in_the_arm_records_the_arm_moving_in_3d() {
             "{e} never moves"
         );
     }
-    // The filmed re-run is the evaluated episode: the recorded position
-    // ends where the printed result does.
+    // The recorded episode is the evaluated one: the recorded position
+    // reaches where the printed result ends.
     let x = common::scalars(&entities[neuroretract::record::entity::X]);
     let x_end_mm = printed["x_end"].as_f64().unwrap() * 1e3;
     assert!(

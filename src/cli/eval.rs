@@ -120,6 +120,8 @@ pub struct Evaluated {
     pub rollout: Rollout,
     /// The Eq. 1 law's episode with the same seed.
     pub eq1: Rollout,
+    /// The arm's 3D frames of both episodes, when filmed (recording an arm).
+    pub frames: Option<(Vec<crate::record::Frame>, Vec<crate::record::Frame>)>,
     /// Time spent stepping the controller's episode, s.
     pub wall_s: f64,
     /// The DP optimum on this episode's tissue, if asked and applicable.
@@ -136,7 +138,9 @@ pub struct Evaluated {
     pub relaxed_openable: Option<bool>,
 }
 
-/// Run `controller` and the Eq. 1 law for `episodes` seeds.
+/// Run `controller` and the Eq. 1 law for `episodes` seeds (in the arm
+/// co-simulation filmed in 3D when `film`).
+#[allow(clippy::too_many_arguments)]
 pub fn evaluate(
     env: &mut dyn Env,
     controller: &mut dyn Controller,
@@ -145,16 +149,31 @@ pub fn evaluate(
     dp_gap: bool,
     clinical_j_opt: Option<f64>,
     area_m2: f64,
+    film: bool,
 ) -> Vec<Evaluated> {
     let task = env.task().clone();
     (0..episodes)
         .map(|k| {
             let seed = first_seed.wrapping_add(k);
             let start = Instant::now();
-            let r = rollout(env, controller, seed);
+            // Filmed in the arm when recording (the 3D frames of both runs).
+            let (r, r_frames) = match env.as_arm_mut().filter(|_| film) {
+                Some(a) => {
+                    let (r, f) = crate::record::filmed_rollout(a, controller, seed, None);
+                    (r, Some(f))
+                }
+                None => (rollout(env, controller, seed), None),
+            };
             let wall_s = start.elapsed().as_secs_f64();
             let arm = env.arm_stats();
-            let eq1 = rollout(env, &mut Eq1::for_task(&task), seed);
+            let mut eq1_law = Eq1::for_task(&task);
+            let (eq1, eq1_frames) = match env.as_arm_mut().filter(|_| film) {
+                Some(a) => {
+                    let (r, f) = crate::record::filmed_rollout(a, &mut eq1_law, seed, None);
+                    (r, Some(f))
+                }
+                None => (rollout(env, &mut eq1_law, seed), None),
+            };
             let j_opt = if task.clinical.is_some() {
                 clinical_j_opt
             } else {
@@ -182,6 +201,7 @@ pub fn evaluate(
             Evaluated {
                 rollout: r,
                 eq1,
+                frames: r_frames.zip(eq1_frames),
                 wall_s,
                 j_opt,
                 arm,
@@ -346,6 +366,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         args.dp_gap,
         clinical_j_opt,
         config.tissue.area_m2,
+        args.sink.sink().is_some(),
     );
     if let Some(sink) = args.sink.sink() {
         let label = match controller_kind {
@@ -356,15 +377,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             ControllerKind::Practice => "practice",
             ControllerKind::Optimum => "optimum",
         };
-        record(
-            sink,
-            &config,
-            &results,
-            label,
-            env.as_mut(),
-            controller.as_mut(),
-            args.seed,
-        )?;
+        record(sink, &config, &results, label, env.as_mut())?;
     }
     let report = if results.len() == 1 {
         episode_json(&results[0], env.as_ref())
@@ -382,17 +395,14 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
 }
 
 /// Record `results` to `sink` and, for a file, draw the first episode
-/// against Eq. 1 beside it. In the arm co-simulation each episode is run
-/// again, filmed (every run is a function of its seed), so the recording
-/// holds the arm in 3D; the kinematic model records its blade and fold.
+/// against Eq. 1 beside it: the arm in 3D when the episodes were filmed
+/// there, else the kinematic model's blade and fold.
 fn record(
     sink: crate::record::Sink,
     config: &Config,
     results: &[Evaluated],
     label: &str,
     env: &mut dyn Env,
-    controller: &mut dyn Controller,
-    first_seed: u64,
 ) -> crate::Result<()> {
     let scene = match env.as_arm_mut() {
         Some(arm) => crate::record::arm_scene(arm.world()),
@@ -400,20 +410,9 @@ fn record(
     };
     let mut recorder = Recorder::open(sink, scene, RecordOptions::for_task(&config.task))?;
     for (k, e) in (0_u64..).zip(results) {
-        match env.as_arm_mut() {
-            Some(arm) => {
-                let seed = first_seed.wrapping_add(k);
-                let (r, frames) = crate::record::filmed_rollout(arm, controller, seed, None);
-                let mut eq1 = Eq1::for_task(&config.task);
-                let (q, eq1_frames) = crate::record::filmed_rollout(arm, &mut eq1, seed, None);
-                recorder.record_episode(2 * k, &r, Some(frames))?;
-                recorder.record_episode(2 * k + 1, &q, Some(eq1_frames))?;
-            }
-            None => {
-                recorder.record_episode(2 * k, &e.rollout, None)?;
-                recorder.record_episode(2 * k + 1, &e.eq1, None)?;
-            }
-        }
+        let (r_frames, eq1_frames) = e.frames.clone().unzip();
+        recorder.record_episode(2 * k, &e.rollout, r_frames)?;
+        recorder.record_episode(2 * k + 1, &e.eq1, eq1_frames)?;
     }
     if let (Some(path), Some(first)) = (recorder.finish()?, results.first()) {
         crate::plot::episode_figure(
