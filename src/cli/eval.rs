@@ -138,8 +138,12 @@ pub struct Evaluated {
     pub relaxed_openable: Option<bool>,
 }
 
+/// Episodes of an arm evaluation whose 3D frames a recording keeps (the
+/// others are recorded as time series only).
+pub const FILMED_EPISODES: u64 = 10;
+
 /// Run `controller` and the Eq. 1 law for `episodes` seeds (in the arm
-/// co-simulation filmed in 3D when `film`).
+/// co-simulation the first [`FILMED_EPISODES`] filmed in 3D when `film`).
 #[allow(clippy::too_many_arguments)]
 pub fn evaluate(
     env: &mut dyn Env,
@@ -156,7 +160,9 @@ pub fn evaluate(
         .map(|k| {
             let seed = first_seed.wrapping_add(k);
             let start = Instant::now();
-            // Filmed in the arm when recording (the 3D frames of both runs).
+            // Filmed in the arm when recording (the 3D frames of both runs),
+            // the first `FILMED_EPISODES` only: frames are kept in memory.
+            let film = film && k < FILMED_EPISODES;
             let (r, r_frames) = match env.as_arm_mut().filter(|_| film) {
                 Some(a) => {
                     let (r, f) = crate::record::filmed_rollout(a, controller, seed, None);
