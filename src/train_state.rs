@@ -30,7 +30,7 @@ use rand_chacha::ChaCha8Rng;
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 
 use crate::agent::checkpoint::{self, CheckpointError};
-use crate::agent::{Adam, Ddpg, Noise, ReplayBuffer, TensorSpec};
+use crate::agent::{Adam, Ddpg, Noise, ReplayBuffer};
 use crate::train::{EvalLog, TrainConfig, TrainState};
 
 /// Value of the `train_state` metadata key.
@@ -62,41 +62,6 @@ fn adams_mut(agent: &mut Ddpg) -> Vec<(&'static str, &mut Adam)> {
     ];
     if let Some(c2) = agent.critic2.as_mut() {
         v.push(("critic2", &mut c2.adam));
-    }
-    v
-}
-
-/// Every network of an agent as `(name, tensors, params)`, mutable.
-fn networks_mut(agent: &mut Ddpg) -> Vec<(&'static str, Vec<TensorSpec>, &mut Vec<f64>)> {
-    let mut v = vec![
-        (
-            "actor",
-            agent.actor.tensors().to_vec(),
-            &mut agent.actor.params,
-        ),
-        (
-            "actor_target",
-            agent.actor_target.tensors().to_vec(),
-            &mut agent.actor_target.params,
-        ),
-        (
-            "critic",
-            agent.critic.net.tensors().to_vec(),
-            &mut agent.critic.net.params,
-        ),
-        (
-            "critic_target",
-            agent.critic.target.tensors().to_vec(),
-            &mut agent.critic.target.params,
-        ),
-    ];
-    if let Some(c2) = agent.critic2.as_mut() {
-        v.push(("critic2", c2.net.tensors().to_vec(), &mut c2.net.params));
-        v.push((
-            "critic2_target",
-            c2.target.tensors().to_vec(),
-            &mut c2.target.params,
-        ));
     }
     v
 }
@@ -426,15 +391,7 @@ impl Reader<'_> {
 
     fn agent(&self, prefix: &str, template: &Ddpg) -> Result<Ddpg, CheckpointError> {
         let mut a = template.clone();
-        for (net, tensors, params) in networks_mut(&mut a) {
-            checkpoint::fill(
-                self.path,
-                self.st,
-                &format!("{prefix}{net}"),
-                &tensors,
-                params,
-            )?;
-        }
+        checkpoint::fill_networks(self.path, self.st, prefix, &mut a)?;
         for (net, adam) in adams_mut(&mut a) {
             let n = adam.m.len();
             adam.m = self.floats(&format!("{prefix}adam.{net}.m"), Some(&[n]))?;

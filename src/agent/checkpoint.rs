@@ -127,6 +127,32 @@ pub(crate) fn networks(agent: &Ddpg) -> Vec<(&'static str, &[TensorSpec], &[Real
     v
 }
 
+/// Copies the tensors `<prefix><net>.*` of every network of `agent` (the
+/// names of [`networks`]) into it, checking names, dtype and shapes.
+pub(crate) fn fill_networks(
+    path: &Path,
+    st: &SafeTensors<'_>,
+    prefix: &str,
+    agent: &mut Ddpg,
+) -> Result<(), CheckpointError> {
+    let t_actor = agent.actor.tensors().to_vec();
+    let t_critic = agent.critic.net.tensors().to_vec();
+    let mut nets: Vec<(&str, &[TensorSpec], &mut [Real])> = vec![
+        ("actor", &t_actor, &mut agent.actor.params),
+        ("actor_target", &t_actor, &mut agent.actor_target.params),
+        ("critic", &t_critic, &mut agent.critic.net.params),
+        ("critic_target", &t_critic, &mut agent.critic.target.params),
+    ];
+    if let Some(c2) = agent.critic2.as_mut() {
+        nets.push(("critic2", &t_critic, &mut c2.net.params));
+        nets.push(("critic2_target", &t_critic, &mut c2.target.params));
+    }
+    for (net, tensors, params) in nets {
+        fill(path, st, &format!("{prefix}{net}"), tensors, params)?;
+    }
+    Ok(())
+}
+
 /// Saves every network of `agent` to `path` (atomically).
 pub fn save(agent: &Ddpg, path: &Path) -> Result<(), CheckpointError> {
     save_with_config(agent, None, path)
@@ -311,35 +337,7 @@ pub fn load_into(agent: &mut Ddpg, path: &Path) -> Result<(), CheckpointError> {
     for (k, v) in metadata(agent) {
         check_meta(path, &meta, &k, &v)?;
     }
-    let t_actor = agent.actor.tensors().to_vec();
-    let t_critic = agent.critic.net.tensors().to_vec();
-    fill(path, &st, "actor", &t_actor, &mut agent.actor.params)?;
-    fill(
-        path,
-        &st,
-        "actor_target",
-        &t_actor,
-        &mut agent.actor_target.params,
-    )?;
-    fill(path, &st, "critic", &t_critic, &mut agent.critic.net.params)?;
-    fill(
-        path,
-        &st,
-        "critic_target",
-        &t_critic,
-        &mut agent.critic.target.params,
-    )?;
-    if let Some(c2) = agent.critic2.as_mut() {
-        fill(path, &st, "critic2", &t_critic, &mut c2.net.params)?;
-        fill(
-            path,
-            &st,
-            "critic2_target",
-            &t_critic,
-            &mut c2.target.params,
-        )?;
-    }
-    Ok(())
+    fill_networks(path, &st, "", agent)
 }
 
 /// Loads only the policy (`actor.*`) of a checkpoint, building its
