@@ -14,9 +14,8 @@ use neuroretract::record::{
     arm_scene, Eye3D, RecordOptions, Recorder, Scene, Sink, FRAMING_HALF_ANGLE_RAD,
 };
 use neuroretract::task::Preset;
-use rerun::external::re_log_encoding::DecoderApp;
 use rerun::external::re_sdk_types::blueprint::archetypes::EyeControls3D;
-use rerun::log::{Chunk, LogMsg};
+use rerun::log::Chunk;
 
 /// Angle between the view's axis and the ray from the eye to `p`, rad.
 fn off_axis(eye: &Eye3D, p: Vector3<f64>) -> f64 {
@@ -94,21 +93,6 @@ fn the_arm_view_is_framed_on_the_blade_and_the_fold_with_the_arm_near_them_in_vi
     assert!((eye_pos - target).dot(&side) * (centre - target).dot(&side) <= 0.0);
 }
 
-/// The blueprint store's chunks of a recording.
-fn blueprint_chunks(path: &std::path::Path) -> Vec<Chunk> {
-    let file = std::fs::File::open(path).unwrap();
-    let decoder = DecoderApp::decode_eager(std::io::BufReader::new(file)).unwrap();
-    let mut chunks = Vec::new();
-    for msg in decoder {
-        if let LogMsg::ArrowMsg(store, arrow) = msg.unwrap() {
-            if !store.is_recording() {
-                chunks.push(Chunk::from_arrow_msg(&arrow).unwrap());
-            }
-        }
-    }
-    chunks
-}
-
 #[test]
 fn a_recording_opens_its_3d_view_at_the_scene_eye() {
     let world = ArmWorld::new(ArmModel::default_arm(), ArmParams::default()).unwrap();
@@ -131,7 +115,7 @@ fn a_recording_opens_its_3d_view_at_the_scene_eye() {
         std::fs::create_dir_all(&kept).unwrap();
         std::fs::copy(&path, kept.join(name)).unwrap();
 
-        let chunks = blueprint_chunks(&path);
+        let chunks = common::blueprint_chunks(&path);
         let position = EyeControls3D::descriptor_position().component;
         let target = EyeControls3D::descriptor_look_target().component;
         let read = |c: &Chunk, component| -> Vec<[f32; 3]> {

@@ -138,6 +138,23 @@ pub struct Evaluated {
     pub relaxed_openable: Option<bool>,
 }
 
+/// One episode of `controller` on `seed`, filmed in 3D when `film` and
+/// `env` is the arm co-simulation.
+fn run_episode(
+    env: &mut dyn Env,
+    controller: &mut dyn Controller,
+    seed: u64,
+    film: bool,
+) -> (Rollout, Option<Vec<crate::record::Frame>>) {
+    match env.as_arm_mut().filter(|_| film) {
+        Some(arm) => {
+            let (r, frames) = crate::record::filmed_rollout(arm, controller, seed, None);
+            (r, Some(frames))
+        }
+        None => (rollout(env, controller, seed), None),
+    }
+}
+
 /// Episodes of an arm evaluation whose 3D frames a recording keeps (the
 /// others are recorded as time series only).
 pub const FILMED_EPISODES: u64 = 10;
@@ -163,23 +180,10 @@ pub fn evaluate(
             // Filmed in the arm when recording (the 3D frames of both runs),
             // the first `FILMED_EPISODES` only: frames are kept in memory.
             let film = film && k < FILMED_EPISODES;
-            let (r, r_frames) = match env.as_arm_mut().filter(|_| film) {
-                Some(a) => {
-                    let (r, f) = crate::record::filmed_rollout(a, controller, seed, None);
-                    (r, Some(f))
-                }
-                None => (rollout(env, controller, seed), None),
-            };
+            let (r, r_frames) = run_episode(env, controller, seed, film);
             let wall_s = start.elapsed().as_secs_f64();
             let arm = env.arm_stats();
-            let mut eq1_law = Eq1::for_task(&task);
-            let (eq1, eq1_frames) = match env.as_arm_mut().filter(|_| film) {
-                Some(a) => {
-                    let (r, f) = crate::record::filmed_rollout(a, &mut eq1_law, seed, None);
-                    (r, Some(f))
-                }
-                None => (rollout(env, &mut eq1_law, seed), None),
-            };
+            let (eq1, eq1_frames) = run_episode(env, &mut Eq1::for_task(&task), seed, film);
             let j_opt = if task.clinical.is_some() {
                 clinical_j_opt
             } else {

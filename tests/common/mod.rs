@@ -34,12 +34,22 @@ pub fn kept_recordings_dir() -> PathBuf {
 
 /// Every data chunk of a recording (not the blueprint), decoded by rerun.
 pub fn recording_chunks(path: &Path) -> Vec<Chunk> {
+    store_chunks(path, true)
+}
+
+/// Every chunk of a recording's blueprint store (the viewer layout).
+pub fn blueprint_chunks(path: &Path) -> Vec<Chunk> {
+    store_chunks(path, false)
+}
+
+/// The chunks of the recording store (`recording`) or of the blueprint.
+fn store_chunks(path: &Path, recording: bool) -> Vec<Chunk> {
     let file = std::fs::File::open(path).unwrap();
     let decoder = DecoderApp::decode_eager(std::io::BufReader::new(file)).unwrap();
     let mut chunks = Vec::new();
     for msg in decoder {
         if let LogMsg::ArrowMsg(store, arrow) = msg.unwrap() {
-            if store.is_recording() {
+            if store.is_recording() == recording {
                 chunks.push(Chunk::from_arrow_msg(&arrow).unwrap());
             }
         }
