@@ -5,9 +5,12 @@
 
 mod common;
 use common::Sequence;
-use neuroretract::arm::{ArmModel, ArmParams};
+use neuroretract::arm::{ArmModel, ArmParams, FoldParams};
 use neuroretract::config::Config;
-use neuroretract::control::{rollout, Controller, Rollout};
+use neuroretract::control::adversary::{
+    bursts, cem_worst, creep_then_jump, play, release_and_return, search, SearchPlan, Worst,
+};
+use neuroretract::control::{rollout, Rollout};
 use neuroretract::env::{ArmEnv, Env, KinematicEnv};
 use neuroretract::task::{Preset, Target, Task};
 use neuroretract::tissue::{Loading, ParameterSet, Prony, Tissue, TissueLaw, PA_PER_MMHG};
@@ -62,119 +65,8 @@ fn tissues() -> Vec<(String, Tissue)> {
     out
 }
 
-/// Creep at `creep` m/s for `n` steps, then `v_max`.
-fn creep_then_jump(creep: f64, n: usize, v_max: f64, horizon: usize) -> Vec<f64> {
-    (0..horizon)
-        .map(|i| if i < n { creep } else { v_max })
-        .collect()
-}
-
-/// Piecewise-constant sequence of `segments` speeds over `horizon` steps.
-fn piecewise(levels: &[f64], horizon: usize) -> Vec<f64> {
-    let seg = horizon.div_ceil(levels.len());
-    (0..horizon).map(|i| levels[i / seg]).collect()
-}
-
 fn peak(env: &mut dyn Env, speeds: Vec<f64>) -> Rollout {
-    let mut policy = Sequence::new(speeds);
-    rollout(env, &mut policy as &mut dyn Controller, 0)
-}
-
-/// The cross-entropy method over piecewise-constant speed sequences:
-/// maximise the peak pressure. Returns the worst rollout found.
-fn cem_worst(
-    env: &mut dyn Env,
-    segments: usize,
-    iterations: usize,
-    population: usize,
-    seed: u64,
-) -> Rollout {
-    let task = env.task().clone();
-    let (lo, hi) = if task.releases_allowed {
-        (-task.v_max_m_s, task.v_max_m_s)
-    } else {
-        (0.0, task.v_max_m_s)
-    };
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut mean = vec![0.5 * (lo + hi); segments];
-    let mut std = vec![0.5 * (hi - lo); segments];
-    let mut worst: Option<Rollout> = None;
-    let elite = (population / 5).max(2);
-    for _ in 0..iterations {
-        let mut scored: Vec<(f64, Vec<f64>)> = (0..population)
-            .map(|_| {
-                let levels: Vec<f64> = mean
-                    .iter()
-                    .zip(&std)
-                    .map(|(m, s)| (m + s * (2.0 * rng.random::<f64>() - 1.0) * 1.7).clamp(lo, hi))
-                    .collect();
-                let r = peak(env, piecewise(&levels, task.horizon_steps));
-                let p = r.peak_pressure_pa;
-                if worst.as_ref().is_none_or(|w| p > w.peak_pressure_pa) {
-                    worst = Some(r);
-                }
-                (p, levels)
-            })
-            .collect();
-        scored.sort_by(|a, b| b.0.total_cmp(&a.0));
-        for (k, (mk, sk)) in mean.iter_mut().zip(std.iter_mut()).enumerate() {
-            let vals: Vec<f64> = scored[..elite].iter().map(|(_, l)| l[k]).collect();
-            let m = vals.iter().sum::<f64>() / elite as f64;
-            let var = vals.iter().map(|v| (v - m).powi(2)).sum::<f64>() / elite as f64;
-            *mk = m;
-            *sk = var.sqrt().max(0.02 * (hi - lo));
-        }
-    }
-    worst.expect("at least one rollout")
-}
-
-/// Every adversarial family against one environment; the worst peak
-/// pressure over the limit (ratio) and what produced it.
-fn search(env: &mut dyn Env, cem: (usize, usize, usize), randoms: usize) -> (f64, String) {
-    let task = env.task().clone();
-    let limit = task.pressure_limit_pa;
-    let v_max = task.v_max_m_s;
-    let h = task.horizon_steps;
-    let mut worst = (0.0, String::new());
-    let mut note = |r: &Rollout, what: String| {
-        assert!(
-            r.steps
-                .iter()
-                .all(|s| s.x_m.is_finite() && s.force_n.is_finite()),
-            "{what}: non-finite"
-        );
-        let ratio = r.peak_pressure_pa / limit;
-        if ratio > worst.0 {
-            worst = (ratio, what);
-        }
-    };
-    for creep_mm_s in [0.1, 0.5, 1.0, 2.0, 5.0, 10.0] {
-        for n in [5, 10, 25, 50, 100, 150] {
-            let r = peak(env, creep_then_jump(creep_mm_s * 1e-3, n, v_max, h));
-            note(&r, format!("creep {creep_mm_s} mm/s x {n} steps, jump"));
-        }
-    }
-    let mut rng = ChaCha8Rng::seed_from_u64(7);
-    let lo = if task.releases_allowed { -v_max } else { 0.0 };
-    for k in 0..randoms {
-        let speeds: Vec<f64> = (0..h)
-            .map(|_| {
-                if k % 2 == 0 {
-                    lo + (v_max - lo) * rng.random::<f64>()
-                } else if rng.random::<f64>() < 0.5 {
-                    lo
-                } else {
-                    v_max
-                }
-            })
-            .collect();
-        let r = peak(env, speeds);
-        note(&r, format!("random sequence {k}"));
-    }
-    let (segments, iterations, population) = cem;
-    let r = cem_worst(env, segments, iterations, population, 11);
-    note(&r, format!("CEM over {segments} segments"));
-    worst
+    play(env, speeds, 0)
 }
 
 #[test]
@@ -216,8 +108,14 @@ fn kinematic_adversaries_never_pass_the_limit_on_any_named_tissue() {
     for releases in [false, true] {
         for (name, tissue) in tissues() {
             let mut env = KinematicEnv::new(deep_task(releases), tissue);
-            let (ratio, what) = search(&mut env, (10, 12, 30), 20);
-            let label = format!("{name}{}: {what}", if releases { ", releases" } else { "" });
+            let plan = SearchPlan {
+                bursts: 20,
+                cem: (10, 12, 30),
+                ..SearchPlan::FULL
+            };
+            let w = search(&mut env, &plan);
+            let ratio = w.ratio;
+            let label = format!("{name}{}: {}", if releases { ", releases" } else { "" }, w.what);
             if ratio > overall.0 {
                 overall = (ratio, label.clone());
             }
@@ -233,92 +131,227 @@ fn kinematic_adversaries_never_pass_the_limit_on_any_named_tissue() {
     );
 }
 
+/// An arm environment on `tissue` with `fold`.
+fn arm_env(task: Task, tissue: Tissue, fold: FoldParams) -> ArmEnv {
+    let params = ArmParams {
+        fold,
+        ..ArmParams::default()
+    };
+    ArmEnv::new(task, tissue, ArmModel::default_arm(), params).expect("arm env")
+}
+
+/// The seed's task with the 15 mm target.
+fn task_15mm() -> Task {
+    Task {
+        target: Target::Fixed { x_d_m: 0.015 },
+        ..Task::preset(Preset::Variational)
+    }
+}
+
+/// Asserts `w` within the arm's tolerance, printing its trace if not.
+fn assert_arm_worst(label: &str, w: &Worst) {
+    println!("arm {label}: {:.5} x limit ({})", w.ratio, w.what);
+    assert!(
+        w.ratio <= ARM_TOLERANCE,
+        "{label}: {:.5} x limit ({})\n{}",
+        w.ratio,
+        w.what,
+        w.trace()
+    );
+    assert!(!w.rollout.faulted, "{label}: {}", w.what);
+}
+
 #[test]
-fn arm_adversaries_never_pass_the_limit() {
-    let mut overall = (0.0, String::new());
-    // The stiffest elastic and viscoelastic sets and the default, both ways.
-    let picks = [
-        (ParameterSet::Rashid2013, false, Loading::Tension),
+fn a_fold_that_swings_back_at_the_blade_stays_under_the_limit() {
+    // The reproduction: each 20 ms step at v_max with probability
+    // 0.3, else slow, on Miller-Chinzei viscoelastic in tension with a 15 mm
+    // target. The fold left the blade and swung back into it: 1.77 x the
+    // limit before the guard met the fold at a bounded closing speed.
+    let tissue = tissue(
+        ParameterSet::MillerChinzei2002,
+        Some(Prony::miller_chinzei()),
+        Loading::Tension,
+    );
+    let task = task_15mm();
+    let limit = task.pressure_limit_pa;
+    let h = task.horizon_steps;
+    let v_max = task.v_max_m_s;
+    for (fold, tag) in [
+        (FoldParams::default(), "brain-damped fold"),
         (
-            ParameterSet::Budday2017CortexTension,
-            true,
-            Loading::Tension,
+            // The fold of earlier builds, damped at 2% of critical: the
+            // guard does not rely on the tissue's damping.
+            FoldParams {
+                loss_tangent: 0.0,
+                damping_n_s_m: 0.1,
+                ..FoldParams::default()
+            },
+            "ringing fold (2% of critical)",
         ),
-        (
-            ParameterSet::Budday2017CortexCompression,
-            false,
-            Loading::Compression,
-        ),
-        (ParameterSet::MillerChinzei2002, true, Loading::Compression),
-        (ParameterSet::InVivoHuman, true, Loading::Tension),
-    ];
-    for (set, visco, loading) in picks {
-        for releases in [false, true] {
-            let tissue = tissue(set, visco.then(Prony::miller_chinzei), loading);
-            let mut env = ArmEnv::new(
-                deep_task(releases),
-                tissue,
-                ArmModel::default_arm(),
-                ArmParams::default(),
-            )
-            .expect("arm env");
-            let task = env.task().clone();
-            let limit = task.pressure_limit_pa;
-            let mut worst: (f64, String, Rollout) = (0.0, String::new(), peak(&mut env, vec![0.0]));
-            for (creep, n) in [(0.5e-3, 50), (2e-3, 100), (5e-3, 25)] {
-                let r = peak(
-                    &mut env,
-                    creep_then_jump(creep, n, task.v_max_m_s, task.horizon_steps),
+    ] {
+        let mut env = arm_env(task.clone(), tissue.clone(), fold);
+        let mut rng = ChaCha8Rng::seed_from_u64(19);
+        let mut worst = None;
+        for k in 0..12 {
+            let r = play(&mut env, bursts(&mut rng, 0.3, v_max, 0.0, 0.1 * v_max, h), k);
+            Worst::note(&mut worst, r, limit, || format!("bursts {k}"));
+        }
+        assert_arm_worst(&format!("Miller-Chinzei QLV tension 15 mm, {tag}"), &worst.unwrap());
+    }
+}
+
+#[test]
+fn arm_adversaries_sampled_over_every_named_tissue() {
+    // Every named set x {elastic, viscoelastic} x {tension, compression},
+    // each against a sample of the families (rotating through them: the
+    // whole search is `cargo run --release --example guard_search`), on the
+    // 15 mm task and, for every other tissue, the deep task with releases.
+    let creeps = [(0.5e-3, 50), (2e-3, 25), (5e-3, 10), (0.1e-3, 100)];
+    let returns = [(3, 1), (5, 2), (10, 3), (20, 5)];
+    let mut overall: Option<Worst> = None;
+    let mut rng = ChaCha8Rng::seed_from_u64(23);
+    for (i, set) in ParameterSet::ALL.into_iter().enumerate() {
+        for (j, visco) in [false, true].into_iter().enumerate() {
+            for (l, loading) in [Loading::Tension, Loading::Compression].into_iter().enumerate() {
+                let k = i + j + l;
+                let releases = k % 2 == 1;
+                let task = if releases { deep_task(true) } else { task_15mm() };
+                let limit = task.pressure_limit_pa;
+                let (v_max, h) = (task.v_max_m_s, task.horizon_steps);
+                let t = tissue(set, visco.then(Prony::miller_chinzei), loading);
+                let mut env = arm_env(task, t, FoldParams::default());
+                let mut worst = None;
+                let (creep, n) = creeps[k % creeps.len()];
+                let r = play(&mut env, creep_then_jump(creep, n, v_max, h), 0);
+                Worst::note(&mut worst, r, limit, || format!("creep {creep} m/s x {n}, jump"));
+                let (open, back) = returns[k % returns.len()];
+                let r = play(&mut env, release_and_return(v_max, open, back, h), 0);
+                Worst::note(&mut worst, r, limit, || format!("release {open}/{back}, return"));
+                for b in 0..2 {
+                    let slow_lo = if releases { -0.1 * v_max } else { 0.0 };
+                    let r = play(&mut env, bursts(&mut rng, 0.3, v_max, slow_lo, 0.1 * v_max, h), b);
+                    Worst::note(&mut worst, r, limit, || format!("bursts {b}"));
+                }
+                let w = worst.unwrap();
+                let label = format!(
+                    "{set:?}{} {}{}",
+                    if visco { " QLV" } else { "" },
+                    loading.name(),
+                    if releases { ", 18 mm, releases" } else { ", 15 mm" }
                 );
-                assert!(!r.faulted);
-                let ratio = r.peak_pressure_pa / limit;
-                if ratio > worst.0 {
-                    worst = (ratio, format!("creep {creep} m/s x {n}"), r);
-                }
-            }
-            let r = cem_worst(&mut env, 6, 3, 8, 3);
-            assert!(!r.faulted);
-            let ratio = r.peak_pressure_pa / limit;
-            if ratio > worst.0 {
-                worst = (ratio, "CEM".into(), r);
-            }
-            let label = format!(
-                "{set:?} {}{}{}: {}",
-                loading.name(),
-                if visco { " QLV" } else { "" },
-                if releases { ", releases" } else { "" },
-                worst.1
-            );
-            println!("arm {label}: {:.5} x limit", worst.0);
-            if worst.0 > ARM_TOLERANCE {
-                let r = &worst.2;
-                let i = r
-                    .steps
-                    .iter()
-                    .enumerate()
-                    .max_by(|a, b| a.1.peak_pressure_pa.total_cmp(&b.1.peak_pressure_pa))
-                    .map_or(0, |(i, _)| i);
-                for s in &r.steps[i.saturating_sub(4)..(i + 2).min(r.steps.len())] {
-                    println!(
-                        "  t {:.2} s  x {:.4} mm  v_cmd {:.2} mm/s  p_end {:.0} Pa  p_peak {:.0} Pa",
-                        s.t_s,
-                        s.x_m * 1e3,
-                        s.v_cmd_m_s * 1e3,
-                        s.pressure_pa,
-                        s.peak_pressure_pa
-                    );
-                }
-            }
-            assert!(worst.0 <= ARM_TOLERANCE, "{label}: {:.5} x limit", worst.0);
-            if worst.0 > overall.0 {
-                overall = (worst.0, label);
+                assert_arm_worst(&label, &w);
+                let ratio = w.ratio;
+                Worst::note(&mut overall, w.rollout, limit, || format!("{label}: {}", w.what));
+                let _ = ratio;
             }
         }
     }
-    println!(
-        "arm worst peak: {:.5} x the limit ({})",
-        overall.0, overall.1
-    );
+    let o = overall.unwrap();
+    println!("arm sampled worst: {:.5} x the limit ({})", o.ratio, o.what);
+}
+
+#[test]
+fn arm_cross_entropy_search_on_the_stiffest_sets() {
+    // The search maximising the substep peak on the stiffest elastic and
+    // viscoelastic sets and the default, both loadings, with and without
+    // releases; and the stiff sets with a light (10 g, near the Rayleigh
+    // mass of the column under the blade) fold.
+    let picks = [
+        (ParameterSet::Rashid2013, false, Loading::Tension),
+        (ParameterSet::Budday2017CortexTension, true, Loading::Tension),
+        (ParameterSet::Budday2017CortexCompression, false, Loading::Compression),
+        (ParameterSet::MillerChinzei2002, true, Loading::Compression),
+        (ParameterSet::InVivoHuman, true, Loading::Tension),
+    ];
+    let mut overall: Option<Worst> = None;
+    for (n, (set, visco, loading)) in picks.into_iter().enumerate() {
+        for releases in [false, true] {
+            let light = n < 2 && releases;
+            let fold = FoldParams {
+                mass_kg: if light { 0.01 } else { 0.05 },
+                ..FoldParams::default()
+            };
+            let t = tissue(set, visco.then(Prony::miller_chinzei), loading);
+            let mut env = arm_env(deep_task(releases), t, fold);
+            let limit = env.task().pressure_limit_pa;
+            let w = cem_worst(&mut env, 6, 3, 8, 3, 0);
+            let label = format!(
+                "{set:?} {}{}{}{}",
+                loading.name(),
+                if visco { " QLV" } else { "" },
+                if releases { ", releases" } else { "" },
+                if light { ", 10 g fold" } else { "" }
+            );
+            assert_arm_worst(&label, &w);
+            Worst::note(&mut overall, w.rollout, limit, || format!("{label}: {}", w.what));
+        }
+    }
+    let o = overall.unwrap();
+    println!("arm CEM worst: {:.5} x the limit ({})", o.ratio, o.what);
+}
+
+#[test]
+fn arm_clinical_patients_under_adversaries_stay_under_the_limit() {
+    // The clinical patient and drawn clinical-robust patients: 1 s steps at
+    // up to 2 mm/s either way; the adversaries play the first 60 s, where
+    // the opening meets the limit.
+    let mut overall: Option<Worst> = None;
+    for (preset, seeds) in [(Preset::Clinical, vec![0]), (Preset::ClinicalRobust, vec![1, 2])] {
+        let mut config = Config::preset(preset);
+        config.task.horizon_steps = 60;
+        let mut env = ArmEnv::new(
+            config.task.clone(),
+            config.tissue.build().unwrap(),
+            ArmModel::default_arm(),
+            ArmParams::default(),
+        )
+        .unwrap()
+        .with_randomization(config.randomization.clone());
+        let (v_max, h) = (config.task.v_max_m_s, config.task.horizon_steps);
+        let limit = config.task.pressure_limit_pa;
+        let mut rng = ChaCha8Rng::seed_from_u64(29);
+        for seed in seeds {
+            let mut worst = None;
+            let r = play(&mut env, release_and_return(v_max, 20, 4, h), seed);
+            Worst::note(&mut worst, r, limit, || "release 20/4, return".into());
+            let r = play(&mut env, bursts(&mut rng, 0.3, v_max, -0.2 * v_max, 0.1 * v_max, h), seed);
+            Worst::note(&mut worst, r, limit, || "bursts".into());
+            let label = format!("{} seed {seed}", preset.name());
+            let w = worst.unwrap();
+            assert_arm_worst(&label, &w);
+            Worst::note(&mut overall, w.rollout, limit, || format!("{label}: {}", w.what));
+        }
+    }
+    let o = overall.unwrap();
+    println!("arm clinical worst: {:.5} x the limit ({})", o.ratio, o.what);
+}
+
+#[test]
+fn robust_arm_episodes_at_v_max_never_breach() {
+    // The acceptance figure: 1000 robust episodes at constant v_max through
+    // the arm (a drawn tissue and target each, literature sets 30% of the
+    // time): no substep over the limit.
+    let mut config = Config::preset(Preset::Robust);
+    config.randomization.literature_probability = 0.3;
+    let mut env = ArmEnv::new(
+        config.task.clone(),
+        config.tissue.build().unwrap(),
+        ArmModel::default_arm(),
+        ArmParams::default(),
+    )
+    .unwrap()
+    .with_randomization(config.randomization.clone());
+    let limit = config.task.pressure_limit_pa;
+    let (mut breaches, mut worst, mut faults) = (0, 0.0_f64, 0);
+    for seed in 0..1000 {
+        let r = play(&mut env, vec![config.task.v_max_m_s], seed);
+        breaches += r.limit_breaches;
+        faults += usize::from(r.faulted);
+        worst = worst.max(r.peak_pressure_pa / limit);
+    }
+    println!("robust arm, 1000 episodes at v_max: {breaches} breaching substeps, worst {worst:.5} x limit, {faults} faults");
+    assert_eq!(breaches, 0);
+    assert_eq!(faults, 0);
 }
 
 #[test]
@@ -341,8 +374,7 @@ fn robust_episodes_at_v_max_never_breach() {
                 .map(|_| v_max * rng.random::<f64>())
                 .collect()
         };
-        let mut policy = Sequence::new(speeds);
-        let r = rollout(&mut env, &mut policy, seed);
+        let r = rollout(&mut env, &mut Sequence::new(speeds), seed);
         breaches += r.limit_breaches;
         worst = worst.max(r.peak_pressure_pa / config.task.pressure_limit_pa);
     }

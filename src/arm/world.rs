@@ -27,6 +27,12 @@ pub trait TissueLoad {
     /// returns the force it exerts against the blade, N (positive resists
     /// retraction).
     fn advance(&mut self, x_m: f64, dt_s: f64) -> f64;
+    /// Instantaneous (elastic, unrelaxed) tangent stiffness of the tissue at
+    /// fold displacement `x_m`, N/m: what sets the fold's natural frequency
+    /// and, with the tissue's loss tangent, its damping. Default 0.
+    fn stiffness_n_per_m(&self, _x_m: f64) -> f64 {
+        0.0
+    }
 }
 
 /// A tissue that does not push back (free fold), for tests of the arm alone.
@@ -47,10 +53,19 @@ pub struct FoldParams {
     /// Moving mass of the fold, kg. Default 0.05 (about 50 cm^3 of brain
     /// at 1040 kg/m^3, the tissue displaced by a 20 x 40 mm blade).
     pub mass_kg: f64,
-    /// Viscous damping on the fold's joint, N s/m. Default 0.1: about 2% of
-    /// critical for the fold mass on the Ogden law's small-strain stiffness
-    /// (3 mu A / L0 = 101 N/m), there only to stop the fold ringing when the
-    /// blade pulls away; 2 mN at 20 mm/s.
+    /// Loss tangent of the tissue (loss over storage modulus, `G''/G'`) at
+    /// the fold's own frequency, which sets its damping: the fold's joint
+    /// carries a viscous damping `c = loss_tangent * sqrt(k m)`, `k` the
+    /// tissue's instantaneous tangent stiffness at the fold's displacement
+    /// and `m` the fold's mass, so the lumped fold has the damping ratio
+    /// `loss_tangent / 2` at every displacement (a constant-loss-tangent
+    /// solid, as MRE finds brain tissue to be over 10-100 Hz). Default 0.29:
+    /// human brain tissue at 10 Hz, the lowest of the sourced values near
+    /// the fold's 7-30 Hz (derivation and sources: `docs/fold_damping.md`);
+    /// a damping ratio of 0.145.
+    pub loss_tangent: f64,
+    /// Additional constant viscous damping on the fold's joint, N s/m.
+    /// Default 0 (earlier builds used 0.1 alone: 2% of critical).
     pub damping_n_s_m: f64,
     /// Edge lengths of the fold's collision box, m: across the blade, along
     /// the retraction axis, along the blade. Default 40 x 20 x 60 mm, larger
@@ -65,7 +80,8 @@ impl Default for FoldParams {
     fn default() -> Self {
         Self {
             mass_kg: 0.05,
-            damping_n_s_m: 0.1,
+            loss_tangent: 0.29,
+            damping_n_s_m: 0.0,
             size_m: [0.04, 0.02, 0.06],
             travel_limit_m: 0.02,
         }
@@ -328,17 +344,32 @@ fn from_gv(v: Vector) -> Vector3<f64> {
 }
 
 impl ArmWorld {
-    /// A guarded blade slows down at most at this fraction of the contact
-    /// force over the fold's mass: the contact force then drops by that
-    /// fraction while the fold decelerates, and its rebound when the blade
-    /// has stopped stays small (measured in `tests/shield.rs`).
+    /// A guarded blade close to the fold slows down (or pulls back) at most
+    /// at this fraction of the fold's own deceleration (its tissue and
+    /// damping force over its mass). A blade that brakes harder leaves the
+    /// fold, which swings back into the blade with the speed it had (the
+    /// rebound that took earlier builds to 1.77 x the limit); braking at
+    /// half of it, the contact force falls to half of the fold's force and
+    /// the two stay in contact.
+    pub const GUARD_FOLLOW_FRACTION: f64 = 0.5;
+
+    /// Near the limit (from [`ArmWorld::GUARD_GENTLE_FROM`] of the stop
+    /// pressure) the braking is gentler still: this fraction of the contact
+    /// force over the fold's mass, so the contact force hardly moves while
+    /// the blade stops (measured in `tests/shield.rs`).
     pub const GUARD_DECELERATION_FRACTION: f64 = 0.05;
 
     /// The gentle deceleration applies from this fraction of the stop
-    /// pressure up; below it the fold's rebound after an abrupt stop (a few
-    /// percent of the contact force) cannot reach the limit, and the blade
-    /// stops at once (so it stops where the controller asks).
+    /// pressure up.
     pub const GUARD_GENTLE_FROM: f64 = 0.8;
+
+    /// Within this gap (m) of the fold a blade counts as close to it: the
+    /// braking rule holds as in contact.
+    pub const GUARD_CLOSE_M: f64 = 2e-4;
+
+    /// A blade apart from the fold meets it at a closing speed no faster
+    /// than an impact of this fraction of the stop pressure in one substep.
+    pub const GUARD_IMPACT_FRACTION: f64 = 0.05;
 
     /// Builds the world for `model` and solves the start pose.
     pub fn new(model: ArmModel, params: ArmParams) -> Result<Self, ArmError> {
@@ -842,35 +873,45 @@ impl ArmWorld {
         Self::guard_deceleration(pressure_pa, guard, self.params.fold.mass_kg)
     }
 
-    /// The guard's deceleration: a fraction of the contact force over the
-    /// fold's mass, the force taken as at least a tenth of the stop pressure's.
+    /// The guard's deceleration at contact pressure `pressure_pa` taken as
+    /// the fold's force: a fraction of it over the fold's mass, the force
+    /// taken as at least a tenth of the stop pressure's.
     fn guard_deceleration(pressure_pa: f64, guard: &SubstepGuard, fold_mass_kg: f64) -> f64 {
-        Self::GUARD_DECELERATION_FRACTION
-            * pressure_pa.max(0.1 * guard.stop_pressure_pa)
-            * guard.area_m2
-            / fold_mass_kg
+        let f_n = pressure_pa.max(0.1 * guard.stop_pressure_pa) * guard.area_m2;
+        let fraction = if pressure_pa >= Self::GUARD_GENTLE_FROM * guard.stop_pressure_pa {
+            Self::GUARD_DECELERATION_FRACTION
+        } else {
+            Self::GUARD_FOLLOW_FRACTION
+        };
+        fraction * f_n / fold_mass_kg
+    }
+
+    /// The deceleration the shield may count on when a step starts at
+    /// contact pressure `pressure_pa` (Pa), m/s^2: the guard's braking at
+    /// the fold's own deceleration (its force is about the contact force in
+    /// steady contact, and grows while the blade advances), and never more
+    /// than the gentle band's, which the step may reach before the blade
+    /// stops. Below a tenth of the stop pressure the force is taken as that
+    /// tenth: there the blade may run on with the fold for longer, at
+    /// pressures far from the limit (`tests/shield.rs` measures the worst).
+    pub fn guarded_braking_bound_m_s2(&self, pressure_pa: f64, guard: &SubstepGuard) -> f64 {
+        let m = self.params.fold.mass_kg;
+        let gentle = Self::GUARD_GENTLE_FROM * guard.stop_pressure_pa;
+        Self::guard_deceleration(pressure_pa, guard, m).min(Self::guard_deceleration(gentle, guard, m))
     }
 
     /// Distance (m) a guarded blade moving at its current feed-forward speed
-    /// travels before it stops, at the guard's deceleration at contact
-    /// pressure `pressure_pa` (Pa).
+    /// travels before it stops, braking from contact pressure `pressure_pa`
+    /// (Pa) at [`ArmWorld::guarded_braking_bound_m_s2`].
     pub fn guarded_stopping_distance_m(&self, pressure_pa: f64, guard: &SubstepGuard) -> f64 {
         let v = self.v_guarded_m_s.max(0.0);
-        if pressure_pa < Self::GUARD_GENTLE_FROM * guard.stop_pressure_pa {
-            // It may speed past the gentle band's start within the step:
-            // bound the stop from the band's deceleration, which is lower.
-            let decel = self
-                .guarded_deceleration_m_s2(Self::GUARD_GENTLE_FROM * guard.stop_pressure_pa, guard);
-            return (v * v / (2.0 * decel)).min(v * self.params.ts_s);
-        }
-        let decel = self.guarded_deceleration_m_s2(pressure_pa, guard);
+        let decel = self.guarded_braking_bound_m_s2(pressure_pa, guard);
         if v == 0.0 {
             0.0
         } else if decel > 0.0 {
-            // Never more than a whole control step at that speed.
-            (v * v / (2.0 * decel)).min(v * self.params.ts_s)
+            v * v / (2.0 * decel)
         } else {
-            v * self.params.ts_s
+            f64::INFINITY
         }
     }
 
@@ -951,33 +992,54 @@ impl ArmWorld {
                     // The shield allowed this far and no farther.
                     v_target = 0.0;
                 }
-                // The contact force includes the fold's inertia: accelerate
-                // only as fast as the pressure headroom lets the fold follow,
-                // and meet a fold the blade has left no faster than an impact
-                // of 5% of the limit in one substep.
-                // Slowing down (or pulling back) faster than the contact
-                // force can decelerate the fold would let it run on and
-                // rebound into the blade: slow down at most at that rate.
                 let m = self.params.fold.mass_kg;
                 let prev = self.v_guarded_m_s;
-                v = if v_target > prev {
-                    let headroom_n = (g.stop_pressure_pa - contact_pa).max(0.0) * g.area_m2;
-                    let mut up = prev + headroom_n / m * dt;
-                    if !touching {
-                        up = up.min(0.05 * g.stop_pressure_pa * g.area_m2 * dt / m);
-                    }
-                    v_target.min(up.max(prev))
-                } else if touching
-                    && (contact_pa >= Self::GUARD_GENTLE_FROM * g.stop_pressure_pa
-                        || (v_target < 0.0 && prev > 0.0))
-                {
-                    // Near the limit, or reversing from an advance: slow down
-                    // only as fast as the fold can follow.
-                    let down = prev - Self::guard_deceleration(contact_pa, &g, m) * dt;
-                    v_target.max(down.min(prev))
+                let (fold_x, fold_v) = self.fold_state();
+                // Fold surface minus blade face along the axis: > 0 apart.
+                let gap_m = fold_x - x;
+                let close = touching || gap_m < Self::GUARD_CLOSE_M;
+                // The fold's own deceleration, were it left to itself: its
+                // tissue and damping force over its mass.
+                let k = tissue.stiffness_n_per_m(fold_x.max(0.0));
+                let follow_n = self.last.tissue_force_n + self.fold_damping_n_s_m(k) * fold_v;
+                let a_follow = follow_n.max(0.0) / m;
+                // What the fold presses with once the blade stops slowing: a
+                // braking blade feels less than that (the fold's inertia).
+                let load_pa = if touching {
+                    contact_pa.max(follow_n / g.area_m2)
                 } else {
-                    v_target
+                    contact_pa
                 };
+                v = v_target;
+                if v > prev {
+                    // The contact force includes the fold's inertia: speed up
+                    // only as fast as the pressure headroom lets it follow.
+                    let headroom_n = (g.stop_pressure_pa - load_pa).max(0.0) * g.area_m2;
+                    v = v.min((prev + headroom_n / m * dt).max(prev));
+                }
+                if v < prev && close {
+                    // Slowing down (or pulling back) faster than the fold
+                    // slows by itself would leave it behind, to swing back
+                    // into the blade: slow at most at a fraction of its own
+                    // deceleration, gentler near the limit.
+                    let fraction = if load_pa >= Self::GUARD_GENTLE_FROM * g.stop_pressure_pa {
+                        Self::GUARD_DECELERATION_FRACTION
+                    } else {
+                        Self::GUARD_FOLLOW_FRACTION
+                    };
+                    v = v.max(prev - fraction * a_follow * dt);
+                }
+                // Meet the fold (wherever it is going, whatever its state) at
+                // a closing speed no faster than an impact of 5% of the
+                // limit in one substep; a gap allows more while it lasts,
+                // closed over two substeps at most.
+                let v_impact = Self::GUARD_IMPACT_FRACTION * g.stop_pressure_pa * g.area_m2 * dt / m;
+                let headroom = if touching {
+                    (g.stop_pressure_pa - load_pa).max(0.0) * g.area_m2 / m * dt
+                } else {
+                    0.0
+                };
+                v = v.min(fold_v + v_impact + headroom + gap_m.max(0.0) / (2.0 * dt));
                 self.v_guarded_m_s = v;
             }
             // A diverged world (non-finite x) keeps its reference; the
@@ -992,6 +1054,12 @@ impl ArmWorld {
                 // Never lead past the allowed advance, and never pull a blade
                 // that slowed down past it back (that would be closing again).
                 self.x_ref_m = self.x_ref_m.min(x_cap.max(x));
+            }
+            if guard.is_some() && (!touching || v != v_target) && x.is_finite() {
+                // While the guard shapes the speed (or the blade is apart
+                // from the fold) the position loop must not add a catch-up
+                // of its own: the blade moves at the guarded speed.
+                self.x_ref_m = self.x_ref_m.min(x + v * dt);
             }
             let command = resolved_rate(
                 &st,
@@ -1022,7 +1090,16 @@ impl ArmWorld {
                 contact_pa = p;
                 record.peak_pressure_pa = record.peak_pressure_pa.max(p);
                 record.breaches += u32::from(p > g.pressure_limit_pa);
-                if v_target > 0.0 && p >= g.stop_pressure_pa {
+                // The fold's own force counts too: a braking blade feels
+                // less than the fold will press with once it has stopped.
+                let fold_pa = if touching {
+                    let (fold_x, fold_v) = self.fold_state();
+                    let c = self.fold_damping_n_s_m(tissue.stiffness_n_per_m(fold_x.max(0.0)));
+                    (self.last.tissue_force_n + c * fold_v) / g.area_m2
+                } else {
+                    0.0
+                };
+                if v_target > 0.0 && p.max(fold_pa) >= g.stop_pressure_pa {
                     // Stop the blade: no more advance in this step (it
                     // decelerates as fast as the fold can follow, about a
                     // millisecond from v_max at the limit).
@@ -1066,7 +1143,8 @@ impl ArmWorld {
         // Tissue law plus damping on the fold, along -axis.
         let (fold_x, fold_v) = self.fold_state();
         let f_tissue = tissue.advance(fold_x.max(0.0), dt);
-        let f = -(f_tissue + self.params.fold.damping_n_s_m * fold_v);
+        let c = self.fold_damping_n_s_m(tissue.stiffness_n_per_m(fold_x.max(0.0)));
+        let f = -(f_tissue + c * fold_v);
         if let Some(b) = self.physics.bodies.get_mut(self.fold_body) {
             b.reset_forces(false);
             b.add_force(gv(axis * f), false);
@@ -1092,7 +1170,15 @@ impl ArmWorld {
         self.time_s += dt;
     }
 
-    fn fold_state(&self) -> (f64, f64) {
+    /// The fold's viscous damping at tangent stiffness `k_n_per_m` (N/m),
+    /// N s/m: `loss_tangent * sqrt(k m)` plus the constant term.
+    pub fn fold_damping_n_s_m(&self, k_n_per_m: f64) -> f64 {
+        let f = &self.params.fold;
+        f.loss_tangent * (k_n_per_m.max(0.0) * f.mass_kg).sqrt() + f.damping_n_s_m
+    }
+
+    /// The fold's displacement (m) and velocity (m/s) along the retraction axis.
+    pub fn fold_state(&self) -> (f64, f64) {
         let axis = self.line.axis.into_inner();
         self.physics
             .bodies
@@ -1269,6 +1355,14 @@ fn validate_params(model: &ArmModel, p: &ArmParams) -> Result<(), ArmError> {
             format!("{:?}", p.fold),
             "mass, travel and sizes must be positive",
         );
+    }
+    for (name, v) in [
+        ("fold.loss_tangent", p.fold.loss_tangent),
+        ("fold.damping_n_s_m", p.fold.damping_n_s_m),
+    ] {
+        if !(v.is_finite() && v >= 0.0) {
+            return bad(name, v.to_string(), "must be a finite number >= 0");
+        }
     }
     Ok(())
 }

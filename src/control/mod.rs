@@ -1,8 +1,11 @@
 //! Controllers that map an observation to a blade speed, the rollout that
 //! measures them, and the dynamic-programming optimum they are judged by.
 
+pub mod adversary;
 mod clinical;
 mod dp;
+
+pub use adversary::Sequence;
 
 pub use clinical::{
     clinical_optimum, ClinicalGeometry, ClinicalOptimum, PressureRegulator, Release, Schedule,

@@ -37,6 +37,10 @@ impl TissueLoad for FoldTissue {
     fn advance(&mut self, x_m: f64, dt_s: f64) -> f64 {
         self.state.advance(&self.tissue, x_m, dt_s)
     }
+
+    fn stiffness_n_per_m(&self, x_m: f64) -> f64 {
+        self.tissue.elastic_stiffness_n_per_m(x_m)
+    }
 }
 
 /// How faithfully the arm carried out the commands during one episode.
@@ -256,7 +260,7 @@ impl Env for ArmEnv {
         };
         let p_now = self.core.nominal_tissue().pressure_pa(self.last.force_n);
         let carry = self.world.guarded_stopping_distance_m(p_now, &guard);
-        let decel = self.world.guarded_deceleration_m_s2(p_now, &guard);
+        let decel = self.world.guarded_braking_bound_m_s2(p_now, &guard);
         let command = self.core.command_with_carry(action_m_s, carry, decel);
         let (s, record) = self
             .world

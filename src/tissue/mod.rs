@@ -113,6 +113,22 @@ impl Tissue {
         self.area_m2 * self.stress_pa(x_m)
     }
 
+    /// Instantaneous tangent stiffness `dF/dx` at displacement `x_m` (m,
+    /// clamped at 0), N/m, by a central difference of the elastic force
+    /// over 1 um (a one-sided one at the undeformed state).
+    pub fn elastic_stiffness_n_per_m(&self, x_m: f64) -> f64 {
+        const H_M: f64 = 1e-6;
+        let x = x_m.max(0.0);
+        let lo = (x - H_M).max(0.0);
+        let hi = x + H_M;
+        let k = (self.elastic_force_n(hi) - self.elastic_force_n(lo)) / (hi - lo);
+        if k.is_finite() {
+            k.max(0.0)
+        } else {
+            0.0
+        }
+    }
+
     /// Contact pressure of a force on the blade, Pa.
     #[inline]
     pub fn pressure_pa(&self, force_n: f64) -> f64 {

@@ -159,37 +159,8 @@ pub fn assert_within_limits(
     );
 }
 
-/// Plays a speed sequence (m/s), one entry per control step, then its last
-/// entry.
-#[derive(Clone, Debug)]
-pub struct Sequence {
-    /// The speeds, m/s.
-    pub speeds: Vec<f64>,
-    step: usize,
-}
-
-impl Sequence {
-    /// A policy playing `speeds`.
-    pub fn new(speeds: Vec<f64>) -> Self {
-        Self { speeds, step: 0 }
-    }
-}
-
-impl Controller for Sequence {
-    fn act(&mut self, _obs: &Obs) -> f64 {
-        let v = self
-            .speeds
-            .get(self.step)
-            .or(self.speeds.last())
-            .copied()
-            .unwrap_or(0.0);
-        self.step += 1;
-        v
-    }
-    fn reset(&mut self) {
-        self.step = 0;
-    }
-}
+#[allow(unused_imports)]
+pub use neuroretract::control::Sequence;
 
 /// Each case's command exits 2, without a panic, and its error names every
 /// needle (the file, field and value of the bad input).
