@@ -987,6 +987,7 @@ impl ArmWorld {
             let st = self.model.chain.evaluate(&q);
             let x = self.line.displacement_m(&st.tool_point);
             let lead = self.params.control.max_lead_m;
+            let prev_v = self.v_guarded_m_s;
             if let Some(g) = guard {
                 if v_target > 0.0 && x >= x_cap {
                     // The shield allowed this far and no farther.
@@ -1060,6 +1061,19 @@ impl ArmWorld {
                 // from the fold) the position loop must not add a catch-up
                 // of its own: the blade moves at the guarded speed.
                 self.x_ref_m = self.x_ref_m.min(x + v * dt);
+            }
+            if guard.is_some() && v_m_s >= 0.0 && v > 0.0 && x.is_finite() {
+                // Advancing: the position loop may slow the blade, never
+                // turn it back (a blade that led its reference while braking
+                // with the fold would otherwise be pulled back to it).
+                self.x_ref_m = self.x_ref_m.max(x - v / self.params.control.k_axis_1_s);
+            }
+            if guard.is_some() && v_m_s >= 0.0 && prev_v > 0.0 && v <= 0.0 && x.is_finite() {
+                // Come to rest (by the command, the shield's allowance or the
+                // guard) without a retreat: hold where the blade stopped,
+                // never pull it back to a reference it ran past while
+                // braking with the fold (that would be closing again).
+                self.x_ref_m = self.x_ref_m.max(x);
             }
             let command = resolved_rate(
                 &st,
