@@ -3,7 +3,7 @@
 
 mod common;
 use common::{assert_within_limits, Chaos, Hostile};
-use neuroretract::arm::{ArmModel, ArmParams};
+use neuroretract::arm::{ArmModel, ArmParams, FoldParams};
 use neuroretract::config::Config;
 use neuroretract::control::{rollout, Eq1};
 use neuroretract::env::{ArmEnv, KinematicEnv};
@@ -46,7 +46,30 @@ fn eq1_through_the_arm_succeeds_and_matches_the_kinematic_cost() {
     );
     assert!(k.success, "kinematic Eq. 1 succeeds");
     assert!(a.success, "arm Eq. 1 succeeds: {:?}", a.termination);
-    assert!(gap.abs() < 0.05, "reality gap {gap}");
+    // The brain-damped fold adds its damping force to what the blade meets
+    // (the kinematic model has none): 4.9% measured.
+    assert!(gap > 0.0 && gap < 0.055, "reality gap {gap}");
+    assert!(st.force_sensor_err_rel < 0.005, "{}", st.force_sensor_err_rel);
+    // Undamped, the arm and the kinematic model describe the same physics:
+    // what is left is the arm's own (its tracking, the contact): +0.5%.
+    let undamped = FoldParams {
+        loss_tangent: 0.0,
+        damping_n_s_m: 0.0,
+        ..FoldParams::default()
+    };
+    let mut arm = arm_env(ArmParams {
+        fold: undamped,
+        ..ArmParams::default()
+    });
+    let u = rollout(&mut arm, &mut Eq1::for_task(&c.task), 0);
+    let gap_undamped = u.j / k.j - 1.0;
+    println!(
+        "Eq.1 J arm, undamped fold {:.6e}: gap {:+.3}%",
+        u.j,
+        gap_undamped * 100.0
+    );
+    assert!(u.success);
+    assert!(gap_undamped.abs() < 0.008, "undamped reality gap {gap_undamped}");
 }
 
 #[test]

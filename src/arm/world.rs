@@ -219,6 +219,9 @@ pub struct Sensing {
     pub fold_x_m: f64,
     /// Force the tissue law applied to the fold in the last substep, N.
     pub tissue_force_n: f64,
+    /// Viscous damping force on the fold in the last substep, N (positive
+    /// resists an advancing fold).
+    pub fold_damping_force_n: f64,
     /// Blade distance from the retraction line, m.
     pub lateral_m: f64,
     /// Blade orientation error, rad.
@@ -1181,6 +1184,7 @@ impl ArmWorld {
         }
         self.physics.step();
         self.last.tissue_force_n = f_tissue;
+        self.last.fold_damping_force_n = c * fold_v;
         self.time_s += dt;
     }
 
@@ -1253,9 +1257,10 @@ impl ArmWorld {
         );
         let mut draw = |sd: f64| crate::tissue::truncated_normal(&mut self.rng, sd);
         let (nx, nf) = (draw(pn), draw(fn_));
-        let tissue = self.last.tissue_force_n;
+        let (tissue, damping) = (self.last.tissue_force_n, self.last.fold_damping_force_n);
         let mut s = self.measure(nx, nf);
         s.tissue_force_n = tissue;
+        s.fold_damping_force_n = damping;
         s
     }
 
@@ -1272,6 +1277,7 @@ impl ArmWorld {
             force_true_n: force,
             fold_x_m: self.fold_state().0,
             tissue_force_n: 0.0,
+            fold_damping_force_n: 0.0,
             lateral_m: self.line.lateral_m(&st.tool_point),
             angle_error_rad: self.line.angle_error_rad(&st.tool_link_pose.rotation),
             contact_point_m: point,

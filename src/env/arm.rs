@@ -52,8 +52,9 @@ pub struct ArmEpisodeStats {
     pub lateral_max_mm: f64,
     /// Largest orientation error of the blade, degrees.
     pub orientation_max_deg: f64,
-    /// Largest |sensed contact force - tissue force applied to the fold| over
-    /// the episode, relative to the episode's peak tissue force.
+    /// Largest |sensed contact force - tissue and damping force applied to
+    /// the fold| over the episode, relative to the episode's peak tissue
+    /// force (what is left is the fold's inertia and the sensor's error).
     pub force_sensor_err_rel: f64,
     /// Largest |fold displacement - blade displacement|, mm (contact gap or penetration).
     pub fold_gap_max_mm: f64,
@@ -73,7 +74,7 @@ impl ArmEpisodeStats {
         self.orientation_max_deg = self.orientation_max_deg.max(s.angle_error_rad.to_degrees());
         self.max_force_err_n = self
             .max_force_err_n
-            .max((s.force_true_n - s.tissue_force_n).abs());
+            .max((s.force_true_n - s.tissue_force_n - s.fold_damping_force_n).abs());
         self.peak_tissue_n = self.peak_tissue_n.max(s.tissue_force_n.abs());
         self.force_sensor_err_rel = if self.peak_tissue_n > 0.0 {
             self.max_force_err_n / self.peak_tissue_n
