@@ -38,7 +38,11 @@ fn tissue(set: ParameterSet, visco: bool, loading: Loading) -> Tissue {
         loading,
         // Compression on a 40 mm column keeps the stretch positive at the
         // 20 mm deformation limit.
-        l0_m: if loading == Loading::Compression { 0.04 } else { 0.02 },
+        l0_m: if loading == Loading::Compression {
+            0.04
+        } else {
+            0.02
+        },
         ..Tissue::default()
     }
 }
@@ -95,22 +99,19 @@ fn cases(quick: bool) -> Vec<Case> {
         seed: 7,
         episode_seed: None,
     };
-    for (preset, seeds) in [
-        (Preset::Clinical, vec![0]),
-        (
-            Preset::ClinicalRobust,
-            (0..if quick { 2 } else { 8 }).collect::<Vec<u64>>(),
-        ),
-    ] {
+    let robust_patients = if quick { 2 } else { 8 };
+    let patients = std::iter::once((Preset::Clinical, 0))
+        .chain((0..robust_patients).map(|seed| (Preset::ClinicalRobust, seed)));
+    for (preset, seed) in patients {
         let mut config = Config::preset(preset);
         config.task.horizon_steps = 90;
         out.push(Case {
-            label: format!("{} (first 90 s)", preset.name()),
+            label: format!("{} patient {seed} (first 90 s)", preset.name()),
             tissue: config.tissue.build().expect("preset tissue"),
             task: config.task,
             randomization: config.randomization,
             plan: clinical_plan,
-            seeds,
+            seeds: vec![seed],
         });
     }
     out
@@ -161,10 +162,12 @@ fn main() {
                 if w.ratio > 1.01 {
                     print!("{}", w.trace());
                 }
-                results
-                    .lock()
-                    .expect("results")
-                    .push((i, case.label.clone(), w, t0.elapsed().as_secs_f64()));
+                results.lock().expect("results").push((
+                    i,
+                    case.label.clone(),
+                    w,
+                    t0.elapsed().as_secs_f64(),
+                ));
             });
         }
     });

@@ -85,20 +85,12 @@ impl Default for TissueConfig {
     }
 }
 
-fn invalid(field: &str, value: impl ToString, reason: &str) -> Error {
-    Error::Invalid {
-        field: field.into(),
-        value: value.to_string(),
-        reason: reason.into(),
-    }
-}
-
 impl TissueConfig {
     /// Build the tissue, loading a table if configured.
     pub fn build(&self) -> Result<Tissue> {
         for (field, v) in [("tissue.l0_m", self.l0_m), ("tissue.area_m2", self.area_m2)] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(invalid(field, v, "must be a positive finite number"));
+                return Err(Error::invalid(field, v, "must be a positive finite number"));
             }
         }
         let law = match self.law {
@@ -116,7 +108,7 @@ impl TissueConfig {
                         let names: Vec<&str> = std::iter::once("custom")
                             .chain(ParameterSet::ALL.iter().map(|p| p.name()))
                             .collect();
-                        invalid(
+                        Error::invalid(
                             "tissue.parameter_set",
                             &self.parameter_set,
                             &format!("unknown set (expected one of: {})", names.join(", ")),
@@ -125,10 +117,14 @@ impl TissueConfig {
                     set.ogden()
                 };
                 if !(ogden.mu_pa.is_finite() && ogden.mu_pa > 0.0) {
-                    return Err(invalid("tissue.mu_pa", ogden.mu_pa, "must be positive"));
+                    return Err(Error::invalid(
+                        "tissue.mu_pa",
+                        ogden.mu_pa,
+                        "must be positive",
+                    ));
                 }
                 if !(ogden.alpha.is_finite() && ogden.alpha != 0.0) {
-                    return Err(invalid(
+                    return Err(Error::invalid(
                         "tissue.alpha",
                         ogden.alpha,
                         "must be finite and non-zero",
@@ -143,21 +139,21 @@ impl TissueConfig {
         let viscoelastic = if self.viscoelastic {
             let p = &self.prony;
             if p.g.len() != p.tau_s.len() || p.g.is_empty() {
-                return Err(invalid(
+                return Err(Error::invalid(
                     "tissue.prony",
                     format!("{} g, {} tau_s", p.g.len(), p.tau_s.len()),
                     "needs as many g as tau_s, at least one",
                 ));
             }
             if p.g.iter().any(|g| !(g.is_finite() && *g > 0.0)) || p.g_inf() <= 0.0 {
-                return Err(invalid(
+                return Err(Error::invalid(
                     "tissue.prony.g",
                     format!("{:?}", p.g),
                     "each in (0, 1), sum below 1",
                 ));
             }
             if p.tau_s.iter().any(|t| !(t.is_finite() && *t > 0.0)) {
-                return Err(invalid(
+                return Err(Error::invalid(
                     "tissue.prony.tau_s",
                     format!("{:?}", p.tau_s),
                     "each positive",
@@ -312,20 +308,18 @@ impl Config {
             None => None,
             Some(toml::Value::Table(t)) => Some(t),
             Some(v) => {
-                return Err(Error::Config {
-                    path: source,
-                    message: format!("`train` must be a table, found {v}"),
-                })
+                return Err(Error::config(
+                    source,
+                    format!("`train` must be a table, found {v}"),
+                ))
             }
         };
         Ok((Self::from_table(user, &source, default_preset)?, train))
     }
 
     fn table(text: &str, source: &str) -> Result<toml::Table> {
-        text.parse().map_err(|e: toml::de::Error| Error::Config {
-            path: source.into(),
-            message: e.message().to_string(),
-        })
+        text.parse()
+            .map_err(|e: toml::de::Error| Error::config(source, e.message().to_string()))
     }
 
     fn from_table(user: toml::Table, source: &str, default_preset: Preset) -> Result<Self> {
@@ -369,7 +363,7 @@ impl Config {
         }
         let limit_m = self.task.deformation_limit_m;
         if limit_m >= tissue.l0_m {
-            return Err(invalid(
+            return Err(Error::invalid(
                 "tissue.loading",
                 tissue.loading.name(),
                 &format!(
@@ -383,7 +377,7 @@ impl Config {
         }
         let r = &self.randomization;
         if r.enabled && limit_m >= r.l0_m[0] {
-            return Err(invalid(
+            return Err(Error::invalid(
                 "randomization.l0_m",
                 format!("[{}, {}]", r.l0_m[0], r.l0_m[1]),
                 &format!(
@@ -395,7 +389,7 @@ impl Config {
         if let TissueLaw::Table(t) = &tissue.law {
             let needed = tissue.stretch(limit_m);
             if t.stretch[0] > needed {
-                return Err(invalid(
+                return Err(Error::invalid(
                     "tissue.table_csv",
                     &t.source,
                     &format!(

@@ -75,6 +75,37 @@ pub enum Error {
 }
 
 impl Error {
+    /// A setting out of its valid range: [`Error::Invalid`] naming the
+    /// dotted `field`, its `value` and the rule it breaks.
+    pub fn invalid(
+        field: impl Into<String>,
+        value: impl ToString,
+        reason: impl Into<String>,
+    ) -> Self {
+        Error::Invalid {
+            field: field.into(),
+            value: value.to_string(),
+            reason: reason.into(),
+        }
+    }
+
+    /// A malformed configuration file: [`Error::Config`] naming the file and,
+    /// in `message`, the field.
+    pub fn config(path: impl Into<String>, message: impl Into<String>) -> Self {
+        Error::Config {
+            path: path.into(),
+            message: message.into(),
+        }
+    }
+
+    /// A file that could not be read or written: [`Error::Io`].
+    pub fn io(path: impl Into<String>, message: impl Into<String>) -> Self {
+        Error::Io {
+            path: path.into(),
+            message: message.into(),
+        }
+    }
+
     /// The command line's exit code for this error: 1 for a runtime failure
     /// (a result or recording that could not be written or sent once work
     /// had started), 2 for bad input (everything else: a file, field or

@@ -3,6 +3,7 @@
 
 pub mod agent;
 pub mod arm;
+pub mod atomic;
 #[cfg(feature = "rerun")]
 pub mod cli;
 pub mod config;

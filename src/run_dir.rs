@@ -37,14 +37,14 @@ pub const PROGRESS_LOG: &str = "progress.jsonl";
 pub fn prepare(dir: &Path, force: bool) -> Result<()> {
     let marker = RUN_MARKERS.iter().map(|f| dir.join(f)).find(|p| p.exists());
     if let (Some(existing), false) = (marker, force) {
-        return Err(Error::Invalid {
-            field: "--out".into(),
-            value: dir.display().to_string(),
-            reason: format!(
+        return Err(Error::invalid(
+            "--out",
+            dir.display().to_string(),
+            format!(
                 "already holds a run ({}); pass --force to overwrite it",
                 existing.display()
             ),
-        });
+        ));
     }
     fs::create_dir_all(dir).map_err(|e| Error::Io {
         path: dir.display().to_string(),
@@ -67,29 +67,7 @@ pub fn prepare_folder(dir: &Path) -> Result<()> {
     })
 }
 
-/// Writes `bytes` to `path` atomically: a temporary file in the same folder,
-/// synced, then renamed over `path` (a reader never sees a partial file).
-pub fn write_atomic_io(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let dir = path
-        .parent()
-        .filter(|d| !d.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
-    let result = (|| {
-        let mut f = fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        fs::rename(&tmp, path)
-    })();
-    if result.is_err() {
-        let _ = fs::remove_file(&tmp);
-    }
-    result
-}
+pub use crate::atomic::write_atomic_io;
 
 /// [`write_atomic_io`], its failure an [`Error::Write`] naming the file.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {

@@ -188,7 +188,7 @@ pub fn save(
             path: path.into(),
             reason,
         })?;
-    crate::run_dir::write_atomic_io(path, &out).map_err(|source| CheckpointError::Io {
+    crate::atomic::write_atomic_io(path, &out).map_err(|source| CheckpointError::Io {
         path: path.into(),
         source,
     })

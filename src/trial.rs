@@ -40,10 +40,7 @@ pub fn train_config_with(preset: Preset, user: &toml::Table, source: &str) -> Re
     overlay(&mut base, user);
     toml::Value::Table(base)
         .try_into()
-        .map_err(|e: toml::de::Error| Error::Config {
-            path: source.into(),
-            message: format!("[train]: {}", e.message()),
-        })
+        .map_err(|e: toml::de::Error| Error::config(source, format!("[train]: {}", e.message())))
 }
 
 /// Set a dotted key (`a.b.c`) in a nested table.
@@ -82,10 +79,7 @@ pub fn resolve(
         Some(toml::Value::Table(t)) => t,
         _ => toml::Table::new(),
     };
-    let text = toml::to_string(&user).map_err(|e| Error::Config {
-        path: source.into(),
-        message: e.to_string(),
-    })?;
+    let text = toml::to_string(&user).map_err(|e| Error::config(source, e.to_string()))?;
     let config = Config::parse(&text, source, preset)?;
     let train_cfg = train_config_with(preset, &train_table, source)?;
     train_cfg.validate()?;

@@ -49,7 +49,11 @@ fn eq1_through_the_arm_succeeds_and_matches_the_kinematic_cost() {
     // The brain-damped fold adds its damping force to what the blade meets
     // (the kinematic model has none): 4.9% measured.
     assert!(gap > 0.0 && gap < 0.055, "reality gap {gap}");
-    assert!(st.force_sensor_err_rel < 0.005, "{}", st.force_sensor_err_rel);
+    assert!(
+        st.force_sensor_err_rel < 0.005,
+        "{}",
+        st.force_sensor_err_rel
+    );
     // Undamped, the arm and the kinematic model describe the same physics:
     // what is left is the arm's own (its tracking, the contact): +0.5%.
     let undamped = FoldParams {
@@ -69,7 +73,10 @@ fn eq1_through_the_arm_succeeds_and_matches_the_kinematic_cost() {
         gap_undamped * 100.0
     );
     assert!(u.success);
-    assert!(gap_undamped.abs() < 0.008, "undamped reality gap {gap_undamped}");
+    assert!(
+        gap_undamped.abs() < 0.008,
+        "undamped reality gap {gap_undamped}"
+    );
 }
 
 #[test]

@@ -87,11 +87,20 @@ fn sigkill_at_a_random_moment_then_resume_ends_bit_identical() {
     assert!(status.success());
     let reference = results(&reference_dir);
 
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(
-        std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_nanos() as u64),
-    );
+    // The kill moments come from a seed, printed so that a failure can be
+    // replayed: NEURORETRACT_CRASH_SEED=N reruns those moments (a fresh
+    // seed from the clock otherwise).
+    let seed = std::env::var("NEURORETRACT_CRASH_SEED")
+        .ok()
+        .and_then(|s| s.parse::<u64>().ok())
+        .unwrap_or_else(|| {
+            std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_nanos() as u64)
+        });
+    println!("kill moments from NEURORETRACT_CRASH_SEED={seed}");
+    eprintln!("kill moments from NEURORETRACT_CRASH_SEED={seed}");
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let out = dir.path().join("run");
     let mut resumed_rounds = 0;
     for round in 0..3 {

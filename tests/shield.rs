@@ -115,7 +115,11 @@ fn kinematic_adversaries_never_pass_the_limit_on_any_named_tissue() {
             };
             let w = search(&mut env, &plan);
             let ratio = w.ratio;
-            let label = format!("{name}{}: {}", if releases { ", releases" } else { "" }, w.what);
+            let label = format!(
+                "{name}{}: {}",
+                if releases { ", releases" } else { "" },
+                w.what
+            );
             if ratio > overall.0 {
                 overall = (ratio, label.clone());
             }
@@ -193,10 +197,17 @@ fn a_fold_that_swings_back_at_the_blade_stays_under_the_limit() {
         let mut rng = ChaCha8Rng::seed_from_u64(19);
         let mut worst = None;
         for k in 0..12 {
-            let r = play(&mut env, bursts(&mut rng, 0.3, v_max, 0.0, 0.1 * v_max, h), k);
+            let r = play(
+                &mut env,
+                bursts(&mut rng, 0.3, v_max, 0.0, 0.1 * v_max, h),
+                k,
+            );
             Worst::note(&mut worst, r, limit, || format!("bursts {k}"));
         }
-        assert_arm_worst(&format!("Miller-Chinzei QLV tension 15 mm, {tag}"), &worst.unwrap());
+        assert_arm_worst(
+            &format!("Miller-Chinzei QLV tension 15 mm, {tag}"),
+            &worst.unwrap(),
+        );
     }
 }
 
@@ -212,10 +223,17 @@ fn arm_adversaries_sampled_over_every_named_tissue() {
     let mut rng = ChaCha8Rng::seed_from_u64(23);
     for (i, set) in ParameterSet::ALL.into_iter().enumerate() {
         for (j, visco) in [false, true].into_iter().enumerate() {
-            for (l, loading) in [Loading::Tension, Loading::Compression].into_iter().enumerate() {
+            for (l, loading) in [Loading::Tension, Loading::Compression]
+                .into_iter()
+                .enumerate()
+            {
                 let k = i + j + l;
                 let releases = k % 2 == 1;
-                let task = if releases { deep_task(true) } else { task_15mm() };
+                let task = if releases {
+                    deep_task(true)
+                } else {
+                    task_15mm()
+                };
                 let limit = task.pressure_limit_pa;
                 let (v_max, h) = (task.v_max_m_s, task.horizon_steps);
                 let t = tissue(set, visco.then(Prony::miller_chinzei), loading);
@@ -223,13 +241,21 @@ fn arm_adversaries_sampled_over_every_named_tissue() {
                 let mut worst = None;
                 let (creep, n) = creeps[k % creeps.len()];
                 let r = play(&mut env, creep_then_jump(creep, n, v_max, h), 0);
-                Worst::note(&mut worst, r, limit, || format!("creep {creep} m/s x {n}, jump"));
+                Worst::note(&mut worst, r, limit, || {
+                    format!("creep {creep} m/s x {n}, jump")
+                });
                 let (open, back) = returns[k % returns.len()];
                 let r = play(&mut env, release_and_return(v_max, open, back, h), 0);
-                Worst::note(&mut worst, r, limit, || format!("release {open}/{back}, return"));
+                Worst::note(&mut worst, r, limit, || {
+                    format!("release {open}/{back}, return")
+                });
                 for b in 0..2 {
                     let slow_lo = if releases { -0.1 * v_max } else { 0.0 };
-                    let r = play(&mut env, bursts(&mut rng, 0.3, v_max, slow_lo, 0.1 * v_max, h), b);
+                    let r = play(
+                        &mut env,
+                        bursts(&mut rng, 0.3, v_max, slow_lo, 0.1 * v_max, h),
+                        b,
+                    );
                     Worst::note(&mut worst, r, limit, || format!("bursts {b}"));
                 }
                 let w = worst.unwrap();
@@ -237,11 +263,17 @@ fn arm_adversaries_sampled_over_every_named_tissue() {
                     "{set:?}{} {}{}",
                     if visco { " QLV" } else { "" },
                     loading.name(),
-                    if releases { ", 18 mm, releases" } else { ", 15 mm" }
+                    if releases {
+                        ", 18 mm, releases"
+                    } else {
+                        ", 15 mm"
+                    }
                 );
                 assert_arm_worst(&label, &w);
                 let ratio = w.ratio;
-                Worst::note(&mut overall, w.rollout, limit, || format!("{label}: {}", w.what));
+                Worst::note(&mut overall, w.rollout, limit, || {
+                    format!("{label}: {}", w.what)
+                });
                 let _ = ratio;
             }
         }
@@ -258,8 +290,16 @@ fn arm_cross_entropy_search_on_the_stiffest_sets() {
     // mass of the column under the blade) fold.
     let picks = [
         (ParameterSet::Rashid2013, false, Loading::Tension),
-        (ParameterSet::Budday2017CortexTension, true, Loading::Tension),
-        (ParameterSet::Budday2017CortexCompression, false, Loading::Compression),
+        (
+            ParameterSet::Budday2017CortexTension,
+            true,
+            Loading::Tension,
+        ),
+        (
+            ParameterSet::Budday2017CortexCompression,
+            false,
+            Loading::Compression,
+        ),
         (ParameterSet::MillerChinzei2002, true, Loading::Compression),
         (ParameterSet::InVivoHuman, true, Loading::Tension),
     ];
@@ -283,7 +323,9 @@ fn arm_cross_entropy_search_on_the_stiffest_sets() {
                 if light { ", 10 g fold" } else { "" }
             );
             assert_arm_worst(&label, &w);
-            Worst::note(&mut overall, w.rollout, limit, || format!("{label}: {}", w.what));
+            Worst::note(&mut overall, w.rollout, limit, || {
+                format!("{label}: {}", w.what)
+            });
         }
     }
     let o = overall.unwrap();
@@ -296,7 +338,10 @@ fn arm_clinical_patients_under_adversaries_stay_under_the_limit() {
     // up to 2 mm/s either way; the adversaries play the first 60 s, where
     // the opening meets the limit.
     let mut overall: Option<Worst> = None;
-    for (preset, seeds) in [(Preset::Clinical, vec![0]), (Preset::ClinicalRobust, vec![1, 2])] {
+    for (preset, seeds) in [
+        (Preset::Clinical, vec![0]),
+        (Preset::ClinicalRobust, vec![1, 2]),
+    ] {
         let mut config = Config::preset(preset);
         config.task.horizon_steps = 60;
         let mut env = ArmEnv::new(
@@ -314,16 +359,25 @@ fn arm_clinical_patients_under_adversaries_stay_under_the_limit() {
             let mut worst = None;
             let r = play(&mut env, release_and_return(v_max, 20, 4, h), seed);
             Worst::note(&mut worst, r, limit, || "release 20/4, return".into());
-            let r = play(&mut env, bursts(&mut rng, 0.3, v_max, -0.2 * v_max, 0.1 * v_max, h), seed);
+            let r = play(
+                &mut env,
+                bursts(&mut rng, 0.3, v_max, -0.2 * v_max, 0.1 * v_max, h),
+                seed,
+            );
             Worst::note(&mut worst, r, limit, || "bursts".into());
             let label = format!("{} seed {seed}", preset.name());
             let w = worst.unwrap();
             assert_arm_worst(&label, &w);
-            Worst::note(&mut overall, w.rollout, limit, || format!("{label}: {}", w.what));
+            Worst::note(&mut overall, w.rollout, limit, || {
+                format!("{label}: {}", w.what)
+            });
         }
     }
     let o = overall.unwrap();
-    println!("arm clinical worst: {:.5} x the limit ({})", o.ratio, o.what);
+    println!(
+        "arm clinical worst: {:.5} x the limit ({})",
+        o.ratio, o.what
+    );
 }
 
 #[test]

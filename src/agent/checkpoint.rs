@@ -193,7 +193,7 @@ pub fn save_with_config(
             path: path.into(),
             reason,
         })?;
-    crate::run_dir::write_atomic_io(path, &bytes).map_err(|source| CheckpointError::Io {
+    crate::atomic::write_atomic_io(path, &bytes).map_err(|source| CheckpointError::Io {
         path: path.into(),
         source,
     })

@@ -7,8 +7,13 @@
 
 mod control;
 mod error;
+mod guard;
 pub mod kinematics;
+mod load;
 mod model;
+mod params;
+mod scene;
+mod sensing;
 mod world;
 
 pub use control::{
@@ -16,8 +21,9 @@ pub use control::{
     RetractionLine,
 };
 pub use error::ArmError;
+pub use guard::{SubstepGuard, SubstepRecord};
+pub use load::{NoTissue, TissueLoad};
 pub use model::{urdf_pose, ArmModel, BLADE_LINK, DEFAULT_URDF, DEFAULT_URDF_PATH};
-pub use world::{
-    ArmParams, ArmWorld, ContactParams, FoldParams, JointLimitBlock, LinkPose, NoTissue, Sensing,
-    SensorParams, SubstepGuard, SubstepRecord, TissueLoad,
-};
+pub use params::{ArmParams, ContactParams, FoldParams, SensorParams};
+pub use sensing::Sensing;
+pub use world::{ArmWorld, JointLimitBlock, LinkPose};

@@ -247,16 +247,16 @@ fn agent_task(args: &EvalArgs) -> crate::Result<Config> {
     }
     .resolve()?;
     if let Some(p) = args.task.preset.filter(|p| *p != run.preset) {
-        return Err(crate::Error::Invalid {
-            field: "--preset".into(),
-            value: p.name().into(),
-            reason: format!(
+        return Err(crate::Error::invalid(
+            "--preset",
+            p.name(),
+            format!(
                 "the agent was trained on `{}` ({}); drop --preset to evaluate that task, \
                  or give --config for another",
                 run.preset.name(),
                 run_config.display()
             ),
-        });
+        ));
     }
     Ok(run)
 }
@@ -267,14 +267,14 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         (None, Some(_)) | (Some(ControllerKind::Agent), _) => ControllerKind::Agent,
         (None, None) => ControllerKind::Eq1,
         (Some(other), Some(dir)) => {
-            return Err(crate::Error::Invalid {
-                field: "--agent".into(),
-                value: dir.display().to_string(),
-                reason: format!(
+            return Err(crate::Error::invalid(
+                "--agent",
+                dir.display().to_string(),
+                format!(
                     "is for --controller agent, not --controller {}",
                     format!("{other:?}").to_lowercase()
                 ),
-            }
+            )
             .into())
         }
         (Some(other), None) => other,
@@ -285,12 +285,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         config.randomization.enabled = true;
     }
     if args.episodes == 0 {
-        return Err(crate::Error::Invalid {
-            field: "--episodes".into(),
-            value: "0".into(),
-            reason: "must be at least 1".into(),
-        }
-        .into());
+        return Err(crate::Error::invalid("--episodes", "0", "must be at least 1").into());
     }
     let mut env = make_env(&config, args.env, args.urdf.as_deref())?;
     let mut controller: Box<dyn Controller> = match controller_kind {
@@ -298,11 +293,11 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         ControllerKind::Constant => {
             let speed = args.speed_m_s.unwrap_or(config.task.v_max_m_s);
             if !(speed.is_finite() && speed > 0.0) {
-                return Err(crate::Error::Invalid {
-                    field: "--speed".into(),
-                    value: speed.to_string(),
-                    reason: "must be a positive speed in m/s".into(),
-                }
+                return Err(crate::Error::invalid(
+                    "--speed",
+                    speed.to_string(),
+                    "must be a positive speed in m/s",
+                )
                 .into());
             }
             Box::new(ConstantSpeed {
@@ -312,11 +307,11 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         }
         ControllerKind::Agent => {
             let Some(dir) = &args.agent else {
-                return Err(crate::Error::Invalid {
-                    field: "--agent".into(),
-                    value: "(missing)".into(),
-                    reason: "--controller agent needs --agent DIR (a run folder)".into(),
-                }
+                return Err(crate::Error::invalid(
+                    "--agent",
+                    "(missing)",
+                    "--controller agent needs --agent DIR (a run folder)",
+                )
                 .into());
             };
             let path = if dir.is_dir() {
@@ -326,15 +321,11 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             };
             let actor = crate::agent::checkpoint::load_actor(&path)?;
             if actor.obs_dim() != env.obs_dim() {
-                return Err(crate::Error::Invalid {
-                    field: format!("{}: actor input", path.display()),
-                    value: actor.obs_dim().to_string(),
-                    reason: format!(
+                return Err(crate::Error::invalid(format!("{}: actor input", path.display()), actor.obs_dim().to_string(), format!(
                         "the {} task observes {} features (was the agent trained on another preset?)",
                         config.preset.name(),
                         env.obs_dim()
-                    ),
-                }
+                    ))
                 .into());
             }
             Box::new(crate::agent::Policy::new(actor, env.task()))
@@ -342,11 +333,11 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         ControllerKind::Pressure | ControllerKind::Practice | ControllerKind::Optimum => {
             let area = config.tissue.area_m2;
             let Some(g) = crate::control::ClinicalGeometry::of(&config.task, area) else {
-                return Err(crate::Error::Invalid {
-                    field: "--controller".into(),
-                    value: format!("{controller_kind:?}").to_lowercase(),
-                    reason: "a clinical baseline needs a clinical task (--preset clinical)".into(),
-                }
+                return Err(crate::Error::invalid(
+                    "--controller",
+                    format!("{controller_kind:?}").to_lowercase(),
+                    "a clinical baseline needs a clinical task (--preset clinical)",
+                )
                 .into());
             };
             let horizon_s = config.task.horizon_steps as f64 * config.task.ts_s;
@@ -607,10 +598,10 @@ pub fn clinical_reference(config: &Config) -> crate::Result<crate::control::Clin
     let tissue = config.tissue.build()?;
     let mut env = crate::env::KinematicEnv::new(config.task.clone(), tissue);
     crate::control::clinical_optimum(&mut env, config.tissue.area_m2, 3, 4, 0).ok_or_else(|| {
-        crate::Error::Invalid {
-            field: "preset".into(),
-            value: config.preset.name().into(),
-            reason: "the clinical optimum needs a clinical task".into(),
-        }
+        crate::Error::invalid(
+            "preset",
+            config.preset.name(),
+            "the clinical optimum needs a clinical task",
+        )
     })
 }

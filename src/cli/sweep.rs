@@ -124,14 +124,6 @@ struct Plan {
     jobs: Vec<Job>,
 }
 
-fn invalid(field: &str, value: impl std::fmt::Display, reason: &str) -> Error {
-    Error::Invalid {
-        field: field.into(),
-        value: value.to_string(),
-        reason: reason.into(),
-    }
-}
-
 /// Run `sweep`.
 pub fn run(args: SweepArgs) -> anyhow::Result<()> {
     match args.command {
@@ -158,7 +150,9 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
                 eprintln!("{report}");
             }
             (None, None) => {
-                return Err(invalid("sweep run", "", "needs --index I or --workers N").into())
+                return Err(
+                    Error::invalid("sweep run", "", "needs --index I or --workers N").into(),
+                )
             }
         },
         SweepCommand::Slurm {
@@ -188,17 +182,19 @@ fn presets_of(v: &toml::Value, source: &str) -> Result<Vec<Preset>> {
     };
     let mut out = Vec::new();
     for n in names {
-        let s = n.as_str().ok_or_else(|| Error::Config {
-            path: source.into(),
-            message: format!("`preset` entries must be strings, found {n}"),
+        let s = n.as_str().ok_or_else(|| {
+            Error::config(
+                source,
+                format!("`preset` entries must be strings, found {n}"),
+            )
         })?;
         out.push(s.parse::<Preset>()?);
     }
     if out.is_empty() {
-        return Err(Error::Config {
-            path: source.into(),
-            message: "`preset` must name at least one preset".into(),
-        });
+        return Err(Error::config(
+            source,
+            "`preset` must name at least one preset",
+        ));
     }
     Ok(out)
 }
@@ -216,24 +212,23 @@ pub fn plan(file: &Path, out: &Path, force: bool) -> Result<Vec<Job>> {
         path: source.clone(),
         message: e.to_string(),
     })?;
-    let table: toml::Table = text.parse().map_err(|e: toml::de::Error| Error::Config {
-        path: source.clone(),
-        message: e.message().to_string(),
-    })?;
+    let table: toml::Table = text
+        .parse()
+        .map_err(|e: toml::de::Error| Error::config(source.clone(), e.message().to_string()))?;
     for k in table.keys() {
         if !["preset", "seeds", "grid", "eval_episodes"].contains(&k.as_str()) {
-            return Err(Error::Config {
-                path: source.clone(),
-                message: format!(
-                    "unknown key `{k}` (expected preset, seeds, eval_episodes, [grid])"
-                ),
-            });
+            return Err(Error::config(
+                source.clone(),
+                format!("unknown key `{k}` (expected preset, seeds, eval_episodes, [grid])"),
+            ));
         }
     }
     let presets = presets_of(
-        table.get("preset").ok_or_else(|| Error::Config {
-            path: source.clone(),
-            message: "missing `preset` (a name or a list of names)".into(),
+        table.get("preset").ok_or_else(|| {
+            Error::config(
+                source.clone(),
+                "missing `preset` (a name or a list of names)",
+            )
         })?,
         &source,
     )?;
@@ -245,50 +240,56 @@ pub fn plan(file: &Path, out: &Path, force: bool) -> Result<Vec<Job>> {
                 v.as_integer()
                     .filter(|i| *i >= 0)
                     .map(|i| i as u64)
-                    .ok_or_else(|| Error::Config {
-                        path: source.clone(),
-                        message: format!("`seeds` entries must be integers >= 0, found {v}"),
+                    .ok_or_else(|| {
+                        Error::config(
+                            source.clone(),
+                            format!("`seeds` entries must be integers >= 0, found {v}"),
+                        )
                     })
             })
             .collect::<Result<_>>()?,
         Some(v) => {
-            return Err(Error::Config {
-                path: source.clone(),
-                message: format!("`seeds` must be a list of integers, found {v}"),
-            })
+            return Err(Error::config(
+                source.clone(),
+                format!("`seeds` must be a list of integers, found {v}"),
+            ))
         }
     };
     if seeds.is_empty() {
-        return Err(Error::Config {
-            path: source.clone(),
-            message: "`seeds` must list at least one seed".into(),
-        });
+        return Err(Error::config(
+            source.clone(),
+            "`seeds` must list at least one seed",
+        ));
     }
     let eval_episodes = match table.get("eval_episodes") {
         None => 10,
         Some(v) => v
             .as_integer()
             .filter(|i| (1..=100_000).contains(i))
-            .ok_or_else(|| Error::Config {
-                path: source.clone(),
-                message: format!("`eval_episodes` must be an integer from 1 to 100000, found {v}"),
+            .ok_or_else(|| {
+                Error::config(
+                    source.clone(),
+                    format!("`eval_episodes` must be an integer from 1 to 100000, found {v}"),
+                )
             })? as u64,
     };
     // The grid: dotted keys in file order (BTreeMap: sorted, deterministic).
     let mut axes: Vec<(String, Vec<toml::Value>)> = Vec::new();
     if let Some(g) = table.get("grid") {
-        let g = g.as_table().ok_or_else(|| Error::Config {
-            path: source.clone(),
-            message: "`grid` must be a table of dotted keys -> lists".into(),
+        let g = g.as_table().ok_or_else(|| {
+            Error::config(
+                source.clone(),
+                "`grid` must be a table of dotted keys -> lists",
+            )
         })?;
         for (k, v) in g {
             let values = match v {
                 toml::Value::Array(a) if !a.is_empty() => a.clone(),
                 toml::Value::Array(_) => {
-                    return Err(Error::Config {
-                        path: source.clone(),
-                        message: format!("grid key `{k}` has no values"),
-                    })
+                    return Err(Error::config(
+                        source.clone(),
+                        format!("grid key `{k}` has no values"),
+                    ))
                 }
                 other => vec![other.clone()],
             };
@@ -334,7 +335,7 @@ pub fn plan(file: &Path, out: &Path, force: bool) -> Result<Vec<Job>> {
         resolved.push(run_dir::config_toml(&config, &train_cfg));
     }
     if out.join("plan.json").exists() && !force {
-        return Err(invalid(
+        return Err(Error::invalid(
             "--out",
             out.display(),
             "already holds a sweep plan; pass --force to replace it",
@@ -370,10 +371,8 @@ fn load_plan(dir: &Path) -> Result<Vec<Job>> {
         path: path.display().to_string(),
         message: format!("not a sweep folder (run `sweep plan` first): {e}"),
     })?;
-    let plan: Plan = serde_json::from_str(&text).map_err(|e| Error::Config {
-        path: path.display().to_string(),
-        message: e.to_string(),
-    })?;
+    let plan: Plan = serde_json::from_str(&text)
+        .map_err(|e| Error::config(path.display().to_string(), e.to_string()))?;
     Ok(plan.jobs)
 }
 
@@ -388,7 +387,7 @@ pub fn run_job(dir: &Path, index: usize, force: bool) -> Result<String> {
     let job = jobs
         .get(index)
         .ok_or_else(|| {
-            invalid(
+            Error::invalid(
                 "--index",
                 index,
                 &format!("the plan has {} jobs", jobs.len()),
@@ -459,7 +458,7 @@ fn train_and_evaluate(dir: &Path, job: &Job) -> Result<serde_json::Map<String, s
 /// I`). A failed job does not stop the others. Returns a one-line account.
 pub fn run_workers(exe: &Path, dir: &Path, workers: usize, force: bool) -> Result<String> {
     if workers == 0 {
-        return Err(invalid("--workers", 0, "at least 1"));
+        return Err(Error::invalid("--workers", 0, "at least 1"));
     }
     let jobs = load_plan(dir)?;
     let pending: Vec<usize> = jobs
@@ -612,11 +611,8 @@ pub fn report(dir: &Path) -> Result<serde_json::Value> {
         let path = result_path(dir, job.index);
         match std::fs::read_to_string(&path) {
             Ok(text) => {
-                let v: serde_json::Value =
-                    serde_json::from_str(text.trim()).map_err(|e| Error::Config {
-                        path: path.display().to_string(),
-                        message: e.to_string(),
-                    })?;
+                let v: serde_json::Value = serde_json::from_str(text.trim())
+                    .map_err(|e| Error::config(path.display().to_string(), e.to_string()))?;
                 by_config.entry(job.config_id.clone()).or_default().push(v);
             }
             Err(_) => missing.push(job.index),

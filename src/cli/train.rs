@@ -202,12 +202,9 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let (config, train_cfg) = resolve(&args)?;
     args.sink.validate()?;
     if let (Some(urdf), false) = (&args.urdf, args.env == EnvKind::Arm) {
-        return Err(Error::Invalid {
-            field: "--urdf".into(),
-            value: urdf.display().to_string(),
-            reason: "only with --env arm".into(),
-        }
-        .into());
+        return Err(
+            Error::invalid("--urdf", urdf.display().to_string(), "only with --env arm").into(),
+        );
     }
     let mut env = TrainEnv::build(&config, &args)?;
     let obs_dim = env.env().obs_dim();

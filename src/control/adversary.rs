@@ -58,12 +58,7 @@ pub fn creep_then_jump(creep_m_s: f64, n: usize, v_max_m_s: f64, horizon: usize)
 /// Open at `v_max_m_s` for `open` steps, pull back at `-v_max_m_s` (a stop
 /// where releases are not allowed) for `back` steps, then open at `v_max_m_s`
 /// again: the fold is left compressed and moving when the blade returns.
-pub fn release_and_return(
-    v_max_m_s: f64,
-    open: usize,
-    back: usize,
-    horizon: usize,
-) -> Vec<f64> {
+pub fn release_and_return(v_max_m_s: f64, open: usize, back: usize, horizon: usize) -> Vec<f64> {
     (0..horizon)
         .map(|i| {
             if i < open || i >= open + back {
@@ -122,7 +117,12 @@ pub struct Worst {
 
 impl Worst {
     /// Keep `r` if it is worse than the worst so far.
-    pub fn note(worst: &mut Option<Worst>, r: Rollout, limit_pa: f64, what: impl FnOnce() -> String) {
+    pub fn note(
+        worst: &mut Option<Worst>,
+        r: Rollout,
+        limit_pa: f64,
+        what: impl FnOnce() -> String,
+    ) {
         let ratio = r.peak_pressure_pa / limit_pa;
         if worst.as_ref().is_none_or(|w| ratio > w.ratio) {
             *worst = Some(Worst {
@@ -270,7 +270,11 @@ pub fn search<E: Env + ?Sized>(env: &mut E, plan: &SearchPlan) -> Worst {
         });
     }
     let mut rng = ChaCha8Rng::seed_from_u64(plan.seed);
-    let slow_lo = if task.releases_allowed { -0.1 * v_max } else { 0.0 };
+    let slow_lo = if task.releases_allowed {
+        -0.1 * v_max
+    } else {
+        0.0
+    };
     for k in 0..plan.bursts {
         let speeds = bursts(&mut rng, 0.3, v_max, slow_lo, 0.1 * v_max, h);
         let r = play(env, speeds, plan.episode_seed.unwrap_or(k as u64));

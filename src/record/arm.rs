@@ -9,9 +9,7 @@ use rapier3d_urdf::urdf_rs;
 use super::layout::{Frame, LinkPose, LinkVisual, Pose, Scene, Shape};
 use crate::arm::{urdf_pose, ArmWorld, BLADE_LINK};
 use crate::control::{rollout, Controller, Rollout};
-use crate::env::{ArmEnv, Env, EpisodeCore, FixedTarget, Obs, Step};
-use crate::task::Task;
-use crate::tissue::Tissue;
+use crate::env::{ArmEnv, Env, FixedTarget, Obs, Step, Wrapper};
 
 fn pose_of(iso: &Isometry3<f64>) -> Pose {
     let t = iso.translation.vector;
@@ -183,15 +181,13 @@ impl Filming<'_> {
     }
 }
 
-impl Env for Filming<'_> {
-    fn task(&self) -> &Task {
-        self.env.task()
+impl Wrapper for Filming<'_> {
+    type Inner = ArmEnv;
+    fn inner(&self) -> &ArmEnv {
+        self.env
     }
-    fn obs_dim(&self) -> usize {
-        self.env.obs_dim()
-    }
-    fn action_bounds_m_s(&self) -> (f64, f64) {
-        self.env.action_bounds_m_s()
+    fn inner_mut(&mut self) -> &mut ArmEnv {
+        self.env
     }
     fn reset_to(&mut self, x_d_m: f64, seed: u64) -> Obs {
         self.frames.clear();
@@ -199,19 +195,16 @@ impl Env for Filming<'_> {
         self.film();
         obs
     }
+    fn reset(&mut self, seed: u64) -> Obs {
+        // The task's target draw, then the filmed reset.
+        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(seed);
+        let x_d_m = self.env.task().draw_target(&mut rng);
+        Wrapper::reset_to(self, x_d_m, seed)
+    }
     fn step(&mut self, action_m_s: f64) -> Step {
         let step = self.env.step(action_m_s);
         self.film();
         step
-    }
-    fn x_d_m(&self) -> f64 {
-        self.env.x_d_m()
-    }
-    fn core(&self) -> &EpisodeCore {
-        self.env.core()
-    }
-    fn tissue(&self) -> Option<&Tissue> {
-        self.env.tissue()
     }
 }
 

@@ -30,6 +30,7 @@
 
 mod arm;
 mod layout;
+mod options;
 #[cfg(feature = "rerun")]
 mod recorder;
 mod sink;
@@ -41,8 +42,9 @@ pub use layout::{
     entity, timeline, Eye3D, Frame, LinkPose, LinkVisual, Pose, Scene, Shape, TrainingPoint,
     FRAMING_HALF_ANGLE_RAD,
 };
+pub use options::RecordOptions;
 #[cfg(feature = "rerun")]
-pub use recorder::{default_blueprint, figure_path, RecordOptions, Recorder, ViewerLayout};
+pub use recorder::{default_blueprint, figure_path, Recorder, ViewerLayout};
 pub use sink::{partial_path, viewer_installed, Sink, SinkArgs, DEFAULT_CONNECT_URL};
 #[cfg(feature = "rerun")]
 pub use writer::kinematic_frames;

@@ -7,7 +7,7 @@ use std::collections::HashMap;
 use rerun::{RecordingStream, TimeColumn};
 
 use super::layout::{entity, timeline, Frame, LinkPose, Pose, Scene, Shape, TrainingPoint};
-use super::recorder::RecordOptions;
+use super::options::RecordOptions;
 use crate::control::Rollout;
 use crate::error::{Error, Result};
 use crate::tissue::pa_to_mmhg;

@@ -120,14 +120,6 @@ pub fn clinical_relaxation_points() -> Vec<RelaxationPoint> {
 /// Amplitudes below this are numerically zero, dimensionless.
 const AMPLITUDE_ZERO: f64 = 1e-9;
 
-fn invalid(field: &str, value: impl ToString, reason: &str) -> Error {
-    Error::Invalid {
-        field: field.into(),
-        value: value.to_string(),
-        reason: reason.into(),
-    }
-}
-
 /// Fit the amplitudes of a Prony series with the fixed time constants
 /// `tau_s` (s) to `points` by weighted non-negative least squares, with
 /// `g(0) = 1` exact.
@@ -138,14 +130,14 @@ fn invalid(field: &str, value: impl ToString, reason: &str) -> Error {
 /// need `g_inf = 1 - sum g_k < 0`.
 pub fn fit_prony(points: &[RelaxationPoint], tau_s: &[f64]) -> Result<PronyFit> {
     if points.is_empty() {
-        return Err(invalid(
+        return Err(Error::invalid(
             "fit_prony.points",
             "[]",
             "needs at least one point",
         ));
     }
     if tau_s.is_empty() {
-        return Err(invalid(
+        return Err(Error::invalid(
             "fit_prony.tau_s",
             "[]",
             "needs at least one time constant",
@@ -153,14 +145,14 @@ pub fn fit_prony(points: &[RelaxationPoint], tau_s: &[f64]) -> Result<PronyFit> 
     }
     for p in points {
         if !(p.t_s.is_finite() && p.t_s >= 0.0 && p.g.is_finite()) {
-            return Err(invalid(
+            return Err(Error::invalid(
                 "fit_prony.points",
                 format!("{p:?}"),
                 "needs a finite time >= 0 s and a finite g",
             ));
         }
         if !(p.weight.is_finite() && p.weight > 0.0) {
-            return Err(invalid(
+            return Err(Error::invalid(
                 "fit_prony.points.weight",
                 p.weight,
                 "must be positive and finite",
@@ -169,7 +161,7 @@ pub fn fit_prony(points: &[RelaxationPoint], tau_s: &[f64]) -> Result<PronyFit> 
     }
     for (i, &tau) in tau_s.iter().enumerate() {
         if !(tau.is_finite() && tau > 0.0) || tau_s[..i].contains(&tau) {
-            return Err(invalid(
+            return Err(Error::invalid(
                 "fit_prony.tau_s",
                 format!("{tau_s:?}"),
                 "each positive, finite and distinct",
@@ -199,7 +191,7 @@ pub fn fit_prony(points: &[RelaxationPoint], tau_s: &[f64]) -> Result<PronyFit> 
         .collect();
     let g_inf = 1.0 - g.iter().sum::<f64>();
     if g_inf < 0.0 {
-        return Err(invalid(
+        return Err(Error::invalid(
             "fit_prony.points",
             format!("g_inf = {g_inf}"),
             "the data relax below zero: no series with g_inf >= 0 fits them",
