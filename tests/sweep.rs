@@ -153,32 +153,58 @@ fn a_failed_job_records_its_error_and_the_others_finish() {
 }
 
 #[test]
-fn a_killed_job_leaves_no_result_and_no_temporary_file() {
+fn a_job_killed_inside_its_result_write_leaves_no_result_and_runs_again() {
+    // The result write is held open between its synced temporary file and
+    // the rename (the atomic writer's test hook), and the job is killed
+    // there: inside the write, not somewhere in the training.
     let dir = tempfile::tempdir().unwrap();
     let file = write(
         dir.path(),
-        "long.toml",
+        "short.toml",
         "preset = \"variational\"\nseeds = [0, 1]\neval_episodes = 1\n\
-         [grid]\n\"train.max_episodes\" = [3000]\n\"train.stop_eval_j_ratio\" = [0.5]\n",
+         [grid]\n\"train.max_episodes\" = [5]\n",
     );
     let out = dir.path().join("sweep");
     let (code, _, err) = neuroretract(&["sweep", "plan", &file, "--out", out.to_str().unwrap()]);
     assert_eq!(code, 0, "{err}");
+    let results = out.join("results");
+    let temporaries = || -> Vec<String> {
+        std::fs::read_dir(&results)
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .filter(|n| n.starts_with(".0.json.tmp-"))
+            .collect()
+    };
     let mut child = Command::new(env!("CARGO_BIN_EXE_neuroretract"))
         .args(["sweep", "run"])
         .arg(&out)
         .args(["--index", "0"])
+        .env(neuroretract::atomic::PAUSE_ENV, "0.json=60000")
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    std::thread::sleep(Duration::from_millis(300));
-    assert!(child.try_wait().unwrap().is_none(), "still training");
+    let deadline = std::time::Instant::now() + Duration::from_secs(120);
+    while temporaries().is_empty() && std::time::Instant::now() < deadline {
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the write is held open"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    assert_eq!(temporaries().len(), 1, "killed inside the write");
     child.kill().unwrap();
     child.wait().unwrap();
-    assert!(!out.join("results/0.json").exists(), "no partial result");
-    let leftovers: Vec<_> = std::fs::read_dir(out.join("results")).unwrap().collect();
-    assert!(leftovers.is_empty(), "no temporary file either");
+    assert!(!results.join("0.json").exists(), "no partial result");
+    // The job runs again (it has no result), clears what the killed write
+    // left and writes a whole result.
+    let (code, _, err) = neuroretract(&["sweep", "run", out.to_str().unwrap(), "--index", "0"]);
+    assert_eq!(code, 0, "{err}");
+    let text = std::fs::read_to_string(results.join("0.json")).unwrap();
+    let line: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(line["status"], "ok", "{text}");
+    assert!(temporaries().is_empty(), "the stale temporary file is gone");
 }
 
 #[test]

@@ -428,6 +428,8 @@ pub fn run_job(dir: &Path, index: usize, force: bool) -> Result<String> {
         path: path.display().to_string(),
         message: e.to_string(),
     })?;
+    // A run of this job killed inside its write left its temporary file.
+    crate::atomic::remove_stale_temporaries(&path);
     run_dir::write_atomic(&path, format!("{text}\n").as_bytes())?;
     Ok(text)
 }
