@@ -111,7 +111,7 @@ impl TissueConfig {
                         Error::invalid(
                             "tissue.parameter_set",
                             &self.parameter_set,
-                            &format!("unknown set (expected one of: {})", names.join(", ")),
+                            format!("unknown set (expected one of: {})", names.join(", ")),
                         )
                     })?;
                     set.ogden()
@@ -366,7 +366,7 @@ impl Config {
             return Err(Error::invalid(
                 "tissue.loading",
                 tissue.loading.name(),
-                &format!(
+                format!(
                     "compression needs task.deformation_limit_m ({limit_m} m) below \
                      tissue.l0_m ({} m): at the limit the stretch 1 - x / L0 would be {} \
                      (the column crushed)",
@@ -380,7 +380,7 @@ impl Config {
             return Err(Error::invalid(
                 "randomization.l0_m",
                 format!("[{}, {}]", r.l0_m[0], r.l0_m[1]),
-                &format!(
+                format!(
                     "in compression every drawn L0 must exceed task.deformation_limit_m \
                      ({limit_m} m), or the stretch 1 - x / L0 reaches 0"
                 ),
@@ -392,7 +392,7 @@ impl Config {
                 return Err(Error::invalid(
                     "tissue.table_csv",
                     &t.source,
-                    &format!(
+                    format!(
                         "in compression the table must start at a stretch of at most {needed} \
                          (1 - task.deformation_limit_m / l0_m); it starts at {}",
                         t.stretch[0]

@@ -12,6 +12,7 @@ pub mod env;
 pub mod error;
 pub mod ischaemia;
 pub mod plot;
+pub mod pool;
 pub mod record;
 pub mod run_dir;
 pub mod safety;

@@ -19,9 +19,8 @@ use neuroretract::env::{ArmEnv, Env, Fault, KinematicEnv, Obs, Step, MAX_OBS};
 use neuroretract::safety::Intervention;
 use neuroretract::task::{Preset, Target, Task, Termination};
 use neuroretract::Error;
-mod pool;
 
-use pool::{block_range, SendPtr, SpinPool};
+use neuroretract::pool::{block_range, SendPtr, SpinPool};
 
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyFileNotFoundError, PyOSError, PyRuntimeError, PyValueError};
@@ -928,6 +927,9 @@ struct VecCore {
     /// Environments whose episode ended in the last step (NEXT_STEP: the
     /// next step resets them instead of stepping).
     pending: Vec<bool>,
+    /// A step panicked: the environments are in an unknown state, and steps
+    /// are refused until `reset`.
+    poisoned: bool,
 }
 
 #[pymethods]
@@ -985,6 +987,7 @@ impl VecCore {
             clinical: config.task.clinical.is_some(),
             next_step,
             pending: vec![false; num_envs],
+            poisoned: false,
         })
     }
 
@@ -1028,11 +1031,13 @@ impl VecCore {
         let outs = {
             let mut guard = self.envs.lock().unwrap_or_else(|p| p.into_inner());
             let envs: &mut Vec<EnvState> = &mut guard;
-            self.run(py, envs, |e, k| {
+            run_on(&mut self.pool, py, envs, |e, k| {
                 e.reset(seeds[k], None);
                 reset_out(e)
             })?
         };
+        // Every environment is in a fresh episode again.
+        self.poisoned = false;
         self.pending.iter_mut().for_each(|p| *p = false);
         let obs = self.obs_of(py, &outs, |o| Some(o.obs))?;
         let info = self.info_of(py, &outs)?;
@@ -1061,8 +1066,14 @@ impl VecCore {
             if envs.iter().any(|e| e.next_seed.is_none()) {
                 return Err(PyRuntimeError::new_err("step() before reset()"));
             }
+            if self.poisoned {
+                return Err(PyRuntimeError::new_err(
+                    "an environment panicked in an earlier step; call reset() first",
+                ));
+            }
             let pending = &self.pending;
-            self.run(py, envs, |e, k| {
+            let poisoned = &mut self.poisoned;
+            run_on(&mut self.pool, py, envs, |e, k| {
                 if next_step && pending[k] {
                     let seed = e.next_seed.unwrap_or(0);
                     e.reset(seed, None);
@@ -1077,7 +1088,8 @@ impl VecCore {
                     out.obs = obs_array(&e.obs);
                 }
                 out
-            })?
+            })
+            .inspect_err(|_| *poisoned = true)?
         };
         for (p, o) in self.pending.iter_mut().zip(&outs) {
             *p = next_step && (o.terminated || o.truncated);
@@ -1122,38 +1134,37 @@ impl VecCore {
     }
 }
 
-impl VecCore {
-    /// `f(env, k)` for every environment `k`, in contiguous blocks on the
-    /// pool, with the GIL released.
-    fn run<F>(&self, py: Python<'_>, envs: &mut [EnvState], f: F) -> PyResult<Vec<Out>>
-    where
-        F: Fn(&mut EnvState, usize) -> Out + Sync,
-    {
-        let n = envs.len();
-        let mut outs = vec![Out::default(); n];
-        // Blocks small enough that a thread finishing early takes work from
-        // a slow one (a loaded core), large enough to cost nothing to share.
-        let blocks = if self.pool.threads() == 1 {
-            1
-        } else {
-            n.min(self.pool.threads() * 8)
-        };
-        let envs_p = SendPtr(envs.as_mut_ptr());
-        let outs_p = SendPtr(outs.as_mut_ptr());
-        let job = |b: usize| {
-            for k in block_range(b, blocks, n) {
-                // SAFETY: blocks cover disjoint index ranges of `envs` and
-                // `outs`, both alive until `broadcast` returns.
-                let (e, o) = unsafe { (&mut *envs_p.get().add(k), &mut *outs_p.get().add(k)) };
-                *o = f(e, k);
-            }
-        };
-        let pool = &self.pool;
-        py.detach(|| pool.broadcast(blocks, &job))
-            .map_err(|()| PyRuntimeError::new_err("an environment panicked while stepping"))?;
-        Ok(outs)
-    }
+/// `f(env, k)` for every environment `k`, in contiguous blocks on `pool`,
+/// with the GIL released.
+fn run_on<F>(pool: &mut SpinPool, py: Python<'_>, envs: &mut [EnvState], f: F) -> PyResult<Vec<Out>>
+where
+    F: Fn(&mut EnvState, usize) -> Out + Sync,
+{
+    let n = envs.len();
+    let mut outs = vec![Out::default(); n];
+    // Blocks small enough that a thread finishing early takes work from
+    // a slow one (a loaded core), large enough to cost nothing to share.
+    let blocks = if pool.threads() == 1 {
+        1
+    } else {
+        n.min(pool.threads() * 8)
+    };
+    let envs_p = SendPtr(envs.as_mut_ptr());
+    let outs_p = SendPtr(outs.as_mut_ptr());
+    let job = |b: usize| {
+        for k in block_range(b, blocks, n) {
+            // SAFETY: blocks cover disjoint index ranges of `envs` and
+            // `outs`, both alive until `broadcast` returns.
+            let (e, o) = unsafe { (&mut *envs_p.get().add(k), &mut *outs_p.get().add(k)) };
+            *o = f(e, k);
+        }
+    };
+    py.detach(|| pool.broadcast(blocks, &job))
+        .map_err(|_| PyRuntimeError::new_err("an environment panicked while stepping"))?;
+    Ok(outs)
+}
 
+impl VecCore {
     fn obs_of<'py>(
         &self,
         py: Python<'py>,

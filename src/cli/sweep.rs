@@ -390,7 +390,7 @@ pub fn run_job(dir: &Path, index: usize, force: bool) -> Result<String> {
             Error::invalid(
                 "--index",
                 index,
-                &format!("the plan has {} jobs", jobs.len()),
+                format!("the plan has {} jobs", jobs.len()),
             )
         })?
         .clone();

@@ -1,11 +1,15 @@
-//! A small fixed thread pool for the vector environment's lock-step batches.
+//! A small fixed thread pool for the vector environment's lock-step batches
+//! (the Python package's `RetractVectorEnv`).
 //!
 //! A batch is `f(b)` for every block `b` in `0..blocks`: the calling thread
 //! and the workers take blocks (each its own share first, then the rest)
-//! until none is left, and the call returns when every block is done. The caller never waits for
-//! a worker that has not started (on a loaded machine it may not be
-//! scheduled for milliseconds): it does the blocks itself, and waits only
-//! for blocks a worker has taken. Workers spin for [`SPIN`] after a batch
+//! until none is left. [`SpinPool::broadcast`] returns when every block has
+//! run, each exactly once, and every worker has left the batch: the caller
+//! waits for the blocks a worker has taken (and for nothing else: a worker
+//! that has not started, which on a loaded machine may not be scheduled
+//! for milliseconds, finds the batch done), so nothing of `f` is used after
+//! it returns. A panicking block makes it return `Err` after the rest have
+//! run. It takes the pool by `&mut`, so batches never nest or overlap. Workers spin for [`SPIN`] after a batch
 //! before they park, so a training loop that steps again soon pays no
 //! wake-up latency (tens of microseconds for a futex wake-up on a 2-core
 //! virtual machine, more than a kinematic batch of 256 environments takes).
@@ -16,6 +20,18 @@ use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
+
+/// A block of a batch panicked (the other blocks still ran).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct BatchPanicked;
+
+impl std::fmt::Display for BatchPanicked {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("a block of the batch panicked")
+    }
+}
+
+impl std::error::Error for BatchPanicked {}
 
 /// How long an idle worker spins for the next batch before it parks.
 pub const SPIN: Duration = Duration::from_micros(200);
@@ -58,6 +74,8 @@ pub struct SpinPool {
 
 impl SpinPool {
     /// A pool running batches on `threads` threads (the caller included).
+    /// If a worker cannot be started, the ones already started are stopped
+    /// and joined before the error is returned.
     pub fn new(threads: usize) -> std::io::Result<Self> {
         let n = threads.max(1) - 1;
         let shared = Arc::new(Shared {
@@ -70,15 +88,20 @@ impl SpinPool {
             sleeping: (0..n).map(|_| AtomicBool::new(false)).collect(),
             job: UnsafeCell::new(None),
         });
-        let mut workers = Vec::with_capacity(n);
+        let mut pool = Self {
+            shared,
+            workers: Vec::with_capacity(n),
+        };
         for w in 0..n {
-            let s = Arc::clone(&shared);
+            let s = Arc::clone(&pool.shared);
+            // On an error `pool` is dropped here: its drop stops and joins
+            // the workers started so far.
             let handle = std::thread::Builder::new()
                 .name(format!("neuroretract-{}", w + 1))
                 .spawn(move || worker(&s, w))?;
-            workers.push(handle);
+            pool.workers.push(handle);
         }
-        Ok(Self { shared, workers })
+        Ok(pool)
     }
 
     /// Threads a batch runs on, the caller included.
@@ -87,9 +110,23 @@ impl SpinPool {
     }
 
     /// Run `f(b)` for every block `b` in `0..blocks`, in parallel; returns
-    /// when all are done. `Err` if any of them panicked.
-    pub fn broadcast(&self, blocks: usize, f: &(dyn Fn(usize) + Sync)) -> Result<(), ()> {
-        let run_all = || catch_unwind(AssertUnwindSafe(|| (0..blocks).for_each(f))).map_err(|_| ());
+    /// when all are done and no worker is inside the batch. `Err` if any of
+    /// them panicked (the others still ran).
+    pub fn broadcast(
+        &mut self,
+        blocks: usize,
+        f: &(dyn Fn(usize) + Sync),
+    ) -> Result<(), BatchPanicked> {
+        let run_all = || {
+            let failed = (0..blocks)
+                .filter(|&b| catch_unwind(AssertUnwindSafe(|| f(b))).is_err())
+                .count();
+            if failed == 0 {
+                Ok(())
+            } else {
+                Err(BatchPanicked)
+            }
+        };
         if self.workers.is_empty() || blocks <= 1 {
             return run_all();
         }
@@ -114,7 +151,7 @@ impl SpinPool {
                 h.thread().unpark();
             }
         }
-        let mine = catch_unwind(AssertUnwindSafe(|| take_blocks(s, f, 0)));
+        take_blocks(s, f, 0);
         s.state.store(2 * epoch, Ordering::SeqCst);
         let mut k: u32 = 0;
         while s.active.load(Ordering::SeqCst) > 0 {
@@ -129,9 +166,8 @@ impl SpinPool {
         unsafe {
             *s.job.get() = None;
         }
-        let theirs = s.panicked.swap(false, Ordering::AcqRel);
-        if mine.is_err() || theirs {
-            Err(())
+        if s.panicked.swap(false, Ordering::AcqRel) {
+            Err(BatchPanicked)
         } else {
             Ok(())
         }
@@ -139,7 +175,8 @@ impl SpinPool {
 }
 
 /// Take and run blocks until none is left: thread `me`'s own range first,
-/// then the others'.
+/// then the others'. A panicking block is caught and noted in `panicked`;
+/// the thread goes on taking blocks, so every block runs.
 fn take_blocks(s: &Shared, f: &(dyn Fn(usize) + Sync), me: usize) {
     let blocks = s.blocks.load(Ordering::Relaxed);
     let threads = s.cursors.len();
@@ -151,7 +188,9 @@ fn take_blocks(s: &Shared, f: &(dyn Fn(usize) + Sync), me: usize) {
             if b >= end {
                 break;
             }
-            f(b);
+            if catch_unwind(AssertUnwindSafe(|| f(b))).is_err() {
+                s.panicked.store(true, Ordering::Release);
+            }
         }
     }
 }
@@ -221,24 +260,31 @@ fn join(s: &Shared, st: u64, me: usize) {
         // SAFETY: see above.
         if let Some(job) = unsafe { *s.job.get() } {
             let f = unsafe { &*job };
-            if catch_unwind(AssertUnwindSafe(|| take_blocks(s, f, me))).is_err() {
-                s.panicked.store(true, Ordering::Release);
-            }
+            take_blocks(s, f, me);
         }
     }
     s.active.fetch_sub(1, Ordering::SeqCst);
 }
 
 /// A raw pointer that may cross threads: each block touches its own range.
-#[derive(Clone, Copy)]
-pub struct SendPtr<T>(pub *mut T);
+/// Only for `T: Send` (the blocks move access to their items to other
+/// threads).
+pub struct SendPtr<T: Send>(pub *mut T);
+
+impl<T: Send> Clone for SendPtr<T> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<T: Send> Copy for SendPtr<T> {}
 
 // SAFETY: used only to hand disjoint index ranges to the blocks of one
-// `broadcast`, which ends before the pointee may be touched again.
-unsafe impl<T> Send for SendPtr<T> {}
-unsafe impl<T> Sync for SendPtr<T> {}
+// `broadcast`, which ends before the pointee may be touched again; the
+// items themselves may be sent to another thread (`T: Send`).
+unsafe impl<T: Send> Send for SendPtr<T> {}
+unsafe impl<T: Send> Sync for SendPtr<T> {}
 
-impl<T> SendPtr<T> {
+impl<T: Send> SendPtr<T> {
     /// The pointer (a method, so closures capture the whole `SendPtr`).
     #[inline]
     pub fn get(&self) -> *mut T {
