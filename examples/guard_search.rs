@@ -16,10 +16,10 @@ use std::time::Instant;
 
 use neuroretract::arm::{ArmModel, ArmParams};
 use neuroretract::config::Config;
-use neuroretract::control::adversary::{search, SearchPlan, Worst};
+use neuroretract::control::adversary::{named_tissue, search, SearchPlan, Worst};
 use neuroretract::env::{ArmEnv, Env};
 use neuroretract::task::{Preset, Target, Task};
-use neuroretract::tissue::{Loading, ParameterSet, Prony, Randomization, Tissue, TissueLaw};
+use neuroretract::tissue::{Loading, ParameterSet, Prony, Randomization, Tissue};
 
 /// One environment to attack.
 struct Case {
@@ -29,22 +29,6 @@ struct Case {
     randomization: Randomization,
     plan: SearchPlan,
     seeds: Vec<u64>,
-}
-
-fn tissue(set: ParameterSet, visco: bool, loading: Loading) -> Tissue {
-    Tissue {
-        law: TissueLaw::Ogden(set.ogden()),
-        viscoelastic: visco.then(Prony::miller_chinzei),
-        loading,
-        // Compression on a 40 mm column keeps the stretch positive at the
-        // 20 mm deformation limit.
-        l0_m: if loading == Loading::Compression {
-            0.04
-        } else {
-            0.02
-        },
-        ..Tissue::default()
-    }
 }
 
 fn cases(quick: bool) -> Vec<Case> {
@@ -79,7 +63,7 @@ fn cases(quick: bool) -> Vec<Case> {
                             releases_allowed: releases,
                             ..Task::preset(Preset::Variational)
                         },
-                        tissue: tissue(set, visco, loading),
+                        tissue: named_tissue(set, visco.then(Prony::miller_chinzei), loading),
                         randomization: Randomization::default(),
                         plan,
                         seeds: vec![0],

@@ -6,9 +6,11 @@
 mod common;
 use common::Sequence;
 use neuroretract::arm::{ArmModel, ArmParams, FoldParams};
+use neuroretract::cli::eval::{make_env, EnvKind};
 use neuroretract::config::Config;
 use neuroretract::control::adversary::{
-    bursts, cem_worst, creep_then_jump, play, release_and_return, search, SearchPlan, Worst,
+    bursts, cem_worst, creep_then_jump, named_tissue, play, release_and_return, search, SearchPlan,
+    Worst,
 };
 use neuroretract::control::{rollout, Rollout};
 use neuroretract::env::{ArmEnv, Env, KinematicEnv};
@@ -29,20 +31,8 @@ fn deep_task(releases: bool) -> Task {
     }
 }
 
-/// A named set's tissue: tension on the default 20 mm column, compression
-/// on a 40 mm one (so the 20 mm deformation limit keeps the stretch positive).
 fn tissue(set: ParameterSet, viscoelastic: Option<Prony>, loading: Loading) -> Tissue {
-    Tissue {
-        law: TissueLaw::Ogden(set.ogden()),
-        viscoelastic,
-        loading,
-        l0_m: if loading == Loading::Compression {
-            0.04
-        } else {
-            0.02
-        },
-        ..Tissue::default()
-    }
+    named_tissue(set, viscoelastic, loading)
 }
 
 /// Every named set, elastic and viscoelastic (both the seed's and the
@@ -344,23 +334,16 @@ fn arm_clinical_patients_under_adversaries_stay_under_the_limit() {
     ] {
         let mut config = Config::preset(preset);
         config.task.horizon_steps = 60;
-        let mut env = ArmEnv::new(
-            config.task.clone(),
-            config.tissue.build().unwrap(),
-            ArmModel::default_arm(),
-            ArmParams::default(),
-        )
-        .unwrap()
-        .with_randomization(config.randomization.clone());
+        let mut env = make_env(&config, EnvKind::Arm, None).unwrap();
         let (v_max, h) = (config.task.v_max_m_s, config.task.horizon_steps);
         let limit = config.task.pressure_limit_pa;
         let mut rng = ChaCha8Rng::seed_from_u64(29);
         for seed in seeds {
             let mut worst = None;
-            let r = play(&mut env, release_and_return(v_max, 20, 4, h), seed);
+            let r = play(env.as_mut(), release_and_return(v_max, 20, 4, h), seed);
             Worst::note(&mut worst, r, limit, || "release 20/4, return".into());
             let r = play(
-                &mut env,
+                env.as_mut(),
                 bursts(&mut rng, 0.3, v_max, -0.2 * v_max, 0.1 * v_max, h),
                 seed,
             );
@@ -387,18 +370,11 @@ fn robust_arm_episodes_at_v_max_never_breach() {
     // time): no substep over the limit.
     let mut config = Config::preset(Preset::Robust);
     config.randomization.literature_probability = 0.3;
-    let mut env = ArmEnv::new(
-        config.task.clone(),
-        config.tissue.build().unwrap(),
-        ArmModel::default_arm(),
-        ArmParams::default(),
-    )
-    .unwrap()
-    .with_randomization(config.randomization.clone());
+    let mut env = make_env(&config, EnvKind::Arm, None).unwrap();
     let limit = config.task.pressure_limit_pa;
     let (mut breaches, mut worst, mut faults) = (0, 0.0_f64, 0);
     for seed in 0..1000 {
-        let r = play(&mut env, vec![config.task.v_max_m_s], seed);
+        let r = play(env.as_mut(), vec![config.task.v_max_m_s], seed);
         breaches += r.limit_breaches;
         faults += usize::from(r.faulted);
         worst = worst.max(r.peak_pressure_pa / limit);

@@ -15,6 +15,24 @@ use rand_chacha::ChaCha8Rng;
 
 use super::{rollout, Controller, Rollout};
 use crate::env::{Env, Obs};
+use crate::tissue::{Loading, ParameterSet, Prony, Tissue, TissueLaw};
+
+/// A named set's tissue as the adversaries meet it: tension on the default
+/// 20 mm column, compression on a 40 mm one (so that the 20 mm deformation
+/// limit keeps the stretch positive).
+pub fn named_tissue(set: ParameterSet, viscoelastic: Option<Prony>, loading: Loading) -> Tissue {
+    Tissue {
+        law: TissueLaw::Ogden(set.ogden()),
+        viscoelastic,
+        loading,
+        l0_m: if loading == Loading::Compression {
+            0.04
+        } else {
+            0.02
+        },
+        ..Tissue::default()
+    }
+}
 
 /// Plays a speed sequence (m/s), one entry per control step, then its last
 /// entry.
