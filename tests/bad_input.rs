@@ -4,15 +4,9 @@
 
 use std::path::Path;
 mod common;
-use common::{assert_bad_input, neuroretract};
+use common::{assert_bad_input, neuroretract, write_file};
 
 use neuroretract::arm::DEFAULT_URDF;
-
-fn write(dir: &Path, name: &str, text: &str) -> String {
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p.display().to_string()
-}
 
 fn s(v: &[&str]) -> Vec<String> {
     v.iter().map(|x| x.to_string()).collect()
@@ -23,12 +17,12 @@ fn bad_urdf_files_are_named_with_the_link_or_joint() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let missing = d.join("missing.urdf").display().to_string();
-    let malformed = write(
+    let malformed = write_file(
         d,
         "malformed.urdf",
         "<robot name=\"x\"><link name=\"a\"></robot>",
     );
-    let no_blade = write(
+    let no_blade = write_file(
         d,
         "no_blade.urdf",
         &DEFAULT_URDF.replace("\"blade\"", "\"spatula\""),
@@ -37,7 +31,7 @@ fn bad_urdf_files_are_named_with_the_link_or_joint() {
     let i = DEFAULT_URDF.find("<link name=\"shoulder_link\">").unwrap();
     let j = i + DEFAULT_URDF[i..].find("<mass value=\"").unwrap() + "<mass value=\"".len();
     let k = j + DEFAULT_URDF[j..].find('"').unwrap();
-    let massless = write(
+    let massless = write_file(
         d,
         "massless.urdf",
         &format!("{}0{}", &DEFAULT_URDF[..j], &DEFAULT_URDF[k..]),
@@ -52,7 +46,7 @@ fn bad_urdf_files_are_named_with_the_link_or_joint() {
         .replace(&format!("lower=\"{lower}\""), "lower=\"@U@\"")
         .replace(&format!("upper=\"{upper}\""), &format!("upper=\"{lower}\""))
         .replace("@U@", &upper);
-    let inverted = write(
+    let inverted = write_file(
         d,
         "inverted.urdf",
         &format!("{}{}{}", &DEFAULT_URDF[..i], swapped, &DEFAULT_URDF[end..]),
@@ -116,13 +110,13 @@ fn bad_checkpoints_and_output_folders_exit_2_and_change_nothing() {
     // checkpoint of another preset's architecture.
     let truncated = d.join("truncated.safetensors");
     std::fs::write(&truncated, &before[..before.len() / 2]).unwrap();
-    let garbage = write(d, "garbage.safetensors", "not a checkpoint");
+    let garbage = write_file(d, "garbage.safetensors", "not a checkpoint");
     let paper = d.join("paper");
     let paper_s = paper.display().to_string();
     train_one_episode("paper", &paper_s);
-    let goal_cfg = write(d, "goal.toml", "preset = \"goal\"\n");
+    let goal_cfg = write_file(d, "goal.toml", "preset = \"goal\"\n");
     // A file where the output folder should be.
-    let a_file = write(d, "a_file", "");
+    let a_file = write_file(d, "a_file", "");
     let truncated_s = truncated.display().to_string();
     let resumed_out = d.join("resumed").display().to_string();
     assert_bad_input(&[

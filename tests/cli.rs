@@ -2,7 +2,7 @@
 //! naming the file, field and value, never a panic).
 
 mod common;
-use common::{assert_bad_input, neuroretract};
+use common::{assert_bad_input, neuroretract, write_file};
 
 #[test]
 fn eval_prints_the_contract_json() {
@@ -94,24 +94,26 @@ fn optimum_reports_eq1_within_half_a_percent() {
     assert!((1.0..1.005).contains(&r), "{out}");
 }
 
-fn write(dir: &tempfile::TempDir, name: &str, text: &str) -> String {
-    let p = dir.path().join(name);
-    std::fs::write(&p, text).unwrap();
-    p.display().to_string()
-}
-
 #[test]
 fn bad_input_exits_2_with_a_clear_message() {
     let dir = tempfile::tempdir().unwrap();
-    let neg_ts = write(&dir, "neg_ts.toml", "[task]\nts_s = -0.02\n");
-    let far = write(&dir, "far.toml", "[task.target.fixed]\nx_d_m = 0.025\n");
-    let unknown = write(&dir, "unknown.toml", "[task]\nspeed = 3\n");
-    let wrong_type = write(&dir, "type.toml", "[task]\nts_s = \"fast\"\n");
-    let nan = write(&dir, "nan.toml", "[task]\nv_max_m_s = nan\n");
-    let bad_preset = write(&dir, "preset.toml", "preset = \"fast\"\n");
-    let csv = write(&dir, "bad.csv", "stretch,force_norm\n1.0,0\n1.1,oops\n");
-    let table = write(
-        &dir,
+    let neg_ts = write_file(dir.path(), "neg_ts.toml", "[task]\nts_s = -0.02\n");
+    let far = write_file(
+        dir.path(),
+        "far.toml",
+        "[task.target.fixed]\nx_d_m = 0.025\n",
+    );
+    let unknown = write_file(dir.path(), "unknown.toml", "[task]\nspeed = 3\n");
+    let wrong_type = write_file(dir.path(), "type.toml", "[task]\nts_s = \"fast\"\n");
+    let nan = write_file(dir.path(), "nan.toml", "[task]\nv_max_m_s = nan\n");
+    let bad_preset = write_file(dir.path(), "preset.toml", "preset = \"fast\"\n");
+    let csv = write_file(
+        dir.path(),
+        "bad.csv",
+        "stretch,force_norm\n1.0,0\n1.1,oops\n",
+    );
+    let table = write_file(
+        dir.path(),
         "table.toml",
         &format!("[tissue]\nlaw = \"table\"\ntable_csv = \"{csv}\"\n"),
     );
@@ -220,8 +222,8 @@ fn tissue_relax_prints_the_normalised_relaxation_curve() {
     // The clinical series, in compression on a 30 mm column at 8 mm.
     let clinical = neuroretract::tissue::Prony::clinical();
     let dir = tempfile::tempdir().unwrap();
-    let cfg = write(
-        &dir,
+    let cfg = write_file(
+        dir.path(),
         "clinical.toml",
         &format!(
             "[tissue]\nviscoelastic = true\nloading = \"compression\"\nl0_m = 0.03\n\
@@ -249,8 +251,8 @@ fn tissue_relax_prints_the_normalised_relaxation_curve() {
 #[test]
 fn tissue_relax_bad_input_exits_2_naming_the_field() {
     let dir = tempfile::tempdir().unwrap();
-    let crushed = write(
-        &dir,
+    let crushed = write_file(
+        dir.path(),
         "crushed.toml",
         "[tissue]\nloading = \"compression\"\n",
     );

@@ -2,7 +2,9 @@
 //! against the Eq. 1 law and a training curve. Copies are kept under
 //! `<target>/test-recordings/` for a person to look at.
 
-use std::path::{Path, PathBuf};
+mod common;
+
+use std::path::Path;
 
 use neuroretract::config::Config;
 use neuroretract::control::{rollout, ConstantSpeed, Eq1};
@@ -10,11 +12,6 @@ use neuroretract::env::KinematicEnv;
 use neuroretract::plot::{episode_figure, training_figure};
 use neuroretract::record::TrainingPoint;
 use neuroretract::task::Preset;
-
-fn kept_dir() -> PathBuf {
-    let tmp = Path::new(env!("CARGO_TARGET_TMPDIR"));
-    tmp.parent().unwrap_or(tmp).join("test-recordings")
-}
 
 /// Width and height from a PNG's IHDR chunk, or `None` if it is not a PNG.
 fn png_size(path: &Path) -> Option<(u32, u32)> {
@@ -40,8 +37,8 @@ fn episode_figure_of_a_policy_against_eq1_is_a_png() {
     let path = dir.path().join("episode.png");
     episode_figure(&path, &policy, "constant speed", &eq1).unwrap();
     assert_eq!(png_size(&path), Some((1000, 1000)));
-    std::fs::create_dir_all(kept_dir()).unwrap();
-    std::fs::copy(&path, kept_dir().join("episode.png")).unwrap();
+    std::fs::create_dir_all(common::kept_recordings_dir()).unwrap();
+    std::fs::copy(&path, common::kept_recordings_dir().join("episode.png")).unwrap();
 }
 
 #[test]
@@ -64,8 +61,8 @@ fn training_figure_is_a_png() {
     let path = dir.path().join("training.png");
     training_figure(&path, &points).unwrap();
     assert_eq!(png_size(&path), Some((1000, 700)));
-    std::fs::create_dir_all(kept_dir()).unwrap();
-    std::fs::copy(&path, kept_dir().join("training.png")).unwrap();
+    std::fs::create_dir_all(common::kept_recordings_dir()).unwrap();
+    std::fs::copy(&path, common::kept_recordings_dir().join("training.png")).unwrap();
 }
 
 #[test]

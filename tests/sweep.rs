@@ -9,13 +9,7 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use common::neuroretract;
-
-fn write(dir: &Path, name: &str, text: &str) -> String {
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p.display().to_string()
-}
+use common::{neuroretract, write_file};
 
 fn read_json(path: &Path) -> serde_json::Value {
     serde_json::from_str(std::fs::read_to_string(path).unwrap().trim()).unwrap()
@@ -24,7 +18,7 @@ fn read_json(path: &Path) -> serde_json::Value {
 #[test]
 fn the_minimal_sweep_file_plans_every_job_deterministically() {
     let dir = tempfile::tempdir().unwrap();
-    let file = write(
+    let file = write_file(
         dir.path(),
         "sweep.toml",
         "preset = [\"variational\", \"goal\"]   # a string or a list\n\
@@ -64,7 +58,7 @@ fn the_minimal_sweep_file_plans_every_job_deterministically() {
 
 /// A small sweep: `variational`, 4 seeds, 12 training episodes, 2 eval episodes.
 fn small_sweep(dir: &Path) -> String {
-    let file = write(
+    let file = write_file(
         dir,
         "small.toml",
         "preset = \"variational\"\nseeds = [0, 1, 2, 3]\neval_episodes = 2\n\
@@ -158,7 +152,7 @@ fn a_job_killed_inside_its_result_write_leaves_no_result_and_runs_again() {
     // the rename (the atomic writer's test hook), and the job is killed
     // there: inside the write, not somewhere in the training.
     let dir = tempfile::tempdir().unwrap();
-    let file = write(
+    let file = write_file(
         dir.path(),
         "short.toml",
         "preset = \"variational\"\nseeds = [0, 1]\neval_episodes = 1\n\
@@ -225,7 +219,7 @@ fn bad_sweep_files_exit_2_naming_file_and_key() {
         ),
         ("seeds = [0]\n", "preset"),
     ] {
-        let file = write(dir.path(), "bad.toml", text);
+        let file = write_file(dir.path(), "bad.toml", text);
         let (code, _, err) = neuroretract(&["sweep", "plan", &file, "--out", &out]);
         assert_eq!(code, 2, "{text}: {err}");
         assert!(err.contains(needle), "{text}: `{needle}` in {err}");

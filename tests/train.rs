@@ -2,16 +2,16 @@
 //! settings reach the Eq. 1 cost, one `goal` agent serves every depth, and
 //! a run is a pure function of its seed.
 
+mod common;
+
 use neuroretract::agent::Policy;
-use neuroretract::config::Config;
 use neuroretract::control::{rollout, Eq1};
 use neuroretract::env::{Env, FixedTarget, KinematicEnv};
 use neuroretract::task::Preset;
 use neuroretract::train::{train, EpisodeLog, EvalLog, Observer, Quiet, StopReason, TrainConfig};
 
 fn env(preset: Preset) -> KinematicEnv {
-    let c = Config::preset(preset);
-    KinematicEnv::new(c.task.clone(), c.tissue.build().unwrap())
+    common::kinematic_env(preset)
 }
 
 #[test]

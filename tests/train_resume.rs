@@ -9,7 +9,6 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use neuroretract::agent::{Ddpg, NoiseKind};
-use neuroretract::config::Config;
 use neuroretract::env::KinematicEnv;
 use neuroretract::task::Preset;
 use neuroretract::train::{
@@ -18,9 +17,7 @@ use neuroretract::train::{
 use neuroretract::train_state;
 
 fn env(preset: Preset) -> KinematicEnv {
-    let c = Config::preset(preset);
-    KinematicEnv::new(c.task.clone(), c.tissue.build().unwrap())
-        .with_randomization(c.randomization.clone())
+    common::kinematic_env(preset)
 }
 
 /// Keeps every log and writes every checkpoint's state to a file.

@@ -27,6 +27,22 @@ pub fn neuroretract(args: &[&str]) -> (i32, String, String) {
 }
 
 /// Where the suite keeps recordings for CI's `rerun rrd verify`.
+/// Writes `text` to `dir/name`; its path as a string (a command argument).
+pub fn write_file(dir: &Path, name: &str, text: &str) -> String {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p.display().to_string()
+}
+
+/// A preset's kinematic environment, with the preset's randomisation.
+pub fn kinematic_env(preset: neuroretract::task::Preset) -> neuroretract::env::KinematicEnv {
+    let c = neuroretract::config::Config::preset(preset);
+    neuroretract::env::KinematicEnv::new(c.task.clone(), c.tissue.build().unwrap())
+        .with_randomization(c.randomization.clone())
+}
+
+/// The folder the tests keep their recordings and figures in (CI verifies
+/// the recordings with the official rerun tool).
 pub fn kept_recordings_dir() -> PathBuf {
     let tmp = Path::new(env!("CARGO_TARGET_TMPDIR"));
     tmp.parent().unwrap_or(tmp).join("test-recordings")
