@@ -15,7 +15,7 @@ use neuroretract::agent::{checkpoint, Policy};
 use neuroretract::arm::{ArmModel, ArmParams};
 use neuroretract::config::{Config, LawKind};
 use neuroretract::control::{Controller, Eq1};
-use neuroretract::env::{ArmEnv, Env, Fault, KinematicEnv, Obs, Step, MAX_OBS};
+use neuroretract::env::{ArmEnv, ClinicalOutcome, Env, Fault, KinematicEnv, Obs, Step, MAX_OBS};
 use neuroretract::safety::Intervention;
 use neuroretract::task::{Preset, Target, Task, Termination};
 use neuroretract::Error;
@@ -532,25 +532,17 @@ fn step_info<'py>(
     clinical: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
     let i = &step.info;
+    let out = step_out(s, step);
     let d = PyDict::new(py);
-    d.set_item(key!(py, "x_m"), i.x_m)?;
-    d.set_item(key!(py, "force_n"), i.force_n)?;
-    d.set_item(key!(py, "sensed_x_m"), i.sensed_x_m)?;
-    d.set_item(key!(py, "sensed_force_n"), i.sensed_force_n)?;
-    d.set_item(key!(py, "x_d_m"), s.obs.x_d_m)?;
-    d.set_item(key!(py, "pressure_pa"), i.pressure_pa)?;
-    d.set_item(key!(py, "peak_pressure_pa"), i.peak_pressure_pa)?;
-    d.set_item(key!(py, "v_cmd_m_s"), i.v_cmd_m_s)?;
-    d.set_item(key!(py, "v_m_s"), i.v_m_s)?;
-    d.set_item(key!(py, "cost_j"), i.cost_j)?;
-    d.set_item(key!(py, "j"), s.j)?;
-    if clinical {
-        d.set_item(key!(py, "cost_lost_time_s"), s.terms[0])?;
-        d.set_item(key!(py, "cost_harm_s"), s.terms[1])?;
-    } else {
-        d.set_item(key!(py, "cost_force"), s.terms[0])?;
-        d.set_item(key!(py, "cost_error"), s.terms[1])?;
-        d.set_item(key!(py, "cost_speed"), s.terms[2])?;
+    for f in FIELDS {
+        if !f.carried(clinical) || (f.at_end && s.running) {
+            continue;
+        }
+        match (f.get)(&out) {
+            Val::F(v) => d.set_item(f.name, v)?,
+            Val::I(v) => d.set_item(f.name, v)?,
+            Val::B(v) => d.set_item(f.name, v)?,
+        }
     }
     d.set_item(key!(py, "termination"), termination_name(i.termination))?;
     d.set_item(key!(py, "fault"), fault_name(&i.fault))?;
@@ -558,32 +550,7 @@ fn step_info<'py>(
         key!(py, "shield_intervention"),
         intervention_name(i.intervention),
     )?;
-    d.set_item(key!(py, "shield_interventions"), s.interventions)?;
-    d.set_item(key!(py, "shield_retreats"), s.retreats)?;
-    d.set_item(key!(py, "limit_breaches"), i.limit_breaches)?;
-    if clinical {
-        clinical_info(py, &d, s)?;
-    }
-    if !s.running {
-        d.set_item(key!(py, "is_success"), s.success)?;
-        d.set_item(key!(py, "episode_peak_pressure_pa"), s.peak_pressure_pa)?;
-        d.set_item(key!(py, "episode_limit_breaches"), s.limit_breaches)?;
-    }
     Ok(d)
-}
-
-fn clinical_info(py: Python<'_>, d: &Bound<'_, PyDict>, s: &EnvState) -> PyResult<()> {
-    if let Some(c) = s.sim.env_ref().core().clinical_outcome() {
-        d.set_item(key!(py, "work_s"), c.work_s)?;
-        d.set_item(key!(py, "lost_time_s"), c.lost_time_s)?;
-        d.set_item(key!(py, "releases"), c.releases)?;
-        d.set_item(key!(py, "ischaemic_dose_min"), c.ischaemic_dose_min)?;
-        d.set_item(key!(py, "peak_load_min"), c.peak_load_min)?;
-        d.set_item(key!(py, "infarct_probability"), c.infarct_probability)?;
-        d.set_item(key!(py, "injury"), c.injury)?;
-        d.set_item(key!(py, "completed"), c.completed)?;
-    }
-    Ok(())
 }
 
 #[pymethods]
@@ -811,6 +778,21 @@ impl Core {
     }
 }
 
+/// The clinical outcome's keys for the episode's books.
+fn clinical_info(py: Python<'_>, d: &Bound<'_, PyDict>, s: &EnvState) -> PyResult<()> {
+    if let Some(c) = s.sim.env_ref().core().clinical_outcome() {
+        d.set_item(key!(py, "work_s"), c.work_s)?;
+        d.set_item(key!(py, "lost_time_s"), c.lost_time_s)?;
+        d.set_item(key!(py, "releases"), c.releases)?;
+        d.set_item(key!(py, "ischaemic_dose_min"), c.ischaemic_dose_min)?;
+        d.set_item(key!(py, "peak_load_min"), c.peak_load_min)?;
+        d.set_item(key!(py, "infarct_probability"), c.infarct_probability)?;
+        d.set_item(key!(py, "injury"), c.injury)?;
+        d.set_item(key!(py, "completed"), c.completed)?;
+    }
+    Ok(())
+}
+
 fn parse_env_kind(env: &str) -> PyResult<bool> {
     match env {
         "kinematic" => Ok(false),
@@ -832,10 +814,13 @@ struct Out {
     truncated: bool,
     x_m: f64,
     force_n: f64,
+    sensed_x_m: f64,
+    sensed_force_n: f64,
     x_d_m: f64,
     pressure_pa: f64,
     peak_pressure_pa: f64,
     v_cmd_m_s: f64,
+    v_m_s: f64,
     cost_j: f64,
     terms: [f64; 3],
     j: f64,
@@ -847,10 +832,115 @@ struct Out {
     limit_breaches: i64,
     steps: i64,
     is_success: bool,
+    episode_peak_pressure_pa: f64,
+    episode_limit_breaches: i64,
     reset: bool,
-    clinical: [f64; 4],
+    clinical: Option<ClinicalOutcome>,
     final_obs: Option<[f32; MAX_OBS]>,
 }
+
+/// A value of the outward step record.
+#[derive(Clone, Copy)]
+enum Val {
+    F(f64),
+    I(i64),
+    B(bool),
+}
+
+/// One field of the outward step record: the single environment's `info`
+/// key and the vector environment's column of the same name.
+struct Field {
+    name: &'static str,
+    /// `Some(true)`: clinical tasks only; `Some(false)`: the seed's tasks
+    /// only; `None`: every task.
+    clinical: Option<bool>,
+    /// The single environment reports it once the episode has ended (the
+    /// vector environment in every row).
+    at_end: bool,
+    get: fn(&Out) -> Val,
+}
+
+impl Field {
+    fn carried(&self, clinical: bool) -> bool {
+        self.clinical.is_none_or(|c| c == clinical)
+    }
+}
+
+const fn field(name: &'static str, clinical: Option<bool>, get: fn(&Out) -> Val) -> Field {
+    Field {
+        name,
+        clinical,
+        at_end: false,
+        get,
+    }
+}
+
+const fn at_end(name: &'static str, get: fn(&Out) -> Val) -> Field {
+    Field {
+        name,
+        clinical: None,
+        at_end: true,
+        get,
+    }
+}
+
+/// The clinical outcome's field, or its zero before there is one.
+fn outcome<T: Default>(o: &Out, f: impl Fn(&ClinicalOutcome) -> T) -> T {
+    o.clinical.as_ref().map(f).unwrap_or_default()
+}
+
+/// Every numeric field of the outward step record, in one table for both
+/// environments (the names of the termination, fault and intervention are
+/// added beside it: strings in the single environment, codes in the vector).
+const FIELDS: &[Field] = &[
+    field("x_m", None, |o| Val::F(o.x_m)),
+    field("force_n", None, |o| Val::F(o.force_n)),
+    field("sensed_x_m", None, |o| Val::F(o.sensed_x_m)),
+    field("sensed_force_n", None, |o| Val::F(o.sensed_force_n)),
+    field("x_d_m", None, |o| Val::F(o.x_d_m)),
+    field("pressure_pa", None, |o| Val::F(o.pressure_pa)),
+    field("peak_pressure_pa", None, |o| Val::F(o.peak_pressure_pa)),
+    field("v_cmd_m_s", None, |o| Val::F(o.v_cmd_m_s)),
+    field("v_m_s", None, |o| Val::F(o.v_m_s)),
+    field("cost_j", None, |o| Val::F(o.cost_j)),
+    field("j", None, |o| Val::F(o.j)),
+    field("cost_lost_time_s", Some(true), |o| Val::F(o.terms[0])),
+    field("cost_harm_s", Some(true), |o| Val::F(o.terms[1])),
+    field("cost_force", Some(false), |o| Val::F(o.terms[0])),
+    field("cost_error", Some(false), |o| Val::F(o.terms[1])),
+    field("cost_speed", Some(false), |o| Val::F(o.terms[2])),
+    field("shield_interventions", None, |o| Val::I(o.interventions)),
+    field("shield_retreats", None, |o| Val::I(o.retreats)),
+    field("limit_breaches", None, |o| Val::I(o.limit_breaches)),
+    field("episode_steps", None, |o| Val::I(o.steps)),
+    field("work_s", Some(true), |o| Val::F(outcome(o, |c| c.work_s))),
+    field("lost_time_s", Some(true), |o| {
+        Val::F(outcome(o, |c| c.lost_time_s))
+    }),
+    field("releases", Some(true), |o| {
+        Val::I(outcome(o, |c| c.releases as i64))
+    }),
+    field("ischaemic_dose_min", Some(true), |o| {
+        Val::F(outcome(o, |c| c.ischaemic_dose_min))
+    }),
+    field("peak_load_min", Some(true), |o| {
+        Val::F(outcome(o, |c| c.peak_load_min))
+    }),
+    field("infarct_probability", Some(true), |o| {
+        Val::F(outcome(o, |c| c.infarct_probability))
+    }),
+    field("injury", Some(true), |o| Val::B(outcome(o, |c| c.injury))),
+    field("completed", Some(true), |o| {
+        Val::B(outcome(o, |c| c.completed))
+    }),
+    at_end("is_success", |o| Val::B(o.is_success)),
+    at_end("episode_peak_pressure_pa", |o| {
+        Val::F(o.episode_peak_pressure_pa)
+    }),
+    at_end("episode_limit_breaches", |o| {
+        Val::I(o.episode_limit_breaches)
+    }),
+];
 
 fn obs_array(obs: &Obs) -> [f32; MAX_OBS] {
     let mut f = [0.0_f32; MAX_OBS];
@@ -873,20 +963,7 @@ fn reset_out(s: &EnvState) -> Out {
 
 fn step_out(s: &EnvState, step: &Step) -> Out {
     let i = &step.info;
-    let clinical = s
-        .sim
-        .env_ref()
-        .core()
-        .clinical_outcome()
-        .map(|c| {
-            [
-                c.work_s,
-                c.lost_time_s,
-                c.infarct_probability,
-                c.releases as f64,
-            ]
-        })
-        .unwrap_or_default();
+    let clinical = s.sim.env_ref().core().clinical_outcome();
     Out {
         obs: obs_array(&step.obs),
         reward: step.reward,
@@ -894,10 +971,13 @@ fn step_out(s: &EnvState, step: &Step) -> Out {
         truncated: step.truncated,
         x_m: i.x_m,
         force_n: i.force_n,
+        sensed_x_m: i.sensed_x_m,
+        sensed_force_n: i.sensed_force_n,
         x_d_m: s.obs.x_d_m,
         pressure_pa: i.pressure_pa,
         peak_pressure_pa: i.peak_pressure_pa,
         v_cmd_m_s: i.v_cmd_m_s,
+        v_m_s: i.v_m_s,
         cost_j: i.cost_j,
         terms: s.terms,
         j: s.j,
@@ -909,6 +989,8 @@ fn step_out(s: &EnvState, step: &Step) -> Out {
         limit_breaches: i64::from(i.limit_breaches),
         steps: s.steps as i64,
         is_success: !s.running && s.success,
+        episode_peak_pressure_pa: s.peak_pressure_pa,
+        episode_limit_breaches: s.limit_breaches as i64,
         reset: false,
         clinical,
         final_obs: None,
@@ -1186,42 +1268,47 @@ impl VecCore {
 
     fn info_of<'py>(&self, py: Python<'py>, outs: &[Out]) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
+        for f in FIELDS.iter().filter(|f| f.carried(self.clinical)) {
+            let column = match outs.first().map(|o| (f.get)(o)) {
+                Some(Val::I(_)) => PyArray1::from_vec(
+                    py,
+                    outs.iter()
+                        .map(|o| match (f.get)(o) {
+                            Val::I(v) => v,
+                            _ => 0,
+                        })
+                        .collect(),
+                )
+                .into_any(),
+                Some(Val::B(_)) => PyArray1::from_vec(
+                    py,
+                    outs.iter()
+                        .map(|o| matches!((f.get)(o), Val::B(true)))
+                        .collect(),
+                )
+                .into_any(),
+                _ => PyArray1::from_vec(
+                    py,
+                    outs.iter()
+                        .map(|o| match (f.get)(o) {
+                            Val::F(v) => v,
+                            _ => 0.0,
+                        })
+                        .collect(),
+                )
+                .into_any(),
+            };
+            d.set_item(f.name, column)?;
+        }
         macro_rules! col {
             ($name:literal, $f:expr) => {
                 d.set_item($name, PyArray1::from_vec(py, outs.iter().map($f).collect()))?;
             };
         }
-        col!("x_m", |o: &Out| o.x_m);
-        col!("force_n", |o: &Out| o.force_n);
-        col!("x_d_m", |o: &Out| o.x_d_m);
-        col!("pressure_pa", |o: &Out| o.pressure_pa);
-        col!("peak_pressure_pa", |o: &Out| o.peak_pressure_pa);
-        col!("v_cmd_m_s", |o: &Out| o.v_cmd_m_s);
-        col!("cost_j", |o: &Out| o.cost_j);
-        col!("j", |o: &Out| o.j);
-        if self.clinical {
-            col!("cost_lost_time_s", |o: &Out| o.terms[0]);
-            col!("cost_harm_s", |o: &Out| o.terms[1]);
-        } else {
-            col!("cost_force", |o: &Out| o.terms[0]);
-            col!("cost_error", |o: &Out| o.terms[1]);
-            col!("cost_speed", |o: &Out| o.terms[2]);
-        }
         col!("termination_code", |o: &Out| o.termination);
         col!("shield_intervention_code", |o: &Out| o.intervention);
         col!("fault_code", |o: &Out| o.fault);
-        col!("shield_interventions", |o: &Out| o.interventions);
-        col!("shield_retreats", |o: &Out| o.retreats);
-        col!("limit_breaches", |o: &Out| o.limit_breaches);
-        col!("episode_steps", |o: &Out| o.steps);
-        col!("is_success", |o: &Out| o.is_success);
         col!("reset", |o: &Out| o.reset);
-        if self.clinical {
-            col!("work_s", |o: &Out| o.clinical[0]);
-            col!("lost_time_s", |o: &Out| o.clinical[1]);
-            col!("infarct_probability", |o: &Out| o.clinical[2]);
-            col!("releases", |o: &Out| o.clinical[3] as i64);
-        }
         Ok(d)
     }
 }

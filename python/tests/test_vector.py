@@ -192,3 +192,29 @@ def test_the_gil_is_released_while_stepping():
     # core when a third process loads the machine).
     assert steps >= 5
     assert counted["n"] > 0.3 * alone, (counted["n"], alone)
+
+
+@pytest.mark.parametrize("preset", ["variational", "clinical"])
+def test_single_and_vector_info_carry_the_same_keys(preset):
+    # One field table gives both: the single environment's info at the end
+    # of an episode and the vector environment's columns carry the same
+    # keys, but for the termination, fault and intervention, which are
+    # names in the one and codes (and the reset flag) in the other.
+    env = RetractEnv(preset=preset)
+    env.reset(seed=0)
+    while True:
+        _, _, te, tr, single = env.step(env.eq1_action())
+        if te or tr:
+            break
+    venv = RetractVectorEnv(2, preset=preset)
+    venv.reset(seed=0)
+    _, _, _, _, vec = venv.step(venv.eq1_actions())
+    names = {"termination", "fault", "shield_intervention"}
+    codes = {"termination_code", "fault_code", "shield_intervention_code", "reset"}
+    columns = {k for k in vec if not k.startswith("_")}
+    assert set(single) - names == columns - codes
+    for k in ("sensed_x_m", "sensed_force_n", "v_m_s", "episode_peak_pressure_pa"):
+        assert k in columns
+    if preset == "clinical":
+        for k in ("ischaemic_dose_min", "peak_load_min", "injury", "completed"):
+            assert k in columns and k in single
