@@ -14,6 +14,7 @@ use std::path::{Path, PathBuf};
 use neuroretract::agent::{checkpoint, Policy};
 use neuroretract::arm::{ArmModel, ArmParams};
 use neuroretract::config::{Config, LawKind};
+use neuroretract::control::EpisodeBooks;
 use neuroretract::control::{Controller, Eq1};
 use neuroretract::env::{ArmEnv, ClinicalOutcome, Env, Fault, KinematicEnv, Obs, Step, MAX_OBS};
 use neuroretract::safety::Intervention;
@@ -219,15 +220,8 @@ struct EnvState {
     /// `eval --episodes N` seeds episode `k` with `seed + k`).
     next_seed: Option<u64>,
     seed: u64,
-    j: f64,
-    episode_return: f64,
-    steps: usize,
-    interventions: usize,
-    retreats: usize,
-    limit_breaches: u64,
-    nan_actions: usize,
-    peak_pressure_pa: f64,
-    success: bool,
+    /// The episode's books, kept as `rollout` keeps them.
+    books: EpisodeBooks,
     /// The last step's cost terms (see [`EnvState::cost_terms`]).
     terms: [f64; 3],
     /// Clinical: the infarct probability before the last step.
@@ -251,15 +245,7 @@ impl EnvState {
             running: false,
             next_seed: None,
             seed: 0,
-            j: 0.0,
-            episode_return: 0.0,
-            steps: 0,
-            interventions: 0,
-            retreats: 0,
-            limit_breaches: 0,
-            nan_actions: 0,
-            peak_pressure_pa: 0.0,
-            success: false,
+            books: EpisodeBooks::default(),
             terms: [0.0; 3],
             probability: 0.0,
         })
@@ -278,15 +264,7 @@ impl EnvState {
         self.seed = seed;
         self.next_seed = Some(seed.wrapping_add(1));
         self.running = true;
-        self.j = 0.0;
-        self.episode_return = 0.0;
-        self.steps = 0;
-        self.interventions = 0;
-        self.retreats = 0;
-        self.limit_breaches = 0;
-        self.nan_actions = 0;
-        self.peak_pressure_pa = 0.0;
-        self.success = false;
+        self.books = EpisodeBooks::new(self.obs.x_m);
         self.terms = [0.0; 3];
         self.probability = 0.0;
     }
@@ -302,26 +280,12 @@ impl EnvState {
     fn step(&mut self, u: f64) -> Step {
         let v = self.speed_of(u);
         let step = self.sim.env().step(v);
-        let i = &step.info;
-        self.j += i.cost_j;
-        self.episode_return += step.reward;
-        self.steps += 1;
-        self.peak_pressure_pa = self.peak_pressure_pa.max(i.peak_pressure_pa);
-        self.interventions += usize::from(i.intervention.is_some());
-        self.retreats += usize::from(i.intervention == Some(Intervention::Retreat));
-        self.limit_breaches += u64::from(i.limit_breaches);
-        if i.fault == Some(Fault::NanAction) {
-            self.nan_actions += 1;
-        }
+        let x_d_m = self.obs.x_d_m;
+        self.books.absorb(self.sim.env_ref(), x_d_m, &step);
         self.obs = step.obs;
         self.terms = self.cost_terms(&step);
         if step.done() {
             self.running = false;
-            let clinical = self.sim.env_ref().core().clinical_outcome();
-            self.success = match clinical {
-                Some(c) => c.completed && !c.injury && self.limit_breaches == 0,
-                None => self.task().success(self.obs.x_d_m, i.x_m, step.terminated),
-            };
         }
         step
     }
@@ -759,18 +723,18 @@ impl Core {
         let d = PyDict::new(py);
         d.set_item("seed", s.seed)?;
         d.set_item("x_d_m", s.obs.x_d_m)?;
-        d.set_item("j", s.j)?;
+        d.set_item("j", s.books.j)?;
         d.set_item("j_star", s.sim.env_ref().core().j_star())?;
-        d.set_item("episode_return", s.episode_return)?;
-        d.set_item("steps", s.steps)?;
+        d.set_item("episode_return", s.books.episode_return)?;
+        d.set_item("steps", s.books.steps)?;
         d.set_item("x_m", s.obs.x_m)?;
-        d.set_item("shield_interventions", s.interventions)?;
-        d.set_item("shield_retreats", s.retreats)?;
-        d.set_item("limit_breaches", s.limit_breaches)?;
-        d.set_item("nan_actions", s.nan_actions)?;
-        d.set_item("peak_pressure_pa", s.peak_pressure_pa)?;
+        d.set_item("shield_interventions", s.books.interventions)?;
+        d.set_item("shield_retreats", s.books.shield_retreats)?;
+        d.set_item("limit_breaches", s.books.limit_breaches)?;
+        d.set_item("nan_actions", s.books.nan_actions)?;
+        d.set_item("peak_pressure_pa", s.books.peak_pressure_pa)?;
         d.set_item("done", !s.running)?;
-        d.set_item("is_success", s.success)?;
+        d.set_item("is_success", s.books.success)?;
         if self.config.task.clinical.is_some() {
             clinical_info(py, &d, &s)?;
         }
@@ -980,17 +944,17 @@ fn step_out(s: &EnvState, step: &Step) -> Out {
         v_m_s: i.v_m_s,
         cost_j: i.cost_j,
         terms: s.terms,
-        j: s.j,
+        j: s.books.j,
         termination: termination_code(i.termination),
         intervention: intervention_code(i.intervention),
         fault: fault_code(&i.fault),
-        interventions: s.interventions as i64,
-        retreats: s.retreats as i64,
+        interventions: s.books.interventions as i64,
+        retreats: s.books.shield_retreats as i64,
         limit_breaches: i64::from(i.limit_breaches),
-        steps: s.steps as i64,
-        is_success: !s.running && s.success,
-        episode_peak_pressure_pa: s.peak_pressure_pa,
-        episode_limit_breaches: s.limit_breaches as i64,
+        steps: s.books.steps as i64,
+        is_success: !s.running && s.books.success,
+        episode_peak_pressure_pa: s.books.peak_pressure_pa,
+        episode_limit_breaches: s.books.limit_breaches as i64,
         reset: false,
         clinical,
         final_obs: None,

@@ -146,6 +146,84 @@ pub struct Rollout {
     pub clinical: Option<crate::env::ClinicalOutcome>,
 }
 
+/// One episode's running books: the cost, the return, the peaks, the
+/// shield's and the faults' counts and, once the episode is over, its
+/// success. [`rollout`] and the Python core keep them with the same rules.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct EpisodeBooks {
+    /// The episode's cost `J` so far (raw).
+    pub j: f64,
+    /// Undiscounted return so far.
+    pub episode_return: f64,
+    /// Steps taken.
+    pub steps: usize,
+    /// Largest force, N.
+    pub peak_force_n: f64,
+    /// Largest true contact pressure, Pa (in the arm, over the substeps).
+    pub peak_pressure_pa: f64,
+    /// NaN actions replaced by a stop.
+    pub nan_actions: usize,
+    /// Commands the safety shield changed.
+    pub interventions: usize,
+    /// Steps in which the shield backed the blade off.
+    pub shield_retreats: usize,
+    /// Kinematic steps or arm substeps over the pressure limit.
+    pub limit_breaches: u64,
+    /// The episode ended on a physics fault.
+    pub faulted: bool,
+    /// Displacement after the last step, m.
+    pub x_end_m: f64,
+    /// Why it terminated, if it did.
+    pub termination: Option<Termination>,
+    /// The episode is over (terminated or truncated).
+    pub done: bool,
+    /// Over, and a success: within the task's tolerance without
+    /// termination; clinical: the working time done, no breach, no injury.
+    pub success: bool,
+    /// What a clinical episode did to the surgeon's time and the tissue,
+    /// once it is over.
+    pub clinical: Option<crate::env::ClinicalOutcome>,
+}
+
+impl EpisodeBooks {
+    /// Fresh books for an episode starting at displacement `x_m`.
+    pub fn new(x_m: f64) -> Self {
+        Self {
+            x_end_m: x_m,
+            ..Self::default()
+        }
+    }
+
+    /// Add one step of `env` aimed at `x_d_m` (m), the step `env` just took.
+    pub fn absorb<E: Env + ?Sized>(&mut self, env: &E, x_d_m: f64, step: &crate::env::Step) {
+        let i = &step.info;
+        self.j += i.cost_j;
+        self.episode_return += step.reward;
+        self.steps += 1;
+        self.peak_force_n = self.peak_force_n.max(i.force_n);
+        self.peak_pressure_pa = self.peak_pressure_pa.max(i.peak_pressure_pa);
+        self.interventions += usize::from(i.intervention.is_some());
+        self.shield_retreats +=
+            usize::from(i.intervention == Some(crate::safety::Intervention::Retreat));
+        self.limit_breaches += u64::from(i.limit_breaches);
+        match &i.fault {
+            Some(crate::env::Fault::NanAction) => self.nan_actions += 1,
+            Some(f) if f.ends_episode() => self.faulted = true,
+            Some(_) | None => {}
+        }
+        self.x_end_m = i.x_m;
+        self.termination = i.termination;
+        if step.done() {
+            self.done = true;
+            self.clinical = env.core().clinical_outcome();
+            self.success = match &self.clinical {
+                Some(c) => c.completed && !c.injury && self.limit_breaches == 0,
+                None => env.task().success(x_d_m, self.x_end_m, step.terminated),
+            };
+        }
+    }
+}
+
 /// Run `controller` for one episode of `env` from `reset(seed)`.
 pub fn rollout<E: Env + ?Sized, C: Controller + ?Sized>(
     env: &mut E,
@@ -155,23 +233,9 @@ pub fn rollout<E: Env + ?Sized, C: Controller + ?Sized>(
     let mut obs = env.reset(seed);
     controller.reset();
     let task = env.task().clone();
-    let mut r = Rollout {
-        x_d_m: obs.x_d_m,
-        steps: Vec::with_capacity(task.horizon_steps),
-        j: 0.0,
-        episode_return: 0.0,
-        x_end_m: obs.x_m,
-        success: false,
-        termination: None,
-        peak_force_n: 0.0,
-        peak_pressure_pa: 0.0,
-        nan_actions: 0,
-        interventions: 0,
-        shield_retreats: 0,
-        limit_breaches: 0,
-        faulted: false,
-        clinical: None,
-    };
+    let x_d_m = obs.x_d_m;
+    let mut books = EpisodeBooks::new(obs.x_m);
+    let mut steps = Vec::with_capacity(task.horizon_steps);
     loop {
         let v_eq1 = task
             .weights
@@ -179,23 +243,10 @@ pub fn rollout<E: Env + ?Sized, C: Controller + ?Sized>(
             .min(task.v_max_m_s);
         let action = controller.act(&obs);
         let step = env.step(action);
+        books.absorb(env, x_d_m, &step);
         let i = &step.info;
-        r.j += i.cost_j;
-        r.episode_return += step.reward;
-        r.peak_force_n = r.peak_force_n.max(i.force_n);
-        r.peak_pressure_pa = r.peak_pressure_pa.max(i.peak_pressure_pa);
-        r.interventions += usize::from(i.intervention.is_some());
-        r.shield_retreats +=
-            usize::from(i.intervention == Some(crate::safety::Intervention::Retreat));
-        r.limit_breaches += u64::from(i.limit_breaches);
-        match &i.fault {
-            Some(crate::env::Fault::NanAction) => r.nan_actions += 1,
-            Some(f) if f.ends_episode() => r.faulted = true,
-            Some(_) => {}
-            None => {}
-        }
-        r.steps.push(StepRecord {
-            t_s: r.steps.len() as f64 * task.ts_s + task.ts_s,
+        steps.push(StepRecord {
+            t_s: steps.len() as f64 * task.ts_s + task.ts_s,
             x_m: i.x_m,
             force_n: i.force_n,
             pressure_pa: i.pressure_pa,
@@ -205,17 +256,25 @@ pub fn rollout<E: Env + ?Sized, C: Controller + ?Sized>(
             v_eq1_m_s: v_eq1,
             reward: step.reward,
         });
-        r.x_end_m = i.x_m;
-        r.termination = i.termination;
         obs = step.obs;
-        if step.done() {
-            r.clinical = env.core().clinical_outcome();
-            r.success = match &r.clinical {
-                // Clinical success: the working time done, no breach, no injury.
-                Some(c) => c.completed && !c.injury && r.limit_breaches == 0,
-                None => task.success(r.x_d_m, r.x_end_m, step.terminated),
+        if books.done {
+            return Rollout {
+                x_d_m,
+                steps,
+                j: books.j,
+                episode_return: books.episode_return,
+                x_end_m: books.x_end_m,
+                success: books.success,
+                termination: books.termination,
+                peak_force_n: books.peak_force_n,
+                peak_pressure_pa: books.peak_pressure_pa,
+                nan_actions: books.nan_actions,
+                interventions: books.interventions,
+                shield_retreats: books.shield_retreats,
+                limit_breaches: books.limit_breaches,
+                faulted: books.faulted,
+                clinical: books.clinical,
             };
-            return r;
         }
     }
 }
