@@ -630,6 +630,13 @@ impl Task {
         }
     }
 
+    /// The target of the episode seeded `seed`, m: the draw every
+    /// environment's `reset(seed)` makes.
+    pub fn target_for_seed(&self, seed: u64) -> f64 {
+        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(seed);
+        self.draw_target(&mut rng)
+    }
+
     /// Seed Algorithm 4 on the step from `x_prev` to `x` (both m).
     pub fn terminal(&self, x_d_m: f64, x_prev_m: f64, x_m: f64) -> Option<Termination> {
         if x_m > x_d_m + self.overshoot_tolerance_m {

@@ -58,10 +58,14 @@ impl ArmWorld {
     /// than an impact of this fraction of the stop pressure in one substep.
     pub const GUARD_IMPACT_FRACTION: f64 = 0.05;
 
-    /// Deceleration of a guarded blade at contact pressure `pressure_pa` (Pa)
-    /// under `guard`, m/s^2.
-    pub fn guarded_deceleration_m_s2(&self, pressure_pa: f64, guard: &SubstepGuard) -> f64 {
-        Self::guard_deceleration(pressure_pa, guard, self.params.fold.mass_kg)
+    /// The fraction of the fold's own deceleration a guarded blade may brake
+    /// at, pressing with `pressure_pa` (Pa): gentler near the limit.
+    fn guard_fraction(pressure_pa: f64, guard: &SubstepGuard) -> f64 {
+        if pressure_pa >= Self::GUARD_GENTLE_FROM * guard.stop_pressure_pa {
+            Self::GUARD_DECELERATION_FRACTION
+        } else {
+            Self::GUARD_FOLLOW_FRACTION
+        }
     }
 
     /// The guard's deceleration at contact pressure `pressure_pa` taken as
@@ -69,12 +73,7 @@ impl ArmWorld {
     /// taken as at least a tenth of the stop pressure's.
     fn guard_deceleration(pressure_pa: f64, guard: &SubstepGuard, fold_mass_kg: f64) -> f64 {
         let f_n = pressure_pa.max(0.1 * guard.stop_pressure_pa) * guard.area_m2;
-        let fraction = if pressure_pa >= Self::GUARD_GENTLE_FROM * guard.stop_pressure_pa {
-            Self::GUARD_DECELERATION_FRACTION
-        } else {
-            Self::GUARD_FOLLOW_FRACTION
-        };
-        fraction * f_n / fold_mass_kg
+        Self::guard_fraction(pressure_pa, guard) * f_n / fold_mass_kg
     }
 
     /// The deceleration the shield may count on when a step starts at
@@ -112,13 +111,14 @@ impl ArmWorld {
     /// loop's reference never leads past the advance the shield allowed
     /// (`v_m_s Ts` from the blade's position at the start of the step), and
     /// as soon as the contact pressure of a substep reaches the guard's
-    /// threshold the blade is stopped from the next substep on (an advance
-    /// only; a retreat goes on). Because the contact force also accelerates
-    /// the fold (its mass), the blade speeds up only as fast as the
-    /// pressure headroom allows and slows down only as fast as the contact
-    /// force decelerates the fold (so the fold never runs on and rebounds
-    /// into the blade); it meets a fold it has left no faster than an
-    /// impact of 5% of the limit (the fold may sit compressed where the blade left it). Returns the sensing and the step's true
+    /// threshold (or the fold's own force does) the blade is stopped from the
+    /// next substep on (an advance only; a retreat goes on). Because the
+    /// contact force also accelerates the fold (its mass), the blade speeds
+    /// up only as fast as the pressure headroom allows and, close to the
+    /// fold, slows down only at a fraction of the fold's own deceleration
+    /// (so the fold never leaves it to swing back); it meets the fold at a
+    /// closing speed, relative to the fold's own velocity, of an impact of
+    /// 5% of the limit at most. Returns the sensing and the step's true
     /// contact-pressure record over its substeps.
     pub fn step_guarded(
         &mut self,
@@ -137,29 +137,33 @@ impl ArmWorld {
         let mut contact_pa = guard.map_or(0.0, |g| {
             (self.contact_force_n().unwrap_or(0.0) / g.area_m2).max(self.last_guarded_peak_pa)
         });
-        let mut step_peak_pa = 0.0_f64;
         let mut touching = guard.is_some_and(|g| contact_pa > 0.01 * g.stop_pressure_pa);
+        // The fold's displacement, velocity and damping force, read once per
+        // substep (after it) and used by the guard of the next.
+        let mut fold = if guard.is_some() {
+            self.fold_now(tissue)
+        } else {
+            (0.0, 0.0, 0.0)
+        };
         for _ in 0..self.params.substeps {
             let q = self.joint_state().0;
             let st = self.model.chain.evaluate(&q);
             let x = self.line.displacement_m(&st.tool_point);
             let lead = self.params.control.max_lead_m;
-            let prev_v = self.v_guarded_m_s;
+            let prev = self.v_guarded_m_s;
             if let Some(g) = guard {
                 if v_target > 0.0 && x >= x_cap {
                     // The shield allowed this far and no farther.
                     v_target = 0.0;
                 }
                 let m = self.params.fold.mass_kg;
-                let prev = self.v_guarded_m_s;
-                let (fold_x, fold_v) = self.fold_state();
+                let (fold_x, fold_v, damping_n) = fold;
                 // Fold surface minus blade face along the axis: > 0 apart.
                 let gap_m = fold_x - x;
                 let close = touching || gap_m < Self::GUARD_CLOSE_M;
                 // The fold's own deceleration, were it left to itself: its
                 // tissue and damping force over its mass.
-                let k = tissue.stiffness_n_per_m(fold_x.max(0.0));
-                let follow_n = self.last.tissue_force_n + self.fold_damping_n_s_m(k) * fold_v;
+                let follow_n = self.last.tissue_force_n + damping_n;
                 let a_follow = follow_n.max(0.0) / m;
                 // What the fold presses with once the blade stops slowing: a
                 // braking blade feels less than that (the fold's inertia).
@@ -168,11 +172,11 @@ impl ArmWorld {
                 } else {
                     contact_pa
                 };
+                let headroom_n = (g.stop_pressure_pa - load_pa).max(0.0) * g.area_m2;
                 v = v_target;
                 if v > prev {
                     // The contact force includes the fold's inertia: speed up
                     // only as fast as the pressure headroom lets it follow.
-                    let headroom_n = (g.stop_pressure_pa - load_pa).max(0.0) * g.area_m2;
                     v = v.min((prev + headroom_n / m * dt).max(prev));
                 }
                 if v < prev && close {
@@ -180,12 +184,7 @@ impl ArmWorld {
                     // slows by itself would leave it behind, to swing back
                     // into the blade: slow at most at a fraction of its own
                     // deceleration, gentler near the limit.
-                    let fraction = if load_pa >= Self::GUARD_GENTLE_FROM * g.stop_pressure_pa {
-                        Self::GUARD_DECELERATION_FRACTION
-                    } else {
-                        Self::GUARD_FOLLOW_FRACTION
-                    };
-                    v = v.max(prev - fraction * a_follow * dt);
+                    v = v.max(prev - Self::guard_fraction(load_pa, &g) * a_follow * dt);
                 }
                 // Meet the fold (wherever it is going, whatever its state) at
                 // a closing speed no faster than an impact of 5% of the
@@ -193,11 +192,7 @@ impl ArmWorld {
                 // closed over two substeps at most.
                 let v_impact =
                     Self::GUARD_IMPACT_FRACTION * g.stop_pressure_pa * g.area_m2 * dt / m;
-                let headroom = if touching {
-                    (g.stop_pressure_pa - load_pa).max(0.0) * g.area_m2 / m * dt
-                } else {
-                    0.0
-                };
+                let headroom = if touching { headroom_n / m * dt } else { 0.0 };
                 v = v.min(fold_v + v_impact + headroom + gap_m.max(0.0) / (2.0 * dt));
                 self.v_guarded_m_s = v;
             }
@@ -226,7 +221,7 @@ impl ArmWorld {
                 // with the fold would otherwise be pulled back to it).
                 self.x_ref_m = self.x_ref_m.max(x - v / self.params.control.k_axis_1_s);
             }
-            if guard.is_some() && v_m_s >= 0.0 && prev_v > 0.0 && v <= 0.0 && x.is_finite() {
+            if guard.is_some() && v_m_s >= 0.0 && prev > 0.0 && v <= 0.0 && x.is_finite() {
                 // Come to rest (by the command, the shield's allowance or the
                 // guard) without a retreat: hold where the blade stopped,
                 // never pull it back to a reference it ran past while
@@ -258,16 +253,14 @@ impl ArmWorld {
                 // Pressing, not merely within the contact's reach: a blade
                 // that has left the fold meets it again at the impact speed.
                 touching = p > 0.01 * g.stop_pressure_pa;
-                step_peak_pa = step_peak_pa.max(p);
                 contact_pa = p;
                 record.peak_pressure_pa = record.peak_pressure_pa.max(p);
                 record.breaches += u32::from(p > g.pressure_limit_pa);
                 // The fold's own force counts too: a braking blade feels
                 // less than the fold will press with once it has stopped.
+                fold = self.fold_now(tissue);
                 let fold_pa = if touching {
-                    let (fold_x, fold_v) = self.fold_state();
-                    let c = self.fold_damping_n_s_m(tissue.stiffness_n_per_m(fold_x.max(0.0)));
-                    (self.last.tissue_force_n + c * fold_v) / g.area_m2
+                    (self.last.tissue_force_n + fold.2) / g.area_m2
                 } else {
                     0.0
                 };

@@ -7,6 +7,7 @@ use rapier3d::prelude::*;
 use serde::Serialize;
 
 use super::world::{from_gv, ArmWorld};
+use super::TissueLoad;
 
 /// What the robot measures after a control step, plus ground truth for tests.
 #[derive(Clone, Copy, Debug, PartialEq, Default, Serialize)]
@@ -47,6 +48,16 @@ impl ArmWorld {
     pub fn fold_damping_n_s_m(&self, k_n_per_m: f64) -> f64 {
         let f = &self.params.fold;
         f.loss_tangent * (k_n_per_m.max(0.0) * f.mass_kg).sqrt() + f.damping_n_s_m
+    }
+
+    /// The fold's displacement (m) and velocity (m/s) along the retraction
+    /// axis, and the viscous damping force on it now (N, positive resisting
+    /// an advancing fold: [`ArmWorld::fold_damping_n_s_m`] at the tissue's
+    /// tangent stiffness there, times the velocity).
+    pub(super) fn fold_now(&self, tissue: &dyn TissueLoad) -> (f64, f64, f64) {
+        let (x, v) = self.fold_state();
+        let c = self.fold_damping_n_s_m(tissue.stiffness_n_per_m(x.max(0.0)));
+        (x, v, c * v)
     }
 
     /// The fold's displacement (m) and velocity (m/s) along the retraction axis.

@@ -403,10 +403,9 @@ impl ArmWorld {
         let dt = self.dt_s();
         let axis = self.line.axis.into_inner();
         // Tissue law plus damping on the fold, along -axis.
-        let (fold_x, fold_v) = self.fold_state();
+        let (fold_x, _, damping_n) = self.fold_now(tissue);
         let f_tissue = tissue.advance(fold_x.max(0.0), dt);
-        let c = self.fold_damping_n_s_m(tissue.stiffness_n_per_m(fold_x.max(0.0)));
-        let f = -(f_tissue + c * fold_v);
+        let f = -(f_tissue + damping_n);
         if let Some(b) = self.physics.bodies.get_mut(self.fold_body) {
             b.reset_forces(false);
             b.add_force(gv(axis * f), false);
@@ -429,7 +428,7 @@ impl ArmWorld {
         }
         self.physics.step();
         self.last.tissue_force_n = f_tissue;
-        self.last.fold_damping_force_n = c * fold_v;
+        self.last.fold_damping_force_n = damping_n;
         self.time_s += dt;
     }
 }

@@ -264,8 +264,7 @@ pub trait Env {
     /// Start an episode; `seed` fixes the target draw (the task's) and every
     /// other draw, as [`Env::reset_to`] does.
     fn reset(&mut self, seed: u64) -> Obs {
-        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(seed);
-        let x_d_m = self.task().draw_target(&mut rng);
+        let x_d_m = self.task().target_for_seed(seed);
         self.reset_to(x_d_m, seed)
     }
     /// Apply a blade speed (m/s) for one control period `Ts`.

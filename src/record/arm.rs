@@ -197,8 +197,7 @@ impl Wrapper for Filming<'_> {
     }
     fn reset(&mut self, seed: u64) -> Obs {
         // The task's target draw, then the filmed reset.
-        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(seed);
-        let x_d_m = self.env.task().draw_target(&mut rng);
+        let x_d_m = self.env.task().target_for_seed(seed);
         Wrapper::reset_to(self, x_d_m, seed)
     }
     fn step(&mut self, action_m_s: f64) -> Step {
