@@ -9,8 +9,8 @@ use std::time::Instant;
 use neuroretract::config::Config;
 use neuroretract::env::{Env, KinematicEnv};
 use neuroretract::task::Preset;
+use neuroretract::train::state_file as train_state;
 use neuroretract::train::{TrainConfig, TrainState};
-use neuroretract::train_state;
 use rand::{Rng, SeedableRng};
 
 fn main() -> anyhow::Result<()> {

@@ -8,7 +8,7 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use neuroretract::cli::sweep::{plan, run_workers};
+use neuroretract::run::sweep::{plan, run_workers};
 
 fn main() {
     // The `neuroretract` binary beside this example's folder.

@@ -262,7 +262,7 @@ impl Config {
 
     /// A relative `tissue.table_csv` in the file at `path` names a file
     /// beside it: made absolute from the file's own folder.
-    fn resolve_paths(user: &mut toml::Table, path: &Path) {
+    pub(crate) fn resolve_paths(user: &mut toml::Table, path: &Path) {
         let dir = path
             .parent()
             .map(|d| {
@@ -292,37 +292,21 @@ impl Config {
         Self::from_table(user, source, default_preset)
     }
 
-    /// [`Config::load`], also returning the file's `[train]` table, if any.
-    pub fn load_with_train(
-        path: &Path,
-        default_preset: Preset,
-    ) -> Result<(Self, Option<toml::Table>)> {
-        let source = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| Error::Io {
-            path: source.clone(),
-            message: e.to_string(),
-        })?;
-        let mut user = Self::table(&text, &source)?;
-        Self::resolve_paths(&mut user, path);
-        let train = match user.remove("train") {
-            None => None,
-            Some(toml::Value::Table(t)) => Some(t),
-            Some(v) => {
-                return Err(Error::config(
-                    source,
-                    format!("`train` must be a table, found {v}"),
-                ))
-            }
-        };
-        Ok((Self::from_table(user, &source, default_preset)?, train))
-    }
-
-    fn table(text: &str, source: &str) -> Result<toml::Table> {
+    /// Parse TOML text into a table; `source` names it in errors.
+    pub(crate) fn table(text: &str, source: &str) -> Result<toml::Table> {
         text.parse()
             .map_err(|e: toml::de::Error| Error::config(source, e.message().to_string()))
     }
 
     fn from_table(user: toml::Table, source: &str, default_preset: Preset) -> Result<Self> {
+        let config = Self::merged(user, source, default_preset)?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// The preset named by `user`'s `preset` key (or `default_preset`)
+    /// patched by `user`'s other keys, not yet validated.
+    pub(crate) fn merged(user: toml::Table, source: &str, default_preset: Preset) -> Result<Self> {
         let cfg_err = |message: String| Error::Config {
             path: source.into(),
             message,
@@ -338,7 +322,6 @@ impl Config {
         let config: Config = toml::Value::Table(merged)
             .try_into()
             .map_err(|e: toml::de::Error| cfg_err(e.message().to_string()))?;
-        config.validate()?;
         Ok(config)
     }
 

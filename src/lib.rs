@@ -14,14 +14,12 @@ pub mod ischaemia;
 pub mod plot;
 pub mod pool;
 pub mod record;
-pub mod run_dir;
+pub mod run;
 pub mod safety;
 pub mod task;
 pub mod tissue;
 pub mod train;
 #[cfg(feature = "rerun")]
 pub mod train_arm;
-pub mod train_state;
-pub mod trial;
 
 pub use error::{Error, Result};

@@ -60,9 +60,7 @@ use serde::Serialize;
 use crate::task::Task;
 use crate::tissue::{Ogden, Randomization, Tissue, TissueLaw};
 
-/// Sensor noise is Gaussian truncated at this many standard deviations, so
-/// the shield has a bound on it.
-pub const NOISE_BOUND_SIGMAS: f64 = 3.0;
+pub use crate::tissue::NOISE_BOUND_SIGMAS;
 
 /// Why the shield changed a command.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -81,6 +79,38 @@ pub enum Intervention {
     /// The pressure is over the limit, or standing still cannot be certified:
     /// the shield backs the blade off.
     Retreat,
+}
+
+impl Intervention {
+    /// Every intervention, in code order (code `k + 1`; 0 is none).
+    pub const ALL: [Intervention; 6] = [
+        Self::NanCommand,
+        Self::Negative,
+        Self::OverSpeed,
+        Self::Pressure,
+        Self::Deformation,
+        Self::Retreat,
+    ];
+
+    /// Its name, as serialised.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::NanCommand => "nan_command",
+            Self::Negative => "negative",
+            Self::OverSpeed => "over_speed",
+            Self::Pressure => "pressure",
+            Self::Deformation => "deformation",
+            Self::Retreat => "retreat",
+        }
+    }
+
+    /// The code of an optional intervention: 0 for none, else its position
+    /// in [`Intervention::ALL`] plus 1.
+    pub fn code(i: Option<Self>) -> u8 {
+        i.map_or(0, |i| {
+            Self::ALL.iter().position(|&a| a == i).unwrap_or(0) as u8 + 1
+        })
+    }
 }
 
 /// Bounds on the sensors' errors, as the shield assumes them.

@@ -20,13 +20,13 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::agent::Policy;
-use crate::arm::{ArmModel, ArmParams};
+
 use crate::config::Config;
 use crate::control::{Eq1, Rollout};
-use crate::env::{ArmEnv, Env, KinematicEnv};
+use crate::env::Env;
 use crate::plot::{episode_figure, training_figure};
 use crate::record::{arm_scene, figure_path, filmed_rollout, RecordOptions, Recorder, SinkArgs};
-use crate::run_dir;
+use crate::run::dir as run_dir;
 use crate::task::Preset;
 use crate::tissue::pa_to_mmhg;
 use crate::train::{evaluate, train, EvalLog, Progress, Summary, TrainConfig, TrainingCurve};
@@ -118,17 +118,6 @@ pub struct TrainArmReport {
     pub files: Vec<PathBuf>,
 }
 
-/// The arm co-simulation for `config` with the project arm.
-fn arm_env(config: &Config) -> crate::Result<ArmEnv> {
-    let tissue = config.tissue.build()?;
-    Ok(ArmEnv::new(
-        config.task.clone(),
-        tissue,
-        ArmModel::default_arm(),
-        ArmParams::default(),
-    )?)
-}
-
 /// Run the main job. Prints a progress bar on a terminal and the results
 /// table at the end.
 pub fn run(args: &TrainArmArgs) -> anyhow::Result<TrainArmReport> {
@@ -142,7 +131,7 @@ pub fn run(args: &TrainArmArgs) -> anyhow::Result<TrainArmReport> {
 
     // 1. Warm start on the kinematic environment.
     eprintln!("[1/3] warm start: kinematic environment (seed Eq. 2)");
-    let mut kin = KinematicEnv::new(config.task.clone(), config.tissue.build()?);
+    let mut kin = crate::run::build::kinematic(&config)?;
     let mut curve = TrainingCurve::default();
     let warm = {
         let mut observer = (Progress::new(train_cfg.max_episodes), &mut curve);
@@ -161,7 +150,7 @@ pub fn run(args: &TrainArmArgs) -> anyhow::Result<TrainArmReport> {
 
     // 2. Fine-tuning in the arm.
     eprintln!("[2/3] arm co-simulation: evaluate the warm start, then fine-tune");
-    let mut arm = arm_env(&config)?;
+    let mut arm = crate::run::build::arm(&config, None)?;
     let (j, j_eq1, j_ratio, success, x_end) = evaluate(&mut arm, &kept, &DEPTHS_M, 1);
     let warm_eval = EvalLog {
         episode: warm.summary.episodes.saturating_sub(1),

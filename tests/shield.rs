@@ -6,7 +6,6 @@
 mod common;
 use common::Sequence;
 use neuroretract::arm::{ArmModel, ArmParams, FoldParams};
-use neuroretract::cli::eval::{make_env, EnvKind};
 use neuroretract::config::Config;
 use neuroretract::control::adversary::{
     bursts, cem_worst, creep_then_jump, named_tissue, play, release_and_return, search, SearchPlan,
@@ -14,6 +13,7 @@ use neuroretract::control::adversary::{
 };
 use neuroretract::control::{rollout, Rollout};
 use neuroretract::env::{ArmEnv, Env, KinematicEnv};
+use neuroretract::run::EnvKind;
 use neuroretract::task::{Preset, Target, Task};
 use neuroretract::tissue::{Loading, ParameterSet, Prony, Tissue, TissueLaw, PA_PER_MMHG};
 use rand::{Rng, SeedableRng};
@@ -334,7 +334,7 @@ fn arm_clinical_patients_under_adversaries_stay_under_the_limit() {
     ] {
         let mut config = Config::preset(preset);
         config.task.horizon_steps = 60;
-        let mut env = make_env(&config, EnvKind::Arm, None).unwrap();
+        let mut env = EnvKind::Arm.build(&config, None).unwrap().boxed();
         let (v_max, h) = (config.task.v_max_m_s, config.task.horizon_steps);
         let limit = config.task.pressure_limit_pa;
         let mut rng = ChaCha8Rng::seed_from_u64(29);
@@ -370,7 +370,7 @@ fn robust_arm_episodes_at_v_max_never_breach() {
     // time): no substep over the limit.
     let mut config = Config::preset(Preset::Robust);
     config.randomization.literature_probability = 0.3;
-    let mut env = make_env(&config, EnvKind::Arm, None).unwrap();
+    let mut env = EnvKind::Arm.build(&config, None).unwrap().boxed();
     let limit = config.task.pressure_limit_pa;
     let (mut breaches, mut worst, mut faults) = (0, 0.0_f64, 0);
     for seed in 0..1000 {

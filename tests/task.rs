@@ -327,3 +327,41 @@ fn negative_position_uses_the_sensing_resolution() {
         neuroretract::arm::ArmParams::default().position_resolution_m
     );
 }
+
+/// The names and codes the Python package reports come from the library's
+/// tables, which must match the enums' own serialisation.
+#[test]
+fn outcome_names_are_the_serialised_names() {
+    use neuroretract::env::Fault;
+    use neuroretract::safety::Intervention;
+    use neuroretract::task::Termination;
+    for (k, t) in Termination::ALL.iter().enumerate() {
+        assert_eq!(serde_json::to_value(t).unwrap(), t.name());
+        assert_eq!(Termination::code(Some(*t)) as usize, k + 1);
+    }
+    assert_eq!(Termination::code(None), 0);
+    for (k, i) in Intervention::ALL.iter().enumerate() {
+        assert_eq!(serde_json::to_value(i).unwrap(), i.name());
+        assert_eq!(Intervention::code(Some(*i)) as usize, k + 1);
+    }
+    assert_eq!(Intervention::code(None), 0);
+    let faults = [
+        Fault::NanAction,
+        Fault::PhysicsBlowUp("v".into()),
+        Fault::Collision("c".into()),
+        Fault::JointLimit("j".into()),
+    ];
+    for (k, f) in faults.iter().enumerate() {
+        let v = serde_json::to_value(f).unwrap();
+        let serialised = match &v {
+            serde_json::Value::String(s) => s.clone(),
+            serde_json::Value::Object(m) => m.keys().next().unwrap().clone(),
+            other => panic!("unexpected {other}"),
+        };
+        assert_eq!(serialised, f.kind());
+        assert_eq!(Fault::KINDS[k], f.kind());
+        assert_eq!(Fault::code(Some(f)) as usize, k + 1);
+    }
+    assert_eq!(Fault::code(None), 0);
+    assert_eq!(faults[2].describe(), "collision: c");
+}

@@ -11,10 +11,10 @@ use std::time::Duration;
 use neuroretract::agent::{Ddpg, NoiseKind};
 use neuroretract::env::KinematicEnv;
 use neuroretract::task::Preset;
+use neuroretract::train::state_file as train_state;
 use neuroretract::train::{
     train, train_resumed, EpisodeLog, EvalLog, Observer, Outcome, TrainConfig, TrainState,
 };
-use neuroretract::train_state;
 
 fn env(preset: Preset) -> KinematicEnv {
     common::kinematic_env(preset)

@@ -12,11 +12,11 @@ from . import _core
 from ._common import PACKAGED_TABLE, action_space, check_kwargs, observation_space
 
 #: ``info["termination_code"]`` -> reason (index 0: none).
-TERMINATIONS = ("", "overshoot", "negative", "closing")
+TERMINATIONS = tuple(_core.TERMINATIONS)
 #: ``info["shield_intervention_code"]`` -> what the shield changed (0: nothing).
-INTERVENTIONS = ("", "nan_command", "negative", "over_speed", "pressure", "deformation", "retreat")
+INTERVENTIONS = tuple(_core.INTERVENTIONS)
 #: ``info["fault_code"]`` -> fault (0: none).
-FAULTS = ("", "nan_action", "physics_blow_up", "collision", "joint_limit")
+FAULTS = tuple(_core.FAULTS)
 
 _MODES = {AutoresetMode.NEXT_STEP: "next_step", AutoresetMode.SAME_STEP: "same_step"}
 

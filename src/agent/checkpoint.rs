@@ -9,7 +9,7 @@
 
 use std::collections::HashMap;
 use std::fs;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 
@@ -19,58 +19,7 @@ use super::mlp::{Actor, ActorArch, ActorOutput, CriticArch, Real, TensorSpec};
 /// Value of the `format` metadata key.
 pub const FORMAT: &str = "neuroretract-agent-v1";
 
-/// Why a checkpoint could not be written or read.
-#[derive(Debug, thiserror::Error)]
-pub enum CheckpointError {
-    /// The file could not be read or written.
-    #[error("checkpoint {path}: {source}")]
-    Io {
-        /// File concerned.
-        path: PathBuf,
-        /// Underlying error.
-        source: std::io::Error,
-    },
-    /// The bytes are not a valid safetensors file (e.g. truncated).
-    #[error("checkpoint {path} is not a valid safetensors file: {reason}")]
-    Format {
-        /// File concerned.
-        path: PathBuf,
-        /// Parser message.
-        reason: String,
-    },
-    /// Metadata is missing or describes another architecture.
-    #[error("checkpoint {path}: metadata `{key}` is {found:?}, expected {expected:?}")]
-    Architecture {
-        /// File concerned.
-        path: PathBuf,
-        /// Metadata key that differs.
-        key: String,
-        /// Value in the file (`None` when absent).
-        found: Option<String>,
-        /// Value this agent needs.
-        expected: String,
-    },
-    /// A tensor the agent needs is absent.
-    #[error("checkpoint {path}: tensor `{tensor}` is missing")]
-    MissingTensor {
-        /// File concerned.
-        path: PathBuf,
-        /// Tensor name.
-        tensor: String,
-    },
-    /// A tensor has the wrong shape or element type.
-    #[error("checkpoint {path}: tensor `{tensor}` is {found}, expected {expected}")]
-    Tensor {
-        /// File concerned.
-        path: PathBuf,
-        /// Tensor name.
-        tensor: String,
-        /// dtype and shape found.
-        found: String,
-        /// dtype and shape expected.
-        expected: String,
-    },
-}
+pub use crate::error::CheckpointError;
 
 fn hidden_str(h: &[usize]) -> String {
     h.iter()

@@ -196,38 +196,20 @@ impl ArmWorld {
                 v = v.min(fold_v + v_impact + headroom + gap_m.max(0.0) / (2.0 * dt));
                 self.v_guarded_m_s = v;
             }
-            // A diverged world (non-finite x) keeps its reference; the
-            // environment reports the non-finite reading as a fault.
-            let advanced = self.x_ref_m + v * dt;
-            self.x_ref_m = if x.is_finite() && advanced.is_finite() {
-                advanced.clamp(x - lead, x + lead)
-            } else {
-                self.x_ref_m
-            };
-            if guard.is_some() && v_m_s >= 0.0 {
-                // Never lead past the allowed advance, and never pull a blade
-                // that slowed down past it back (that would be closing again).
-                self.x_ref_m = self.x_ref_m.min(x_cap.max(x));
-            }
-            if guard.is_some() && (!touching || v != v_target) && x.is_finite() {
-                // While the guard shapes the speed (or the blade is apart
-                // from the fold) the position loop must not add a catch-up
-                // of its own: the blade moves at the guarded speed.
-                self.x_ref_m = self.x_ref_m.min(x + v * dt);
-            }
-            if guard.is_some() && v_m_s >= 0.0 && v > 0.0 && x.is_finite() {
-                // Advancing: the position loop may slow the blade, never
-                // turn it back (a blade that led its reference while braking
-                // with the fold would otherwise be pulled back to it).
-                self.x_ref_m = self.x_ref_m.max(x - v / self.params.control.k_axis_1_s);
-            }
-            if guard.is_some() && v_m_s >= 0.0 && prev > 0.0 && v <= 0.0 && x.is_finite() {
-                // Come to rest (by the command, the shield's allowance or the
-                // guard) without a retreat: hold where the blade stopped,
-                // never pull it back to a reference it ran past while
-                // braking with the fold (that would be closing again).
-                self.x_ref_m = self.x_ref_m.max(x);
-            }
+            self.x_ref_m = next_reference(&ReferenceStep {
+                x_ref_m: self.x_ref_m,
+                x_m: x,
+                v_m_s: v,
+                command_m_s: v_m_s,
+                target_m_s: v_target,
+                prev_m_s: prev,
+                lead_m: lead,
+                x_cap_m: x_cap,
+                dt_s: dt,
+                k_axis_1_s: self.params.control.k_axis_1_s,
+                guarded: guard.is_some(),
+                touching,
+            });
             let command = resolved_rate(
                 &st,
                 &q,
@@ -283,4 +265,76 @@ impl ArmWorld {
         self.last = self.measure_after_step();
         (self.last, record)
     }
+}
+
+/// What the position loop's reference rules read in one substep.
+struct ReferenceStep {
+    /// The reference so far, m.
+    x_ref_m: f64,
+    /// The blade's position along the axis, m.
+    x_m: f64,
+    /// The speed after the guard, m/s.
+    v_m_s: f64,
+    /// The commanded speed (its sign says advance or retreat), m/s.
+    command_m_s: f64,
+    /// The speed the command asked for this substep, before the guard, m/s.
+    target_m_s: f64,
+    /// The previous substep's guarded speed, m/s.
+    prev_m_s: f64,
+    /// How far the reference may lead or trail the blade, m.
+    lead_m: f64,
+    /// The farthest the shield allows the blade this step, m.
+    x_cap_m: f64,
+    /// The substep, s.
+    dt_s: f64,
+    /// The axis gain of the resolved-rate law, 1/s.
+    k_axis_1_s: f64,
+    /// A substep guard is on (the shield's step).
+    guarded: bool,
+    /// The blade touches the fold.
+    touching: bool,
+}
+
+/// The position loop's reference for the next substep: advanced by the
+/// guarded speed and kept near the blade, then, under a guard, the rules
+/// that keep the position loop from undoing the guard, in this order.
+fn next_reference(s: &ReferenceStep) -> f64 {
+    let (x, v, dt) = (s.x_m, s.v_m_s, s.dt_s);
+    // A diverged world (non-finite x) keeps its reference; the environment
+    // reports the non-finite reading as a fault.
+    let advanced = s.x_ref_m + v * dt;
+    let mut x_ref = if x.is_finite() && advanced.is_finite() {
+        advanced.clamp(x - s.lead_m, x + s.lead_m)
+    } else {
+        s.x_ref_m
+    };
+    if !s.guarded {
+        return x_ref;
+    }
+    let advancing = s.command_m_s >= 0.0;
+    if advancing {
+        // Never lead past the allowed advance, and never pull a blade that
+        // slowed down past it back (that would be closing again).
+        x_ref = x_ref.min(s.x_cap_m.max(x));
+    }
+    if (!s.touching || v != s.target_m_s) && x.is_finite() {
+        // While the guard shapes the speed (or the blade is apart from the
+        // fold) the position loop must not add a catch-up of its own: the
+        // blade moves at the guarded speed.
+        x_ref = x_ref.min(x + v * dt);
+    }
+    if advancing && v > 0.0 && x.is_finite() {
+        // Advancing: the position loop may slow the blade, never turn it
+        // back (a blade that led its reference while braking with the fold
+        // would otherwise be pulled back to it).
+        x_ref = x_ref.max(x - v / s.k_axis_1_s);
+    }
+    if advancing && s.prev_m_s > 0.0 && v <= 0.0 && x.is_finite() {
+        // Come to rest (by the command, the shield's allowance or the guard)
+        // without a retreat: hold where the blade stopped, never pull it back
+        // to a reference it ran past while braking with the fold (that would
+        // be closing again).
+        x_ref = x_ref.max(x);
+    }
+    x_ref
 }

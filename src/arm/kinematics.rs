@@ -9,7 +9,7 @@ use nalgebra::{
     Vector6,
 };
 
-use super::error::ArmError;
+use crate::error::ArmError;
 
 /// How a joint moves its child link.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -6,7 +6,6 @@
 //! contact sensing) stepped by resolved-rate blade velocity control.
 
 mod control;
-mod error;
 mod guard;
 pub mod kinematics;
 mod load;
@@ -16,11 +15,11 @@ mod scene;
 mod sensing;
 mod world;
 
+pub use crate::error::ArmError;
 pub use control::{
     clamp_rates, limit_rates, resolved_rate, RateCommand, RateIntegral, ResolvedRateParams,
     RetractionLine,
 };
-pub use error::ArmError;
 pub use guard::{SubstepGuard, SubstepRecord};
 pub use load::{NoTissue, TissueLoad};
 pub use model::{urdf_pose, ArmModel, BLADE_LINK, DEFAULT_URDF, DEFAULT_URDF_PATH};

@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 use nalgebra::{Isometry3, Matrix3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 use rapier3d_urdf::urdf_rs;
 
-use super::error::ArmError;
 use super::kinematics::{Chain, JointLimits, JointMotion, Segment};
+use crate::error::ArmError;
 
 /// Name of the link the controller drives (the retractor blade).
 pub const BLADE_LINK: &str = "blade";

@@ -4,8 +4,8 @@
 use serde::{Deserialize, Serialize};
 
 use super::control::ResolvedRateParams;
-use super::error::ArmError;
 use super::model::ArmModel;
+use crate::error::ArmError;
 
 /// The tissue fold body.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

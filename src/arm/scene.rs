@@ -8,11 +8,11 @@ use rand_chacha::ChaCha8Rng;
 use rapier3d::prelude::*;
 use rapier3d_urdf::UrdfMultibodyOptions;
 
-use super::error::ArmError;
 use super::kinematics::JointMotion;
 use super::model::BLADE_LINK;
 use super::params::ArmParams;
 use super::world::*;
+use crate::error::ArmError;
 
 impl ArmWorld {
     pub(super) fn rebuild(&mut self, seed: u64) -> Result<(), ArmError> {

@@ -10,13 +10,13 @@ use rapier3d::prelude::*;
 use rapier3d_urdf::{UrdfLoaderOptions, UrdfRobot};
 
 use super::control::{RateIntegral, RetractionLine};
-use super::error::ArmError;
 use super::kinematics::{
     rotation_from_axes, solve_ik, ChainState, IkSettings, JointLimits, JointMotion,
 };
 use super::model::ArmModel;
 use super::params::{validate_params, ArmParams};
 use super::{NoTissue, Sensing, TissueLoad};
+use crate::error::ArmError;
 
 /// One link's world pose for a recorder: URDF name, translation (m), quaternion (x, y, z, w).
 pub type LinkPose = (String, [f32; 3], [f32; 4]);

@@ -5,14 +5,14 @@ use std::time::Instant;
 use serde_json::json;
 
 use super::TaskArgs;
-use crate::arm::{ArmModel, ArmParams};
 use crate::config::Config;
 use crate::control::{
     optimum, rollout, ClinicalGeometry, ConstantSpeed, Controller, DpGrid, Eq1, PressureRegulator,
     Rollout, Schedule,
 };
-use crate::env::{ArmEnv, ArmEpisodeStats, Env, KinematicEnv};
+use crate::env::{ArmEpisodeStats, Env};
 use crate::record::{figure_path, RecordOptions, Recorder, Scene, SinkArgs};
+use crate::run::EnvKind;
 
 /// Which controller to evaluate.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -29,15 +29,6 @@ pub enum ControllerKind {
     Practice,
     /// Clinical: the reference optimum's release schedule (searched first).
     Optimum,
-}
-
-/// Which environment to run in.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum EnvKind {
-    /// Seed Eq. 2.
-    Kinematic,
-    /// The rapier arm co-simulation.
-    Arm,
 }
 
 /// Options of `eval`.
@@ -86,31 +77,6 @@ pub struct EvalArgs {
     /// Eq. 1) beside it.
     #[command(flatten)]
     pub sink: SinkArgs,
-}
-
-/// The environment an `eval` runs in; `urdf` replaces the project arm.
-pub fn make_env(
-    config: &Config,
-    kind: EnvKind,
-    urdf: Option<&std::path::Path>,
-) -> crate::Result<Box<dyn Env>> {
-    let tissue = config.tissue.build()?;
-    Ok(match kind {
-        EnvKind::Kinematic => Box::new(
-            KinematicEnv::new(config.task.clone(), tissue)
-                .with_randomization(config.randomization.clone()),
-        ),
-        EnvKind::Arm => {
-            let model = match urdf {
-                Some(path) => ArmModel::load(path)?,
-                None => ArmModel::default_arm(),
-            };
-            Box::new(
-                ArmEnv::new(config.task.clone(), tissue, model, ArmParams::default())?
-                    .with_randomization(config.randomization.clone()),
-            )
-        }
-    })
 }
 
 /// One evaluated episode beside the Eq. 1 law on the same environment.
@@ -287,7 +253,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     if args.episodes == 0 {
         return Err(crate::Error::invalid("--episodes", "0", "must be at least 1").into());
     }
-    let mut env = make_env(&config, args.env, args.urdf.as_deref())?;
+    let mut env = args.env.build(&config, args.urdf.as_deref())?.boxed();
     let mut controller: Box<dyn Controller> = match controller_kind {
         ControllerKind::Eq1 => Box::new(Eq1::for_task(&config.task)),
         ControllerKind::Constant => {

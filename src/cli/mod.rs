@@ -66,27 +66,19 @@ pub struct TaskArgs {
 }
 
 impl TaskArgs {
-    /// The validated configuration these options describe.
-    pub fn resolve(&self) -> Result<Config> {
-        Ok(self.resolve_with_train()?.0)
+    /// The request these options make ([`crate::run::Request`]).
+    pub fn request(&self) -> crate::run::Request {
+        crate::run::Request {
+            preset: self.preset,
+            file: self.config.clone(),
+            x_desired_m: self.x_desired_m,
+            ..Default::default()
+        }
     }
 
-    /// [`TaskArgs::resolve`], also returning the config file's `[train]`
-    /// table with the file's name, if any.
-    pub fn resolve_with_train(&self) -> Result<(Config, Option<(toml::Table, String)>)> {
-        let preset = self.preset.unwrap_or(Preset::Variational);
-        let (mut config, train) = match &self.config {
-            Some(path) => {
-                let (config, train) = Config::load_with_train(path, preset)?;
-                (config, train.map(|t| (t, path.display().to_string())))
-            }
-            None => (Config::preset(preset), None),
-        };
-        if let Some(x_d_m) = self.x_desired_m {
-            config.task.target = crate::task::Target::Fixed { x_d_m };
-        }
-        config.validate()?;
-        Ok((config, train))
+    /// The validated configuration these options describe.
+    pub fn resolve(&self) -> Result<Config> {
+        Ok(self.request().resolve()?.config)
     }
 }
 

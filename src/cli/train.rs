@@ -1,6 +1,6 @@
 //! `neuroretract train`: train an agent on a preset, in the kinematic model
 //! or the rapier arm (`--env arm`), and write a run folder to `--out`
-//! (`crate::run_dir`: `agent.safetensors`, `config.toml`, `summary.json`,
+//! (`crate::run::dir`: `agent.safetensors`, `config.toml`, `summary.json`,
 //! `progress.jsonl` as training goes, the recording and figures).
 
 use std::path::{Path, PathBuf};
@@ -8,15 +8,13 @@ use std::path::{Path, PathBuf};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use super::eval::EnvKind;
 use crate::agent::checkpoint::load_into;
 use crate::agent::Ddpg;
-use crate::arm::{ArmModel, ArmParams};
 use crate::config::Config;
-use crate::env::{ArmEnv, Env, KinematicEnv};
 use crate::error::Error;
 use crate::record::{Recorder, Sink, TrainingPoint};
-use crate::run_dir::{self, ProgressLog};
+use crate::run::dir::{self as run_dir, ProgressLog};
+use crate::run::{Built, EnvKind};
 use crate::train::{
     train, train_resumed, Observer, Progress, TrainConfig, TrainState, TrainingCurve,
 };
@@ -64,7 +62,7 @@ pub struct TrainArgs {
 
 /// Writes checkpoints as training goes: `agent.safetensors` at every new
 /// best evaluation, `last.safetensors` (the whole training state,
-/// `crate::train_state`) periodically. Each write is atomic
+/// `crate::train::state_file`) periodically. Each write is atomic
 /// (temporary file, then rename), so a killed run leaves loadable files.
 struct Checkpoints {
     dir: PathBuf,
@@ -129,7 +127,9 @@ impl Observer for Checkpoints {
             let path = self.dir.join("last.safetensors");
             let (config, train_cfg) = &self.config;
             let text = run_dir::config_toml(config, train_cfg);
-            if let Err(e) = crate::train_state::save(state, Some(&text), &self.settings, &path) {
+            if let Err(e) =
+                crate::train::state_file::save(state, Some(&text), &self.settings, &path)
+            {
                 self.error = Some(Error::Write {
                     path: path.display().to_string(),
                     message: e.to_string(),
@@ -139,62 +139,12 @@ impl Observer for Checkpoints {
     }
 }
 
-pub use crate::trial::train_config_with;
-
 /// The run and training configuration of `args`, validated.
 pub fn resolve(args: &TrainArgs) -> crate::Result<(Config, TrainConfig)> {
-    let (config, user_train) = args.task.resolve_with_train()?;
-    let mut train_cfg = match &user_train {
-        Some((user, source)) => train_config_with(config.preset, user, source)?,
-        None => TrainConfig::preset(config.preset),
-    };
-    if let Some(n) = args.max_episodes {
-        train_cfg.max_episodes = n;
-    }
-    train_cfg.validate()?;
-    Ok((config, train_cfg))
-}
-
-/// The environment `train` runs in.
-enum TrainEnv {
-    Kinematic(Box<KinematicEnv>),
-    Arm(Box<ArmEnv>),
-}
-
-impl TrainEnv {
-    fn build(config: &Config, args: &TrainArgs) -> crate::Result<Self> {
-        let tissue = config.tissue.build()?;
-        Ok(match args.env {
-            EnvKind::Kinematic => Self::Kinematic(Box::new(
-                KinematicEnv::new(config.task.clone(), tissue)
-                    .with_randomization(config.randomization.clone()),
-            )),
-            EnvKind::Arm => {
-                let model = match &args.urdf {
-                    Some(path) => ArmModel::load(path)?,
-                    None => ArmModel::default_arm(),
-                };
-                Self::Arm(Box::new(
-                    ArmEnv::new(config.task.clone(), tissue, model, ArmParams::default())?
-                        .with_randomization(config.randomization.clone()),
-                ))
-            }
-        })
-    }
-
-    fn env(&mut self) -> &mut dyn Env {
-        match self {
-            Self::Kinematic(e) => e.as_mut(),
-            Self::Arm(e) => e.as_mut(),
-        }
-    }
-
-    fn scene(&self) -> crate::record::Scene {
-        match self {
-            Self::Kinematic(_) => crate::record::Scene::kinematic(),
-            Self::Arm(e) => crate::record::arm_scene(e.world()),
-        }
-    }
+    let mut request = args.task.request();
+    request.max_episodes = args.max_episodes;
+    let r = request.resolve()?;
+    Ok((r.config, r.train))
 }
 
 /// Run `train`.
@@ -206,7 +156,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             Error::invalid("--urdf", urdf.display().to_string(), "only with --env arm").into(),
         );
     }
-    let mut env = TrainEnv::build(&config, &args)?;
+    let mut env = args.env.build(&config, args.urdf.as_deref())?;
     let obs_dim = env.env().obs_dim();
     // Load the checkpoint before touching `--out`: a bad one changes nothing.
     let settings = resume_settings(&args, &config, &train_cfg);
@@ -335,9 +285,9 @@ fn load_resume(
         dir.join("agent.safetensors")
     };
     if path.exists() {
-        match crate::train_state::settings(&path)? {
+        match crate::train::state_file::settings(&path)? {
             Some(saved) if saved == settings => {
-                let state = crate::train_state::load(&path, obs_dim, train_cfg)?;
+                let state = crate::train::state_file::load(&path, obs_dim, train_cfg)?;
                 eprintln!(
                     "resuming {} exactly after episode {}",
                     path.display(),
@@ -374,7 +324,7 @@ fn same_dir(a: &Path, b: &Path) -> bool {
 /// beside a file.
 fn record(
     mut recorder: Recorder,
-    env: &mut TrainEnv,
+    env: &mut Built,
     outcome: &crate::train::Outcome,
     curve: &[TrainingPoint],
 ) -> anyhow::Result<()> {
@@ -383,14 +333,14 @@ fn record(
     let mut policy = crate::agent::Policy::new(outcome.kept().actor.clone(), &task);
     let mut eq1 = crate::control::Eq1::for_task(&task);
     let (r, e) = match env {
-        TrainEnv::Kinematic(k) => {
-            let r = crate::control::rollout(k.as_mut(), &mut policy, 0);
-            let e = crate::control::rollout(k.as_mut(), &mut eq1, 0);
+        Built::Kinematic(k) => {
+            let r = crate::control::rollout(k, &mut policy, 0);
+            let e = crate::control::rollout(k, &mut eq1, 0);
             recorder.record_episode(0, &r, None)?;
             recorder.record_episode(1, &e, None)?;
             (r, e)
         }
-        TrainEnv::Arm(a) => {
+        Built::Arm(a) => {
             let (r, frames) = crate::record::filmed_rollout(a, &mut policy, 0, None);
             let (e, eq1_frames) = crate::record::filmed_rollout(a, &mut eq1, 0, None);
             recorder.record_episode(0, &r, Some(frames))?;

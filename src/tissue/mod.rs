@@ -16,7 +16,7 @@ pub use prony_fit::{
     clinical_relaxation_points, fit_prony, half_time_s, PronyFit, RelaxationPoint,
     AMEDIEU_2004_RELAXATION, CLINICAL_TAU_S, HONGO_1987_HALF_TIME_S,
 };
-pub use randomize::{truncated_normal, Randomization, SensorNoise};
+pub use randomize::{truncated_normal, Randomization, SensorNoise, NOISE_BOUND_SIGMAS};
 pub use table::ForceTable;
 pub use viscoelastic::{Prony, QlvState};
 

@@ -6,6 +6,10 @@ use serde::{Deserialize, Serialize};
 
 use super::{Ogden, ParameterSet, Prony, Tissue, TissueLaw};
 
+/// Sensor noise is Gaussian truncated at this many standard deviations, so
+/// the shield has a bound on it.
+pub const NOISE_BOUND_SIGMAS: f64 = 3.0;
+
 /// Per-episode draws of the tissue and the sensors. Ranges are `[min, max]`,
 /// drawn uniformly.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -68,7 +72,7 @@ impl Default for Randomization {
 }
 
 /// Measurement noise of one episode: Gaussian, truncated at
-/// [`crate::safety::NOISE_BOUND_SIGMAS`] standard deviations.
+/// [`NOISE_BOUND_SIGMAS`] standard deviations.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct SensorNoise {
     /// Force noise standard deviation, N.
@@ -88,11 +92,11 @@ impl SensorNoise {
 }
 
 /// A zero-mean Gaussian draw of standard deviation `std`, truncated at
-/// [`crate::safety::NOISE_BOUND_SIGMAS`] deviations (by clamping) so that
+/// [`NOISE_BOUND_SIGMAS`] deviations (by clamping) so that
 /// the safety shield has a bound on every sensor error. 0 when `std` is 0.
 pub fn truncated_normal<R: Rng>(rng: &mut R, std: f64) -> f64 {
     if std > 0.0 {
-        let b = crate::safety::NOISE_BOUND_SIGMAS * std;
+        let b = NOISE_BOUND_SIGMAS * std;
         Normal::new(0.0, std)
             .map(|n| n.sample(rng))
             .unwrap_or(0.0)

@@ -2,6 +2,12 @@
 //! fault; `main` is the only place that prints them (exit code 2 for bad
 //! input, 1 for a runtime failure: [`Error::exit_code`]).
 
+mod arm;
+mod checkpoint;
+
+pub use arm::ArmError;
+pub use checkpoint::CheckpointError;
+
 /// Everything that can go wrong before or while running a retraction.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
@@ -68,10 +74,10 @@ pub enum Error {
     },
     /// The arm description or co-simulation settings.
     #[error(transparent)]
-    Arm(#[from] crate::arm::ArmError),
+    Arm(#[from] ArmError),
     /// A checkpoint file.
     #[error(transparent)]
-    Checkpoint(#[from] crate::agent::CheckpointError),
+    Checkpoint(#[from] CheckpointError),
 }
 
 impl Error {

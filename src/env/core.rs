@@ -1,0 +1,310 @@
+//! The per-step bookkeeping every environment shares ([`EpisodeCore`]).
+
+use super::clinical::{ClinicalBook, ClinicalOutcome};
+use super::step::{centred, Command, Fault, Measurement, Obs, Step, StepInfo};
+use super::{MAX_OBS, RELEASE_TIME_REF_S, X_D_HALF_RANGE_M, X_D_REF_M};
+use crate::safety::{Intervention, NoiseBound, SafetyEnvelope, Shield};
+use crate::task::{CostToGo, RewardMode, Task, Termination};
+use crate::tissue::{Randomization, Tissue};
+
+/// Per-episode bookkeeping shared by every environment.
+#[derive(Clone, Debug)]
+pub struct EpisodeCore {
+    task: Task,
+    nominal: Tissue,
+    cost_to_go: CostToGo,
+    x_d_m: f64,
+    j_star: f64,
+    force_ref_n: f64,
+    x_prev_m: f64,
+    steps: usize,
+    shield: Shield,
+    /// What the shield's envelope covers beyond the nominal tissue.
+    covered: Vec<Tissue>,
+    covered_randomization: Option<Randomization>,
+    covered_noise: NoiseBound,
+    clinical: Option<ClinicalBook>,
+}
+
+impl EpisodeCore {
+    /// Bookkeeping for `task` with the `nominal` tissue (the one the reward's
+    /// shaping and the observation's normalisation assume).
+    pub fn new(task: Task, nominal: Tissue) -> Self {
+        let cost_to_go = CostToGo::new(&nominal, &task.weights, task.deformation_limit_m);
+        let shield = Shield::new(SafetyEnvelope::new(
+            &task,
+            &[&nominal],
+            None,
+            NoiseBound::default(),
+        ));
+        let x_d_m = task.target.nominal_m();
+        let mut core = Self {
+            task,
+            nominal,
+            cost_to_go,
+            x_d_m,
+            j_star: 1.0,
+            force_ref_n: 1.0,
+            x_prev_m: 0.0,
+            steps: 0,
+            shield,
+            covered: Vec::new(),
+            covered_randomization: None,
+            covered_noise: NoiseBound::default(),
+            clinical: None,
+        };
+        core.clinical = core.task.clinical.map(ClinicalBook::new);
+        core.set_target(x_d_m);
+        core
+    }
+
+    fn rebuild_shield(&mut self) {
+        let mut tissues = vec![&self.nominal];
+        tissues.extend(self.covered.iter());
+        let envelope = SafetyEnvelope::new(
+            &self.task,
+            &tissues,
+            self.covered_randomization.as_ref(),
+            self.covered_noise,
+        );
+        self.shield = Shield::new(envelope);
+    }
+
+    /// Widen the shield's envelope to an actual tissue besides the nominal one.
+    pub fn cover_tissue(&mut self, tissue: &Tissue) {
+        if *tissue != self.nominal && !self.covered.contains(tissue) {
+            self.covered.push(tissue.clone());
+            self.rebuild_shield();
+        }
+    }
+
+    /// Widen the shield's envelope to a randomisation range and its sensors.
+    pub fn cover_randomization(&mut self, randomization: &Randomization) {
+        self.covered_randomization = Some(randomization.clone());
+        self.rebuild_shield();
+    }
+
+    /// Widen the shield's sensor bound (the arm's own sensors).
+    pub fn cover_noise(&mut self, noise: NoiseBound) {
+        self.covered_noise = self.covered_noise.max(noise);
+        self.rebuild_shield();
+    }
+
+    /// The shield (its envelope, counters).
+    pub fn shield(&self) -> &Shield {
+        &self.shield
+    }
+
+    /// The clinical books of this episode so far (clinical tasks only).
+    pub fn clinical_outcome(&self) -> Option<ClinicalOutcome> {
+        self.clinical.as_ref().map(ClinicalBook::outcome)
+    }
+
+    /// This episode's patient has mean arterial pressure `map_mmhg` (a
+    /// randomised draw); call after `begin`.
+    pub(crate) fn set_map_mmhg(&mut self, map_mmhg: Option<f64>) {
+        if let (Some(b), Some(m)) = (&mut self.clinical, map_mmhg) {
+            b.spec.ischaemia.map_mmhg = m;
+        }
+    }
+
+    /// The task.
+    pub fn task(&self) -> &Task {
+        &self.task
+    }
+
+    /// The nominal tissue.
+    pub fn nominal_tissue(&self) -> &Tissue {
+        &self.nominal
+    }
+
+    /// The Eq. 1 cost-to-go on the nominal tissue.
+    pub fn cost_to_go(&self) -> &CostToGo {
+        &self.cost_to_go
+    }
+
+    /// This episode's target, m.
+    pub fn x_d_m(&self) -> f64 {
+        self.x_d_m
+    }
+
+    /// `J*` of this episode's target (the reward's scale).
+    pub fn j_star(&self) -> f64 {
+        self.j_star
+    }
+
+    /// Steps taken this episode.
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+
+    /// Shield interventions this episode.
+    pub fn interventions(&self) -> usize {
+        self.shield.interventions()
+    }
+
+    /// Shield retreats this episode.
+    pub fn retreats(&self) -> usize {
+        self.shield.retreats()
+    }
+
+    /// Begin an episode aimed at `x_d_m` from a true and a sensed state.
+    pub fn begin(&mut self, x_d_m: f64, truth: Measurement, sensed: Measurement) -> Obs {
+        self.set_target(x_d_m);
+        self.x_prev_m = truth.x_m;
+        self.steps = 0;
+        self.clinical = self.task.clinical.map(ClinicalBook::new);
+        self.shield
+            .reset(sensed.x_m, self.nominal.pressure_pa(sensed.force_n));
+        self.observe(sensed.x_m, sensed.force_n)
+    }
+
+    fn set_target(&mut self, x_d_m: f64) {
+        self.x_d_m = x_d_m;
+        self.j_star = self.cost_to_go.optimum(x_d_m).max(f64::MIN_POSITIVE);
+        self.force_ref_n = self.nominal.elastic_force_n(x_d_m).max(1e-9);
+    }
+
+    /// The observation of a measured state.
+    #[inline]
+    pub fn observe(&self, x_m: f64, force_n: f64) -> Obs {
+        let mut features = [0.0; MAX_OBS];
+        features[0] = centred(x_m / self.x_d_m);
+        features[1] = centred(force_n / self.force_ref_n);
+        let dim = if let Some(b) = &self.clinical {
+            features[2] = b.time_s / b.spec.hold_s;
+            features[3] = b.since_release_s / RELEASE_TIME_REF_S;
+            features[4] = b.estimate.load() / b.spec.ischaemia.load_50_min;
+            5
+        } else if self.task.target_in_observation {
+            features[2] = (self.x_d_m - X_D_REF_M) / X_D_HALF_RANGE_M;
+            3
+        } else {
+            2
+        };
+        Obs {
+            x_m,
+            force_n,
+            x_d_m: self.x_d_m,
+            features,
+            dim,
+        }
+    }
+
+    /// Pass an action through the safety shield: within `[0, v_max]`, no
+    /// step past the pressure or deformation limit; NaN becomes a stop and a
+    /// fault.
+    #[inline]
+    pub fn command(&mut self, action_m_s: f64) -> Command {
+        self.command_with_carry(action_m_s, 0.0, f64::INFINITY)
+    }
+
+    /// [`EpisodeCore::command`] for a blade that may travel `carry_m` (m)
+    /// past the commanded advance and stops at `decel_m_s2`
+    /// ([`Shield::filter_with_carry`]).
+    #[inline]
+    pub fn command_with_carry(
+        &mut self,
+        action_m_s: f64,
+        carry_m: f64,
+        decel_m_s2: f64,
+    ) -> Command {
+        let (v_m_s, intervention) = self
+            .shield
+            .filter_with_carry(&self.task, action_m_s, carry_m, decel_m_s2);
+        Command {
+            v_m_s,
+            fault: action_m_s.is_nan().then_some(Fault::NanAction),
+            intervention,
+        }
+    }
+
+    /// Close a step given the true and sensed post-step states: cost,
+    /// reward and terminal conditions from the truth, the observation from
+    /// the sensors. `peak_pressure_pa` and `limit_breaches` are the step's
+    /// true peak pressure and breaches when the environment resolves the
+    /// step finer than its end point (the arm's substeps); `None` takes the
+    /// end point.
+    pub fn finish_step(
+        &mut self,
+        truth: Measurement,
+        sensed: Measurement,
+        command: Command,
+        fault: Option<Fault>,
+        substeps: Option<(f64, u32)>,
+    ) -> Step {
+        let Measurement { x_m, force_n } = truth;
+        let v_cmd_m_s = command.v_m_s;
+        let fault = fault.or(command.fault.clone());
+        // The shield reads the largest contact pressure of the step: in the
+        // arm the 1 kHz force sensor sees the fold's dynamics, and the end
+        // point alone can catch the contact between two swings.
+        let sensed_pa = self.nominal.pressure_pa(sensed.force_n);
+        let step_peak_pa = substeps.map_or(sensed_pa, |(peak, _)| peak.max(sensed_pa));
+        self.shield.observe(sensed.x_m, step_peak_pa, v_cmd_m_s);
+        let task = &self.task;
+        let x_prev = self.x_prev_m;
+        let v_m_s = (x_m - x_prev) / task.ts_s;
+        let pressure_true_pa = self.nominal.pressure_pa(force_n);
+        let (mut cost_j, clinical_done) = match &mut self.clinical {
+            Some(b) => {
+                let c = b.advance(x_m, pressure_true_pa, sensed_pa, task.ts_s);
+                (c, b.done())
+            }
+            None => (task.step_cost(self.x_d_m, x_m, force_n, v_m_s), false),
+        };
+        let retreat = command.intervention == Some(Intervention::Retreat);
+        // A retreat by the shield is not the policy closing the fold.
+        let termination = task
+            .terminal(self.x_d_m, x_prev, x_m)
+            .filter(|t| !(retreat && *t == Termination::Closing));
+        let pressure_pa = self.nominal.pressure_pa(force_n);
+        let (peak_pressure_pa, limit_breaches) =
+            substeps.unwrap_or((pressure_pa, u32::from(pressure_pa > task.pressure_limit_pa)));
+        let blow_up = fault.as_ref().is_some_and(Fault::ends_episode);
+        let terminated = termination.is_some() || blow_up || clinical_done;
+        if self.clinical.is_some() && (termination.is_some() || blow_up) {
+            // An overshoot or a fault ends the retraction: the rest of the
+            // horizon is lost working time.
+            cost_j += task.horizon_steps.saturating_sub(self.steps + 1) as f64 * task.ts_s;
+        }
+        let reward = match task.reward {
+            RewardMode::Clinical => -cost_j / task.clinical.map_or(1.0, |c| c.hold_s),
+            RewardMode::Paper(p) => p.value(self.x_d_m - x_m, force_n, v_m_s, terminated),
+            RewardMode::Variational(r) => {
+                let shaping = self.cost_to_go.value(x_prev, self.x_d_m)
+                    - self.cost_to_go.value(x_m, self.x_d_m);
+                let base = -(cost_j - (1.0 + r.end_weight) * shaping) / self.j_star;
+                if terminated {
+                    base + r.penalty
+                } else {
+                    base
+                }
+            }
+        };
+        self.steps += 1;
+        self.x_prev_m = x_m;
+        let truncated = !terminated && self.steps >= task.horizon_steps;
+        Step {
+            obs: self.observe(sensed.x_m, sensed.force_n),
+            reward,
+            terminated,
+            truncated,
+            info: StepInfo {
+                x_m,
+                force_n,
+                sensed_x_m: sensed.x_m,
+                sensed_force_n: sensed.force_n,
+                pressure_pa,
+                v_cmd_m_s,
+                v_m_s,
+                cost_j,
+                termination,
+                fault,
+                intervention: command.intervention,
+                peak_pressure_pa,
+                limit_breaches,
+            },
+        }
+    }
+}

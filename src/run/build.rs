@@ -1,0 +1,109 @@
+//! Building an environment: the one place a configuration becomes the
+//! kinematic model or the rapier arm. `train`, `eval`, the trial, the main
+//! job and the Python package all build here.
+
+use std::path::Path;
+
+use crate::arm::{ArmModel, ArmParams};
+use crate::config::Config;
+use crate::env::{ArmEnv, Env, KinematicEnv};
+use crate::error::Result;
+
+/// Which environment to run in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum EnvKind {
+    /// Seed Eq. 2.
+    Kinematic,
+    /// The rapier arm co-simulation.
+    Arm,
+}
+
+impl EnvKind {
+    /// Build this environment for `config`: the task, the tissue and its
+    /// randomisation; the arm from `urdf` (the packaged arm when `None`).
+    pub fn build(self, config: &Config, urdf: Option<&Path>) -> Result<Built> {
+        Ok(match self {
+            EnvKind::Kinematic => Built::Kinematic(kinematic(config)?),
+            EnvKind::Arm => Built::Arm(Box::new(arm(config, urdf)?)),
+        })
+    }
+}
+
+/// The kinematic environment of `config`.
+pub fn kinematic(config: &Config) -> Result<KinematicEnv> {
+    Ok(
+        KinematicEnv::new(config.task.clone(), config.tissue.build()?)
+            .with_randomization(config.randomization.clone()),
+    )
+}
+
+/// The arm co-simulation of `config`, the arm from `urdf` (the packaged arm
+/// when `None`), with the default arm parameters.
+pub fn arm(config: &Config, urdf: Option<&Path>) -> Result<ArmEnv> {
+    let model = match urdf {
+        Some(path) => ArmModel::load(path)?,
+        None => ArmModel::default_arm(),
+    };
+    Ok(ArmEnv::new(
+        config.task.clone(),
+        config.tissue.build()?,
+        model,
+        ArmParams::default(),
+    )?
+    .with_randomization(config.randomization.clone()))
+}
+
+/// A built environment, its concrete type kept (the kinematic one inline:
+/// the vector environment steps hundreds of them; the arm, far larger,
+/// boxed).
+#[allow(clippy::large_enum_variant)]
+pub enum Built {
+    /// The kinematic model.
+    Kinematic(KinematicEnv),
+    /// The arm co-simulation.
+    Arm(Box<ArmEnv>),
+}
+
+impl Built {
+    /// The environment.
+    #[inline]
+    pub fn env(&mut self) -> &mut dyn Env {
+        match self {
+            Built::Kinematic(e) => e,
+            Built::Arm(e) => e.as_mut(),
+        }
+    }
+
+    /// The environment, read-only.
+    #[inline]
+    pub fn env_ref(&self) -> &dyn Env {
+        match self {
+            Built::Kinematic(e) => e,
+            Built::Arm(e) => e.as_ref(),
+        }
+    }
+
+    /// Which kind this is.
+    pub fn kind(&self) -> EnvKind {
+        match self {
+            Built::Kinematic(_) => EnvKind::Kinematic,
+            Built::Arm(_) => EnvKind::Arm,
+        }
+    }
+
+    /// The environment, boxed.
+    pub fn boxed(self) -> Box<dyn Env> {
+        match self {
+            Built::Kinematic(e) => Box::new(e),
+            Built::Arm(e) => e,
+        }
+    }
+
+    /// The 3D scene a recording of this environment draws.
+    pub fn scene(&self) -> crate::record::Scene {
+        match self {
+            Built::Kinematic(_) => crate::record::Scene::kinematic(),
+            Built::Arm(e) => crate::record::arm_scene(e.world()),
+        }
+    }
+}

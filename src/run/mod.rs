@@ -1,0 +1,19 @@
+//! Running things: the one home under the command line, the Python package
+//! and the examples, which are thin adapters over it (argument parsing and
+//! printing).
+//!
+//! - [`resolve`]: what the user said (preset, file, `[train]`, dotted
+//!   overrides, target, packaged table) to a validated configuration;
+//! - [`build`]: a configuration to an environment ([`EnvKind::build`]);
+//! - [`dir`]: the run folder and its files;
+//! - [`trial`]: one trial (train in-process, evaluate against Eq. 1);
+//! - [`sweep`]: the sweep engine (plan, job, workers, Slurm, report).
+
+pub mod build;
+pub mod dir;
+pub mod resolve;
+pub mod sweep;
+pub mod trial;
+
+pub use build::{Built, EnvKind};
+pub use resolve::{Request, Resolved};
