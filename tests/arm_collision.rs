@@ -2,6 +2,8 @@
 //! plate or the fold is a collision fault. The episode ends with it, and
 //! training skips and counts it.
 
+mod common;
+
 use std::path::Path;
 
 use neuroretract::arm::{ArmModel, ArmParams, ArmWorld, NoTissue, DEFAULT_URDF};
@@ -12,7 +14,7 @@ use neuroretract::task::Preset;
 use neuroretract::train::{train, Quiet, TrainConfig};
 
 fn world() -> ArmWorld {
-    ArmWorld::new(ArmModel::default_arm(), ArmParams::default()).unwrap()
+    common::default_arm_world()
 }
 
 #[test]

@@ -1,7 +1,9 @@
 //! Acceptance tests of the arm co-simulation on the real rapier world:
 //! blade tracking, contact-force sensing, random-command smoke, determinism.
 
-use neuroretract::arm::{ArmModel, ArmParams, ArmWorld, NoTissue, Sensing, TissueLoad};
+mod common;
+
+use neuroretract::arm::{ArmWorld, NoTissue, Sensing, TissueLoad};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -24,7 +26,7 @@ impl TissueLoad for Ogden {
 }
 
 fn world() -> ArmWorld {
-    ArmWorld::new(ArmModel::default_arm(), ArmParams::default()).expect("world builds")
+    common::default_arm_world()
 }
 
 fn within_limits(w: &ArmWorld) -> bool {

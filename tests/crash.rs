@@ -2,29 +2,16 @@
 //! its checkpoints loadable, and `--resume` continues from the last one to
 //! the very end the uninterrupted run reaches.
 
+mod common;
+
 use std::path::Path;
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::time::{Duration, Instant};
+
+use common::{bin, wait_for};
 
 use neuroretract::agent::checkpoint::load_actor;
 use rand::{Rng, SeedableRng};
-
-fn bin() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_neuroretract"));
-    c.current_dir(env!("CARGO_MANIFEST_DIR"));
-    c
-}
-
-fn wait_for(path: &Path, timeout: Duration) -> bool {
-    let start = Instant::now();
-    while start.elapsed() < timeout {
-        if path.exists() {
-            return true;
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    false
-}
 
 /// A run folder's results without wall times: the kept agent's bytes,
 /// `summary.json` and every line of `progress.jsonl`.

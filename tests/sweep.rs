@@ -6,7 +6,7 @@
 mod common;
 
 use std::path::Path;
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::time::Duration;
 
 use common::{neuroretract, write_file};
@@ -170,7 +170,7 @@ fn a_job_killed_inside_its_result_write_leaves_no_result_and_runs_again() {
             .filter(|n| n.starts_with(".0.json.tmp-"))
             .collect()
     };
-    let mut child = Command::new(env!("CARGO_BIN_EXE_neuroretract"))
+    let mut child = common::bin()
         .args(["sweep", "run"])
         .arg(&out)
         .args(["--index", "0"])

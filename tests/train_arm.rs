@@ -76,7 +76,7 @@ fn train_arm_succeeds_at_every_depth_within_5_percent_of_eq1_and_records_the_arm
     assert_eq!(summary["results"].as_array().unwrap().len(), 5);
     // The saved agent drives the arm from the command line to the same figure.
     let agent = out.join("agent.safetensors");
-    let eval = std::process::Command::new(env!("CARGO_BIN_EXE_neuroretract"))
+    let eval = common::bin()
         .args([
             "eval",
             "--env",

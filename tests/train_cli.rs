@@ -5,7 +5,7 @@
 
 mod common;
 
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 use common::neuroretract;
@@ -26,7 +26,7 @@ fn the_training_log_grows_during_training_one_line_per_episode_and_evaluation() 
     // Never stop on the evaluation criterion: all 120 episodes run.
     let config = dir.path().join("no_stop.toml");
     std::fs::write(&config, "[train]\nstop_eval_j_ratio = 0.5\n").unwrap();
-    let mut child = Command::new(env!("CARGO_BIN_EXE_neuroretract"))
+    let mut child = common::bin()
         .args(["train", "--preset", "variational", "--max-episodes", "120"])
         .arg("--config")
         .arg(&config)

@@ -12,13 +12,37 @@ use neuroretract::task::Task;
 use rerun::external::re_log_encoding::DecoderApp;
 use rerun::log::{Chunk, LogMsg};
 
+/// The `neuroretract` binary, to be run from the crate root.
+pub fn bin() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_neuroretract"));
+    c.current_dir(env!("CARGO_MANIFEST_DIR"));
+    c
+}
+
+/// Wait until `path` exists, polling every 5 ms; false after `timeout`.
+pub fn wait_for(path: &Path, timeout: std::time::Duration) -> bool {
+    let start = std::time::Instant::now();
+    while start.elapsed() < timeout {
+        if path.exists() {
+            return true;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    false
+}
+
+/// The packaged arm's world with the default parameters.
+pub fn default_arm_world() -> neuroretract::arm::ArmWorld {
+    neuroretract::arm::ArmWorld::new(
+        neuroretract::arm::ArmModel::default_arm(),
+        neuroretract::arm::ArmParams::default(),
+    )
+    .expect("the packaged arm builds")
+}
+
 /// Run the `neuroretract` binary from the crate root: exit code, stdout, stderr.
 pub fn neuroretract(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_neuroretract"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("the binary runs");
+    let out = bin().args(args).output().expect("the binary runs");
     (
         out.status.code().unwrap_or(-1),
         String::from_utf8_lossy(&out.stdout).into_owned(),
