@@ -16,6 +16,7 @@ pub mod pool;
 pub mod record;
 pub mod run;
 pub mod safety;
+pub mod surgery;
 pub mod task;
 pub mod tissue;
 pub mod train;

@@ -1,0 +1,211 @@
+//! The surgery benchmark's first measurement (issue 21, item 7): before any
+//! learner, does the task need one? On held-out patients it compares the
+//! best constant blade speed, the 20 mmHg rule, the reactive rule tuned
+//! over the patient distribution (the population rule) and the same rule
+//! tuned on each known patient (the patient-tuned rule, on a sample), at
+//! three harm weights.
+//!
+//! `cargo run --release --example surgery_need [-- --quick] [--deep]`
+
+use std::time::Instant;
+
+use neuroretract::env::Env;
+use neuroretract::surgery::rules::{tune, ConstantPosition, ReactiveRule, RuleParams};
+use neuroretract::surgery::{kinematic_env, percentile, SurgeryOutcome, SurgerySpec};
+
+fn summary(name: &str, o: &[SurgeryOutcome], reference: Option<&[f64]>) {
+    let j: Vec<f64> = o.iter().map(|o| o.j_s).collect();
+    let n = o.len() as f64;
+    let ratio = reference.map(|r| {
+        let v: Vec<f64> = j.iter().zip(r).map(|(a, b)| a / b.max(1.0)).collect();
+        percentile(&v, 0.5)
+    });
+    println!(
+        "| {name} | {} | {:.0} | {:.0} | {:.0} | {} | {:.3} | {:.3} | {:.3} | {:.0} | {:.1} | {} | {} |",
+        o.len(),
+        percentile(&j, 0.05),
+        percentile(&j, 0.5),
+        percentile(&j, 0.95),
+        ratio.map_or("-".into(), |r| format!("{r:.3}")),
+        o.iter().map(|o| o.infarct_criterion).sum::<f64>() / n,
+        o.iter().map(|o| o.infarct_dose_model).sum::<f64>() / n,
+        o.iter().filter(|o| o.infarct_dose_model > 0.5).count() as f64 / n,
+        o.iter().map(|o| o.lost_s).sum::<f64>() / n,
+        o.iter().map(|o| o.releases as f64).sum::<f64>() / n,
+        o.iter().map(|o| o.breaches).sum::<u32>(),
+        o.iter().filter(|o| o.nan).count(),
+    );
+}
+
+fn header() {
+    println!("| controller | patients | J p05 (s) | J p50 (s) | J p95 (s) | median J / patient-tuned | infarct (criterion) | infarct P (dose model) | injury (dose P > 0.5) | lost (s) | releases | breaches | NaN |");
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+}
+
+/// Run `f` on each seed over two threads (one environment each), in order.
+fn par_map<T: Send>(
+    spec: &SurgerySpec,
+    seeds: &[u64],
+    f: impl Fn(&mut dyn Env, u64) -> T + Sync,
+) -> Vec<T> {
+    let half = seeds.len().div_ceil(2);
+    std::thread::scope(|s| {
+        let handles: Vec<_> = seeds
+            .chunks(half.max(1))
+            .map(|chunk| {
+                let f = &f;
+                s.spawn(move || {
+                    let mut env = kinematic_env(spec).expect("the surgery environment builds");
+                    chunk.iter().map(|&k| f(&mut env, k)).collect::<Vec<T>>()
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| h.join().expect("a worker finished"))
+            .collect()
+    })
+}
+
+fn main() -> anyhow::Result<()> {
+    let quick = std::env::args().any(|a| a == "--quick");
+    let start = Instant::now();
+    // `--deep`: exposures of 8-14 mm by phase under a 60 mmHg ceiling.
+    let spec = if std::env::args().any(|a| a == "--deep") {
+        SurgerySpec::deep_phases()
+    } else {
+        SurgerySpec::default()
+    };
+    let (n_train, n_test, n_tuned) = if quick {
+        (20, 100, 10)
+    } else {
+        (100, 1000, 100)
+    };
+    let train: Vec<u64> = (0..n_train).collect();
+    let test: Vec<u64> = (1_000_000..1_000_000 + n_test).collect();
+    let sample: Vec<u64> = test[..n_tuned as usize].to_vec();
+    let mut env = kinematic_env(&spec)?;
+    let exposure_m = spec.exposure_m[1];
+    for harm_weight_s in [600.0, 3600.0, 21600.0] {
+        println!(
+            "\n## harm weight {:.0} min per infarct{}\n",
+            harm_weight_s / 60.0,
+            if harm_weight_s == 3600.0 {
+                " (headline)"
+            } else {
+                ""
+            }
+        );
+        // Best constant action: a grid of hold positions, 0 to the window's
+        // top (1.5 mm over its edge), on the training patients.
+        let mut best_c = (0.0, f64::INFINITY);
+        for k in 0..=40 {
+            let v = (exposure_m + 1.5e-3) * k as f64 / 40.0;
+            let o = par_map(&spec, &train, |e, s| {
+                neuroretract::surgery::run(e, &spec, &mut ConstantPosition(v), s, harm_weight_s).j_s
+            });
+            let j = o.iter().sum::<f64>() / o.len() as f64;
+            if j < best_c.1 {
+                best_c = (v, j);
+            }
+        }
+        // The population rule: tuned on the training patients.
+        let pop = tune(
+            &mut env,
+            &spec,
+            &train,
+            harm_weight_s,
+            3,
+            if quick { 20 } else { 40 },
+            4,
+            7,
+        );
+        eprintln!(
+            "population rule: {:?}, restarts' mean J {:?} s, {} procedures",
+            pop.params, pop.restarts_j_s, pop.evaluations
+        );
+        // The patient-tuned rule, on the sample.
+        let tuned: Vec<(SurgeryOutcome, Vec<f64>)> = par_map(&spec, &sample, |e, s| {
+            let t = tune(
+                e,
+                &spec,
+                &[s],
+                harm_weight_s,
+                2,
+                if quick { 15 } else { 30 },
+                3,
+                s,
+            );
+            let mut rule = ReactiveRule::new(t.params);
+            (
+                neuroretract::surgery::run(e, &spec, &mut rule, s, harm_weight_s),
+                t.restarts_j_s,
+            )
+        });
+        let tuned_j: Vec<f64> = tuned.iter().map(|t| t.0.j_s).collect();
+        let agree = tuned
+            .iter()
+            .filter(|t| {
+                let (lo, hi) =
+                    t.1.iter()
+                        .fold((f64::INFINITY, 0.0_f64), |(a, b), &x| (a.min(x), b.max(x)));
+                hi - lo <= 0.05 * lo.max(60.0)
+            })
+            .count();
+        let run_all = |c: &(dyn Fn() -> Box<dyn neuroretract::surgery::SurgeryController + Send>
+                             + Sync),
+                       seeds: &[u64]| {
+            par_map(&spec, seeds, |e, s| {
+                let mut ctl = c();
+                neuroretract::surgery::run(e, &spec, ctl.as_mut(), s, harm_weight_s)
+            })
+        };
+        let constant = run_all(&|| Box::new(ConstantPosition(best_c.0)), &test);
+        let rule20 = run_all(
+            &|| Box::new(ReactiveRule::new(RuleParams::rule_20_mmhg())),
+            &test,
+        );
+        let pop_p = pop.params;
+        let population = run_all(&|| Box::new(ReactiveRule::new(pop_p)), &test);
+        println!(
+            "Held-out patients (seeds {}..{}):\n",
+            test[0],
+            test[test.len() - 1] + 1
+        );
+        header();
+        summary(
+            &format!("best constant action (hold at {:.2} mm)", best_c.0 * 1e3),
+            &constant,
+            None,
+        );
+        summary("20 mmHg rule", &rule20, None);
+        summary("population rule", &population, None);
+        println!(
+            "\nThe sample of {} patients (the first held-out seeds):\n",
+            sample.len()
+        );
+        header();
+        let n = sample.len();
+        summary("best constant action", &constant[..n], Some(&tuned_j));
+        summary("20 mmHg rule", &rule20[..n], Some(&tuned_j));
+        summary("population rule", &population[..n], Some(&tuned_j));
+        let tuned_o: Vec<SurgeryOutcome> = tuned.iter().map(|t| t.0).collect();
+        summary("patient-tuned rule", &tuned_o, Some(&tuned_j));
+        let pj: Vec<f64> = population[..n].iter().map(|o| o.j_s).collect();
+        let cj: Vec<f64> = constant[..n].iter().map(|o| o.j_s).collect();
+        let (mp, mt, mc) = (
+            percentile(&pj, 0.5),
+            percentile(&tuned_j, 0.5),
+            percentile(&cj, 0.5),
+        );
+        println!(
+            "\nItem 7: patient-tuned median J {mt:.0} s vs population {mp:.0} s: {:.1}% below (goal >= 10%); \
+             best constant {mc:.0} s: {:.1}% above the patient-tuned rule (goal >= 15% above the oracle, \
+             which is at most the patient-tuned rule). Restarts agree within 5% on {agree}/{n} patients.",
+            100.0 * (1.0 - mt / mp),
+            100.0 * (mc / mt - 1.0)
+        );
+    }
+    eprintln!("wall time {:.0} s", start.elapsed().as_secs_f64());
+    Ok(())
+}

@@ -1,0 +1,262 @@
+//! The benchmark's yardsticks without a model of the patient: the best
+//! constant blade speed, the 20 mmHg rule, and the reactive rule family
+//! with every freedom a protocol has, tuned by a documented search over the
+//! patients (the population rule) or on one known patient (the
+//! patient-tuned rule).
+
+use super::{run, SurgeryController, SurgeryObs, SurgeryOutcome, SurgerySpec};
+use crate::env::Env;
+use crate::tissue::PA_PER_MMHG;
+
+/// One action throughout, in the clinical task's position map: hold the
+/// blade at one displacement, m (through the shield, at the gain of the
+/// reactive rule), whatever the demand and the blood pressure.
+#[derive(Clone, Copy, Debug)]
+pub struct ConstantPosition(pub f64);
+
+impl SurgeryController for ConstantPosition {
+    fn act(&mut self, o: &SurgeryObs) -> f64 {
+        (0.5 * (self.0 - o.x_m)).clamp(-o.v_max_m_s, o.v_max_m_s)
+    }
+}
+
+/// The reactive rule's freedoms.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RuleParams {
+    /// How far inside the working window the blade holds, m, from the
+    /// window's lower edge (0: on the edge). In `[0, 1.5e-3]`.
+    pub hold_offset_m: f64,
+    /// How far under the exposure the blade goes in a pause, m (0: stays).
+    /// In `[0, 10e-3]`.
+    pub release_depth_m: f64,
+    /// The perfusion pressure the rule keeps, mmHg: its pressure cap is
+    /// `MAP - rpp_margin_mmhg` (it reacts to blood pressure). In `[0, 60]`.
+    pub rpp_margin_mmhg: f64,
+    /// A fixed pressure cap, mmHg, besides the perfusion one (the 20 mmHg
+    /// rule sets 20). In `[5, 75]` (the largest pressure measured in
+    /// patients; the shield's ceiling binds first).
+    pub pressure_cap_mmhg: f64,
+    /// Release after this long at the exposure without a pause, s (0:
+    /// never). In `[0, 1800]`.
+    pub release_every_s: f64,
+    /// How long a periodic release lasts, s. In `[0, 300]`.
+    pub release_for_s: f64,
+    /// Position gain, 1/s.
+    pub gain_1_s: f64,
+}
+
+impl RuleParams {
+    /// The freedoms' ranges, `[min, max]` in field order (the gain apart).
+    pub const RANGES: [[f64; 2]; 6] = [
+        [0.0, 1.5e-3],
+        [0.0, 10e-3],
+        [0.0, 60.0],
+        [5.0, 75.0],
+        [0.0, 1800.0],
+        [0.0, 300.0],
+    ];
+
+    /// From a point of the unit cube (one coordinate per range).
+    pub fn from_unit(u: &[f64; 6]) -> Self {
+        let r = Self::RANGES;
+        let at = |i: usize| r[i][0] + (r[i][1] - r[i][0]) * u[i].clamp(0.0, 1.0);
+        Self {
+            hold_offset_m: at(0),
+            release_depth_m: at(1),
+            rpp_margin_mmhg: at(2),
+            pressure_cap_mmhg: at(3),
+            release_every_s: if u[4] < 0.2 { 0.0 } else { at(4) },
+            release_for_s: at(5),
+            gain_1_s: 0.5,
+        }
+    }
+
+    /// The 20 mmHg rule as practice states it: hold at the exposure while
+    /// the pressure stays under 20 mmHg, release fully in pauses and every
+    /// 5 min for 1 min, no reaction to blood pressure.
+    pub fn rule_20_mmhg() -> Self {
+        Self {
+            hold_offset_m: 0.5e-3,
+            release_depth_m: 10e-3,
+            rpp_margin_mmhg: 0.0,
+            pressure_cap_mmhg: 20.0,
+            release_every_s: 300.0,
+            release_for_s: 60.0,
+            gain_1_s: 0.5,
+        }
+    }
+}
+
+/// The reactive rule: go to the hold position while the surgeon needs the
+/// exposure (under the pressure cap), to the release depth in pauses and
+/// periodic releases; never press past the cap (back off when over it).
+#[derive(Clone, Copy, Debug)]
+pub struct ReactiveRule {
+    /// Its freedoms.
+    pub p: RuleParams,
+    at_exposure_s: f64,
+    releasing_until_s: f64,
+}
+
+impl ReactiveRule {
+    /// The rule with freedoms `p`.
+    pub fn new(p: RuleParams) -> Self {
+        Self {
+            p,
+            at_exposure_s: 0.0,
+            releasing_until_s: -1.0,
+        }
+    }
+}
+
+impl SurgeryController for ReactiveRule {
+    fn reset(&mut self) {
+        self.at_exposure_s = 0.0;
+        self.releasing_until_s = -1.0;
+    }
+
+    fn act(&mut self, o: &SurgeryObs) -> f64 {
+        let p = &self.p;
+        let edge = o.exposure_m - o.tolerance_m;
+        let periodic = o.t_s < self.releasing_until_s;
+        if o.demand && o.x_m >= edge && !periodic {
+            self.at_exposure_s += o.ts_s;
+            if p.release_every_s > 0.0 && self.at_exposure_s >= p.release_every_s {
+                self.releasing_until_s = o.t_s + p.release_for_s;
+                self.at_exposure_s = 0.0;
+            }
+        } else if !o.demand {
+            self.at_exposure_s = 0.0;
+        }
+        let releasing = !o.demand || o.t_s < self.releasing_until_s;
+        let target = if releasing {
+            o.exposure_m - p.release_depth_m
+        } else {
+            edge + p.hold_offset_m
+        }
+        .max(0.0);
+        let cap_pa = (o.map_mmhg - p.rpp_margin_mmhg)
+            .min(p.pressure_cap_mmhg)
+            .max(0.0)
+            * PA_PER_MMHG;
+        let mut v = (p.gain_1_s * (target - o.x_m)).clamp(-o.v_max_m_s, o.v_max_m_s);
+        if o.pressure_pa > cap_pa {
+            // Over the cap: back off in proportion (1 mm per 10 mmHg over).
+            let back = (o.pressure_pa - cap_pa) / PA_PER_MMHG * 1e-4 / o.ts_s;
+            v = v.min(-back).max(-o.v_max_m_s);
+        }
+        v
+    }
+}
+
+/// Mean `J` of `controller` over the procedures `seeds` on `env`.
+pub fn mean_j(
+    env: &mut dyn Env,
+    spec: &SurgerySpec,
+    controller: &mut dyn SurgeryController,
+    seeds: &[u64],
+    harm_weight_s: f64,
+) -> f64 {
+    let n = seeds.len().max(1) as f64;
+    seeds
+        .iter()
+        .map(|&s| run(env, spec, controller, s, harm_weight_s).j_s)
+        .sum::<f64>()
+        / n
+}
+
+/// Outcomes of `controller` on every seed.
+pub fn outcomes(
+    env: &mut dyn Env,
+    spec: &SurgerySpec,
+    controller: &mut dyn SurgeryController,
+    seeds: &[u64],
+    harm_weight_s: f64,
+) -> Vec<SurgeryOutcome> {
+    seeds
+        .iter()
+        .map(|&s| run(env, spec, controller, s, harm_weight_s))
+        .collect()
+}
+
+/// The search's record: the best freedoms, their mean `J`, and the best of
+/// each restart (agreement between restarts is the convergence evidence).
+#[derive(Clone, Debug)]
+pub struct Tuned {
+    /// Best freedoms found.
+    pub params: RuleParams,
+    /// Their mean `J` on the tuning seeds, s.
+    pub j_s: f64,
+    /// Each restart's best mean `J`, s.
+    pub restarts_j_s: Vec<f64>,
+    /// Procedures simulated.
+    pub evaluations: usize,
+}
+
+/// Tune the reactive rule on `seeds` (mean `J`): `restarts` independent
+/// searches, each `samples` uniform random points of the freedoms' cube
+/// followed by `refine` rounds of a shrinking coordinate search around the
+/// best; deterministic in `search_seed`.
+pub fn tune(
+    env: &mut dyn Env,
+    spec: &SurgerySpec,
+    seeds: &[u64],
+    harm_weight_s: f64,
+    restarts: usize,
+    samples: usize,
+    refine: usize,
+    search_seed: u64,
+) -> Tuned {
+    use rand::{Rng, SeedableRng};
+    let mut evaluations = 0usize;
+    let mut eval = |env: &mut dyn Env, u: &[f64; 6]| {
+        evaluations += seeds.len();
+        let mut rule = ReactiveRule::new(RuleParams::from_unit(u));
+        mean_j(env, spec, &mut rule, seeds, harm_weight_s)
+    };
+    let mut best: Option<([f64; 6], f64)> = None;
+    let mut restarts_j_s = Vec::new();
+    for r in 0..restarts.max(1) {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(search_seed.wrapping_add(r as u64));
+        let mut local: Option<([f64; 6], f64)> = None;
+        for _ in 0..samples.max(1) {
+            let u: [f64; 6] = std::array::from_fn(|_| rng.random::<f64>());
+            let j = eval(env, &u);
+            if local.is_none_or(|(_, b)| j < b) {
+                local = Some((u, j));
+            }
+        }
+        let (mut u, mut j) = local.expect("at least one sample");
+        let mut step = 0.25;
+        for _ in 0..refine {
+            let mut improved = false;
+            for i in 0..6 {
+                for d in [-step, step] {
+                    let mut c = u;
+                    c[i] = (c[i] + d).clamp(0.0, 1.0);
+                    if c[i] == u[i] {
+                        continue;
+                    }
+                    let jc = eval(env, &c);
+                    if jc < j {
+                        (u, j, improved) = (c, jc, true);
+                    }
+                }
+            }
+            if !improved {
+                step *= 0.5;
+            }
+        }
+        restarts_j_s.push(j);
+        if best.is_none_or(|(_, b)| j < b) {
+            best = Some((u, j));
+        }
+    }
+    let (u, j) = best.expect("at least one restart");
+    Tuned {
+        params: RuleParams::from_unit(&u),
+        j_s: j,
+        restarts_j_s,
+        evaluations,
+    }
+}

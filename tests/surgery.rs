@@ -1,0 +1,117 @@
+//! The surgery benchmark's procedure and books: the demand and blood
+//! pressure as drawn, the human criterion of harm firing when (and only
+//! when) perfusion stays low past the patient's 6-8 min, and the ceiling
+//! held by the shield for every yardstick.
+
+use neuroretract::surgery::rules::{tune, ConstantPosition, ReactiveRule, RuleParams};
+use neuroretract::surgery::{kinematic_env, run, Procedure, SurgerySpec};
+
+#[test]
+fn procedures_alternate_work_and_pauses_within_their_ranges() {
+    let spec = SurgerySpec::default();
+    for seed in 0..200 {
+        let p = Procedure::draw(&spec, seed);
+        assert!(*p.switches_s.last().unwrap() >= spec.duration_s);
+        let mut prev = 0.0;
+        for (k, &s) in p.switches_s.iter().enumerate() {
+            let len = s - prev;
+            let r = if k % 2 == 0 {
+                spec.work_phase_s
+            } else {
+                spec.pause_s
+            };
+            assert!(
+                len >= r[0] - 1e-9 && len <= r[1] + 1e-9,
+                "seed {seed} phase {k}: {len} s"
+            );
+            assert_eq!(p.demand(prev + 0.5 * len), k % 2 == 0);
+            prev = s;
+        }
+        assert!((6.0 * 60.0..=8.0 * 60.0).contains(&p.rpp_duration_s));
+        assert!((4.0..=16.0).contains(&p.recovery_min));
+        for t in (0..3600).step_by(10) {
+            let m = p.map_mmhg(t as f64);
+            assert!(
+                m >= spec.hypotension_mmhg[0] - 1e-9 && m <= 115.0 + 1e-9,
+                "{m}"
+            );
+        }
+    }
+    // The same seed, the same procedure; another seed, another.
+    assert_eq!(Procedure::draw(&spec, 3), Procedure::draw(&spec, 3));
+    assert_ne!(Procedure::draw(&spec, 3), Procedure::draw(&spec, 4));
+}
+
+#[test]
+fn the_criterion_fires_on_low_perfusion_held_past_the_patients_limit() {
+    // A patient at a mean arterial pressure of 15 mmHg throughout: holding
+    // the exposure (about 20-38 mmHg unrelaxed, more than 5 relaxed) keeps perfusion under
+    // 10 mmHg; a rule that keeps 12 mmHg of perfusion
+    // (backing off when over its cap) never does for long.
+    let spec = SurgerySpec {
+        map_normal_mmhg: [15.0, 0.0],
+        hypotension_probability: 0.0,
+        work_phase_s: [3000.0, 3000.0],
+        ..SurgerySpec::default()
+    };
+    let mut env = kinematic_env(&spec).unwrap();
+    let hold = run(&mut env, &spec, &mut ConstantPosition(0.0098), 5, 3600.0);
+    assert!(hold.longest_low_rpp_s > 480.0, "{hold:?}");
+    assert_eq!(hold.infarct_criterion, 1.0);
+    assert!((hold.j_s - hold.lost_s - 3600.0).abs() < 1e-9);
+    let careful = RuleParams {
+        rpp_margin_mmhg: 12.0,
+        ..RuleParams::from_unit(&[0.3, 0.0, 0.0, 1.0, 0.0, 0.0])
+    };
+    let safe = run(&mut env, &spec, &mut ReactiveRule::new(careful), 5, 3600.0);
+    assert!(safe.longest_low_rpp_s < 10.0, "{safe:?}");
+    assert_eq!(safe.infarct_criterion, 0.0);
+    assert!(
+        safe.lost_s > hold.lost_s,
+        "keeping perfusion costs exposure"
+    );
+    assert_eq!(hold.breaches + safe.breaches, 0);
+}
+
+#[test]
+fn every_yardstick_keeps_the_ceiling_and_stays_finite() {
+    let spec = SurgerySpec::default();
+    let mut env = kinematic_env(&spec).unwrap();
+    let mut worst = 0.0_f64;
+    for seed in 0..12u64 {
+        let u: [f64; 6] =
+            std::array::from_fn(|i| ((seed as f64 + 1.0) * 0.37 * (i + 1) as f64).fract());
+        for ctl in [
+            &mut ReactiveRule::new(RuleParams::from_unit(&u))
+                as &mut dyn neuroretract::surgery::SurgeryController,
+            &mut ReactiveRule::new(RuleParams::rule_20_mmhg()),
+            &mut ConstantPosition(0.0115),
+        ] {
+            let o = run(&mut env, &spec, ctl, seed, 3600.0);
+            assert_eq!(o.breaches, 0, "seed {seed}: {o:?}");
+            assert!(!o.nan && o.j_s.is_finite());
+            worst = worst.max(o.peak_pressure_pa / spec.ceiling_pa);
+        }
+    }
+    assert!(worst <= 1.0 + 1e-9, "peak / ceiling {worst}");
+}
+
+#[test]
+fn the_tuner_is_deterministic_and_never_worse_than_its_start() {
+    let spec = SurgerySpec::default();
+    let mut env = kinematic_env(&spec).unwrap();
+    let seeds = [11u64, 12];
+    let a = tune(&mut env, &spec, &seeds, 3600.0, 2, 4, 1, 9);
+    let b = tune(&mut env, &spec, &seeds, 3600.0, 2, 4, 1, 9);
+    assert_eq!(a.params, b.params);
+    assert_eq!(a.j_s, b.j_s);
+    assert!(a.restarts_j_s.iter().all(|&j| j >= a.j_s));
+    let twenty = neuroretract::surgery::rules::mean_j(
+        &mut env,
+        &spec,
+        &mut ReactiveRule::new(RuleParams::rule_20_mmhg()),
+        &seeds,
+        3600.0,
+    );
+    assert!(a.j_s.is_finite() && twenty.is_finite());
+}
