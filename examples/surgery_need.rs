@@ -10,7 +10,7 @@
 use std::time::Instant;
 
 use neuroretract::env::Env;
-use neuroretract::surgery::rules::{tune, ConstantPosition, ReactiveRule, RuleParams};
+use neuroretract::surgery::rules::{tune, ConstantPosition, ReactiveRule, RuleParams, Search};
 use neuroretract::surgery::{kinematic_env, percentile, SurgeryOutcome, SurgerySpec};
 
 fn summary(name: &str, o: &[SurgeryOutcome], reference: Option<&[f64]>) {
@@ -115,10 +115,12 @@ fn main() -> anyhow::Result<()> {
             &spec,
             &train,
             harm_weight_s,
-            3,
-            if quick { 20 } else { 40 },
-            4,
-            7,
+            Search {
+                restarts: 3,
+                samples: if quick { 20 } else { 40 },
+                refine: 4,
+                seed: 7,
+            },
         );
         eprintln!(
             "population rule: {:?}, restarts' mean J {:?} s, {} procedures",
@@ -131,10 +133,12 @@ fn main() -> anyhow::Result<()> {
                 &spec,
                 &[s],
                 harm_weight_s,
-                2,
-                if quick { 15 } else { 30 },
-                3,
-                s,
+                Search {
+                    restarts: 2,
+                    samples: if quick { 15 } else { 30 },
+                    refine: 3,
+                    seed: s,
+                },
             );
             let mut rule = ReactiveRule::new(t.params);
             (

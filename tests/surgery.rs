@@ -3,7 +3,7 @@
 //! when) perfusion stays low past the patient's 6-8 min, and the ceiling
 //! held by the shield for every yardstick.
 
-use neuroretract::surgery::rules::{tune, ConstantPosition, ReactiveRule, RuleParams};
+use neuroretract::surgery::rules::{tune, ConstantPosition, ReactiveRule, RuleParams, Search};
 use neuroretract::surgery::{kinematic_env, run, Procedure, SurgerySpec};
 
 #[test]
@@ -101,8 +101,14 @@ fn the_tuner_is_deterministic_and_never_worse_than_its_start() {
     let spec = SurgerySpec::default();
     let mut env = kinematic_env(&spec).unwrap();
     let seeds = [11u64, 12];
-    let a = tune(&mut env, &spec, &seeds, 3600.0, 2, 4, 1, 9);
-    let b = tune(&mut env, &spec, &seeds, 3600.0, 2, 4, 1, 9);
+    let budget = Search {
+        restarts: 2,
+        samples: 4,
+        refine: 1,
+        seed: 9,
+    };
+    let a = tune(&mut env, &spec, &seeds, 3600.0, budget);
+    let b = tune(&mut env, &spec, &seeds, 3600.0, budget);
     assert_eq!(a.params, b.params);
     assert_eq!(a.j_s, b.j_s);
     assert!(a.restarts_j_s.iter().all(|&j| j >= a.j_s));

@@ -193,20 +193,34 @@ pub struct Tuned {
     pub evaluations: usize,
 }
 
-/// Tune the reactive rule on `seeds` (mean `J`): `restarts` independent
-/// searches, each `samples` uniform random points of the freedoms' cube
-/// followed by `refine` rounds of a shrinking coordinate search around the
-/// best; deterministic in `search_seed`.
+/// The tuner's budget.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Search {
+    /// Independent searches.
+    pub restarts: usize,
+    /// Uniform random points of the freedoms' cube per search.
+    pub samples: usize,
+    /// Rounds of the shrinking coordinate search around the best point.
+    pub refine: usize,
+    /// Seeds the searches' random streams (restart `r` uses `seed + r`).
+    pub seed: u64,
+}
+
+/// Tune the reactive rule on `seeds` (mean `J`) with the budget `search`;
+/// deterministic in `search.seed`.
 pub fn tune(
     env: &mut dyn Env,
     spec: &SurgerySpec,
     seeds: &[u64],
     harm_weight_s: f64,
-    restarts: usize,
-    samples: usize,
-    refine: usize,
-    search_seed: u64,
+    search: Search,
 ) -> Tuned {
+    let Search {
+        restarts,
+        samples,
+        refine,
+        seed: search_seed,
+    } = search;
     use rand::{Rng, SeedableRng};
     let mut evaluations = 0usize;
     let mut eval = |env: &mut dyn Env, u: &[f64; 6]| {
