@@ -102,7 +102,7 @@ fn main() -> anyhow::Result<()> {
         for k in 0..=40 {
             let v = (exposure_m + 1.5e-3) * k as f64 / 40.0;
             let o = par_map(&spec, &train, |e, s| {
-                neuroretract::surgery::run(e, &spec, &mut ConstantPosition(v), s, harm_weight_s).j_s
+                neuroretract::surgery::run(e, &mut ConstantPosition(v), s, harm_weight_s).j_s
             });
             let j = o.iter().sum::<f64>() / o.len() as f64;
             if j < best_c.1 {
@@ -112,7 +112,6 @@ fn main() -> anyhow::Result<()> {
         // The population rule: tuned on the training patients.
         let pop = tune(
             &mut env,
-            &spec,
             &train,
             harm_weight_s,
             Search {
@@ -130,7 +129,6 @@ fn main() -> anyhow::Result<()> {
         let tuned: Vec<(SurgeryOutcome, Vec<f64>)> = par_map(&spec, &sample, |e, s| {
             let t = tune(
                 e,
-                &spec,
                 &[s],
                 harm_weight_s,
                 Search {
@@ -142,7 +140,7 @@ fn main() -> anyhow::Result<()> {
             );
             let mut rule = ReactiveRule::new(t.params);
             (
-                neuroretract::surgery::run(e, &spec, &mut rule, s, harm_weight_s),
+                neuroretract::surgery::run(e, &mut rule, s, harm_weight_s),
                 t.restarts_j_s,
             )
         });
@@ -161,7 +159,7 @@ fn main() -> anyhow::Result<()> {
                        seeds: &[u64]| {
             par_map(&spec, seeds, |e, s| {
                 let mut ctl = c();
-                neuroretract::surgery::run(e, &spec, ctl.as_mut(), s, harm_weight_s)
+                neuroretract::surgery::run(e, ctl.as_mut(), s, harm_weight_s)
             })
         };
         let constant = run_all(&|| Box::new(ConstantPosition(best_c.0)), &test);

@@ -195,7 +195,10 @@ impl Config {
         if preset == Preset::Paper {
             tissue.law = LawKind::Table;
         }
-        let clinical = matches!(preset, Preset::Clinical | Preset::ClinicalRobust);
+        let clinical = matches!(
+            preset,
+            Preset::Clinical | Preset::ClinicalRobust | Preset::Surgery
+        );
         if clinical {
             // The blade compresses human cortex (Budday 2017, fitted in
             // compression), relaxing over minutes (Prony::clinical). L0 sets
@@ -224,6 +227,12 @@ impl Config {
             // compression), L0 +-8%, relaxation times x0.5-2 (Hongo's 6.6 min
             // is a mean), mean arterial pressure over the anaesthetic range,
             // sensor noise as in `robust`.
+            // The surgery benchmark's hidden patients: `clinical-robust`'s
+            // draws; the blood pressure is the procedure's trace instead.
+            Preset::Surgery => Randomization {
+                map_mmhg: None,
+                ..Self::preset(Preset::ClinicalRobust).randomization
+            },
             Preset::ClinicalRobust => Randomization {
                 enabled: true,
                 mu_scale: [0.7, 1.4],

@@ -55,7 +55,7 @@ fn the_criterion_fires_on_low_perfusion_held_past_the_patients_limit() {
         ..SurgerySpec::default()
     };
     let mut env = kinematic_env(&spec).unwrap();
-    let hold = run(&mut env, &spec, &mut ConstantPosition(0.0098), 5, 3600.0);
+    let hold = run(&mut env, &mut ConstantPosition(0.0098), 5, 3600.0);
     assert!(hold.longest_low_rpp_s > 480.0, "{hold:?}");
     assert_eq!(hold.infarct_criterion, 1.0);
     assert!((hold.j_s - hold.lost_s - 3600.0).abs() < 1e-9);
@@ -63,7 +63,7 @@ fn the_criterion_fires_on_low_perfusion_held_past_the_patients_limit() {
         rpp_margin_mmhg: 12.0,
         ..RuleParams::from_unit(&[0.3, 0.0, 0.0, 1.0, 0.0, 0.0])
     };
-    let safe = run(&mut env, &spec, &mut ReactiveRule::new(careful), 5, 3600.0);
+    let safe = run(&mut env, &mut ReactiveRule::new(careful), 5, 3600.0);
     assert!(safe.longest_low_rpp_s < 10.0, "{safe:?}");
     assert_eq!(safe.infarct_criterion, 0.0);
     assert!(
@@ -87,7 +87,7 @@ fn every_yardstick_keeps_the_ceiling_and_stays_finite() {
             &mut ReactiveRule::new(RuleParams::rule_20_mmhg()),
             &mut ConstantPosition(0.0115),
         ] {
-            let o = run(&mut env, &spec, ctl, seed, 3600.0);
+            let o = run(&mut env, ctl, seed, 3600.0);
             assert_eq!(o.breaches, 0, "seed {seed}: {o:?}");
             assert!(!o.nan && o.j_s.is_finite());
             worst = worst.max(o.peak_pressure_pa / spec.ceiling_pa);
@@ -107,14 +107,13 @@ fn the_tuner_is_deterministic_and_never_worse_than_its_start() {
         refine: 1,
         seed: 9,
     };
-    let a = tune(&mut env, &spec, &seeds, 3600.0, budget);
-    let b = tune(&mut env, &spec, &seeds, 3600.0, budget);
+    let a = tune(&mut env, &seeds, 3600.0, budget);
+    let b = tune(&mut env, &seeds, 3600.0, budget);
     assert_eq!(a.params, b.params);
     assert_eq!(a.j_s, b.j_s);
     assert!(a.restarts_j_s.iter().all(|&j| j >= a.j_s));
     let twenty = neuroretract::surgery::rules::mean_j(
         &mut env,
-        &spec,
         &mut ReactiveRule::new(RuleParams::rule_20_mmhg()),
         &seeds,
         3600.0,

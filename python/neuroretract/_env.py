@@ -16,6 +16,8 @@ ENVS = {
     "neuroretract/RetractArm-v0": ("arm", "variational"),
     "neuroretract/Clinical-v0": ("kinematic", "clinical"),
     "neuroretract/ClinicalArm-v0": ("arm", "clinical"),
+    "neuroretract/Surgery-v0": ("kinematic", "surgery"),
+    "neuroretract/SurgeryArm-v0": ("arm", "surgery"),
 }
 
 
@@ -30,7 +32,7 @@ class RetractEnv(gym.Env):
     Args:
         env: ``"kinematic"`` (seed Eq. 2) or ``"arm"`` (the rapier arm).
         preset: a task preset (``variational``, ``paper``, ``goal``,
-            ``robust``, ``clinical``, ``clinical-robust``); default
+            ``robust``, ``clinical``, ``clinical-robust``, ``surgery``); default
             ``default_preset``.
         config: a TOML file patching the preset, as ``neuroretract eval
             --config`` reads it (its own ``preset`` key wins; a run's

@@ -139,6 +139,13 @@ pub(crate) const FIELDS: &[Field] = &[
     field("completed", Some(true), |o| {
         Val::B(outcome(o, |c| c.completed))
     }),
+    field("demand_s", Some(true), |o| Val::F(outcome(o, |c| c.demand_s))),
+    field("longest_low_rpp_s", Some(true), |o| {
+        Val::F(outcome(o, |c| c.longest_low_rpp_s))
+    }),
+    field("infarct_criterion", Some(true), |o| {
+        Val::F(outcome(o, |c| c.infarct_criterion))
+    }),
     at_end("is_success", |o| Val::B(o.is_success)),
     at_end("episode_peak_pressure_pa", |o| {
         Val::F(o.episode_peak_pressure_pa)

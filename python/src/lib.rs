@@ -22,7 +22,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 /// The preset names, in the order the documentation lists them.
-const PRESETS: &str = "paper, variational, goal, robust, clinical, clinical-robust";
+const PRESETS: &str = "paper, variational, goal, robust, clinical, clinical-robust, surgery";
 
 mod convert;
 mod fields;

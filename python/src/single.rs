@@ -509,6 +509,9 @@ pub(crate) fn clinical_info(py: Python<'_>, d: &Bound<'_, PyDict>, s: &EnvState)
         d.set_item(key!(py, "infarct_probability"), c.infarct_probability)?;
         d.set_item(key!(py, "injury"), c.injury)?;
         d.set_item(key!(py, "completed"), c.completed)?;
+        d.set_item(key!(py, "demand_s"), c.demand_s)?;
+        d.set_item(key!(py, "longest_low_rpp_s"), c.longest_low_rpp_s)?;
+        d.set_item(key!(py, "infarct_criterion"), c.infarct_criterion)?;
     }
     Ok(())
 }

@@ -17,6 +17,8 @@ def test_registered():
         "neuroretract/RetractArm-v0",
         "neuroretract/Clinical-v0",
         "neuroretract/ClinicalArm-v0",
+        "neuroretract/Surgery-v0",
+        "neuroretract/SurgeryArm-v0",
     ]
     for env_id in IDS:
         assert env_id in gym.registry

@@ -23,6 +23,7 @@ def trajectory(env_id, seed, steps, **kwargs):
     ("neuroretract/Retract-v0", {"preset": "robust"}, 500),
     ("neuroretract/RetractArm-v0", {"preset": "robust"}, 30),
     ("neuroretract/Clinical-v0", {"preset": "clinical-robust"}, 60),
+    ("neuroretract/Surgery-v0", {}, 200),
 ])
 def test_same_seed_same_trajectory(env_id, kwargs, steps):
     a = trajectory(env_id, 3, steps, **kwargs)

@@ -1,7 +1,11 @@
 //! The clinical task's episode books: time, working time, releases and
-//! the ischaemia under the blade.
+//! the ischaemia under the blade; on the surgery benchmark also the
+//! procedure (demand, blood pressure) and the human criterion of harm.
 
 use serde::Serialize;
+
+use crate::task::{Procedure, SurgerySpec};
+use crate::tissue::PA_PER_MMHG;
 
 /// The clinical task's books: time, working time, releases, and the
 /// ischaemia of the tissue under the blade (the truth for the cost, and the
@@ -17,6 +21,34 @@ pub(super) struct ClinicalBook {
     pub(super) releases: usize,
     pub(super) working: bool,
     pub(super) probability: f64,
+    /// The surgery benchmark's books (None on the clinical presets).
+    pub(super) surgery: Option<SurgeryBook>,
+}
+
+/// The surgery benchmark's part of the books.
+#[derive(Clone, Debug, PartialEq)]
+pub(super) struct SurgeryBook {
+    pub(super) spec: SurgerySpec,
+    pub(super) procedure: Procedure,
+    /// Time the surgeon needed the exposure, s.
+    pub(super) demand_s: f64,
+    /// Of it, time without the exposure, s.
+    pub(super) lost_s: f64,
+    /// The current stretch of perfusion under the threshold, s.
+    pub(super) low_s: f64,
+    /// The longest such stretch, s.
+    pub(super) longest_low_s: f64,
+    /// The criterion's infarct: 0 or 1.
+    pub(super) criterion: f64,
+}
+
+impl SurgeryBook {
+    /// The surgeon needs the exposure, the mean arterial pressure (mmHg) and
+    /// the exposure (m) at time `t_s`.
+    pub(super) fn now(&self, t_s: f64) -> (bool, f64, f64) {
+        let p = &self.procedure;
+        (p.demand(t_s), p.map_mmhg(t_s), p.exposure_m(t_s))
+    }
 }
 
 impl ClinicalBook {
@@ -31,17 +63,42 @@ impl ClinicalBook {
             releases: 0,
             working: false,
             probability: 0.0,
+            surgery: None,
+        }
+    }
+
+    /// On the surgery benchmark, draw episode `seed`'s procedure (and the
+    /// patient's hidden recovery time); nothing otherwise.
+    pub(super) fn draw_procedure(&mut self, seed: u64) {
+        if let Some(spec) = self.spec.surgery {
+            let procedure = Procedure::draw(&spec, seed);
+            self.spec.ischaemia.recovery_time_constant_min = procedure.recovery_min;
+            self.spec.ischaemia.map_mmhg = procedure.map_mmhg(0.0);
+            self.surgery = Some(SurgeryBook {
+                spec,
+                procedure,
+                demand_s: 0.0,
+                lost_s: 0.0,
+                low_s: 0.0,
+                longest_low_s: 0.0,
+                criterion: 0.0,
+            });
         }
     }
 
     /// Advance one step to true displacement `x_m` and pressures (true and
     /// sensed, Pa); the step's cost: lost time plus the harm's increment.
     pub(super) fn advance(&mut self, x_m: f64, true_pa: f64, sensed_pa: f64, ts_s: f64) -> f64 {
+        let now = self.surgery.as_ref().map(|s| s.now(self.time_s));
+        if let Some((_, map, _)) = now {
+            self.spec.ischaemia.map_mmhg = map;
+        }
         let p = &self.spec.ischaemia;
         self.truth.advance(p, true_pa, ts_s);
         self.estimate.advance(p, sensed_pa, ts_s);
         self.time_s += ts_s;
-        let working = self.spec.working(x_m);
+        let exposure = now.map_or(self.spec.exposure_m, |n| n.2);
+        let working = x_m >= exposure - self.spec.exposure_tolerance_m;
         if self.working && !working {
             self.releases += 1;
             self.since_release_s = 0.0;
@@ -53,30 +110,73 @@ impl ClinicalBook {
             self.work_s += ts_s;
         }
         let probability = self.truth.infarct_probability(p);
-        let harm = self.spec.harm_weight_s * (probability - self.probability);
+        let (Some(s), Some((demand, map, _))) = (&mut self.surgery, now) else {
+            let harm = self.spec.harm_weight_s * (probability - self.probability);
+            self.probability = probability;
+            return if working { harm } else { ts_s + harm };
+        };
         self.probability = probability;
-        if working {
-            harm
+        // Human criterion: the longest stretch of perfusion pressure under
+        // the threshold; past the patient's own limit, one infarct.
+        let rpp = map - true_pa.max(0.0) / PA_PER_MMHG;
+        if rpp < s.spec.rpp_threshold_mmhg || rpp.is_nan() {
+            s.low_s += ts_s;
+            s.longest_low_s = s.longest_low_s.max(s.low_s);
         } else {
-            ts_s + harm
+            s.low_s = 0.0;
+        }
+        let mut cost = 0.0;
+        if s.criterion == 0.0 && s.longest_low_s > s.procedure.rpp_duration_s {
+            s.criterion = 1.0;
+            cost += self.spec.harm_weight_s;
+        }
+        if demand {
+            s.demand_s += ts_s;
+            if !working {
+                s.lost_s += ts_s;
+                cost += ts_s;
+            }
+        }
+        cost
+    }
+
+    /// The working time lost if the episode ends now with `steps_left`
+    /// steps of `ts_s` (s) to go: all of them on the clinical task, the
+    /// demand among them on the surgery benchmark.
+    pub(super) fn loss_if_ended(&self, steps_left: usize, ts_s: f64) -> f64 {
+        match &self.surgery {
+            None => steps_left as f64 * ts_s,
+            Some(s) => {
+                (0..steps_left)
+                    .filter(|&k| s.procedure.demand(self.time_s + k as f64 * ts_s))
+                    .count() as f64
+                    * ts_s
+            }
         }
     }
 
     pub(super) fn done(&self) -> bool {
-        self.work_s >= self.spec.hold_s - 1e-9
+        match &self.surgery {
+            None => self.work_s >= self.spec.hold_s - 1e-9,
+            Some(s) => self.time_s >= s.spec.duration_s - 1e-9,
+        }
     }
 
     pub(super) fn outcome(&self) -> ClinicalOutcome {
         let p = &self.spec.ischaemia;
+        let s = self.surgery.as_ref();
         ClinicalOutcome {
             completed: self.done(),
             work_s: self.work_s,
-            lost_time_s: self.time_s - self.work_s,
+            lost_time_s: s.map_or(self.time_s - self.work_s, |s| s.lost_s),
             releases: self.releases,
             ischaemic_dose_min: self.truth.dose(),
             peak_load_min: self.truth.peak_load(),
             infarct_probability: self.probability,
             injury: self.truth.injury(p),
+            demand_s: s.map_or(self.spec.hold_s, |s| s.demand_s),
+            longest_low_rpp_s: s.map_or(0.0, |s| s.longest_low_s),
+            infarct_criterion: s.map_or(0.0, |s| s.criterion),
         }
     }
 }
@@ -84,11 +184,14 @@ impl ClinicalBook {
 /// What a clinical episode did to the surgeon's time and to the tissue.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct ClinicalOutcome {
-    /// The required working time was reached.
+    /// The required working time was reached (surgery: the procedure ran to
+    /// its end).
     pub completed: bool,
     /// Working time at the exposure, s.
     pub work_s: f64,
-    /// Time not working (before the first exposure and during releases), s.
+    /// Time not working (before the first exposure and during releases), s;
+    /// on the surgery benchmark, time the surgeon needed the exposure and
+    /// did not have it.
     pub lost_time_s: f64,
     /// Times the blade left the exposure after working there.
     pub releases: usize,
@@ -97,8 +200,17 @@ pub struct ClinicalOutcome {
     pub ischaemic_dose_min: f64,
     /// Largest ischaemic load, min ([`crate::ischaemia::IschaemiaState::peak_load`]).
     pub peak_load_min: f64,
-    /// Infarct probability of the peak load.
+    /// Infarct probability of the peak load (the dose model).
     pub infarct_probability: f64,
-    /// An infarct is more likely than not.
+    /// An infarct is more likely than not (the dose model).
     pub injury: bool,
+    /// Time the surgeon needed the exposure, s (the clinical task: the
+    /// working time asked for).
+    pub demand_s: f64,
+    /// Surgery: the longest continuous time with regional perfusion
+    /// pressure under the threshold (10 mmHg), s.
+    pub longest_low_rpp_s: f64,
+    /// Surgery: the human criterion's infarct, 0 or 1 (the longest low
+    /// stretch passed the patient's 6-8 min).
+    pub infarct_criterion: f64,
 }

@@ -7,6 +7,26 @@ use crate::safety::{Intervention, NoiseBound, SafetyEnvelope, Shield};
 use crate::task::{CostToGo, RewardMode, Task, Termination};
 use crate::tissue::{Randomization, Tissue};
 
+/// Centre of the surgery observation's blood-pressure feature, mmHg.
+pub const MAP_REF_MMHG: f64 = 85.0;
+
+/// Half-range of the surgery observation's blood-pressure feature, mmHg
+/// (-1 at 50, +1 at 120).
+pub const MAP_HALF_RANGE_MMHG: f64 = 35.0;
+
+/// What the operating room shows now on the surgery benchmark.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SurgeryNow {
+    /// Time since the start, s.
+    pub t_s: f64,
+    /// The surgeon needs the exposure.
+    pub demand: bool,
+    /// Mean arterial pressure, mmHg.
+    pub map_mmhg: f64,
+    /// The exposure needed (or last needed, in a pause), m.
+    pub exposure_m: f64,
+}
+
 /// Per-episode bookkeeping shared by every environment.
 #[derive(Clone, Debug)]
 pub struct EpisodeCore {
@@ -108,6 +128,39 @@ impl EpisodeCore {
         }
     }
 
+    /// Draw this episode's procedure on the surgery benchmark (`seed` is
+    /// the episode seed); call after `begin`. Nothing on other tasks.
+    pub(crate) fn set_episode_seed(&mut self, seed: u64) {
+        if let Some(b) = &mut self.clinical {
+            b.draw_procedure(seed);
+        }
+    }
+
+    /// The surgery benchmark's procedure this episode (hidden from the
+    /// controller's observation but for what it shows now: see
+    /// [`EpisodeCore::surgery_now`]).
+    pub fn procedure(&self) -> Option<&crate::task::Procedure> {
+        self.clinical
+            .as_ref()
+            .and_then(|b| b.surgery.as_ref())
+            .map(|s| &s.procedure)
+    }
+
+    /// What the operating room shows now on the surgery benchmark: whether
+    /// the surgeon needs the exposure, the mean arterial pressure (mmHg) and
+    /// the exposure needed (m), with the time (s).
+    pub fn surgery_now(&self) -> Option<SurgeryNow> {
+        let b = self.clinical.as_ref()?;
+        let s = b.surgery.as_ref()?;
+        let (demand, map_mmhg, exposure_m) = s.now(b.time_s);
+        Some(SurgeryNow {
+            t_s: b.time_s,
+            demand,
+            map_mmhg,
+            exposure_m,
+        })
+    }
+
     /// The task.
     pub fn task(&self) -> &Task {
         &self.task
@@ -171,7 +224,16 @@ impl EpisodeCore {
         let mut features = [0.0; MAX_OBS];
         features[0] = centred(x_m / self.x_d_m);
         features[1] = centred(force_n / self.force_ref_n);
-        let dim = if let Some(b) = &self.clinical {
+        let dim = if let Some(now) = self.surgery_now() {
+            // What the operating room shows: the demand as it happens, the
+            // arterial line, the time since the last release.
+            let b = self.clinical.as_ref().expect("surgery is clinical");
+            features[0] = centred(x_m / now.exposure_m);
+            features[2] = if now.demand { 1.0 } else { -1.0 };
+            features[3] = (now.map_mmhg - MAP_REF_MMHG) / MAP_HALF_RANGE_MMHG;
+            features[4] = b.since_release_s / RELEASE_TIME_REF_S;
+            5
+        } else if let Some(b) = &self.clinical {
             features[2] = b.time_s / b.spec.hold_s;
             features[3] = b.since_release_s / RELEASE_TIME_REF_S;
             features[4] = b.estimate.load() / b.spec.ischaemia.load_50_min;
@@ -263,10 +325,10 @@ impl EpisodeCore {
             substeps.unwrap_or((pressure_pa, u32::from(pressure_pa > task.pressure_limit_pa)));
         let blow_up = fault.as_ref().is_some_and(Fault::ends_episode);
         let terminated = termination.is_some() || blow_up || clinical_done;
-        if self.clinical.is_some() && (termination.is_some() || blow_up) {
+        if let (Some(b), true) = (&self.clinical, termination.is_some() || blow_up) {
             // An overshoot or a fault ends the retraction: the rest of the
-            // horizon is lost working time.
-            cost_j += task.horizon_steps.saturating_sub(self.steps + 1) as f64 * task.ts_s;
+            // horizon (surgery: of the demand) is lost working time.
+            cost_j += b.loss_if_ended(task.horizon_steps.saturating_sub(self.steps + 1), task.ts_s);
         }
         let reward = match task.reward {
             RewardMode::Clinical => -cost_j / task.clinical.map_or(1.0, |c| c.hold_s),

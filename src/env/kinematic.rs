@@ -75,7 +75,9 @@ impl Env for KinematicEnv {
         let truth = Measurement::default();
         let obs = self.core.begin(x_d_m, truth, truth);
         self.core.set_map_mmhg(self.draws.map_mmhg());
-        obs
+        self.core.set_episode_seed(seed);
+        // The first observation as the drawn procedure shows it.
+        self.core.observe(obs.x_m, obs.force_n)
     }
 
     #[inline]

@@ -13,7 +13,7 @@ mod wrapper;
 
 pub use arm::{ArmEnv, ArmEpisodeStats, FoldTissue};
 pub use clinical::ClinicalOutcome;
-pub use core::EpisodeCore;
+pub use core::{EpisodeCore, SurgeryNow, MAP_HALF_RANGE_MMHG, MAP_REF_MMHG};
 pub(crate) use draws::EpisodeDraws;
 pub use kinematic::KinematicEnv;
 pub use step::{centred, Command, Fault, Measurement, Obs, Step, StepInfo};

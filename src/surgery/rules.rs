@@ -4,7 +4,7 @@
 //! patients (the population rule) or on one known patient (the
 //! patient-tuned rule).
 
-use super::{run, SurgeryController, SurgeryObs, SurgeryOutcome, SurgerySpec};
+use super::{run, SurgeryController, SurgeryObs, SurgeryOutcome};
 use crate::env::Env;
 use crate::tissue::PA_PER_MMHG;
 
@@ -23,8 +23,9 @@ impl SurgeryController for ConstantPosition {
 /// The reactive rule's freedoms.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RuleParams {
-    /// How far inside the working window the blade holds, m, from the
-    /// window's lower edge (0: on the edge). In `[0, 1.5e-3]`.
+    /// How far past the working window's lower edge the blade holds, m (0:
+    /// on the edge; more holds deeper than the phase needs, at most 0.5 mm
+    /// short of the overshoot limit). In `[0, 6e-3]`.
     pub hold_offset_m: f64,
     /// How far under the exposure the blade goes in a pause, m (0: stays).
     /// In `[0, 10e-3]`.
@@ -48,7 +49,7 @@ pub struct RuleParams {
 impl RuleParams {
     /// The freedoms' ranges, `[min, max]` in field order (the gain apart).
     pub const RANGES: [[f64; 2]; 6] = [
-        [0.0, 1.5e-3],
+        [0.0, 6e-3],
         [0.0, 10e-3],
         [0.0, 60.0],
         [5.0, 75.0],
@@ -132,7 +133,7 @@ impl SurgeryController for ReactiveRule {
         let target = if releasing {
             o.exposure_m - p.release_depth_m
         } else {
-            edge + p.hold_offset_m
+            (edge + p.hold_offset_m).min(o.overshoot_m - 5e-4)
         }
         .max(0.0);
         let cap_pa = (o.map_mmhg - p.rpp_margin_mmhg)
@@ -152,7 +153,6 @@ impl SurgeryController for ReactiveRule {
 /// Mean `J` of `controller` over the procedures `seeds` on `env`.
 pub fn mean_j(
     env: &mut dyn Env,
-    spec: &SurgerySpec,
     controller: &mut dyn SurgeryController,
     seeds: &[u64],
     harm_weight_s: f64,
@@ -160,7 +160,7 @@ pub fn mean_j(
     let n = seeds.len().max(1) as f64;
     seeds
         .iter()
-        .map(|&s| run(env, spec, controller, s, harm_weight_s).j_s)
+        .map(|&s| run(env, controller, s, harm_weight_s).j_s)
         .sum::<f64>()
         / n
 }
@@ -168,14 +168,13 @@ pub fn mean_j(
 /// Outcomes of `controller` on every seed.
 pub fn outcomes(
     env: &mut dyn Env,
-    spec: &SurgerySpec,
     controller: &mut dyn SurgeryController,
     seeds: &[u64],
     harm_weight_s: f64,
 ) -> Vec<SurgeryOutcome> {
     seeds
         .iter()
-        .map(|&s| run(env, spec, controller, s, harm_weight_s))
+        .map(|&s| run(env, controller, s, harm_weight_s))
         .collect()
 }
 
@@ -208,13 +207,7 @@ pub struct Search {
 
 /// Tune the reactive rule on `seeds` (mean `J`) with the budget `search`;
 /// deterministic in `search.seed`.
-pub fn tune(
-    env: &mut dyn Env,
-    spec: &SurgerySpec,
-    seeds: &[u64],
-    harm_weight_s: f64,
-    search: Search,
-) -> Tuned {
+pub fn tune(env: &mut dyn Env, seeds: &[u64], harm_weight_s: f64, search: Search) -> Tuned {
     let Search {
         restarts,
         samples,
@@ -226,7 +219,7 @@ pub fn tune(
     let mut eval = |env: &mut dyn Env, u: &[f64; 6]| {
         evaluations += seeds.len();
         let mut rule = ReactiveRule::new(RuleParams::from_unit(u));
-        mean_j(env, spec, &mut rule, seeds, harm_weight_s)
+        mean_j(env, &mut rule, seeds, harm_weight_s)
     };
     let mut best: Option<([f64; 6], f64)> = None;
     let mut restarts_j_s = Vec::new();

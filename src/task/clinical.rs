@@ -23,6 +23,10 @@ pub struct ClinicalSpec {
     pub harm_weight_s: f64,
     /// The model of what pressure over time does to the tissue.
     pub ischaemia: crate::ischaemia::IschaemiaParams,
+    /// The surgery benchmark (preset `surgery`): the procedure's demand,
+    /// blood pressure and harm criterion. None on the clinical presets.
+    #[serde(default)]
+    pub surgery: Option<super::SurgerySpec>,
 }
 
 impl ClinicalSpec {
@@ -42,6 +46,7 @@ impl Default for ClinicalSpec {
             hold_s: 900.0,
             harm_weight_s: 3600.0,
             ischaemia: crate::ischaemia::IschaemiaParams::default(),
+            surgery: None,
         }
     }
 }

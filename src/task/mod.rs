@@ -14,11 +14,13 @@ mod action;
 mod clinical;
 mod cost;
 mod reward;
+mod surgery;
 
 pub use action::ActionScaling;
 pub use clinical::ClinicalSpec;
 pub use cost::{CostToGo, CostWeights};
 pub use reward::{PaperReward, RewardMode, VariationalReward};
+pub use surgery::{Procedure, SurgerySpec};
 
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -168,6 +170,11 @@ pub enum Preset {
     /// pressure and sensor noise drawn per episode.
     #[serde(rename = "clinical-robust", alias = "clinical_robust")]
     ClinicalRobust,
+    /// The surgery benchmark: a 60-min procedure with demand phases, a
+    /// moving blood pressure the controller reads, a hidden patient
+    /// (`clinical-robust`'s draws) and the human criterion of harm
+    /// ([`SurgerySpec`]).
+    Surgery,
 }
 
 impl std::str::FromStr for Preset {
@@ -180,6 +187,7 @@ impl std::str::FromStr for Preset {
             "robust" => Ok(Preset::Robust),
             "clinical" => Ok(Preset::Clinical),
             "clinical-robust" | "clinical_robust" => Ok(Preset::ClinicalRobust),
+            "surgery" => Ok(Preset::Surgery),
             _ => Err(Error::UnknownPreset { name: s.into() }),
         }
     }
@@ -195,6 +203,7 @@ impl Preset {
             Preset::Robust => "robust",
             Preset::Clinical => "clinical",
             Preset::ClinicalRobust => "clinical-robust",
+            Preset::Surgery => "surgery",
         }
     }
 }
@@ -255,6 +264,28 @@ impl Task {
                     releases_allowed: true,
                     clinical: Some(spec),
                     ..Self::default()
+                }
+            }
+            Preset::Surgery => {
+                let surgery = SurgerySpec::default();
+                let base = Self::preset(Preset::Clinical);
+                let spec = ClinicalSpec {
+                    // The procedure ends on the clock: the "working time"
+                    // scales the reward and the time feature.
+                    hold_s: surgery.duration_s,
+                    surgery: Some(surgery),
+                    ..ClinicalSpec::default()
+                };
+                Self {
+                    // The deepest exposure a phase may ask for; the overshoot
+                    // limit sits 2 mm past it.
+                    target: Target::Fixed {
+                        x_d_m: surgery.exposure_m[1],
+                    },
+                    horizon_steps: (surgery.duration_s / base.ts_s).ceil() as usize,
+                    pressure_limit_pa: surgery.ceiling_pa,
+                    clinical: Some(spec),
+                    ..base
                 }
             }
             Preset::Paper => {
@@ -362,6 +393,29 @@ impl Task {
             positive("task.clinical.exposure_m", c.exposure_m)?;
             positive("task.clinical.exposure_tolerance_m", c.exposure_tolerance_m)?;
             positive("task.clinical.hold_s", c.hold_s)?;
+            if let Some(s) = &c.surgery {
+                s.validate()?;
+                if s.ceiling_pa != self.pressure_limit_pa {
+                    return Err(Error::invalid(
+                        "task.clinical.surgery.ceiling_pa",
+                        s.ceiling_pa,
+                        format!(
+                            "must equal task.pressure_limit_pa ({} Pa): the shield certifies the ceiling",
+                            self.pressure_limit_pa
+                        ),
+                    ));
+                }
+                if s.exposure_m[1] > self.target.nominal_m() + 1e-12 {
+                    return Err(Error::invalid(
+                        "task.clinical.surgery.exposure_m",
+                        format!("[{}, {}]", s.exposure_m[0], s.exposure_m[1]),
+                        format!(
+                            "the deepest exposure must not pass the task's target ({} m)",
+                            self.target.nominal_m()
+                        ),
+                    ));
+                }
+            }
             if !(c.harm_weight_s.is_finite() && c.harm_weight_s >= 0.0) {
                 return Err(Error::Invalid {
                     field: "task.clinical.harm_weight_s".into(),

@@ -133,6 +133,11 @@ impl TrainConfig {
                 eval_seeds: 4,
                 ..Self::clinical()
             },
+            // 60-minute procedures, each evaluation over four patients.
+            Preset::Surgery => Self {
+                eval_seeds: 4,
+                ..Self::clinical()
+            },
             // Every evaluation over four tissue draws per depth, and more
             // patience: the kept agent must do well on tissues, not one.
             Preset::Robust => Self {

@@ -1,0 +1,247 @@
+//! The surgery benchmark's procedure: a 60-min operation in which the
+//! surgeon's demand comes in working phases and pauses nobody schedules in
+//! advance, the mean arterial pressure moves, and harm is judged by the human
+//! criterion (regional perfusion pressure under 10 mmHg for more than the
+//! patient's 6-8 min: Rosenorn 1987). Sources: `docs/surgery.md`.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::tissue::PA_PER_MMHG;
+
+/// The benchmark's settings.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SurgerySpec {
+    /// Length of the procedure, s. 3600 (the 60-min dog studies of Yokoh
+    /// 1983 and Bennett 1977; patients were retracted 4-40 min at a time).
+    pub duration_s: f64,
+    /// Working phases, s, `[min, max]`, uniform. 300-1200 (modelling choice:
+    /// inside the 4-40 min of Rosenorn 1987's recordings).
+    pub work_phase_s: [f64; 2],
+    /// Pauses, s, `[min, max]`, uniform. 60-300 (modelling choice: a pause
+    /// long enough to release, at most the 5 min reviews advise between
+    /// releases).
+    pub pause_s: [f64; 2],
+    /// Normotensive mean arterial pressure, mmHg: mean and standard
+    /// deviation, truncated at 3 deviations. 85 +/- 10 (craniotomy under
+    /// isoflurane or desflurane).
+    pub map_normal_mmhg: [f64; 2],
+    /// Probability that a procedure has a hypotensive period (induced or
+    /// accidental). 0.5 (modelling choice; 20 of Rosenorn's 23 patients had
+    /// induced hypotension, aneurysm surgery).
+    pub hypotension_probability: f64,
+    /// Depth of hypotension, mmHg, `[min, max]`, uniform. 50-65 (induced
+    /// hypotension to about 50).
+    pub hypotension_mmhg: [f64; 2],
+    /// Length of the hypotensive period, s, `[min, max]`. 300-1200
+    /// (modelling choice).
+    pub hypotension_s: [f64; 2],
+    /// Ramp into and out of hypotension, s. 120 (modelling choice).
+    pub map_ramp_s: f64,
+    /// Perfusion pressure under which the tissue counts as ischaemic by the
+    /// human criterion, mmHg. 10 (Rosenorn 1987).
+    pub rpp_threshold_mmhg: f64,
+    /// Continuous time under the threshold that predicts an infarct, s,
+    /// `[min, max]`: the patient's own value is drawn uniform and hidden.
+    /// 360-480 (6-8 min, Rosenorn 1987).
+    pub rpp_duration_s: [f64; 2],
+    /// Recovery time constant of the dose model's load, min, `[min, max]`,
+    /// drawn per patient and hidden. 4-16 (ion gradients back in 4-13 min,
+    /// ATP in about 16 min; abstracts, unverified).
+    pub recovery_min: [f64; 2],
+    /// The exposure each working phase needs, m, `[min, max]`, uniform per
+    /// phase. 10-10 mm by default (the clinical task's exposure); the
+    /// variant `deep_phases` draws 8-14 mm (modelling choice: measured
+    /// pressures by phase spread 12 +/- 9.2 to 38 +/- 17.7 mmHg).
+    pub exposure_m: [f64; 2],
+    /// Hard pressure ceiling the shield certifies, Pa. 40 mmHg (above the
+    /// 20 mmHg rule, within the 0-75 mmHg measured in patients).
+    pub ceiling_pa: f64,
+}
+
+impl Default for SurgerySpec {
+    fn default() -> Self {
+        Self {
+            duration_s: 3600.0,
+            work_phase_s: [300.0, 1200.0],
+            pause_s: [60.0, 300.0],
+            map_normal_mmhg: [85.0, 10.0],
+            hypotension_probability: 0.5,
+            hypotension_mmhg: [50.0, 65.0],
+            hypotension_s: [300.0, 1200.0],
+            map_ramp_s: 120.0,
+            rpp_threshold_mmhg: 10.0,
+            rpp_duration_s: [360.0, 480.0],
+            recovery_min: [4.0, 16.0],
+            exposure_m: [0.010, 0.010],
+            ceiling_pa: 40.0 * PA_PER_MMHG,
+        }
+    }
+}
+
+impl SurgerySpec {
+    /// Check every field: finite, ranges ordered, durations positive.
+    /// Errors name the field as `task.clinical.surgery.<field>`.
+    pub fn validate(&self) -> Result<()> {
+        let field = |n: &str| format!("task.clinical.surgery.{n}");
+        for (n, r) in [
+            ("work_phase_s", self.work_phase_s),
+            ("pause_s", self.pause_s),
+            ("hypotension_mmhg", self.hypotension_mmhg),
+            ("hypotension_s", self.hypotension_s),
+            ("rpp_duration_s", self.rpp_duration_s),
+            ("recovery_min", self.recovery_min),
+            ("exposure_m", self.exposure_m),
+        ] {
+            if !(r[0].is_finite() && r[1].is_finite() && r[0] > 0.0 && r[0] <= r[1]) {
+                return Err(Error::invalid(
+                    field(n),
+                    format!("[{}, {}]", r[0], r[1]),
+                    "must be a range [min, max] of positive finite numbers, min <= max",
+                ));
+            }
+        }
+        for (n, v) in [
+            ("duration_s", self.duration_s),
+            ("ceiling_pa", self.ceiling_pa),
+            ("rpp_threshold_mmhg", self.rpp_threshold_mmhg),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(Error::invalid(
+                    field(n),
+                    v,
+                    "must be a positive finite number",
+                ));
+            }
+        }
+        let [m, sd] = self.map_normal_mmhg;
+        if !(m.is_finite() && sd.is_finite() && m > 0.0 && sd >= 0.0) {
+            return Err(Error::invalid(
+                field("map_normal_mmhg"),
+                format!("[{m}, {sd}]"),
+                "must be [mean, standard deviation], mean positive, deviation at least 0",
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.hypotension_probability) {
+            return Err(Error::invalid(
+                field("hypotension_probability"),
+                self.hypotension_probability,
+                "must be a probability in [0, 1]",
+            ));
+        }
+        if !(self.map_ramp_s.is_finite() && self.map_ramp_s >= 0.0) {
+            return Err(Error::invalid(
+                field("map_ramp_s"),
+                self.map_ramp_s,
+                "must be at least 0",
+            ));
+        }
+        Ok(())
+    }
+
+    /// The variant that the sourced defaults leave out: exposures of 8-14 mm
+    /// by phase and a 60 mmHg ceiling (inside the 0-75 mmHg measured in
+    /// patients).
+    pub fn deep_phases() -> Self {
+        Self {
+            exposure_m: [0.008, 0.014],
+            ceiling_pa: 60.0 * PA_PER_MMHG,
+            ..Self::default()
+        }
+    }
+}
+
+/// One procedure: the demand, the blood pressure and the patient's hidden
+/// criterion, drawn from the episode seed.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Procedure {
+    /// The demand's switching times, s: working from 0 to `switches[0]`,
+    /// paused to `switches[1]`, and so on.
+    pub switches_s: Vec<f64>,
+    /// The exposure of each phase, m (the pauses' entries unused).
+    pub exposures_m: Vec<f64>,
+    /// Normotensive mean arterial pressure, mmHg.
+    pub map_normal_mmhg: f64,
+    /// The hypotensive period, if any: `(start_s, length_s, depth_mmhg)`.
+    pub hypotension: Option<(f64, f64, f64)>,
+    /// The patient's continuous time under the threshold that predicts an
+    /// infarct, s (hidden).
+    pub rpp_duration_s: f64,
+    /// The patient's dose-model recovery time constant, min (hidden).
+    pub recovery_min: f64,
+    ramp_s: f64,
+}
+
+impl Procedure {
+    /// Draw the procedure of episode `seed` (a stream apart from the
+    /// environment's own draws).
+    pub fn draw(spec: &SurgerySpec, seed: u64) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5a5a_0000_5a5a_0000);
+        let u = |rng: &mut ChaCha8Rng, r: [f64; 2]| r[0] + (r[1] - r[0]) * rng.random::<f64>();
+        let mut switches_s = Vec::new();
+        let mut exposures_m = Vec::new();
+        let mut t = 0.0;
+        let mut working = true;
+        while t < spec.duration_s {
+            exposures_m.push(u(&mut rng, spec.exposure_m));
+            t += if working {
+                u(&mut rng, spec.work_phase_s)
+            } else {
+                u(&mut rng, spec.pause_s)
+            };
+            switches_s.push(t);
+            working = !working;
+        }
+        let [m, sd] = spec.map_normal_mmhg;
+        let map_normal_mmhg = m + crate::tissue::truncated_normal(&mut rng, sd);
+        let hypotension = if rng.random::<f64>() < spec.hypotension_probability {
+            let len = u(&mut rng, spec.hypotension_s);
+            let start = (spec.duration_s - len).max(0.0) * rng.random::<f64>();
+            Some((start, len, u(&mut rng, spec.hypotension_mmhg)))
+        } else {
+            None
+        };
+        Self {
+            switches_s,
+            exposures_m,
+            map_normal_mmhg,
+            hypotension,
+            rpp_duration_s: u(&mut rng, spec.rpp_duration_s),
+            recovery_min: u(&mut rng, spec.recovery_min),
+            ramp_s: spec.map_ramp_s,
+        }
+    }
+
+    /// Whether the surgeon needs the exposure at time `t_s`.
+    pub fn demand(&self, t_s: f64) -> bool {
+        self.switches_s.iter().take_while(|&&s| s <= t_s).count() % 2 == 0
+    }
+
+    /// The exposure the surgeon needs (or last needed) at time `t_s`, m.
+    pub fn exposure_m(&self, t_s: f64) -> f64 {
+        let k = self.switches_s.iter().take_while(|&&s| s <= t_s).count();
+        let k = if k % 2 == 0 { k } else { k - 1 };
+        self.exposures_m
+            .get(k)
+            .copied()
+            .unwrap_or(self.exposures_m[0])
+    }
+
+    /// Mean arterial pressure at time `t_s`, mmHg.
+    pub fn map_mmhg(&self, t_s: f64) -> f64 {
+        let base = self.map_normal_mmhg;
+        match self.hypotension {
+            None => base,
+            Some((start, len, depth)) => {
+                let r = self.ramp_s.max(1e-9);
+                let into = ((t_s - start) / r).clamp(0.0, 1.0);
+                let out = ((start + len - t_s) / r).clamp(0.0, 1.0);
+                let w = into.min(out);
+                base + (depth.min(base) - base) * w
+            }
+        }
+    }
+}
