@@ -38,7 +38,7 @@ fn summary(name: &str, o: &[SurgeryOutcome], reference: Option<&[f64]>) {
 }
 
 fn header() {
-    println!("| controller | patients | J p05 (s) | J p50 (s) | J p95 (s) | median J / patient-tuned | infarct (criterion) | infarct P (dose model) | injury (dose P > 0.5) | lost (s) | releases | breaches | NaN |");
+    println!("| controller | patients | J p05 (s) | J p50 (s) | J p95 (s) | median J / oracle | infarct (criterion) | infarct P (dose model) | injury (dose P > 0.5) | lost (s) | releases | breaches | NaN |");
     println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
 }
 
@@ -145,6 +145,34 @@ fn main() -> anyhow::Result<()> {
             )
         });
         let tuned_j: Vec<f64> = tuned.iter().map(|t| t.0.j_s).collect();
+        // The oracle on the sample: the best open-loop schedule of hold
+        // positions (2-min blocks), three restarts, the first from the best
+        // constant action.
+        let hold = best_c.0;
+        let oracles: Vec<neuroretract::surgery::OracleResult> = par_map(&spec, &sample, |e, s| {
+            let warm = vec![hold; 30];
+            neuroretract::surgery::oracle(
+                e,
+                s,
+                harm_weight_s,
+                120.0,
+                Some(&warm),
+                3,
+                if quick { 10 } else { 25 },
+                24,
+            )
+        });
+        let oracle_j: Vec<f64> = oracles.iter().map(|o| o.j_s).collect();
+        let oracle_agree = oracles
+            .iter()
+            .filter(|o| {
+                let (lo, hi) = o
+                    .restarts_j_s
+                    .iter()
+                    .fold((f64::INFINITY, 0.0_f64), |(a, b), &x| (a.min(x), b.max(x)));
+                hi - lo <= 0.05 * lo.max(60.0)
+            })
+            .count();
         let agree = tuned
             .iter()
             .filter(|t| {
@@ -188,24 +216,46 @@ fn main() -> anyhow::Result<()> {
         );
         header();
         let n = sample.len();
-        summary("best constant action", &constant[..n], Some(&tuned_j));
-        summary("20 mmHg rule", &rule20[..n], Some(&tuned_j));
-        summary("population rule", &population[..n], Some(&tuned_j));
+        summary("best constant action", &constant[..n], Some(&oracle_j));
+        summary("20 mmHg rule", &rule20[..n], Some(&oracle_j));
+        summary("population rule", &population[..n], Some(&oracle_j));
         let tuned_o: Vec<SurgeryOutcome> = tuned.iter().map(|t| t.0).collect();
-        summary("patient-tuned rule", &tuned_o, Some(&tuned_j));
+        summary("patient-tuned rule", &tuned_o, Some(&oracle_j));
+        let oracle_o: Vec<SurgeryOutcome> = par_map(&spec, &sample, |e, s| {
+            let k = sample.iter().position(|&x| x == s).expect("a sample seed");
+            let mut sch = oracles[k].schedule.clone();
+            neuroretract::surgery::run(e, &mut sch, s, harm_weight_s)
+        });
+        summary("oracle", &oracle_o, Some(&oracle_j));
+        let beaten = (0..n)
+            .filter(|&k| {
+                [
+                    constant[k].j_s,
+                    rule20[k].j_s,
+                    population[k].j_s,
+                    tuned_j[k],
+                ]
+                .iter()
+                .any(|&j| j < oracle_j[k] * (1.0 - 0.005))
+            })
+            .count();
+        println!(
+            "\nOracle: restarts agree within 5% on {oracle_agree}/{n} patients; a yardstick beats it by more than 0.5% on {beaten}/{n}."
+        );
         let pj: Vec<f64> = population[..n].iter().map(|o| o.j_s).collect();
         let cj: Vec<f64> = constant[..n].iter().map(|o| o.j_s).collect();
-        let (mp, mt, mc) = (
+        let (mp, mt, mc, mo) = (
             percentile(&pj, 0.5),
             percentile(&tuned_j, 0.5),
             percentile(&cj, 0.5),
+            percentile(&oracle_j, 0.5),
         );
         println!(
             "\nItem 7: patient-tuned median J {mt:.0} s vs population {mp:.0} s: {:.1}% below (goal >= 10%); \
-             best constant {mc:.0} s: {:.1}% above the patient-tuned rule (goal >= 15% above the oracle, \
-             which is at most the patient-tuned rule). Restarts agree within 5% on {agree}/{n} patients.",
+             best constant {mc:.0} s: {:.1}% above the oracle's {mo:.0} s (goal >= 15%). \
+             The patient-tuned rule's restarts agree within 5% on {agree}/{n} patients.",
             100.0 * (1.0 - mt / mp),
-            100.0 * (mc / mt - 1.0)
+            100.0 * (mc / mo - 1.0)
         );
     }
     eprintln!("wall time {:.0} s", start.elapsed().as_secs_f64());

@@ -120,3 +120,33 @@ fn the_tuner_is_deterministic_and_never_worse_than_its_start() {
     );
     assert!(a.j_s.is_finite() && twenty.is_finite());
 }
+
+#[test]
+fn no_yardstick_beats_the_oracle_by_more_than_half_a_percent() {
+    // A small budget (5-min blocks): the oracle must still be at least as
+    // good as every rule on these patients, within 0.5%.
+    let spec = SurgerySpec::default();
+    let mut env = kinematic_env(&spec).unwrap();
+    for seed in [1_000_000u64, 1_000_001] {
+        let warm = vec![0.01035; 12];
+        let o = neuroretract::surgery::oracle(&mut env, seed, 3600.0, 300.0, Some(&warm), 2, 6, 12);
+        assert!(o.restarts_j_s.iter().all(|&j| j >= o.j_s));
+        let mut replay = o.schedule.clone();
+        let again = run(&mut env, &mut replay, seed, 3600.0);
+        assert_eq!(again.j_s, o.j_s, "the oracle's schedule replays to its J");
+        assert_eq!(again.breaches, 0);
+        let yardsticks: [&mut dyn neuroretract::surgery::SurgeryController; 3] = [
+            &mut ConstantPosition(0.01035),
+            &mut ReactiveRule::new(RuleParams::rule_20_mmhg()),
+            &mut ReactiveRule::new(RuleParams::from_unit(&[0.2, 0.0, 0.4, 0.9, 0.0, 0.0])),
+        ];
+        for y in yardsticks {
+            let j = run(&mut env, y, seed, 3600.0).j_s;
+            assert!(
+                j >= o.j_s * (1.0 - 0.005),
+                "seed {seed}: a yardstick {j} s beats the oracle {} s",
+                o.j_s
+            );
+        }
+    }
+}

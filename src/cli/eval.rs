@@ -425,6 +425,9 @@ pub fn episode_json(e: &Evaluated, env: &dyn Env) -> serde_json::Value {
         map.insert("lost_time_s".into(), json!(c.lost_time_s));
         map.insert("work_s".into(), json!(c.work_s));
         map.insert("releases".into(), json!(c.releases));
+        map.insert("demand_s".into(), json!(c.demand_s));
+        map.insert("longest_low_rpp_s".into(), json!(c.longest_low_rpp_s));
+        map.insert("infarct_criterion".into(), json!(c.infarct_criterion));
     }
     if let (Some(st), Some(map)) = (e.arm, report.as_object_mut()) {
         map.insert("track_rms_mm_s".into(), json!(st.track_rms_mm_s));
@@ -540,6 +543,17 @@ pub fn aggregate_json(results: &[Evaluated], pressure_limit_pa: f64) -> serde_js
         map.insert(
             "lost_time_s_mean".into(),
             json!(clinical.iter().map(|c| c.lost_time_s).sum::<f64>() / m),
+        );
+        map.insert(
+            "infarct_criterion_rate".into(),
+            json!(clinical.iter().map(|c| c.infarct_criterion).sum::<f64>() / m),
+        );
+        map.insert(
+            "longest_low_rpp_s_max".into(),
+            json!(clinical
+                .iter()
+                .map(|c| c.longest_low_rpp_s)
+                .fold(0.0, f64::max)),
         );
         map.insert(
             "releases_mean".into(),

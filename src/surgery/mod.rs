@@ -191,3 +191,126 @@ pub fn percentile(v: &[f64], q: f64) -> f64 {
     let i = ((s.len() - 1) as f64 * q).round() as usize;
     s[i]
 }
+
+/// Follows a schedule of hold positions, one per block of `block_s`
+/// seconds, m (the oracle's open-loop plan; past the last block, the last).
+#[derive(Clone, Debug)]
+pub struct Schedule {
+    /// Hold position of each block, m.
+    pub targets_m: Vec<f64>,
+    /// Length of a block, s.
+    pub block_s: f64,
+}
+
+impl SurgeryController for Schedule {
+    fn act(&mut self, o: &SurgeryObs) -> f64 {
+        let k = ((o.t_s / self.block_s) as usize).min(self.targets_m.len().saturating_sub(1));
+        let target = self.targets_m.get(k).copied().unwrap_or(0.0);
+        ((target - o.x_m) / o.ts_s).clamp(-o.v_max_m_s, o.v_max_m_s)
+    }
+}
+
+/// The oracle's search record on one patient.
+#[derive(Clone, Debug)]
+pub struct OracleResult {
+    /// The best schedule found.
+    pub schedule: Schedule,
+    /// Its `J`, s.
+    pub j_s: f64,
+    /// The best `J` of each restart, s (the convergence evidence: restarts
+    /// from different starts that agree).
+    pub restarts_j_s: Vec<f64>,
+    /// Procedures simulated.
+    pub evaluations: usize,
+}
+
+/// The oracle on patient `seed`: with the patient, the demand and the blood
+/// pressure known (the episode is deterministic in its seed), the best
+/// open-loop schedule of hold positions (blocks of `block_s`) by the
+/// cross-entropy method: `restarts` searches of `iterations` generations of
+/// `population` schedules, the best `elites` refitting a Gaussian per block.
+/// Restart 0 starts from `warm` (e.g. a yardstick's held positions), the
+/// others from a uniform draw over `[0, overshoot - 0.5 mm]`; every search
+/// keeps its best schedule (elitism).
+#[allow(clippy::too_many_arguments)]
+pub fn oracle(
+    env: &mut dyn Env,
+    seed: u64,
+    harm_weight_s: f64,
+    block_s: f64,
+    warm: Option<&[f64]>,
+    restarts: usize,
+    iterations: usize,
+    population: usize,
+) -> OracleResult {
+    use rand::{Rng, SeedableRng};
+    let task = env.task().clone();
+    let duration_s = task
+        .clinical
+        .and_then(|c| c.surgery)
+        .map_or(task.horizon_steps as f64 * task.ts_s, |s| s.duration_s);
+    let blocks = (duration_s / block_s).ceil() as usize;
+    let top = task.target.nominal_m() + task.overshoot_tolerance_m - 5e-4;
+    let elites = (population / 5).max(2);
+    let mut evaluations = 0;
+    let mut eval = |env: &mut dyn Env, targets: &[f64]| {
+        evaluations += 1;
+        let mut s = Schedule {
+            targets_m: targets.to_vec(),
+            block_s,
+        };
+        run(env, &mut s, seed, harm_weight_s).j_s
+    };
+    let mut best: Option<(Vec<f64>, f64)> = None;
+    let mut restarts_j_s = Vec::new();
+    for r in 0..restarts.max(1) {
+        let mut rng =
+            rand_chacha::ChaCha8Rng::seed_from_u64(seed.wrapping_mul(31).wrapping_add(r as u64));
+        let mut mean: Vec<f64> = match (r, warm) {
+            (0, Some(w)) => (0..blocks)
+                .map(|k| w.get(k).copied().unwrap_or(0.0).clamp(0.0, top))
+                .collect(),
+            _ => (0..blocks).map(|_| top * rng.random::<f64>()).collect(),
+        };
+        let mut sd = vec![0.25 * top; blocks];
+        let mut local = (mean.clone(), eval(env, &mean));
+        for _ in 0..iterations {
+            let mut gen: Vec<(Vec<f64>, f64)> = (0..population)
+                .map(|_| {
+                    let c: Vec<f64> = mean
+                        .iter()
+                        .zip(&sd)
+                        .map(|(m, s)| {
+                            (m + s * crate::tissue::truncated_normal(&mut rng, 1.0)).clamp(0.0, top)
+                        })
+                        .collect();
+                    let j = eval(env, &c);
+                    (c, j)
+                })
+                .collect();
+            gen.push(local.clone());
+            gen.sort_by(|a, b| a.1.total_cmp(&b.1));
+            if gen[0].1 < local.1 {
+                local = gen[0].clone();
+            }
+            let e = &gen[..elites];
+            for k in 0..blocks {
+                let m = e.iter().map(|c| c.0[k]).sum::<f64>() / elites as f64;
+                let v = e.iter().map(|c| (c.0[k] - m).powi(2)).sum::<f64>() / elites as f64;
+                mean[k] = m;
+                sd[k] = (0.7 * v.sqrt() + 0.3 * sd[k]).max(1e-5);
+            }
+        }
+        restarts_j_s.push(local.1);
+        if best.as_ref().is_none_or(|b| local.1 < b.1) {
+            best = Some(local);
+        }
+    }
+    let (targets_m, j_s) = best.expect("at least one restart");
+    OracleResult {
+        schedule: Schedule { targets_m, block_s },
+        j_s,
+        restarts_j_s,
+        evaluations,
+    }
+}
