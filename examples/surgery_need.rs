@@ -10,7 +10,7 @@
 use std::time::Instant;
 
 use neuroretract::env::Env;
-use neuroretract::surgery::rules::{tune, ConstantPosition, ReactiveRule, RuleParams, Search};
+use neuroretract::surgery::rules::{tune, ConstantPosition, Mpc, ReactiveRule, RuleParams, Search};
 use neuroretract::surgery::{kinematic_env, percentile, SurgeryOutcome, SurgerySpec};
 
 fn summary(name: &str, o: &[SurgeryOutcome], reference: Option<&[f64]>) {
@@ -190,6 +190,46 @@ fn main() -> anyhow::Result<()> {
                 neuroretract::surgery::run(e, ctl.as_mut(), s, harm_weight_s)
             })
         };
+        // The MPC estimator: its two freedoms (hold offset, perfusion
+        // margin) on a grid over the training patients.
+        let nominal = env.core().nominal_tissue().clone();
+        let mut best_m = ((0.0, 10.0), f64::INFINITY);
+        for off in [0.0, 1e-3, 2e-3, 3e-3, 4e-3, 5e-3, 6e-3] {
+            for margin in [10.0, 15.0, 20.0, 30.0] {
+                let nominal = nominal.clone();
+                let o = par_map(&spec, &train, move |e, s| {
+                    let mut c = Mpc::new(nominal.clone(), off, margin);
+                    neuroretract::surgery::run(e, &mut c, s, harm_weight_s).j_s
+                });
+                let j = o.iter().sum::<f64>() / o.len() as f64;
+                if j < best_m.1 {
+                    best_m = ((off, margin), j);
+                }
+            }
+        }
+        let ((m_off, m_margin), _) = best_m;
+        let mpc_runs: Vec<(SurgeryOutcome, f64)> = {
+            let nominal = nominal.clone();
+            par_map(&spec, &test, move |e, s| {
+                let mut c = Mpc::new(nominal.clone(), m_off, m_margin);
+                let o = neuroretract::surgery::run(e, &mut c, s, harm_weight_s);
+                let model = nominal.pressure_pa(nominal.elastic_force_n(o.final_x_m.max(0.0)));
+                let truth = if model > 1.0 {
+                    o.final_pressure_pa / model
+                } else {
+                    f64::NAN
+                };
+                (o, (c.estimate - truth).abs() / truth)
+            })
+        };
+        let mpc: Vec<SurgeryOutcome> = mpc_runs.iter().map(|r| r.0).collect();
+        let est_err: Vec<f64> = mpc_runs.iter().map(|r| r.1).collect();
+        eprintln!(
+            "MPC: hold offset {:.1} mm, margin {m_margin} mmHg; stiffness-scale error at the end: median {:.1}%, p95 {:.1}%",
+            m_off * 1e3,
+            100.0 * percentile(&est_err, 0.5),
+            100.0 * percentile(&est_err, 0.95)
+        );
         let constant = run_all(&|| Box::new(ConstantPosition(best_c.0)), &test);
         let rule20 = run_all(
             &|| Box::new(ReactiveRule::new(RuleParams::rule_20_mmhg())),
@@ -210,6 +250,19 @@ fn main() -> anyhow::Result<()> {
         );
         summary("20 mmHg rule", &rule20, None);
         summary("population rule", &population, None);
+        summary(
+            &format!(
+                "MPC estimator (offset {:.1} mm, margin {m_margin} mmHg)",
+                m_off * 1e3
+            ),
+            &mpc,
+            None,
+        );
+        println!(
+            "\nMPC estimation error of the stiffness scale at the end (relaxation included): median {:.1}%, p95 {:.1}%",
+            100.0 * percentile(&est_err, 0.5),
+            100.0 * percentile(&est_err, 0.95)
+        );
         println!(
             "\nThe sample of {} patients (the first held-out seeds):\n",
             sample.len()
@@ -221,6 +274,7 @@ fn main() -> anyhow::Result<()> {
         summary("population rule", &population[..n], Some(&oracle_j));
         let tuned_o: Vec<SurgeryOutcome> = tuned.iter().map(|t| t.0).collect();
         summary("patient-tuned rule", &tuned_o, Some(&oracle_j));
+        summary("MPC estimator", &mpc[..n], Some(&oracle_j));
         let oracle_o: Vec<SurgeryOutcome> = par_map(&spec, &sample, |e, s| {
             let k = sample.iter().position(|&x| x == s).expect("a sample seed");
             let mut sch = oracles[k].schedule.clone();
@@ -234,6 +288,7 @@ fn main() -> anyhow::Result<()> {
                     rule20[k].j_s,
                     population[k].j_s,
                     tuned_j[k],
+                    mpc[k].j_s,
                 ]
                 .iter()
                 .any(|&j| j < oracle_j[k] * (1.0 - 0.005))

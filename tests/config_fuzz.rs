@@ -138,6 +138,7 @@ fn a_thousand_mutated_configs_never_panic_or_hang() {
         Preset::Robust,
         Preset::Clinical,
         Preset::ClinicalRobust,
+        Preset::Surgery,
     ];
     let (mut cases, mut rejected, mut ran) = (0, 0, 0);
     let mut failures = Vec::new();

@@ -150,3 +150,48 @@ fn no_yardstick_beats_the_oracle_by_more_than_half_a_percent() {
         }
     }
 }
+
+#[test]
+fn bad_surgery_settings_name_the_field_and_value() {
+    use neuroretract::config::Config;
+    use neuroretract::task::Preset;
+    for (text, field, value) in [
+        (
+            "[task.clinical.surgery]\npause_s = [300.0, 60.0]\n",
+            "task.clinical.surgery.pause_s",
+            "[300, 60]",
+        ),
+        (
+            "[task.clinical.surgery]\nhypotension_probability = 1.5\n",
+            "task.clinical.surgery.hypotension_probability",
+            "1.5",
+        ),
+        (
+            "[task.clinical.surgery]\nceiling_pa = 4000.0\n",
+            "task.clinical.surgery.ceiling_pa",
+            "4000",
+        ),
+        (
+            "[task.clinical.surgery]\nexposure_m = [0.008, 0.014]\n",
+            "task.clinical.surgery.exposure_m",
+            "[0.008, 0.014]",
+        ),
+    ] {
+        let e = Config::parse(text, "surgery.toml", Preset::Surgery)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(field) && e.contains(value), "{text}: {e}");
+    }
+    // The preset itself, and a patched one, are valid.
+    Config::parse("", "surgery.toml", Preset::Surgery).unwrap();
+    let c = Config::parse(
+        "[task.clinical.surgery]\npause_s = [30.0, 60.0]\n",
+        "surgery.toml",
+        Preset::Surgery,
+    )
+    .unwrap();
+    assert_eq!(
+        c.task.clinical.unwrap().surgery.unwrap().pause_s,
+        [30.0, 60.0]
+    );
+}

@@ -15,6 +15,7 @@ fn every_preset_trains_with_valid_settings() {
         Preset::Robust,
         Preset::Clinical,
         Preset::ClinicalRobust,
+        Preset::Surgery,
     ] {
         TrainConfig::preset(p).validate().unwrap();
     }

@@ -113,6 +113,10 @@ pub struct SurgeryOutcome {
     pub breaches: u32,
     /// A non-finite reading or cost occurred.
     pub nan: bool,
+    /// True displacement at the end, m.
+    pub final_x_m: f64,
+    /// True pressure at the end, Pa.
+    pub final_pressure_pa: f64,
 }
 
 /// Run one procedure of episode `seed` on `env` (a `surgery` task) with
@@ -157,6 +161,8 @@ pub fn run(
         sensed_p = i.sensed_force_n / area;
         out.peak_pressure_pa = out.peak_pressure_pa.max(i.peak_pressure_pa);
         out.breaches += i.limit_breaches;
+        out.final_x_m = i.x_m;
+        out.final_pressure_pa = i.pressure_pa;
         if !(i.pressure_pa.is_finite() && i.x_m.is_finite() && step.reward.is_finite()) {
             out.nan = true;
         }

@@ -267,3 +267,88 @@ pub fn tune(env: &mut dyn Env, seeds: &[u64], harm_weight_s: f64, search: Search
         evaluations,
     }
 }
+
+/// A model-predictive controller with an online estimate of the patient:
+/// what a controls engineer would build. It reads the patient from the
+/// force the tissue returns: the ratio of the sensed pressure to the nominal
+/// tissue's elastic pressure at the sensed displacement, by recursive least
+/// squares with forgetting (the effective stiffness scale, relaxation
+/// included). It plans one step ahead with the model family: the deepest
+/// position in the demanded window whose predicted pressure keeps the
+/// perfusion margin at the current blood pressure and stays under the cap;
+/// in pauses it holds (releases cost nothing and gain nothing unless the
+/// perfusion margin binds).
+#[derive(Clone, Debug)]
+pub struct Mpc {
+    nominal: crate::tissue::Tissue,
+    /// How far past the window's edge it aims, m.
+    pub hold_offset_m: f64,
+    /// The perfusion pressure it keeps, mmHg.
+    pub rpp_margin_mmhg: f64,
+    /// Forgetting factor of the least squares, per step, in (0, 1].
+    pub forgetting: f64,
+    num: f64,
+    den: f64,
+    /// The estimated stiffness scale (1: the nominal tissue).
+    pub estimate: f64,
+}
+
+impl Mpc {
+    /// The controller for a task whose nominal tissue is `nominal`.
+    pub fn new(nominal: crate::tissue::Tissue, hold_offset_m: f64, rpp_margin_mmhg: f64) -> Self {
+        Self {
+            nominal,
+            hold_offset_m,
+            rpp_margin_mmhg,
+            forgetting: 0.98,
+            num: 0.0,
+            den: 0.0,
+            estimate: 1.0,
+        }
+    }
+
+    fn model_pa(&self, x_m: f64) -> f64 {
+        self.nominal
+            .pressure_pa(self.nominal.elastic_force_n(x_m.max(0.0)))
+    }
+}
+
+impl SurgeryController for Mpc {
+    fn reset(&mut self) {
+        self.num = 0.0;
+        self.den = 0.0;
+        self.estimate = 1.0;
+    }
+
+    fn act(&mut self, o: &SurgeryObs) -> f64 {
+        // Estimate: p = theta * model(x), weighted by the model's pressure
+        // (informative only with the blade pressing).
+        let m = self.model_pa(o.x_m);
+        self.num = self.forgetting * self.num + m * o.pressure_pa;
+        self.den = self.forgetting * self.den + m * m;
+        if self.den > 1.0 {
+            self.estimate = (self.num / self.den).clamp(0.05, 5.0);
+        }
+        let edge = o.exposure_m - o.tolerance_m;
+        let cap_pa = ((o.map_mmhg - self.rpp_margin_mmhg) * PA_PER_MMHG).max(0.0);
+        let want = (edge + self.hold_offset_m).min(o.overshoot_m - 5e-4);
+        // The deepest position up to `want` whose predicted pressure stays
+        // under the cap (bisection on the monotone model).
+        let predicted = |x: f64| self.estimate * self.model_pa(x);
+        let target = if predicted(want) <= cap_pa {
+            want
+        } else {
+            let (mut lo, mut hi) = (0.0, want);
+            for _ in 0..40 {
+                let mid = 0.5 * (lo + hi);
+                if predicted(mid) <= cap_pa {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            lo
+        };
+        ((target - o.x_m) / o.ts_s).clamp(-o.v_max_m_s, o.v_max_m_s)
+    }
+}

@@ -395,6 +395,29 @@ impl Task {
             positive("task.clinical.hold_s", c.hold_s)?;
             if let Some(s) = &c.surgery {
                 s.validate()?;
+                let horizon_s = self.horizon_steps as f64 * self.ts_s;
+                if s.duration_s > horizon_s + 1e-9 {
+                    return Err(Error::invalid(
+                        "task.clinical.surgery.duration_s",
+                        s.duration_s,
+                        format!(
+                            "the procedure must fit the task's horizon ({} steps of {} s = {horizon_s} s)",
+                            self.horizon_steps, self.ts_s
+                        ),
+                    ));
+                }
+                for (name, r) in [("work_phase_s", s.work_phase_s), ("pause_s", s.pause_s)] {
+                    if r[0] < self.ts_s {
+                        return Err(Error::invalid(
+                            format!("task.clinical.surgery.{name}"),
+                            format!("[{}, {}]", r[0], r[1]),
+                            format!(
+                                "a phase must last at least one control period ({} s)",
+                                self.ts_s
+                            ),
+                        ));
+                    }
+                }
                 if s.ceiling_pa != self.pressure_limit_pa {
                     return Err(Error::invalid(
                         "task.clinical.surgery.ceiling_pa",
