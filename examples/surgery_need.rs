@@ -5,7 +5,7 @@
 //! tuned on each known patient (the patient-tuned rule, on a sample), at
 //! three harm weights.
 //!
-//! `cargo run --release --example surgery_need [-- --quick] [--deep]`
+//! `cargo run --release --example surgery_need [-- --quick] [--deep] [--headline]`
 
 use std::time::Instant;
 
@@ -86,7 +86,22 @@ fn main() -> anyhow::Result<()> {
     let sample: Vec<u64> = test[..n_tuned as usize].to_vec();
     let mut env = kinematic_env(&spec)?;
     let exposure_m = spec.exposure_m[1];
-    for harm_weight_s in [600.0, 3600.0, 21600.0] {
+    let mut lines: Vec<neuroretract::plot::TradeOffLine> = Vec::new();
+    let mut add = |name: &str, w_min: f64, o: &[SurgeryOutcome]| {
+        let mean = o.iter().map(|o| o.j_s).sum::<f64>() / o.len().max(1) as f64;
+        match lines.iter_mut().find(|l| l.0 == name) {
+            Some(l) => l.1.push((w_min, mean)),
+            None => lines.push((name.to_string(), vec![(w_min, mean)])),
+        }
+    };
+    // `--headline`: the headline weight only (the per-patient searches are
+    // the slow part: about 8 min per weight on two cores).
+    let weights: &[f64] = if std::env::args().any(|a| a == "--headline") {
+        &[3600.0]
+    } else {
+        &[600.0, 3600.0, 21600.0]
+    };
+    for &harm_weight_s in weights {
         println!(
             "\n## harm weight {:.0} min per infarct{}\n",
             harm_weight_s / 60.0,
@@ -146,20 +161,18 @@ fn main() -> anyhow::Result<()> {
         });
         let tuned_j: Vec<f64> = tuned.iter().map(|t| t.0.j_s).collect();
         // The oracle on the sample: the best open-loop schedule of hold
-        // positions (2-min blocks), three restarts, the first from the best
+        // positions (one per phase), three restarts, the first from the best
         // constant action.
         let hold = best_c.0;
         let oracles: Vec<neuroretract::surgery::OracleResult> = par_map(&spec, &sample, |e, s| {
-            let warm = vec![hold; 30];
             neuroretract::surgery::oracle(
                 e,
                 s,
                 harm_weight_s,
-                120.0,
-                Some(&warm),
+                Some(hold),
                 3,
-                if quick { 10 } else { 25 },
-                24,
+                if quick { 10 } else { 30 },
+                if quick { 10 } else { 30 },
             )
         });
         let oracle_j: Vec<f64> = oracles.iter().map(|o| o.j_s).collect();
@@ -263,6 +276,11 @@ fn main() -> anyhow::Result<()> {
             100.0 * percentile(&est_err, 0.5),
             100.0 * percentile(&est_err, 0.95)
         );
+        let w_min = harm_weight_s / 60.0;
+        add("best constant action", w_min, &constant);
+        add("20 mmHg rule", w_min, &rule20);
+        add("population rule", w_min, &population);
+        add("MPC estimator", w_min, &mpc);
         println!(
             "\nThe sample of {} patients (the first held-out seeds):\n",
             sample.len()
@@ -312,6 +330,19 @@ fn main() -> anyhow::Result<()> {
             100.0 * (1.0 - mt / mp),
             100.0 * (mc / mo - 1.0)
         );
+    }
+    let png = if spec.exposure_m[0] == spec.exposure_m[1] {
+        "docs/surgery_tradeoff.png"
+    } else {
+        "docs/surgery_tradeoff_deep.png"
+    };
+    if !quick && weights.len() > 1 {
+        neuroretract::plot::surgery_figure(
+            std::path::Path::new(png),
+            "surgery: mean J against the harm weight (1000 held-out patients)",
+            &lines,
+        )?;
+        eprintln!("wrote {png}");
     }
     eprintln!("wall time {:.0} s", start.elapsed().as_secs_f64());
     Ok(())

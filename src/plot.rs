@@ -481,3 +481,71 @@ pub fn sweep_figure(path: &Path, bars: &[SweepBar]) -> Result<()> {
     root.present().map_err(|e| draw_error(path, e))?;
     Ok(())
 }
+
+/// One controller's line in [`surgery_figure`]: its label and, per harm
+/// weight (min per infarct), its mean `J` (s).
+pub type TradeOffLine = (String, Vec<(f64, f64)>);
+
+/// The surgery benchmark's trade-off: mean `J` of each controller against
+/// the harm weight, both axes logarithmic.
+pub fn surgery_figure(path: &Path, title: &str, lines: &[TradeOffLine]) -> Result<()> {
+    register_font()?;
+    let root = BitMapBackend::new(path, TRAINING_SIZE_PX).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| draw_error(path, e))?;
+    let pts = lines.iter().flat_map(|l| l.1.iter());
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, 0.0_f64, f64::INFINITY, 0.0_f64);
+    for &(x, y) in pts {
+        if x > 0.0 && y > 0.0 && y.is_finite() {
+            (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
+        }
+    }
+    if !x0.is_finite() {
+        (x0, x1, y0, y1) = (1.0, 10.0, 1.0, 10.0);
+    }
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, (FAMILY, 22))
+        .margin(15)
+        .x_label_area_size(50)
+        .y_label_area_size(70)
+        .build_cartesian_2d(
+            ((x0 * 0.8)..(x1 * 1.25)).log_scale(),
+            ((y0 * 0.7)..(y1 * 1.5)).log_scale(),
+        )
+        .map_err(|e| draw_error(path, e))?;
+    chart
+        .configure_mesh()
+        .x_desc("harm weight, min of working time per infarct")
+        .y_desc("mean J over held-out patients, s")
+        .label_style((FAMILY, 13))
+        .draw()
+        .map_err(|e| draw_error(path, e))?;
+    let palette = [
+        RGBColor(31, 119, 180),
+        RGBColor(255, 127, 14),
+        RGBColor(44, 160, 44),
+        RGBColor(214, 39, 40),
+        RGBColor(148, 103, 189),
+        RGBColor(140, 86, 75),
+    ];
+    for (i, (label, pts)) in lines.iter().enumerate() {
+        let c = palette[i % palette.len()];
+        let pts: Vec<(f64, f64)> = pts.iter().copied().filter(|p| p.1 > 0.0).collect();
+        chart
+            .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
+            .map_err(|e| draw_error(path, e))?
+            .label(label.as_str())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+        chart
+            .draw_series(pts.iter().map(|&p| Circle::new(p, 4, c.filled())))
+            .map_err(|e| draw_error(path, e))?;
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font((FAMILY, 14))
+        .draw()
+        .map_err(|e| draw_error(path, e))?;
+    root.present().map_err(|e| draw_error(path, e))?;
+    Ok(())
+}

@@ -3,6 +3,8 @@
 //! when) perfusion stays low past the patient's 6-8 min, and the ceiling
 //! held by the shield for every yardstick.
 
+mod common;
+
 use neuroretract::surgery::rules::{tune, ConstantPosition, ReactiveRule, RuleParams, Search};
 use neuroretract::surgery::{kinematic_env, run, Procedure, SurgerySpec};
 
@@ -123,14 +125,19 @@ fn the_tuner_is_deterministic_and_never_worse_than_its_start() {
 
 #[test]
 fn no_yardstick_beats_the_oracle_by_more_than_half_a_percent() {
-    // A small budget (5-min blocks): the oracle must still be at least as
-    // good as every rule on these patients, within 0.5%.
+    // A small budget: the oracle must still be at least as good as every
+    // rule on these patients, within 0.5%, and its restarts agree.
     let spec = SurgerySpec::default();
     let mut env = kinematic_env(&spec).unwrap();
     for seed in [1_000_000u64, 1_000_001] {
-        let warm = vec![0.01035; 12];
-        let o = neuroretract::surgery::oracle(&mut env, seed, 3600.0, 300.0, Some(&warm), 2, 6, 12);
+        let o = neuroretract::surgery::oracle(&mut env, seed, 3600.0, Some(0.01035), 3, 30, 30);
         assert!(o.restarts_j_s.iter().all(|&j| j >= o.j_s));
+        let worst = o.restarts_j_s.iter().copied().fold(0.0, f64::max);
+        assert!(
+            worst <= o.j_s + 3.0,
+            "restarts disagree: {:?}",
+            o.restarts_j_s
+        );
         let mut replay = o.schedule.clone();
         let again = run(&mut env, &mut replay, seed, 3600.0);
         assert_eq!(again.j_s, o.j_s, "the oracle's schedule replays to its J");
@@ -194,4 +201,24 @@ fn bad_surgery_settings_name_the_field_and_value() {
         c.task.clinical.unwrap().surgery.unwrap().pause_s,
         [30.0, 60.0]
     );
+}
+
+#[test]
+fn the_command_line_evaluates_and_plans_the_surgery_preset() {
+    let (code, out, err) =
+        common::neuroretract(&["eval", "--preset", "surgery", "--episodes", "2", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["limit_breaches"], 0);
+    assert_eq!(v["infarct_criterion_rate"], 0.0);
+    assert!(v["lost_time_s_mean"].as_f64().unwrap() < 60.0);
+    let (code, out, err) =
+        common::neuroretract(&["optimum", "--preset", "surgery", "--seed", "3", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let j_opt = v["J_opt"].as_f64().unwrap();
+    let spec = SurgerySpec::default();
+    let mut env = kinematic_env(&spec).unwrap();
+    let hold = run(&mut env, &mut ConstantPosition(0.01035), 3, 3600.0).j_s;
+    assert!(j_opt <= hold * 1.005, "oracle {j_opt} s, holding {hold} s");
 }

@@ -19,6 +19,9 @@ pub struct OptimumArgs {
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
+    /// Surgery: the patient (episode seed) the oracle plans for.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
 }
 
 /// Run `optimum`.
@@ -33,7 +36,10 @@ pub fn run(args: OptimumArgs) -> anyhow::Result<()> {
         .into());
     }
     let tissue = config.tissue.build()?;
-    if config.task.clinical.is_some() {
+    if let Some(cl) = config.task.clinical {
+        if cl.surgery.is_some() {
+            return surgery(&config, cl.harm_weight_s, args.seed, args.json);
+        }
         return clinical(&config, args.json);
     }
     if tissue.viscoelastic.is_some() {
@@ -78,6 +84,35 @@ pub fn run(args: OptimumArgs) -> anyhow::Result<()> {
 
 /// The clinical reference optimum: the best release schedule on the
 /// nominal tissue, with the evidence that the search converged.
+/// The surgery benchmark's oracle on patient `seed` (`crate::surgery::oracle`).
+fn surgery(
+    config: &crate::config::Config,
+    harm_weight_s: f64,
+    seed: u64,
+    json_out: bool,
+) -> anyhow::Result<()> {
+    let mut env = crate::run::build::kinematic(config)?;
+    let hold = config.task.target.nominal_m();
+    let o = crate::surgery::oracle(&mut env, seed, harm_weight_s, Some(hold), 3, 30, 30);
+    let report = json!({
+        "seed": seed,
+        "J_opt": o.j_s,
+        "J_restarts": o.restarts_j_s,
+        "hold_per_phase_m": o.schedule.targets_m,
+        "phase_switches_s": o.schedule.switches_s,
+        "evaluations": o.evaluations,
+        "method": "cross-entropy search over open-loop schedules of one hold position per phase (3 restarts of 30 generations x 30, the first from holding at the exposure, ties broken by the shortfall under the window)",
+    });
+    if json_out {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        for (k, v) in report.as_object().into_iter().flatten() {
+            println!("{k:>26}  {v}");
+        }
+    }
+    Ok(())
+}
+
 fn clinical(config: &crate::config::Config, json_out: bool) -> anyhow::Result<()> {
     let o = super::eval::clinical_reference(config)?;
     let tissue = config.tissue.build()?;

@@ -198,19 +198,31 @@ pub fn percentile(v: &[f64], q: f64) -> f64 {
     s[i]
 }
 
-/// Follows a schedule of hold positions, one per block of `block_s`
-/// seconds, m (the oracle's open-loop plan; past the last block, the last).
+/// Follows a schedule of hold positions, one per phase of the procedure
+/// (the oracle's open-loop plan: it knows when the phases switch), m.
 #[derive(Clone, Debug)]
 pub struct Schedule {
-    /// Hold position of each block, m.
+    /// The phases' switching times, s (the procedure's).
+    pub switches_s: Vec<f64>,
+    /// Hold position of each phase, m.
     pub targets_m: Vec<f64>,
-    /// Length of a block, s.
-    pub block_s: f64,
+    /// How far under the working window the blade was while the surgeon
+    /// needed it, summed over the steps, mm s (the search's tie-breaker).
+    pub shortfall_mm_s: f64,
 }
 
 impl SurgeryController for Schedule {
+    fn reset(&mut self) {
+        self.shortfall_mm_s = 0.0;
+    }
+
     fn act(&mut self, o: &SurgeryObs) -> f64 {
-        let k = ((o.t_s / self.block_s) as usize).min(self.targets_m.len().saturating_sub(1));
+        if o.demand {
+            let edge = o.exposure_m - o.tolerance_m;
+            self.shortfall_mm_s += (edge - o.x_m).max(0.0) * 1e3 * o.ts_s;
+        }
+        let k = self.switches_s.iter().take_while(|&&s| s <= o.t_s).count();
+        let k = k.min(self.targets_m.len().saturating_sub(1));
         let target = self.targets_m.get(k).copied().unwrap_or(0.0);
         ((target - o.x_m) / o.ts_s).clamp(-o.v_max_m_s, o.v_max_m_s)
     }
@@ -232,56 +244,60 @@ pub struct OracleResult {
 
 /// The oracle on patient `seed`: with the patient, the demand and the blood
 /// pressure known (the episode is deterministic in its seed), the best
-/// open-loop schedule of hold positions (blocks of `block_s`) by the
+/// open-loop schedule of hold positions, one per phase, by the
 /// cross-entropy method: `restarts` searches of `iterations` generations of
-/// `population` schedules, the best `elites` refitting a Gaussian per block.
-/// Restart 0 starts from `warm` (e.g. a yardstick's held positions), the
-/// others from a uniform draw over `[0, overshoot - 0.5 mm]`; every search
-/// keeps its best schedule (elitism).
-#[allow(clippy::too_many_arguments)]
+/// `population` schedules, the best fifth refitting a Gaussian per phase,
+/// each search keeping its best schedule (elitism). Restart 0 starts from
+/// `warm` (a hold position for every phase, e.g. the best constant action),
+/// the others from uniform draws over `[0, overshoot - 0.5 mm]`.
 pub fn oracle(
     env: &mut dyn Env,
     seed: u64,
     harm_weight_s: f64,
-    block_s: f64,
-    warm: Option<&[f64]>,
+    warm: Option<f64>,
     restarts: usize,
     iterations: usize,
     population: usize,
 ) -> OracleResult {
     use rand::{Rng, SeedableRng};
     let task = env.task().clone();
-    let duration_s = task
-        .clinical
-        .and_then(|c| c.surgery)
-        .map_or(task.horizon_steps as f64 * task.ts_s, |s| s.duration_s);
-    let blocks = (duration_s / block_s).ceil() as usize;
+    let _ = env.reset_to(task.target.nominal_m(), seed);
+    let switches_s = env
+        .core()
+        .procedure()
+        .map(|p| p.switches_s.clone())
+        .unwrap_or_default();
+    let phases = switches_s.len().max(1);
     let top = task.target.nominal_m() + task.overshoot_tolerance_m - 5e-4;
     let elites = (population / 5).max(2);
     let mut evaluations = 0;
+    // Scored by J, ties broken by the shortfall under the window (J is flat
+    // over most schedules: a phase held just under the window and one held
+    // at 0 lose the same time; the shortfall says which is nearer).
     let mut eval = |env: &mut dyn Env, targets: &[f64]| {
         evaluations += 1;
         let mut s = Schedule {
+            switches_s: switches_s.clone(),
             targets_m: targets.to_vec(),
-            block_s,
+            shortfall_mm_s: 0.0,
         };
-        run(env, &mut s, seed, harm_weight_s).j_s
+        let j = run(env, &mut s, seed, harm_weight_s).j_s;
+        (j, s.shortfall_mm_s)
     };
-    let mut best: Option<(Vec<f64>, f64)> = None;
+    let key = |a: &(f64, f64), b: &(f64, f64)| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1));
+    let mut best: Option<(Vec<f64>, (f64, f64))> = None;
     let mut restarts_j_s = Vec::new();
     for r in 0..restarts.max(1) {
         let mut rng =
             rand_chacha::ChaCha8Rng::seed_from_u64(seed.wrapping_mul(31).wrapping_add(r as u64));
         let mut mean: Vec<f64> = match (r, warm) {
-            (0, Some(w)) => (0..blocks)
-                .map(|k| w.get(k).copied().unwrap_or(0.0).clamp(0.0, top))
-                .collect(),
-            _ => (0..blocks).map(|_| top * rng.random::<f64>()).collect(),
+            (0, Some(w)) => vec![w.clamp(0.0, top); phases],
+            _ => (0..phases).map(|_| top * rng.random::<f64>()).collect(),
         };
-        let mut sd = vec![0.25 * top; blocks];
+        let mut sd = vec![0.25 * top; phases];
         let mut local = (mean.clone(), eval(env, &mean));
         for _ in 0..iterations {
-            let mut gen: Vec<(Vec<f64>, f64)> = (0..population)
+            let mut gen: Vec<(Vec<f64>, (f64, f64))> = (0..population)
                 .map(|_| {
                     let c: Vec<f64> = mean
                         .iter()
@@ -295,26 +311,30 @@ pub fn oracle(
                 })
                 .collect();
             gen.push(local.clone());
-            gen.sort_by(|a, b| a.1.total_cmp(&b.1));
-            if gen[0].1 < local.1 {
+            gen.sort_by(|a, b| key(&a.1, &b.1));
+            if key(&gen[0].1, &local.1).is_lt() {
                 local = gen[0].clone();
             }
             let e = &gen[..elites];
-            for k in 0..blocks {
+            for k in 0..phases {
                 let m = e.iter().map(|c| c.0[k]).sum::<f64>() / elites as f64;
                 let v = e.iter().map(|c| (c.0[k] - m).powi(2)).sum::<f64>() / elites as f64;
                 mean[k] = m;
-                sd[k] = (0.7 * v.sqrt() + 0.3 * sd[k]).max(1e-5);
+                sd[k] = (0.7 * v.sqrt() + 0.3 * sd[k]).max(0.02 * top);
             }
         }
-        restarts_j_s.push(local.1);
-        if best.as_ref().is_none_or(|b| local.1 < b.1) {
+        restarts_j_s.push(local.1 .0);
+        if best.as_ref().is_none_or(|b| key(&local.1, &b.1).is_lt()) {
             best = Some(local);
         }
     }
-    let (targets_m, j_s) = best.expect("at least one restart");
+    let (targets_m, (j_s, _)) = best.expect("at least one restart");
     OracleResult {
-        schedule: Schedule { targets_m, block_s },
+        schedule: Schedule {
+            switches_s,
+            targets_m,
+            shortfall_mm_s: 0.0,
+        },
         j_s,
         restarts_j_s,
         evaluations,
