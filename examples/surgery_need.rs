@@ -37,6 +37,14 @@ fn summary(name: &str, o: &[SurgeryOutcome], reference: Option<&[f64]>) {
     );
 }
 
+/// Whether a search's restarts agree: their best `J` within 5% (or 3 s).
+fn agree_j(restarts_j_s: &[f64]) -> bool {
+    let (lo, hi) = restarts_j_s
+        .iter()
+        .fold((f64::INFINITY, 0.0_f64), |(a, b), &x| (a.min(x), b.max(x)));
+    hi - lo <= 0.05 * lo.max(60.0)
+}
+
 fn header() {
     println!("| controller | patients | J p05 (s) | J p50 (s) | J p95 (s) | median J / oracle | infarct (criterion) | infarct P (dose model) | injury (dose P > 0.5) | lost (s) | releases | breaches | NaN |");
     println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
@@ -176,25 +184,8 @@ fn main() -> anyhow::Result<()> {
             )
         });
         let oracle_j: Vec<f64> = oracles.iter().map(|o| o.j_s).collect();
-        let oracle_agree = oracles
-            .iter()
-            .filter(|o| {
-                let (lo, hi) = o
-                    .restarts_j_s
-                    .iter()
-                    .fold((f64::INFINITY, 0.0_f64), |(a, b), &x| (a.min(x), b.max(x)));
-                hi - lo <= 0.05 * lo.max(60.0)
-            })
-            .count();
-        let agree = tuned
-            .iter()
-            .filter(|t| {
-                let (lo, hi) =
-                    t.1.iter()
-                        .fold((f64::INFINITY, 0.0_f64), |(a, b), &x| (a.min(x), b.max(x)));
-                hi - lo <= 0.05 * lo.max(60.0)
-            })
-            .count();
+        let oracle_agree = oracles.iter().filter(|o| agree_j(&o.restarts_j_s)).count();
+        let agree = tuned.iter().filter(|t| agree_j(&t.1)).count();
         let run_all = |c: &(dyn Fn() -> Box<dyn neuroretract::surgery::SurgeryController + Send>
                              + Sync),
                        seeds: &[u64]| {

@@ -84,6 +84,18 @@ pub fn run(args: OptimumArgs) -> anyhow::Result<()> {
 
 /// The clinical reference optimum: the best release schedule on the
 /// nominal tissue, with the evidence that the search converged.
+/// Print a report: one JSON object, or one aligned `key  value` line per key.
+fn print_report(report: &serde_json::Value, json_out: bool) -> anyhow::Result<()> {
+    if json_out {
+        println!("{}", serde_json::to_string(report)?);
+    } else {
+        for (k, v) in report.as_object().into_iter().flatten() {
+            println!("{k:>26}  {v}");
+        }
+    }
+    Ok(())
+}
+
 /// The surgery benchmark's oracle on patient `seed` (`crate::surgery::oracle`).
 fn surgery(
     config: &crate::config::Config,
@@ -103,14 +115,7 @@ fn surgery(
         "evaluations": o.evaluations,
         "method": "cross-entropy search over open-loop schedules of one hold position per phase (3 restarts of 30 generations x 30, the first from holding at the exposure, ties broken by the shortfall under the window)",
     });
-    if json_out {
-        println!("{}", serde_json::to_string(&report)?);
-    } else {
-        for (k, v) in report.as_object().into_iter().flatten() {
-            println!("{k:>26}  {v}");
-        }
-    }
-    Ok(())
+    print_report(&report, json_out)
 }
 
 fn clinical(config: &crate::config::Config, json_out: bool) -> anyhow::Result<()> {
@@ -135,12 +140,5 @@ fn clinical(config: &crate::config::Config, json_out: bool) -> anyhow::Result<()
         "evaluations": o.evaluations,
         "method": "cross-entropy search over the release-schedule family (0-3 performed releases, 4 restarts each: the first from riding the limit, the second from the best with one release fewer, 30 iterations of 24), each restart refined by a coordinate search",
     });
-    if json_out {
-        println!("{}", serde_json::to_string(&report)?);
-    } else {
-        for (k, v) in report.as_object().into_iter().flatten() {
-            println!("{k:>26}  {v}");
-        }
-    }
-    Ok(())
+    print_report(&report, json_out)
 }

@@ -30,17 +30,10 @@ pub use crate::task::{Procedure, SurgerySpec};
 /// The benchmark's configuration: the `surgery` preset with `spec` (the
 /// ceiling is also the task's pressure limit, which the shield certifies).
 pub fn config(spec: &SurgerySpec) -> Config {
-    let mut c = Config::preset(Preset::Surgery);
-    c.task.pressure_limit_pa = spec.ceiling_pa;
-    c.task.target = crate::task::Target::Fixed {
-        x_d_m: spec.exposure_m[1],
-    };
-    c.task.horizon_steps = (spec.duration_s / c.task.ts_s).ceil() as usize;
-    if let Some(cl) = c.task.clinical.as_mut() {
-        cl.hold_s = spec.duration_s;
-        cl.surgery = Some(*spec);
+    Config {
+        task: crate::task::Task::surgery(*spec),
+        ..Config::preset(Preset::Surgery)
     }
-    c
 }
 
 /// The benchmark's kinematic environment.
@@ -133,7 +126,6 @@ pub fn run(
     let cl = task
         .clinical
         .expect("the surgery environment has a clinical task");
-    let area = env.core().nominal_tissue().area_m2;
     let _ = env.reset_to(task.target.nominal_m(), seed);
     controller.reset();
     let mut out = SurgeryOutcome::default();
@@ -158,7 +150,7 @@ pub fn run(
         let step = env.step(v);
         let i = &step.info;
         sensed_x = i.sensed_x_m;
-        sensed_p = i.sensed_force_n / area;
+        sensed_p = env.core().nominal_tissue().pressure_pa(i.sensed_force_n);
         out.peak_pressure_pa = out.peak_pressure_pa.max(i.peak_pressure_pa);
         out.breaches += i.limit_breaches;
         out.final_x_m = i.x_m;

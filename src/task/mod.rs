@@ -266,28 +266,7 @@ impl Task {
                     ..Self::default()
                 }
             }
-            Preset::Surgery => {
-                let surgery = SurgerySpec::default();
-                let base = Self::preset(Preset::Clinical);
-                let spec = ClinicalSpec {
-                    // The procedure ends on the clock: the "working time"
-                    // scales the reward and the time feature.
-                    hold_s: surgery.duration_s,
-                    surgery: Some(surgery),
-                    ..ClinicalSpec::default()
-                };
-                Self {
-                    // The deepest exposure a phase may ask for; the overshoot
-                    // limit sits 2 mm past it.
-                    target: Target::Fixed {
-                        x_d_m: surgery.exposure_m[1],
-                    },
-                    horizon_steps: (surgery.duration_s / base.ts_s).ceil() as usize,
-                    pressure_limit_pa: surgery.ceiling_pa,
-                    clinical: Some(spec),
-                    ..base
-                }
-            }
+            Preset::Surgery => Self::surgery(SurgerySpec::default()),
             Preset::Paper => {
                 let reward = PaperReward::default();
                 let u = reward.length_unit_m;
@@ -300,6 +279,31 @@ impl Task {
                     ..Self::default()
                 }
             }
+        }
+    }
+
+    /// The surgery benchmark's task for `surgery`: the clinical task with the
+    /// procedure's length as its horizon and working time, the deepest
+    /// exposure as its target and the ceiling as its pressure limit.
+    pub fn surgery(surgery: SurgerySpec) -> Self {
+        let base = Self::preset(Preset::Clinical);
+        let spec = ClinicalSpec {
+            // The procedure ends on the clock: the "working time" scales the
+            // reward and the time feature.
+            hold_s: surgery.duration_s,
+            surgery: Some(surgery),
+            ..ClinicalSpec::default()
+        };
+        Self {
+            // The deepest exposure a phase may ask for; the overshoot limit
+            // sits 2 mm past it.
+            target: Target::Fixed {
+                x_d_m: surgery.exposure_m[1],
+            },
+            horizon_steps: (surgery.duration_s / base.ts_s).ceil() as usize,
+            pressure_limit_pa: surgery.ceiling_pa,
+            clinical: Some(spec),
+            ..base
         }
     }
 
