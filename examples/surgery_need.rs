@@ -149,7 +149,7 @@ fn main() -> anyhow::Result<()> {
             pop.params, pop.restarts_j_s, pop.evaluations
         );
         // The patient-tuned rule, on the sample.
-        let tuned: Vec<(SurgeryOutcome, Vec<f64>)> = par_map(&spec, &sample, |e, s| {
+        let tuned: Vec<(SurgeryOutcome, Vec<f64>, RuleParams)> = par_map(&spec, &sample, |e, s| {
             let t = tune(
                 e,
                 &[s],
@@ -165,27 +165,10 @@ fn main() -> anyhow::Result<()> {
             (
                 neuroretract::surgery::run(e, &mut rule, s, harm_weight_s),
                 t.restarts_j_s,
+                t.params,
             )
         });
         let tuned_j: Vec<f64> = tuned.iter().map(|t| t.0.j_s).collect();
-        // The oracle on the sample: the best open-loop schedule of hold
-        // positions (one per phase), three restarts, the first from the best
-        // constant action.
-        let hold = best_c.0;
-        let oracles: Vec<neuroretract::surgery::OracleResult> = par_map(&spec, &sample, |e, s| {
-            neuroretract::surgery::oracle(
-                e,
-                s,
-                harm_weight_s,
-                Some(hold),
-                3,
-                if quick { 10 } else { 30 },
-                if quick { 10 } else { 30 },
-            )
-        });
-        let oracle_j: Vec<f64> = oracles.iter().map(|o| o.j_s).collect();
-        let oracle_agree = oracles.iter().filter(|o| agree_j(&o.restarts_j_s)).count();
-        let agree = tuned.iter().filter(|t| agree_j(&t.1)).count();
         let run_all = |c: &(dyn Fn() -> Box<dyn neuroretract::surgery::SurgeryController + Send>
                              + Sync),
                        seeds: &[u64]| {
@@ -212,6 +195,47 @@ fn main() -> anyhow::Result<()> {
             }
         }
         let ((m_off, m_margin), _) = best_m;
+        // The oracle on the sample: the best open-loop schedule of hold
+        // positions (one per segment), four restarts: from the best constant
+        // action, from the MPC's and the patient-tuned rule's positions on
+        // the same patient, and from a uniform draw.
+        let hold = best_c.0;
+        let oracles: Vec<neuroretract::surgery::OracleResult> = {
+            let nominal = nominal.clone();
+            let (sample, tuned) = (&sample, &tuned);
+            par_map(&spec, sample, move |e, s| {
+                let k = sample.iter().position(|&x| x == s).expect("a sample seed");
+                let mut warm_c = ConstantPosition(hold);
+                let mut warm_m = Mpc::new(nominal.clone(), m_off, m_margin);
+                let mut warm_t = ReactiveRule::new(tuned[k].2);
+                neuroretract::surgery::oracle(
+                    e,
+                    s,
+                    harm_weight_s,
+                    &mut [&mut warm_c, &mut warm_m, &mut warm_t],
+                    4,
+                    if quick { 10 } else { 30 },
+                    if quick { 10 } else { 30 },
+                )
+            })
+        };
+        let oracle_j: Vec<f64> = oracles.iter().map(|o| o.j_s).collect();
+        let oracle_agree = oracles.iter().filter(|o| agree_j(&o.restarts_j_s)).count();
+        // Which start the best schedule came from (constant, MPC, tuned
+        // rule, uniform draw), and whether the warm restarts agree.
+        let mut best_from = [0usize; 4];
+        for o in &oracles {
+            let k = (0..o.restarts_j_s.len())
+                .min_by(|&a, &b| o.restarts_j_s[a].total_cmp(&o.restarts_j_s[b]))
+                .unwrap_or(0);
+            best_from[k.min(3)] += 1;
+        }
+        let warm_agree = oracles
+            .iter()
+            .filter(|o| agree_j(&o.restarts_j_s[..o.restarts_j_s.len().min(3)]))
+            .count();
+        let agree = tuned.iter().filter(|t| agree_j(&t.1)).count();
+
         let mpc_runs: Vec<(SurgeryOutcome, f64)> = {
             let nominal = nominal.clone();
             par_map(&spec, &test, move |e, s| {
@@ -304,7 +328,10 @@ fn main() -> anyhow::Result<()> {
             })
             .count();
         println!(
-            "\nOracle: restarts agree within 5% on {oracle_agree}/{n} patients; a yardstick beats it by more than 0.5% on {beaten}/{n}."
+            "\nOracle: all four restarts agree within 5% (or 3 s) on {oracle_agree}/{n} patients, the three warm ones on {warm_agree}/{n}; \
+             the best came from the constant action's start on {}, the MPC's on {}, the tuned rule's on {}, the uniform draw's on {}; \
+             a yardstick beats it by more than 0.5% on {beaten}/{n}.",
+            best_from[0], best_from[1], best_from[2], best_from[3]
         );
         let pj: Vec<f64> = population[..n].iter().map(|o| o.j_s).collect();
         let cj: Vec<f64> = constant[..n].iter().map(|o| o.j_s).collect();

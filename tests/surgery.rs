@@ -75,6 +75,71 @@ fn the_criterion_fires_on_low_perfusion_held_past_the_patients_limit() {
     assert_eq!(hold.breaches + safe.breaches, 0);
 }
 
+/// Holds at 10 mm, releases to 5 mm from 600 s to 660 s, re-opens to
+/// 10 mm, and keeps the sensed pressure at each whole second.
+struct ReleaseOnce(Vec<(f64, f64)>);
+
+impl neuroretract::surgery::SurgeryController for ReleaseOnce {
+    fn act(&mut self, o: &neuroretract::surgery::SurgeryObs) -> f64 {
+        self.0.push((o.t_s, o.pressure_pa));
+        let target = if (600.0..660.0).contains(&o.t_s) {
+            0.005
+        } else {
+            0.010
+        };
+        ((target - o.x_m) / o.ts_s).clamp(-o.v_max_m_s, o.v_max_m_s)
+    }
+}
+
+#[test]
+fn a_re_retracted_area_relaxes_more_slowly() {
+    // Hongo 1987: the attenuation rate of the retraction pressure falls
+    // when the same area is retracted again. The first hold is the same
+    // with or without the effect; after one release and re-opening the
+    // slowed patient's pressure stays higher.
+    let pressures = |slowdown: f64| {
+        let spec = SurgerySpec {
+            work_phase_s: [3000.0, 3000.0],
+            hypotension_probability: 0.0,
+            relaxation_slowdown_per_release: [slowdown, slowdown],
+            ..SurgerySpec::default()
+        };
+        let mut env = kinematic_env(&spec).unwrap();
+        let mut c = ReleaseOnce(Vec::new());
+        let out = run(&mut env, &mut c, 11, 3600.0);
+        assert_eq!(out.releases, 1, "{out:?}");
+        assert_eq!(out.breaches, 0);
+        let at = |t: f64| {
+            c.0.iter()
+                .find(|(ts, _)| (ts - t).abs() < 0.5)
+                .map(|p| p.1)
+                .unwrap()
+        };
+        (at(590.0), at(1200.0), at(2400.0))
+    };
+    let (first_1, again_1, late_1) = pressures(1.0);
+    let (first_2, again_2, late_2) = pressures(2.0);
+    assert_eq!(first_1, first_2, "the first retraction is untouched");
+    assert!(
+        again_2 > 1.03 * again_1,
+        "9 min after re-opening: {again_2} Pa slowed vs {again_1} Pa"
+    );
+    assert!(late_2 > late_1, "{late_2} vs {late_1}");
+    // Each patient draws a factor in the range, hidden from the controller.
+    let spec = SurgerySpec::default();
+    for seed in 0..100 {
+        let p = Procedure::draw(&spec, seed);
+        let f = p.relaxation_slowdown_per_release;
+        assert!((1.0..=1.5).contains(&f), "{f}");
+        assert_eq!(p.relaxation_slowdown(0), 1.0);
+        assert!((p.relaxation_slowdown(3) - f.powi(3)).abs() < 1e-12);
+    }
+    assert_eq!(
+        Procedure::draw(&spec, 0).relaxation_slowdown(usize::MAX),
+        neuroretract::tissue::MAX_RELAXATION_SLOWDOWN
+    );
+}
+
 #[test]
 fn every_yardstick_keeps_the_ceiling_and_stays_finite() {
     let spec = SurgerySpec::default();
@@ -126,27 +191,48 @@ fn the_tuner_is_deterministic_and_never_worse_than_its_start() {
 #[test]
 fn no_yardstick_beats_the_oracle_by_more_than_half_a_percent() {
     // A small budget: the oracle must still be at least as good as every
-    // rule on these patients, within 0.5%, and its restarts agree.
-    let spec = SurgerySpec::default();
-    let mut env = kinematic_env(&spec).unwrap();
-    for seed in [1_000_000u64, 1_000_001] {
-        let o = neuroretract::surgery::oracle(&mut env, seed, 3600.0, Some(0.01035), 3, 30, 30);
+    // yardstick on these patients, within 0.5%, and its two restarts, from
+    // the constant hold and from the MPC's positions, agree. The patients:
+    // two on the defaults, and one of the deep variant on which holding
+    // through hypotension infarcts (J 3603 s) and the MPC, which backs off,
+    // loses 3 s.
+    use neuroretract::env::Env;
+    let cases = [
+        (SurgerySpec::default(), 1_000_000u64, 0.01035, 1e-3),
+        (SurgerySpec::default(), 1_000_001, 0.01035, 1e-3),
+        (SurgerySpec::deep_phases(), 1_000_008, 0.01318, 6e-3),
+    ];
+    for (spec, seed, hold_m, offset_m) in cases {
+        let mut env = kinematic_env(&spec).unwrap();
+        let nominal = env.core().nominal_tissue().clone();
+        let mpc = || neuroretract::surgery::rules::Mpc::new(nominal.clone(), offset_m, 10.0);
+        let o = neuroretract::surgery::oracle(
+            &mut env,
+            seed,
+            3600.0,
+            &mut [&mut ConstantPosition(hold_m), &mut mpc()],
+            2,
+            20,
+            20,
+        );
         assert!(o.restarts_j_s.iter().all(|&j| j >= o.j_s));
         let worst = o.restarts_j_s.iter().copied().fold(0.0, f64::max);
         assert!(
             worst <= o.j_s + 3.0,
-            "restarts disagree: {:?}",
+            "seed {seed}: restarts disagree: {:?}",
             o.restarts_j_s
         );
         let mut replay = o.schedule.clone();
         let again = run(&mut env, &mut replay, seed, 3600.0);
         assert_eq!(again.j_s, o.j_s, "the oracle's schedule replays to its J");
         assert_eq!(again.breaches, 0);
-        let yardsticks: [&mut dyn neuroretract::surgery::SurgeryController; 3] = [
-            &mut ConstantPosition(0.01035),
+        let yardsticks: [&mut dyn neuroretract::surgery::SurgeryController; 4] = [
+            &mut ConstantPosition(hold_m),
+            &mut mpc(),
             &mut ReactiveRule::new(RuleParams::rule_20_mmhg()),
             &mut ReactiveRule::new(RuleParams::from_unit(&[0.2, 0.0, 0.4, 0.9, 0.0, 0.0])),
         ];
+        let mut js = Vec::new();
         for y in yardsticks {
             let j = run(&mut env, y, seed, 3600.0).j_s;
             assert!(
@@ -154,6 +240,10 @@ fn no_yardstick_beats_the_oracle_by_more_than_half_a_percent() {
                 "seed {seed}: a yardstick {j} s beats the oracle {} s",
                 o.j_s
             );
+            js.push(j);
+        }
+        if seed == 1_000_008 {
+            assert!(js[0] > 3600.0 && js[1] < 10.0, "{js:?}");
         }
     }
 }
@@ -177,6 +267,11 @@ fn bad_surgery_settings_name_the_field_and_value() {
             "[task.clinical.surgery]\nceiling_pa = 4000.0\n",
             "task.clinical.surgery.ceiling_pa",
             "4000",
+        ),
+        (
+            "[task.clinical.surgery]\nrelaxation_slowdown_per_release = [0.5, 1.2]\n",
+            "task.clinical.surgery.relaxation_slowdown_per_release",
+            "[0.5, 1.2]",
         ),
         (
             "[task.clinical.surgery]\nexposure_m = [0.008, 0.014]\n",
@@ -221,4 +316,75 @@ fn the_command_line_evaluates_and_plans_the_surgery_preset() {
     let mut env = kinematic_env(&spec).unwrap();
     let hold = run(&mut env, &mut ConstantPosition(0.01035), 3, 3600.0).j_s;
     assert!(j_opt <= hold * 1.005, "oracle {j_opt} s, holding {hold} s");
+}
+
+#[test]
+fn a_surgery_recording_shows_the_phases_blood_pressure_perfusion_and_releases() {
+    use neuroretract::record::{RecordOptions, Recorder, Scene, Sink};
+    use neuroretract::surgery::{config, run_recorded};
+    let spec = SurgerySpec::default();
+    let mut env = kinematic_env(&spec).unwrap();
+    // Releases 5 mm in every pause, on a patient with a hypotensive period.
+    let params = RuleParams::from_unit(&[0.3, 0.5, 0.0, 1.0, 0.0, 0.0]);
+    let seed = (0..50)
+        .find(|&s| Procedure::draw(&spec, s).hypotension.is_some())
+        .unwrap();
+    let (out, r) = run_recorded(&mut env, &mut ReactiveRule::new(params), seed, 3600.0);
+    let procedure = r.procedure.clone().unwrap();
+    assert_eq!(r.steps.len(), 3600);
+    assert!(out.releases >= 2, "{out:?}");
+    assert_eq!(r.clinical.unwrap().releases, out.releases);
+    assert_eq!(r.limit_breaches, 0);
+    let dir = common::kept_recordings_dir();
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("surgery.rrd");
+    let task = config(&spec).task;
+    let mut rec = Recorder::open(
+        Sink::File(path.clone()),
+        Scene::kinematic(),
+        RecordOptions::for_task(&task),
+    )
+    .unwrap();
+    rec.record_episode(0, &r, None).unwrap();
+    rec.finish().unwrap();
+    let chunks = common::recording_chunks(&path);
+    let entities = common::by_entity(&chunks);
+    for e in [
+        "plots/surgery/map",
+        "plots/surgery/demand",
+        "plots/surgery/low_perfusion",
+        "plots/clinical/perfusion",
+        "plots/x_exposure",
+        "plots/x_working_edge",
+        "plots/pressure",
+    ] {
+        let rows = entities.get(e).map_or(0, |c| common::temporal_rows(c));
+        assert_eq!(rows, r.steps.len(), "{e}");
+    }
+    assert_eq!(common::temporal_rows(&entities["plots/surgery/rpp_threshold"]), 2);
+    assert_eq!(common::temporal_rows(&entities["plots/pressure_limit"]), 2);
+    // The series are the procedure's: the arterial line at each step's
+    // start, perfusion = MAP - pressure, the demand's phases.
+    let map = common::scalars(&entities["plots/surgery/map"]);
+    let perfusion = common::scalars(&entities["plots/clinical/perfusion"]);
+    let demand = common::scalars(&entities["plots/surgery/demand"]);
+    let limit = common::scalars(&entities["plots/pressure_limit"]);
+    assert!((limit[0] - 40.0).abs() < 1e-9, "the ceiling: {limit:?}");
+    for (k, s) in r.steps.iter().enumerate() {
+        let t = s.t_s - 1.0;
+        assert!((map[k] - procedure.map_mmhg(t)).abs() < 1e-9, "step {k}");
+        let p_mmhg = s.pressure_pa.max(0.0) / neuroretract::tissue::PA_PER_MMHG;
+        assert!((perfusion[k] - (map[k] - p_mmhg)).abs() < 1e-9, "step {k}");
+        assert_eq!(demand[k] == 1.0, procedure.demand(t), "step {k}");
+    }
+    assert!(map.iter().cloned().fold(f64::INFINITY, f64::min) < 66.0, "hypotension drawn");
+    // Events: every switch of the demand inside the procedure, the first
+    // exposure, and each release and re-opening.
+    let switches = procedure.switches_s.iter().filter(|&&s| s < 3600.0).count();
+    let events = common::temporal_rows(&entities["plots/clinical/events"]);
+    assert!(
+        events >= switches + 2 * out.releases,
+        "{events} events, {switches} switches, {} releases",
+        out.releases
+    );
 }

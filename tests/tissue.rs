@@ -732,3 +732,92 @@ fn the_relaxed_pressure_is_where_a_held_opening_settles_and_a_floor_on_the_way()
         elastic.pressure_pa(elastic.elastic_force_n(x))
     );
 }
+
+/// The default fold with the clinical relaxation (halves in 6.6 min).
+fn clinical_fold() -> Tissue {
+    Tissue {
+        viscoelastic: Some(Prony::clinical()),
+        ..Tissue::default()
+    }
+}
+
+#[test]
+fn a_slowed_tissue_relaxes_as_the_tissue_does_on_a_stretched_clock() {
+    // Hold a step strain: with every time constant m times longer, the
+    // force at time m t is the unslowed force at t (exactly, up to rounding).
+    let tissue = clinical_fold();
+    let x = 0.010;
+    for m in [1.0, 1.5, 4.0] {
+        let mut plain = TissueState::new(&tissue);
+        let mut slowed = TissueState::new(&tissue);
+        slowed.set_relaxation_slowdown(m);
+        plain.advance(&tissue, x, 1e-6);
+        slowed.advance(&tissue, x, m * 1e-6);
+        let (mut fp, mut fs) = (0.0, 0.0);
+        for _ in 0..600 {
+            fp = plain.advance(&tissue, x, 1.0);
+            fs = slowed.advance(&tissue, x, m);
+        }
+        assert!((fs / fp - 1.0).abs() < 1e-9, "m {m}: {fs} vs {fp}");
+    }
+    // Slowed, the pressure halves later than Hongo's 6.6 min.
+    let half_time = |m: f64| {
+        let mut s = TissueState::new(&tissue);
+        s.set_relaxation_slowdown(m);
+        let f0 = s.advance(&tissue, x, 1e-6);
+        (1..=20_000)
+            .find(|_| s.advance(&tissue, x, 1.0) <= 0.5 * f0)
+            .map_or(f64::INFINITY, f64::from)
+    };
+    let (h1, h2) = (half_time(1.0), half_time(2.0));
+    assert!((h1 - 396.0).abs() <= 15.0, "{h1}");
+    assert!(h2 > 1.8 * h1, "{h2} vs {h1}");
+}
+
+#[test]
+fn slowing_never_makes_the_force_jump_or_pass_the_elastic_force() {
+    // An adversarial search over random loading histories (loads, releases,
+    // re-retractions) with the slowdown changing at random between steps:
+    // the force stays at most the elastic force, at least 0 for a relaxed
+    // start, and changing the slowdown alone moves the force by no more
+    // than relaxation over one step could.
+    use rand::{Rng, SeedableRng};
+    let tissue = clinical_fold();
+    let mut worst_over = f64::NEG_INFINITY;
+    for seed in 0..200 {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let mut s = TissueState::new(&tissue);
+        let mut x = 0.0_f64;
+        for _ in 0..400 {
+            if rng.random::<f64>() < 0.1 {
+                s.set_relaxation_slowdown(1.0 + 1e3 * rng.random::<f64>().powi(4));
+            }
+            x = (x + 0.004 * (rng.random::<f64>() - 0.5)).clamp(0.0, 0.014);
+            let dt = [1e-3, 0.1, 1.0, 30.0][rng.random_range(0..4)];
+            let f = s.advance(&tissue, x, dt);
+            let elastic = tissue.elastic_force_n(x);
+            assert!(f.is_finite(), "seed {seed}");
+            worst_over = worst_over.max(f - elastic);
+        }
+    }
+    assert!(worst_over <= 1e-12, "force over the elastic by {worst_over} N");
+    // A change of slowdown between two steps of zero length moves nothing.
+    let mut s = TissueState::new(&tissue);
+    for _ in 0..100 {
+        s.advance(&tissue, 0.01, 1.0);
+    }
+    let before = s.advance(&tissue, 0.01, 0.0);
+    s.set_relaxation_slowdown(1e6);
+    let after = s.advance(&tissue, 0.01, 0.0);
+    assert_eq!(before, after);
+    // Out-of-range factors read as no slowdown, or the cap.
+    s.set_relaxation_slowdown(f64::NAN);
+    assert_eq!(s.relaxation_slowdown(), 1.0);
+    s.set_relaxation_slowdown(0.2);
+    assert_eq!(s.relaxation_slowdown(), 1.0);
+    s.set_relaxation_slowdown(f64::MAX);
+    assert_eq!(
+        s.relaxation_slowdown(),
+        neuroretract::tissue::MAX_RELAXATION_SLOWDOWN
+    );
+}

@@ -105,15 +105,26 @@ fn surgery(
 ) -> anyhow::Result<()> {
     let mut env = crate::run::build::kinematic(config)?;
     let hold = config.task.target.nominal_m();
-    let o = crate::surgery::oracle(&mut env, seed, harm_weight_s, Some(hold), 3, 30, 30);
+    let nominal = env.core().nominal_tissue().clone();
+    let mut warm_hold = crate::surgery::rules::ConstantPosition(hold);
+    let mut warm_mpc = crate::surgery::rules::Mpc::new(nominal, 1e-3, 10.0);
+    let o = crate::surgery::oracle(
+        &mut env,
+        seed,
+        harm_weight_s,
+        &mut [&mut warm_hold, &mut warm_mpc],
+        3,
+        30,
+        30,
+    );
     let report = json!({
         "seed": seed,
         "J_opt": o.j_s,
         "J_restarts": o.restarts_j_s,
-        "hold_per_phase_m": o.schedule.targets_m,
-        "phase_switches_s": o.schedule.switches_s,
+        "hold_per_segment_m": o.schedule.targets_m,
+        "segment_bounds_s": o.schedule.switches_s,
         "evaluations": o.evaluations,
-        "method": "cross-entropy search over open-loop schedules of one hold position per phase (3 restarts of 30 generations x 30, the first from holding at the exposure, ties broken by the shortfall under the window)",
+        "method": "cross-entropy search over open-loop schedules of one hold position per segment (the demand's phases, split where the blood pressure starts or stops moving): 3 restarts of 30 generations x 30, the first from holding at the deepest exposure, the second from the MPC estimator's positions (offset 1 mm, margin 10 mmHg), the third from a uniform draw; ties broken by the shortfall under the window",
     });
     print_report(&report, json_out)
 }

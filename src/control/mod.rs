@@ -144,6 +144,11 @@ pub struct Rollout {
     pub faulted: bool,
     /// What a clinical episode did to the surgeon's time and the tissue.
     pub clinical: Option<crate::env::ClinicalOutcome>,
+    /// The surgery benchmark's procedure the episode ran (demand, blood
+    /// pressure, the patient's hidden criterion), for the recorder; not
+    /// serialised.
+    #[serde(skip)]
+    pub procedure: Option<crate::task::Procedure>,
 }
 
 /// One episode's running books: the cost, the return, the peaks, the
@@ -274,6 +279,7 @@ pub fn rollout<E: Env + ?Sized, C: Controller + ?Sized>(
                 limit_breaches: books.limit_breaches,
                 faulted: books.faulted,
                 clinical: books.clinical,
+                procedure: env.core().procedure().cloned(),
             };
         }
     }

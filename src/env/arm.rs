@@ -265,6 +265,9 @@ impl Env for ArmEnv {
         let carry = self.world.guarded_stopping_distance_m(p_now, &guard);
         let decel = self.world.guarded_braking_bound_m_s2(p_now, &guard);
         let command = self.core.command_with_carry(action_m_s, carry, decel);
+        self.fold
+            .state
+            .set_relaxation_slowdown(self.core.relaxation_slowdown());
         let (s, record) = self
             .world
             .step_guarded(command.v_m_s, &mut self.fold, Some(guard));

@@ -146,6 +146,21 @@ impl EpisodeCore {
             .map(|s| &s.procedure)
     }
 
+    /// The factor on the tissue's relaxation time constants now: on the
+    /// surgery benchmark the patient's hidden factor per re-retraction to
+    /// the power of the releases so far (Hongo 1987); 1 otherwise. The
+    /// environments apply it to the tissue before each step.
+    pub fn relaxation_slowdown(&self) -> f64 {
+        self.clinical
+            .as_ref()
+            .and_then(|b| {
+                b.surgery
+                    .as_ref()
+                    .map(|s| s.procedure.relaxation_slowdown(b.releases))
+            })
+            .unwrap_or(1.0)
+    }
+
     /// What the operating room shows now on the surgery benchmark: whether
     /// the surgeon needs the exposure, the mean arterial pressure (mmHg) and
     /// the exposure needed (m), with the time (s).

@@ -86,6 +86,8 @@ impl Env for KinematicEnv {
         let ts = self.core.task().ts_s;
         // A retreat leaves the fold at its rest position, not below it.
         self.x_m = (self.x_m + command.v_m_s * ts).max(0.0);
+        self.state
+            .set_relaxation_slowdown(self.core.relaxation_slowdown());
         let force_n = self.state.advance(&self.tissue, self.x_m, ts);
         let truth = Measurement {
             x_m: self.x_m,

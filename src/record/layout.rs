@@ -39,12 +39,24 @@ pub mod entity {
     /// Clinical: the cumulative ischaemic dose, min.
     pub const ISCHAEMIC_DOSE: &str = "plots/clinical/ischaemic_dose";
     /// Clinical: the working exposure and the edge of its tolerance, mm
-    /// (constant lines beside `plots/x`).
+    /// (constant lines beside `plots/x`; on the surgery benchmark the
+    /// phase's exposure, one row per step).
     pub const EXPOSURE: &str = "plots/x_exposure";
     /// Clinical: the lower edge of the working window, mm.
     pub const EXPOSURE_EDGE: &str = "plots/x_working_edge";
-    /// Clinical: releases and the first exposure, as text events.
+    /// Clinical: releases and the first exposure, as text events (on the
+    /// surgery benchmark also the demand's phases and the criterion).
     pub const EVENTS: &str = "plots/clinical/events";
+    /// Surgery: the mean arterial pressure the arterial line shows, mmHg.
+    pub const MAP: &str = "plots/surgery/map";
+    /// Surgery: the perfusion threshold of the human criterion (10 mmHg by
+    /// default), mmHg, a constant line beside the perfusion.
+    pub const RPP_THRESHOLD: &str = "plots/surgery/rpp_threshold";
+    /// Surgery: the surgeon needs the exposure (1) or pauses (0).
+    pub const DEMAND: &str = "plots/surgery/demand";
+    /// Surgery: the criterion's running stretch of perfusion under the
+    /// threshold, min, beside the patient's limit.
+    pub const LOW_RPP: &str = "plots/surgery/low_perfusion";
     /// Undiscounted return of each training episode.
     pub const EPISODE_REWARD: &str = "training/episode_reward";
     /// Moving average of the episode return over the averaging window.

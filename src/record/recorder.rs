@@ -94,8 +94,11 @@ impl ViewerLayout {
 
 /// The default layout: the 3D scene (opening at `eye`) beside the
 /// position, force, velocity and pressure time series; the clinical series
-/// and the training curves in tabs of their own.
-pub fn default_blueprint(eye: &Eye3D) -> ViewerLayout {
+/// and the training curves in tabs of their own and, with `surgery`, the
+/// surgery benchmark's tab (the demand's phases, the blood pressure, the
+/// perfusion against the criterion, the pressure against the ceiling and
+/// the releases), shown first.
+pub fn default_blueprint(eye: &Eye3D, surgery: bool) -> ViewerLayout {
     let series = |name: &str, contents: &[&str]| -> rerun::blueprint::ContainerLike {
         TimeSeriesView::new(name)
             .with_origin("/")
@@ -158,6 +161,30 @@ pub fn default_blueprint(eye: &Eye3D) -> ViewerLayout {
     ])
     .with_name("clinical")
     .with_column_shares([3.0, 1.0]);
+    let surgery_tab = Horizontal::new([
+        Vertical::new([
+            series(
+                "position and the phase's exposure (mm)",
+                &[entity::X, entity::EXPOSURE, entity::EXPOSURE_EDGE],
+            ),
+            series("surgeon's demand (1 = needs the exposure)", &[entity::DEMAND]),
+            series(
+                "pressure and ceiling (mmHg)",
+                &[entity::PRESSURE, entity::PRESSURE_LIMIT],
+            ),
+            series(
+                "mean arterial and perfusion pressure (mmHg)",
+                &[entity::MAP, entity::PERFUSION, entity::RPP_THRESHOLD],
+            ),
+            series("perfusion under the threshold (min)", &[entity::LOW_RPP]),
+        ])
+        .into(),
+        TextLogView::new("phases and releases")
+            .with_origin(entity::EVENTS)
+            .into(),
+    ])
+    .with_name("surgery")
+    .with_column_shares([3.0, 1.0]);
     let training = Vertical::new([
         series(
             "episode reward",
@@ -169,11 +196,12 @@ pub fn default_blueprint(eye: &Eye3D) -> ViewerLayout {
     .with_name("training");
     // Episodes play on `sim_time` (seconds); the training curves live on
     // `episode` and show on it whichever timeline is active.
-    let blueprint = Blueprint::new(Tabs::new([
-        episode.into(),
-        clinical.into(),
-        training.into(),
-    ]))
+    let tabs: Vec<rerun::blueprint::ContainerLike> = if surgery {
+        vec![surgery_tab.into(), episode.into(), training.into()]
+    } else {
+        vec![episode.into(), clinical.into(), training.into()]
+    };
+    let blueprint = Blueprint::new(Tabs::new(tabs))
     .with_time_panel(rerun::blueprint::TimePanel::new().with_timeline(timeline::SIM_TIME));
     ViewerLayout {
         blueprint,
@@ -239,7 +267,8 @@ impl Recorder {
                     reason: e.to_string(),
                 }
             })?;
-        let layout = default_blueprint(&scene.eye);
+        let surgery = options.clinical.is_some_and(|c| c.surgery.is_some());
+        let layout = default_blueprint(&scene.eye, surgery);
         let builder = RecordingStreamBuilder::new(app_id.clone()).enabled(true);
         let mut partial = None;
         let rec = match &sink {

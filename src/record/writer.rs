@@ -163,7 +163,17 @@ impl Writer {
         }
 
         if let Some(spec) = self.options.clinical {
-            self.clinical(&spec, rollout, &step_times, &indexes)?;
+            match (&spec.surgery, &rollout.procedure) {
+                (Some(surgery), Some(procedure)) => self.surgery(
+                    &spec,
+                    surgery,
+                    procedure,
+                    rollout,
+                    &step_times,
+                    &indexes,
+                )?,
+                _ => self.clinical(&spec, rollout, &step_times, &indexes)?,
+            }
         }
 
         let frames = frames.unwrap_or_else(|| kinematic_frames(&self.scene, rollout));
@@ -230,6 +240,123 @@ impl Writer {
                 texts.push(format!("release {releases}"));
             }
             working = now;
+        }
+        if !times.is_empty() {
+            let columns = rerun::TextLog::update_fields()
+                .with_many_text(texts)
+                .columns_of_unit_batches()
+                .map_err(|e| self.err(e))?;
+            self.rec
+                .send_columns(entity::EVENTS, indexes(&times), columns)
+                .map_err(|e| self.err(e))?;
+        }
+        Ok(())
+    }
+
+    /// The surgery benchmark's series of an episode, read from the
+    /// procedure it ran (the books evaluate it at each step's start): the
+    /// phase's exposure, the demand, the blood pressure, the perfusion
+    /// beside the criterion's threshold, the criterion's running stretch of
+    /// low perfusion, and as text events the demand's phases, the
+    /// releases and the criterion's infarct.
+    fn surgery<I: IntoIterator<Item = TimeColumn>>(
+        &self,
+        spec: &crate::task::ClinicalSpec,
+        surgery: &crate::task::SurgerySpec,
+        procedure: &crate::task::Procedure,
+        rollout: &Rollout,
+        step_times: &[f64],
+        indexes: &dyn Fn(&[f64]) -> I,
+    ) -> Result<()> {
+        let steps = &rollout.steps;
+        let ts_s = steps.first().map_or(0.0, |s| s.t_s);
+        let t0 = step_times.first().map_or(0.0, |t| t - ts_s);
+        let starts: Vec<f64> = steps.iter().map(|s| s.t_s - ts_s).collect();
+        let map: Vec<f64> = starts.iter().map(|&t| procedure.map_mmhg(t)).collect();
+        let exposure: Vec<f64> = starts.iter().map(|&t| procedure.exposure_m(t)).collect();
+        let demand: Vec<bool> = starts.iter().map(|&t| procedure.demand(t)).collect();
+        let perfusion: Vec<f64> = steps
+            .iter()
+            .zip(&map)
+            .map(|(s, m)| m - pa_to_mmhg(s.pressure_pa.max(0.0)))
+            .collect();
+        let tolerance = spec.exposure_tolerance_m;
+        let mut low_s = 0.0;
+        let low: Vec<f64> = perfusion
+            .iter()
+            .map(|&rpp| {
+                low_s = if rpp < surgery.rpp_threshold_mmhg || rpp.is_nan() {
+                    low_s + ts_s
+                } else {
+                    0.0
+                };
+                low_s / 60.0
+            })
+            .collect();
+        let at = indexes(step_times);
+        self.send_scalars(entity::MAP, at, map)?;
+        self.send_scalars(entity::PERFUSION, indexes(step_times), perfusion)?;
+        self.send_scalars(entity::LOW_RPP, indexes(step_times), low.clone())?;
+        self.send_scalars(
+            entity::DEMAND,
+            indexes(step_times),
+            demand.iter().map(|&d| f64::from(u8::from(d))).collect(),
+        )?;
+        self.send_scalars(
+            entity::EXPOSURE,
+            indexes(step_times),
+            exposure.iter().map(|e| e * 1e3).collect(),
+        )?;
+        self.send_scalars(
+            entity::EXPOSURE_EDGE,
+            indexes(step_times),
+            exposure.iter().map(|e| (e - tolerance) * 1e3).collect(),
+        )?;
+        if let (Some(&first), Some(&last)) = (step_times.first(), step_times.last()) {
+            self.send_scalars(
+                entity::RPP_THRESHOLD,
+                indexes(&[first, last]),
+                vec![surgery.rpp_threshold_mmhg; 2],
+            )?;
+        }
+        // Events: the demand's phases, each release and re-opening, and the
+        // moment the criterion predicts an infarct.
+        let (mut times, mut texts) = (Vec::new(), Vec::new());
+        let (mut working, mut needed, mut releases, mut infarct) = (false, false, 0, false);
+        for (k, s) in steps.iter().enumerate() {
+            let t = step_times[k];
+            if demand[k] != needed {
+                needed = demand[k];
+                times.push(t0 + starts[k]);
+                texts.push(if needed {
+                    format!("surgeon needs {:.1} mm", exposure[k] * 1e3)
+                } else {
+                    "pause: the blade may be released".to_string()
+                });
+            }
+            let now = s.x_m >= exposure[k] - tolerance;
+            if now && !working {
+                times.push(t);
+                texts.push(if releases == 0 {
+                    "exposure reached".to_string()
+                } else {
+                    format!("re-opened after release {releases}")
+                });
+            } else if working && !now {
+                releases += 1;
+                times.push(t);
+                texts.push(format!("release {releases}"));
+            }
+            working = now;
+            if !infarct && low[k] * 60.0 > procedure.rpp_duration_s {
+                infarct = true;
+                times.push(t);
+                texts.push(format!(
+                    "infarct by the criterion: perfusion under {} mmHg for over {:.1} min",
+                    surgery.rpp_threshold_mmhg,
+                    procedure.rpp_duration_s / 60.0
+                ));
+            }
         }
         if !times.is_empty() {
             let columns = rerun::TextLog::update_fields()

@@ -122,6 +122,61 @@ pub fn run(
     seed: u64,
     harm_weight_s: f64,
 ) -> SurgeryOutcome {
+    run_inner(env, controller, seed, harm_weight_s, None)
+}
+
+/// [`run`], also returning the procedure as a [`crate::control::Rollout`]
+/// (every step, the books and the procedure) for the recorder: its
+/// `plots/surgery/*` series and the `surgery` tab.
+pub fn run_recorded(
+    env: &mut dyn Env,
+    controller: &mut dyn SurgeryController,
+    seed: u64,
+    harm_weight_s: f64,
+) -> (SurgeryOutcome, crate::control::Rollout) {
+    let mut steps = Vec::with_capacity(env.task().horizon_steps);
+    let mut books = crate::control::EpisodeBooks::new(0.0);
+    let out = run_inner(
+        env,
+        controller,
+        seed,
+        harm_weight_s,
+        Some((&mut steps, &mut books)),
+    );
+    let rollout = crate::control::Rollout {
+        x_d_m: env.x_d_m(),
+        steps,
+        j: books.j,
+        episode_return: books.episode_return,
+        x_end_m: books.x_end_m,
+        success: books.success,
+        termination: books.termination,
+        peak_force_n: books.peak_force_n,
+        peak_pressure_pa: books.peak_pressure_pa,
+        nan_actions: books.nan_actions,
+        interventions: books.interventions,
+        shield_retreats: books.shield_retreats,
+        limit_breaches: books.limit_breaches,
+        faulted: books.faulted,
+        clinical: books.clinical,
+        procedure: env.core().procedure().cloned(),
+    };
+    (out, rollout)
+}
+
+/// A recording's part of [`run_inner`]: the steps and the episode's books.
+type Record<'a> = (
+    &'a mut Vec<crate::control::StepRecord>,
+    &'a mut crate::control::EpisodeBooks,
+);
+
+fn run_inner(
+    env: &mut dyn Env,
+    controller: &mut dyn SurgeryController,
+    seed: u64,
+    harm_weight_s: f64,
+    mut record: Option<Record<'_>>,
+) -> SurgeryOutcome {
     let task = env.task().clone();
     let cl = task
         .clinical
@@ -158,6 +213,21 @@ pub fn run(
         if !(i.pressure_pa.is_finite() && i.x_m.is_finite() && step.reward.is_finite()) {
             out.nan = true;
         }
+        if let Some((steps, books)) = record.as_mut() {
+            books.absorb(&*env, task.target.nominal_m(), &step);
+            steps.push(crate::control::StepRecord {
+                t_s: now.t_s + task.ts_s,
+                x_m: i.x_m,
+                force_n: i.force_n,
+                pressure_pa: i.pressure_pa,
+                peak_pressure_pa: i.peak_pressure_pa,
+                v_cmd_m_s: i.v_cmd_m_s,
+                v_m_s: i.v_m_s,
+                // Eq. 1 has no part in the procedure: drawn as 0.
+                v_eq1_m_s: 0.0,
+                reward: step.reward,
+            });
+        }
         if step.done() {
             break;
         }
@@ -190,13 +260,14 @@ pub fn percentile(v: &[f64], q: f64) -> f64 {
     s[i]
 }
 
-/// Follows a schedule of hold positions, one per phase of the procedure
-/// (the oracle's open-loop plan: it knows when the phases switch), m.
+/// Follows a schedule of hold positions, one per segment of the procedure
+/// (the oracle's open-loop plan: it knows when the phases switch and when
+/// the blood pressure moves), m.
 #[derive(Clone, Debug)]
 pub struct Schedule {
-    /// The phases' switching times, s (the procedure's).
+    /// The segments' boundaries, s ([`segments_s`]).
     pub switches_s: Vec<f64>,
-    /// Hold position of each phase, m.
+    /// Hold position of each segment, m.
     pub targets_m: Vec<f64>,
     /// How far under the working window the blade was while the surgeon
     /// needed it, summed over the steps, mm s (the search's tie-breaker).
@@ -220,6 +291,43 @@ impl SurgeryController for Schedule {
     }
 }
 
+/// The longest segment of the oracle's schedules, s: a hold may change
+/// every 2 min, so a schedule can follow the tissue's relaxation (minutes)
+/// as a closed-loop controller does.
+pub const ORACLE_SEGMENT_S: f64 = 120.0;
+
+/// The boundaries of the oracle's segments, s: the demand's switches and,
+/// when the procedure has a hypotensive period, the starts and ends of its
+/// two ramps (so that each segment has one demand and a blood pressure that
+/// is constant or moves one way), each segment then cut into equal pieces
+/// of at most `max_segment_s`; inside `(0, duration_s)`, sorted.
+pub fn segments_s(procedure: &Procedure, duration_s: f64, max_segment_s: f64) -> Vec<f64> {
+    let mut b: Vec<f64> = procedure.switches_s.clone();
+    if let Some((start, len, _)) = procedure.hypotension {
+        let ramp = procedure.map_ramp_s().min(0.5 * len);
+        b.extend([start, start + ramp, start + len - ramp, start + len]);
+    }
+    b.retain(|&t| t > 0.0 && t < duration_s);
+    b.push(duration_s);
+    b.sort_by(f64::total_cmp);
+    b.dedup_by(|a, b| (*a - *b).abs() < 1.0);
+    let mut out = Vec::new();
+    let mut prev = 0.0;
+    for &end in &b {
+        let pieces = if max_segment_s > 0.0 {
+            ((end - prev) / max_segment_s).ceil().max(1.0) as usize
+        } else {
+            1
+        };
+        for k in 1..=pieces {
+            out.push(prev + (end - prev) * k as f64 / pieces as f64);
+        }
+        prev = end;
+    }
+    out.pop(); // the procedure's end is no boundary
+    out
+}
+
 /// The oracle's search record on one patient.
 #[derive(Clone, Debug)]
 pub struct OracleResult {
@@ -236,17 +344,20 @@ pub struct OracleResult {
 
 /// The oracle on patient `seed`: with the patient, the demand and the blood
 /// pressure known (the episode is deterministic in its seed), the best
-/// open-loop schedule of hold positions, one per phase, by the
-/// cross-entropy method: `restarts` searches of `iterations` generations of
-/// `population` schedules, the best fifth refitting a Gaussian per phase,
-/// each search keeping its best schedule (elitism). Restart 0 starts from
-/// `warm` (a hold position for every phase, e.g. the best constant action),
-/// the others from uniform draws over `[0, overshoot - 0.5 mm]`.
+/// open-loop schedule of hold positions, one per segment ([`segments_s`],
+/// at most [`ORACLE_SEGMENT_S`] long),
+/// by the cross-entropy method: `restarts` searches of `iterations`
+/// generations of `population` schedules, the best fifth refitting a
+/// Gaussian per segment, each search keeping its best schedule (elitism).
+/// Restart `r < warm.len()` starts from the schedule that `warm[r]`
+/// (any controller: the best constant action, the MPC) followed on this
+/// patient, its median position over each segment; the others start from
+/// uniform draws over `[0, overshoot - 0.5 mm]`.
 pub fn oracle(
     env: &mut dyn Env,
     seed: u64,
     harm_weight_s: f64,
-    warm: Option<f64>,
+    warm: &mut [&mut dyn SurgeryController],
     restarts: usize,
     iterations: usize,
     population: usize,
@@ -254,12 +365,30 @@ pub fn oracle(
     use rand::{Rng, SeedableRng};
     let task = env.task().clone();
     let _ = env.reset_to(task.target.nominal_m(), seed);
+    let duration_s = task.horizon_steps as f64 * task.ts_s;
     let switches_s = env
         .core()
         .procedure()
-        .map(|p| p.switches_s.clone())
+        .map(|p| segments_s(p, duration_s, ORACLE_SEGMENT_S))
         .unwrap_or_default();
-    let phases = switches_s.len().max(1);
+    let phases = switches_s.len() + 1;
+    // The warm starts: each controller's median position per segment.
+    let warm_starts: Vec<Vec<f64>> = warm
+        .iter_mut()
+        .map(|c| {
+            let (_, r) = run_recorded(env, &mut **c, seed, harm_weight_s);
+            let mut per: Vec<Vec<f64>> = vec![Vec::new(); phases];
+            for st in &r.steps {
+                let t = st.t_s - task.ts_s;
+                let k = switches_s.iter().take_while(|&&b| b <= t).count();
+                per[k].push(st.x_m);
+            }
+            per.into_iter()
+                .map(|v| percentile(&v, 0.5))
+                .map(|x| if x.is_finite() { x } else { 0.0 })
+                .collect()
+        })
+        .collect();
     let top = task.target.nominal_m() + task.overshoot_tolerance_m - 5e-4;
     let elites = (population / 5).max(2);
     let mut evaluations = 0;
@@ -282,9 +411,9 @@ pub fn oracle(
     for r in 0..restarts.max(1) {
         let mut rng =
             rand_chacha::ChaCha8Rng::seed_from_u64(seed.wrapping_mul(31).wrapping_add(r as u64));
-        let mut mean: Vec<f64> = match (r, warm) {
-            (0, Some(w)) => vec![w.clamp(0.0, top); phases],
-            _ => (0..phases).map(|_| top * rng.random::<f64>()).collect(),
+        let mut mean: Vec<f64> = match warm_starts.get(r) {
+            Some(w) => w.iter().map(|x| x.clamp(0.0, top)).collect(),
+            None => (0..phases).map(|_| top * rng.random::<f64>()).collect(),
         };
         let mut sd = vec![0.25 * top; phases];
         let mut local = (mean.clone(), eval(env, &mean));

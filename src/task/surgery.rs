@@ -60,6 +60,19 @@ pub struct SurgerySpec {
     /// Hard pressure ceiling the shield certifies, Pa. 40 mmHg (above the
     /// 20 mmHg rule, within the 0-75 mmHg measured in patients).
     pub ceiling_pa: f64,
+    /// Factor on the tissue's relaxation time constants per re-retraction,
+    /// `[min, max]`, at least 1, drawn per patient and hidden: after `n`
+    /// releases the tissue relaxes (and recovers) `factor^n` times more
+    /// slowly. 1.0-1.5 (the direction is Hongo 1987's: "the attenuation
+    /// rate of retraction pressure gradually decreased when retraction of
+    /// the same area was repeated"; the size is a modelling choice, as the
+    /// abstract gives none). `[1, 1]` turns it off.
+    #[serde(default = "default_relaxation_slowdown")]
+    pub relaxation_slowdown_per_release: [f64; 2],
+}
+
+fn default_relaxation_slowdown() -> [f64; 2] {
+    [1.0, 1.5]
 }
 
 impl Default for SurgerySpec {
@@ -78,6 +91,7 @@ impl Default for SurgerySpec {
             recovery_min: [4.0, 16.0],
             exposure_m: [0.010, 0.010],
             ceiling_pa: 40.0 * PA_PER_MMHG,
+            relaxation_slowdown_per_release: default_relaxation_slowdown(),
         }
     }
 }
@@ -95,6 +109,10 @@ impl SurgerySpec {
             ("rpp_duration_s", self.rpp_duration_s),
             ("recovery_min", self.recovery_min),
             ("exposure_m", self.exposure_m),
+            (
+                "relaxation_slowdown_per_release",
+                self.relaxation_slowdown_per_release,
+            ),
         ] {
             if !(r[0].is_finite() && r[1].is_finite() && r[0] > 0.0 && r[0] <= r[1]) {
                 return Err(Error::invalid(
@@ -130,6 +148,14 @@ impl SurgerySpec {
                 field("hypotension_probability"),
                 self.hypotension_probability,
                 "must be a probability in [0, 1]",
+            ));
+        }
+        let [lo, _] = self.relaxation_slowdown_per_release;
+        if lo < 1.0 {
+            return Err(Error::invalid(
+                field("relaxation_slowdown_per_release"),
+                format!("{:?}", self.relaxation_slowdown_per_release),
+                "must be at least 1 (re-retraction slows relaxation, never speeds it)",
             ));
         }
         if !(self.map_ramp_s.is_finite() && self.map_ramp_s >= 0.0) {
@@ -172,6 +198,9 @@ pub struct Procedure {
     pub rpp_duration_s: f64,
     /// The patient's dose-model recovery time constant, min (hidden).
     pub recovery_min: f64,
+    /// The patient's factor on the relaxation time constants per
+    /// re-retraction (hidden).
+    pub relaxation_slowdown_per_release: f64,
     ramp_s: f64,
 }
 
@@ -211,7 +240,21 @@ impl Procedure {
             hypotension,
             rpp_duration_s: u(&mut rng, spec.rpp_duration_s),
             recovery_min: u(&mut rng, spec.recovery_min),
+            // Drawn last, so the other draws do not depend on it.
+            relaxation_slowdown_per_release: u(&mut rng, spec.relaxation_slowdown_per_release),
             ramp_s: spec.map_ramp_s,
+        }
+    }
+
+    /// The factor on the relaxation time constants after `releases`
+    /// releases, in `[1, MAX_RELAXATION_SLOWDOWN]`.
+    pub fn relaxation_slowdown(&self, releases: usize) -> f64 {
+        let n = i32::try_from(releases).unwrap_or(i32::MAX);
+        let f = self.relaxation_slowdown_per_release.powi(n);
+        if f.is_finite() {
+            f.clamp(1.0, crate::tissue::MAX_RELAXATION_SLOWDOWN)
+        } else {
+            crate::tissue::MAX_RELAXATION_SLOWDOWN
         }
     }
 
@@ -228,6 +271,11 @@ impl Procedure {
             .get(k)
             .copied()
             .unwrap_or(self.exposures_m[0])
+    }
+
+    /// The ramp into and out of hypotension, s.
+    pub fn map_ramp_s(&self) -> f64 {
+        self.ramp_s
     }
 
     /// Mean arterial pressure at time `t_s`, mmHg.

@@ -18,7 +18,7 @@ pub use prony_fit::{
 };
 pub use randomize::{truncated_normal, Randomization, SensorNoise, NOISE_BOUND_SIGMAS};
 pub use table::ForceTable;
-pub use viscoelastic::{Prony, QlvState};
+pub use viscoelastic::{Prony, QlvState, MAX_RELAXATION_SLOWDOWN};
 
 /// Pascals per millimetre of mercury.
 pub const PA_PER_MMHG: f64 = 133.322;
@@ -144,10 +144,23 @@ impl Tissue {
     }
 }
 
-/// A tissue's time-dependent state: the viscoelastic memory, if any.
-#[derive(Clone, Debug, Default, PartialEq)]
+/// A tissue's time-dependent state: the viscoelastic memory, if any, and
+/// how much more slowly than at first the tissue now relaxes.
+#[derive(Clone, Debug, PartialEq)]
 pub struct TissueState {
     qlv: Option<QlvState>,
+    /// Factor (at least 1) on every relaxation time constant: relaxation
+    /// that weakens with each re-retraction of the same area (Hongo 1987).
+    relaxation_slowdown: f64,
+}
+
+impl Default for TissueState {
+    fn default() -> Self {
+        Self {
+            qlv: None,
+            relaxation_slowdown: 1.0,
+        }
+    }
 }
 
 impl TissueState {
@@ -155,14 +168,33 @@ impl TissueState {
     pub fn new(tissue: &Tissue) -> Self {
         Self {
             qlv: tissue.viscoelastic.as_ref().map(QlvState::new),
+            relaxation_slowdown: 1.0,
         }
     }
 
-    /// Forget all history.
+    /// Forget all history (and any slowdown).
     pub fn reset(&mut self) {
         if let Some(q) = &mut self.qlv {
             q.reset();
         }
+        self.relaxation_slowdown = 1.0;
+    }
+
+    /// From now on the relaxation time constants are `factor` (at least 1;
+    /// anything else reads as 1) times the tissue's own: the attenuation
+    /// rate of the retraction pressure falls when the same area is
+    /// retracted again (Hongo et al. 1987, J Neurosurg 66:270).
+    pub fn set_relaxation_slowdown(&mut self, factor: f64) {
+        self.relaxation_slowdown = if factor.is_finite() {
+            factor.clamp(1.0, MAX_RELAXATION_SLOWDOWN)
+        } else {
+            1.0
+        };
+    }
+
+    /// The factor on the relaxation time constants now.
+    pub fn relaxation_slowdown(&self) -> f64 {
+        self.relaxation_slowdown
     }
 
     /// Advance `dt_s` seconds to displacement `x_m` (reached linearly) and
@@ -170,7 +202,7 @@ impl TissueState {
     pub fn advance(&mut self, tissue: &Tissue, x_m: f64, dt_s: f64) -> f64 {
         let elastic = tissue.elastic_force_n(x_m);
         match (&mut self.qlv, &tissue.viscoelastic) {
-            (Some(q), Some(p)) => q.advance(p, elastic, dt_s),
+            (Some(q), Some(p)) => q.advance_slowed(p, elastic, dt_s, self.relaxation_slowdown),
             _ => elastic,
         }
     }

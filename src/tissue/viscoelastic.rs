@@ -9,6 +9,11 @@
 
 use serde::{Deserialize, Serialize};
 
+/// The largest factor on the relaxation time constants
+/// ([`QlvState::advance_slowed`]): a million times slower is relaxation
+/// frozen over any procedure, and keeps the update finite.
+pub const MAX_RELAXATION_SLOWDOWN: f64 = 1e6;
+
 /// Prony-series relaxation function with `g(0) = 1`, so `g_inf = 1 - sum g_k`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -99,9 +104,32 @@ impl QlvState {
     /// Advance by `dt_s` to a new elastic force `elastic_n` (reached linearly
     /// over the step) and return the viscoelastic force, N.
     pub fn advance(&mut self, prony: &Prony, elastic_n: f64, dt_s: f64) -> f64 {
+        self.advance_slowed(prony, elastic_n, dt_s, 1.0)
+    }
+
+    /// [`QlvState::advance`] with every time constant multiplied by
+    /// `tau_scale` (at least 1) over this step: the tissue relaxes, and
+    /// recovers, more slowly. The internal forces stay continuous when the
+    /// scale changes between steps, so the force does not jump, the
+    /// long-time fraction `g_inf` stays, and the force never exceeds the
+    /// elastic one for a non-negative elastic history (each internal force
+    /// `h_k` relaxes toward at most `g_k F_e`, whatever its rate).
+    pub fn advance_slowed(
+        &mut self,
+        prony: &Prony,
+        elastic_n: f64,
+        dt_s: f64,
+        tau_scale: f64,
+    ) -> f64 {
+        let scale = if tau_scale.is_finite() {
+            tau_scale.clamp(1.0, MAX_RELAXATION_SLOWDOWN)
+        } else {
+            1.0
+        };
         let delta = elastic_n - self.last_elastic_n;
         let mut total = prony.g_inf() * elastic_n;
         for ((h, g), tau) in self.terms_n.iter_mut().zip(&prony.g).zip(&prony.tau_s) {
+            let tau = tau * scale;
             let decay = (-dt_s / tau).exp();
             // Exact integral of g_k exp(-(t-s)/tau) over a linear ramp of size `delta`.
             let ramp_gain = if dt_s > 0.0 {
