@@ -347,6 +347,14 @@ fn a_surgery_recording_shows_the_phases_blood_pressure_perfusion_and_releases() 
     .unwrap();
     rec.record_episode(0, &r, None).unwrap();
     rec.finish().unwrap();
+    // The layout opens on the surgery tab, its five plots on the whole
+    // procedure (a view property logged beside the blueprint).
+    let blueprint = common::blueprint_chunks(&path);
+    let axes = blueprint
+        .iter()
+        .filter(|c| c.entity_path().to_string().ends_with("/TimeAxis"))
+        .count();
+    assert_eq!(axes, 5, "time axes of the surgery tab's plots");
     let chunks = common::recording_chunks(&path);
     let entities = common::by_entity(&chunks);
     for e in [

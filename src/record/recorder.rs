@@ -14,7 +14,7 @@ use rerun::blueprint::{
     Blueprint, BlueprintActivation, Horizontal, Spatial3DView, Tabs, TextLogView, TimeSeriesView,
     Vertical,
 };
-use rerun::external::re_sdk_types::blueprint::archetypes::EyeControls3D;
+use rerun::external::re_sdk_types::blueprint::archetypes::{EyeControls3D, TimeAxis};
 use rerun::log::LogMsg;
 use rerun::RecordingStreamBuilder;
 
@@ -35,6 +35,11 @@ pub struct ViewerLayout {
     pub eye_path: Option<rerun::EntityPath>,
     /// The eye the 3D view opens with.
     pub eye: EyeControls3D,
+    /// Blueprint entities of the time-series views that open on the whole
+    /// timeline, `view/<id>/TimeAxis` (the surgery tab: the viewer's own
+    /// default shows a minute around the time cursor of an hour-long
+    /// procedure).
+    pub whole_time_axes: Vec<rerun::EntityPath>,
 }
 
 impl ViewerLayout {
@@ -79,6 +84,16 @@ impl ViewerLayout {
         bp.set_time_sequence("blueprint", 0);
         if let Some(path) = &self.eye_path {
             bp.log(path.clone(), &self.eye).map_err(err)?;
+        }
+        let infinite = rerun::external::re_sdk_types::datatypes::TimeRangeBoundary::Infinite;
+        let whole = TimeAxis::new().with_view_range(rerun::blueprint::components::TimeRange(
+            rerun::external::re_sdk_types::datatypes::TimeRange {
+                start: infinite,
+                end: infinite,
+            },
+        ));
+        for path in &self.whole_time_axes {
+            bp.log(path.clone(), &whole).map_err(err)?;
         }
         bp.flush_blocking().map_err(|e| e.to_string())?;
         msgs.extend(
@@ -161,30 +176,53 @@ pub fn default_blueprint(eye: &Eye3D, surgery: bool) -> ViewerLayout {
     ])
     .with_name("clinical")
     .with_column_shares([3.0, 1.0]);
+    let surgery_series: Vec<rerun::blueprint::ContainerLike> = [
+        (
+            "position and the phase's exposure (mm)",
+            &[entity::X, entity::EXPOSURE, entity::EXPOSURE_EDGE][..],
+        ),
+        (
+            "surgeon's demand (1 = needs the exposure)",
+            &[entity::DEMAND][..],
+        ),
+        (
+            "pressure and ceiling (mmHg)",
+            &[entity::PRESSURE, entity::PRESSURE_LIMIT][..],
+        ),
+        (
+            "mean arterial and perfusion pressure (mmHg)",
+            &[entity::MAP, entity::PERFUSION, entity::RPP_THRESHOLD][..],
+        ),
+        (
+            "perfusion under the threshold (min)",
+            &[entity::LOW_RPP][..],
+        ),
+    ]
+    .into_iter()
+    .map(|(name, contents)| series(name, contents))
+    .collect();
+    let whole_time_axes = if surgery {
+        surgery_series
+            .iter()
+            .filter_map(|c| match c {
+                rerun::blueprint::ContainerLike::View(v) => Some(
+                    v.blueprint_path()
+                        .join(&rerun::EntityPath::from_single_string("TimeAxis")),
+                ),
+                _ => None,
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
     let surgery_tab = Horizontal::new([
-        Vertical::new([
-            series(
-                "position and the phase's exposure (mm)",
-                &[entity::X, entity::EXPOSURE, entity::EXPOSURE_EDGE],
-            ),
-            series("surgeon's demand (1 = needs the exposure)", &[entity::DEMAND]),
-            series(
-                "pressure and ceiling (mmHg)",
-                &[entity::PRESSURE, entity::PRESSURE_LIMIT],
-            ),
-            series(
-                "mean arterial and perfusion pressure (mmHg)",
-                &[entity::MAP, entity::PERFUSION, entity::RPP_THRESHOLD],
-            ),
-            series("perfusion under the threshold (min)", &[entity::LOW_RPP]),
-        ])
-        .into(),
+        Vertical::new(surgery_series).into(),
         TextLogView::new("phases and releases")
             .with_origin(entity::EVENTS)
             .into(),
     ])
     .with_name("surgery")
-    .with_column_shares([3.0, 1.0]);
+    .with_column_shares([2.2, 1.3]);
     let training = Vertical::new([
         series(
             "episode reward",
@@ -207,6 +245,7 @@ pub fn default_blueprint(eye: &Eye3D, surgery: bool) -> ViewerLayout {
         blueprint,
         eye_path,
         eye,
+        whole_time_axes,
     }
 }
 
