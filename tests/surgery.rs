@@ -396,3 +396,14 @@ fn a_surgery_recording_shows_the_phases_blood_pressure_perfusion_and_releases() 
         out.releases
     );
 }
+
+#[test]
+fn the_packaged_deep_variant_config_is_the_deep_phases_task() {
+    use neuroretract::config::Config;
+    use neuroretract::task::Preset;
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/surgery_deep.toml");
+    let text = std::fs::read_to_string(path).unwrap();
+    let c = Config::parse(&text, path, Preset::Surgery).unwrap();
+    let expected = neuroretract::surgery::config(&SurgerySpec::deep_phases()).task;
+    assert_eq!(c.task, expected);
+}

@@ -15,14 +15,21 @@ fn env(preset: Preset) -> KinematicEnv {
 }
 
 #[test]
-fn variational_agent_reaches_the_eq1_cost_within_2_percent() {
+fn variational_agent_beats_the_eq1_cost() {
+    // Eq. 1 is the continuous-time optimum; sampled at Ts the dynamic
+    // programme's optimum is 0.9979 x J_eq1. The preset trains until a
+    // greedy evaluation reaches 0.999 (seed 0: 0.9984 after 26,000 steps).
     let mut env = env(Preset::Variational);
     let cfg = TrainConfig::preset(Preset::Variational);
     let out = train(&mut env, &cfg, 0, None, &mut Quiet);
     let eval = out.summary.eval.clone().expect("an evaluation ran");
     println!("{}", serde_json::to_string(&out.summary).unwrap());
     assert!(eval.success, "greedy policy succeeds: {eval:?}");
-    assert!(eval.j_ratio <= 1.02, "J/J_eq1 = {}", eval.j_ratio);
+    assert!(eval.j_ratio <= 0.999, "J/J_eq1 = {}", eval.j_ratio);
+    assert_eq!(
+        out.summary.stopped_by,
+        neuroretract::train::StopReason::EvalJRatio
+    );
     // The kept agent, re-run from scratch, gives the same figure.
     let task = env.task().clone();
     let mut policy = Policy::new(out.kept().actor.clone(), env.task());

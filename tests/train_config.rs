@@ -18,6 +18,12 @@ fn every_preset_trains_with_valid_settings() {
         Preset::Surgery,
     ] {
         TrainConfig::preset(p).validate().unwrap();
+        // A training episode is the whole task episode: a cap below the
+        // task's horizon would cut every episode short (the surgery
+        // preset's 3600 steps once ran under the clinical 2400).
+        let horizon = neuroretract::task::Task::preset(p).horizon_steps;
+        let cap = TrainConfig::preset(p).max_steps_per_episode;
+        assert!(cap >= horizon, "{p:?}: {cap} steps of a {horizon}-step episode");
     }
 }
 

@@ -120,7 +120,13 @@ impl TrainConfig {
                 },
                 ..Self::default()
             },
-            Preset::Variational => Self::tuned(),
+            // Trained on past Eq. 1 (the sampled-data optimum lies 0.2%
+            // below it): stopped at the first greedy evaluation at or
+            // below 0.999 x J_eq1, not at the 1.01 that `goal` keeps.
+            Preset::Variational => Self {
+                stop_eval_j_ratio: Some(0.999),
+                ..Self::tuned()
+            },
             Preset::Goal => Self {
                 eval_targets_m: vec![0.005, 0.0075, 0.010, 0.0125, 0.015],
                 ..Self::tuned()
@@ -133,9 +139,12 @@ impl TrainConfig {
                 eval_seeds: 4,
                 ..Self::clinical()
             },
-            // 60-minute procedures, each evaluation over four patients.
+            // 60-minute procedures of 1 s steps (whole: the clinical
+            // settings' 2400 steps would cut every training procedure at
+            // 40 min), each evaluation over four patients.
             Preset::Surgery => Self {
                 eval_seeds: 4,
+                max_steps_per_episode: 3600,
                 ..Self::clinical()
             },
             // Every evaluation over four tissue draws per depth, and more
