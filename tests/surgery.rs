@@ -75,15 +75,32 @@ fn the_criterion_fires_on_low_perfusion_held_past_the_patients_limit() {
     assert_eq!(hold.breaches + safe.breaches, 0);
 }
 
-/// Holds at 10 mm, releases to 5 mm from 600 s to 660 s, re-opens to
-/// 10 mm, and keeps the sensed pressure at each whole second.
-struct ReleaseOnce(Vec<(f64, f64)>);
+/// Holds at 10 mm, releases to `release_m` from 600 s to 660 s and, when
+/// `chatter`, for 5 s every minute after; re-opens to 10 mm; keeps the
+/// sensed pressure at each whole second.
+struct ReleaseOnce {
+    release_m: f64,
+    chatter: bool,
+    seen: Vec<(f64, f64)>,
+}
+
+impl ReleaseOnce {
+    fn new(release_m: f64, chatter: bool) -> Self {
+        Self {
+            release_m,
+            chatter,
+            seen: Vec::new(),
+        }
+    }
+}
 
 impl neuroretract::surgery::SurgeryController for ReleaseOnce {
     fn act(&mut self, o: &neuroretract::surgery::SurgeryObs) -> f64 {
-        self.0.push((o.t_s, o.pressure_pa));
-        let target = if (600.0..660.0).contains(&o.t_s) {
-            0.005
+        self.seen.push((o.t_s, o.pressure_pa));
+        let once = (600.0..660.0).contains(&o.t_s);
+        let chatter = self.chatter && o.t_s > 700.0 && o.t_s % 60.0 < 5.0;
+        let target = if once || chatter {
+            self.release_m
         } else {
             0.010
         };
@@ -97,7 +114,7 @@ fn a_re_retracted_area_relaxes_more_slowly() {
     // when the same area is retracted again. The first hold is the same
     // with or without the effect; after one release and re-opening the
     // slowed patient's pressure stays higher.
-    let pressures = |slowdown: f64| {
+    let pressures = |slowdown: f64, mut c: ReleaseOnce| {
         let spec = SurgerySpec {
             work_phase_s: [3000.0, 3000.0],
             hypotension_probability: 0.0,
@@ -105,26 +122,32 @@ fn a_re_retracted_area_relaxes_more_slowly() {
             ..SurgerySpec::default()
         };
         let mut env = kinematic_env(&spec).unwrap();
-        let mut c = ReleaseOnce(Vec::new());
         let out = run(&mut env, &mut c, 11, 3600.0);
-        assert_eq!(out.releases, 1, "{out:?}");
+        assert!(out.releases >= 1, "{out:?}");
         assert_eq!(out.breaches, 0);
         let at = |t: f64| {
-            c.0.iter()
+            c.seen
+                .iter()
                 .find(|(ts, _)| (ts - t).abs() < 0.5)
                 .map(|p| p.1)
                 .unwrap()
         };
         (at(590.0), at(1200.0), at(2400.0))
     };
-    let (first_1, again_1, late_1) = pressures(1.0);
-    let (first_2, again_2, late_2) = pressures(2.0);
+    // Back to 3 mm, under half the 10 mm exposure: a re-retraction.
+    let (first_1, again_1, late_1) = pressures(1.0, ReleaseOnce::new(0.003, false));
+    let (first_2, again_2, late_2) = pressures(2.0, ReleaseOnce::new(0.003, false));
     assert_eq!(first_1, first_2, "the first retraction is untouched");
     assert!(
         again_2 > 1.03 * again_1,
         "9 min after re-opening: {again_2} Pa slowed vs {again_1} Pa"
     );
     assert!(late_2 > late_1, "{late_2} vs {late_1}");
+    // Backing off 1 mm (under the window, not under half the exposure),
+    // once and then every minute, is no re-retraction: nothing slows.
+    let plain = pressures(1.0, ReleaseOnce::new(0.008, true));
+    let slowed = pressures(2.0, ReleaseOnce::new(0.008, true));
+    assert_eq!(plain, slowed, "a blade that only backs off slowed the tissue");
     // Each patient draws a factor in the range, hidden from the controller.
     let spec = SurgerySpec::default();
     for seed in 0..100 {

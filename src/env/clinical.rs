@@ -40,7 +40,22 @@ pub(super) struct SurgeryBook {
     pub(super) longest_low_s: f64,
     /// The criterion's infarct: 0 or 1.
     pub(super) criterion: f64,
+    /// Re-retractions so far: re-openings of the working window after the
+    /// blade came back past [`RE_RETRACTION_DEPTH_FRACTION`] of the
+    /// exposure (the tissue relaxes more slowly after each: Hongo 1987).
+    pub(super) re_retractions: usize,
+    /// The blade has worked and since withdrawn that far.
+    pub(super) withdrawn: bool,
+    /// The blade has reached the working window at least once.
+    pub(super) has_worked: bool,
 }
+
+/// How far back a release must take the blade, as a fraction of the
+/// phase's exposure, for its re-opening to count as a re-retraction of the
+/// same area: back under half the exposure. A modelling choice: Hongo 1987
+/// repeated whole retractions; a blade that backs off a fraction of a
+/// millimetre at its pressure cap has not released the area.
+pub const RE_RETRACTION_DEPTH_FRACTION: f64 = 0.5;
 
 impl SurgeryBook {
     /// The surgeon needs the exposure, the mean arterial pressure (mmHg) and
@@ -82,6 +97,9 @@ impl ClinicalBook {
                 low_s: 0.0,
                 longest_low_s: 0.0,
                 criterion: 0.0,
+                re_retractions: 0,
+                withdrawn: false,
+                has_worked: false,
             });
         }
     }
@@ -116,6 +134,17 @@ impl ClinicalBook {
             return if working { harm } else { ts_s + harm };
         };
         self.probability = probability;
+        if let Some((_, _, exposure_m)) = now {
+            if working {
+                if s.withdrawn {
+                    s.re_retractions += 1;
+                }
+                s.withdrawn = false;
+                s.has_worked = true;
+            } else if s.has_worked && x_m < RE_RETRACTION_DEPTH_FRACTION * exposure_m {
+                s.withdrawn = true;
+            }
+        }
         // Human criterion: the longest stretch of perfusion pressure under
         // the threshold; past the patient's own limit, one infarct.
         let rpp = map - true_pa.max(0.0) / PA_PER_MMHG;

@@ -148,17 +148,14 @@ impl EpisodeCore {
 
     /// The factor on the tissue's relaxation time constants now: on the
     /// surgery benchmark the patient's hidden factor per re-retraction to
-    /// the power of the releases so far (Hongo 1987); 1 otherwise. The
+    /// the power of the re-retractions so far (re-openings after the blade
+    /// came back past half the exposure: Hongo 1987); 1 otherwise. The
     /// environments apply it to the tissue before each step.
     pub fn relaxation_slowdown(&self) -> f64 {
         self.clinical
             .as_ref()
-            .and_then(|b| {
-                b.surgery
-                    .as_ref()
-                    .map(|s| s.procedure.relaxation_slowdown(b.releases))
-            })
-            .unwrap_or(1.0)
+            .and_then(|b| b.surgery.as_ref())
+            .map_or(1.0, |s| s.procedure.relaxation_slowdown(s.re_retractions))
     }
 
     /// What the operating room shows now on the surgery benchmark: whether

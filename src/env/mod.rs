@@ -12,7 +12,7 @@ mod step;
 mod wrapper;
 
 pub use arm::{ArmEnv, ArmEpisodeStats, FoldTissue};
-pub use clinical::ClinicalOutcome;
+pub use clinical::{ClinicalOutcome, RE_RETRACTION_DEPTH_FRACTION};
 pub use core::{EpisodeCore, SurgeryNow, MAP_HALF_RANGE_MMHG, MAP_REF_MMHG};
 pub(crate) use draws::EpisodeDraws;
 pub use kinematic::KinematicEnv;

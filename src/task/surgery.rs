@@ -62,8 +62,9 @@ pub struct SurgerySpec {
     pub ceiling_pa: f64,
     /// Factor on the tissue's relaxation time constants per re-retraction,
     /// `[min, max]`, at least 1, drawn per patient and hidden: after `n`
-    /// releases the tissue relaxes (and recovers) `factor^n` times more
-    /// slowly. 1.0-1.5 (the direction is Hongo 1987's: "the attenuation
+    /// re-retractions (re-openings of the window after the blade came back
+    /// under half the exposure: `env::RE_RETRACTION_DEPTH_FRACTION`) the
+    /// tissue relaxes (and recovers) `factor^n` times more slowly. 1.0-1.5 (the direction is Hongo 1987's: "the attenuation
     /// rate of retraction pressure gradually decreased when retraction of
     /// the same area was repeated"; the size is a modelling choice, as the
     /// abstract gives none). `[1, 1]` turns it off.
@@ -246,10 +247,10 @@ impl Procedure {
         }
     }
 
-    /// The factor on the relaxation time constants after `releases`
-    /// releases, in `[1, MAX_RELAXATION_SLOWDOWN]`.
-    pub fn relaxation_slowdown(&self, releases: usize) -> f64 {
-        let n = i32::try_from(releases).unwrap_or(i32::MAX);
+    /// The factor on the relaxation time constants after `re_retractions`
+    /// re-retractions, in `[1, MAX_RELAXATION_SLOWDOWN]`.
+    pub fn relaxation_slowdown(&self, re_retractions: usize) -> f64 {
+        let n = i32::try_from(re_retractions).unwrap_or(i32::MAX);
         let f = self.relaxation_slowdown_per_release.powi(n);
         if f.is_finite() {
             f.clamp(1.0, crate::tissue::MAX_RELAXATION_SLOWDOWN)
