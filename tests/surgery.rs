@@ -147,7 +147,10 @@ fn a_re_retracted_area_relaxes_more_slowly() {
     // once and then every minute, is no re-retraction: nothing slows.
     let plain = pressures(1.0, ReleaseOnce::new(0.008, true));
     let slowed = pressures(2.0, ReleaseOnce::new(0.008, true));
-    assert_eq!(plain, slowed, "a blade that only backs off slowed the tissue");
+    assert_eq!(
+        plain, slowed,
+        "a blade that only backs off slowed the tissue"
+    );
     // Each patient draws a factor in the range, hidden from the controller.
     let spec = SurgerySpec::default();
     for seed in 0..100 {
@@ -392,7 +395,10 @@ fn a_surgery_recording_shows_the_phases_blood_pressure_perfusion_and_releases() 
         let rows = entities.get(e).map_or(0, |c| common::temporal_rows(c));
         assert_eq!(rows, r.steps.len(), "{e}");
     }
-    assert_eq!(common::temporal_rows(&entities["plots/surgery/rpp_threshold"]), 2);
+    assert_eq!(
+        common::temporal_rows(&entities["plots/surgery/rpp_threshold"]),
+        2
+    );
     assert_eq!(common::temporal_rows(&entities["plots/pressure_limit"]), 2);
     // The series are the procedure's: the arterial line at each step's
     // start, perfusion = MAP - pressure, the demand's phases.
@@ -408,7 +414,10 @@ fn a_surgery_recording_shows_the_phases_blood_pressure_perfusion_and_releases() 
         assert!((perfusion[k] - (map[k] - p_mmhg)).abs() < 1e-9, "step {k}");
         assert_eq!(demand[k] == 1.0, procedure.demand(t), "step {k}");
     }
-    assert!(map.iter().cloned().fold(f64::INFINITY, f64::min) < 66.0, "hypotension drawn");
+    assert!(
+        map.iter().cloned().fold(f64::INFINITY, f64::min) < 66.0,
+        "hypotension drawn"
+    );
     // Events: every switch of the demand inside the procedure, the first
     // exposure, and each release and re-opening.
     let switches = procedure.switches_s.iter().filter(|&&s| s < 3600.0).count();

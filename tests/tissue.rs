@@ -800,7 +800,10 @@ fn slowing_never_makes_the_force_jump_or_pass_the_elastic_force() {
             worst_over = worst_over.max(f - elastic);
         }
     }
-    assert!(worst_over <= 1e-12, "force over the elastic by {worst_over} N");
+    assert!(
+        worst_over <= 1e-12,
+        "force over the elastic by {worst_over} N"
+    );
     // A change of slowdown between two steps of zero length moves nothing.
     let mut s = TissueState::new(&tissue);
     for _ in 0..100 {

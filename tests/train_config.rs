@@ -23,7 +23,10 @@ fn every_preset_trains_with_valid_settings() {
         // preset's 3600 steps once ran under the clinical 2400).
         let horizon = neuroretract::task::Task::preset(p).horizon_steps;
         let cap = TrainConfig::preset(p).max_steps_per_episode;
-        assert!(cap >= horizon, "{p:?}: {cap} steps of a {horizon}-step episode");
+        assert!(
+            cap >= horizon,
+            "{p:?}: {cap} steps of a {horizon}-step episode"
+        );
     }
 }
 

@@ -477,12 +477,18 @@ pub fn aggregate_json(results: &[Evaluated], pressure_limit_pa: f64) -> serde_js
         })
         .collect();
     over_baseline.sort_by(f64::total_cmp);
+    let mut js: Vec<f64> = results.iter().map(|e| e.rollout.j).collect();
+    js.sort_by(f64::total_cmp);
     let clinical: Vec<&crate::env::ClinicalOutcome> = results
         .iter()
         .filter_map(|e| e.rollout.clinical.as_ref())
         .collect();
     let mut report = json!({
         "episodes": results.len(),
+        "J_mean": js.iter().sum::<f64>() / n,
+        "J_p05": percentile(&js, 0.05),
+        "J_p50": percentile(&js, 0.5),
+        "J_p95": percentile(&js, 0.95),
         "success_rate": count(&|e| e.rollout.success) as f64 / n,
         "eq1_success_rate": count(&|e| e.eq1.success) as f64 / n,
         "J_ratio": percentile(&ratios, 0.5),

@@ -240,7 +240,7 @@ pub fn default_blueprint(eye: &Eye3D, surgery: bool) -> ViewerLayout {
         vec![episode.into(), clinical.into(), training.into()]
     };
     let blueprint = Blueprint::new(Tabs::new(tabs))
-    .with_time_panel(rerun::blueprint::TimePanel::new().with_timeline(timeline::SIM_TIME));
+        .with_time_panel(rerun::blueprint::TimePanel::new().with_timeline(timeline::SIM_TIME));
     ViewerLayout {
         blueprint,
         eye_path,
@@ -253,7 +253,7 @@ pub fn default_blueprint(eye: &Eye3D, surgery: bool) -> ViewerLayout {
 enum Job {
     Episode {
         episode: u64,
-        rollout: Rollout,
+        rollout: Box<Rollout>,
         frames: Option<Vec<Frame>>,
     },
     Training(Vec<TrainingPoint>),
@@ -412,7 +412,7 @@ impl Recorder {
     ) -> Result<()> {
         self.send(Job::Episode {
             episode,
-            rollout: rollout.clone(),
+            rollout: Box::new(rollout.clone()),
             frames,
         })?;
         self.episodes += 1;

@@ -164,14 +164,9 @@ impl Writer {
 
         if let Some(spec) = self.options.clinical {
             match (&spec.surgery, &rollout.procedure) {
-                (Some(surgery), Some(procedure)) => self.surgery(
-                    &spec,
-                    surgery,
-                    procedure,
-                    rollout,
-                    &step_times,
-                    &indexes,
-                )?,
+                (Some(surgery), Some(procedure)) => {
+                    self.surgery(&spec, surgery, procedure, rollout, &step_times, &indexes)?
+                }
                 _ => self.clinical(&spec, rollout, &step_times, &indexes)?,
             }
         }
