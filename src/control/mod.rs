@@ -110,6 +110,25 @@ pub struct StepRecord {
     pub reward: f64,
 }
 
+impl StepRecord {
+    /// The record of `step`, which ended at `t_s` (s), with the Eq. 1 law's
+    /// speed `v_eq1_m_s` (m/s) at the state the command was chosen in.
+    pub fn of(t_s: f64, step: &crate::env::Step, v_eq1_m_s: f64) -> Self {
+        let i = &step.info;
+        Self {
+            t_s,
+            x_m: i.x_m,
+            force_n: i.force_n,
+            pressure_pa: i.pressure_pa,
+            peak_pressure_pa: i.peak_pressure_pa,
+            v_cmd_m_s: i.v_cmd_m_s,
+            v_m_s: i.v_m_s,
+            v_eq1_m_s,
+            reward: step.reward,
+        }
+    }
+}
+
 /// The outcome of one episode.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Rollout {
@@ -191,6 +210,35 @@ pub struct EpisodeBooks {
 }
 
 impl EpisodeBooks {
+    /// The episode these books kept, aimed at `x_d_m` (m), as a
+    /// [`Rollout`] with its `steps` and the surgery benchmark's
+    /// `procedure` (if any).
+    pub fn into_rollout(
+        self,
+        x_d_m: f64,
+        steps: Vec<StepRecord>,
+        procedure: Option<crate::task::Procedure>,
+    ) -> Rollout {
+        Rollout {
+            x_d_m,
+            steps,
+            j: self.j,
+            episode_return: self.episode_return,
+            x_end_m: self.x_end_m,
+            success: self.success,
+            termination: self.termination,
+            peak_force_n: self.peak_force_n,
+            peak_pressure_pa: self.peak_pressure_pa,
+            nan_actions: self.nan_actions,
+            interventions: self.interventions,
+            shield_retreats: self.shield_retreats,
+            limit_breaches: self.limit_breaches,
+            faulted: self.faulted,
+            clinical: self.clinical,
+            procedure,
+        }
+    }
+
     /// Fresh books for an episode starting at displacement `x_m`.
     pub fn new(x_m: f64) -> Self {
         Self {
@@ -249,38 +297,12 @@ pub fn rollout<E: Env + ?Sized, C: Controller + ?Sized>(
         let action = controller.act(&obs);
         let step = env.step(action);
         books.absorb(env, x_d_m, &step);
-        let i = &step.info;
-        steps.push(StepRecord {
-            t_s: steps.len() as f64 * task.ts_s + task.ts_s,
-            x_m: i.x_m,
-            force_n: i.force_n,
-            pressure_pa: i.pressure_pa,
-            peak_pressure_pa: i.peak_pressure_pa,
-            v_cmd_m_s: i.v_cmd_m_s,
-            v_m_s: i.v_m_s,
-            v_eq1_m_s: v_eq1,
-            reward: step.reward,
-        });
+        let t_s = steps.len() as f64 * task.ts_s + task.ts_s;
+        steps.push(StepRecord::of(t_s, &step, v_eq1));
         obs = step.obs;
         if books.done {
-            return Rollout {
-                x_d_m,
-                steps,
-                j: books.j,
-                episode_return: books.episode_return,
-                x_end_m: books.x_end_m,
-                success: books.success,
-                termination: books.termination,
-                peak_force_n: books.peak_force_n,
-                peak_pressure_pa: books.peak_pressure_pa,
-                nan_actions: books.nan_actions,
-                interventions: books.interventions,
-                shield_retreats: books.shield_retreats,
-                limit_breaches: books.limit_breaches,
-                faulted: books.faulted,
-                clinical: books.clinical,
-                procedure: env.core().procedure().cloned(),
-            };
+            let procedure = env.core().procedure().cloned();
+            return books.into_rollout(x_d_m, steps, procedure);
         }
     }
 }

@@ -217,35 +217,29 @@ impl Writer {
             )?;
         }
         // Events: the first exposure and every release (leaving the window).
-        let mut working = false;
-        let (mut times, mut texts) = (Vec::new(), Vec::new());
-        let mut releases = 0;
+        let mut events = Events::default();
         for (s, &t) in steps.iter().zip(step_times) {
-            let now = spec.working(s.x_m);
-            if now && !working {
-                times.push(t);
-                texts.push(if releases == 0 {
-                    "exposure reached".to_string()
-                } else {
-                    format!("re-opened after release {releases}")
-                });
-            } else if working && !now {
-                releases += 1;
-                times.push(t);
-                texts.push(format!("release {releases}"));
-            }
-            working = now;
+            events.window(t, spec.working(s.x_m));
         }
-        if !times.is_empty() {
-            let columns = rerun::TextLog::update_fields()
-                .with_many_text(texts)
-                .columns_of_unit_batches()
-                .map_err(|e| self.err(e))?;
-            self.rec
-                .send_columns(entity::EVENTS, indexes(&times), columns)
-                .map_err(|e| self.err(e))?;
+        self.send_events(events, indexes)
+    }
+
+    /// The events of an episode as text on `plots/clinical/events`.
+    fn send_events<I: IntoIterator<Item = TimeColumn>>(
+        &self,
+        events: Events,
+        indexes: &dyn Fn(&[f64]) -> I,
+    ) -> Result<()> {
+        if events.times.is_empty() {
+            return Ok(());
         }
-        Ok(())
+        let columns = rerun::TextLog::update_fields()
+            .with_many_text(events.texts)
+            .columns_of_unit_batches()
+            .map_err(|e| self.err(e))?;
+        self.rec
+            .send_columns(entity::EVENTS, indexes(&events.times), columns)
+            .map_err(|e| self.err(e))
     }
 
     /// The surgery benchmark's series of an episode, read from the
@@ -316,53 +310,35 @@ impl Writer {
         }
         // Events: the demand's phases, each release and re-opening, and the
         // moment the criterion predicts an infarct.
-        let (mut times, mut texts) = (Vec::new(), Vec::new());
-        let (mut working, mut needed, mut releases, mut infarct) = (false, false, 0, false);
+        let mut events = Events::default();
+        let (mut needed, mut infarct) = (false, false);
         for (k, s) in steps.iter().enumerate() {
             let t = step_times[k];
             if demand[k] != needed {
                 needed = demand[k];
-                times.push(t0 + starts[k]);
-                texts.push(if needed {
-                    format!("surgeon needs {:.1} mm", exposure[k] * 1e3)
-                } else {
-                    "pause: the blade may be released".to_string()
-                });
+                events.push(
+                    t0 + starts[k],
+                    if needed {
+                        format!("surgeon needs {:.1} mm", exposure[k] * 1e3)
+                    } else {
+                        "pause: the blade may be released".to_string()
+                    },
+                );
             }
-            let now = s.x_m >= exposure[k] - tolerance;
-            if now && !working {
-                times.push(t);
-                texts.push(if releases == 0 {
-                    "exposure reached".to_string()
-                } else {
-                    format!("re-opened after release {releases}")
-                });
-            } else if working && !now {
-                releases += 1;
-                times.push(t);
-                texts.push(format!("release {releases}"));
-            }
-            working = now;
+            events.window(t, s.x_m >= exposure[k] - tolerance);
             if !infarct && low[k] * 60.0 > procedure.rpp_duration_s {
                 infarct = true;
-                times.push(t);
-                texts.push(format!(
-                    "infarct by the criterion: perfusion under {} mmHg for over {:.1} min",
-                    surgery.rpp_threshold_mmhg,
-                    procedure.rpp_duration_s / 60.0
-                ));
+                events.push(
+                    t,
+                    format!(
+                        "infarct by the criterion: perfusion under {} mmHg for over {:.1} min",
+                        surgery.rpp_threshold_mmhg,
+                        procedure.rpp_duration_s / 60.0
+                    ),
+                );
             }
         }
-        if !times.is_empty() {
-            let columns = rerun::TextLog::update_fields()
-                .with_many_text(texts)
-                .columns_of_unit_batches()
-                .map_err(|e| self.err(e))?;
-            self.rec
-                .send_columns(entity::EVENTS, indexes(&times), columns)
-                .map_err(|e| self.err(e))?;
-        }
-        Ok(())
+        self.send_events(events, indexes)
     }
 
     fn send_scalars(
@@ -580,4 +556,38 @@ fn thin(frames: &[Frame], rate_hz: Option<f64>) -> Vec<&Frame> {
         }
     }
     out
+}
+
+/// An episode's text events (time on `sim_time`, s, and text), with the
+/// working window's state: the first exposure, each release (leaving the
+/// window) and each re-opening.
+#[derive(Default)]
+struct Events {
+    times: Vec<f64>,
+    texts: Vec<String>,
+    working: bool,
+    releases: usize,
+}
+
+impl Events {
+    fn push(&mut self, t: f64, text: String) {
+        self.times.push(t);
+        self.texts.push(text);
+    }
+
+    /// The blade is in the working window (`working`) at `t`.
+    fn window(&mut self, t: f64, working: bool) {
+        if working && !self.working {
+            let text = if self.releases == 0 {
+                "exposure reached".to_string()
+            } else {
+                format!("re-opened after release {}", self.releases)
+            };
+            self.push(t, text);
+        } else if self.working && !working {
+            self.releases += 1;
+            self.push(t, format!("release {}", self.releases));
+        }
+        self.working = working;
+    }
 }

@@ -143,24 +143,8 @@ pub fn run_recorded(
         harm_weight_s,
         Some((&mut steps, &mut books)),
     );
-    let rollout = crate::control::Rollout {
-        x_d_m: env.x_d_m(),
-        steps,
-        j: books.j,
-        episode_return: books.episode_return,
-        x_end_m: books.x_end_m,
-        success: books.success,
-        termination: books.termination,
-        peak_force_n: books.peak_force_n,
-        peak_pressure_pa: books.peak_pressure_pa,
-        nan_actions: books.nan_actions,
-        interventions: books.interventions,
-        shield_retreats: books.shield_retreats,
-        limit_breaches: books.limit_breaches,
-        faulted: books.faulted,
-        clinical: books.clinical,
-        procedure: env.core().procedure().cloned(),
-    };
+    let procedure = env.core().procedure().cloned();
+    let rollout = books.into_rollout(env.x_d_m(), steps, procedure);
     (out, rollout)
 }
 
@@ -215,18 +199,9 @@ fn run_inner(
         }
         if let Some((steps, books)) = record.as_mut() {
             books.absorb(&*env, task.target.nominal_m(), &step);
-            steps.push(crate::control::StepRecord {
-                t_s: now.t_s + task.ts_s,
-                x_m: i.x_m,
-                force_n: i.force_n,
-                pressure_pa: i.pressure_pa,
-                peak_pressure_pa: i.peak_pressure_pa,
-                v_cmd_m_s: i.v_cmd_m_s,
-                v_m_s: i.v_m_s,
-                // Eq. 1 has no part in the procedure: drawn as 0.
-                v_eq1_m_s: 0.0,
-                reward: step.reward,
-            });
+            // Eq. 1 has no part in the procedure: drawn as 0.
+            let t_s = now.t_s + task.ts_s;
+            steps.push(crate::control::StepRecord::of(t_s, &step, 0.0));
         }
         if step.done() {
             break;
