@@ -240,7 +240,7 @@ pub fn run(args: &TrainArmArgs) -> anyhow::Result<TrainArmReport> {
     for p in &curve.points {
         recorder.record_training(*p)?;
     }
-    let mut policy = Policy::new(kept.actor.clone(), arm.task());
+    let mut policy = Policy::of(&kept, arm.task());
     let mut eq1 = Eq1::for_task(&config.task);
     let mut results = Vec::new();
     let mut figure_pair: Option<(Rollout, Rollout)> = None;

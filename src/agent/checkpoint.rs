@@ -5,7 +5,9 @@
 //! with twin critics, `critic2.*`, `critic2_target.*`; each layer as
 //! `<net>.<layer>.weight` (`[out, in]`, row major, F64) and `<net>.<layer>.bias`
 //! (`[out]`). The header's `__metadata__` records the architecture, so a
-//! checkpoint of another shape is refused by name instead of misread.
+//! checkpoint of another shape is refused by name instead of misread; an
+//! agent with memory also records its window (`history_steps`,
+//! `history_stride`).
 
 use std::collections::HashMap;
 use std::fs;
@@ -14,6 +16,7 @@ use std::path::Path;
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 
 use super::ddpg::Ddpg;
+use super::history::HistoryConfig;
 use super::mlp::{Actor, ActorArch, ActorOutput, CriticArch, Real, TensorSpec};
 
 /// Value of the `format` metadata key.
@@ -46,6 +49,12 @@ pub(crate) fn metadata(agent: &Ddpg) -> HashMap<String, String> {
         agent.critic.net.arch().hidden.to_string(),
     );
     m.insert("twin_critics".into(), agent.critic2.is_some().to_string());
+    // Memoryless agents' headers stay as they were before memory existed.
+    let h = agent.config.history;
+    if h.steps > 0 {
+        m.insert("history_steps".into(), h.steps.to_string());
+        m.insert("history_stride".into(), h.stride.to_string());
+    }
     m
 }
 
@@ -325,6 +334,30 @@ pub fn load_actor(path: &Path) -> Result<Actor, CheckpointError> {
     let tensors = actor.tensors().to_vec();
     fill(path, &st, "actor", &tensors, &mut actor.params)?;
     Ok(actor)
+}
+
+/// The memory window recorded in a checkpoint's header (none when the
+/// header names none, as every memoryless agent's does).
+pub fn load_history(path: &Path) -> Result<HistoryConfig, CheckpointError> {
+    let bytes = read(path)?;
+    let (_, meta) = parse(path, &bytes)?;
+    let field = |key: &str, default: usize, max: usize| match meta.get(key) {
+        None => Ok(default),
+        Some(v) => v
+            .parse::<usize>()
+            .ok()
+            .filter(|&n| n <= max)
+            .ok_or_else(|| CheckpointError::Architecture {
+                path: path.into(),
+                key: key.into(),
+                found: Some(v.clone()),
+                expected: format!("a whole number up to {max}"),
+            }),
+    };
+    Ok(HistoryConfig {
+        steps: field("history_steps", 0, super::MAX_HISTORY_STEPS)?,
+        stride: field("history_stride", 1, super::MAX_HISTORY_STRIDE)?.max(1),
+    })
 }
 
 /// The critic architecture recorded in a checkpoint's header, if readable.

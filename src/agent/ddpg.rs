@@ -9,6 +9,7 @@ use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
 use super::adam::{Adam, AdamConfig};
+use super::history::HistoryConfig;
 use super::mlp::{
     soft_update, Actor, ActorArch, ActorCache, Critic, CriticArch, CriticCache, Real, TensorSpec,
 };
@@ -53,6 +54,9 @@ pub struct DdpgConfig {
     /// time, release and dose), where zero biases leave some units dead
     /// over every episode. Default false.
     pub init_active_at_reset: bool,
+    /// Memory: a window of past observations and actions beside the
+    /// current observation ([`HistoryConfig`]; default none).
+    pub history: HistoryConfig,
 }
 
 /// Pre-activation every first-layer unit has at the reset observation with
@@ -74,6 +78,7 @@ impl Default for DdpgConfig {
             target_noise: 0.0,
             target_noise_clip: 0.5,
             init_active_at_reset: false,
+            history: HistoryConfig::default(),
         }
     }
 }

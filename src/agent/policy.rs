@@ -2,13 +2,16 @@
 
 use nalgebra::DMatrix;
 
+use super::history::{History, HistoryConfig};
 use super::mlp::{Actor, ActorCache, Real};
+use super::Ddpg;
 use crate::control::Controller;
 use crate::env::Obs;
 use crate::task::Task;
 
 /// A greedy policy: the actor's normalised action mapped to a speed as the
-/// task says ([`Task::speed_of_action`]).
+/// task says ([`Task::speed_of_action`]). With memory it keeps its window
+/// of past observations and actions, forgotten at [`Controller::reset`].
 #[derive(Clone, Debug)]
 pub struct Policy {
     /// The network.
@@ -17,23 +20,67 @@ pub struct Policy {
     pub task: Task,
     input: DMatrix<Real>,
     cache: ActorCache,
+    history: History,
+    /// No observation yet this episode: the next one starts the window.
+    fresh: bool,
 }
 
 impl Policy {
-    /// The greedy policy of `actor` on `task`.
+    /// The greedy policy of a memoryless `actor` on `task`.
     pub fn new(actor: Actor, task: &Task) -> Self {
+        let d = actor.obs_dim();
+        Self::build(actor, task, History::new(HistoryConfig::default(), d))
+    }
+
+    /// The greedy policy of `agent`'s actor, with its memory, on `task`.
+    pub fn of(agent: &Ddpg, task: &Task) -> Self {
+        let h = agent.config.history;
+        let d = h.obs_dim_of(agent.actor.obs_dim()).unwrap_or(agent.actor.obs_dim());
+        Self::build(agent.actor.clone(), task, History::new(h, d))
+    }
+
+    /// The greedy policy of `actor` with a window of shape `history` (as
+    /// its checkpoint says); an error when the actor's input width does not
+    /// fit the window.
+    pub fn with_history(actor: Actor, task: &Task, history: HistoryConfig) -> crate::Result<Self> {
+        let d = history.obs_dim_of(actor.obs_dim()).ok_or_else(|| {
+            crate::Error::invalid(
+                "agent.history",
+                format!("{history:?}"),
+                format!(
+                    "does not fit an actor of {} input features",
+                    actor.obs_dim()
+                ),
+            )
+        })?;
+        Ok(Self::build(actor, task, History::new(history, d)))
+    }
+
+    fn build(actor: Actor, task: &Task, history: History) -> Self {
         let input = DMatrix::zeros(1, actor.obs_dim());
         Self {
             actor,
             task: task.clone(),
             input,
             cache: ActorCache::default(),
+            history,
+            fresh: true,
         }
     }
 
-    /// The normalised action in `[0, 1]` for observation features.
-    pub fn action(&mut self, features: &[Real]) -> Real {
-        self.input.copy_from_slice(features);
+    /// Observation features the policy reads per step (its input width
+    /// without memory).
+    pub fn obs_dim(&self) -> usize {
+        self.history
+            .config()
+            .obs_dim_of(self.actor.obs_dim())
+            .unwrap_or(self.actor.obs_dim())
+    }
+
+    /// The normalised action in `[0, 1]` for the network's input (with
+    /// memory, the whole window).
+    pub fn action(&mut self, input: &[Real]) -> Real {
+        self.input.copy_from_slice(input);
         self.actor.forward(&self.input, &mut self.cache);
         self.cache.action()[(0, 0)]
     }
@@ -41,7 +88,19 @@ impl Policy {
 
 impl Controller for Policy {
     fn act(&mut self, obs: &Obs) -> f64 {
-        let a = self.action(obs.features());
+        let f = obs.features();
+        if self.fresh {
+            self.history.reset(f);
+            self.fresh = false;
+        }
+        self.input.copy_from_slice(self.history.input(f));
+        self.actor.forward(&self.input, &mut self.cache);
+        let a = self.cache.action()[(0, 0)];
+        self.history.push(f, a);
         self.task.speed_of_action(a, obs.x_m, obs.x_d_m)
+    }
+
+    fn reset(&mut self) {
+        self.fresh = true;
     }
 }

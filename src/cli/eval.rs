@@ -286,15 +286,17 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
                 dir.clone()
             };
             let actor = crate::agent::checkpoint::load_actor(&path)?;
-            if actor.obs_dim() != env.obs_dim() {
+            let history = crate::agent::checkpoint::load_history(&path)?;
+            if actor.obs_dim() != history.input_dim(env.obs_dim()) {
                 return Err(crate::Error::invalid(format!("{}: actor input", path.display()), actor.obs_dim().to_string(), format!(
-                        "the {} task observes {} features (was the agent trained on another preset?)",
+                        "the {} task observes {} features, {} inputs with the agent's memory window (was the agent trained on another preset?)",
                         config.preset.name(),
-                        env.obs_dim()
+                        env.obs_dim(),
+                        history.input_dim(env.obs_dim())
                     ))
                 .into());
             }
-            Box::new(crate::agent::Policy::new(actor, env.task()))
+            Box::new(crate::agent::Policy::with_history(actor, env.task(), history)?)
         }
         ControllerKind::Pressure | ControllerKind::Practice | ControllerKind::Optimum => {
             let area = config.tissue.area_m2;

@@ -330,7 +330,7 @@ fn record(
 ) -> anyhow::Result<()> {
     use crate::record::figure_path;
     let task = env.env().task().clone();
-    let mut policy = crate::agent::Policy::new(outcome.kept().actor.clone(), &task);
+    let mut policy = crate::agent::Policy::of(outcome.kept(), &task);
     let mut eq1 = crate::control::Eq1::for_task(&task);
     let (r, e) = match env {
         Built::Kinematic(k) => {

@@ -43,7 +43,7 @@ pub fn train_and_evaluate(
 ) -> Result<(Outcome, TrialResult)> {
     let mut env = crate::run::build::kinematic(config)?;
     let out = train(&mut env, train_cfg, seed, None, &mut Quiet);
-    let mut policy = crate::agent::Policy::new(out.kept().actor.clone(), env.task());
+    let mut policy = crate::agent::Policy::of(out.kept(), env.task());
     let mut eq1 = Eq1::for_task(&config.task);
     let start = Instant::now();
     let n = eval_episodes.max(1);

@@ -122,7 +122,25 @@ pub fn run(
     seed: u64,
     harm_weight_s: f64,
 ) -> SurgeryOutcome {
-    run_inner(env, controller, seed, harm_weight_s, None)
+    run_inner(env, Driver::Surgery(controller), seed, harm_weight_s, None)
+}
+
+/// [`run`] for a controller of the environment's own observation (a
+/// learned [`crate::agent::Policy`]): the same procedure, books and score.
+pub fn run_env_controller(
+    env: &mut dyn Env,
+    controller: &mut dyn crate::control::Controller,
+    seed: u64,
+    harm_weight_s: f64,
+) -> SurgeryOutcome {
+    run_inner(env, Driver::Env(controller), seed, harm_weight_s, None)
+}
+
+/// What chooses the blade speed: a surgery controller (it reads
+/// [`SurgeryObs`]) or an environment controller (it reads [`crate::env::Obs`]).
+enum Driver<'a> {
+    Surgery(&'a mut dyn SurgeryController),
+    Env(&'a mut dyn crate::control::Controller),
 }
 
 /// [`run`], also returning the procedure as a [`crate::control::Rollout`]
@@ -138,7 +156,7 @@ pub fn run_recorded(
     let mut books = crate::control::EpisodeBooks::new(0.0);
     let out = run_inner(
         env,
-        controller,
+        Driver::Surgery(controller),
         seed,
         harm_weight_s,
         Some((&mut steps, &mut books)),
@@ -156,7 +174,7 @@ type Record<'a> = (
 
 fn run_inner(
     env: &mut dyn Env,
-    controller: &mut dyn SurgeryController,
+    mut driver: Driver<'_>,
     seed: u64,
     harm_weight_s: f64,
     mut record: Option<Record<'_>>,
@@ -165,8 +183,11 @@ fn run_inner(
     let cl = task
         .clinical
         .expect("the surgery environment has a clinical task");
-    let _ = env.reset_to(task.target.nominal_m(), seed);
-    controller.reset();
+    let mut env_obs = env.reset_to(task.target.nominal_m(), seed);
+    match &mut driver {
+        Driver::Surgery(c) => c.reset(),
+        Driver::Env(c) => c.reset(),
+    }
     let mut out = SurgeryOutcome::default();
     let (mut sensed_x, mut sensed_p) = (0.0, 0.0);
     loop {
@@ -185,8 +206,12 @@ fn run_inner(
             v_max_m_s: task.v_max_m_s,
             overshoot_m: task.target.nominal_m() + task.overshoot_tolerance_m,
         };
-        let v = controller.act(&obs);
+        let v = match &mut driver {
+            Driver::Surgery(c) => c.act(&obs),
+            Driver::Env(c) => c.act(&env_obs),
+        };
         let step = env.step(v);
+        env_obs = step.obs;
         let i = &step.info;
         sensed_x = i.sensed_x_m;
         sensed_p = env.core().nominal_tissue().pressure_pa(i.sensed_force_n);

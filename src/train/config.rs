@@ -179,6 +179,7 @@ impl TrainConfig {
             ("agent.batch_size", a.batch_size),
             ("agent.policy_delay", a.policy_delay),
             ("agent.critic.hidden", a.critic.hidden),
+            ("agent.history.stride", a.history.stride),
         ] {
             if v == 0 {
                 return bad(field, "0".into(), "must be at least 1");
@@ -200,6 +201,16 @@ impl TrainConfig {
             ("agent.batch_size", a.batch_size, 100_000),
             ("agent.policy_delay", a.policy_delay, 1_000),
             ("agent.critic.hidden", a.critic.hidden, MAX_HIDDEN_UNITS),
+            (
+                "agent.history.steps",
+                a.history.steps,
+                crate::agent::MAX_HISTORY_STEPS,
+            ),
+            (
+                "agent.history.stride",
+                a.history.stride,
+                crate::agent::MAX_HISTORY_STRIDE,
+            ),
         ] {
             if v > max {
                 return bad(field, v.to_string(), &format!("must be at most {max}"));

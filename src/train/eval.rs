@@ -64,7 +64,7 @@ pub fn evaluate_against<E: Env + ?Sized>(
     seeds: u64,
     eq1: &[crate::control::Rollout],
 ) -> (f64, f64, f64, bool, f64) {
-    let mut policy = Policy::new(agent.actor.clone(), env.task());
+    let mut policy = Policy::of(agent, env.task());
     let runs = eval_rollouts(env, &mut policy, targets_m, seeds);
     let n = runs.len() as f64;
     let j = runs.iter().map(|r| r.j).sum::<f64>() / n;

@@ -23,7 +23,7 @@ use std::time::Instant;
 
 use rand::Rng;
 
-use crate::agent::{Batch, Ddpg};
+use crate::agent::{Batch, Ddpg, History};
 use crate::env::Env;
 
 /// Train a fresh agent (or continue `resume`'s weights, scored first) on
@@ -36,11 +36,13 @@ pub fn train<E: Env + ?Sized>(
     observer: &mut dyn Observer,
 ) -> Outcome {
     let resumed = resume.is_some();
-    let mut state = TrainState::new(env.obs_dim(), cfg, seed, resume);
+    let mut state = TrainState::new(cfg.agent.history.input_dim(env.obs_dim()), cfg, seed, resume);
     if !resumed && cfg.agent.init_active_at_reset {
         // Every reset starts at the same observation (up to sensor noise).
         let o = env.reset(0);
-        state.agent.activate_at(o.features());
+        let mut history = History::new(cfg.agent.history, env.obs_dim());
+        history.reset(o.features());
+        state.agent.activate_at(history.input(o.features()));
     }
     let start = Instant::now();
     // A resumed agent is scored first: training keeps it unless it beats
@@ -77,12 +79,17 @@ pub fn train_resumed<E: Env + ?Sized>(
     let elapsed = |start: &Instant| wall0 + start.elapsed().as_secs_f64();
     let task = env.task().clone();
     let ts = task.ts_s;
-    let mut batch = Batch::new(cfg.agent.batch_size, env.obs_dim());
+    let mut batch = Batch::new(cfg.agent.batch_size, cfg.agent.history.input_dim(env.obs_dim()));
+    // The networks' input: the observation, with memory its window.
+    let mut history = History::new(cfg.agent.history, env.obs_dim());
+    let mut input = vec![0.0; history.input_dim()];
     // Eq. 1 on the evaluation episodes, from the first evaluation on.
     let mut eq1_runs: Option<Vec<crate::control::Rollout>> = None;
     let mut stopped_by = StopReason::MaxEpisodes;
     'episodes: for episode in s.episodes..cfg.max_episodes {
         let mut obs = env.reset(s.rng.random());
+        history.reset(obs.features());
+        input.copy_from_slice(history.input(obs.features()));
         s.noise.reset();
         let (mut ep_reward, mut steps, mut loss_sum, mut n_updates) = (0.0, 0, 0.0, 0);
         let (mut actor_loss_sum, mut n_actor) = (0.0, 0);
@@ -92,7 +99,7 @@ pub fn train_resumed<E: Env + ?Sized>(
             let a = if (s.env_steps as usize) < cfg.warmup_steps && !cfg.warmup_with_policy {
                 s.rng.random::<f64>()
             } else {
-                (s.agent.act(obs.features()) + s.noise.sample(&mut s.rng, ts)).clamp(0.0, 1.0)
+                (s.agent.act(&input) + s.noise.sample(&mut s.rng, ts)).clamp(0.0, 1.0)
             };
             let step = env.step(task.speed_of_action(a, obs.x_m, obs.x_d_m));
             if step
@@ -106,13 +113,11 @@ pub fn train_resumed<E: Env + ?Sized>(
                 break;
             }
             // Store; only termination masks the bootstrap.
-            s.replay.push(
-                obs.features(),
-                a,
-                step.reward,
-                step.obs.features(),
-                step.terminated,
-            );
+            history.push(obs.features(), a);
+            let next_input = history.input(step.obs.features());
+            s.replay
+                .push(&input, a, step.reward, next_input, step.terminated);
+            input.copy_from_slice(next_input);
             s.env_steps += 1;
             steps += 1;
             ep_reward += step.reward;

@@ -1,0 +1,464 @@
+//! The learner on the surgery benchmark (issue 22): the seed's DDPG and its
+//! refinements (a longer discount, a memory window, TD3), each trained over
+//! patients (every episode a new draw) from several seeds, and scored on
+//! held-out patients (seeds 1,000,000 on, disjoint from training's random
+//! draws and its evaluation patients 0-3) beside the yardsticks of
+//! `surgery_need`: the best constant action, the population rule, the MPC
+//! estimator and, on a sample, the patient-tuned rule and the oracle. The
+//! policy as initialised is scored too. Every figure is printed.
+//!
+//! `cargo run --release --example surgery_learner [-- --deep] [--seeds N]
+//! [--episodes N] [--test N] [--sample N] [--train N] [--variants a,b]`
+
+use std::sync::Mutex;
+use std::time::Instant;
+
+use neuroretract::agent::{Ddpg, HistoryConfig, Policy};
+use neuroretract::env::Env;
+use neuroretract::surgery::rules::{tune, ConstantPosition, Mpc, ReactiveRule, Search};
+use neuroretract::surgery::{
+    kinematic_env, oracle, percentile, run, run_env_controller, SurgeryController,
+    SurgeryOutcome, SurgerySpec,
+};
+use neuroretract::task::Preset;
+use neuroretract::train::{train, Quiet, TrainConfig};
+
+/// A learner variant: its name and its change to the `surgery` preset.
+struct Variant {
+    name: &'static str,
+    what: &'static str,
+    apply: fn(&mut TrainConfig),
+}
+
+/// Four minutes of memory: 8 samples, 30 s apart.
+const WINDOW: HistoryConfig = HistoryConfig {
+    steps: 8,
+    stride: 30,
+};
+
+fn variants() -> Vec<Variant> {
+    vec![
+        Variant {
+            name: "ddpg",
+            what: "the surgery preset: memoryless, gamma 0.99",
+            apply: |_| {},
+        },
+        Variant {
+            name: "ddpg-g999",
+            what: "gamma 0.999 (a 1000 s horizon, past the 6-8 min criterion)",
+            apply: |c| c.agent.gamma = 0.999,
+        },
+        Variant {
+            name: "ddpg-window",
+            what: "a window of 8 past samples 30 s apart (4 min), gamma 0.99",
+            apply: |c| c.agent.history = WINDOW,
+        },
+        Variant {
+            name: "ddpg-window-g999",
+            what: "the window and gamma 0.999",
+            apply: |c| {
+                c.agent.history = WINDOW;
+                c.agent.gamma = 0.999;
+            },
+        },
+        Variant {
+            name: "td3-window-g999",
+            what: "the window, gamma 0.999 and TD3 (twin critics, delay 2, target smoothing)",
+            apply: |c| {
+                c.agent.history = WINDOW;
+                c.agent.gamma = 0.999;
+                c.agent = c.agent.clone().td3();
+            },
+        },
+    ]
+}
+
+fn arg<T: std::str::FromStr>(name: &str, default: T) -> T {
+    let args: Vec<String> = std::env::args().collect();
+    args.iter()
+        .position(|a| a == name)
+        .and_then(|i| args.get(i + 1))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
+/// Run `f` on each item over two threads (one environment each), in order.
+fn par_map<I: Sync, T: Send>(
+    spec: &SurgerySpec,
+    items: &[I],
+    f: impl Fn(&mut dyn Env, &I) -> T + Sync,
+) -> Vec<T> {
+    let half = items.len().div_ceil(2);
+    std::thread::scope(|s| {
+        let handles: Vec<_> = items
+            .chunks(half.max(1))
+            .map(|chunk| {
+                let f = &f;
+                s.spawn(move || {
+                    let mut env = kinematic_env(spec).expect("the surgery environment builds");
+                    chunk.iter().map(|k| f(&mut env, k)).collect::<Vec<T>>()
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| h.join().expect("a worker finished"))
+            .collect()
+    })
+}
+
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len().max(1) as f64
+}
+
+/// Two-sided 95% Student t quantile for `dof` degrees of freedom.
+fn t95(dof: usize) -> f64 {
+    const T: [f64; 10] = [
+        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228,
+    ];
+    if dof == 0 {
+        f64::NAN
+    } else {
+        T.get(dof - 1).copied().unwrap_or(1.96)
+    }
+}
+
+/// Mean and 95% half-width over seeds.
+fn interval(v: &[f64]) -> (f64, f64) {
+    let m = mean(v);
+    let n = v.len();
+    if n < 2 {
+        return (m, f64::NAN);
+    }
+    let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1) as f64;
+    (m, t95(n - 1) * (var / n as f64).sqrt())
+}
+
+/// Per-patient ratios `a / max(b, 1 s)`.
+fn ratios(a: &[f64], b: &[f64]) -> Vec<f64> {
+    a.iter().zip(b).map(|(x, y)| x / y.max(1.0)).collect()
+}
+
+struct Scored {
+    j: Vec<f64>,
+    infarct: f64,
+    lost: f64,
+    releases: f64,
+    breaches: u32,
+    nan: usize,
+}
+
+fn score(o: &[SurgeryOutcome]) -> Scored {
+    let n = o.len().max(1) as f64;
+    Scored {
+        j: o.iter().map(|o| o.j_s).collect(),
+        infarct: o.iter().map(|o| o.infarct_criterion).sum::<f64>() / n,
+        lost: o.iter().map(|o| o.lost_s).sum::<f64>() / n,
+        releases: o.iter().map(|o| o.releases as f64).sum::<f64>() / n,
+        breaches: o.iter().map(|o| o.breaches).sum(),
+        nan: o.iter().filter(|o| o.nan).count(),
+    }
+}
+
+fn row(name: &str, s: &Scored, pop: &[f64], mpc: &[f64], extra: &str) {
+    let beats = s.j.iter().zip(pop).filter(|(a, b)| a < b).count() as f64 / s.j.len() as f64;
+    println!(
+        "| {name} | {:.0} | {:.0} | {:.0} | {:.0} | {:.3} | {:.0} | {:.1} | {:.3} | {:.3} | {:.2} | {} | {} | {extra} |",
+        percentile(&s.j, 0.05),
+        percentile(&s.j, 0.5),
+        percentile(&s.j, 0.95),
+        mean(&s.j),
+        s.infarct,
+        s.lost,
+        s.releases,
+        percentile(&ratios(&s.j, pop), 0.5),
+        percentile(&ratios(&s.j, mpc), 0.5),
+        beats,
+        s.breaches,
+        s.nan,
+    );
+}
+
+fn header() {
+    println!("| controller | J p05 (s) | J p50 (s) | J p95 (s) | J mean (s) | infarct (criterion) | lost mean (s) | releases | median J / population rule | median J / MPC | beats the population rule on | breaches | NaN | training |");
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|");
+}
+
+fn main() -> anyhow::Result<()> {
+    let start = Instant::now();
+    let deep = std::env::args().any(|a| a == "--deep");
+    let spec = if deep {
+        SurgerySpec::deep_phases()
+    } else {
+        SurgerySpec::default()
+    };
+    let n_seeds: u64 = arg("--seeds", 5);
+    let episodes: usize = arg("--episodes", 60);
+    let n_test: u64 = arg("--test", 1000);
+    let n_sample: usize = arg("--sample", 100);
+    let wanted: String = arg("--variants", String::new());
+    let harm_weight_s = neuroretract::surgery::config(&spec)
+        .task
+        .clinical
+        .map_or(3600.0, |c| c.harm_weight_s);
+    let n_train: u64 = arg("--train", 100);
+    let train_seeds: Vec<u64> = (0..n_train).collect();
+    let test: Vec<u64> = (1_000_000..1_000_000 + n_test).collect();
+    let sample: Vec<u64> = test[..n_sample.min(test.len())].to_vec();
+    let exposure_m = spec.exposure_m[1];
+    println!(
+        "# The learner on the surgery benchmark ({}; harm weight {:.0} min; {} held-out patients, seeds 1000000+)\n",
+        if deep { "deep variant" } else { "defaults" },
+        harm_weight_s / 60.0,
+        test.len()
+    );
+
+    // The yardsticks, tuned on the training patients 0-99 as in surgery_need.
+    let mut best_c = (0.0, f64::INFINITY);
+    for k in 0..=40 {
+        let v = (exposure_m + 1.5e-3) * k as f64 / 40.0;
+        let o = par_map(&spec, &train_seeds, |e, &s| {
+            run(e, &mut ConstantPosition(v), s, harm_weight_s).j_s
+        });
+        let j = mean(&o);
+        if j < best_c.1 {
+            best_c = (v, j);
+        }
+    }
+    let mut env = kinematic_env(&spec)?;
+    let pop = tune(
+        &mut env,
+        &train_seeds,
+        harm_weight_s,
+        Search {
+            restarts: 3,
+            samples: 40,
+            refine: 4,
+            seed: 7,
+        },
+    );
+    let nominal = env.core().nominal_tissue().clone();
+    let mut best_m = ((0.0, 10.0), f64::INFINITY);
+    for off in [0.0, 1e-3, 2e-3, 3e-3, 4e-3, 5e-3, 6e-3] {
+        for margin in [10.0, 15.0, 20.0, 30.0] {
+            let nominal = nominal.clone();
+            let o = par_map(&spec, &train_seeds, move |e, &s| {
+                run(e, &mut Mpc::new(nominal.clone(), off, margin), s, harm_weight_s).j_s
+            });
+            let j = mean(&o);
+            if j < best_m.1 {
+                best_m = ((off, margin), j);
+            }
+        }
+    }
+    let ((m_off, m_margin), _) = best_m;
+    let hold = best_c.0;
+    let const_o = par_map(&spec, &test, |e, &s| {
+        run(e, &mut ConstantPosition(hold), s, harm_weight_s)
+    });
+    let pop_o = par_map(&spec, &test, |e, &s| {
+        run(e, &mut ReactiveRule::new(pop.params), s, harm_weight_s)
+    });
+    let mpc_o = {
+        let nominal = nominal.clone();
+        par_map(&spec, &test, move |e, &s| {
+            run(e, &mut Mpc::new(nominal.clone(), m_off, m_margin), s, harm_weight_s)
+        })
+    };
+    eprintln!(
+        "[{:.0} s] yardsticks: constant hold {:.2} mm; population rule {:?}; MPC offset {:.0} mm, margin {m_margin} mmHg",
+        start.elapsed().as_secs_f64(),
+        hold * 1e3,
+        pop.params,
+        m_off * 1e3
+    );
+    // The patient-tuned rule and the oracle on the sample.
+    let tuned: Vec<(SurgeryOutcome, neuroretract::surgery::rules::RuleParams)> =
+        par_map(&spec, &sample, |e, &s| {
+            let t = tune(
+                e,
+                &[s],
+                harm_weight_s,
+                Search {
+                    restarts: 2,
+                    samples: 30,
+                    refine: 3,
+                    seed: s,
+                },
+            );
+            (run(e, &mut ReactiveRule::new(t.params), s, harm_weight_s), t.params)
+        });
+    let oracle_j: Vec<f64> = {
+        let nominal = nominal.clone();
+        let (sample, tuned) = (&sample, &tuned);
+        par_map(&spec, sample, move |e, &s| {
+            let k = sample.iter().position(|&x| x == s).expect("a sample seed");
+            let mut warm_c = ConstantPosition(hold);
+            let mut warm_m = Mpc::new(nominal.clone(), m_off, m_margin);
+            let mut warm_t = ReactiveRule::new(tuned[k].1);
+            let warm: &mut [&mut dyn SurgeryController] = &mut [&mut warm_c, &mut warm_m, &mut warm_t];
+            oracle(e, s, harm_weight_s, warm, 4, 30, 30).j_s
+        })
+    };
+    eprintln!(
+        "[{:.0} s] patient-tuned rule and oracle on {} patients",
+        start.elapsed().as_secs_f64(),
+        sample.len()
+    );
+    let pop_j: Vec<f64> = pop_o.iter().map(|o| o.j_s).collect();
+    let mpc_j: Vec<f64> = mpc_o.iter().map(|o| o.j_s).collect();
+    let ns = sample.len();
+    let tuned_j: Vec<f64> = tuned.iter().map(|t| t.0.j_s).collect();
+    let tuned_over_pop = percentile(&ratios(&tuned_j, &pop_j[..ns]), 0.5);
+
+    // The learners: every variant from every seed, two runs at a time.
+    let all = variants();
+    let chosen: Vec<&Variant> = all
+        .iter()
+        .filter(|v| wanted.is_empty() || wanted.split(',').any(|w| w == v.name))
+        .collect();
+    let jobs: Vec<(usize, u64)> = (0..chosen.len())
+        .flat_map(|v| (0..n_seeds).map(move |s| (v, s)))
+        .collect();
+    struct Run {
+        variant: usize,
+        seed: u64,
+        init: Vec<SurgeryOutcome>,
+        kept: Vec<SurgeryOutcome>,
+        wall_s: f64,
+        episodes: usize,
+        env_steps: u64,
+        stopped_by: String,
+    }
+    let next = Mutex::new(0usize);
+    let results = Mutex::new(Vec::<Run>::new());
+    let base = TrainConfig::preset(Preset::Surgery);
+    std::thread::scope(|s| {
+        for _ in 0..2 {
+            s.spawn(|| {
+                let mut env = kinematic_env(&spec).expect("the surgery environment builds");
+                loop {
+                    let k = {
+                        let mut n = next.lock().expect("the job counter");
+                        *n += 1;
+                        *n - 1
+                    };
+                    let Some(&(v, seed)) = jobs.get(k) else {
+                        break;
+                    };
+                    let mut cfg = base.clone();
+                    cfg.max_episodes = episodes;
+                    (chosen[v].apply)(&mut cfg);
+                    let t0 = Instant::now();
+                    let out = train(&mut env, &cfg, seed, None, &mut Quiet);
+                    let wall_s = t0.elapsed().as_secs_f64();
+                    let task = env.task().clone();
+                    let score_on = |env: &mut dyn Env, agent: &Ddpg| -> Vec<SurgeryOutcome> {
+                        let mut p = Policy::of(agent, &task);
+                        test.iter()
+                            .map(|&t| run_env_controller(env, &mut p, t, harm_weight_s))
+                            .collect()
+                    };
+                    let kept = score_on(&mut env, out.kept());
+                    // The policy as initialised: the same draws as the run's.
+                    let init = if seed == 0 {
+                        let fresh = neuroretract::train::TrainState::new(
+                            cfg.agent.history.input_dim(env.obs_dim()),
+                            &cfg,
+                            seed,
+                            None,
+                        );
+                        score_on(&mut env, &fresh.agent)
+                    } else {
+                        Vec::new()
+                    };
+                    eprintln!(
+                        "[{:.0} s] {} seed {seed}: {:.0} s of training, {} episodes, kept J p50 {:.0} s",
+                        start.elapsed().as_secs_f64(),
+                        chosen[v].name,
+                        wall_s,
+                        out.summary.episodes,
+                        percentile(&kept.iter().map(|o| o.j_s).collect::<Vec<_>>(), 0.5)
+                    );
+                    results.lock().expect("the results").push(Run {
+                        variant: v,
+                        seed,
+                        init,
+                        kept,
+                        wall_s,
+                        episodes: out.summary.episodes,
+                        env_steps: out.summary.env_steps,
+                        stopped_by: format!("{:?}", out.summary.stopped_by),
+                    });
+                }
+            });
+        }
+    });
+    let mut runs = results.into_inner().expect("the results");
+    runs.sort_by_key(|r| (r.variant, r.seed));
+
+    println!("Yardsticks (tuned on training patients 0-99; the patient-tuned rule and the oracle on the first {ns} held-out patients):\n");
+    header();
+    row("best constant action", &score(&const_o), &pop_j, &mpc_j, &format!("hold {:.2} mm", hold * 1e3));
+    row("population rule", &score(&pop_o), &pop_j, &mpc_j, "");
+    row("MPC estimator", &score(&mpc_o), &pop_j, &mpc_j, "");
+    println!(
+        "\nOn the sample of {ns}: patient-tuned rule J p50 {:.0} s, oracle J p50 {:.0} s; median per-patient J / population rule: patient-tuned {:.3}, oracle {:.3}, MPC {:.3}; the gap a learner may close is 1 - {:.3} = {:.3}.\n",
+        percentile(&tuned_j, 0.5),
+        percentile(&oracle_j, 0.5),
+        tuned_over_pop,
+        percentile(&ratios(&oracle_j, &pop_j[..ns]), 0.5),
+        percentile(&ratios(&mpc_j[..ns], &pop_j[..ns]), 0.5),
+        tuned_over_pop,
+        1.0 - tuned_over_pop,
+    );
+
+    println!("Learners ({episodes} training episodes at most, each a new patient; kept agent: the best greedy evaluation on 4 patients):\n");
+    header();
+    for (vi, v) in chosen.iter().enumerate() {
+        for r in runs.iter().filter(|r| r.variant == vi) {
+            if !r.init.is_empty() {
+                row(&format!("{} as initialised (seed {})", v.name, r.seed), &score(&r.init), &pop_j, &mpc_j, "0 gradient steps");
+            }
+            row(
+                &format!("{} seed {}", v.name, r.seed),
+                &score(&r.kept),
+                &pop_j,
+                &mpc_j,
+                &format!("{:.0} s, {} episodes, {} steps, {}", r.wall_s, r.episodes, r.env_steps, r.stopped_by),
+            );
+        }
+    }
+    println!("\nOver seeds (mean and 95% t-interval of each seed's figure):\n");
+    println!("| variant | what | seeds | J p50 (s) | J mean (s) | infarct | median J / population rule | beats the population rule on | gap closed (of {:.3}) | median J / oracle (sample) | median J / MPC | training (s) |", 1.0 - tuned_over_pop);
+    println!("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    for (vi, v) in chosen.iter().enumerate() {
+        let rs: Vec<&Run> = runs.iter().filter(|r| r.variant == vi).collect();
+        let per = |f: &dyn Fn(&Run) -> f64| interval(&rs.iter().map(|r| f(r)).collect::<Vec<_>>());
+        let fmt = |(m, h): (f64, f64), p: usize| format!("{m:.p$} +/- {h:.p$}");
+        let j = |r: &Run| r.kept.iter().map(|o| o.j_s).collect::<Vec<f64>>();
+        let ratio_pop = |r: &Run| percentile(&ratios(&j(r), &pop_j), 0.5);
+        let gap = 1.0 - tuned_over_pop;
+        println!(
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            v.name,
+            v.what,
+            rs.len(),
+            fmt(per(&|r| percentile(&j(r), 0.5)), 0),
+            fmt(per(&|r| mean(&j(r))), 0),
+            fmt(per(&|r| score(&r.kept).infarct), 3),
+            fmt(per(&ratio_pop), 3),
+            fmt(per(&|r| j(r).iter().zip(&pop_j).filter(|(a, b)| a < b).count() as f64 / pop_j.len() as f64), 2),
+            if gap > 0.0 {
+                fmt(per(&|r| (1.0 - ratio_pop(r)) / gap), 2)
+            } else {
+                "no gap".into()
+            },
+            fmt(per(&|r| percentile(&ratios(&j(r)[..ns], &oracle_j), 0.5)), 3),
+            fmt(per(&|r| percentile(&ratios(&j(r), &mpc_j), 0.5)), 3),
+            fmt(per(&|r| r.wall_s), 0),
+        );
+    }
+    eprintln!("[{:.0} s] done", start.elapsed().as_secs_f64());
+    Ok(())
+}
