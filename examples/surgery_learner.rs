@@ -17,8 +17,8 @@ use neuroretract::agent::{Ddpg, HistoryConfig, Policy};
 use neuroretract::env::Env;
 use neuroretract::surgery::rules::{tune, ConstantPosition, Mpc, ReactiveRule, Search};
 use neuroretract::surgery::{
-    kinematic_env, oracle, percentile, run, run_env_controller, SurgeryController,
-    SurgeryOutcome, SurgerySpec,
+    kinematic_env, oracle, percentile, run, run_env_controller, SurgeryController, SurgeryOutcome,
+    SurgerySpec,
 };
 use neuroretract::task::Preset;
 use neuroretract::train::{train, Quiet, TrainConfig};
@@ -243,7 +243,13 @@ fn main() -> anyhow::Result<()> {
         for margin in [10.0, 15.0, 20.0, 30.0] {
             let nominal = nominal.clone();
             let o = par_map(&spec, &train_seeds, move |e, &s| {
-                run(e, &mut Mpc::new(nominal.clone(), off, margin), s, harm_weight_s).j_s
+                run(
+                    e,
+                    &mut Mpc::new(nominal.clone(), off, margin),
+                    s,
+                    harm_weight_s,
+                )
+                .j_s
             });
             let j = mean(&o);
             if j < best_m.1 {
@@ -262,7 +268,12 @@ fn main() -> anyhow::Result<()> {
     let mpc_o = {
         let nominal = nominal.clone();
         par_map(&spec, &test, move |e, &s| {
-            run(e, &mut Mpc::new(nominal.clone(), m_off, m_margin), s, harm_weight_s)
+            run(
+                e,
+                &mut Mpc::new(nominal.clone(), m_off, m_margin),
+                s,
+                harm_weight_s,
+            )
         })
     };
     eprintln!(
@@ -286,7 +297,10 @@ fn main() -> anyhow::Result<()> {
                     seed: s,
                 },
             );
-            (run(e, &mut ReactiveRule::new(t.params), s, harm_weight_s), t.params)
+            (
+                run(e, &mut ReactiveRule::new(t.params), s, harm_weight_s),
+                t.params,
+            )
         });
     let oracle_j: Vec<f64> = {
         let nominal = nominal.clone();
@@ -296,7 +310,8 @@ fn main() -> anyhow::Result<()> {
             let mut warm_c = ConstantPosition(hold);
             let mut warm_m = Mpc::new(nominal.clone(), m_off, m_margin);
             let mut warm_t = ReactiveRule::new(tuned[k].1);
-            let warm: &mut [&mut dyn SurgeryController] = &mut [&mut warm_c, &mut warm_m, &mut warm_t];
+            let warm: &mut [&mut dyn SurgeryController] =
+                &mut [&mut warm_c, &mut warm_m, &mut warm_t];
             oracle(e, s, harm_weight_s, warm, 4, 30, 30).j_s
         })
     };
@@ -399,7 +414,13 @@ fn main() -> anyhow::Result<()> {
 
     println!("Yardsticks (tuned on training patients 0-99; the patient-tuned rule and the oracle on the first {ns} held-out patients):\n");
     header();
-    row("best constant action", &score(&const_o), &pop_j, &mpc_j, &format!("hold {:.2} mm", hold * 1e3));
+    row(
+        "best constant action",
+        &score(&const_o),
+        &pop_j,
+        &mpc_j,
+        &format!("hold {:.2} mm", hold * 1e3),
+    );
     row("population rule", &score(&pop_o), &pop_j, &mpc_j, "");
     row("MPC estimator", &score(&mpc_o), &pop_j, &mpc_j, "");
     println!(
@@ -418,14 +439,23 @@ fn main() -> anyhow::Result<()> {
     for (vi, v) in chosen.iter().enumerate() {
         for r in runs.iter().filter(|r| r.variant == vi) {
             if !r.init.is_empty() {
-                row(&format!("{} as initialised (seed {})", v.name, r.seed), &score(&r.init), &pop_j, &mpc_j, "0 gradient steps");
+                row(
+                    &format!("{} as initialised (seed {})", v.name, r.seed),
+                    &score(&r.init),
+                    &pop_j,
+                    &mpc_j,
+                    "0 gradient steps",
+                );
             }
             row(
                 &format!("{} seed {}", v.name, r.seed),
                 &score(&r.kept),
                 &pop_j,
                 &mpc_j,
-                &format!("{:.0} s, {} episodes, {} steps, {}", r.wall_s, r.episodes, r.env_steps, r.stopped_by),
+                &format!(
+                    "{:.0} s, {} episodes, {} steps, {}",
+                    r.wall_s, r.episodes, r.env_steps, r.stopped_by
+                ),
             );
         }
     }
@@ -448,13 +478,22 @@ fn main() -> anyhow::Result<()> {
             fmt(per(&|r| mean(&j(r))), 0),
             fmt(per(&|r| score(&r.kept).infarct), 3),
             fmt(per(&ratio_pop), 3),
-            fmt(per(&|r| j(r).iter().zip(&pop_j).filter(|(a, b)| a < b).count() as f64 / pop_j.len() as f64), 2),
+            fmt(
+                per(
+                    &|r| j(r).iter().zip(&pop_j).filter(|(a, b)| a < b).count() as f64
+                        / pop_j.len() as f64
+                ),
+                2
+            ),
             if gap > 0.0 {
                 fmt(per(&|r| (1.0 - ratio_pop(r)) / gap), 2)
             } else {
                 "no gap".into()
             },
-            fmt(per(&|r| percentile(&ratios(&j(r)[..ns], &oracle_j), 0.5)), 3),
+            fmt(
+                per(&|r| percentile(&ratios(&j(r)[..ns], &oracle_j), 0.5)),
+                3
+            ),
             fmt(per(&|r| percentile(&ratios(&j(r), &mpc_j), 0.5)), 3),
             fmt(per(&|r| r.wall_s), 0),
         );

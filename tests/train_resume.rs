@@ -128,7 +128,10 @@ fn check_resume(preset: Preset, cfg: &TrainConfig, seed: u64, picks: &[usize]) -
         "only {} checkpoints",
         full.states.len()
     );
-    let obs_dim = neuroretract::env::Env::obs_dim(&env(preset));
+    let obs_dim = cfg
+        .agent
+        .history
+        .input_dim(neuroretract::env::Env::obs_dim(&env(preset)));
     for &i in picks {
         let (episodes, path) = &full.states[i];
         let state = train_state::load(path, obs_dim, cfg).unwrap();
@@ -205,6 +208,26 @@ fn td3_with_ou_noise_a_wrapped_buffer_and_a_saved_agent_resumes_bit_identical() 
     cfg.noise.sigma_decay_per_step = 1e-3;
     cfg.noise.sigma_min = 0.05;
     check_resume(Preset::Robust, &cfg, 3, &[0, 1, 2]);
+}
+
+#[test]
+fn an_agent_with_memory_resumes_bit_identical() {
+    // The window is rebuilt at every reset and checkpoints fall between
+    // episodes, so the stored transitions (windows) carry everything.
+    let mut cfg = TrainConfig {
+        max_episodes: 12,
+        checkpoint_every_episodes: 4,
+        eval_every_episodes: 3,
+        warmup_steps: 200,
+        stop_eval_j_ratio: None,
+        stop_after_stale_evals: None,
+        ..TrainConfig::preset(Preset::Variational)
+    };
+    cfg.agent.history = neuroretract::agent::HistoryConfig {
+        steps: 3,
+        stride: 2,
+    };
+    check_resume(Preset::Variational, &cfg, 5, &[0, 1]);
 }
 
 /// An 8-episode `variational` run from `seed` with a checkpoint after

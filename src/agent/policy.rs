@@ -21,6 +21,7 @@ pub struct Policy {
     input: DMatrix<Real>,
     cache: ActorCache,
     history: History,
+    obs_dim: usize,
     /// No observation yet this episode: the next one starts the window.
     fresh: bool,
 }
@@ -29,34 +30,38 @@ impl Policy {
     /// The greedy policy of a memoryless `actor` on `task`.
     pub fn new(actor: Actor, task: &Task) -> Self {
         let d = actor.obs_dim();
-        Self::build(actor, task, History::new(HistoryConfig::default(), d))
+        Self::build(actor, task, History::new(HistoryConfig::default(), d), d)
     }
 
     /// The greedy policy of `agent`'s actor, with its memory, on `task`.
     pub fn of(agent: &Ddpg, task: &Task) -> Self {
         let h = agent.config.history;
-        let d = h.obs_dim_of(agent.actor.obs_dim()).unwrap_or(agent.actor.obs_dim());
-        Self::build(agent.actor.clone(), task, History::new(h, d))
+        let d = h
+            .obs_dim_of(agent.actor.obs_dim())
+            .unwrap_or(agent.actor.obs_dim());
+        Self::build(agent.actor.clone(), task, History::new(h, d), d)
     }
 
     /// The greedy policy of `actor` with a window of shape `history` (as
     /// its checkpoint says); an error when the actor's input width does not
     /// fit the window.
     pub fn with_history(actor: Actor, task: &Task, history: HistoryConfig) -> crate::Result<Self> {
-        let d = history.obs_dim_of(actor.obs_dim()).ok_or_else(|| {
+        let d = task.obs_dim();
+        if history.input_dim(d) != actor.obs_dim() {
+            return Err(
             crate::Error::invalid(
                 "agent.history",
                 format!("{history:?}"),
                 format!(
-                    "does not fit an actor of {} input features",
+                    "does not fit an actor of {} input features on a task of {d} observation features",
                     actor.obs_dim()
                 ),
-            )
-        })?;
-        Ok(Self::build(actor, task, History::new(history, d)))
+            ));
+        }
+        Ok(Self::build(actor, task, History::new(history, d), d))
     }
 
-    fn build(actor: Actor, task: &Task, history: History) -> Self {
+    fn build(actor: Actor, task: &Task, history: History, obs_dim: usize) -> Self {
         let input = DMatrix::zeros(1, actor.obs_dim());
         Self {
             actor,
@@ -64,6 +69,7 @@ impl Policy {
             input,
             cache: ActorCache::default(),
             history,
+            obs_dim,
             fresh: true,
         }
     }
@@ -71,10 +77,7 @@ impl Policy {
     /// Observation features the policy reads per step (its input width
     /// without memory).
     pub fn obs_dim(&self) -> usize {
-        self.history
-            .config()
-            .obs_dim_of(self.actor.obs_dim())
-            .unwrap_or(self.actor.obs_dim())
+        self.obs_dim
     }
 
     /// The normalised action in `[0, 1]` for the network's input (with

@@ -296,7 +296,11 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
                     ))
                 .into());
             }
-            Box::new(crate::agent::Policy::with_history(actor, env.task(), history)?)
+            Box::new(crate::agent::Policy::with_history(
+                actor,
+                env.task(),
+                history,
+            )?)
         }
         ControllerKind::Pressure | ControllerKind::Practice | ControllerKind::Optimum => {
             let area = config.tissue.area_m2;

@@ -42,13 +42,7 @@ pub trait Env {
     fn task(&self) -> &Task;
     /// Number of observation features.
     fn obs_dim(&self) -> usize {
-        if self.task().clinical.is_some() {
-            5
-        } else if self.task().target_in_observation {
-            3
-        } else {
-            2
-        }
+        self.task().obs_dim()
     }
     /// Action bounds, m/s: `[0, v_max]`.
     fn action_bounds_m_s(&self) -> (f64, f64) {

@@ -307,6 +307,19 @@ impl Task {
         }
     }
 
+    /// Number of observation features the environments give for this
+    /// task ([`crate::env::Obs`]): 5 clinical, 3 with the target observed,
+    /// else 2.
+    pub fn obs_dim(&self) -> usize {
+        if self.clinical.is_some() {
+            5
+        } else if self.target_in_observation {
+            3
+        } else {
+            2
+        }
+    }
+
     /// The blade speed, m/s, of a learner's normalised action `a` at the
     /// measured displacement `x_m` ([`ActionScaling`]).
     #[inline]

@@ -36,7 +36,12 @@ pub fn train<E: Env + ?Sized>(
     observer: &mut dyn Observer,
 ) -> Outcome {
     let resumed = resume.is_some();
-    let mut state = TrainState::new(cfg.agent.history.input_dim(env.obs_dim()), cfg, seed, resume);
+    let mut state = TrainState::new(
+        cfg.agent.history.input_dim(env.obs_dim()),
+        cfg,
+        seed,
+        resume,
+    );
     if !resumed && cfg.agent.init_active_at_reset {
         // Every reset starts at the same observation (up to sensor noise).
         let o = env.reset(0);
@@ -79,7 +84,10 @@ pub fn train_resumed<E: Env + ?Sized>(
     let elapsed = |start: &Instant| wall0 + start.elapsed().as_secs_f64();
     let task = env.task().clone();
     let ts = task.ts_s;
-    let mut batch = Batch::new(cfg.agent.batch_size, cfg.agent.history.input_dim(env.obs_dim()));
+    let mut batch = Batch::new(
+        cfg.agent.batch_size,
+        cfg.agent.history.input_dim(env.obs_dim()),
+    );
     // The networks' input: the observation, with memory its window.
     let mut history = History::new(cfg.agent.history, env.obs_dim());
     let mut input = vec![0.0; history.input_dim()];
