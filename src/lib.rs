@@ -13,6 +13,7 @@ pub mod error;
 pub mod ischaemia;
 pub mod plot;
 pub mod pool;
+pub mod pressure_map;
 pub mod record;
 pub mod run;
 pub mod safety;

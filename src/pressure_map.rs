@@ -1,0 +1,460 @@
+//! The pressure under the blade: a contact map of the fold's surface.
+//!
+//! The lumped fold gives one force, so its pressure (force over the blade's
+//! 8 cm^2) is uniform by definition. Here the fold's surface under and
+//! around the blade is a grid of square cells. Each cell carries the
+//! tissue's own 1-D law (the Ogden or tabulated stress at the cell's own
+//! compression `w`), and neighbours are coupled by a shear layer
+//! (Pasternak's two-parameter foundation):
+//!
+//! ```text
+//! p_i = P(w_i) + (G / h^2) (4 w_i - sum of the 4 neighbours' w)
+//! ```
+//!
+//! with `h` the cell edge and `G` the shear layer's stiffness, N/m. A rigid
+//! flat blade pressed evenly then concentrates pressure at its edges, as an
+//! elastic body does, over a decay length `lambda = sqrt(G / k)` (`k` the
+//! small-strain stiffness `dP/dw`, Pa/m). `G` is set through that length:
+//! `lambda = L0 / 3` by default, Vlasov's linear mode over the fold's depth
+//! `L0` (`G = mu L0 / 3` with `k = 3 mu / L0` for an incompressible layer):
+//! a modelling choice to check against a finite-element solution.
+//!
+//! The blade is a box with rounded edges (three parry3d boxes and twelve
+//! capsules) at any pose over the fold, whose surface may be curved (a cylinder along
+//! the blade's length, the crown of a gyrus). Each cell's penetration is a
+//! parry3d ray cast from inside the tissue to the blade along the
+//! retraction axis. Contact is unilateral: a cell is pressed by the blade
+//! (`w_i` = its penetration, `p_i >= 0`) or free (`p_i = 0`, `w_i` above the
+//! blade's surface), solved by projected successive over-relaxation with a
+//! Newton step on the nonlinear law per cell. Cells outside the map are
+//! undeformed.
+//!
+//! Frame (m): the fold's surface frame, `x` across the blade, `y` into the
+//! tissue along the retraction axis, `z` along the blade towards its tip;
+//! the undeformed surface passes through the origin.
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use rapier3d::math::Vector as G3;
+use rapier3d::parry::query::{Ray, RayCast};
+use rapier3d::parry::shape::{Capsule, Cuboid};
+use serde::{Deserialize, Serialize};
+
+use crate::tissue::Tissue;
+
+/// How the map is built.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MapConfig {
+    /// Cell edge, m. Default 1 mm.
+    pub cell_m: f64,
+    /// Free surface mapped around the blade on every side, m. Default
+    /// 20 mm (three decay lengths of the default fold).
+    pub margin_m: f64,
+    /// The blade's contact face across (x), m. Default 20 mm (the URDF's
+    /// blade: 20 x 40 mm, 8 cm^2).
+    pub blade_width_m: f64,
+    /// The blade's contact face along (z), m. Default 40 mm.
+    pub blade_length_m: f64,
+    /// The blade's thickness (y), m. Default 2 mm.
+    pub blade_thickness_m: f64,
+    /// Radius of the blade's edges, m (at most half its thickness).
+    /// Default 0.5 mm.
+    pub edge_radius_m: f64,
+    /// The shear layer's decay length over the fold's depth `L0`,
+    /// dimensionless. Default 1/3 (Vlasov's linear mode).
+    pub decay_length_over_l0: f64,
+    /// Radius of the fold's surface across the blade (a cylinder along
+    /// z), m; infinite for a flat surface. Default infinite.
+    pub surface_radius_m: f64,
+}
+
+impl Default for MapConfig {
+    fn default() -> Self {
+        Self {
+            cell_m: 1e-3,
+            margin_m: 20e-3,
+            blade_width_m: 20e-3,
+            blade_length_m: 40e-3,
+            blade_thickness_m: 2e-3,
+            edge_radius_m: 0.5e-3,
+            decay_length_over_l0: 1.0 / 3.0,
+            surface_radius_m: f64::INFINITY,
+        }
+    }
+}
+
+impl MapConfig {
+    /// Check every setting; errors name the `map.` field and its value.
+    pub fn validate(&self) -> crate::Result<()> {
+        let bad = |field: &str, value: f64, reason: &str| {
+            Err(crate::Error::invalid(
+                format!("map.{field}"),
+                value,
+                reason.to_string(),
+            ))
+        };
+        for (field, v) in [
+            ("cell_m", self.cell_m),
+            ("blade_width_m", self.blade_width_m),
+            ("blade_length_m", self.blade_length_m),
+            ("blade_thickness_m", self.blade_thickness_m),
+            ("decay_length_over_l0", self.decay_length_over_l0),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(field, v, "must be positive and finite");
+            }
+        }
+        if !(self.margin_m.is_finite() && self.margin_m >= 0.0) {
+            return bad("margin_m", self.margin_m, "must be at least 0 and finite");
+        }
+        if !(self.edge_radius_m >= 0.0 && self.edge_radius_m <= 0.5 * self.blade_thickness_m) {
+            return bad(
+                "edge_radius_m",
+                self.edge_radius_m,
+                "must be in [0, blade_thickness_m / 2]",
+            );
+        }
+        if !(self.surface_radius_m > 0.5 * self.blade_width_m) {
+            return bad(
+                "surface_radius_m",
+                self.surface_radius_m,
+                "must exceed half the blade's width (infinite: flat)",
+            );
+        }
+        let (nx, nz) = self.cells();
+        if nx * nz > MAX_CELLS {
+            return bad(
+                "cell_m",
+                self.cell_m,
+                &format!("gives {nx} x {nz} cells, more than {MAX_CELLS}"),
+            );
+        }
+        Ok(())
+    }
+
+    /// Cells across (x) and along (z).
+    pub fn cells(&self) -> (usize, usize) {
+        let n = |len: f64| ((len + 2.0 * self.margin_m) / self.cell_m).ceil().max(1.0) as usize;
+        (n(self.blade_width_m), n(self.blade_length_m))
+    }
+}
+
+/// Most cells a map may have.
+pub const MAX_CELLS: usize = 1_000_000;
+
+/// Largest number of solver sweeps per solve.
+pub const MAX_SWEEPS: usize = 20_000;
+
+/// Where the blade is: its contact face's centre pressed `depth_m` (m)
+/// into the fold along the retraction axis, tilted by `tilt_along_rad`
+/// (rad, about the across axis x: positive presses the tip, +z, deeper) and
+/// `tilt_across_rad` (rad, about the length axis z: positive presses the
+/// +x edge deeper).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct BladePose {
+    /// Depth of the face's centre below the undeformed surface, m.
+    pub depth_m: f64,
+    /// Tilt about the across axis, rad.
+    pub tilt_along_rad: f64,
+    /// Tilt about the length axis, rad.
+    pub tilt_across_rad: f64,
+}
+
+impl BladePose {
+    /// The blade body's pose in the fold's surface frame (the box's centre
+    /// half a thickness behind its face).
+    pub fn isometry(&self, cfg: &MapConfig) -> Isometry3<f64> {
+        // Tilting about the face's centre: +tilt_along moves +z into +y.
+        let rot = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -self.tilt_along_rad)
+            * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), self.tilt_across_rad);
+        let face = Vector3::new(0.0, self.depth_m, 0.0);
+        let centre = face + rot * Vector3::new(0.0, -0.5 * cfg.blade_thickness_m, 0.0);
+        Isometry3::from_parts(Translation3::from(centre), rot)
+    }
+}
+
+/// A solved map.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PressureMap {
+    /// The settings it was solved with.
+    pub config: MapConfig,
+    /// Cells across (x) and along (z); cell `(i, k)` is `pressure_pa[k * nx + i]`.
+    pub nx: usize,
+    /// Cells along.
+    pub nz: usize,
+    /// Contact pressure per cell, Pa (0 off the blade).
+    pub pressure_pa: Vec<f64>,
+    /// The tissue surface's compression per cell, m.
+    pub deflection_m: Vec<f64>,
+    /// The blade's penetration below the undeformed surface per cell, m
+    /// (negative: a gap; `-inf`: the blade is not over the cell).
+    pub penetration_m: Vec<f64>,
+    /// Solver sweeps used.
+    pub sweeps: usize,
+    /// Largest deflection change of the last sweep, m.
+    pub residual_m: f64,
+}
+
+impl PressureMap {
+    /// The cell's centre `(x, z)` in the surface frame, m.
+    pub fn cell_centre(&self, i: usize, k: usize) -> (f64, f64) {
+        let h = self.config.cell_m;
+        let x0 = -0.5 * self.nx as f64 * h;
+        let z0 = -0.5 * self.nz as f64 * h;
+        (x0 + (i as f64 + 0.5) * h, z0 + (k as f64 + 0.5) * h)
+    }
+
+    /// Total force on the blade, N (the sum of the cells' pressure times
+    /// their area).
+    pub fn force_n(&self) -> f64 {
+        let a = self.config.cell_m * self.config.cell_m;
+        self.pressure_pa.iter().sum::<f64>() * a
+    }
+
+    /// The largest cell pressure, Pa.
+    pub fn peak_pa(&self) -> f64 {
+        self.pressure_pa.iter().fold(0.0, |m, &p| m.max(p))
+    }
+
+    /// The mean pressure over the blade's face: the force over its area, Pa.
+    pub fn mean_pa(&self) -> f64 {
+        self.force_n() / (self.config.blade_width_m * self.config.blade_length_m)
+    }
+
+    /// Pressure at the cell nearest `(x, z)`, Pa.
+    pub fn pressure_at(&self, x_m: f64, z_m: f64) -> f64 {
+        let h = self.config.cell_m;
+        let i = ((x_m / h) + 0.5 * self.nx as f64).floor();
+        let k = ((z_m / h) + 0.5 * self.nz as f64).floor();
+        if i < 0.0 || k < 0.0 || i >= self.nx as f64 || k >= self.nz as f64 {
+            return 0.0;
+        }
+        self.pressure_pa[k as usize * self.nx + i as usize]
+    }
+}
+
+/// The shear layer's stiffness `G` for `tissue` and `cfg`, N/m: `k lambda^2`
+/// with `k` the law's small-strain stiffness per area and `lambda` the decay
+/// length.
+pub fn shear_stiffness_n_per_m(tissue: &Tissue, cfg: &MapConfig) -> f64 {
+    let k = small_strain_stiffness_pa_per_m(tissue);
+    let lambda = cfg.decay_length_over_l0 * tissue.l0_m;
+    k * lambda * lambda
+}
+
+/// `dP/dw` at the undeformed state, Pa/m.
+pub fn small_strain_stiffness_pa_per_m(tissue: &Tissue) -> f64 {
+    let e = 1e-7;
+    (tissue.stress_pa(e) - tissue.stress_pa(0.0)) / e
+}
+
+/// The blade's penetration below the fold's undeformed surface per cell, m,
+/// by a parry3d ray cast along the retraction axis (`-inf` where the blade
+/// is not over the cell).
+pub fn penetration(cfg: &MapConfig, pose: &BladePose) -> (usize, usize, Vec<f64>) {
+    let (nx, nz) = cfg.cells();
+    let blade = RoundedBox::new(cfg);
+    let iso = pose.isometry(cfg);
+    // Cast in the blade's own frame (f32 near the origin keeps sub-um
+    // precision): from deep in the tissue back along -y.
+    let inv = iso.inverse();
+    // From just beyond the blade's deepest point (short rays: f32 keeps
+    // nanometres).
+    let lean = pose.tilt_along_rad.sin().abs() + pose.tilt_across_rad.sin().abs();
+    let reach = pose.depth_m.abs()
+        + cfg.blade_thickness_m
+        + 0.5 * (cfg.blade_width_m + cfg.blade_length_m) * lean
+        + 1e-3;
+    let h = cfg.cell_m;
+    let mut out = vec![f64::NEG_INFINITY; nx * nz];
+    let dir = inv * Vector3::new(0.0, -1.0, 0.0);
+    let dir = G3::new(dir.x as f32, dir.y as f32, dir.z as f32);
+    for k in 0..nz {
+        for i in 0..nx {
+            let x = -0.5 * nx as f64 * h + (i as f64 + 0.5) * h;
+            let z = -0.5 * nz as f64 * h + (k as f64 + 0.5) * h;
+            let surface_y = surface_height_m(cfg, x);
+            let origin = inv * nalgebra::Point3::new(x, surface_y + reach, z);
+            let ray = Ray::new(
+                G3::new(origin.x as f32, origin.y as f32, origin.z as f32),
+                dir,
+            );
+            if let Some(t) = blade.cast(&ray, (3.0 * reach) as f32) {
+                // The blade's deepest surface point over the cell, below
+                // the undeformed surface.
+                let hit_y = surface_y + reach - t as f64;
+                out[k * nx + i] = hit_y - surface_y;
+            }
+        }
+    }
+    (nx, nz, out)
+}
+
+/// The blade: a box with rounded edges, as the union of three boxes and
+/// twelve capsules (the Minkowski sum of its inner box and a ball), so that
+/// each part's ray cast is parry3d's exact one (a `RoundShape` goes through
+/// GJK, whose tolerance is tens of micrometres at this scale).
+struct RoundedBox {
+    boxes: Vec<Cuboid>,
+    capsules: Vec<Capsule>,
+}
+
+impl RoundedBox {
+    fn new(cfg: &MapConfig) -> Self {
+        let r = cfg.edge_radius_m;
+        let a = (0.5 * cfg.blade_width_m - r).max(0.0) as f32;
+        let b = (0.5 * cfg.blade_thickness_m - r).max(0.0) as f32;
+        let c = (0.5 * cfg.blade_length_m - r).max(0.0) as f32;
+        let rf = r as f32;
+        let boxes = vec![
+            Cuboid::new(G3::new(a + rf, b, c)),
+            Cuboid::new(G3::new(a, b + rf, c)),
+            Cuboid::new(G3::new(a, b, c + rf)),
+        ];
+        let mut capsules = Vec::new();
+        if r > 0.0 {
+            for s in [-1.0f32, 1.0] {
+                for t in [-1.0f32, 1.0] {
+                    capsules.push(Capsule::new(
+                        G3::new(-a, s * b, t * c),
+                        G3::new(a, s * b, t * c),
+                        rf,
+                    ));
+                    capsules.push(Capsule::new(
+                        G3::new(s * a, -b, t * c),
+                        G3::new(s * a, b, t * c),
+                        rf,
+                    ));
+                    capsules.push(Capsule::new(
+                        G3::new(s * a, t * b, -c),
+                        G3::new(s * a, t * b, c),
+                        rf,
+                    ));
+                }
+            }
+        }
+        Self { boxes, capsules }
+    }
+
+    /// The first hit of `ray` (in the blade's frame), if any.
+    fn cast(&self, ray: &Ray, max_toi: f32) -> Option<f32> {
+        let id = rapier3d::math::Pose::IDENTITY;
+        let boxes = self
+            .boxes
+            .iter()
+            .filter_map(|s| s.cast_ray(&id, ray, max_toi, true));
+        let caps = self
+            .capsules
+            .iter()
+            .filter_map(|s| s.cast_ray(&id, ray, max_toi, true));
+        boxes.chain(caps).reduce(f32::min)
+    }
+}
+
+/// The undeformed surface's height at `x`, m: 0 at the crown, receding
+/// (negative y) across a curved fold.
+fn surface_height_m(cfg: &MapConfig, x_m: f64) -> f64 {
+    let r = cfg.surface_radius_m;
+    if r.is_finite() {
+        -(r - (r * r - x_m * x_m).max(0.0).sqrt())
+    } else {
+        0.0
+    }
+}
+
+/// Solve the map of `tissue` under a blade at `pose`, to a deflection
+/// change under `tolerance_m` (m) per sweep. `warm` (a previous solution's
+/// deflections, same grid) speeds up a sequence of nearby poses.
+pub fn solve(
+    tissue: &Tissue,
+    cfg: &MapConfig,
+    pose: &BladePose,
+    tolerance_m: f64,
+    warm: Option<&[f64]>,
+) -> PressureMap {
+    let (nx, nz, pen) = penetration(cfg, pose);
+    solve_penetration(tissue, cfg, nx, nz, pen, tolerance_m, warm)
+}
+
+/// [`solve`] for given per-cell penetrations (m, `-inf` off the blade).
+pub fn solve_penetration(
+    tissue: &Tissue,
+    cfg: &MapConfig,
+    nx: usize,
+    nz: usize,
+    penetration_m: Vec<f64>,
+    tolerance_m: f64,
+    warm: Option<&[f64]>,
+) -> PressureMap {
+    let n = nx * nz;
+    let h = cfg.cell_m;
+    let g = shear_stiffness_n_per_m(tissue, cfg) / (h * h);
+    let mut w: Vec<f64> = match warm {
+        Some(v) if v.len() == n => v.to_vec(),
+        _ => penetration_m.iter().map(|&d| d.max(0.0)).collect(),
+    };
+    let law = |x: f64| tissue.stress_pa(x);
+    let slope = |x: f64| {
+        let e = 1e-7;
+        (law(x + e) - law(x - e)) / (2.0 * e)
+    };
+    // Over-relaxation at the linear problem's optimum (Young): the Jacobi
+    // iteration's spectral radius of the grid's 5-point operator.
+    let k0 = small_strain_stiffness_pa_per_m(tissue).max(0.0);
+    let rho = 4.0 * g / (k0 + 4.0 * g) * (std::f64::consts::PI / nx.max(nz).max(2) as f64).cos();
+    let omega = (2.0 / (1.0 + (1.0 - rho * rho).max(0.0).sqrt())).clamp(1.0, 1.95);
+    let mut sweeps = 0;
+    let mut residual = f64::INFINITY;
+    let neighbours = |w: &[f64], i: usize, k: usize| {
+        let at = |ii: isize, kk: isize| {
+            if ii < 0 || kk < 0 || ii >= nx as isize || kk >= nz as isize {
+                0.0
+            } else {
+                w[kk as usize * nx + ii as usize]
+            }
+        };
+        let (i, k) = (i as isize, k as isize);
+        at(i - 1, k) + at(i + 1, k) + at(i, k - 1) + at(i, k + 1)
+    };
+    while sweeps < MAX_SWEEPS && residual > tolerance_m {
+        residual = 0.0;
+        for k in 0..nz {
+            for i in 0..nx {
+                let j = k * nx + i;
+                let s = neighbours(&w, i, k);
+                let wj = w[j];
+                // One Newton step on P(w) + g (4 w - s) = 0 (a free cell).
+                let f = law(wj) + g * (4.0 * wj - s);
+                let df = slope(wj).max(0.0) + 4.0 * g;
+                let free = wj - f / df;
+                let relaxed = wj + omega * (free - wj);
+                // The tissue cannot be inside the blade.
+                let next = relaxed.max(penetration_m[j]);
+                let next = if next.is_finite() { next } else { 0.0 };
+                residual = residual.max((next - wj).abs());
+                w[j] = next;
+            }
+        }
+        sweeps += 1;
+    }
+    let mut pressure = vec![0.0; n];
+    for k in 0..nz {
+        for i in 0..nx {
+            let j = k * nx + i;
+            if penetration_m[j] > f64::NEG_INFINITY && w[j] <= penetration_m[j] {
+                let p = law(w[j]) + g * (4.0 * w[j] - neighbours(&w, i, k));
+                pressure[j] = p.max(0.0);
+            }
+        }
+    }
+    PressureMap {
+        config: *cfg,
+        nx,
+        nz,
+        pressure_pa: pressure,
+        deflection_m: w,
+        penetration_m,
+        sweeps,
+        residual_m: residual,
+    }
+}

@@ -1,0 +1,319 @@
+//! The contact map under the blade (`pressure_map`): the 1-D law at the
+//! centre of an evenly pressed wide blade, the edge concentration of a
+//! rigid punch against the foundation model's exact solution, the tip of a
+//! tilted blade, and an adversarial search over poses, shapes and tissues
+//! for a map that breaks contact's conditions.
+
+use neuroretract::pressure_map::{
+    penetration, shear_stiffness_n_per_m, small_strain_stiffness_pa_per_m, solve, BladePose,
+    MapConfig,
+};
+use neuroretract::tissue::{Loading, Tissue};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// The clinical tasks' fold: the default law in compression.
+fn fold() -> Tissue {
+    Tissue {
+        loading: Loading::Compression,
+        ..Tissue::default()
+    }
+}
+
+#[test]
+fn an_evenly_pressed_blade_gives_the_1d_law_at_its_centre() {
+    let t = fold();
+    // A decay length of 1 mm under a 20 mm blade: the centre is ten decay
+    // lengths from any edge.
+    let cfg = MapConfig {
+        decay_length_over_l0: 0.05,
+        margin_m: 5e-3,
+        ..MapConfig::default()
+    };
+    for depth_m in [1e-4, 1e-3, 3e-3, 5e-3] {
+        let map = solve(
+            &t,
+            &cfg,
+            &BladePose {
+                depth_m,
+                ..Default::default()
+            },
+            1e-12,
+            None,
+        );
+        let centre = map.pressure_at(0.0, 0.0);
+        let law = t.stress_pa(depth_m);
+        let err = centre / law - 1.0;
+        println!(
+            "depth {:.1} mm: centre {centre:.2} Pa, 1-D law {law:.2} Pa ({:+.4}%), peak/mean {:.3}, map force / lumped {:.4}, {} sweeps",
+            depth_m * 1e3,
+            100.0 * err,
+            map.peak_pa() / map.mean_pa(),
+            map.force_n() / t.elastic_force_n(depth_m),
+            map.sweeps
+        );
+        assert!(err.abs() < 1e-3, "centre {centre} vs {law}");
+    }
+}
+
+#[test]
+fn a_rigid_punch_concentrates_pressure_at_its_edges_as_the_foundation_model_says() {
+    let t = fold();
+    // A long sharp-edged strip pressed 1 um (small strain): across the
+    // middle of its length the map is the 1-D foundation problem, whose
+    // free surface decays as r^n with r + 1/r = 2 + (h / lambda)^2.
+    let cfg = MapConfig {
+        cell_m: 0.5e-3,
+        blade_length_m: 0.2,
+        edge_radius_m: 0.0,
+        decay_length_over_l0: 0.1,
+        margin_m: 10e-3,
+        ..MapConfig::default()
+    };
+    let w0 = 1e-6;
+    let map = solve(
+        &t,
+        &cfg,
+        &BladePose {
+            depth_m: w0,
+            ..Default::default()
+        },
+        1e-16,
+        None,
+    );
+    let k = small_strain_stiffness_pa_per_m(&t);
+    let g = shear_stiffness_n_per_m(&t, &cfg);
+    let lambda = (g / k).sqrt();
+    let h = cfg.cell_m;
+    let q = (h / lambda).powi(2);
+    let r = 1.0 + 0.5 * q - (q + 0.25 * q * q).sqrt();
+    let exact_edge_ratio = 1.0 + (1.0 - r) / q;
+    let half = 0.5 * cfg.blade_width_m;
+    let edge = map.pressure_at(half - 0.5 * h, 0.0);
+    let centre = map.pressure_at(0.0, 0.0);
+    let ratio = edge / centre;
+    // The blade's own penetration (f32 ray casts: within nanometres of w0).
+    let w0 = map.penetration_m[(map.nz / 2) * map.nx + map.nx / 2];
+    // The excess line force at one edge, N/m: continuum sqrt(k G) w0.
+    let row: f64 = (0..map.nx)
+        .map(|i| map.pressure_pa[(map.nz / 2) * map.nx + i])
+        .sum::<f64>()
+        * h;
+    let excess = 0.5 * (row - centre * cfg.blade_width_m);
+    let continuum = (k * g).sqrt() * w0;
+    println!(
+        "lambda {:.2} mm: edge/centre {ratio:.4} (exact discrete {exact_edge_ratio:.4}); centre {centre:.5} Pa vs k w0 {:.5}; excess line force {:.4e} N/m vs continuum {continuum:.4e} ({:+.1}%); {} sweeps",
+        lambda * 1e3,
+        k * w0,
+        excess,
+        100.0 * (excess / continuum - 1.0),
+        map.sweeps
+    );
+    assert!(
+        (ratio / exact_edge_ratio - 1.0).abs() < 2e-3,
+        "{ratio} vs {exact_edge_ratio}"
+    );
+    assert!((centre / (k * w0) - 1.0).abs() < 2e-3);
+    // The discrete excess is G w0 (1 - r) / h, which tends to the continuum's
+    // sqrt(k G) w0 as h / lambda -> 0.
+    let discrete = g * w0 * (1.0 - r) / h;
+    assert!(
+        (excess / discrete - 1.0).abs() < 5e-3,
+        "{excess} vs {discrete}"
+    );
+}
+
+#[test]
+fn a_tilted_blade_loads_its_tip() {
+    let t = fold();
+    let cfg = MapConfig::default();
+    let flat = solve(
+        &t,
+        &cfg,
+        &BladePose {
+            depth_m: 5e-3,
+            ..Default::default()
+        },
+        1e-12,
+        None,
+    );
+    let tilted = solve(
+        &t,
+        &cfg,
+        &BladePose {
+            depth_m: 5e-3,
+            tilt_along_rad: 2f64.to_radians(),
+            ..Default::default()
+        },
+        1e-12,
+        None,
+    );
+    let tip_z = 0.5 * cfg.blade_length_m - 2e-3;
+    let (tip, heel, centre) = (
+        tilted.pressure_at(0.0, tip_z),
+        tilted.pressure_at(0.0, -tip_z),
+        tilted.pressure_at(0.0, 0.0),
+    );
+    println!(
+        "flat at 5 mm: centre {:.0} Pa, edge {:.0} Pa, peak/mean {:.3}, centre/mean {:.3}; tilted 2 deg: tip {tip:.0} Pa, centre {centre:.0}, heel {heel:.0}, peak/mean {:.3}",
+        flat.pressure_at(0.0, 0.0),
+        flat.pressure_at(0.5 * cfg.blade_width_m - 0.5e-3, 0.0),
+        flat.peak_pa() / flat.mean_pa(),
+        flat.pressure_at(0.0, 0.0) / flat.mean_pa(),
+        tilted.peak_pa() / tilted.mean_pa()
+    );
+    assert!(
+        tip > 1.2 * centre && centre > 1.2 * heel,
+        "{tip} {centre} {heel}"
+    );
+    // The peak is at the tip's end, and higher than the flat blade's.
+    let half = |m: &neuroretract::pressure_map::PressureMap, tip_side: bool| {
+        (0..m.nz)
+            .filter(|&k| (m.cell_centre(0, k).1 > 0.0) == tip_side)
+            .flat_map(|k| (0..m.nx).map(move |i| k * m.nx + i))
+            .map(|j| m.pressure_pa[j])
+            .fold(0.0, f64::max)
+    };
+    assert!(
+        half(&tilted, true) == tilted.peak_pa() && half(&tilted, false) < tilted.peak_pa(),
+        "{} {} {}",
+        half(&tilted, true),
+        half(&tilted, false),
+        tilted.peak_pa()
+    );
+    assert!(
+        tilted.peak_pa() > flat.peak_pa(),
+        "{} {}",
+        tilted.peak_pa(),
+        flat.peak_pa()
+    );
+    // The flat blade is symmetric: its two ends agree (to the solver's
+    // convergence: sweeps run in one order).
+    let a = flat.pressure_at(0.0, tip_z);
+    let b = flat.pressure_at(0.0, -tip_z);
+    assert!((a / b - 1.0).abs() < 1e-5, "{a} {b}");
+}
+
+#[test]
+fn no_pose_shape_or_tissue_breaks_the_contact_conditions() {
+    let mut rng = ChaCha8Rng::seed_from_u64(23);
+    let mut worst = 0.0_f64;
+    for case in 0..40 {
+        let t = Tissue {
+            loading: Loading::Compression,
+            l0_m: rng.random_range(0.01..0.07),
+            ..Tissue::default()
+        };
+        let cfg = MapConfig {
+            cell_m: rng.random_range(1e-3..3e-3),
+            margin_m: rng.random_range(0.0..15e-3),
+            edge_radius_m: rng.random_range(0.0..1e-3),
+            decay_length_over_l0: rng.random_range(0.02..0.5),
+            surface_radius_m: if rng.random::<bool>() {
+                f64::INFINITY
+            } else {
+                rng.random_range(0.015..0.1)
+            },
+            ..MapConfig::default()
+        };
+        cfg.validate().unwrap();
+        let pose = BladePose {
+            depth_m: rng.random_range(-2e-3..8e-3),
+            tilt_along_rad: rng.random_range(-0.1..0.1),
+            tilt_across_rad: rng.random_range(-0.1..0.1),
+        };
+        let map = solve(&t, &cfg, &pose, 1e-13, None);
+        let (_, _, pen) = penetration(&cfg, &pose);
+        let g = shear_stiffness_n_per_m(&t, &cfg) / (cfg.cell_m * cfg.cell_m);
+        let scale = t.stress_pa(8e-3);
+        for k in 0..map.nz {
+            for i in 0..map.nx {
+                let j = k * map.nx + i;
+                let (p, w, d) = (map.pressure_pa[j], map.deflection_m[j], pen[j]);
+                assert!(
+                    p.is_finite() && p >= 0.0 && w.is_finite(),
+                    "case {case}: cell {i},{k}: p {p}, w {w}"
+                );
+                // Never inside the blade; pressed only where touched.
+                assert!(w >= d - 1e-15, "case {case}: cell {i},{k} inside the blade");
+                if p > 0.0 {
+                    assert!(
+                        d > f64::NEG_INFINITY && w == d,
+                        "case {case}: pressure off contact"
+                    );
+                }
+                // A free cell is in equilibrium: P(w) + g (4 w - s) = 0.
+                if w > d {
+                    let at = |ii: isize, kk: isize| {
+                        if ii < 0 || kk < 0 || ii >= map.nx as isize || kk >= map.nz as isize {
+                            0.0
+                        } else {
+                            map.deflection_m[kk as usize * map.nx + ii as usize]
+                        }
+                    };
+                    let (ii, kk) = (i as isize, k as isize);
+                    let s = at(ii - 1, kk) + at(ii + 1, kk) + at(ii, kk - 1) + at(ii, kk + 1);
+                    let f = t.stress_pa(w) + g * (4.0 * w - s);
+                    worst = worst.max(f.abs() / scale);
+                }
+            }
+        }
+        // No penetration, no force.
+        if pen.iter().all(|&d| d <= 0.0) {
+            assert_eq!(map.force_n(), 0.0, "case {case}");
+        }
+    }
+    println!("worst free-cell imbalance {worst:.2e} of the 8 mm stress");
+    assert!(worst < 1e-6, "{worst}");
+}
+
+#[test]
+fn bad_map_settings_are_named() {
+    for (cfg, field) in [
+        (
+            MapConfig {
+                cell_m: 0.0,
+                ..MapConfig::default()
+            },
+            "map.cell_m",
+        ),
+        (
+            MapConfig {
+                cell_m: 1e-6,
+                ..MapConfig::default()
+            },
+            "map.cell_m",
+        ),
+        (
+            MapConfig {
+                edge_radius_m: 2e-3,
+                ..MapConfig::default()
+            },
+            "map.edge_radius_m",
+        ),
+        (
+            MapConfig {
+                margin_m: f64::NAN,
+                ..MapConfig::default()
+            },
+            "map.margin_m",
+        ),
+        (
+            MapConfig {
+                surface_radius_m: 5e-3,
+                ..MapConfig::default()
+            },
+            "map.surface_radius_m",
+        ),
+        (
+            MapConfig {
+                decay_length_over_l0: -1.0,
+                ..MapConfig::default()
+            },
+            "map.decay_length_over_l0",
+        ),
+    ] {
+        let err = cfg.validate().unwrap_err().to_string();
+        assert!(err.contains(field), "{err}");
+    }
+}
