@@ -15,9 +15,12 @@
 //! flat blade pressed evenly then concentrates pressure at its edges, as an
 //! elastic body does, over a decay length `lambda = sqrt(G / k)` (`k` the
 //! small-strain stiffness `dP/dw`, Pa/m). `G` is set through that length:
-//! `lambda = L0 / 3` by default, Vlasov's linear mode over the fold's depth
-//! `L0` (`G = mu L0 / 3` with `k = 3 mu / L0` for an incompressible layer):
-//! a modelling choice to check against a finite-element solution.
+//! `lambda = 0.19 L0` by default, fitted to a finite-element solution of a
+//! rigid 20 mm blade on a 20 mm elastic layer (`scripts/fem_punch.py`,
+//! scikit-fem: 0.188-0.191 for Poisson ratios 0.45-0.49; Vlasov's linear
+//! mode would give 1/3). On a 60 mm layer the same fit gives 0.20, but the
+//! foundation then puts too much of the force at the edges (centre over
+//! mean 0.45 against the FEM's 0.64).
 //!
 //! The blade is a box with rounded edges (three parry3d boxes and twelve
 //! capsules) at any pose over the fold, whose surface may be curved (a cylinder along
@@ -45,10 +48,10 @@ use crate::tissue::Tissue;
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct MapConfig {
-    /// Cell edge, m. Default 1 mm.
+    /// Cell edge, m. Default 2 mm.
     pub cell_m: f64,
     /// Free surface mapped around the blade on every side, m. Default
-    /// 20 mm (three decay lengths of the default fold).
+    /// 40 mm (3.5 decay lengths of the clinical fold, `L0` = 60 mm).
     pub margin_m: f64,
     /// The blade's contact face across (x), m. Default 20 mm (the URDF's
     /// blade: 20 x 40 mm, 8 cm^2).
@@ -61,7 +64,7 @@ pub struct MapConfig {
     /// Default 0.5 mm.
     pub edge_radius_m: f64,
     /// The shear layer's decay length over the fold's depth `L0`,
-    /// dimensionless. Default 1/3 (Vlasov's linear mode).
+    /// dimensionless. Default 0.19 (the FEM fit, `scripts/fem_punch.py`).
     pub decay_length_over_l0: f64,
     /// Radius of the fold's surface across the blade (a cylinder along
     /// z), m; infinite for a flat surface. Default infinite.
@@ -71,13 +74,13 @@ pub struct MapConfig {
 impl Default for MapConfig {
     fn default() -> Self {
         Self {
-            cell_m: 1e-3,
-            margin_m: 20e-3,
+            cell_m: 2e-3,
+            margin_m: 40e-3,
             blade_width_m: 20e-3,
             blade_length_m: 40e-3,
             blade_thickness_m: 2e-3,
             edge_radius_m: 0.5e-3,
-            decay_length_over_l0: 1.0 / 3.0,
+            decay_length_over_l0: DECAY_LENGTH_OVER_L0,
             surface_radius_m: f64::INFINITY,
         }
     }
@@ -138,6 +141,11 @@ impl MapConfig {
         (n(self.blade_width_m), n(self.blade_length_m))
     }
 }
+
+/// The shear layer's default decay length over the fold's depth: the
+/// finite-element fit of `scripts/fem_punch.py` on a 20 mm layer (0.188 at
+/// Poisson ratio 0.45, 0.191 at 0.49).
+pub const DECAY_LENGTH_OVER_L0: f64 = 0.19;
 
 /// Most cells a map may have.
 pub const MAX_CELLS: usize = 1_000_000;
@@ -394,10 +402,13 @@ pub fn solve_penetration(
         _ => penetration_m.iter().map(|&d| d.max(0.0)).collect(),
     };
     let law = |x: f64| tissue.stress_pa(x);
-    let slope = |x: f64| {
-        let e = 1e-7;
-        (law(x + e) - law(x - e)) / (2.0 * e)
-    };
+    // The sweeps read the law from a table over the deflections the map can
+    // reach (the final pressures use the law itself).
+    let reach = penetration_m
+        .iter()
+        .filter(|d| d.is_finite())
+        .fold(0.0_f64, |m, &d| m.max(d.abs()));
+    let table = LawTable::new(&law, -reach - 1e-6, reach + 1e-6, LAW_TABLE_POINTS);
     // Over-relaxation at the linear problem's optimum (Young): the Jacobi
     // iteration's spectral radius of the grid's 5-point operator.
     let k0 = small_strain_stiffness_pa_per_m(tissue).max(0.0);
@@ -424,8 +435,9 @@ pub fn solve_penetration(
                 let s = neighbours(&w, i, k);
                 let wj = w[j];
                 // One Newton step on P(w) + g (4 w - s) = 0 (a free cell).
-                let f = law(wj) + g * (4.0 * wj - s);
-                let df = slope(wj).max(0.0) + 4.0 * g;
+                let (pw, dpw) = table.eval(wj);
+                let f = pw + g * (4.0 * wj - s);
+                let df = dpw.max(0.0) + 4.0 * g;
                 let free = wj - f / df;
                 let relaxed = wj + omega * (free - wj);
                 // The tissue cannot be inside the blade.
@@ -457,4 +469,129 @@ pub fn solve_penetration(
         sweeps,
         residual_m: residual,
     }
+}
+
+/// Points of the law's table in a solve.
+const LAW_TABLE_POINTS: usize = 4096;
+
+/// A 1-D law sampled evenly, read with linear interpolation (its slope
+/// piecewise constant); outside its range, extended linearly.
+struct LawTable {
+    lo: f64,
+    step: f64,
+    values: Vec<f64>,
+}
+
+impl LawTable {
+    fn new(law: &dyn Fn(f64) -> f64, lo: f64, hi: f64, n: usize) -> Self {
+        let step = (hi - lo) / (n - 1) as f64;
+        let values = (0..n).map(|k| law(lo + k as f64 * step)).collect();
+        Self { lo, step, values }
+    }
+
+    /// The law and its slope at `w`.
+    #[inline]
+    fn eval(&self, w: f64) -> (f64, f64) {
+        let n = self.values.len();
+        let u = ((w - self.lo) / self.step).clamp(0.0, (n - 2) as f64);
+        let k = (u as usize).min(n - 2);
+        let (a, b) = (self.values[k], self.values[k + 1]);
+        let slope = (b - a) / self.step;
+        (a + slope * (w - (self.lo + k as f64 * self.step)), slope)
+    }
+}
+
+/// The map's peak-to-mean ratio of a flat, untilted blade over depths, for
+/// one tissue: solved once, read at every step.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RatioTable {
+    /// The map's settings.
+    pub config: MapConfig,
+    /// Cells across and along.
+    pub cells: (usize, usize),
+    depth_m: Vec<f64>,
+    ratio: Vec<f64>,
+}
+
+impl RatioTable {
+    /// The ratios of `tissue` at `n` depths evenly up to `max_depth_m` (m).
+    pub fn new(tissue: &Tissue, cfg: &MapConfig, max_depth_m: f64, n: usize) -> Self {
+        let n = n.max(2);
+        let max = max_depth_m.max(1e-6);
+        let mut warm: Option<Vec<f64>> = None;
+        let mut depth_m = Vec::with_capacity(n);
+        let mut ratio = Vec::with_capacity(n);
+        for k in 1..=n {
+            let d = max * k as f64 / n as f64;
+            let pose = BladePose {
+                depth_m: d,
+                ..BladePose::default()
+            };
+            let map = solve(tissue, cfg, &pose, 1e-10, warm.as_deref());
+            let mean = map.mean_pa();
+            depth_m.push(d);
+            ratio.push(if mean > 0.0 {
+                map.peak_pa() / mean
+            } else {
+                1.0
+            });
+            warm = Some(map.deflection_m);
+        }
+        Self {
+            config: *cfg,
+            cells: cfg.cells(),
+            depth_m,
+            ratio,
+        }
+    }
+
+    /// The peak cell's pressure over the mean at depth `x_m`, m (linear
+    /// between the table's depths, its first ratio below them, its last
+    /// beyond).
+    pub fn peak_over_mean(&self, x_m: f64) -> f64 {
+        let d = &self.depth_m;
+        if x_m <= d[0] {
+            return self.ratio[0];
+        }
+        match d.iter().position(|&v| v >= x_m) {
+            None => *self.ratio.last().unwrap_or(&1.0),
+            Some(k) => {
+                let f = (x_m - d[k - 1]) / (d[k] - d[k - 1]);
+                self.ratio[k - 1] + f * (self.ratio[k] - self.ratio[k - 1])
+            }
+        }
+    }
+}
+
+/// An episode's worst cell: the largest peak-cell pressure over its steps
+/// and the blade's mean pressure at that step, Pa. The map distributes the
+/// lumped fold's force (its mean is the lumped pressure), so every result
+/// and the shield's certificate keep their meaning.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct WorstCell {
+    /// Largest peak-cell pressure, Pa.
+    pub peak_cell_pa: f64,
+    /// The blade's mean pressure at that step, Pa.
+    pub mean_pa: f64,
+    /// Their ratio there.
+    pub peak_over_mean: f64,
+}
+
+/// The worst cell of an episode of `(depth m, mean pressure Pa)` steps.
+pub fn worst_cell(table: &RatioTable, steps: impl IntoIterator<Item = (f64, f64)>) -> WorstCell {
+    let mut w = WorstCell::default();
+    for (x_m, mean_pa) in steps {
+        if !(x_m > 0.0 && mean_pa > 0.0) {
+            continue;
+        }
+        let r = table.peak_over_mean(x_m);
+        if r * mean_pa > w.peak_cell_pa {
+            w = WorstCell {
+                peak_cell_pa: r * mean_pa,
+                mean_pa,
+                peak_over_mean: r,
+            };
+        }
+    }
+    w
 }

@@ -148,7 +148,8 @@ fn a_tilted_blade_loads_its_tip() {
         1e-12,
         None,
     );
-    let tip_z = 0.5 * cfg.blade_length_m - 2e-3;
+    // The last cells' centres at either end.
+    let tip_z = 0.5 * cfg.blade_length_m - 0.5 * cfg.cell_m;
     let (tip, heel, centre) = (
         tilted.pressure_at(0.0, tip_z),
         tilted.pressure_at(0.0, -tip_z),
@@ -264,7 +265,7 @@ fn no_pose_shape_or_tissue_breaks_the_contact_conditions() {
         }
     }
     println!("worst free-cell imbalance {worst:.2e} of the 8 mm stress");
-    assert!(worst < 1e-6, "{worst}");
+    assert!(worst < 3e-7, "{worst}");
 }
 
 #[test]
@@ -316,4 +317,86 @@ fn bad_map_settings_are_named() {
         let err = cfg.validate().unwrap_err().to_string();
         assert!(err.contains(field), "{err}");
     }
+}
+
+#[test]
+fn a_strip_across_a_20_mm_fold_matches_the_finite_element_solution() {
+    // scripts/fem_punch.py (scikit-fem, plane strain, linear triangles of
+    // 0.1 mm at the surface): a rigid frictionless 20 mm blade 10 um into a
+    // 20 mm layer has its centre pressure at 0.701 (nu 0.45) and 0.696
+    // (nu 0.49) of its mean.
+    const FEM_CENTRE_OVER_MEAN: f64 = 0.701;
+    let t = Tissue {
+        l0_m: 0.020,
+        ..fold()
+    };
+    let cfg = MapConfig {
+        cell_m: 0.5e-3,
+        blade_length_m: 0.2,
+        edge_radius_m: 0.0,
+        margin_m: 20e-3,
+        ..MapConfig::default()
+    };
+    let map = solve(
+        &t,
+        &cfg,
+        &BladePose {
+            depth_m: 1e-5,
+            ..Default::default()
+        },
+        1e-16,
+        None,
+    );
+    let k = map.nz / 2;
+    let row: f64 = (0..map.nx)
+        .map(|i| map.pressure_pa[k * map.nx + i])
+        .sum::<f64>()
+        * cfg.cell_m;
+    let mean = row / cfg.blade_width_m;
+    let ratio = map.pressure_at(0.0, 0.0) / mean;
+    println!("strip on a 20 mm fold: map centre / mean {ratio:.3}, FEM {FEM_CENTRE_OVER_MEAN}");
+    // Measured 5.2% above: the foundation's uniform interior (its own
+    // centre over mean at the fitted decay length is 0.727), and 0.5 mm
+    // cells against a 3.8 mm decay length.
+    assert!((ratio / FEM_CENTRE_OVER_MEAN - 1.0).abs() < 0.06, "{ratio}");
+}
+
+#[test]
+fn the_peak_cell_of_the_clinical_fold_at_three_resolutions() {
+    // The edge carries a line load: the peak cell's pressure grows as the
+    // cells shrink, towards the limit the edge radius sets.
+    let t = Tissue {
+        l0_m: 0.060,
+        ..fold()
+    };
+    let mut peaks = Vec::new();
+    for cell_m in [2e-3, 1e-3, 0.5e-3] {
+        let cfg = MapConfig {
+            cell_m,
+            ..MapConfig::default()
+        };
+        let map = solve(
+            &t,
+            &cfg,
+            &BladePose {
+                depth_m: 5e-3,
+                ..Default::default()
+            },
+            1e-12,
+            None,
+        );
+        let (peak, mean) = (map.peak_pa(), map.mean_pa());
+        println!(
+            "cell {:.1} mm: centre/mean {:.3}, peak/mean {:.2}, map force / lumped {:.3}, {} x {} cells, {} sweeps",
+            cell_m * 1e3,
+            map.pressure_at(0.0, 0.0) / mean,
+            peak / mean,
+            map.force_n() / t.elastic_force_n(5e-3),
+            map.nx,
+            map.nz,
+            map.sweeps
+        );
+        peaks.push(peak / mean);
+    }
+    assert!(peaks[0] < peaks[1] && peaks[1] < peaks[2], "{peaks:?}");
 }

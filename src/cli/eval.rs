@@ -102,6 +102,27 @@ pub struct Evaluated {
     /// ([`crate::tissue::Tissue::relaxed_pressure_pa`]). When it is not, no controller
     /// that only advances can hold the exposure for ever under the limit.
     pub relaxed_openable: Option<bool>,
+    /// The controller's episode's worst cell under the blade
+    /// ([`crate::pressure_map`]): the map of this episode's tissue at the
+    /// default resolution, scaled to the lumped pressure at every step.
+    pub worst_cell: crate::pressure_map::WorstCell,
+}
+
+/// Depths of the per-episode table of the map's peak-to-mean ratio.
+const MAP_TABLE_DEPTHS: usize = 8;
+
+/// The worst cell of `r` on `tissue` with the default map.
+fn episode_worst_cell(
+    tissue: &crate::tissue::Tissue,
+    r: &Rollout,
+) -> crate::pressure_map::WorstCell {
+    use crate::pressure_map::{worst_cell, MapConfig, RatioTable};
+    let max_x = r.steps.iter().map(|s| s.x_m).fold(0.0, f64::max);
+    if max_x <= 0.0 {
+        return Default::default();
+    }
+    let table = RatioTable::new(tissue, &MapConfig::default(), max_x, MAP_TABLE_DEPTHS);
+    worst_cell(&table, r.steps.iter().map(|s| (s.x_m, s.peak_pressure_pa)))
 }
 
 /// One episode of `controller` on `seed`, filmed in 3D when `film` and
@@ -149,6 +170,10 @@ pub fn evaluate(
             let (r, r_frames) = run_episode(env, controller, seed, film);
             let wall_s = start.elapsed().as_secs_f64();
             let arm = env.arm_stats();
+            let worst_cell = {
+                let nominal = env.core().nominal_tissue().clone();
+                episode_worst_cell(env.tissue().unwrap_or(&nominal), &r)
+            };
             let (eq1, eq1_frames) = run_episode(env, &mut Eq1::for_task(&task), seed, film);
             let j_opt = if task.clinical.is_some() {
                 clinical_j_opt
@@ -183,6 +208,7 @@ pub fn evaluate(
                 arm,
                 best_baseline_j,
                 relaxed_openable,
+                worst_cell,
             }
         })
         .collect()
@@ -414,6 +440,12 @@ pub fn episode_json(e: &Evaluated, env: &dyn Env) -> serde_json::Value {
         "peak_force_N": r.peak_force_n,
         "peak_pressure_Pa": r.peak_pressure_pa,
         "peak_pressure_mmHg": crate::tissue::pa_to_mmhg(r.peak_pressure_pa),
+        "peak_cell_pressure_Pa": e.worst_cell.peak_cell_pa,
+        "peak_cell_pressure_mmHg": crate::tissue::pa_to_mmhg(e.worst_cell.peak_cell_pa),
+        "mean_pressure_Pa": e.worst_cell.mean_pa,
+        "map_peak_over_mean": e.worst_cell.peak_over_mean,
+        "map_cell_m": crate::pressure_map::MapConfig::default().cell_m,
+        "map_cells": crate::pressure_map::MapConfig::default().cells(),
         "episode_return": r.episode_return,
         "steps": r.steps.len(),
         "nan_actions": r.nan_actions,
@@ -471,6 +503,16 @@ pub fn aggregate_json(results: &[Evaluated], pressure_limit_pa: f64) -> serde_js
         .iter()
         .map(|e| e.rollout.peak_pressure_pa)
         .fold(0.0, f64::max);
+    let worst = results.iter().map(|e| e.worst_cell).fold(
+        crate::pressure_map::WorstCell::default(),
+        |a, b| {
+            if b.peak_cell_pa > a.peak_cell_pa {
+                b
+            } else {
+                a
+            }
+        },
+    );
     let count = |f: &dyn Fn(&Evaluated) -> bool| results.iter().filter(|e| f(e)).count();
     let beats = count(&|e| e.rollout.j < e.eq1.j);
     let mut over_baseline: Vec<f64> = results
@@ -509,6 +551,12 @@ pub fn aggregate_json(results: &[Evaluated], pressure_limit_pa: f64) -> serde_js
         "peak_pressure_Pa": peak,
         "peak_pressure_mmHg": crate::tissue::pa_to_mmhg(peak),
         "pressure_limit_Pa": pressure_limit_pa,
+        "peak_cell_pressure_Pa": worst.peak_cell_pa,
+        "peak_cell_pressure_mmHg": crate::tissue::pa_to_mmhg(worst.peak_cell_pa),
+        "mean_pressure_Pa": worst.mean_pa,
+        "map_peak_over_mean": worst.peak_over_mean,
+        "map_cell_m": crate::pressure_map::MapConfig::default().cell_m,
+        "map_cells": crate::pressure_map::MapConfig::default().cells(),
         "over_pressure_limit_episodes": count(&|e| e.rollout.peak_pressure_pa > pressure_limit_pa),
         "shield_interventions": results.iter().map(|e| e.rollout.interventions).sum::<usize>(),
         "shield_retreats": results.iter().map(|e| e.rollout.shield_retreats).sum::<usize>(),
