@@ -163,8 +163,9 @@ fn a_tilted_blade_loads_its_tip() {
         flat.pressure_at(0.0, 0.0) / flat.mean_pa(),
         tilted.peak_pa() / tilted.mean_pa()
     );
+    // The end cells carry the ends' concentration: compare end with end.
     assert!(
-        tip > 1.2 * centre && centre > 1.2 * heel,
+        tip > 1.5 * heel && tip > 1.5 * centre,
         "{tip} {centre} {heel}"
     );
     // The peak is at the tip's end, and higher than the flat blade's.
