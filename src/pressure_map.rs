@@ -135,9 +135,12 @@ impl MapConfig {
         Ok(())
     }
 
-    /// Cells across (x) and along (z).
+    /// Cells across (x) and along (z): an even number each way, so that
+    /// cell boundaries fall on the blade's centre lines (and on its edges
+    /// when its half-sizes are whole numbers of cells).
     pub fn cells(&self) -> (usize, usize) {
-        let n = |len: f64| ((len + 2.0 * self.margin_m) / self.cell_m).ceil().max(1.0) as usize;
+        let margin = (self.margin_m / self.cell_m - 1e-9).ceil().max(0.0);
+        let n = |len: f64| 2 * ((0.5 * len / self.cell_m - 1e-9).ceil().max(1.0) + margin) as usize;
         (n(self.blade_width_m), n(self.blade_length_m))
     }
 }
