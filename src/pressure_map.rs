@@ -578,6 +578,8 @@ pub struct WorstCell {
     pub mean_pa: f64,
     /// Their ratio there.
     pub peak_over_mean: f64,
+    /// The blade's depth there, m.
+    pub depth_m: f64,
 }
 
 /// The worst cell of an episode of `(depth m, mean pressure Pa)` steps.
@@ -593,6 +595,7 @@ pub fn worst_cell(table: &RatioTable, steps: impl IntoIterator<Item = (f64, f64)
                 peak_cell_pa: r * mean_pa,
                 mean_pa,
                 peak_over_mean: r,
+                depth_m: x_m,
             };
         }
     }

@@ -86,6 +86,79 @@ fn eval_prints_the_contract_json() {
 }
 
 #[test]
+fn eval_reports_the_worst_cell_under_the_blade() {
+    // One episode and an aggregate: the map of the episode's tissue, scaled
+    // to the lumped pressure, read against the library's own map.
+    for args in [
+        &["eval", "--preset", "clinical", "--json"][..],
+        &["eval", "--preset", "robust", "--episodes", "3", "--json"][..],
+    ] {
+        let (code, out, err) = neuroretract(args);
+        assert_eq!(code, 0, "{err}");
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        let f = |k: &str| v[k].as_f64().unwrap_or_else(|| panic!("{k} in {out}"));
+        let cfg = neuroretract::pressure_map::MapConfig::default();
+        assert_eq!(f("map_cell_m"), cfg.cell_m);
+        let (nx, nz) = cfg.cells();
+        assert_eq!(v["map_cells"], serde_json::json!([nx, nz]));
+        // The mean at the worst step is a lumped pressure of the episode.
+        assert!(f("mean_pressure_Pa") > 0.0 && f("mean_pressure_Pa") <= f("peak_pressure_Pa"));
+        let ratio = f("peak_cell_pressure_Pa") / f("mean_pressure_Pa");
+        assert!((ratio / f("map_peak_over_mean") - 1.0).abs() < 1e-12);
+        // A flat blade's corners carry more than its mean.
+        assert!(ratio > 1.5, "{args:?}: {out}");
+        assert!(
+            (f("peak_cell_pressure_mmHg") * neuroretract::tissue::PA_PER_MMHG
+                / f("peak_cell_pressure_Pa")
+                - 1.0)
+                .abs()
+                < 1e-12
+        );
+    }
+    // The clinical default patient: the library's rollout of the same
+    // controller gives the same worst cell, and the table it reads agrees
+    // with a direct solve at the worst step's depth.
+    let (_, out, _) = neuroretract(&["eval", "--preset", "clinical", "--json"]);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let config = neuroretract::config::Config::preset(neuroretract::task::Preset::Clinical);
+    let mut env = neuroretract::run::build::kinematic(&config).unwrap();
+    let r = neuroretract::control::rollout(
+        &mut env,
+        &mut neuroretract::control::Eq1::for_task(&config.task),
+        0,
+    );
+    let tissue = neuroretract::env::Env::tissue(&env).unwrap().clone();
+    let cfg = neuroretract::pressure_map::MapConfig::default();
+    let max_x = r.steps.iter().map(|s| s.x_m).fold(0.0, f64::max);
+    let table = neuroretract::pressure_map::RatioTable::new(&tissue, &cfg, max_x, 8);
+    let worst = neuroretract::pressure_map::worst_cell(
+        &table,
+        r.steps.iter().map(|s| (s.x_m, s.peak_pressure_pa)),
+    );
+    assert_eq!(
+        v["peak_cell_pressure_Pa"].as_f64().unwrap(),
+        worst.peak_cell_pa
+    );
+    let map = neuroretract::pressure_map::solve(
+        &tissue,
+        &cfg,
+        &neuroretract::pressure_map::BladePose {
+            depth_m: worst.depth_m,
+            ..Default::default()
+        },
+        1e-12,
+        None,
+    );
+    let direct = map.peak_pa() / map.mean_pa();
+    println!(
+        "clinical: peak / mean {:.4} from the table at {:.2} mm, {direct:.4} solved there",
+        worst.peak_over_mean,
+        worst.depth_m * 1e3
+    );
+    assert!((worst.peak_over_mean / direct - 1.0).abs() < 1e-3);
+}
+
+#[test]
 fn optimum_reports_eq1_within_half_a_percent() {
     let (code, out, err) = neuroretract(&["optimum", "--preset", "variational", "--json"]);
     assert_eq!(code, 0, "{err}");
