@@ -8,7 +8,10 @@
 //! policy as initialised is scored too. Every figure is printed.
 //!
 //! `cargo run --release --example surgery_learner [-- --deep] [--seeds N]
-//! [--episodes N] [--test N] [--sample N] [--train N] [--variants a,b]`
+//! [--episodes N] [--test N] [--sample N] [--train N] [--variants a,b]
+//! [--reuse]` (`--reuse`: read the yardsticks an earlier run with the same
+//! settings kept in `runs/`, instead of tuning them again: about 12 min).
+//! Two runs at a time, over the two cores.
 
 use std::sync::Mutex;
 use std::time::Instant;
@@ -68,6 +71,21 @@ fn variants() -> Vec<Variant> {
                 c.agent.history = WINDOW;
                 c.agent.gamma = 0.999;
                 c.agent = c.agent.clone().td3();
+            },
+        },
+        Variant {
+            name: "ddpg-eval16",
+            what: "the preset, its kept agent chosen on 16 evaluation patients instead of 4",
+            apply: |c| c.eval_seeds = 16,
+        },
+        Variant {
+            name: "td3-window-g999-eval16",
+            what: "the window, gamma 0.999, TD3, and 16 evaluation patients",
+            apply: |c| {
+                c.agent.history = WINDOW;
+                c.agent.gamma = 0.999;
+                c.agent = c.agent.clone().td3();
+                c.eval_seeds = 16;
             },
         },
     ]
@@ -184,40 +202,32 @@ fn header() {
     println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|");
 }
 
-fn main() -> anyhow::Result<()> {
-    let start = Instant::now();
-    let deep = std::env::args().any(|a| a == "--deep");
-    let spec = if deep {
-        SurgerySpec::deep_phases()
-    } else {
-        SurgerySpec::default()
-    };
-    let n_seeds: u64 = arg("--seeds", 5);
-    let episodes: usize = arg("--episodes", 60);
-    let n_test: u64 = arg("--test", 1000);
-    let n_sample: usize = arg("--sample", 100);
-    let wanted: String = arg("--variants", String::new());
-    let harm_weight_s = neuroretract::surgery::config(&spec)
-        .task
-        .clinical
-        .map_or(3600.0, |c| c.harm_weight_s);
-    let n_train: u64 = arg("--train", 100);
-    let train_seeds: Vec<u64> = (0..n_train).collect();
-    let test: Vec<u64> = (1_000_000..1_000_000 + n_test).collect();
-    let sample: Vec<u64> = test[..n_sample.min(test.len())].to_vec();
-    let exposure_m = spec.exposure_m[1];
-    println!(
-        "# The learner on the surgery benchmark ({}; harm weight {:.0} min; {} held-out patients, seeds 1000000+)\n",
-        if deep { "deep variant" } else { "defaults" },
-        harm_weight_s / 60.0,
-        test.len()
-    );
+/// The yardsticks on the held-out patients (and, for the patient-tuned rule
+/// and the oracle, on the sample).
+#[derive(serde::Serialize, serde::Deserialize)]
+struct Yardsticks {
+    hold: f64,
+    const_o: Vec<SurgeryOutcome>,
+    pop_o: Vec<SurgeryOutcome>,
+    mpc_o: Vec<SurgeryOutcome>,
+    tuned_j: Vec<f64>,
+    oracle_j: Vec<f64>,
+}
 
-    // The yardsticks, tuned on the training patients 0-99 as in surgery_need.
+fn yardsticks(
+    spec: &SurgerySpec,
+    train_seeds: &[u64],
+    test: &[u64],
+    sample: &[u64],
+    harm_weight_s: f64,
+    start: Instant,
+) -> anyhow::Result<Yardsticks> {
+    let spec = *spec;
+    let exposure_m = spec.exposure_m[1];
     let mut best_c = (0.0, f64::INFINITY);
     for k in 0..=40 {
         let v = (exposure_m + 1.5e-3) * k as f64 / 40.0;
-        let o = par_map(&spec, &train_seeds, |e, &s| {
+        let o = par_map(&spec, train_seeds, |e, &s| {
             run(e, &mut ConstantPosition(v), s, harm_weight_s).j_s
         });
         let j = mean(&o);
@@ -228,7 +238,7 @@ fn main() -> anyhow::Result<()> {
     let mut env = kinematic_env(&spec)?;
     let pop = tune(
         &mut env,
-        &train_seeds,
+        train_seeds,
         harm_weight_s,
         Search {
             restarts: 3,
@@ -242,7 +252,7 @@ fn main() -> anyhow::Result<()> {
     for off in [0.0, 1e-3, 2e-3, 3e-3, 4e-3, 5e-3, 6e-3] {
         for margin in [10.0, 15.0, 20.0, 30.0] {
             let nominal = nominal.clone();
-            let o = par_map(&spec, &train_seeds, move |e, &s| {
+            let o = par_map(&spec, train_seeds, move |e, &s| {
                 run(
                     e,
                     &mut Mpc::new(nominal.clone(), off, margin),
@@ -259,15 +269,15 @@ fn main() -> anyhow::Result<()> {
     }
     let ((m_off, m_margin), _) = best_m;
     let hold = best_c.0;
-    let const_o = par_map(&spec, &test, |e, &s| {
+    let const_o = par_map(&spec, test, |e, &s| {
         run(e, &mut ConstantPosition(hold), s, harm_weight_s)
     });
-    let pop_o = par_map(&spec, &test, |e, &s| {
+    let pop_o = par_map(&spec, test, |e, &s| {
         run(e, &mut ReactiveRule::new(pop.params), s, harm_weight_s)
     });
     let mpc_o = {
         let nominal = nominal.clone();
-        par_map(&spec, &test, move |e, &s| {
+        par_map(&spec, test, move |e, &s| {
             run(
                 e,
                 &mut Mpc::new(nominal.clone(), m_off, m_margin),
@@ -285,7 +295,7 @@ fn main() -> anyhow::Result<()> {
     );
     // The patient-tuned rule and the oracle on the sample.
     let tuned: Vec<(SurgeryOutcome, neuroretract::surgery::rules::RuleParams)> =
-        par_map(&spec, &sample, |e, &s| {
+        par_map(&spec, sample, |e, &s| {
             let t = tune(
                 e,
                 &[s],
@@ -320,10 +330,78 @@ fn main() -> anyhow::Result<()> {
         start.elapsed().as_secs_f64(),
         sample.len()
     );
+    Ok(Yardsticks {
+        hold,
+        const_o,
+        pop_o,
+        mpc_o,
+        tuned_j: tuned.iter().map(|t| t.0.j_s).collect(),
+        oracle_j,
+    })
+}
+
+fn main() -> anyhow::Result<()> {
+    let start = Instant::now();
+    let deep = std::env::args().any(|a| a == "--deep");
+    let spec = if deep {
+        SurgerySpec::deep_phases()
+    } else {
+        SurgerySpec::default()
+    };
+    let n_seeds: u64 = arg("--seeds", 5);
+    let episodes: usize = arg("--episodes", 60);
+    let n_test: u64 = arg("--test", 1000);
+    let n_sample: usize = arg("--sample", 100);
+    let wanted: String = arg("--variants", String::new());
+    let harm_weight_s = neuroretract::surgery::config(&spec)
+        .task
+        .clinical
+        .map_or(3600.0, |c| c.harm_weight_s);
+    let n_train: u64 = arg("--train", 100);
+    let train_seeds: Vec<u64> = (0..n_train).collect();
+    let test: Vec<u64> = (1_000_000..1_000_000 + n_test).collect();
+    let sample: Vec<u64> = test[..n_sample.min(test.len())].to_vec();
+    println!(
+        "# The learner on the surgery benchmark ({}; harm weight {:.0} min; {} held-out patients, seeds 1000000+)\n",
+        if deep { "deep variant" } else { "defaults" },
+        harm_weight_s / 60.0,
+        test.len()
+    );
+
+    // The yardsticks, tuned on the training patients 0-99 as in surgery_need,
+    // kept in a file for `--reuse` (the same settings only).
+    let cache = std::path::PathBuf::from(format!(
+        "runs/surgery_learner_yardsticks_{}_{n_train}_{n_test}_{n_sample}.json",
+        if deep { "deep" } else { "default" }
+    ));
+    let reuse = std::env::args().any(|a| a == "--reuse");
+    let cached: Option<Yardsticks> = reuse
+        .then(|| std::fs::read_to_string(&cache).ok())
+        .flatten()
+        .and_then(|t| serde_json::from_str(&t).ok());
+    let y = match cached {
+        Some(y) => {
+            eprintln!("yardsticks read from {}", cache.display());
+            y
+        }
+        None => {
+            let y = yardsticks(&spec, &train_seeds, &test, &sample, harm_weight_s, start)?;
+            std::fs::create_dir_all("runs")?;
+            std::fs::write(&cache, serde_json::to_string(&y)?)?;
+            y
+        }
+    };
+    let Yardsticks {
+        hold,
+        const_o,
+        pop_o,
+        mpc_o,
+        tuned_j,
+        oracle_j,
+    } = y;
     let pop_j: Vec<f64> = pop_o.iter().map(|o| o.j_s).collect();
     let mpc_j: Vec<f64> = mpc_o.iter().map(|o| o.j_s).collect();
     let ns = sample.len();
-    let tuned_j: Vec<f64> = tuned.iter().map(|t| t.0.j_s).collect();
     let tuned_over_pop = percentile(&ratios(&tuned_j, &pop_j[..ns]), 0.5);
 
     // The learners: every variant from every seed, two runs at a time.
@@ -434,7 +512,7 @@ fn main() -> anyhow::Result<()> {
         1.0 - tuned_over_pop,
     );
 
-    println!("Learners ({episodes} training episodes at most, each a new patient; kept agent: the best greedy evaluation on 4 patients):\n");
+    println!("Learners ({episodes} training episodes at most, each a new patient; kept agent: the best greedy evaluation, on 4 patients unless the variant says otherwise):\n");
     header();
     for (vi, v) in chosen.iter().enumerate() {
         for r in runs.iter().filter(|r| r.variant == vi) {

@@ -117,7 +117,12 @@ impl MapConfig {
                 "must be in [0, blade_thickness_m / 2]",
             );
         }
-        if !(self.surface_radius_m > 0.5 * self.blade_width_m) {
+        // NaN fails too.
+        if self
+            .surface_radius_m
+            .partial_cmp(&(0.5 * self.blade_width_m))
+            != Some(std::cmp::Ordering::Greater)
+        {
             return bad(
                 "surface_radius_m",
                 self.surface_radius_m,

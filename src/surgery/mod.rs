@@ -20,7 +20,7 @@
 
 pub mod rules;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::config::Config;
 use crate::env::{Env, KinematicEnv};
@@ -82,7 +82,7 @@ pub trait SurgeryController {
 }
 
 /// What a procedure cost and did.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct SurgeryOutcome {
     /// The score: lost working time plus the harm weight times the
     /// criterion's infarct probability, s.
