@@ -179,7 +179,8 @@ def test_the_gil_is_released_while_stepping():
     start = time.perf_counter()
     t.start()
     steps = 0
-    while time.perf_counter() - start < 0.8:
+    # At least 0.8 s and 5 batches, however loaded the machine.
+    while time.perf_counter() - start < 0.8 or steps < 5:
         venv.step(actions)
         steps += 1
     stop.set()
@@ -190,7 +191,6 @@ def test_the_gil_is_released_while_stepping():
     # thread one 5 ms switch interval per batch (under 10% of the time);
     # released, it runs alongside on the other core (about half of that
     # core when a third process loads the machine).
-    assert steps >= 5
     assert counted["n"] > 0.3 * alone, (counted["n"], alone)
 
 
