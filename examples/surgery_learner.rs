@@ -20,8 +20,8 @@ use neuroretract::agent::{Ddpg, HistoryConfig, Policy};
 use neuroretract::env::Env;
 use neuroretract::surgery::rules::{tune, ConstantPosition, Mpc, ReactiveRule, Search};
 use neuroretract::surgery::{
-    kinematic_env, oracle, percentile, run, run_env_controller, SurgeryController, SurgeryOutcome,
-    SurgerySpec,
+    kinematic_env, oracle, par_map, percentile, run, run_env_controller, SurgeryController,
+    SurgeryOutcome, SurgerySpec,
 };
 use neuroretract::task::Preset;
 use neuroretract::train::{train, Quiet, TrainConfig};
@@ -98,31 +98,6 @@ fn arg<T: std::str::FromStr>(name: &str, default: T) -> T {
         .and_then(|i| args.get(i + 1))
         .and_then(|v| v.parse().ok())
         .unwrap_or(default)
-}
-
-/// Run `f` on each item over two threads (one environment each), in order.
-fn par_map<I: Sync, T: Send>(
-    spec: &SurgerySpec,
-    items: &[I],
-    f: impl Fn(&mut dyn Env, &I) -> T + Sync,
-) -> Vec<T> {
-    let half = items.len().div_ceil(2);
-    std::thread::scope(|s| {
-        let handles: Vec<_> = items
-            .chunks(half.max(1))
-            .map(|chunk| {
-                let f = &f;
-                s.spawn(move || {
-                    let mut env = kinematic_env(spec).expect("the surgery environment builds");
-                    chunk.iter().map(|k| f(&mut env, k)).collect::<Vec<T>>()
-                })
-            })
-            .collect();
-        handles
-            .into_iter()
-            .flat_map(|h| h.join().expect("a worker finished"))
-            .collect()
-    })
 }
 
 fn mean(v: &[f64]) -> f64 {

@@ -11,7 +11,7 @@ use std::time::Instant;
 
 use neuroretract::env::Env;
 use neuroretract::surgery::rules::{tune, ConstantPosition, Mpc, ReactiveRule, RuleParams, Search};
-use neuroretract::surgery::{kinematic_env, percentile, SurgeryOutcome, SurgerySpec};
+use neuroretract::surgery::{kinematic_env, par_map, percentile, SurgeryOutcome, SurgerySpec};
 
 fn summary(name: &str, o: &[SurgeryOutcome], reference: Option<&[f64]>) {
     let j: Vec<f64> = o.iter().map(|o| o.j_s).collect();
@@ -48,31 +48,6 @@ fn agree_j(restarts_j_s: &[f64]) -> bool {
 fn header() {
     println!("| controller | patients | J p05 (s) | J p50 (s) | J p95 (s) | median J / oracle | infarct (criterion) | infarct P (dose model) | injury (dose P > 0.5) | lost (s) | releases | breaches | NaN |");
     println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
-}
-
-/// Run `f` on each seed over two threads (one environment each), in order.
-fn par_map<T: Send>(
-    spec: &SurgerySpec,
-    seeds: &[u64],
-    f: impl Fn(&mut dyn Env, u64) -> T + Sync,
-) -> Vec<T> {
-    let half = seeds.len().div_ceil(2);
-    std::thread::scope(|s| {
-        let handles: Vec<_> = seeds
-            .chunks(half.max(1))
-            .map(|chunk| {
-                let f = &f;
-                s.spawn(move || {
-                    let mut env = kinematic_env(spec).expect("the surgery environment builds");
-                    chunk.iter().map(|&k| f(&mut env, k)).collect::<Vec<T>>()
-                })
-            })
-            .collect();
-        handles
-            .into_iter()
-            .flat_map(|h| h.join().expect("a worker finished"))
-            .collect()
-    })
 }
 
 fn main() -> anyhow::Result<()> {
@@ -124,7 +99,7 @@ fn main() -> anyhow::Result<()> {
         let mut best_c = (0.0, f64::INFINITY);
         for k in 0..=40 {
             let v = (exposure_m + 1.5e-3) * k as f64 / 40.0;
-            let o = par_map(&spec, &train, |e, s| {
+            let o = par_map(&spec, &train, |e, &s| {
                 neuroretract::surgery::run(e, &mut ConstantPosition(v), s, harm_weight_s).j_s
             });
             let j = o.iter().sum::<f64>() / o.len() as f64;
@@ -149,30 +124,31 @@ fn main() -> anyhow::Result<()> {
             pop.params, pop.restarts_j_s, pop.evaluations
         );
         // The patient-tuned rule, on the sample.
-        let tuned: Vec<(SurgeryOutcome, Vec<f64>, RuleParams)> = par_map(&spec, &sample, |e, s| {
-            let t = tune(
-                e,
-                &[s],
-                harm_weight_s,
-                Search {
-                    restarts: 2,
-                    samples: if quick { 15 } else { 30 },
-                    refine: 3,
-                    seed: s,
-                },
-            );
-            let mut rule = ReactiveRule::new(t.params);
-            (
-                neuroretract::surgery::run(e, &mut rule, s, harm_weight_s),
-                t.restarts_j_s,
-                t.params,
-            )
-        });
+        let tuned: Vec<(SurgeryOutcome, Vec<f64>, RuleParams)> =
+            par_map(&spec, &sample, |e, &s| {
+                let t = tune(
+                    e,
+                    &[s],
+                    harm_weight_s,
+                    Search {
+                        restarts: 2,
+                        samples: if quick { 15 } else { 30 },
+                        refine: 3,
+                        seed: s,
+                    },
+                );
+                let mut rule = ReactiveRule::new(t.params);
+                (
+                    neuroretract::surgery::run(e, &mut rule, s, harm_weight_s),
+                    t.restarts_j_s,
+                    t.params,
+                )
+            });
         let tuned_j: Vec<f64> = tuned.iter().map(|t| t.0.j_s).collect();
         let run_all = |c: &(dyn Fn() -> Box<dyn neuroretract::surgery::SurgeryController + Send>
                              + Sync),
                        seeds: &[u64]| {
-            par_map(&spec, seeds, |e, s| {
+            par_map(&spec, seeds, |e, &s| {
                 let mut ctl = c();
                 neuroretract::surgery::run(e, ctl.as_mut(), s, harm_weight_s)
             })
@@ -184,7 +160,7 @@ fn main() -> anyhow::Result<()> {
         for off in [0.0, 1e-3, 2e-3, 3e-3, 4e-3, 5e-3, 6e-3] {
             for margin in [10.0, 15.0, 20.0, 30.0] {
                 let nominal = nominal.clone();
-                let o = par_map(&spec, &train, move |e, s| {
+                let o = par_map(&spec, &train, move |e, &s| {
                     let mut c = Mpc::new(nominal.clone(), off, margin);
                     neuroretract::surgery::run(e, &mut c, s, harm_weight_s).j_s
                 });
@@ -203,7 +179,7 @@ fn main() -> anyhow::Result<()> {
         let oracles: Vec<neuroretract::surgery::OracleResult> = {
             let nominal = nominal.clone();
             let (sample, tuned) = (&sample, &tuned);
-            par_map(&spec, sample, move |e, s| {
+            par_map(&spec, sample, move |e, &s| {
                 let k = sample.iter().position(|&x| x == s).expect("a sample seed");
                 let mut warm_c = ConstantPosition(hold);
                 let mut warm_m = Mpc::new(nominal.clone(), m_off, m_margin);
@@ -238,7 +214,7 @@ fn main() -> anyhow::Result<()> {
 
         let mpc_runs: Vec<(SurgeryOutcome, f64)> = {
             let nominal = nominal.clone();
-            par_map(&spec, &test, move |e, s| {
+            par_map(&spec, &test, move |e, &s| {
                 let mut c = Mpc::new(nominal.clone(), m_off, m_margin);
                 let o = neuroretract::surgery::run(e, &mut c, s, harm_weight_s);
                 let model = nominal.pressure_pa(nominal.elastic_force_n(o.final_x_m.max(0.0)));
@@ -308,7 +284,7 @@ fn main() -> anyhow::Result<()> {
         let tuned_o: Vec<SurgeryOutcome> = tuned.iter().map(|t| t.0).collect();
         summary("patient-tuned rule", &tuned_o, Some(&oracle_j));
         summary("MPC estimator", &mpc[..n], Some(&oracle_j));
-        let oracle_o: Vec<SurgeryOutcome> = par_map(&spec, &sample, |e, s| {
+        let oracle_o: Vec<SurgeryOutcome> = par_map(&spec, &sample, |e, &s| {
             let k = sample.iter().position(|&x| x == s).expect("a sample seed");
             let mut sch = oracles[k].schedule.clone();
             neuroretract::surgery::run(e, &mut sch, s, harm_weight_s)

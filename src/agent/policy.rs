@@ -33,13 +33,16 @@ impl Policy {
         Self::build(actor, task, History::new(HistoryConfig::default(), d), d)
     }
 
-    /// The greedy policy of `agent`'s actor, with its memory, on `task`.
+    /// The greedy policy of `agent`'s actor, with its memory, on `task`
+    /// (the task it was trained on: its observation width is the window's).
     pub fn of(agent: &Ddpg, task: &Task) -> Self {
-        let h = agent.config.history;
-        let d = h
-            .obs_dim_of(agent.actor.obs_dim())
-            .unwrap_or(agent.actor.obs_dim());
-        Self::build(agent.actor.clone(), task, History::new(h, d), d)
+        let d = task.obs_dim();
+        Self::build(
+            agent.actor.clone(),
+            task,
+            History::new(agent.config.history, d),
+            d,
+        )
     }
 
     /// The greedy policy of `actor` with a window of shape `history` (as

@@ -249,6 +249,33 @@ fn run_inner(
     out
 }
 
+/// Run `f` on each item over two threads, each with its own surgery
+/// environment of `spec`, the results in the items' order (the yardsticks'
+/// per-patient searches and scores).
+pub fn par_map<I: Sync, T: Send>(
+    spec: &SurgerySpec,
+    items: &[I],
+    f: impl Fn(&mut dyn Env, &I) -> T + Sync,
+) -> Vec<T> {
+    let half = items.len().div_ceil(2);
+    std::thread::scope(|s| {
+        let handles: Vec<_> = items
+            .chunks(half.max(1))
+            .map(|chunk| {
+                let f = &f;
+                s.spawn(move || {
+                    let mut env = kinematic_env(spec).expect("the surgery environment builds");
+                    chunk.iter().map(|k| f(&mut env, k)).collect::<Vec<T>>()
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| h.join().expect("a worker finished"))
+            .collect()
+    })
+}
+
 /// Percentile `q` in [0, 1] of `v` (sorted copy, nearest rank).
 pub fn percentile(v: &[f64], q: f64) -> f64 {
     let mut s: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
