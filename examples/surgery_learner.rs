@@ -24,7 +24,7 @@ use neuroretract::surgery::{
     SurgeryOutcome, SurgerySpec,
 };
 use neuroretract::task::Preset;
-use neuroretract::train::{train, Quiet, TrainConfig};
+use neuroretract::train::{train, PerfusionPenalty, Quiet, TrainConfig};
 
 /// A learner variant: its name and its change to the `surgery` preset.
 struct Variant {
@@ -37,6 +37,13 @@ struct Variant {
 const WINDOW: HistoryConfig = HistoryConfig {
     steps: 8,
     stride: 30,
+};
+
+/// The perfusion penalty: every second of perfusion under the criterion's
+/// threshold costs the learner a second of working time.
+const PERFUSION: PerfusionPenalty = PerfusionPenalty {
+    weight_s_per_s: 1.0,
+    grace_s: 0.0,
 };
 
 fn variants() -> Vec<Variant> {
@@ -74,6 +81,83 @@ fn variants() -> Vec<Variant> {
             },
         },
         Variant {
+            name: "ddpg-g999-perf",
+            what: "gamma 0.999 and a penalty of 1 s per s of perfusion under the criterion's threshold",
+            apply: |c| {
+                c.agent.gamma = 0.999;
+                c.perfusion_penalty = PERFUSION;
+            },
+        },
+        Variant {
+            name: "ddpg-g999-perf10",
+            what: "gamma 0.999 and a penalty of 10 s per s of perfusion under the threshold",
+            apply: |c| {
+                c.agent.gamma = 0.999;
+                c.perfusion_penalty = PerfusionPenalty {
+                    weight_s_per_s: 10.0,
+                    ..PERFUSION
+                };
+            },
+        },
+        Variant {
+            name: "ddpg-window-g999-perf",
+            what: "the window, gamma 0.999 and the perfusion penalty",
+            apply: |c| {
+                c.agent.history = WINDOW;
+                c.agent.gamma = 0.999;
+                c.perfusion_penalty = PERFUSION;
+            },
+        },
+        Variant {
+            name: "td3-window-g999-perf",
+            what: "the window, gamma 0.999, TD3 and the perfusion penalty",
+            apply: |c| {
+                c.agent.history = WINDOW;
+                c.agent.gamma = 0.999;
+                c.agent = c.agent.clone().td3();
+                c.perfusion_penalty = PERFUSION;
+            },
+        },
+        Variant {
+            name: "ddpg-g999-perf-n30",
+            what: "gamma 0.999, the perfusion penalty and 30-step returns",
+            apply: |c| {
+                c.agent.gamma = 0.999;
+                c.perfusion_penalty = PERFUSION;
+                c.n_step = 30;
+            },
+        },
+        Variant {
+            name: "ddpg-window-g999-n30",
+            what: "the window, gamma 0.999 and 30-step returns",
+            apply: |c| {
+                c.agent.history = WINDOW;
+                c.agent.gamma = 0.999;
+                c.n_step = 30;
+            },
+        },
+        Variant {
+            name: "ddpg-window-g999-perf-n30",
+            what: "the window, gamma 0.999, the perfusion penalty and 30-step returns",
+            apply: |c| {
+                c.agent.history = WINDOW;
+                c.agent.gamma = 0.999;
+                c.perfusion_penalty = PERFUSION;
+                c.n_step = 30;
+            },
+        },
+        Variant {
+            name: "td3-window-g999-perf-n30",
+            what: "the window, gamma 0.999, TD3, the perfusion penalty and 30-step returns",
+            apply: |c| {
+                c.agent.history = WINDOW;
+                c.agent.gamma = 0.999;
+                c.agent = c.agent.clone().td3();
+                c.perfusion_penalty = PERFUSION;
+                c.n_step = 30;
+            },
+        },
+        Variant {
             name: "ddpg-eval16",
             what: "the preset, its kept agent chosen on 16 evaluation patients instead of 4",
             apply: |c| c.eval_seeds = 16,
@@ -89,6 +173,43 @@ fn variants() -> Vec<Variant> {
             },
         },
     ]
+}
+
+/// A variant to run: a named one or a `--custom` patch.
+struct Chosen {
+    name: String,
+    what: String,
+    cfg: TrainConfig,
+}
+
+/// `--custom 'NAME|TOML'` (repeatable): the surgery preset's training
+/// settings patched by a `[train]` table, e.g.
+/// `--custom 'n10|n_step = 10'`.
+fn customs() -> anyhow::Result<Vec<(String, String, TrainConfig)>> {
+    let args: Vec<String> = std::env::args().collect();
+    let mut out = Vec::new();
+    for (i, a) in args.iter().enumerate() {
+        if a != "--custom" {
+            continue;
+        }
+        let spec = args
+            .get(i + 1)
+            .ok_or_else(|| anyhow::anyhow!("--custom needs 'NAME|TOML'"))?;
+        let (name, text) = spec
+            .split_once('|')
+            .ok_or_else(|| anyhow::anyhow!("--custom {spec:?}: expected 'NAME|TOML'"))?;
+        let table: toml::Table = text
+            .parse()
+            .map_err(|e| anyhow::anyhow!("--custom {name}: {e}"))?;
+        let cfg = neuroretract::run::resolve::train_config_with(
+            Preset::Surgery,
+            &table,
+            &format!("--custom {name}"),
+        )?;
+        cfg.validate()?;
+        out.push((name.to_string(), text.to_string(), cfg));
+    }
+    Ok(out)
 }
 
 fn arg<T: std::str::FromStr>(name: &str, default: T) -> T {
@@ -380,10 +501,32 @@ fn main() -> anyhow::Result<()> {
     let tuned_over_pop = percentile(&ratios(&tuned_j, &pop_j[..ns]), 0.5);
 
     // The learners: every variant from every seed, two runs at a time.
-    let all = variants();
-    let chosen: Vec<&Variant> = all
-        .iter()
-        .filter(|v| wanted.is_empty() || wanted.split(',').any(|w| w == v.name))
+    let base = TrainConfig::preset(Preset::Surgery);
+    let customs = customs()?;
+    let all_named = wanted.is_empty() && customs.is_empty();
+    let chosen: Vec<Chosen> = variants()
+        .into_iter()
+        .filter(|v| all_named || wanted.split(',').any(|w| w == v.name))
+        .map(|v| {
+            let mut cfg = base.clone();
+            cfg.max_episodes = episodes;
+            (v.apply)(&mut cfg);
+            Chosen {
+                name: v.name.to_string(),
+                what: v.what.to_string(),
+                cfg,
+            }
+        })
+        .chain(customs.into_iter().map(|(name, text, mut cfg)| {
+            if cfg.max_episodes == base.max_episodes {
+                cfg.max_episodes = episodes;
+            }
+            Chosen {
+                name,
+                what: format!("the preset patched by `{}`", text.replace('\n', "; ")),
+                cfg,
+            }
+        }))
         .collect();
     let jobs: Vec<(usize, u64)> = (0..chosen.len())
         .flat_map(|v| (0..n_seeds).map(move |s| (v, s)))
@@ -400,7 +543,6 @@ fn main() -> anyhow::Result<()> {
     }
     let next = Mutex::new(0usize);
     let results = Mutex::new(Vec::<Run>::new());
-    let base = TrainConfig::preset(Preset::Surgery);
     std::thread::scope(|s| {
         for _ in 0..2 {
             s.spawn(|| {
@@ -414,9 +556,7 @@ fn main() -> anyhow::Result<()> {
                     let Some(&(v, seed)) = jobs.get(k) else {
                         break;
                     };
-                    let mut cfg = base.clone();
-                    cfg.max_episodes = episodes;
-                    (chosen[v].apply)(&mut cfg);
+                    let cfg = chosen[v].cfg.clone();
                     let t0 = Instant::now();
                     let out = train(&mut env, &cfg, seed, None, &mut Quiet);
                     let wall_s = t0.elapsed().as_secs_f64();

@@ -232,6 +232,22 @@ impl PressureMap {
         self.pressure_pa.iter().fold(0.0, |m, &p| m.max(p))
     }
 
+    /// The cell of the largest pressure, folded by the blade's two mirror
+    /// symmetries to the quarter nearest cell `(0, 0)`; None off contact.
+    pub fn peak_cell_folded(&self) -> Option<(usize, usize)> {
+        let peak = self.peak_pa();
+        if peak <= 0.0 {
+            return None;
+        }
+        // Mirror cells differ by the solver's rounding only.
+        let tol = 1e-9 * peak;
+        (0..self.nz)
+            .flat_map(|k| (0..self.nx).map(move |i| (i, k)))
+            .filter(|&(i, k)| self.pressure_pa[k * self.nx + i] >= peak - tol)
+            .map(|(i, k)| (i.min(self.nx - 1 - i), k.min(self.nz - 1 - k)))
+            .min()
+    }
+
     /// The mean pressure over the blade's face: the force over its area, Pa.
     pub fn mean_pa(&self) -> f64 {
         self.force_n() / (self.config.blade_width_m * self.config.blade_length_m)
@@ -519,6 +535,9 @@ pub struct RatioTable {
     pub cells: (usize, usize),
     depth_m: Vec<f64>,
     ratio: Vec<f64>,
+    /// The peak cell at each depth, up to the blade's two mirror symmetries
+    /// (the cell nearest the first corner among equal peaks).
+    peak_cell: Vec<Option<(usize, usize)>>,
 }
 
 impl RatioTable {
@@ -529,6 +548,7 @@ impl RatioTable {
         let mut warm: Option<Vec<f64>> = None;
         let mut depth_m = Vec::with_capacity(n);
         let mut ratio = Vec::with_capacity(n);
+        let mut peak_cell = Vec::with_capacity(n);
         for k in 1..=n {
             let d = max * k as f64 / n as f64;
             let pose = BladePose {
@@ -537,6 +557,7 @@ impl RatioTable {
             };
             let map = solve(tissue, cfg, &pose, 1e-10, warm.as_deref());
             let mean = map.mean_pa();
+            peak_cell.push(map.peak_cell_folded());
             depth_m.push(d);
             ratio.push(if mean > 0.0 {
                 map.peak_pa() / mean
@@ -550,7 +571,26 @@ impl RatioTable {
             cells: cfg.cells(),
             depth_m,
             ratio,
+            peak_cell,
         }
+    }
+
+    /// The lumped model's own map: every cell at the mean pressure (ratio
+    /// 1 at every depth), for comparison.
+    pub fn uniform(cfg: &MapConfig) -> Self {
+        Self {
+            config: *cfg,
+            cells: cfg.cells(),
+            depth_m: vec![0.0, 1.0],
+            ratio: vec![1.0, 1.0],
+            peak_cell: vec![None, None],
+        }
+    }
+
+    /// Whether one cell is the peak at every tabulated depth (then the
+    /// peak-cell trace is that cell's own, not an envelope over cells).
+    pub fn one_peak_cell(&self) -> bool {
+        self.peak_cell.windows(2).all(|w| w[0] == w[1])
     }
 
     /// The peak cell's pressure over the mean at depth `x_m`, m (linear
@@ -568,6 +608,65 @@ impl RatioTable {
                 self.ratio[k - 1] + f * (self.ratio[k] - self.ratio[k - 1])
             }
         }
+    }
+}
+
+/// The harm of an episode's worst region under the blade: the ischaemia
+/// models run on the peak cell's pressure (the map's peak-to-mean ratio at
+/// each step's depth times the lumped pressure) instead of the blade's mean.
+/// Both models are monotone in pressure, so this bounds every cell's harm
+/// at the map's resolution from above, and is that cell's harm when one
+/// cell is the peak at every depth ([`RatioTable::one_peak_cell`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct RegionHarm {
+    /// Largest ischaemic load of the worst region, min of
+    /// complete-ischaemia equivalent ([`crate::ischaemia::IschaemiaState`]).
+    pub peak_load_min: f64,
+    /// Its infarct probability by the dose model.
+    pub infarct_probability: f64,
+    /// Its longest continuous time with perfusion pressure (MAP minus the
+    /// region's pressure) under the human criterion's threshold, s.
+    pub longest_low_rpp_s: f64,
+}
+
+/// [`RegionHarm`] of an episode: `steps` are `(t_s, x_m, pressure_pa)` at
+/// each step's end (the pressure held over the step, as the clinical books
+/// read it), `params` the episode's true ischaemia parameters, `map_mmhg(t)`
+/// the mean arterial pressure over the step that starts at `t` (s), and
+/// `rpp_threshold_mmhg` the human criterion's threshold. A `table` of ratio
+/// 1 ([`RatioTable::uniform`]) gives the lumped model's own harm.
+pub fn worst_region_harm(
+    table: &RatioTable,
+    params: &crate::ischaemia::IschaemiaParams,
+    map_mmhg: impl Fn(f64) -> f64,
+    rpp_threshold_mmhg: f64,
+    steps: impl IntoIterator<Item = (f64, f64, f64)>,
+) -> RegionHarm {
+    let mut state = crate::ischaemia::IschaemiaState::new();
+    let mut p = *params;
+    let (mut t_prev, mut low, mut longest) = (0.0, 0.0f64, 0.0f64);
+    for (t_s, x_m, pressure_pa) in steps {
+        let dt = t_s - t_prev;
+        p.map_mmhg = map_mmhg(t_prev);
+        let cell_pa = if x_m > 0.0 && pressure_pa > 0.0 {
+            table.peak_over_mean(x_m) * pressure_pa
+        } else {
+            pressure_pa
+        };
+        state.advance(&p, cell_pa, dt);
+        let rpp = p.map_mmhg - cell_pa.max(0.0) / crate::tissue::PA_PER_MMHG;
+        if rpp < rpp_threshold_mmhg || rpp.is_nan() {
+            low += dt;
+            longest = longest.max(low);
+        } else {
+            low = 0.0;
+        }
+        t_prev = t_s;
+    }
+    RegionHarm {
+        peak_load_min: state.peak_load(),
+        infarct_probability: state.infarct_probability(&p),
+        longest_low_rpp_s: longest,
     }
 }
 

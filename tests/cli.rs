@@ -115,6 +115,22 @@ fn eval_reports_the_worst_cell_under_the_blade() {
                 < 1e-12
         );
     }
+    // Harm by region: the worst region's load at least the blade mean's
+    // (the books'), on one cell at every depth.
+    let (_, out, _) = neuroretract(&["eval", "--preset", "clinical", "--json"]);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let w = &v["worst_region"];
+    assert!(
+        w["peak_ischaemic_load"].as_f64().unwrap() >= v["peak_ischaemic_load"].as_f64().unwrap()
+    );
+    assert!(
+        w["infarct_probability"].as_f64().unwrap() >= v["infarct_probability"].as_f64().unwrap()
+    );
+    assert_eq!(w["one_peak_cell"], serde_json::json!(true));
+    assert!(
+        w["infarct_criterion"].is_null(),
+        "no criterion off the surgery benchmark"
+    );
     // The clinical default patient: the library's rollout of the same
     // controller gives the same worst cell, and the table it reads agrees
     // with a direct solve at the worst step's depth.

@@ -401,3 +401,100 @@ fn the_peak_cell_of_the_clinical_fold_at_three_resolutions() {
     }
     assert!(peaks[0] < peaks[1] && peaks[1] < peaks[2], "{peaks:?}");
 }
+
+#[test]
+fn harm_by_region_is_the_books_harm_on_a_uniform_map_and_more_at_the_peak_cell() {
+    // A clinical retraction and a deep surgery procedure: the ischaemia
+    // models run on the blade's mean pressure (a map of ratio 1) give the
+    // lumped books' own peak load and longest low-perfusion stretch; on the
+    // tissue's map the worst region's are at least those, and its load
+    // grows with the peak-to-mean ratio.
+    use neuroretract::control::{rollout, PressureRegulator};
+    use neuroretract::pressure_map::{worst_region_harm, RatioTable};
+    use neuroretract::surgery::rules::ConstantPosition;
+    use neuroretract::surgery::{kinematic_env, run, SurgerySpec};
+    let cfg = MapConfig::default();
+    let config = neuroretract::config::Config::preset(neuroretract::task::Preset::Clinical);
+    let mut env = neuroretract::run::build::kinematic(&config).unwrap();
+    let geometry =
+        neuroretract::control::ClinicalGeometry::of(&config.task, config.tissue.area_m2).unwrap();
+    let r = rollout(&mut env, &mut PressureRegulator::tuned(geometry), 0);
+    let core = neuroretract::env::Env::core(&env);
+    let books = core.clinical_outcome().unwrap();
+    let params = core.ischaemia_params().unwrap();
+    let steps = || r.steps.iter().map(|s| (s.t_s, s.x_m, s.pressure_pa));
+    let uniform = worst_region_harm(
+        &RatioTable::uniform(&cfg),
+        &params,
+        |_| params.map_mmhg,
+        10.0,
+        steps(),
+    );
+    assert!(
+        (uniform.peak_load_min - books.peak_load_min).abs() < 1e-12,
+        "{} min against the books' {} min",
+        uniform.peak_load_min,
+        books.peak_load_min
+    );
+    let tissue = neuroretract::env::Env::tissue(&env).unwrap().clone();
+    let max_x = r.steps.iter().map(|s| s.x_m).fold(0.0, f64::max);
+    let table = RatioTable::new(&tissue, &cfg, max_x, 8);
+    assert!(
+        table.one_peak_cell(),
+        "the corner cell is the peak at every depth"
+    );
+    let worst = worst_region_harm(&table, &params, |_| params.map_mmhg, 10.0, steps());
+    assert!(
+        worst.peak_load_min > 2.0 * uniform.peak_load_min,
+        "{worst:?} {uniform:?}"
+    );
+    assert!(worst.infarct_probability >= uniform.infarct_probability);
+    assert!(worst.longest_low_rpp_s >= uniform.longest_low_rpp_s);
+
+    // The deep patient on which a constant hold infarcts by the criterion
+    // (docs/surgery.md): held at 13.18 mm, stepped by hand.
+    use neuroretract::env::Env;
+    let mut env = kinematic_env(&SurgerySpec::deep_phases()).unwrap();
+    let seed = 1_000_008;
+    let hold = run(&mut env, &mut ConstantPosition(0.01318), seed, 3600.0);
+    let mut obs = env.reset(seed);
+    let ts = env.task().ts_s;
+    let (mut t, mut steps) = (0.0, Vec::new());
+    loop {
+        let step = env.step(((0.01318 - obs.x_m) / ts).clamp(-0.05, 0.05));
+        t += ts;
+        steps.push((t, step.info.x_m, step.info.pressure_pa));
+        obs = step.obs;
+        if step.done() {
+            break;
+        }
+    }
+    let core = env.core();
+    let books = core.clinical_outcome().unwrap();
+    assert_eq!(books.longest_low_rpp_s, hold.longest_low_rpp_s);
+    let procedure = core.procedure().unwrap().clone();
+    let params = core.ischaemia_params().unwrap();
+    let map = |t: f64| procedure.map_mmhg(t);
+    let uniform = worst_region_harm(
+        &RatioTable::uniform(&cfg),
+        &params,
+        map,
+        10.0,
+        steps.iter().copied(),
+    );
+    assert!(
+        (uniform.longest_low_rpp_s - books.longest_low_rpp_s).abs() < 1e-9,
+        "{} s against the books' {} s",
+        uniform.longest_low_rpp_s,
+        books.longest_low_rpp_s
+    );
+    assert!((uniform.peak_load_min - books.peak_load_min).abs() < 1e-12);
+    let max_x = steps.iter().map(|s| s.1).fold(0.0, f64::max);
+    let table = RatioTable::new(env.tissue().unwrap(), &cfg, max_x, 8);
+    let worst = worst_region_harm(&table, &params, map, 10.0, steps.iter().copied());
+    assert!(
+        worst.longest_low_rpp_s > uniform.longest_low_rpp_s,
+        "{worst:?} {uniform:?}"
+    );
+    assert!(worst.peak_load_min > uniform.peak_load_min);
+}

@@ -75,6 +75,72 @@ fn the_criterion_fires_on_low_perfusion_held_past_the_patients_limit() {
     assert_eq!(hold.breaches + safe.breaches, 0);
 }
 
+#[test]
+fn each_step_reports_the_stretch_of_low_perfusion_the_criterion_counts() {
+    // The patient of the test above: holding the exposure keeps perfusion
+    // under 10 mmHg. Each step's `low_perfusion_s` grows by one period while
+    // perfusion stays under the threshold and drops to 0 when it recovers;
+    // its largest value is the episode's longest stretch, which the
+    // criterion compares with the patient's limit.
+    use neuroretract::env::Env;
+    use neuroretract::train::PerfusionPenalty;
+    let spec = SurgerySpec {
+        map_normal_mmhg: [15.0, 0.0],
+        hypotension_probability: 0.0,
+        work_phase_s: [3000.0, 3000.0],
+        ..SurgerySpec::default()
+    };
+    let mut env = kinematic_env(&spec).unwrap();
+    for (target_m, release_every_s) in [(0.0098, None), (0.0098, Some(200.0))] {
+        let outcome = run(&mut env, &mut ConstantPosition(target_m), 5, 3600.0);
+        let mut obs = env.reset(5);
+        let ts = env.task().ts_s;
+        let (mut prev, mut longest, mut t, mut recoveries) = (0.0, 0.0f64, 0.0, 0);
+        loop {
+            // With releases: back to 2 mm for 60 s every `release_every_s`.
+            let released = release_every_s.is_some_and(|p: f64| t % p >= p - 60.0);
+            let x = if released { 0.002 } else { target_m };
+            let step = env.step(((x - obs.x_m) / ts).clamp(-0.05, 0.05));
+            let low = step.info.low_perfusion_s;
+            assert!(
+                (low - (prev + ts)).abs() < 1e-9 || low == 0.0,
+                "t {t} s: the stretch went from {prev} to {low} s"
+            );
+            recoveries += usize::from(low == 0.0 && prev > 0.0);
+            longest = longest.max(low);
+            prev = low;
+            t += ts;
+            obs = step.obs;
+            if step.done() {
+                break;
+            }
+        }
+        if release_every_s.is_none() {
+            assert!(
+                (longest - outcome.longest_low_rpp_s).abs() < 1e-9,
+                "{longest} s against the books' {} s",
+                outcome.longest_low_rpp_s
+            );
+            assert!(longest > 480.0);
+        } else {
+            assert!(recoveries >= 10, "{recoveries} recoveries");
+            assert!(longest < 200.0, "{longest} s");
+        }
+    }
+    // The learner's penalty on the stretch: nothing within the grace, one
+    // period's weight past it, the part past the grace on the step that
+    // crosses it.
+    let p = PerfusionPenalty {
+        weight_s_per_s: 2.0,
+        grace_s: 120.0,
+    };
+    assert_eq!(p.cost_s(0.0, 1.0), 0.0);
+    assert_eq!(p.cost_s(120.0, 1.0), 0.0);
+    assert!((p.cost_s(120.25, 1.0) - 0.5).abs() < 1e-12);
+    assert_eq!(p.cost_s(300.0, 1.0), 2.0);
+    assert_eq!(PerfusionPenalty::default().cost_s(1e6, 1.0), 0.0);
+}
+
 /// Holds at 10 mm, releases to `release_m` from 600 s to 660 s and, when
 /// `chatter`, for 5 s every minute after; re-opens to 10 mm; keeps the
 /// sensed pressure at each whole second.

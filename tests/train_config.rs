@@ -67,6 +67,17 @@ fn bad_train_values_exit_2_naming_the_key_and_write_nothing() {
         ("noise.theta = inf", "train.noise.theta"),
         ("noise.mean = nan", "train.noise.mean"),
         ("stop_eval_j_ratio = nan", "train.stop_eval_j_ratio"),
+        (
+            "perfusion_penalty.weight_s_per_s = -1.0",
+            "train.perfusion_penalty.weight_s_per_s",
+        ),
+        ("n_step = 0", "train.n_step"),
+        ("n_step = 100000", "train.n_step"),
+        ("reward_scale = 0.0", "train.reward_scale"),
+        (
+            "perfusion_penalty.grace_s = inf",
+            "train.perfusion_penalty.grace_s",
+        ),
     ];
     let dir = tempfile::tempdir().unwrap();
     for (k, (body, key)) in cases.iter().enumerate() {

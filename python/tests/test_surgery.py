@@ -11,11 +11,13 @@ def test_surgery_observation_and_books():
     env = gym.make("neuroretract/Surgery-v0")
     obs, info = env.reset(seed=0)
     assert env.unwrapped.preset == "surgery"
-    assert obs.shape == (5,)
+    assert obs.shape == (6,)
     # Feature 2 is the demand (+1 working, -1 pause), feature 3 the mean
-    # arterial pressure, (MAP - 85) / 35.
+    # arterial pressure, (MAP - 85) / 35, feature 5 the exposure over the
+    # deepest (10 mm over 10 mm by default: 2 r - 1 = 1).
     assert obs[2] in (-1.0, 1.0)
     assert -1.5 < obs[3] < 1.5
+    assert obs[5] == 1.0
     demands, steps = set(), 0
     term = trunc = False
     while not (term or trunc):

@@ -22,4 +22,4 @@ pub use mlp::{
 };
 pub use noise::{Noise, NoiseConfig, NoiseKind};
 pub use policy::Policy;
-pub use replay::{Batch, ReplayBuffer};
+pub use replay::{Batch, NStepReturns, ReplayBuffer};

@@ -16,7 +16,10 @@ pub struct Batch {
     pub reward: DVector<Real>,
     /// Next observation features, `B x obs_dim`.
     pub next_obs: DMatrix<Real>,
-    /// `1 - terminated`: the bootstrap mask (truncation does not mask).
+    /// The bootstrap weight over `gamma`: `1 - terminated` for a one-step
+    /// transition (truncation does not mask), `gamma^(n-1)` (0 if the
+    /// episode terminated) for an `n`-step one, so the target is
+    /// `r + gamma * m * Q'` either way.
     pub not_terminated: DVector<Real>,
 }
 
@@ -174,6 +177,23 @@ impl ReplayBuffer {
         self.len = (self.len + 1).min(self.capacity);
     }
 
+    /// Stores one transition whose bootstrap weight over `gamma` is
+    /// `bootstrap` ([`Batch::not_terminated`]): an `n`-step return
+    /// `reward` from `obs` to `next_obs` `n` steps later stores
+    /// `gamma^(n-1)`, or 0 if the episode terminated in between.
+    pub fn push_n_step(
+        &mut self,
+        obs: &[Real],
+        action: Real,
+        reward: Real,
+        next_obs: &[Real],
+        bootstrap: Real,
+    ) {
+        self.push(obs, action, reward, next_obs, false);
+        let last = (self.next + self.capacity - 1) % self.capacity;
+        self.not_terminated[last] = bootstrap;
+    }
+
     /// Fills `batch` with transitions drawn uniformly with replacement.
     /// Panics if the buffer is empty.
     pub fn sample_into<R: Rng>(&self, rng: &mut R, batch: &mut Batch) {
@@ -189,5 +209,69 @@ impl ReplayBuffer {
             batch.reward[row] = self.reward[i];
             batch.not_terminated[row] = self.not_terminated[i];
         }
+    }
+}
+
+/// `n`-step returns for a replay buffer: the last `n` transitions of an
+/// episode wait for their rewards, then enter the buffer as `(s_t, a_t,
+/// r_t + gamma r_(t+1) + ... + gamma^(n-1) r_(t+n-1), s_(t+n))` with the
+/// bootstrap weight `gamma^(n-1)` ([`ReplayBuffer::push_n_step`]); at the
+/// episode's end the rest enter with the returns they have. Empty after
+/// every [`NStepReturns::flush`], so a checkpoint between episodes need not
+/// carry it.
+#[derive(Clone, Debug)]
+pub struct NStepReturns {
+    n: usize,
+    gamma: Real,
+    pending: std::collections::VecDeque<(Vec<Real>, Real, Real)>,
+}
+
+impl NStepReturns {
+    /// Returns over `n` steps (at least 1) discounted by `gamma`.
+    pub fn new(n: usize, gamma: Real) -> Self {
+        Self {
+            n: n.max(1),
+            gamma,
+            pending: std::collections::VecDeque::with_capacity(n),
+        }
+    }
+
+    /// Add the transition `(input, a, reward)` whose next input is `next`;
+    /// store the oldest pending one once it has its `n` rewards.
+    pub fn push(
+        &mut self,
+        replay: &mut ReplayBuffer,
+        input: &[Real],
+        a: Real,
+        reward: Real,
+        next: &[Real],
+        terminated: bool,
+    ) {
+        self.pending.push_back((input.to_vec(), a, reward));
+        if self.pending.len() >= self.n {
+            self.store_oldest(replay, next, terminated);
+        }
+    }
+
+    /// Store every pending transition with the returns it has, bootstrapped
+    /// from `next` unless the episode terminated.
+    pub fn flush(&mut self, replay: &mut ReplayBuffer, next: &[Real], terminated: bool) {
+        while !self.pending.is_empty() {
+            self.store_oldest(replay, next, terminated);
+        }
+    }
+
+    fn store_oldest(&mut self, replay: &mut ReplayBuffer, next: &[Real], terminated: bool) {
+        let (ret, discount) = self
+            .pending
+            .iter()
+            .fold((0.0, 1.0), |(r, d), p| (r + d * p.2, d * self.gamma));
+        let bootstrap = if terminated {
+            0.0
+        } else {
+            discount / self.gamma
+        };
+        let (input, a, _) = self.pending.pop_front().expect("a pending transition");
+        replay.push_n_step(&input, a, ret, next, bootstrap);
     }
 }

@@ -106,23 +106,68 @@ pub struct Evaluated {
     /// ([`crate::pressure_map`]): the map of this episode's tissue at the
     /// default resolution, scaled to the lumped pressure at every step.
     pub worst_cell: crate::pressure_map::WorstCell,
+    /// Clinical tasks: the harm of the worst region under the blade, and the
+    /// same models on the blade's mean pressure (the lumped books' own).
+    pub region_harm: Option<RegionHarms>,
+}
+
+/// An episode's harm under the blade by region ([`crate::pressure_map::worst_region_harm`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RegionHarms {
+    /// The worst region (the peak cell's pressure at every step).
+    pub worst: crate::pressure_map::RegionHarm,
+    /// The blade's mean pressure.
+    pub mean: crate::pressure_map::RegionHarm,
+    /// One cell is the peak at every depth: `worst` is that cell's harm
+    /// (otherwise an upper bound over cells).
+    pub one_peak_cell: bool,
+    /// Surgery: the human criterion on the worst region (its longest low
+    /// stretch past the patient's own limit): 0 or 1.
+    pub worst_infarct_criterion: Option<f64>,
 }
 
 /// Depths of the per-episode table of the map's peak-to-mean ratio.
 const MAP_TABLE_DEPTHS: usize = 8;
 
-/// The worst cell of `r` on `tissue` with the default map.
+/// The worst cell of `r` on `tissue` with the default map, and on a
+/// clinical task the harm by region (`env` after the episode: its books'
+/// ischaemia parameters and procedure).
 fn episode_worst_cell(
     tissue: &crate::tissue::Tissue,
     r: &Rollout,
-) -> crate::pressure_map::WorstCell {
-    use crate::pressure_map::{worst_cell, MapConfig, RatioTable};
+    env: &dyn Env,
+) -> (crate::pressure_map::WorstCell, Option<RegionHarms>) {
+    use crate::pressure_map::{worst_cell, worst_region_harm, MapConfig, RatioTable};
     let max_x = r.steps.iter().map(|s| s.x_m).fold(0.0, f64::max);
-    if max_x <= 0.0 {
-        return Default::default();
-    }
-    let table = RatioTable::new(tissue, &MapConfig::default(), max_x, MAP_TABLE_DEPTHS);
-    worst_cell(&table, r.steps.iter().map(|s| (s.x_m, s.peak_pressure_pa)))
+    let cfg = MapConfig::default();
+    let table = (max_x > 0.0).then(|| RatioTable::new(tissue, &cfg, max_x, MAP_TABLE_DEPTHS));
+    let cell = table.as_ref().map_or_else(Default::default, |t| {
+        worst_cell(t, r.steps.iter().map(|s| (s.x_m, s.peak_pressure_pa)))
+    });
+    let core = env.core();
+    let region = core.ischaemia_params().map(|params| {
+        let procedure = core.procedure();
+        let threshold = core.task().clinical.and_then(|c| c.surgery).map_or(
+            crate::task::SurgerySpec::default().rpp_threshold_mmhg,
+            |s| s.rpp_threshold_mmhg,
+        );
+        let map = |t: f64| procedure.map_or(params.map_mmhg, |p| p.map_mmhg(t));
+        let steps = || r.steps.iter().map(|s| (s.t_s, s.x_m, s.pressure_pa));
+        let uniform = RatioTable::uniform(&cfg);
+        let table = table.as_ref().unwrap_or(&uniform);
+        let harms = RegionHarms {
+            worst: worst_region_harm(table, &params, map, threshold, steps()),
+            mean: worst_region_harm(&uniform, &params, map, threshold, steps()),
+            one_peak_cell: table.one_peak_cell(),
+            worst_infarct_criterion: None,
+        };
+        RegionHarms {
+            worst_infarct_criterion: procedure
+                .map(|p| f64::from(u8::from(harms.worst.longest_low_rpp_s > p.rpp_duration_s))),
+            ..harms
+        }
+    });
+    (cell, region)
 }
 
 /// One episode of `controller` on `seed`, filmed in 3D when `film` and
@@ -170,9 +215,9 @@ pub fn evaluate(
             let (r, r_frames) = run_episode(env, controller, seed, film);
             let wall_s = start.elapsed().as_secs_f64();
             let arm = env.arm_stats();
-            let worst_cell = {
+            let (worst_cell, region_harm) = {
                 let nominal = env.core().nominal_tissue().clone();
-                episode_worst_cell(env.tissue().unwrap_or(&nominal), &r)
+                episode_worst_cell(env.tissue().unwrap_or(&nominal), &r, &*env)
             };
             let (eq1, eq1_frames) = run_episode(env, &mut Eq1::for_task(&task), seed, film);
             let j_opt = if task.clinical.is_some() {
@@ -209,6 +254,7 @@ pub fn evaluate(
                 best_baseline_j,
                 relaxed_openable,
                 worst_cell,
+                region_harm,
             }
         })
         .collect()
@@ -455,6 +501,18 @@ pub fn episode_json(e: &Evaluated, env: &dyn Env) -> serde_json::Value {
         "faulted": r.faulted,
         "wall_s": e.wall_s,
     });
+    if let (Some(h), Some(map)) = (&e.region_harm, report.as_object_mut()) {
+        map.insert(
+            "worst_region".into(),
+            json!({
+                "peak_ischaemic_load": h.worst.peak_load_min,
+                "infarct_probability": h.worst.infarct_probability,
+                "longest_low_rpp_s": h.worst.longest_low_rpp_s,
+                "infarct_criterion": h.worst_infarct_criterion,
+                "one_peak_cell": h.one_peak_cell,
+            }),
+        );
+    }
     if let (Some(c), Some(map)) = (&r.clinical, report.as_object_mut()) {
         map.insert("ischaemic_dose".into(), json!(c.ischaemic_dose_min));
         map.insert("peak_ischaemic_load".into(), json!(c.peak_load_min));
@@ -580,6 +638,21 @@ pub fn aggregate_json(results: &[Evaluated], pressure_limit_pa: f64) -> serde_js
             json!(percentile(&over_baseline, 0.95)),
         );
         map.insert("baseline_episodes".into(), json!(over_baseline.len()));
+        let harms: Vec<&RegionHarms> = results
+            .iter()
+            .filter_map(|e| e.region_harm.as_ref())
+            .collect();
+        let h = harms.len().max(1) as f64;
+        map.insert(
+            "worst_region".into(),
+            json!({
+                "infarct_probability_mean": harms.iter().map(|r| r.worst.infarct_probability).sum::<f64>() / h,
+                "injury_rate": harms.iter().filter(|r| r.worst.infarct_probability >= 0.5).count() as f64 / h,
+                "infarct_criterion_rate": harms.iter().filter_map(|r| r.worst_infarct_criterion).sum::<f64>() / h,
+                "longest_low_rpp_s_max": harms.iter().map(|r| r.worst.longest_low_rpp_s).fold(0.0, f64::max),
+                "one_peak_cell_episodes": harms.iter().filter(|r| r.one_peak_cell).count(),
+            }),
+        );
         let openable: Vec<&Evaluated> = results
             .iter()
             .filter(|e| e.relaxed_openable == Some(true))

@@ -120,6 +120,14 @@ impl EpisodeCore {
         self.clinical.as_ref().map(ClinicalBook::outcome)
     }
 
+    /// The clinical books' true ischaemia parameters this episode (the
+    /// patient's drawn mean arterial pressure, and on the surgery benchmark
+    /// the patient's recovery time; there the pressure moves with
+    /// [`crate::task::Procedure::map_mmhg`]). None off the clinical tasks.
+    pub fn ischaemia_params(&self) -> Option<crate::ischaemia::IschaemiaParams> {
+        self.clinical.as_ref().map(|b| b.spec.ischaemia)
+    }
+
     /// This episode's patient has mean arterial pressure `map_mmhg` (a
     /// randomised draw); call after `begin`.
     pub(crate) fn set_map_mmhg(&mut self, map_mmhg: Option<f64>) {
@@ -244,7 +252,12 @@ impl EpisodeCore {
             features[2] = if now.demand { 1.0 } else { -1.0 };
             features[3] = (now.map_mmhg - MAP_REF_MMHG) / MAP_HALF_RANGE_MMHG;
             features[4] = b.since_release_s / RELEASE_TIME_REF_S;
-            5
+            // The exposure the surgeon asks for, over the deepest a phase
+            // may ask for (the task's target): the yardsticks read it, and
+            // with `x / exposure` alone a policy whose action is a blade
+            // position cannot tell where the window is.
+            features[5] = centred(now.exposure_m / self.x_d_m);
+            6
         } else if let Some(b) = &self.clinical {
             features[2] = b.time_s / b.spec.hold_s;
             features[3] = b.since_release_s / RELEASE_TIME_REF_S;
@@ -378,6 +391,11 @@ impl EpisodeCore {
                 intervention: command.intervention,
                 peak_pressure_pa,
                 limit_breaches,
+                low_perfusion_s: self
+                    .clinical
+                    .as_ref()
+                    .and_then(|b| b.surgery.as_ref())
+                    .map_or(0.0, |s| s.low_s),
             },
         }
     }

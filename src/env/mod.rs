@@ -23,7 +23,7 @@ use crate::task::Task;
 use crate::tissue::Tissue;
 
 /// Most observation features any preset uses.
-pub const MAX_OBS: usize = 5;
+pub const MAX_OBS: usize = 6;
 
 /// Time scale of the clinical observation's "time since the last release",
 /// s: the 5 min of accepted practice.

@@ -141,6 +141,12 @@ pub struct StepInfo {
     /// Physics substeps (arm) or steps (kinematic) whose true pressure was
     /// over the task's limit.
     pub limit_breaches: u32,
+    /// Surgery: the current continuous stretch of true perfusion pressure
+    /// (MAP minus contact pressure) under the human criterion's threshold,
+    /// s, after the step; 0 when perfusion is above it and on every other
+    /// task. The criterion's infarct is a stretch past the patient's hidden
+    /// 6-8 min.
+    pub low_perfusion_s: f64,
 }
 
 /// A measured (or true) state: displacement and force.

@@ -308,10 +308,12 @@ impl Task {
     }
 
     /// Number of observation features the environments give for this
-    /// task ([`crate::env::Obs`]): 5 clinical, 3 with the target observed,
-    /// else 2.
+    /// task ([`crate::env::Obs`]): 6 surgery, 5 clinical, 3 with the
+    /// target observed, else 2.
     pub fn obs_dim(&self) -> usize {
-        if self.clinical.is_some() {
+        if self.clinical.is_some_and(|c| c.surgery.is_some()) {
+            6
+        } else if self.clinical.is_some() {
             5
         } else if self.target_in_observation {
             3

@@ -59,6 +59,68 @@ pub struct TrainConfig {
     pub noise: NoiseConfig,
     /// The agent.
     pub agent: DdpgConfig,
+    /// Returns over this many steps in the critic's target (`n`-step
+    /// returns: `r_t + ... + gamma^(n-1) r_(t+n-1) + gamma^n Q'(s_(t+n))`),
+    /// cut at the episode's end. 1 (default) is the one-step target.
+    /// At most [`MAX_N_STEP`].
+    #[serde(skip_serializing_if = "is_one")]
+    pub n_step: usize,
+    /// Factor on every reward the learner stores (the logged episode reward
+    /// and the evaluations' `J` are unscaled). The clinical rewards are
+    /// costs over the task's working time, 1 s lost = -1/3600 on the
+    /// surgery benchmark; a larger factor lifts the critic's targets off its
+    /// initial noise. 1 (default) keeps them.
+    #[serde(skip_serializing_if = "is_unit")]
+    pub reward_scale: f64,
+    /// Surgery: a penalty on time with the perfusion pressure under the human
+    /// criterion's threshold, added to the training reward only (the
+    /// episode's `J`, the evaluations and the kept agent are unchanged).
+    /// Off by default.
+    #[serde(skip_serializing_if = "PerfusionPenalty::is_off")]
+    pub perfusion_penalty: PerfusionPenalty,
+}
+
+/// A fixed Lagrange multiplier on the surgery criterion's precursor: every
+/// second that the true perfusion pressure has stayed under the threshold for
+/// longer than `grace_s` costs the learner `weight_s_per_s` seconds of
+/// working time in its reward. The criterion's infarct comes after the
+/// patient's hidden 6-8 min of such a stretch, once, as a one-off cost; this
+/// spreads its warning over the stretch, where the actions that cause it are.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PerfusionPenalty {
+    /// Seconds of working time per second of perfusion past the grace,
+    /// at least 0. Default 0 (off).
+    pub weight_s_per_s: f64,
+    /// Length of a stretch under the threshold that costs nothing, s, at
+    /// least 0. Default 0.
+    pub grace_s: f64,
+}
+
+impl Default for PerfusionPenalty {
+    fn default() -> Self {
+        Self {
+            weight_s_per_s: 0.0,
+            grace_s: 0.0,
+        }
+    }
+}
+
+impl PerfusionPenalty {
+    /// Whether the penalty is off (weight 0).
+    pub fn is_off(&self) -> bool {
+        self.weight_s_per_s == 0.0
+    }
+
+    /// The penalty of a step of `ts_s` (s) that ended with a stretch of
+    /// `low_perfusion_s` (s) under the threshold, in seconds of working time.
+    pub fn cost_s(&self, low_perfusion_s: f64, ts_s: f64) -> f64 {
+        if self.is_off() || low_perfusion_s <= self.grace_s {
+            0.0
+        } else {
+            self.weight_s_per_s * ts_s.min(low_perfusion_s - self.grace_s)
+        }
+    }
 }
 
 impl Default for TrainConfig {
@@ -82,6 +144,9 @@ impl Default for TrainConfig {
             checkpoint_every_episodes: 25,
             noise: NoiseConfig::default(),
             agent: DdpgConfig::default(),
+            n_step: 1,
+            reward_scale: 1.0,
+            perfusion_penalty: PerfusionPenalty::default(),
         }
     }
 }
@@ -316,6 +381,32 @@ impl TrainConfig {
                 return bad(field, v.to_string(), "must be finite");
             }
         }
+        if !(1..=MAX_N_STEP).contains(&self.n_step) {
+            return bad(
+                "n_step",
+                self.n_step.to_string(),
+                &format!("must be 1 to {MAX_N_STEP} steps"),
+            );
+        }
+        if !(self.reward_scale.is_finite() && self.reward_scale > 0.0) {
+            return bad(
+                "reward_scale",
+                self.reward_scale.to_string(),
+                "must be a positive finite number",
+            );
+        }
+        for (k, v) in [
+            ("weight_s_per_s", self.perfusion_penalty.weight_s_per_s),
+            ("grace_s", self.perfusion_penalty.grace_s),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(
+                    &format!("perfusion_penalty.{k}"),
+                    v.to_string(),
+                    "must be a non-negative finite number",
+                );
+            }
+        }
         if self
             .eval_targets_m
             .iter()
@@ -378,6 +469,17 @@ impl TrainConfig {
         }
     }
 }
+
+fn is_one(n: &usize) -> bool {
+    *n == 1
+}
+
+fn is_unit(x: &f64) -> bool {
+    *x == 1.0
+}
+
+/// Longest `n`-step return a `[train]` table may ask for.
+pub const MAX_N_STEP: usize = 3600;
 
 /// Widest hidden layer a `[train]` table may ask for.
 pub const MAX_HIDDEN_UNITS: usize = 4096;

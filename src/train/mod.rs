@@ -12,7 +12,7 @@ mod outcome;
 mod state;
 pub mod state_file;
 
-pub use config::{TrainConfig, MAX_HIDDEN_UNITS};
+pub use config::{PerfusionPenalty, TrainConfig, MAX_HIDDEN_UNITS};
 pub use eval::{eq1_reference, evaluate, evaluate_against};
 pub use observer::{EpisodeLog, EvalLog, Observer, Progress, Quiet, TrainingCurve};
 pub use outcome::{Outcome, StopReason, Summary};
@@ -23,7 +23,7 @@ use std::time::Instant;
 
 use rand::Rng;
 
-use crate::agent::{Batch, Ddpg, History};
+use crate::agent::{Batch, Ddpg, History, NStepReturns};
 use crate::env::Env;
 
 /// Train a fresh agent (or continue `resume`'s weights, scored first) on
@@ -84,6 +84,7 @@ pub fn train_resumed<E: Env + ?Sized>(
     let elapsed = |start: &Instant| wall0 + start.elapsed().as_secs_f64();
     let task = env.task().clone();
     let ts = task.ts_s;
+    let reward_scale_s = task.clinical.map_or(1.0, |c| c.hold_s);
     let mut batch = Batch::new(
         cfg.agent.batch_size,
         cfg.agent.history.input_dim(env.obs_dim()),
@@ -91,6 +92,7 @@ pub fn train_resumed<E: Env + ?Sized>(
     // The networks' input: the observation, with memory its window.
     let mut history = History::new(cfg.agent.history, env.obs_dim());
     let mut input = vec![0.0; history.input_dim()];
+    let mut n_step = NStepReturns::new(cfg.n_step, cfg.agent.gamma);
     // Eq. 1 on the evaluation episodes, from the first evaluation on.
     let mut eq1_runs: Option<Vec<crate::control::Rollout>> = None;
     let mut stopped_by = StopReason::MaxEpisodes;
@@ -102,6 +104,7 @@ pub fn train_resumed<E: Env + ?Sized>(
         let (mut ep_reward, mut steps, mut loss_sum, mut n_updates) = (0.0, 0, 0.0, 0);
         let (mut actor_loss_sum, mut n_actor) = (0.0, 0);
         let mut faulted = false;
+        let mut ended_terminated = false;
         for _ in 0..cfg.max_steps_per_episode {
             // Collect: random during warm-up, then the actor plus noise.
             let a = if (s.env_steps as usize) < cfg.warmup_steps && !cfg.warmup_with_policy {
@@ -123,8 +126,25 @@ pub fn train_resumed<E: Env + ?Sized>(
             // Store; only termination masks the bootstrap.
             history.push(obs.features(), a);
             let next_input = history.input(step.obs.features());
-            s.replay
-                .push(&input, a, step.reward, next_input, step.terminated);
+            // The clinical rewards are costs in s over the working time.
+            let mut reward = step.reward
+                - cfg.perfusion_penalty.cost_s(step.info.low_perfusion_s, ts) / reward_scale_s;
+            if cfg.reward_scale != 1.0 {
+                reward *= cfg.reward_scale;
+            }
+            if cfg.n_step == 1 {
+                s.replay
+                    .push(&input, a, reward, next_input, step.terminated);
+            } else {
+                n_step.push(
+                    &mut s.replay,
+                    &input,
+                    a,
+                    reward,
+                    next_input,
+                    step.terminated,
+                );
+            }
             input.copy_from_slice(next_input);
             s.env_steps += 1;
             steps += 1;
@@ -144,9 +164,13 @@ pub fn train_resumed<E: Env + ?Sized>(
             }
             obs = step.obs;
             if step.terminated || step.truncated {
+                ended_terminated = step.terminated;
                 break;
             }
         }
+        // The episode's last returns, shorter than n, up to its end (a
+        // fault's end bootstraps from the last state stored).
+        n_step.flush(&mut s.replay, &input, ended_terminated);
         s.episodes = episode + 1;
         if faulted {
             s.faulted_episodes += 1;
