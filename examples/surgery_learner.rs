@@ -18,6 +18,7 @@ use std::time::Instant;
 
 use neuroretract::agent::{Ddpg, HistoryConfig, Policy};
 use neuroretract::env::Env;
+use neuroretract::surgery::residual::Residual;
 use neuroretract::surgery::rules::{tune, ConstantPosition, Mpc, ReactiveRule, Search};
 use neuroretract::surgery::{
     kinematic_env, oracle, par_map, percentile, run, run_env_controller, SurgeryController,
@@ -31,6 +32,8 @@ struct Variant {
     name: &'static str,
     what: &'static str,
     apply: fn(&mut TrainConfig),
+    /// Learn a correction of the MPC's target of at most this, m.
+    residual_m: Option<f64>,
 }
 
 /// Four minutes of memory: 8 samples, 30 s apart.
@@ -52,16 +55,19 @@ fn variants() -> Vec<Variant> {
             name: "ddpg",
             what: "the surgery preset: memoryless, gamma 0.99",
             apply: |_| {},
+            residual_m: None,
         },
         Variant {
             name: "ddpg-g999",
             what: "gamma 0.999 (a 1000 s horizon, past the 6-8 min criterion)",
             apply: |c| c.agent.gamma = 0.999,
+            residual_m: None,
         },
         Variant {
             name: "ddpg-window",
             what: "a window of 8 past samples 30 s apart (4 min), gamma 0.99",
             apply: |c| c.agent.history = WINDOW,
+            residual_m: None,
         },
         Variant {
             name: "ddpg-window-g999",
@@ -70,6 +76,7 @@ fn variants() -> Vec<Variant> {
                 c.agent.history = WINDOW;
                 c.agent.gamma = 0.999;
             },
+            residual_m: None,
         },
         Variant {
             name: "td3-window-g999",
@@ -79,6 +86,7 @@ fn variants() -> Vec<Variant> {
                 c.agent.gamma = 0.999;
                 c.agent = c.agent.clone().td3();
             },
+            residual_m: None,
         },
         Variant {
             name: "ddpg-g999-perf",
@@ -87,6 +95,7 @@ fn variants() -> Vec<Variant> {
                 c.agent.gamma = 0.999;
                 c.perfusion_penalty = PERFUSION;
             },
+            residual_m: None,
         },
         Variant {
             name: "ddpg-g999-perf10",
@@ -98,6 +107,7 @@ fn variants() -> Vec<Variant> {
                     ..PERFUSION
                 };
             },
+            residual_m: None,
         },
         Variant {
             name: "ddpg-window-g999-perf",
@@ -107,6 +117,7 @@ fn variants() -> Vec<Variant> {
                 c.agent.gamma = 0.999;
                 c.perfusion_penalty = PERFUSION;
             },
+            residual_m: None,
         },
         Variant {
             name: "td3-window-g999-perf",
@@ -117,6 +128,7 @@ fn variants() -> Vec<Variant> {
                 c.agent = c.agent.clone().td3();
                 c.perfusion_penalty = PERFUSION;
             },
+            residual_m: None,
         },
         Variant {
             name: "ddpg-g999-perf-n30",
@@ -126,6 +138,7 @@ fn variants() -> Vec<Variant> {
                 c.perfusion_penalty = PERFUSION;
                 c.n_step = 30;
             },
+            residual_m: None,
         },
         Variant {
             name: "ddpg-window-g999-n30",
@@ -135,6 +148,7 @@ fn variants() -> Vec<Variant> {
                 c.agent.gamma = 0.999;
                 c.n_step = 30;
             },
+            residual_m: None,
         },
         Variant {
             name: "ddpg-window-g999-perf-n30",
@@ -145,6 +159,7 @@ fn variants() -> Vec<Variant> {
                 c.perfusion_penalty = PERFUSION;
                 c.n_step = 30;
             },
+            residual_m: None,
         },
         Variant {
             name: "td3-window-g999-perf-n30",
@@ -156,11 +171,32 @@ fn variants() -> Vec<Variant> {
                 c.perfusion_penalty = PERFUSION;
                 c.n_step = 30;
             },
+            residual_m: None,
+        },
+        Variant {
+            name: "residual-mpc",
+            what: "a correction of the MPC's target of up to 2 mm (residual learning), gamma 0.999, 30-step returns",
+            apply: |c| {
+                c.agent.gamma = 0.999;
+                c.n_step = 30;
+            },
+            residual_m: Some(2e-3),
+        },
+        Variant {
+            name: "residual-mpc-window",
+            what: "the residual on the MPC with the window, gamma 0.999, 30-step returns",
+            apply: |c| {
+                c.agent.history = WINDOW;
+                c.agent.gamma = 0.999;
+                c.n_step = 30;
+            },
+            residual_m: Some(2e-3),
         },
         Variant {
             name: "ddpg-eval16",
             what: "the preset, its kept agent chosen on 16 evaluation patients instead of 4",
             apply: |c| c.eval_seeds = 16,
+            residual_m: None,
         },
         Variant {
             name: "td3-window-g999-eval16",
@@ -171,6 +207,7 @@ fn variants() -> Vec<Variant> {
                 c.agent = c.agent.clone().td3();
                 c.eval_seeds = 16;
             },
+            residual_m: None,
         },
     ]
 }
@@ -180,6 +217,8 @@ struct Chosen {
     name: String,
     what: String,
     cfg: TrainConfig,
+    /// Learn a correction of the MPC's target of at most this, m.
+    residual_m: Option<f64>,
 }
 
 /// `--custom 'NAME|TOML'` (repeatable): the surgery preset's training
@@ -308,6 +347,10 @@ struct Yardsticks {
     mpc_o: Vec<SurgeryOutcome>,
     tuned_j: Vec<f64>,
     oracle_j: Vec<f64>,
+    /// The MPC's tuned hold offset (m) and margin (mmHg); absent from
+    /// caches written before the residual learner (then tuned again).
+    #[serde(default)]
+    mpc_params: Option<(f64, f64)>,
 }
 
 fn yardsticks(
@@ -344,26 +387,7 @@ fn yardsticks(
         },
     );
     let nominal = env.core().nominal_tissue().clone();
-    let mut best_m = ((0.0, 10.0), f64::INFINITY);
-    for off in [0.0, 1e-3, 2e-3, 3e-3, 4e-3, 5e-3, 6e-3] {
-        for margin in [10.0, 15.0, 20.0, 30.0] {
-            let nominal = nominal.clone();
-            let o = par_map(&spec, train_seeds, move |e, &s| {
-                run(
-                    e,
-                    &mut Mpc::new(nominal.clone(), off, margin),
-                    s,
-                    harm_weight_s,
-                )
-                .j_s
-            });
-            let j = mean(&o);
-            if j < best_m.1 {
-                best_m = ((off, margin), j);
-            }
-        }
-    }
-    let ((m_off, m_margin), _) = best_m;
+    let (m_off, m_margin) = tune_mpc(&spec, &nominal, train_seeds, harm_weight_s);
     let hold = best_c.0;
     let const_o = par_map(&spec, test, |e, &s| {
         run(e, &mut ConstantPosition(hold), s, harm_weight_s)
@@ -433,7 +457,37 @@ fn yardsticks(
         mpc_o,
         tuned_j: tuned.iter().map(|t| t.0.j_s).collect(),
         oracle_j,
+        mpc_params: Some((m_off, m_margin)),
     })
+}
+
+/// The MPC's two freedoms chosen on the training patients (the grid of
+/// `surgery_need`): hold offset (m) and perfusion margin (mmHg).
+fn tune_mpc(
+    spec: &SurgerySpec,
+    nominal: &neuroretract::tissue::Tissue,
+    train_seeds: &[u64],
+    harm_weight_s: f64,
+) -> (f64, f64) {
+    let mut best_m = ((0.0, 10.0), f64::INFINITY);
+    for off in [0.0, 1e-3, 2e-3, 3e-3, 4e-3, 5e-3, 6e-3] {
+        for margin in [10.0, 15.0, 20.0, 30.0] {
+            let o = par_map(spec, train_seeds, |e, &s| {
+                run(
+                    e,
+                    &mut Mpc::new(nominal.clone(), off, margin),
+                    s,
+                    harm_weight_s,
+                )
+                .j_s
+            });
+            let j = mean(&o);
+            if j < best_m.1 {
+                best_m = ((off, margin), j);
+            }
+        }
+    }
+    best_m.0
 }
 
 fn main() -> anyhow::Result<()> {
@@ -494,7 +548,28 @@ fn main() -> anyhow::Result<()> {
         mpc_o,
         tuned_j,
         oracle_j,
+        mpc_params,
     } = y;
+    let nominal = kinematic_env(&spec)?.core().nominal_tissue().clone();
+    let (m_off, m_margin) = match mpc_params {
+        Some(p) => p,
+        None => {
+            let p = tune_mpc(&spec, &nominal, &train_seeds, harm_weight_s);
+            // Keep them for the next `--reuse`.
+            let y = Yardsticks {
+                hold,
+                const_o: const_o.clone(),
+                pop_o: pop_o.clone(),
+                mpc_o: mpc_o.clone(),
+                tuned_j: tuned_j.clone(),
+                oracle_j: oracle_j.clone(),
+                mpc_params: Some(p),
+            };
+            std::fs::write(&cache, serde_json::to_string(&y)?)?;
+            p
+        }
+    };
+    eprintln!("MPC: offset {:.0} mm, margin {m_margin} mmHg", m_off * 1e3);
     let pop_j: Vec<f64> = pop_o.iter().map(|o| o.j_s).collect();
     let mpc_j: Vec<f64> = mpc_o.iter().map(|o| o.j_s).collect();
     let ns = sample.len();
@@ -515,16 +590,21 @@ fn main() -> anyhow::Result<()> {
                 name: v.name.to_string(),
                 what: v.what.to_string(),
                 cfg,
+                residual_m: v.residual_m,
             }
         })
         .chain(customs.into_iter().map(|(name, text, mut cfg)| {
             if cfg.max_episodes == base.max_episodes {
                 cfg.max_episodes = episodes;
             }
+            let residual_m = name
+                .strip_prefix("residual")
+                .map(|_| arg("--residual-mm", 2.0) * 1e-3);
             Chosen {
                 name,
                 what: format!("the preset patched by `{}`", text.replace('\n', "; ")),
                 cfg,
+                residual_m,
             }
         }))
         .collect();
@@ -546,7 +626,6 @@ fn main() -> anyhow::Result<()> {
     std::thread::scope(|s| {
         for _ in 0..2 {
             s.spawn(|| {
-                let mut env = kinematic_env(&spec).expect("the surgery environment builds");
                 loop {
                     let k = {
                         let mut n = next.lock().expect("the job counter");
@@ -557,8 +636,18 @@ fn main() -> anyhow::Result<()> {
                         break;
                     };
                     let cfg = chosen[v].cfg.clone();
+                    let kin = kinematic_env(&spec).expect("the surgery environment builds");
+                    let mut env: Box<dyn Env> = match chosen[v].residual_m {
+                        None => Box::new(kin),
+                        Some(r) => Box::new(Residual::new(
+                            kin,
+                            Mpc::new(nominal.clone(), m_off, m_margin),
+                            r,
+                        )),
+                    };
+                    let env = &mut *env;
                     let t0 = Instant::now();
-                    let out = train(&mut env, &cfg, seed, None, &mut Quiet);
+                    let out = train(env, &cfg, seed, None, &mut Quiet);
                     let wall_s = t0.elapsed().as_secs_f64();
                     let task = env.task().clone();
                     let score_on = |env: &mut dyn Env, agent: &Ddpg| -> Vec<SurgeryOutcome> {
@@ -567,7 +656,7 @@ fn main() -> anyhow::Result<()> {
                             .map(|&t| run_env_controller(env, &mut p, t, harm_weight_s))
                             .collect()
                     };
-                    let kept = score_on(&mut env, out.kept());
+                    let kept = score_on(env, out.kept());
                     // The policy as initialised: the same draws as the run's.
                     let init = if seed == 0 {
                         let fresh = neuroretract::train::TrainState::new(
@@ -576,7 +665,7 @@ fn main() -> anyhow::Result<()> {
                             seed,
                             None,
                         );
-                        score_on(&mut env, &fresh.agent)
+                        score_on(env, &fresh.agent)
                     } else {
                         Vec::new()
                     };

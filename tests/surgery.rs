@@ -505,3 +505,59 @@ fn the_packaged_deep_variant_config_is_the_deep_phases_task() {
     let expected = neuroretract::surgery::config(&SurgerySpec::deep_phases()).task;
     assert_eq!(c.task, expected);
 }
+
+/// A constant blade speed, m/s, whatever it sees.
+struct Speed(f64);
+
+impl neuroretract::control::Controller for Speed {
+    fn act(&mut self, _: &neuroretract::env::Obs) -> f64 {
+        self.0
+    }
+}
+
+#[test]
+fn a_residual_of_zero_is_its_base_and_no_residual_breaks_the_ceiling() {
+    // The residual environment on the MPC: a learner's middle action (speed
+    // 0) is the MPC exactly, step for step; the largest shifts either way,
+    // and random ones, keep the ceiling (the shield filters the sum) and
+    // move the hold by the shift where the pressure allows.
+    use neuroretract::env::Env;
+    use neuroretract::surgery::residual::Residual;
+    use neuroretract::surgery::rules::Mpc;
+    use neuroretract::surgery::run_env_controller;
+    let spec = SurgerySpec::deep_phases();
+    let mut plain = kinematic_env(&spec).unwrap();
+    let nominal = plain.core().nominal_tissue().clone();
+    let mpc = Mpc::new(nominal.clone(), 6e-3, 10.0);
+    let mut res = Residual::new(kinematic_env(&spec).unwrap(), mpc.clone(), 2e-3);
+    let v_max = res.task().v_max_m_s;
+    for seed in [1_000_000, 1_000_008, 1_000_013] {
+        let base = run(&mut plain, &mut mpc.clone(), seed, 3600.0);
+        let zero = run_env_controller(&mut res, &mut Speed(0.0), seed, 3600.0);
+        assert_eq!(base, zero, "patient {seed}");
+        for v in [-v_max, v_max] {
+            let o = run_env_controller(&mut res, &mut Speed(v), seed, 3600.0);
+            assert_eq!(o.breaches, 0, "patient {seed}, shift {v}");
+            assert!(o.peak_pressure_pa <= spec.ceiling_pa * (1.0 + 1e-9));
+            assert!(!o.nan);
+            if v < 0.0 {
+                assert!(o.final_x_m < base.final_x_m, "{o:?} {base:?}");
+            }
+        }
+    }
+    // Random shifts every step.
+    struct Random(rand_chacha::ChaCha8Rng, f64);
+    impl neuroretract::control::Controller for Random {
+        fn act(&mut self, _: &neuroretract::env::Obs) -> f64 {
+            use rand::Rng;
+            self.0.random_range(-self.1..=self.1)
+        }
+    }
+    use rand::SeedableRng;
+    for seed in 1_000_020..1_000_024 {
+        let mut c = Random(rand_chacha::ChaCha8Rng::seed_from_u64(seed), v_max);
+        let o = run_env_controller(&mut res, &mut c, seed, 3600.0);
+        assert_eq!(o.breaches, 0, "patient {seed}");
+        assert!(!o.nan);
+    }
+}

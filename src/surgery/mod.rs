@@ -18,6 +18,7 @@
 //! Every number is sourced in `docs/surgery.md` or named a modelling choice
 //! there.
 
+pub mod residual;
 pub mod rules;
 
 use serde::{Deserialize, Serialize};
@@ -136,6 +137,32 @@ pub fn run_env_controller(
     run_inner(env, Driver::Env(controller), seed, harm_weight_s, None)
 }
 
+/// What the operating room shows now on `env` (a surgery task), with the
+/// sensed displacement `sensed_x_m` (m) and pressure `sensed_pa` (Pa) of the
+/// last step (0 before the first).
+pub(crate) fn surgery_obs<E: Env + ?Sized>(env: &E, sensed_x_m: f64, sensed_pa: f64) -> SurgeryObs {
+    let task = env.task();
+    let cl = task
+        .clinical
+        .expect("the surgery environment has a clinical task");
+    let now = env
+        .core()
+        .surgery_now()
+        .expect("the surgery environment has a procedure");
+    SurgeryObs {
+        t_s: now.t_s,
+        demand: now.demand,
+        map_mmhg: now.map_mmhg,
+        x_m: sensed_x_m,
+        pressure_pa: sensed_pa,
+        exposure_m: now.exposure_m,
+        tolerance_m: cl.exposure_tolerance_m,
+        ts_s: task.ts_s,
+        v_max_m_s: task.v_max_m_s,
+        overshoot_m: task.target.nominal_m() + task.overshoot_tolerance_m,
+    }
+}
+
 /// What chooses the blade speed: a surgery controller (it reads
 /// [`SurgeryObs`]) or an environment controller (it reads [`crate::env::Obs`]).
 enum Driver<'a> {
@@ -180,9 +207,6 @@ fn run_inner(
     mut record: Option<Record<'_>>,
 ) -> SurgeryOutcome {
     let task = env.task().clone();
-    let cl = task
-        .clinical
-        .expect("the surgery environment has a clinical task");
     let mut env_obs = env.reset_to(task.target.nominal_m(), seed);
     match &mut driver {
         Driver::Surgery(c) => c.reset(),
@@ -191,21 +215,11 @@ fn run_inner(
     let mut out = SurgeryOutcome::default();
     let (mut sensed_x, mut sensed_p) = (0.0, 0.0);
     loop {
-        let Some(now) = env.core().surgery_now() else {
-            panic!("the surgery environment has a procedure");
-        };
-        let obs = SurgeryObs {
-            t_s: now.t_s,
-            demand: now.demand,
-            map_mmhg: now.map_mmhg,
-            x_m: sensed_x,
-            pressure_pa: sensed_p,
-            exposure_m: now.exposure_m,
-            tolerance_m: cl.exposure_tolerance_m,
-            ts_s: task.ts_s,
-            v_max_m_s: task.v_max_m_s,
-            overshoot_m: task.target.nominal_m() + task.overshoot_tolerance_m,
-        };
+        let now = env
+            .core()
+            .surgery_now()
+            .expect("the surgery environment has a procedure");
+        let obs = surgery_obs(&*env, sensed_x, sensed_p);
         let v = match &mut driver {
             Driver::Surgery(c) => c.act(&obs),
             Driver::Env(c) => c.act(&env_obs),
