@@ -183,6 +183,64 @@ fn variants() -> Vec<Variant> {
             residual_m: Some(2e-3),
         },
         Variant {
+            name: "residual-mpc-zero",
+            what: "the residual on the MPC, its actor started at the MPC (output layer zeroed), gamma 0.999, 30-step returns",
+            apply: |c| {
+                c.agent.gamma = 0.999;
+                c.n_step = 30;
+                c.agent.init_output_scale = 0.0;
+            },
+            residual_m: Some(2e-3),
+        },
+        Variant {
+            name: "residual-mpc-zero-1mm",
+            what: "as residual-mpc-zero, the correction up to 1 mm",
+            apply: |c| {
+                c.agent.gamma = 0.999;
+                c.n_step = 30;
+                c.agent.init_output_scale = 0.0;
+            },
+            residual_m: Some(1e-3),
+        },
+        Variant {
+            name: "residual-mpc-zero-window",
+            what: "as residual-mpc-zero, with the window",
+            apply: |c| {
+                c.agent.history = WINDOW;
+                c.agent.gamma = 0.999;
+                c.n_step = 30;
+                c.agent.init_output_scale = 0.0;
+            },
+            residual_m: Some(2e-3),
+        },
+        Variant {
+            name: "residual-mpc-burn",
+            what: "the residual on the MPC started at the MPC, scored before training, the critic alone for the first 50,000 steps, the kept agent chosen on 16 patients, gamma 0.999, 30-step returns",
+            apply: |c| {
+                c.agent.gamma = 0.999;
+                c.n_step = 30;
+                c.agent.init_output_scale = 0.0;
+                c.agent.critic_burn_in_steps = 50_000;
+                c.eval_initial = true;
+                c.eval_seeds = 16;
+            },
+            residual_m: Some(2e-3),
+        },
+        Variant {
+            name: "residual-mpc-burn-window",
+            what: "as residual-mpc-burn, with the window",
+            apply: |c| {
+                c.agent.history = WINDOW;
+                c.agent.gamma = 0.999;
+                c.n_step = 30;
+                c.agent.init_output_scale = 0.0;
+                c.agent.critic_burn_in_steps = 50_000;
+                c.eval_initial = true;
+                c.eval_seeds = 16;
+            },
+            residual_m: Some(2e-3),
+        },
+        Variant {
             name: "residual-mpc-window",
             what: "the residual on the MPC with the window, gamma 0.999, 30-step returns",
             apply: |c| {

@@ -225,3 +225,57 @@ fn td3_target_smoothing_uses_the_published_scale_of_a_minus_one_to_one_action() 
     assert_eq!(smoothed_target_action(&cfg, 0.95, 100.0), 1.0);
     assert_eq!(smoothed_target_action(&cfg, 0.05, -100.0), 0.0);
 }
+
+#[test]
+fn a_zeroed_output_layer_starts_at_the_middle_and_burn_in_holds_the_actor() {
+    // `init_output_scale = 0`: the middle action for every observation (the
+    // base controller, in residual learning). `critic_burn_in_steps = K`:
+    // the first K updates leave the actor untouched and move the critic;
+    // the next one moves the actor.
+    use neuroretract::agent::{ActorArch, ActorOutput};
+    let cfg = DdpgConfig {
+        actor: ActorArch {
+            hidden: vec![16, 16],
+            output: ActorOutput::TanhScaled,
+        },
+        init_output_scale: 0.0,
+        critic_burn_in_steps: 20,
+        ..DdpgConfig::default()
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let mut agent = Ddpg::new(3, cfg.clone(), &mut rng);
+    for _ in 0..200 {
+        let o: Vec<f64> = (0..3).map(|_| rng.random_range(-20.0..20.0)).collect();
+        assert_eq!(agent.act(&o), 0.5, "{o:?}");
+    }
+    let mut replay = ReplayBuffer::new(500, 3);
+    for _ in 0..500 {
+        let o: Vec<f64> = (0..3).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let a = rng.random::<f64>();
+        replay.push(&o, a, -(a - 0.8).powi(2), &o, true);
+    }
+    let mut batch = Batch::new(cfg.batch_size, 3);
+    let actor0 = agent.actor.params.clone();
+    let critic0 = agent.critic.net.params.clone();
+    for _ in 0..20 {
+        replay.sample_into(&mut rng, &mut batch);
+        let stats = agent.update(&batch, &mut rng);
+        assert!(stats.actor_loss.is_none());
+    }
+    assert_eq!(agent.actor.params, actor0, "the actor waited");
+    assert_ne!(agent.critic.net.params, critic0, "the critic learned");
+    replay.sample_into(&mut rng, &mut batch);
+    assert!(agent.update(&batch, &mut rng).actor_loss.is_some());
+    assert_ne!(agent.actor.params, actor0, "then the actor moved");
+    // The default keeps the initialisation: not the middle everywhere.
+    let mut plain = Ddpg::new(
+        3,
+        DdpgConfig {
+            init_output_scale: 1.0,
+            critic_burn_in_steps: 0,
+            ..cfg
+        },
+        &mut ChaCha8Rng::seed_from_u64(5),
+    );
+    assert_ne!(plain.act(&[10.0, -10.0, 5.0]), 0.5);
+}

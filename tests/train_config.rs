@@ -72,6 +72,10 @@ fn bad_train_values_exit_2_naming_the_key_and_write_nothing() {
             "train.perfusion_penalty.weight_s_per_s",
         ),
         ("n_step = 0", "train.n_step"),
+        (
+            "agent.init_output_scale = 1.5",
+            "train.agent.init_output_scale",
+        ),
         ("n_step = 100000", "train.n_step"),
         ("reward_scale = 0.0", "train.reward_scale"),
         (

@@ -57,6 +57,29 @@ pub struct DdpgConfig {
     /// Memory: a window of past observations and actions beside the
     /// current observation ([`HistoryConfig`]; default none).
     pub history: HistoryConfig,
+    /// Factor on the actor's output layer (weights and biases) at
+    /// initialisation: 0 starts the actor at the middle of its output range
+    /// for every observation (the base controller itself, in residual
+    /// learning: [`crate::surgery::residual`]), as residual branches are
+    /// started at zero. In `[0, 1]`; 1 (default) keeps the initialisation.
+    #[serde(skip_serializing_if = "is_unit")]
+    pub init_output_scale: Real,
+    /// Gradient steps that update the critic(s) and the targets only, before
+    /// the actor's first step: the critic first learns the starting policy's
+    /// values (the "burn-in" of residual policy learning, Silver et al.
+    /// 2018), so an actor started at a good controller is not pushed by a
+    /// critic of random weights. 0 (default) updates the actor from the
+    /// first step.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub critic_burn_in_steps: u64,
+}
+
+fn is_unit(x: &Real) -> bool {
+    *x == 1.0
+}
+
+fn is_zero(n: &u64) -> bool {
+    *n == 0
 }
 
 /// Pre-activation every first-layer unit has at the reset observation with
@@ -79,6 +102,8 @@ impl Default for DdpgConfig {
             target_noise_clip: 0.5,
             init_active_at_reset: false,
             history: HistoryConfig::default(),
+            init_output_scale: 1.0,
+            critic_burn_in_steps: 0,
         }
     }
 }
@@ -192,7 +217,21 @@ pub struct Ddpg {
 impl Ddpg {
     /// A fresh agent for `obs_dim` observation features, initialised from `rng`.
     pub fn new<R: Rng>(obs_dim: usize, config: DdpgConfig, rng: &mut R) -> Self {
-        let actor = Actor::new(obs_dim, &config.actor, rng);
+        let mut actor = Actor::new(obs_dim, &config.actor, rng);
+        if config.init_output_scale != 1.0 {
+            // The output layer: the last weight and bias tensors.
+            let tensors = actor.tensors().to_vec();
+            for t in tensors
+                .iter()
+                .rev()
+                .filter(|t| t.name.ends_with(".weight") || t.name.ends_with(".bias"))
+                .take(2)
+            {
+                for p in &mut actor.params[t.offset..t.offset + t.len()] {
+                    *p *= config.init_output_scale;
+                }
+            }
+        }
         let critic = CriticSet::new(obs_dim, &config, rng);
         let critic2 = config
             .twin_critics
@@ -303,19 +342,21 @@ impl Ddpg {
             .gradient_steps
             .is_multiple_of(cfg.policy_delay.max(1) as u64)
         {
-            self.actor.forward(&batch.obs, &mut self.actor_cache);
-            let c1 = &mut self.critic;
-            c1.net
-                .forward(&batch.obs, self.actor_cache.action(), &mut c1.cache);
-            let n = batch.len() as Real;
-            actor_loss = Some(-c1.cache.q().sum() / n);
-            self.dq.fill(-1.0 / n);
-            c1.net
-                .backward(&mut c1.cache, &self.dq, None, Some(&mut self.da));
-            self.actor
-                .backward(&mut self.actor_cache, &self.da, &mut self.actor_grads);
-            self.actor_adam
-                .step(&mut self.actor.params, &mut self.actor_grads);
+            if self.gradient_steps > cfg.critic_burn_in_steps {
+                self.actor.forward(&batch.obs, &mut self.actor_cache);
+                let c1 = &mut self.critic;
+                c1.net
+                    .forward(&batch.obs, self.actor_cache.action(), &mut c1.cache);
+                let n = batch.len() as Real;
+                actor_loss = Some(-c1.cache.q().sum() / n);
+                self.dq.fill(-1.0 / n);
+                c1.net
+                    .backward(&mut c1.cache, &self.dq, None, Some(&mut self.da));
+                self.actor
+                    .backward(&mut self.actor_cache, &self.da, &mut self.actor_grads);
+                self.actor_adam
+                    .step(&mut self.actor.params, &mut self.actor_grads);
+            }
 
             let tau = cfg.tau;
             soft_update(&mut self.actor_target.params, &self.actor.params, tau);

@@ -59,6 +59,12 @@ pub struct TrainConfig {
     pub noise: NoiseConfig,
     /// The agent.
     pub agent: DdpgConfig,
+    /// Score the agent as initialised before training, as a resumed one
+    /// is: the kept agent is then never worse on the evaluation episodes
+    /// than the start (an actor started at a controller: residual
+    /// learning). Default false.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub eval_initial: bool,
     /// Returns over this many steps in the critic's target (`n`-step
     /// returns: `r_t + ... + gamma^(n-1) r_(t+n-1) + gamma^n Q'(s_(t+n))`),
     /// cut at the episode's end. 1 (default) is the one-step target.
@@ -144,6 +150,7 @@ impl Default for TrainConfig {
             checkpoint_every_episodes: 25,
             noise: NoiseConfig::default(),
             agent: DdpgConfig::default(),
+            eval_initial: false,
             n_step: 1,
             reward_scale: 1.0,
             perfusion_penalty: PerfusionPenalty::default(),
@@ -313,6 +320,13 @@ impl TrainConfig {
         }
         if !(a.tau.is_finite() && a.tau > 0.0 && a.tau <= 1.0) {
             return bad("agent.tau", a.tau.to_string(), "must be in (0, 1]");
+        }
+        if !(0.0..=1.0).contains(&a.init_output_scale) {
+            return bad(
+                "agent.init_output_scale",
+                a.init_output_scale.to_string(),
+                "must be in [0, 1]",
+            );
         }
         for (field, v) in [
             ("agent.target_noise", a.target_noise),

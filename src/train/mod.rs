@@ -51,8 +51,9 @@ pub fn train<E: Env + ?Sized>(
     }
     let start = Instant::now();
     // A resumed agent is scored first: training keeps it unless it beats
-    // it, so `--resume` never replaces an agent by a worse one.
-    if resumed && cfg.eval_every_episodes > 0 {
+    // it, so `--resume` never replaces an agent by a worse one; so is a
+    // fresh one with `eval_initial` (an actor started at a controller).
+    if (resumed || cfg.eval_initial) && cfg.eval_every_episodes > 0 {
         let reference = eq1_reference(&mut *env, &cfg.eval_targets_m, cfg.eval_seeds);
         let log = eval_log(env, cfg, &state.agent, &reference, 0, 0, |success, _| {
             success
