@@ -215,7 +215,7 @@ fn variants() -> Vec<Variant> {
         },
         Variant {
             name: "residual-mpc-burn",
-            what: "the residual on the MPC started at the MPC, scored before training, the critic alone for the first 50,000 steps, the kept agent chosen on 16 patients, gamma 0.999, 30-step returns",
+            what: "the residual on the MPC started at the MPC, scored before training, the critic alone for the first 50,000 steps, the kept agent chosen on 16 patients by their mean J, gamma 0.999, 30-step returns",
             apply: |c| {
                 c.agent.gamma = 0.999;
                 c.n_step = 30;
@@ -223,6 +223,7 @@ fn variants() -> Vec<Variant> {
                 c.agent.critic_burn_in_steps = 50_000;
                 c.eval_initial = true;
                 c.eval_seeds = 16;
+                c.eval_ratio_of_means = true;
             },
             residual_m: Some(2e-3),
         },
@@ -237,6 +238,7 @@ fn variants() -> Vec<Variant> {
                 c.agent.critic_burn_in_steps = 50_000;
                 c.eval_initial = true;
                 c.eval_seeds = 16;
+                c.eval_ratio_of_means = true;
             },
             residual_m: Some(2e-3),
         },

@@ -202,7 +202,8 @@ pub struct EpisodeBooks {
     /// The episode is over (terminated or truncated).
     pub done: bool,
     /// Over, and a success: within the task's tolerance without
-    /// termination; clinical: the working time done, no breach, no injury.
+    /// termination; clinical: the working time done, no breach, no injury
+    /// (surgery: no infarct by the human criterion).
     pub success: bool,
     /// What a clinical episode did to the surgeon's time and the tissue,
     /// once it is over.
@@ -269,8 +270,19 @@ impl EpisodeBooks {
         if step.done() {
             self.done = true;
             self.clinical = env.core().clinical_outcome();
+            // The surgery benchmark's harm is the human criterion (the dose
+            // model's injury is reported beside it); the clinical tasks'
+            // is the dose model's.
+            let surgery = env.core().procedure().is_some();
             self.success = match &self.clinical {
-                Some(c) => c.completed && !c.injury && self.limit_breaches == 0,
+                Some(c) => {
+                    let harmed = if surgery {
+                        c.infarct_criterion > 0.0
+                    } else {
+                        c.injury
+                    };
+                    c.completed && !harmed && self.limit_breaches == 0
+                }
                 None => env.task().success(x_d_m, self.x_end_m, step.terminated),
             };
         }

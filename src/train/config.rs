@@ -65,6 +65,13 @@ pub struct TrainConfig {
     /// learning). Default false.
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub eval_initial: bool,
+    /// Judge evaluations by their mean `J` over the mean Eq. 1 `J` (a ratio
+    /// of means, the same order as the mean `J`) instead of the mean of
+    /// per-episode ratios, which the episodes with the smallest Eq. 1 `J`
+    /// dominate (on the surgery benchmark, patients whose Eq. 1 `J` is a
+    /// few seconds). Default false.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub eval_ratio_of_means: bool,
     /// Returns over this many steps in the critic's target (`n`-step
     /// returns: `r_t + ... + gamma^(n-1) r_(t+n-1) + gamma^n Q'(s_(t+n))`),
     /// cut at the episode's end. 1 (default) is the one-step target.
@@ -151,6 +158,7 @@ impl Default for TrainConfig {
             noise: NoiseConfig::default(),
             agent: DdpgConfig::default(),
             eval_initial: false,
+            eval_ratio_of_means: false,
             n_step: 1,
             reward_scale: 1.0,
             perfusion_penalty: PerfusionPenalty::default(),

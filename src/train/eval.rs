@@ -53,7 +53,7 @@ pub fn evaluate<E: Env + ?Sized>(
     seeds: u64,
 ) -> (f64, f64, f64, bool, f64) {
     let reference = eq1_reference(env, targets_m, seeds);
-    evaluate_against(env, agent, targets_m, seeds, &reference)
+    evaluate_against(env, agent, targets_m, seeds, &reference, false)
 }
 
 /// [`evaluate`] with the Eq. 1 rollouts of [`eq1_reference`] given.
@@ -63,13 +63,18 @@ pub fn evaluate_against<E: Env + ?Sized>(
     targets_m: &[f64],
     seeds: u64,
     eq1: &[crate::control::Rollout],
+    ratio_of_means: bool,
 ) -> (f64, f64, f64, bool, f64) {
     let mut policy = Policy::of(agent, env.task());
     let runs = eval_rollouts(env, &mut policy, targets_m, seeds);
     let n = runs.len() as f64;
     let j = runs.iter().map(|r| r.j).sum::<f64>() / n;
     let j_eq1 = eq1.iter().map(|e| e.j).sum::<f64>() / n;
-    let ratio = runs.iter().zip(eq1).map(|(r, e)| r.j / e.j).sum::<f64>() / n;
+    let ratio = if ratio_of_means {
+        j / j_eq1
+    } else {
+        runs.iter().zip(eq1).map(|(r, e)| r.j / e.j).sum::<f64>() / n
+    };
     let success = runs.iter().all(|r| r.success);
     (j, j_eq1, ratio, success, runs[0].x_end_m)
 }
@@ -86,8 +91,14 @@ pub(super) fn eval_log<E: Env + ?Sized>(
     env_steps: u64,
     is_best: impl Fn(bool, f64) -> bool,
 ) -> EvalLog {
-    let (j, j_eq1, j_ratio, success, x_end) =
-        evaluate_against(env, agent, &cfg.eval_targets_m, cfg.eval_seeds, eq1);
+    let (j, j_eq1, j_ratio, success, x_end) = evaluate_against(
+        env,
+        agent,
+        &cfg.eval_targets_m,
+        cfg.eval_seeds,
+        eq1,
+        cfg.eval_ratio_of_means,
+    );
     EvalLog {
         episode,
         env_steps,
