@@ -561,3 +561,21 @@ fn a_residual_of_zero_is_its_base_and_no_residual_breaks_the_ceiling() {
         assert!(!o.nan);
     }
 }
+
+#[test]
+fn training_evaluates_the_surgery_task_at_its_own_target() {
+    // The deep variant's phases ask for up to 14 mm: the kept agent must be
+    // chosen on episodes aimed there (the clinical preset's 10 mm would put
+    // the overshoot limit at 12 mm and end every deep phase early).
+    use neuroretract::task::Preset;
+    use neuroretract::train::{eq1_reference, TrainConfig};
+    let cfg = TrainConfig::preset(Preset::Surgery);
+    for spec in [SurgerySpec::default(), SurgerySpec::deep_phases()] {
+        let mut env = kinematic_env(&spec).unwrap();
+        let runs = eq1_reference(&mut env, &cfg.eval_targets_m, 2);
+        assert_eq!(runs.len(), 2);
+        for r in &runs {
+            assert_eq!(r.x_d_m, spec.exposure_m[1]);
+        }
+    }
+}
