@@ -22,13 +22,13 @@ fn n_step_returns_match_a_brute_force_sum_over_the_episode() {
         let rewards: Vec<f64> = (0..len).map(|_| rng.random_range(-2.0..1.0)).collect();
         let mut replay = ReplayBuffer::new(1000, d);
         let mut ns = NStepReturns::new(n, gamma);
-        for t in 0..len {
+        for (t, &r) in rewards.iter().enumerate() {
             let last = t + 1 == len;
             ns.push(
                 &mut replay,
                 &state(t),
                 t as f64 / 100.0,
-                rewards[t],
+                r,
                 &state(t + 1),
                 last && terminated,
             );
