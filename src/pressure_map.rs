@@ -643,8 +643,9 @@ pub fn worst_region_harm(
     steps: impl IntoIterator<Item = (f64, f64, f64)>,
 ) -> RegionHarm {
     let mut state = crate::ischaemia::IschaemiaState::new();
+    let mut low = crate::task::LowPerfusion::default();
     let mut p = *params;
-    let (mut t_prev, mut low, mut longest) = (0.0, 0.0f64, 0.0f64);
+    let mut t_prev = 0.0;
     for (t_s, x_m, pressure_pa) in steps {
         let dt = t_s - t_prev;
         p.map_mmhg = map_mmhg(t_prev);
@@ -654,19 +655,13 @@ pub fn worst_region_harm(
             pressure_pa
         };
         state.advance(&p, cell_pa, dt);
-        let rpp = p.map_mmhg - cell_pa.max(0.0) / crate::tissue::PA_PER_MMHG;
-        if rpp < rpp_threshold_mmhg || rpp.is_nan() {
-            low += dt;
-            longest = longest.max(low);
-        } else {
-            low = 0.0;
-        }
+        low.advance(p.map_mmhg, cell_pa, rpp_threshold_mmhg, dt);
         t_prev = t_s;
     }
     RegionHarm {
         peak_load_min: state.peak_load(),
         infarct_probability: state.infarct_probability(&p),
-        longest_low_rpp_s: longest,
+        longest_low_rpp_s: low.longest_s,
     }
 }
 

@@ -5,7 +5,6 @@
 use serde::Serialize;
 
 use crate::task::{Procedure, SurgerySpec};
-use crate::tissue::PA_PER_MMHG;
 
 /// The clinical task's books: time, working time, releases, and the
 /// ischaemia of the tissue under the blade (the truth for the cost, and the
@@ -34,10 +33,8 @@ pub(super) struct SurgeryBook {
     pub(super) demand_s: f64,
     /// Of it, time without the exposure, s.
     pub(super) lost_s: f64,
-    /// The current stretch of perfusion under the threshold, s.
-    pub(super) low_s: f64,
-    /// The longest such stretch, s.
-    pub(super) longest_low_s: f64,
+    /// The stretches of perfusion under the threshold.
+    pub(super) low: crate::task::LowPerfusion,
     /// The criterion's infarct: 0 or 1.
     pub(super) criterion: f64,
     /// Re-retractions so far: re-openings of the working window after the
@@ -94,8 +91,7 @@ impl ClinicalBook {
                 procedure,
                 demand_s: 0.0,
                 lost_s: 0.0,
-                low_s: 0.0,
-                longest_low_s: 0.0,
+                low: crate::task::LowPerfusion::default(),
                 criterion: 0.0,
                 re_retractions: 0,
                 withdrawn: false,
@@ -147,15 +143,9 @@ impl ClinicalBook {
         }
         // Human criterion: the longest stretch of perfusion pressure under
         // the threshold; past the patient's own limit, one infarct.
-        let rpp = map - true_pa.max(0.0) / PA_PER_MMHG;
-        if rpp < s.spec.rpp_threshold_mmhg || rpp.is_nan() {
-            s.low_s += ts_s;
-            s.longest_low_s = s.longest_low_s.max(s.low_s);
-        } else {
-            s.low_s = 0.0;
-        }
+        s.low.advance(map, true_pa, s.spec.rpp_threshold_mmhg, ts_s);
         let mut cost = 0.0;
-        if s.criterion == 0.0 && s.longest_low_s > s.procedure.rpp_duration_s {
+        if s.criterion == 0.0 && s.low.longest_s > s.procedure.rpp_duration_s {
             s.criterion = 1.0;
             cost += self.spec.harm_weight_s;
         }
@@ -204,7 +194,7 @@ impl ClinicalBook {
             infarct_probability: self.probability,
             injury: self.truth.injury(p),
             demand_s: s.map_or(self.spec.hold_s, |s| s.demand_s),
-            longest_low_rpp_s: s.map_or(0.0, |s| s.longest_low_s),
+            longest_low_rpp_s: s.map_or(0.0, |s| s.low.longest_s),
             infarct_criterion: s.map_or(0.0, |s| s.criterion),
         }
     }

@@ -395,7 +395,7 @@ impl EpisodeCore {
                     .clinical
                     .as_ref()
                     .and_then(|b| b.surgery.as_ref())
-                    .map_or(0.0, |s| s.low_s),
+                    .map_or(0.0, |s| s.low.current_s),
             },
         }
     }
