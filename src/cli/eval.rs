@@ -106,8 +106,8 @@ pub struct Evaluated {
     /// ([`crate::pressure_map`]): the map of this episode's tissue at the
     /// default resolution, scaled to the lumped pressure at every step.
     pub worst_cell: crate::pressure_map::WorstCell,
-    /// Clinical tasks: the harm of the worst region under the blade, and the
-    /// same models on the blade's mean pressure (the lumped books' own).
+    /// Clinical tasks: the harm of the worst region under the blade (the
+    /// blade's mean pressure is the books', in `rollout.clinical`).
     pub region_harm: Option<RegionHarms>,
 }
 
@@ -116,8 +116,6 @@ pub struct Evaluated {
 pub struct RegionHarms {
     /// The worst region (the peak cell's pressure at every step).
     pub worst: crate::pressure_map::RegionHarm,
-    /// The blade's mean pressure.
-    pub mean: crate::pressure_map::RegionHarm,
     /// One cell is the peak at every depth: `worst` is that cell's harm
     /// (otherwise an upper bound over cells).
     pub one_peak_cell: bool,
@@ -152,19 +150,15 @@ fn episode_worst_cell(
             |s| s.rpp_threshold_mmhg,
         );
         let map = |t: f64| procedure.map_or(params.map_mmhg, |p| p.map_mmhg(t));
-        let steps = || r.steps.iter().map(|s| (s.t_s, s.x_m, s.pressure_pa));
+        let steps = r.steps.iter().map(|s| (s.t_s, s.x_m, s.pressure_pa));
         let uniform = RatioTable::uniform(&cfg);
         let table = table.as_ref().unwrap_or(&uniform);
-        let harms = RegionHarms {
-            worst: worst_region_harm(table, &params, map, threshold, steps()),
-            mean: worst_region_harm(&uniform, &params, map, threshold, steps()),
-            one_peak_cell: table.one_peak_cell(),
-            worst_infarct_criterion: None,
-        };
+        let worst = worst_region_harm(table, &params, map, threshold, steps);
         RegionHarms {
+            worst,
+            one_peak_cell: table.one_peak_cell(),
             worst_infarct_criterion: procedure
-                .map(|p| f64::from(u8::from(harms.worst.longest_low_rpp_s > p.rpp_duration_s))),
-            ..harms
+                .map(|p| f64::from(u8::from(worst.longest_low_rpp_s > p.rpp_duration_s))),
         }
     });
     (cell, region)
