@@ -74,7 +74,8 @@ pub struct DdpgConfig {
     pub critic_burn_in_steps: u64,
 }
 
-fn is_unit(x: &Real) -> bool {
+/// Whether a factor is exactly 1 (serde: left out of a config when it is).
+pub(crate) fn is_unit(x: &Real) -> bool {
     *x == 1.0
 }
 

@@ -23,3 +23,5 @@ pub use mlp::{
 pub use noise::{Noise, NoiseConfig, NoiseKind};
 pub use policy::Policy;
 pub use replay::{Batch, NStepReturns, ReplayBuffer};
+
+pub(crate) use ddpg::is_unit;

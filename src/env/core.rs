@@ -356,7 +356,7 @@ impl EpisodeCore {
             cost_j += b.loss_if_ended(task.horizon_steps.saturating_sub(self.steps + 1), task.ts_s);
         }
         let reward = match task.reward {
-            RewardMode::Clinical => -cost_j / task.clinical.map_or(1.0, |c| c.hold_s),
+            RewardMode::Clinical => -cost_j / task.clinical_reward_scale_s(),
             RewardMode::Paper(p) => p.value(self.x_d_m - x_m, force_n, v_m_s, terminated),
             RewardMode::Variational(r) => {
                 let shaping = self.cost_to_go.value(x_prev, self.x_d_m)

@@ -307,6 +307,13 @@ impl Task {
         }
     }
 
+    /// The working time the clinical rewards divide their cost by, s (the
+    /// hold, or on the surgery benchmark the procedure); 1 on the other
+    /// tasks.
+    pub fn clinical_reward_scale_s(&self) -> f64 {
+        self.clinical.map_or(1.0, |c| c.hold_s)
+    }
+
     /// Number of observation features the environments give for this
     /// task ([`crate::env::Obs`]): 6 surgery, 5 clinical, 3 with the
     /// target observed, else 2.

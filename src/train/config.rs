@@ -83,7 +83,7 @@ pub struct TrainConfig {
     /// costs over the task's working time, 1 s lost = -1/3600 on the
     /// surgery benchmark; a larger factor lifts the critic's targets off its
     /// initial noise. 1 (default) keeps them.
-    #[serde(skip_serializing_if = "is_unit")]
+    #[serde(skip_serializing_if = "crate::agent::is_unit")]
     pub reward_scale: f64,
     /// Surgery: a penalty on time with the perfusion pressure under the human
     /// criterion's threshold, added to the training reward only (the
@@ -498,10 +498,6 @@ impl TrainConfig {
 
 fn is_one(n: &usize) -> bool {
     *n == 1
-}
-
-fn is_unit(x: &f64) -> bool {
-    *x == 1.0
 }
 
 /// Longest `n`-step return a `[train]` table may ask for.

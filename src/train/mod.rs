@@ -85,7 +85,6 @@ pub fn train_resumed<E: Env + ?Sized>(
     let elapsed = |start: &Instant| wall0 + start.elapsed().as_secs_f64();
     let task = env.task().clone();
     let ts = task.ts_s;
-    let reward_scale_s = task.clinical.map_or(1.0, |c| c.hold_s);
     let mut batch = Batch::new(
         cfg.agent.batch_size,
         cfg.agent.history.input_dim(env.obs_dim()),
@@ -128,11 +127,9 @@ pub fn train_resumed<E: Env + ?Sized>(
             history.push(obs.features(), a);
             let next_input = history.input(step.obs.features());
             // The clinical rewards are costs in s over the working time.
-            let mut reward = step.reward
-                - cfg.perfusion_penalty.cost_s(step.info.low_perfusion_s, ts) / reward_scale_s;
-            if cfg.reward_scale != 1.0 {
-                reward *= cfg.reward_scale;
-            }
+            let penalty = cfg.perfusion_penalty.cost_s(step.info.low_perfusion_s, ts)
+                / task.clinical_reward_scale_s();
+            let reward = (step.reward - penalty) * cfg.reward_scale;
             if cfg.n_step == 1 {
                 s.replay
                     .push(&input, a, reward, next_input, step.terminated);
