@@ -44,18 +44,24 @@ fn procedures_alternate_work_and_pauses_within_their_ranges() {
     assert_ne!(Procedure::draw(&spec, 3), Procedure::draw(&spec, 4));
 }
 
+/// A patient at a mean arterial pressure of 15 mmHg throughout, in one
+/// 50-min working phase.
+fn low_map_patient() -> SurgerySpec {
+    SurgerySpec {
+        map_normal_mmhg: [15.0, 0.0],
+        hypotension_probability: 0.0,
+        work_phase_s: [3000.0, 3000.0],
+        ..SurgerySpec::default()
+    }
+}
+
 #[test]
 fn the_criterion_fires_on_low_perfusion_held_past_the_patients_limit() {
     // A patient at a mean arterial pressure of 15 mmHg throughout: holding
     // the exposure (about 20-38 mmHg unrelaxed, more than 5 relaxed) keeps perfusion under
     // 10 mmHg; a rule that keeps 12 mmHg of perfusion
     // (backing off when over its cap) never does for long.
-    let spec = SurgerySpec {
-        map_normal_mmhg: [15.0, 0.0],
-        hypotension_probability: 0.0,
-        work_phase_s: [3000.0, 3000.0],
-        ..SurgerySpec::default()
-    };
+    let spec = low_map_patient();
     let mut env = kinematic_env(&spec).unwrap();
     let hold = run(&mut env, &mut ConstantPosition(0.0098), 5, 3600.0);
     assert!(hold.longest_low_rpp_s > 480.0, "{hold:?}");
@@ -84,12 +90,7 @@ fn each_step_reports_the_stretch_of_low_perfusion_the_criterion_counts() {
     // criterion compares with the patient's limit.
     use neuroretract::env::Env;
     use neuroretract::train::PerfusionPenalty;
-    let spec = SurgerySpec {
-        map_normal_mmhg: [15.0, 0.0],
-        hypotension_probability: 0.0,
-        work_phase_s: [3000.0, 3000.0],
-        ..SurgerySpec::default()
-    };
+    let spec = low_map_patient();
     let mut env = kinematic_env(&spec).unwrap();
     for (target_m, release_every_s) in [(0.0098, None), (0.0098, Some(200.0))] {
         let outcome = run(&mut env, &mut ConstantPosition(target_m), 5, 3600.0);
