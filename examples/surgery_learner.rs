@@ -49,6 +49,36 @@ const PERFUSION: PerfusionPenalty = PerfusionPenalty {
     grace_s: 0.0,
 };
 
+/// The variants' building blocks.
+fn window(c: &mut TrainConfig) {
+    c.agent.history = WINDOW;
+}
+fn g999(c: &mut TrainConfig) {
+    c.agent.gamma = 0.999;
+}
+fn td3(c: &mut TrainConfig) {
+    c.agent = c.agent.clone().td3();
+}
+fn perf(c: &mut TrainConfig) {
+    c.perfusion_penalty = PERFUSION;
+}
+fn n30(c: &mut TrainConfig) {
+    c.n_step = 30;
+}
+/// The actor starts at the middle of its range: a residual at its base.
+fn zero_start(c: &mut TrainConfig) {
+    c.agent.init_output_scale = 0.0;
+}
+/// A residual started at its base, scored first, its critic alone for
+/// 50,000 steps, the kept agent chosen on 16 patients by mean `J`.
+fn burn_in(c: &mut TrainConfig) {
+    zero_start(c);
+    c.agent.critic_burn_in_steps = 50_000;
+    c.eval_initial = true;
+    c.eval_seeds = 16;
+    c.eval_ratio_of_means = true;
+}
+
 fn variants() -> Vec<Variant> {
     vec![
         Variant {
@@ -72,36 +102,26 @@ fn variants() -> Vec<Variant> {
         Variant {
             name: "ddpg-window-g999",
             what: "the window and gamma 0.999",
-            apply: |c| {
-                c.agent.history = WINDOW;
-                c.agent.gamma = 0.999;
-            },
+            apply: |c| { window(c); g999(c); },
             residual_m: None,
         },
         Variant {
             name: "td3-window-g999",
             what: "the window, gamma 0.999 and TD3 (twin critics, delay 2, target smoothing)",
-            apply: |c| {
-                c.agent.history = WINDOW;
-                c.agent.gamma = 0.999;
-                c.agent = c.agent.clone().td3();
-            },
+            apply: |c| { window(c); g999(c); td3(c); },
             residual_m: None,
         },
         Variant {
             name: "ddpg-g999-perf",
             what: "gamma 0.999 and a penalty of 1 s per s of perfusion under the criterion's threshold",
-            apply: |c| {
-                c.agent.gamma = 0.999;
-                c.perfusion_penalty = PERFUSION;
-            },
+            apply: |c| { g999(c); perf(c); },
             residual_m: None,
         },
         Variant {
             name: "ddpg-g999-perf10",
             what: "gamma 0.999 and a penalty of 10 s per s of perfusion under the threshold",
             apply: |c| {
-                c.agent.gamma = 0.999;
+                g999(c);
                 c.perfusion_penalty = PerfusionPenalty {
                     weight_s_per_s: 10.0,
                     ..PERFUSION
@@ -112,144 +132,79 @@ fn variants() -> Vec<Variant> {
         Variant {
             name: "ddpg-window-g999-perf",
             what: "the window, gamma 0.999 and the perfusion penalty",
-            apply: |c| {
-                c.agent.history = WINDOW;
-                c.agent.gamma = 0.999;
-                c.perfusion_penalty = PERFUSION;
-            },
+            apply: |c| { window(c); g999(c); perf(c); },
             residual_m: None,
         },
         Variant {
             name: "td3-window-g999-perf",
             what: "the window, gamma 0.999, TD3 and the perfusion penalty",
-            apply: |c| {
-                c.agent.history = WINDOW;
-                c.agent.gamma = 0.999;
-                c.agent = c.agent.clone().td3();
-                c.perfusion_penalty = PERFUSION;
-            },
+            apply: |c| { window(c); g999(c); td3(c); perf(c); },
             residual_m: None,
         },
         Variant {
             name: "ddpg-g999-perf-n30",
             what: "gamma 0.999, the perfusion penalty and 30-step returns",
-            apply: |c| {
-                c.agent.gamma = 0.999;
-                c.perfusion_penalty = PERFUSION;
-                c.n_step = 30;
-            },
+            apply: |c| { g999(c); perf(c); n30(c); },
             residual_m: None,
         },
         Variant {
             name: "ddpg-window-g999-n30",
             what: "the window, gamma 0.999 and 30-step returns",
-            apply: |c| {
-                c.agent.history = WINDOW;
-                c.agent.gamma = 0.999;
-                c.n_step = 30;
-            },
+            apply: |c| { window(c); g999(c); n30(c); },
             residual_m: None,
         },
         Variant {
             name: "ddpg-window-g999-perf-n30",
             what: "the window, gamma 0.999, the perfusion penalty and 30-step returns",
-            apply: |c| {
-                c.agent.history = WINDOW;
-                c.agent.gamma = 0.999;
-                c.perfusion_penalty = PERFUSION;
-                c.n_step = 30;
-            },
+            apply: |c| { window(c); g999(c); perf(c); n30(c); },
             residual_m: None,
         },
         Variant {
             name: "td3-window-g999-perf-n30",
             what: "the window, gamma 0.999, TD3, the perfusion penalty and 30-step returns",
-            apply: |c| {
-                c.agent.history = WINDOW;
-                c.agent.gamma = 0.999;
-                c.agent = c.agent.clone().td3();
-                c.perfusion_penalty = PERFUSION;
-                c.n_step = 30;
-            },
+            apply: |c| { window(c); g999(c); td3(c); perf(c); n30(c); },
             residual_m: None,
         },
         Variant {
             name: "residual-mpc",
             what: "a correction of the MPC's target of up to 2 mm (residual learning), gamma 0.999, 30-step returns",
-            apply: |c| {
-                c.agent.gamma = 0.999;
-                c.n_step = 30;
-            },
+            apply: |c| { g999(c); n30(c); },
             residual_m: Some(2e-3),
         },
         Variant {
             name: "residual-mpc-zero",
             what: "the residual on the MPC, its actor started at the MPC (output layer zeroed), gamma 0.999, 30-step returns",
-            apply: |c| {
-                c.agent.gamma = 0.999;
-                c.n_step = 30;
-                c.agent.init_output_scale = 0.0;
-            },
+            apply: |c| { g999(c); n30(c); zero_start(c); },
             residual_m: Some(2e-3),
         },
         Variant {
             name: "residual-mpc-zero-1mm",
             what: "as residual-mpc-zero, the correction up to 1 mm",
-            apply: |c| {
-                c.agent.gamma = 0.999;
-                c.n_step = 30;
-                c.agent.init_output_scale = 0.0;
-            },
+            apply: |c| { g999(c); n30(c); zero_start(c); },
             residual_m: Some(1e-3),
         },
         Variant {
             name: "residual-mpc-zero-window",
             what: "as residual-mpc-zero, with the window",
-            apply: |c| {
-                c.agent.history = WINDOW;
-                c.agent.gamma = 0.999;
-                c.n_step = 30;
-                c.agent.init_output_scale = 0.0;
-            },
+            apply: |c| { window(c); g999(c); n30(c); zero_start(c); },
             residual_m: Some(2e-3),
         },
         Variant {
             name: "residual-mpc-burn",
             what: "the residual on the MPC started at the MPC, scored before training, the critic alone for the first 50,000 steps, the kept agent chosen on 16 patients by their mean J, gamma 0.999, 30-step returns",
-            apply: |c| {
-                c.agent.gamma = 0.999;
-                c.n_step = 30;
-                c.agent.init_output_scale = 0.0;
-                c.agent.critic_burn_in_steps = 50_000;
-                c.eval_initial = true;
-                c.eval_seeds = 16;
-                c.eval_ratio_of_means = true;
-            },
+            apply: |c| { g999(c); n30(c); burn_in(c); },
             residual_m: Some(2e-3),
         },
         Variant {
             name: "residual-mpc-burn-window",
             what: "as residual-mpc-burn, with the window",
-            apply: |c| {
-                c.agent.history = WINDOW;
-                c.agent.gamma = 0.999;
-                c.n_step = 30;
-                c.agent.init_output_scale = 0.0;
-                c.agent.critic_burn_in_steps = 50_000;
-                c.eval_initial = true;
-                c.eval_seeds = 16;
-                c.eval_ratio_of_means = true;
-            },
+            apply: |c| { window(c); g999(c); n30(c); burn_in(c); },
             residual_m: Some(2e-3),
         },
         Variant {
             name: "residual-mpc-window",
             what: "the residual on the MPC with the window, gamma 0.999, 30-step returns",
-            apply: |c| {
-                c.agent.history = WINDOW;
-                c.agent.gamma = 0.999;
-                c.n_step = 30;
-            },
+            apply: |c| { window(c); g999(c); n30(c); },
             residual_m: Some(2e-3),
         },
         Variant {
@@ -262,9 +217,9 @@ fn variants() -> Vec<Variant> {
             name: "td3-window-g999-eval16",
             what: "the window, gamma 0.999, TD3, and 16 evaluation patients",
             apply: |c| {
-                c.agent.history = WINDOW;
-                c.agent.gamma = 0.999;
-                c.agent = c.agent.clone().td3();
+                window(c);
+                g999(c);
+                td3(c);
                 c.eval_seeds = 16;
             },
             residual_m: None,
