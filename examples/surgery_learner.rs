@@ -544,7 +544,7 @@ fn main() -> anyhow::Result<()> {
         .then(|| std::fs::read_to_string(&cache).ok())
         .flatten()
         .and_then(|t| serde_json::from_str(&t).ok());
-    let y = match cached {
+    let mut y = match cached {
         Some(y) => {
             eprintln!("yardsticks read from {}", cache.display());
             y
@@ -556,6 +556,13 @@ fn main() -> anyhow::Result<()> {
             y
         }
     };
+    let nominal = kinematic_env(&spec)?.core().nominal_tissue().clone();
+    if y.mpc_params.is_none() {
+        // A cache from before the residual learner: tune the MPC, and keep
+        // its parameters for the next `--reuse`.
+        y.mpc_params = Some(tune_mpc(&spec, &nominal, &train_seeds, harm_weight_s));
+        std::fs::write(&cache, serde_json::to_string(&y)?)?;
+    }
     let Yardsticks {
         hold,
         const_o,
@@ -565,25 +572,7 @@ fn main() -> anyhow::Result<()> {
         oracle_j,
         mpc_params,
     } = y;
-    let nominal = kinematic_env(&spec)?.core().nominal_tissue().clone();
-    let (m_off, m_margin) = match mpc_params {
-        Some(p) => p,
-        None => {
-            let p = tune_mpc(&spec, &nominal, &train_seeds, harm_weight_s);
-            // Keep them for the next `--reuse`.
-            let y = Yardsticks {
-                hold,
-                const_o: const_o.clone(),
-                pop_o: pop_o.clone(),
-                mpc_o: mpc_o.clone(),
-                tuned_j: tuned_j.clone(),
-                oracle_j: oracle_j.clone(),
-                mpc_params: Some(p),
-            };
-            std::fs::write(&cache, serde_json::to_string(&y)?)?;
-            p
-        }
-    };
+    let (m_off, m_margin) = mpc_params.expect("tuned above");
     eprintln!("MPC: offset {:.0} mm, margin {m_margin} mmHg", m_off * 1e3);
     let pop_j: Vec<f64> = pop_o.iter().map(|o| o.j_s).collect();
     let mpc_j: Vec<f64> = mpc_o.iter().map(|o| o.j_s).collect();
