@@ -412,7 +412,7 @@ fn harm_by_region_is_the_books_harm_on_a_uniform_map_and_more_at_the_peak_cell()
     use neuroretract::control::{rollout, PressureRegulator};
     use neuroretract::pressure_map::{worst_region_harm, RatioTable};
     use neuroretract::surgery::rules::ConstantPosition;
-    use neuroretract::surgery::{kinematic_env, run, SurgerySpec};
+    use neuroretract::surgery::{kinematic_env, run_recorded, SurgerySpec};
     let cfg = MapConfig::default();
     let config = neuroretract::config::Config::preset(neuroretract::task::Preset::Clinical);
     let mut env = neuroretract::run::build::kinematic(&config).unwrap();
@@ -452,23 +452,15 @@ fn harm_by_region_is_the_books_harm_on_a_uniform_map_and_more_at_the_peak_cell()
     assert!(worst.longest_low_rpp_s >= uniform.longest_low_rpp_s);
 
     // The deep patient on which a constant hold infarcts by the criterion
-    // (docs/surgery.md): held at 13.18 mm, stepped by hand.
+    // (docs/surgery.md): held at 13.18 mm, its steps recorded.
     use neuroretract::env::Env;
     let mut env = kinematic_env(&SurgerySpec::deep_phases()).unwrap();
-    let seed = 1_000_008;
-    let hold = run(&mut env, &mut ConstantPosition(0.01318), seed, 3600.0);
-    let mut obs = env.reset(seed);
-    let ts = env.task().ts_s;
-    let (mut t, mut steps) = (0.0, Vec::new());
-    loop {
-        let step = env.step(((0.01318 - obs.x_m) / ts).clamp(-0.05, 0.05));
-        t += ts;
-        steps.push((t, step.info.x_m, step.info.pressure_pa));
-        obs = step.obs;
-        if step.done() {
-            break;
-        }
-    }
+    let (hold, r) = run_recorded(&mut env, &mut ConstantPosition(0.01318), 1_000_008, 3600.0);
+    let steps: Vec<(f64, f64, f64)> = r
+        .steps
+        .iter()
+        .map(|s| (s.t_s, s.x_m, s.pressure_pa))
+        .collect();
     let core = env.core();
     let books = core.clinical_outcome().unwrap();
     assert_eq!(books.longest_low_rpp_s, hold.longest_low_rpp_s);
