@@ -19,7 +19,7 @@ use std::time::Instant;
 use neuroretract::agent::{Ddpg, HistoryConfig, Policy};
 use neuroretract::env::Env;
 use neuroretract::surgery::residual::Residual;
-use neuroretract::surgery::rules::{tune, ConstantPosition, Mpc, ReactiveRule, Search};
+use neuroretract::surgery::rules::{tune, ConstantPosition, Mpc, ReactiveRule, RuleParams, Search};
 use neuroretract::surgery::{
     kinematic_env, oracle, par_map, percentile, run, run_env_controller, SurgeryController,
     SurgeryOutcome, SurgerySpec,
@@ -32,8 +32,17 @@ struct Variant {
     name: &'static str,
     what: &'static str,
     apply: fn(&mut TrainConfig),
-    /// Learn a correction of the MPC's target of at most this, m.
-    residual_m: Option<f64>,
+    /// Learn a correction of a yardstick's target of at most this, m.
+    residual: Option<(Base, f64)>,
+}
+
+/// The yardstick a residual learner corrects.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Base {
+    /// The MPC estimator, tuned on the training patients.
+    Mpc,
+    /// The population rule, tuned on the training patients.
+    Population,
 }
 
 /// Four minutes of memory: 8 samples, 30 s apart.
@@ -85,37 +94,37 @@ fn variants() -> Vec<Variant> {
             name: "ddpg",
             what: "the surgery preset: memoryless, gamma 0.99",
             apply: |_| {},
-            residual_m: None,
+            residual: None,
         },
         Variant {
             name: "ddpg-g999",
             what: "gamma 0.999 (a 1000 s horizon, past the 6-8 min criterion)",
             apply: |c| c.agent.gamma = 0.999,
-            residual_m: None,
+            residual: None,
         },
         Variant {
             name: "ddpg-window",
             what: "a window of 8 past samples 30 s apart (4 min), gamma 0.99",
             apply: |c| c.agent.history = WINDOW,
-            residual_m: None,
+            residual: None,
         },
         Variant {
             name: "ddpg-window-g999",
             what: "the window and gamma 0.999",
             apply: |c| { window(c); g999(c); },
-            residual_m: None,
+            residual: None,
         },
         Variant {
             name: "td3-window-g999",
             what: "the window, gamma 0.999 and TD3 (twin critics, delay 2, target smoothing)",
             apply: |c| { window(c); g999(c); td3(c); },
-            residual_m: None,
+            residual: None,
         },
         Variant {
             name: "ddpg-g999-perf",
             what: "gamma 0.999 and a penalty of 1 s per s of perfusion under the criterion's threshold",
             apply: |c| { g999(c); perf(c); },
-            residual_m: None,
+            residual: None,
         },
         Variant {
             name: "ddpg-g999-perf10",
@@ -127,91 +136,109 @@ fn variants() -> Vec<Variant> {
                     ..PERFUSION
                 };
             },
-            residual_m: None,
+            residual: None,
         },
         Variant {
             name: "ddpg-window-g999-perf",
             what: "the window, gamma 0.999 and the perfusion penalty",
             apply: |c| { window(c); g999(c); perf(c); },
-            residual_m: None,
+            residual: None,
         },
         Variant {
             name: "td3-window-g999-perf",
             what: "the window, gamma 0.999, TD3 and the perfusion penalty",
             apply: |c| { window(c); g999(c); td3(c); perf(c); },
-            residual_m: None,
+            residual: None,
         },
         Variant {
             name: "ddpg-g999-perf-n30",
             what: "gamma 0.999, the perfusion penalty and 30-step returns",
             apply: |c| { g999(c); perf(c); n30(c); },
-            residual_m: None,
+            residual: None,
         },
         Variant {
             name: "ddpg-window-g999-n30",
             what: "the window, gamma 0.999 and 30-step returns",
             apply: |c| { window(c); g999(c); n30(c); },
-            residual_m: None,
+            residual: None,
         },
         Variant {
             name: "ddpg-window-g999-perf-n30",
             what: "the window, gamma 0.999, the perfusion penalty and 30-step returns",
             apply: |c| { window(c); g999(c); perf(c); n30(c); },
-            residual_m: None,
+            residual: None,
         },
         Variant {
             name: "td3-window-g999-perf-n30",
             what: "the window, gamma 0.999, TD3, the perfusion penalty and 30-step returns",
             apply: |c| { window(c); g999(c); td3(c); perf(c); n30(c); },
-            residual_m: None,
+            residual: None,
         },
         Variant {
             name: "residual-mpc",
             what: "a correction of the MPC's target of up to 2 mm (residual learning), gamma 0.999, 30-step returns",
             apply: |c| { g999(c); n30(c); },
-            residual_m: Some(2e-3),
+            residual: Some((Base::Mpc, 2e-3)),
         },
         Variant {
             name: "residual-mpc-zero",
             what: "the residual on the MPC, its actor started at the MPC (output layer zeroed), gamma 0.999, 30-step returns",
             apply: |c| { g999(c); n30(c); zero_start(c); },
-            residual_m: Some(2e-3),
+            residual: Some((Base::Mpc, 2e-3)),
         },
         Variant {
             name: "residual-mpc-zero-1mm",
             what: "as residual-mpc-zero, the correction up to 1 mm",
             apply: |c| { g999(c); n30(c); zero_start(c); },
-            residual_m: Some(1e-3),
+            residual: Some((Base::Mpc, 1e-3)),
         },
         Variant {
             name: "residual-mpc-zero-window",
             what: "as residual-mpc-zero, with the window",
             apply: |c| { window(c); g999(c); n30(c); zero_start(c); },
-            residual_m: Some(2e-3),
+            residual: Some((Base::Mpc, 2e-3)),
         },
         Variant {
             name: "residual-mpc-burn",
             what: "the residual on the MPC started at the MPC, scored before training, the critic alone for the first 50,000 steps, the kept agent chosen on 16 patients by their mean J, gamma 0.999, 30-step returns",
             apply: |c| { g999(c); n30(c); burn_in(c); },
-            residual_m: Some(2e-3),
+            residual: Some((Base::Mpc, 2e-3)),
         },
         Variant {
             name: "residual-mpc-burn-window",
             what: "as residual-mpc-burn, with the window",
             apply: |c| { window(c); g999(c); n30(c); burn_in(c); },
-            residual_m: Some(2e-3),
+            residual: Some((Base::Mpc, 2e-3)),
         },
         Variant {
             name: "residual-mpc-window",
             what: "the residual on the MPC with the window, gamma 0.999, 30-step returns",
             apply: |c| { window(c); g999(c); n30(c); },
-            residual_m: Some(2e-3),
+            residual: Some((Base::Mpc, 2e-3)),
+        },
+        Variant {
+            name: "residual-pop-burn",
+            what: "as residual-mpc-burn, on the population rule: the learner must read the patient to improve on a rule tuned over all of them",
+            apply: |c| { g999(c); n30(c); burn_in(c); },
+            residual: Some((Base::Population, 2e-3)),
+        },
+        Variant {
+            name: "residual-pop-burn-window",
+            what: "as residual-pop-burn, with the window (memory of the patient's answers)",
+            apply: |c| { window(c); g999(c); n30(c); burn_in(c); },
+            residual: Some((Base::Population, 2e-3)),
+        },
+        Variant {
+            name: "residual-pop-burn-window-perf",
+            what: "as residual-pop-burn-window, with the perfusion penalty",
+            apply: |c| { window(c); g999(c); n30(c); burn_in(c); perf(c); },
+            residual: Some((Base::Population, 2e-3)),
         },
         Variant {
             name: "ddpg-eval16",
             what: "the preset, its kept agent chosen on 16 evaluation patients instead of 4",
             apply: |c| c.eval_seeds = 16,
-            residual_m: None,
+            residual: None,
         },
         Variant {
             name: "td3-window-g999-eval16",
@@ -222,7 +249,7 @@ fn variants() -> Vec<Variant> {
                 td3(c);
                 c.eval_seeds = 16;
             },
-            residual_m: None,
+            residual: None,
         },
     ]
 }
@@ -232,8 +259,8 @@ struct Chosen {
     name: String,
     what: String,
     cfg: TrainConfig,
-    /// Learn a correction of the MPC's target of at most this, m.
-    residual_m: Option<f64>,
+    /// Learn a correction of a yardstick's target of at most this, m.
+    residual: Option<(Base, f64)>,
 }
 
 /// `--custom 'NAME|TOML'` (repeatable): the surgery preset's training
@@ -366,7 +393,19 @@ struct Yardsticks {
     /// caches written before the residual learner (then tuned again).
     #[serde(default)]
     mpc_params: Option<(f64, f64)>,
+    /// The population rule's tuned parameters; absent from caches written
+    /// before the residual on it (then tuned again).
+    #[serde(default)]
+    pop_params: Option<RuleParams>,
 }
+
+/// The population rule's search over the training patients.
+const POP_SEARCH: Search = Search {
+    restarts: 3,
+    samples: 40,
+    refine: 4,
+    seed: 7,
+};
 
 fn yardsticks(
     spec: &SurgerySpec,
@@ -390,17 +429,7 @@ fn yardsticks(
         }
     }
     let mut env = kinematic_env(&spec)?;
-    let pop = tune(
-        &mut env,
-        train_seeds,
-        harm_weight_s,
-        Search {
-            restarts: 3,
-            samples: 40,
-            refine: 4,
-            seed: 7,
-        },
-    );
+    let pop = tune(&mut env, train_seeds, harm_weight_s, POP_SEARCH);
     let nominal = env.core().nominal_tissue().clone();
     let (m_off, m_margin) = tune_mpc(&spec, &nominal, train_seeds, harm_weight_s);
     let hold = best_c.0;
@@ -473,6 +502,7 @@ fn yardsticks(
         tuned_j: tuned.iter().map(|t| t.0.j_s).collect(),
         oracle_j,
         mpc_params: Some((m_off, m_margin)),
+        pop_params: Some(pop.params),
     })
 }
 
@@ -563,6 +593,13 @@ fn main() -> anyhow::Result<()> {
         y.mpc_params = Some(tune_mpc(&spec, &nominal, &train_seeds, harm_weight_s));
         std::fs::write(&cache, serde_json::to_string(&y)?)?;
     }
+    if y.pop_params.is_none() {
+        // A cache from before the residual on the population rule: tune the
+        // rule again (the same search, so the same parameters) and keep them.
+        let mut env = kinematic_env(&spec)?;
+        y.pop_params = Some(tune(&mut env, &train_seeds, harm_weight_s, POP_SEARCH).params);
+        std::fs::write(&cache, serde_json::to_string(&y)?)?;
+    }
     let Yardsticks {
         hold,
         const_o,
@@ -571,7 +608,9 @@ fn main() -> anyhow::Result<()> {
         tuned_j,
         oracle_j,
         mpc_params,
+        pop_params,
     } = y;
+    let pop_params = pop_params.expect("tuned above");
     let (m_off, m_margin) = mpc_params.expect("tuned above");
     eprintln!("MPC: offset {:.0} mm, margin {m_margin} mmHg", m_off * 1e3);
     let pop_j: Vec<f64> = pop_o.iter().map(|o| o.j_s).collect();
@@ -594,21 +633,26 @@ fn main() -> anyhow::Result<()> {
                 name: v.name.to_string(),
                 what: v.what.to_string(),
                 cfg,
-                residual_m: v.residual_m,
+                residual: v.residual,
             }
         })
         .chain(customs.into_iter().map(|(name, text, mut cfg)| {
             if cfg.max_episodes == base.max_episodes {
                 cfg.max_episodes = episodes;
             }
-            let residual_m = name
-                .strip_prefix("residual")
-                .map(|_| arg("--residual-mm", 2.0) * 1e-3);
+            let range_m = arg("--residual-mm", 2.0) * 1e-3;
+            let residual = if name.starts_with("residual-pop") {
+                Some((Base::Population, range_m))
+            } else if name.starts_with("residual") {
+                Some((Base::Mpc, range_m))
+            } else {
+                None
+            };
             Chosen {
                 name,
                 what: format!("the preset patched by `{}`", text.replace('\n', "; ")),
                 cfg,
-                residual_m,
+                residual,
             }
         }))
         .collect();
@@ -641,13 +685,16 @@ fn main() -> anyhow::Result<()> {
                     };
                     let cfg = chosen[v].cfg.clone();
                     let kin = kinematic_env(&spec).expect("the surgery environment builds");
-                    let mut env: Box<dyn Env> = match chosen[v].residual_m {
+                    let mut env: Box<dyn Env> = match chosen[v].residual {
                         None => Box::new(kin),
-                        Some(r) => Box::new(Residual::new(
+                        Some((Base::Mpc, r)) => Box::new(Residual::new(
                             kin,
                             Mpc::new(nominal.clone(), m_off, m_margin),
                             r,
                         )),
+                        Some((Base::Population, r)) => {
+                            Box::new(Residual::new(kin, ReactiveRule::new(pop_params), r))
+                        }
                     };
                     let env = &mut *env;
                     let t0 = Instant::now();

@@ -545,12 +545,18 @@ impl RatioTable {
     pub fn new(tissue: &Tissue, cfg: &MapConfig, max_depth_m: f64, n: usize) -> Self {
         let n = n.max(2);
         let max = max_depth_m.max(1e-6);
+        let depths: Vec<f64> = (1..=n).map(|k| max * k as f64 / n as f64).collect();
+        Self::at_depths(tissue, cfg, &depths)
+    }
+
+    /// The ratios of `tissue` at `depths_m` (m, increasing, positive; at
+    /// least two), each map warm-started from the one before.
+    pub fn at_depths(tissue: &Tissue, cfg: &MapConfig, depths_m: &[f64]) -> Self {
         let mut warm: Option<Vec<f64>> = None;
-        let mut depth_m = Vec::with_capacity(n);
-        let mut ratio = Vec::with_capacity(n);
-        let mut peak_cell = Vec::with_capacity(n);
-        for k in 1..=n {
-            let d = max * k as f64 / n as f64;
+        let mut depth_m = Vec::with_capacity(depths_m.len());
+        let mut ratio = Vec::with_capacity(depths_m.len());
+        let mut peak_cell = Vec::with_capacity(depths_m.len());
+        for &d in depths_m {
             let pose = BladePose {
                 depth_m: d,
                 ..BladePose::default()
@@ -573,6 +579,11 @@ impl RatioTable {
             ratio,
             peak_cell,
         }
+    }
+
+    /// The tabulated depths (m) and their peak-to-mean ratios.
+    pub fn points(&self) -> impl Iterator<Item = (f64, f64)> + '_ {
+        self.depth_m.iter().copied().zip(self.ratio.iter().copied())
     }
 
     /// The lumped model's own map: every cell at the mean pressure (ratio

@@ -435,10 +435,175 @@ impl SafetyEnvelope {
     }
 }
 
+/// An upper bound on the contact map's peak-cell pressure over the blade's
+/// mean pressure, by depth, over every tissue the envelope covers
+/// ([`crate::pressure_map`]): the shield certifies the peak cell when it
+/// has one, the blade's mean otherwise ([`PeakRatio::unit`]).
+///
+/// The map of each covered tissue (the nominal and actual tissues, and the
+/// corners of the randomisation range in `alpha` and `L0` with the
+/// literature sets at both ends of `L0`) is solved for a flat blade at
+/// depths `d_0 < d_1 < ... < d_n` (`d_0` = 1 um, the small-strain limit),
+/// and over each interval `[d_k, d_k+1]` the bound is the larger of its two
+/// end ratios over the tissues, times `1 + MARGIN`. That assumes the ratio
+/// is monotone between neighbouring depths (it is on every tissue here:
+/// falling with depth on the clinical fold, rising on the seed's); the
+/// tests search between the depths for a ratio above the bound. The
+/// stiffness `mu` scales every cell's law and the shear layer alike
+/// (`G = k lambda^2`), so it does not change the ratio. Past the last depth
+/// the bound is infinite: nothing there is certified.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PeakRatio {
+    /// The map's cell edge, m (None: the unit ratio, the blade's mean).
+    cell_m: Option<f64>,
+    /// Depths `d_0 .. d_n`, m.
+    depth_m: Vec<f64>,
+    /// The bound over `[d_k, d_k+1]`, one per interval.
+    upper: Vec<f64>,
+}
+
+impl PeakRatio {
+    /// The relative margin over the tabulated ratios.
+    pub const MARGIN: f64 = 0.01;
+
+    /// Depths tabulated beyond `d_0`.
+    pub const DEPTHS: usize = 24;
+
+    /// Ratio 1 everywhere: the shield certifies the blade's mean pressure.
+    pub fn unit() -> Self {
+        Self {
+            cell_m: None,
+            depth_m: Vec::new(),
+            upper: Vec::new(),
+        }
+    }
+
+    /// The bound over `tissues` on maps of `map` (its cells, blade and
+    /// margins), tabulated up to `max_depth_m` (m).
+    pub fn of_tissues(
+        tissues: &[Tissue],
+        map: &crate::pressure_map::MapConfig,
+        max_depth_m: f64,
+    ) -> Self {
+        let max = max_depth_m.max(1e-5);
+        let mut depths = vec![1e-6];
+        depths.extend((1..=Self::DEPTHS).map(|k| max * k as f64 / Self::DEPTHS as f64));
+        let mut nodes = vec![0.0_f64; depths.len()];
+        for t in tissues {
+            let table = crate::pressure_map::RatioTable::at_depths(t, map, &depths);
+            for (n, (_, r)) in nodes.iter_mut().zip(table.points()) {
+                *n = n.max(r);
+            }
+        }
+        let upper = nodes
+            .windows(2)
+            .map(|w| w[0].max(w[1]) * (1.0 + Self::MARGIN))
+            .collect();
+        Self {
+            cell_m: Some(map.cell_m),
+            depth_m: depths,
+            upper,
+        }
+    }
+
+    /// The tissues whose maps bound every tissue `envelope_tissues` and
+    /// `randomization` allow: each given tissue, and with an enabled
+    /// randomisation the corners of its `alpha` and `L0` ranges on the first
+    /// tissue's law (and the literature sets at both ends of `L0`).
+    pub fn covered_tissues(
+        tissues: &[&Tissue],
+        randomization: Option<&Randomization>,
+    ) -> Vec<Tissue> {
+        let mut out: Vec<Tissue> = tissues.iter().map(|t| (*t).clone()).collect();
+        if let (Some(r), Some(nominal)) = (randomization.filter(|r| r.enabled), tissues.first()) {
+            for l0 in r.l0_m {
+                match &nominal.law {
+                    TissueLaw::Ogden(o) => {
+                        for alpha in r.alpha {
+                            out.push(Tissue {
+                                law: TissueLaw::Ogden(Ogden { alpha, ..*o }),
+                                l0_m: l0,
+                                ..(*nominal).clone()
+                            });
+                        }
+                    }
+                    TissueLaw::Table(_) => out.push(Tissue {
+                        l0_m: l0,
+                        ..(*nominal).clone()
+                    }),
+                }
+                if r.literature_probability > 0.0 {
+                    for s in &r.literature_sets {
+                        out.push(Tissue {
+                            law: TissueLaw::Ogden(s.ogden()),
+                            l0_m: l0,
+                            ..(*nominal).clone()
+                        });
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// Whether this is the unit ratio (the mean is certified).
+    pub fn is_unit(&self) -> bool {
+        self.cell_m.is_none()
+    }
+
+    /// The map's cell edge, m (None for the unit ratio).
+    pub fn cell_m(&self) -> Option<f64> {
+        self.cell_m
+    }
+
+    /// Deepest depth the bound covers, m (infinite for the unit ratio).
+    pub fn max_depth_m(&self) -> f64 {
+        self.depth_m.last().copied().unwrap_or(f64::INFINITY)
+    }
+
+    /// The bound on the peak-cell over mean pressure for a blade anywhere
+    /// in `[lo_m, hi_m]` (m): exactly 1 for the unit ratio, infinite past
+    /// the table.
+    pub fn sup(&self, lo_m: f64, hi_m: f64) -> f64 {
+        self.fold(lo_m, hi_m, |_, u| u)
+    }
+
+    /// The largest of `f(interval top, bound)` over the intervals that meet
+    /// `[lo_m, hi_m]`, the top clipped to `hi_m`.
+    fn fold(&self, lo_m: f64, hi_m: f64, f: impl Fn(f64, f64) -> f64) -> f64 {
+        if self.cell_m.is_none() {
+            return f(hi_m, 1.0);
+        }
+        if hi_m.is_nan() || lo_m.is_nan() || hi_m > self.max_depth_m() {
+            return f64::INFINITY;
+        }
+        // At or out of contact the first interval still counts.
+        let (lo, hi_m) = (lo_m.max(0.0), hi_m.max(0.0));
+        let mut out = 0.0_f64;
+        let mut k = 0;
+        let mut bottom = 0.0;
+        while k < self.upper.len() {
+            let top = self.depth_m[k + 1];
+            if top >= lo && bottom <= hi_m {
+                out = out.max(f(top.min(hi_m), self.upper[k]));
+            }
+            if top >= hi_m {
+                break;
+            }
+            bottom = top;
+            k += 1;
+        }
+        out
+    }
+}
+
 /// The shield's view of the last measured state.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Shield {
     envelope: SafetyEnvelope,
+    /// What the limit applies to: the blade's mean (the unit ratio) or the
+    /// contact map's peak cell.
+    peak: PeakRatio,
     x_m: f64,
     pressure_pa: f64,
     /// Pressure rise over the last step that did not advance the blade, Pa:
@@ -468,6 +633,7 @@ impl Shield {
     pub fn new(envelope: SafetyEnvelope) -> Self {
         Self {
             envelope,
+            peak: PeakRatio::unit(),
             x_m: 0.0,
             pressure_pa: 0.0,
             rise_pa: 0.0,
@@ -528,18 +694,23 @@ impl Shield {
         self.pressure_pa = pressure_pa;
     }
 
-    /// The certified bound on the pressure after a step at speed `v_m_s`
-    /// for `ts_s` from the last measured state, Pa.
-    pub fn pressure_bound_pa(&self, v_m_s: f64, ts_s: f64) -> f64 {
-        let e = &self.envelope;
-        let nx = e.noise.x_m;
-        let dx = if v_m_s > 0.0 {
+    /// The blade's advance over a step at `v_m_s` for `ts_s` (m): with the
+    /// travel beyond the command and the stopping distance on an advance.
+    fn step_dx_m(&self, v_m_s: f64, ts_s: f64) -> f64 {
+        if v_m_s > 0.0 {
             v_m_s * ts_s + self.carry_m + v_m_s * v_m_s / (2.0 * self.decel_m_s2)
         } else {
             v_m_s * ts_s
-        };
-        let reach = self.x_m + nx + dx.max(0.0);
-        let incremental = if dx > 0.0 {
+        }
+    }
+
+    /// The incremental bound on the mean pressure after an advance of `dx`
+    /// (m; a retreat for negative), Pa.
+    fn incremental_bound_pa(&self, dx: f64) -> f64 {
+        let e = &self.envelope;
+        let nx = e.noise.x_m;
+        if dx > 0.0 {
+            let reach = self.x_m + nx + dx;
             let mut k = e.stiffness_bound_pa_per_m(self.x_m - nx, reach);
             if self.violated {
                 // The envelope was wrong once: trust the measurement too.
@@ -549,13 +720,73 @@ impl Shield {
         } else {
             // Unloading never raises the pressure; recovery may.
             self.pressure_pa + e.noise.force_n + self.rise_pa
-        };
+        }
+    }
+
+    /// The certified bound on the blade's mean pressure after a step at
+    /// speed `v_m_s` for `ts_s` from the last measured state, Pa.
+    pub fn pressure_bound_pa(&self, v_m_s: f64, ts_s: f64) -> f64 {
+        let e = &self.envelope;
+        let nx = e.noise.x_m;
+        let dx = self.step_dx_m(v_m_s, ts_s);
+        let incremental = self.incremental_bound_pa(dx);
         if self.violated {
             // The envelope was wrong once: its elastic bound is not trusted.
             return incremental;
         }
         let envelope = e.elastic_pressure_bound_pa(self.x_m + nx + dx);
         incremental.min(envelope)
+    }
+
+    /// The certified bound on the pressure the limit applies to after a
+    /// step at `v_m_s` for `ts_s`, Pa: the blade's mean
+    /// ([`Shield::pressure_bound_pa`]), or with a [`PeakRatio`] the map's
+    /// peak cell anywhere the blade may be during the step. The incremental
+    /// bound is then times the ratio's bound over the step's depths, and the
+    /// elastic one the largest of the ratio times `P_e,max` over them.
+    pub fn limited_bound_pa(&self, v_m_s: f64, ts_s: f64) -> f64 {
+        if self.peak.is_unit() {
+            return self.pressure_bound_pa(v_m_s, ts_s);
+        }
+        let e = &self.envelope;
+        let nx = e.noise.x_m;
+        let dx = self.step_dx_m(v_m_s, ts_s);
+        let lo = self.x_m - nx + dx.min(0.0);
+        let hi = self.x_m + nx + dx.max(0.0);
+        let incremental = self.incremental_bound_pa(dx) * self.peak.sup(lo, hi);
+        if self.violated {
+            return incremental;
+        }
+        // Where the step ends (a retreat's end is below where it starts).
+        let end_top = self.x_m + nx + dx;
+        let envelope = self
+            .peak
+            .fold(lo, end_top, |top, u| u * e.elastic_pressure_bound_pa(top));
+        incremental.min(envelope)
+    }
+
+    /// The sensed pressure the limit applies to, Pa: the blade's mean, or
+    /// the peak cell's by the ratio's bound at the sensed depth.
+    pub fn sensed_limited_pa(&self) -> f64 {
+        self.pressure_pa * self.peak.sup(self.x_m, self.x_m)
+    }
+
+    /// The blade's mean pressure that puts the limited pressure at `limit_pa`
+    /// (Pa) for a blade anywhere in `[lo_m, hi_m]` (m): `limit_pa` itself
+    /// when the mean is certified.
+    pub fn mean_limit_pa(&self, limit_pa: f64, lo_m: f64, hi_m: f64) -> f64 {
+        limit_pa / self.peak.sup(lo_m, hi_m)
+    }
+
+    /// What the limit applies to ([`PeakRatio::unit`]: the blade's mean).
+    pub fn peak_ratio(&self) -> &PeakRatio {
+        &self.peak
+    }
+
+    /// The same shield certifying the contact map's peak cell by `peak`.
+    pub fn with_peak_ratio(mut self, peak: PeakRatio) -> Self {
+        self.peak = peak;
+        self
     }
 
     /// Filter a command (m/s) for one control period of `task`.
@@ -594,8 +825,9 @@ impl Shield {
             (command_m_s, None)
         };
         let limit = task.pressure_limit_pa;
-        self.violated |= self.pressure_pa > limit;
-        if self.pressure_pa > limit || self.pressure_bound_pa(0.0, ts) > limit {
+        let sensed = self.sensed_limited_pa();
+        self.violated |= sensed > limit;
+        if sensed > limit || self.limited_bound_pa(0.0, ts) > limit {
             // Over the limit, or standing still is not certified: back off.
             let retreat = self.retreat_speed(task);
             if retreat < v.min(0.0) || v >= 0.0 {
@@ -605,12 +837,12 @@ impl Shield {
                     self.retreats += 1;
                 }
             }
-        } else if v > 0.0 && self.pressure_bound_pa(v, ts) > limit {
+        } else if v > 0.0 && self.limited_bound_pa(v, ts) > limit {
             // The bound grows with v: bisect for the largest certified speed.
             let (mut lo, mut hi) = (0.0, v);
             for _ in 0..40 {
                 let mid = 0.5 * (lo + hi);
-                if self.pressure_bound_pa(mid, ts) <= limit {
+                if self.limited_bound_pa(mid, ts) <= limit {
                     lo = mid;
                 } else {
                     hi = mid;
@@ -641,8 +873,10 @@ impl Shield {
         let ts = task.ts_s;
         let limit = task.pressure_limit_pa;
         let max_back = task.v_max_m_s * ts;
-        let certified = |back: f64| self.pressure_bound_pa(-back / ts, ts) <= limit;
-        let back = if self.pressure_pa > limit {
+        let certified = |back: f64| self.limited_bound_pa(-back / ts, ts) <= limit;
+        // The mean pressure at which the limited one is at the limit here.
+        let mean_limit = self.mean_limit_pa(limit, self.x_m, self.x_m);
+        let back = if self.pressure_pa > mean_limit {
             // Over the limit: the envelope was wrong here, so do not trust
             // it; retreat by the excess over the stiffest of the envelope's
             // and the measured stiffness, repeated until under.
@@ -654,7 +888,8 @@ impl Shield {
                 .max(self.measured_stiffness_pa_per_m);
             // Aim 1% under the limit (past the noise) so it ends, not
             // approaches, under.
-            let excess = self.pressure_pa - limit + 0.01 * limit + self.envelope.noise.force_n;
+            let excess =
+                self.pressure_pa - mean_limit + 0.01 * mean_limit + self.envelope.noise.force_n;
             (excess / k).clamp(0.01 * max_back, max_back)
         } else if certified(max_back) {
             let (mut lo, mut hi) = (0.0, max_back);
@@ -672,7 +907,7 @@ impl Shield {
             let k = self
                 .envelope
                 .stiffness_bound_pa_per_m(self.x_m - max_back - nx, self.x_m + nx);
-            let excess = (self.pressure_pa - limit).max(0.0);
+            let excess = (self.pressure_pa - mean_limit).max(0.0);
             (excess / k).clamp(0.01 * max_back, max_back)
         };
         -(back / ts)

@@ -96,6 +96,11 @@ pub const RUNAWAY_SPEED_FACTOR: f64 = 10.0;
 /// after the stop stays under the limit (`tests/shield.rs` measures it).
 pub const GUARD_STOP_FRACTION: f64 = 0.95;
 
+/// When the shield certifies the map's peak cell, the guard's limit holds
+/// for a blade within two steps at `v_max` and this much (m) of where it was
+/// sensed: the ratio's bound is taken over that reach.
+pub const GUARD_PEAK_REACH_M: f64 = 1e-3;
+
 /// The arm co-simulation as an [`Env`].
 pub struct ArmEnv {
     core: EpisodeCore,
@@ -256,9 +261,20 @@ impl Env for ArmEnv {
 
     fn step(&mut self, action_m_s: f64) -> Step {
         let task = self.core.task();
+        // The guard's limit on the contact's mean pressure: the limit itself,
+        // or when the shield certifies the map's peak cell, the limit over
+        // the ratio's bound wherever the blade may be this step.
+        let shield = self.core.shield();
+        let nx = shield.envelope().noise_x_m();
+        let reach_m = 2.0 * task.v_max_m_s * task.ts_s + GUARD_PEAK_REACH_M;
+        let limit_pa = shield.mean_limit_pa(
+            task.pressure_limit_pa,
+            self.last.x_m - nx - reach_m,
+            self.last.x_m + nx + reach_m,
+        );
         let guard = SubstepGuard {
-            pressure_limit_pa: task.pressure_limit_pa,
-            stop_pressure_pa: GUARD_STOP_FRACTION * task.pressure_limit_pa,
+            pressure_limit_pa: limit_pa,
+            stop_pressure_pa: GUARD_STOP_FRACTION * limit_pa,
             area_m2: self.core.nominal_tissue().area_m2,
         };
         let p_now = self.core.nominal_tissue().pressure_pa(self.last.force_n);

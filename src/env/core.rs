@@ -3,7 +3,7 @@
 use super::clinical::{ClinicalBook, ClinicalOutcome};
 use super::step::{centred, Command, Fault, Measurement, Obs, Step, StepInfo};
 use super::{MAX_OBS, RELEASE_TIME_REF_S, X_D_HALF_RANGE_M, X_D_REF_M};
-use crate::safety::{Intervention, NoiseBound, SafetyEnvelope, Shield};
+use crate::safety::{Intervention, NoiseBound, PeakRatio, SafetyEnvelope, Shield};
 use crate::task::{CostToGo, RewardMode, Task, Termination};
 use crate::tissue::{Randomization, Tissue};
 
@@ -27,6 +27,33 @@ pub struct SurgeryNow {
     pub exposure_m: f64,
 }
 
+/// Depth the peak cell's ratio is tabulated to beyond the deformation
+/// limit and one step at `v_max`, m: the sensors' bound and the arm's
+/// stopping distance fit in it.
+const PEAK_RATIO_EXTRA_DEPTH_M: f64 = 5e-3;
+
+/// The peak cell's ratio over `tissues` (and `randomization`'s range) when
+/// `task` has the shield certify the peak cell.
+fn peak_ratio(
+    task: &Task,
+    tissues: &[&Tissue],
+    randomization: Option<&Randomization>,
+) -> Option<PeakRatio> {
+    task.shield_peak_cell_m.map(|cell_m| {
+        let map = crate::pressure_map::MapConfig {
+            cell_m,
+            ..Default::default()
+        };
+        let depth =
+            task.deformation_limit_m + task.v_max_m_s * task.ts_s + PEAK_RATIO_EXTRA_DEPTH_M;
+        PeakRatio::of_tissues(
+            &PeakRatio::covered_tissues(tissues, randomization),
+            &map,
+            depth,
+        )
+    })
+}
+
 /// Per-episode bookkeeping shared by every environment.
 #[derive(Clone, Debug)]
 pub struct EpisodeCore {
@@ -43,6 +70,9 @@ pub struct EpisodeCore {
     covered: Vec<Tissue>,
     covered_randomization: Option<Randomization>,
     covered_noise: NoiseBound,
+    /// The peak cell's ratio over the covered tissues, when the task has the
+    /// shield certify it (kept while only the sensors widen).
+    peak: Option<PeakRatio>,
     clinical: Option<ClinicalBook>,
 }
 
@@ -51,12 +81,14 @@ impl EpisodeCore {
     /// shaping and the observation's normalisation assume).
     pub fn new(task: Task, nominal: Tissue) -> Self {
         let cost_to_go = CostToGo::new(&nominal, &task.weights, task.deformation_limit_m);
+        let peak = peak_ratio(&task, &[&nominal], None);
         let shield = Shield::new(SafetyEnvelope::new(
             &task,
             &[&nominal],
             None,
             NoiseBound::default(),
-        ));
+        ))
+        .with_peak_ratio(peak.clone().unwrap_or_else(PeakRatio::unit));
         let x_d_m = task.target.nominal_m();
         let mut core = Self {
             task,
@@ -71,6 +103,7 @@ impl EpisodeCore {
             covered: Vec::new(),
             covered_randomization: None,
             covered_noise: NoiseBound::default(),
+            peak,
             clinical: None,
         };
         core.clinical = core.task.clinical.map(ClinicalBook::new);
@@ -78,36 +111,42 @@ impl EpisodeCore {
         core
     }
 
-    fn rebuild_shield(&mut self) {
+    /// A new shield over what is covered; `tissues_changed`: the tissues
+    /// or their range widened (the peak cell's ratio is solved again).
+    fn rebuild_shield(&mut self, tissues_changed: bool) {
         let mut tissues = vec![&self.nominal];
         tissues.extend(self.covered.iter());
+        if tissues_changed {
+            self.peak = peak_ratio(&self.task, &tissues, self.covered_randomization.as_ref());
+        }
         let envelope = SafetyEnvelope::new(
             &self.task,
             &tissues,
             self.covered_randomization.as_ref(),
             self.covered_noise,
         );
-        self.shield = Shield::new(envelope);
+        self.shield = Shield::new(envelope)
+            .with_peak_ratio(self.peak.clone().unwrap_or_else(PeakRatio::unit));
     }
 
     /// Widen the shield's envelope to an actual tissue besides the nominal one.
     pub fn cover_tissue(&mut self, tissue: &Tissue) {
         if *tissue != self.nominal && !self.covered.contains(tissue) {
             self.covered.push(tissue.clone());
-            self.rebuild_shield();
+            self.rebuild_shield(true);
         }
     }
 
     /// Widen the shield's envelope to a randomisation range and its sensors.
     pub fn cover_randomization(&mut self, randomization: &Randomization) {
         self.covered_randomization = Some(randomization.clone());
-        self.rebuild_shield();
+        self.rebuild_shield(true);
     }
 
     /// Widen the shield's sensor bound (the arm's own sensors).
     pub fn cover_noise(&mut self, noise: NoiseBound) {
         self.covered_noise = self.covered_noise.max(noise);
-        self.rebuild_shield();
+        self.rebuild_shield(false);
     }
 
     /// The shield (its envelope, counters).

@@ -21,7 +21,7 @@ impl SurgeryController for ConstantPosition {
 }
 
 /// The reactive rule's freedoms.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RuleParams {
     /// How far past the working window's lower edge the blade holds, m (0:
     /// on the edge; more holds deeper than the phase needs, at most 0.5 mm

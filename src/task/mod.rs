@@ -149,6 +149,13 @@ pub struct Task {
     /// ischaemia, and the cost that scores them. None on the seed's tasks.
     #[serde(default)]
     pub clinical: Option<ClinicalSpec>,
+    /// The shield certifies the contact map's peak cell, on cells of this
+    /// edge (m; the map's other settings its defaults,
+    /// [`crate::pressure_map::MapConfig`]), instead of the blade's mean
+    /// pressure ([`crate::safety::PeakRatio`]). In [0.5, 10] mm. None
+    /// (default): the mean.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shield_peak_cell_m: Option<f64>,
 }
 
 /// The named tasks other code relies on.
@@ -228,6 +235,7 @@ impl Default for Task {
             releases_allowed: false,
             position_resolution_m: 0.0,
             clinical: None,
+            shield_peak_cell_m: None,
         }
     }
 }
@@ -369,6 +377,15 @@ impl Task {
         positive("task.success_tolerance_m", self.success_tolerance_m)?;
         positive("task.pressure_limit_pa", self.pressure_limit_pa)?;
         positive("task.deformation_limit_m", self.deformation_limit_m)?;
+        if let Some(c) = self.shield_peak_cell_m {
+            if !(0.5e-3..=10e-3).contains(&c) {
+                return Err(Error::Invalid {
+                    field: "task.shield_peak_cell_m".into(),
+                    value: c.to_string(),
+                    reason: "must be in [0.0005, 0.01] m (the map's cell edge)".into(),
+                });
+            }
+        }
         positive("task.weights.lambda_v", self.weights.lambda_v)?;
         for (field, v) in [
             ("task.weights.lambda_f", self.weights.lambda_f),
