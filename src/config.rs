@@ -401,6 +401,10 @@ impl Config {
     }
 }
 
+/// Float keys a preset may leave unset (an `Option` that is None is not
+/// written), which a config may still set.
+const OPTIONAL_FLOAT_KEYS: &[&str] = &["task.shield_peak_cell_m"];
+
 /// Patch `base` with `user`, checking every key exists and keeps its type.
 /// A table holding one key is an enum variant: the user may switch it.
 fn merge(
@@ -420,6 +424,21 @@ fn merge(
         } else {
             format!("{prefix}.{key}")
         };
+        if !base.contains_key(key) && OPTIONAL_FLOAT_KEYS.contains(&path.as_str()) {
+            // Unset in the preset (None is not written): the user sets it.
+            let v = match value {
+                toml::Value::Float(f) => *f,
+                toml::Value::Integer(i) => *i as f64,
+                other => {
+                    return Err(format!(
+                        "`{path}` expects a float, found {} `{other}`",
+                        other.type_str()
+                    ))
+                }
+            };
+            base.insert(key.clone(), toml::Value::Float(v));
+            continue;
+        }
         let Some(slot) = base.get_mut(key) else {
             let known: Vec<&String> = base.keys().collect();
             return Err(format!("unknown key `{path}` (known here: {known:?})"));

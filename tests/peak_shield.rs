@@ -5,6 +5,8 @@
 //! tissue's own map ratio, tabulated finer than the shield's and at other
 //! depths) at the limit: x 1.005 kinematic, x 1.01 arm, as the mean's.
 
+mod common;
+use common::{neuroretract, write_file};
 use neuroretract::config::Config;
 use neuroretract::control::adversary::{
     bursts, creep_then_jump, piecewise, play, release_and_return,
@@ -345,5 +347,46 @@ fn a_bad_peak_cell_size_is_refused_by_name() {
         config.task.shield_peak_cell_m = Some(bad);
         let e = config.task.validate().unwrap_err().to_string();
         assert!(e.contains("task.shield_peak_cell_m"), "{e}");
+    }
+}
+
+#[test]
+fn eval_reports_the_peak_shield_and_refuses_a_bad_cell_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let good = write_file(
+        dir.path(),
+        "peak.toml",
+        "[task]\nshield_peak_cell_m = 0.002\n",
+    );
+    let (code, out, err) =
+        neuroretract(&["eval", "--preset", "clinical", "--config", &good, "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["shield_certifies"], "peak_cell");
+    assert_eq!(v["map_cell_m"], 0.002);
+    let limit = Config::preset(Preset::Clinical).task.pressure_limit_pa;
+    let cell = v["peak_cell_pressure_Pa"].as_f64().unwrap();
+    println!(
+        "eval clinical, peak shield: peak cell {:.4} x the limit, x_end {} m",
+        cell / limit,
+        v["x_end"]
+    );
+    assert!(
+        cell <= KINEMATIC_TOLERANCE * limit && cell > 0.9 * limit,
+        "{cell} Pa"
+    );
+    // Eq. 1 under it does not reach the 10 mm exposure: the episode fails.
+    assert_eq!(v["success"], false);
+    for (text, says) in [
+        ("[task]\nshield_peak_cell_m = 0.0001\n", "0.0001"),
+        ("[task]\nshield_peak_cell_m = \"big\"\n", "expects a float"),
+    ] {
+        let bad = write_file(dir.path(), "bad.toml", text);
+        let (code, _, err) = neuroretract(&["eval", "--preset", "clinical", "--config", &bad]);
+        assert_eq!(code, 2, "{err}");
+        assert!(
+            err.contains("task.shield_peak_cell_m") && err.contains(says),
+            "{err}"
+        );
     }
 }

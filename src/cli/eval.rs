@@ -124,6 +124,26 @@ pub struct RegionHarms {
     pub worst_infarct_criterion: Option<f64>,
 }
 
+/// The contact map `eval` reports on: the defaults, on the shield's cells
+/// when it certifies the peak cell.
+fn map_config(task: &crate::task::Task) -> crate::pressure_map::MapConfig {
+    let default = crate::pressure_map::MapConfig::default();
+    crate::pressure_map::MapConfig {
+        cell_m: task.shield_peak_cell_m.unwrap_or(default.cell_m),
+        ..default
+    }
+}
+
+/// What the shield certifies: `mean` (the blade's mean pressure) or
+/// `peak_cell` (the contact map's, `task.shield_peak_cell_m`).
+fn shield_certifies(task: &crate::task::Task) -> &'static str {
+    if task.shield_peak_cell_m.is_some() {
+        "peak_cell"
+    } else {
+        "mean"
+    }
+}
+
 /// Depths of the per-episode table of the map's peak-to-mean ratio.
 const MAP_TABLE_DEPTHS: usize = 8;
 
@@ -135,9 +155,9 @@ fn episode_worst_cell(
     r: &Rollout,
     env: &dyn Env,
 ) -> (crate::pressure_map::WorstCell, Option<RegionHarms>) {
-    use crate::pressure_map::{worst_cell, worst_region_harm, MapConfig, RatioTable};
+    use crate::pressure_map::{worst_cell, worst_region_harm, RatioTable};
     let max_x = r.steps.iter().map(|s| s.x_m).fold(0.0, f64::max);
-    let cfg = MapConfig::default();
+    let cfg = map_config(env.task());
     let table = (max_x > 0.0).then(|| RatioTable::new(tissue, &cfg, max_x, MAP_TABLE_DEPTHS));
     let cell = table.as_ref().map_or_else(Default::default, |t| {
         worst_cell(t, r.steps.iter().map(|s| (s.x_m, s.peak_pressure_pa)))
@@ -421,7 +441,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let report = if results.len() == 1 {
         episode_json(&results[0], env.as_ref())
     } else {
-        aggregate_json(&results, config.task.pressure_limit_pa)
+        aggregate_json(&results, &config.task)
     };
     if args.json {
         println!("{}", serde_json::to_string(&report)?);
@@ -484,8 +504,9 @@ pub fn episode_json(e: &Evaluated, env: &dyn Env) -> serde_json::Value {
         "peak_cell_pressure_mmHg": crate::tissue::pa_to_mmhg(e.worst_cell.peak_cell_pa),
         "mean_pressure_Pa": e.worst_cell.mean_pa,
         "map_peak_over_mean": e.worst_cell.peak_over_mean,
-        "map_cell_m": crate::pressure_map::MapConfig::default().cell_m,
-        "map_cells": crate::pressure_map::MapConfig::default().cells(),
+        "map_cell_m": map_config(env.task()).cell_m,
+        "map_cells": map_config(env.task()).cells(),
+        "shield_certifies": shield_certifies(env.task()),
         "episode_return": r.episode_return,
         "steps": r.steps.len(),
         "nan_actions": r.nan_actions,
@@ -542,7 +563,8 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
 
 /// The JSON of many episodes: success rate, `J_ratio` distribution, peak
 /// pressure, shield interventions.
-pub fn aggregate_json(results: &[Evaluated], pressure_limit_pa: f64) -> serde_json::Value {
+pub fn aggregate_json(results: &[Evaluated], task: &crate::task::Task) -> serde_json::Value {
+    let pressure_limit_pa = task.pressure_limit_pa;
     let n = results.len() as f64;
     let mut ratios: Vec<f64> = results.iter().map(|e| e.rollout.j / e.eq1.j).collect();
     ratios.sort_by(f64::total_cmp);
@@ -607,9 +629,11 @@ pub fn aggregate_json(results: &[Evaluated], pressure_limit_pa: f64) -> serde_js
         "peak_cell_pressure_mmHg": crate::tissue::pa_to_mmhg(worst.peak_cell_pa),
         "mean_pressure_Pa": worst.mean_pa,
         "map_peak_over_mean": worst.peak_over_mean,
-        "map_cell_m": crate::pressure_map::MapConfig::default().cell_m,
-        "map_cells": crate::pressure_map::MapConfig::default().cells(),
+        "map_cell_m": map_config(task).cell_m,
+        "map_cells": map_config(task).cells(),
+        "shield_certifies": shield_certifies(task),
         "over_pressure_limit_episodes": count(&|e| e.rollout.peak_pressure_pa > pressure_limit_pa),
+        "peak_cell_over_limit_episodes": count(&|e| e.worst_cell.peak_cell_pa > pressure_limit_pa),
         "shield_interventions": results.iter().map(|e| e.rollout.interventions).sum::<usize>(),
         "shield_retreats": results.iter().map(|e| e.rollout.shield_retreats).sum::<usize>(),
         "limit_breaches": results.iter().map(|e| e.rollout.limit_breaches).sum::<u64>(),
