@@ -664,11 +664,13 @@ fn main() -> anyhow::Result<()> {
         seed: u64,
         init: Vec<SurgeryOutcome>,
         kept: Vec<SurgeryOutcome>,
+        last: Vec<SurgeryOutcome>,
         wall_s: f64,
         episodes: usize,
         env_steps: u64,
         stopped_by: String,
     }
+    let score_last = std::env::args().any(|a| a == "--score-last");
     let next = Mutex::new(0usize);
     let results = Mutex::new(Vec::<Run>::new());
     std::thread::scope(|s| {
@@ -708,6 +710,13 @@ fn main() -> anyhow::Result<()> {
                             .collect()
                     };
                     let kept = score_on(env, out.kept());
+                    // With --score-last, the agent at the end as well: whether
+                    // training improved and the choice missed it, or not.
+                    let last = if score_last {
+                        score_on(env, &out.last)
+                    } else {
+                        Vec::new()
+                    };
                     // The policy as initialised: the same draws as the run's.
                     let init = if seed == 0 {
                         let fresh = neuroretract::train::TrainState::new(
@@ -733,6 +742,7 @@ fn main() -> anyhow::Result<()> {
                         seed,
                         init,
                         kept,
+                        last,
                         wall_s,
                         episodes: out.summary.episodes,
                         env_steps: out.summary.env_steps,
@@ -790,6 +800,15 @@ fn main() -> anyhow::Result<()> {
                     r.wall_s, r.episodes, r.env_steps, r.stopped_by
                 ),
             );
+            if !r.last.is_empty() {
+                row(
+                    &format!("{} seed {} (the agent at the end)", v.name, r.seed),
+                    &score(&r.last),
+                    &pop_j,
+                    &mpc_j,
+                    "",
+                );
+            }
         }
     }
     println!("\nOver seeds (mean and 95% t-interval of each seed's figure):\n");

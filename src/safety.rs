@@ -579,18 +579,16 @@ impl PeakRatio {
         }
         // At or out of contact the first interval still counts.
         let (lo, hi_m) = (lo_m.max(0.0), hi_m.max(0.0));
+        // The first interval whose top reaches `lo` (interval k spans
+        // depth_m[k]..depth_m[k + 1], the first from 0).
+        let mut k = self.depth_m[1..].partition_point(|&top| top < lo);
         let mut out = 0.0_f64;
-        let mut k = 0;
-        let mut bottom = 0.0;
         while k < self.upper.len() {
             let top = self.depth_m[k + 1];
-            if top >= lo && bottom <= hi_m {
-                out = out.max(f(top.min(hi_m), self.upper[k]));
-            }
+            out = out.max(f(top.min(hi_m), self.upper[k]));
             if top >= hi_m {
                 break;
             }
-            bottom = top;
             k += 1;
         }
         out
