@@ -358,25 +358,34 @@ fn eval_reports_the_peak_shield_and_refuses_a_bad_cell_by_name() {
         "peak.toml",
         "[task]\nshield_peak_cell_m = 0.002\n",
     );
-    let (code, out, err) =
-        neuroretract(&["eval", "--preset", "clinical", "--config", &good, "--json"]);
+    // The seed's task: Eq. 1 opens 10 mm with the peak cell under the limit
+    // (about 18.6 mmHg at 2 mm cells), so the shield leaves it alone.
+    let (code, out, err) = neuroretract(&[
+        "eval",
+        "--preset",
+        "variational",
+        "--config",
+        &good,
+        "--json",
+    ]);
     assert_eq!(code, 0, "{err}");
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(v["shield_certifies"], "peak_cell");
     assert_eq!(v["map_cell_m"], 0.002);
-    let limit = Config::preset(Preset::Clinical).task.pressure_limit_pa;
+    let limit = Config::preset(Preset::Variational).task.pressure_limit_pa;
     let cell = v["peak_cell_pressure_Pa"].as_f64().unwrap();
     println!(
-        "eval clinical, peak shield: peak cell {:.4} x the limit, x_end {} m",
+        "eval variational, peak shield: peak cell {:.4} x the limit, J / J_eq1 {}",
         cell / limit,
-        v["x_end"]
+        v["J_ratio"]
     );
+    assert!(cell <= limit && cell > 0.8 * limit, "{cell} Pa");
+    assert_eq!(v["success"], true);
     assert!(
-        cell <= KINEMATIC_TOLERANCE * limit && cell > 0.9 * limit,
-        "{cell} Pa"
+        (v["J_ratio"].as_f64().unwrap() - 1.0).abs() < 1e-12,
+        "{}",
+        v["J_ratio"]
     );
-    // Eq. 1 under it does not reach the 10 mm exposure: the episode fails.
-    assert_eq!(v["success"], false);
     for (text, says) in [
         ("[task]\nshield_peak_cell_m = 0.0001\n", "0.0001"),
         ("[task]\nshield_peak_cell_m = \"big\"\n", "expects a float"),
