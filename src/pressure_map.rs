@@ -581,6 +581,16 @@ impl RatioTable {
         }
     }
 
+    /// The ratios of `tissue` from contact to `max_depth_m` (m): at 1 um
+    /// (the small-strain limit) and at `n` depths evenly up to it.
+    pub fn from_contact(tissue: &Tissue, cfg: &MapConfig, max_depth_m: f64, n: usize) -> Self {
+        let max = max_depth_m.max(1e-5);
+        let n = n.max(1);
+        let mut depths = vec![1e-6];
+        depths.extend((1..=n).map(|k| max * k as f64 / n as f64));
+        Self::at_depths(tissue, cfg, &depths)
+    }
+
     /// The tabulated depths (m) and their peak-to-mean ratios.
     pub fn points(&self) -> impl Iterator<Item = (f64, f64)> + '_ {
         self.depth_m.iter().copied().zip(self.ratio.iter().copied())

@@ -490,3 +490,75 @@ fn harm_by_region_is_the_books_harm_on_a_uniform_map_and_more_at_the_peak_cell()
     );
     assert!(worst.peak_load_min > uniform.peak_load_min);
 }
+
+#[test]
+fn harm_on_the_worst_region_is_scored_by_the_books() {
+    // `task.clinical.harm_cell_m`: the books run the ischaemia models and
+    // the criterion on the peak cell of the actual tissue's map. On a
+    // clinical retraction and a deep surgery patient (a drawn tissue) the
+    // books equal `worst_region_harm` on the same table to 1e-12, and the
+    // cost `J` grows by the harm the mean did not see.
+    use neuroretract::control::{rollout, PressureRegulator};
+    use neuroretract::env::Env;
+    use neuroretract::pressure_map::worst_region_harm;
+    use neuroretract::surgery::rules::ConstantPosition;
+    use neuroretract::surgery::{run_recorded, SurgerySpec};
+    let mut config = neuroretract::config::Config::preset(neuroretract::task::Preset::Clinical);
+    let geometry =
+        neuroretract::control::ClinicalGeometry::of(&config.task, config.tissue.area_m2).unwrap();
+    let mean = {
+        let mut env = neuroretract::run::build::kinematic(&config).unwrap();
+        assert!(env.core().harm_maps().is_none());
+        rollout(&mut env, &mut PressureRegulator::tuned(geometry), 0).j
+    };
+    config.task.clinical.as_mut().unwrap().harm_cell_m = Some(2e-3);
+    config.validate().unwrap();
+    let mut env = neuroretract::run::build::kinematic(&config).unwrap();
+    let r = rollout(&mut env, &mut PressureRegulator::tuned(geometry), 0);
+    let core = env.core();
+    let books = core.clinical_outcome().unwrap();
+    let params = core.ischaemia_params().unwrap();
+    let maps = core.harm_maps().unwrap();
+    let steps = r.steps.iter().map(|s| (s.t_s, s.x_m, s.pressure_pa));
+    let region = worst_region_harm(&maps.actual, &params, |_| params.map_mmhg, 10.0, steps);
+    println!(
+        "clinical, pressure regulator: J {mean:.1} s on the mean, {:.1} s on the worst region (peak load {:.2} min, infarct probability {:.3})",
+        r.j, books.peak_load_min, books.infarct_probability
+    );
+    assert!(
+        (region.peak_load_min - books.peak_load_min).abs() < 1e-12,
+        "{region:?} {books:?}"
+    );
+    assert!((region.infarct_probability - books.infarct_probability).abs() < 1e-12);
+    assert!(
+        r.j > mean + 1000.0,
+        "the corner's harm is scored: {} against {mean}",
+        r.j
+    );
+
+    // The deep patient 1000008 held at 13.18 mm: a drawn tissue, so the
+    // actual map is not the nominal one.
+    let spec = SurgerySpec::deep_phases();
+    let mut surgery = neuroretract::surgery::config(&spec);
+    surgery.task.clinical.as_mut().unwrap().harm_cell_m = Some(2e-3);
+    let mut env = neuroretract::run::build::kinematic(&surgery).unwrap();
+    let (hold, r) = run_recorded(&mut env, &mut ConstantPosition(0.01318), 1_000_008, 3600.0);
+    let core = env.core();
+    let books = core.clinical_outcome().unwrap();
+    let maps = core.harm_maps().unwrap();
+    assert_ne!(maps.actual, maps.nominal, "the drawn patient's own map");
+    let procedure = core.procedure().unwrap().clone();
+    let params = core.ischaemia_params().unwrap();
+    let steps = r.steps.iter().map(|s| (s.t_s, s.x_m, s.pressure_pa));
+    let region = worst_region_harm(
+        &maps.actual,
+        &params,
+        |t| procedure.map_mmhg(t),
+        10.0,
+        steps,
+    );
+    assert!((region.longest_low_rpp_s - books.longest_low_rpp_s).abs() < 1e-9);
+    assert!((region.peak_load_min - books.peak_load_min).abs() < 1e-12);
+    assert_eq!(books.infarct_criterion, 1.0);
+    assert_eq!(hold.longest_low_rpp_s, books.longest_low_rpp_s);
+}

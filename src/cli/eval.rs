@@ -125,13 +125,15 @@ pub struct RegionHarms {
 }
 
 /// The contact map `eval` reports on: the defaults, on the shield's cells
-/// when it certifies the peak cell.
+/// when it certifies the peak cell, else on the harm's when the books score
+/// the worst region.
 fn map_config(task: &crate::task::Task) -> crate::pressure_map::MapConfig {
     let default = crate::pressure_map::MapConfig::default();
-    crate::pressure_map::MapConfig {
-        cell_m: task.shield_peak_cell_m.unwrap_or(default.cell_m),
-        ..default
-    }
+    let cell_m = task
+        .shield_peak_cell_m
+        .or(task.clinical.and_then(|c| c.harm_cell_m))
+        .unwrap_or(default.cell_m);
+    crate::pressure_map::MapConfig { cell_m, ..default }
 }
 
 /// What the shield certifies: `mean` (the blade's mean pressure) or

@@ -241,6 +241,7 @@ impl Env for ArmEnv {
         if let Some(tissue) = self.draws.begin(seed) {
             self.fold = FoldTissue::new(tissue);
         }
+        self.core.set_harm_tissue(&self.fold.tissue);
         self.world.reset(seed);
         self.fold.reset();
         self.stats = ArmEpisodeStats::default();

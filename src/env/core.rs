@@ -74,6 +74,34 @@ pub struct EpisodeCore {
     /// shield certify it (kept while only the sensors widen).
     peak: Option<PeakRatio>,
     clinical: Option<ClinicalBook>,
+    /// The worst region's harm ([`crate::task::ClinicalSpec::harm_cell_m`]).
+    harm: Option<HarmMaps>,
+}
+
+/// The contact maps the worst region's harm reads: the actual tissue's (the
+/// truth) and the nominal one's (the controller's estimate).
+#[derive(Clone, Debug)]
+pub struct HarmMaps {
+    /// The tissue `actual` was solved for.
+    tissue: Tissue,
+    /// The actual tissue's peak-to-mean ratio by depth.
+    pub actual: crate::pressure_map::RatioTable,
+    /// The nominal tissue's.
+    pub nominal: crate::pressure_map::RatioTable,
+}
+
+/// Depths the worst region's ratio tables hold beyond contact.
+const HARM_TABLE_DEPTHS: usize = 16;
+
+/// The peak cell's pressure for a blade at `x_m` pressing with `pressure_pa`
+/// (Pa) by `table`: the pressure itself out of contact.
+#[inline]
+fn peak_cell_pa(table: &crate::pressure_map::RatioTable, x_m: f64, pressure_pa: f64) -> f64 {
+    if x_m > 0.0 && pressure_pa > 0.0 {
+        table.peak_over_mean(x_m) * pressure_pa
+    } else {
+        pressure_pa
+    }
 }
 
 impl EpisodeCore {
@@ -105,8 +133,11 @@ impl EpisodeCore {
             covered_noise: NoiseBound::default(),
             peak,
             clinical: None,
+            harm: None,
         };
         core.clinical = core.task.clinical.map(ClinicalBook::new);
+        let nominal = core.nominal.clone();
+        core.set_harm_tissue(&nominal);
         core.set_target(x_d_m);
         core
     }
@@ -147,6 +178,47 @@ impl EpisodeCore {
     pub fn cover_noise(&mut self, noise: NoiseBound) {
         self.covered_noise = self.covered_noise.max(noise);
         self.rebuild_shield(false);
+    }
+
+    /// The tissue the blade meets this episode, for the worst region's
+    /// harm: its contact map is solved when the task scores that harm and
+    /// the tissue is new (about 0.2 s at 2 mm cells). Environments call it
+    /// at every reset.
+    pub fn set_harm_tissue(&mut self, tissue: &Tissue) {
+        let Some(cell_m) = self.task.clinical.and_then(|c| c.harm_cell_m) else {
+            return;
+        };
+        if self.harm.as_ref().is_some_and(|h| h.tissue == *tissue) {
+            return;
+        }
+        let cfg = crate::pressure_map::MapConfig {
+            cell_m,
+            ..Default::default()
+        };
+        let depth = self.task.deformation_limit_m + self.task.v_max_m_s * self.task.ts_s;
+        let table = |t: &Tissue| {
+            crate::pressure_map::RatioTable::from_contact(t, &cfg, depth, HARM_TABLE_DEPTHS)
+        };
+        let nominal = match &self.harm {
+            Some(h) => h.nominal.clone(),
+            None => table(&self.nominal),
+        };
+        let actual = if *tissue == self.nominal {
+            nominal.clone()
+        } else {
+            table(tissue)
+        };
+        self.harm = Some(HarmMaps {
+            tissue: tissue.clone(),
+            actual,
+            nominal,
+        });
+    }
+
+    /// The contact maps the worst region's harm reads, when the task scores
+    /// it.
+    pub fn harm_maps(&self) -> Option<&HarmMaps> {
+        self.harm.as_ref()
     }
 
     /// The shield (its envelope, counters).
@@ -374,7 +446,14 @@ impl EpisodeCore {
         let pressure_true_pa = self.nominal.pressure_pa(force_n);
         let (mut cost_j, clinical_done) = match &mut self.clinical {
             Some(b) => {
-                let c = b.advance(x_m, pressure_true_pa, sensed_pa, task.ts_s);
+                let (harm_true_pa, harm_sensed_pa) = match &self.harm {
+                    Some(h) => (
+                        peak_cell_pa(&h.actual, x_m, pressure_true_pa),
+                        peak_cell_pa(&h.nominal, sensed.x_m, sensed_pa),
+                    ),
+                    None => (pressure_true_pa, sensed_pa),
+                };
+                let c = b.advance(x_m, harm_true_pa, harm_sensed_pa, task.ts_s);
                 (c, b.done())
             }
             None => (task.step_cost(self.x_d_m, x_m, force_n, v_m_s), false),

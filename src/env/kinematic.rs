@@ -70,6 +70,7 @@ impl Env for KinematicEnv {
         if let Some(tissue) = self.draws.begin(seed) {
             self.set_tissue(tissue);
         }
+        self.core.set_harm_tissue(&self.tissue);
         self.x_m = 0.0;
         self.state.reset();
         let truth = Measurement::default();

@@ -13,7 +13,7 @@ mod wrapper;
 
 pub use arm::{ArmEnv, ArmEpisodeStats, FoldTissue};
 pub use clinical::{ClinicalOutcome, RE_RETRACTION_DEPTH_FRACTION};
-pub use core::{EpisodeCore, SurgeryNow, MAP_HALF_RANGE_MMHG, MAP_REF_MMHG};
+pub use core::{EpisodeCore, HarmMaps, SurgeryNow, MAP_HALF_RANGE_MMHG, MAP_REF_MMHG};
 pub(crate) use draws::EpisodeDraws;
 pub use kinematic::KinematicEnv;
 pub use step::{centred, Command, Fault, Measurement, Obs, Step, StepInfo};

@@ -27,6 +27,15 @@ pub struct ClinicalSpec {
     /// blood pressure and harm criterion. None on the clinical presets.
     #[serde(default)]
     pub surgery: Option<super::SurgerySpec>,
+    /// The harm is the worst region's: the ischaemia models (and on the
+    /// surgery benchmark the human criterion) run on the contact map's peak
+    /// cell, of this edge (m), instead of the blade's mean pressure, and `J`
+    /// scores it. The map is the actual tissue's, for a flat blade
+    /// ([`crate::pressure_map`]); the controller's own estimate (its
+    /// observation) uses the nominal tissue's. In [0.5, 10] mm. None
+    /// (default): the blade's mean.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub harm_cell_m: Option<f64>,
 }
 
 impl ClinicalSpec {
@@ -47,6 +56,7 @@ impl Default for ClinicalSpec {
             harm_weight_s: 3600.0,
             ischaemia: crate::ischaemia::IschaemiaParams::default(),
             surgery: None,
+            harm_cell_m: None,
         }
     }
 }

@@ -436,6 +436,15 @@ impl Task {
             positive("task.clinical.exposure_m", c.exposure_m)?;
             positive("task.clinical.exposure_tolerance_m", c.exposure_tolerance_m)?;
             positive("task.clinical.hold_s", c.hold_s)?;
+            if let Some(h) = c.harm_cell_m {
+                if !(0.5e-3..=10e-3).contains(&h) {
+                    return Err(Error::invalid(
+                        "task.clinical.harm_cell_m",
+                        h,
+                        "must be in [0.0005, 0.01] m (the map's cell edge)",
+                    ));
+                }
+            }
             if let Some(s) = &c.surgery {
                 s.validate()?;
                 let horizon_s = self.horizon_steps as f64 * self.ts_s;
