@@ -562,3 +562,109 @@ fn harm_on_the_worst_region_is_scored_by_the_books() {
     assert_eq!(books.infarct_criterion, 1.0);
     assert_eq!(hold.longest_low_rpp_s, books.longest_low_rpp_s);
 }
+
+#[test]
+fn the_arm_holds_a_commanded_tilt_and_its_pose_sets_the_map() {
+    // Through the arm (the seed's task, Eq. 1 to 10 mm): square to the axis
+    // the blade's actual tilt is nil and its map is the flat blade's; with
+    // 2 deg commanded (tip deeper) the orientation loop holds it, and the
+    // map of the arm's own pose loads the tip's end over the heel's. The
+    // tilt is commanded in the fold: at rest the fold's surface passes
+    // through the face centre.
+    use neuroretract::control::{rollout, Eq1};
+    use neuroretract::env::Env;
+    use neuroretract::pressure_map::{solve, BladePose};
+    let config = neuroretract::config::Config::preset(neuroretract::task::Preset::Variational);
+    let mut env = neuroretract::run::EnvKind::Arm
+        .build(&config, None)
+        .unwrap()
+        .boxed();
+    let arm = env.as_arm_mut().unwrap();
+    let tissue = arm.tissue().unwrap().clone();
+    let cfg = MapConfig::default();
+    let map_of_pose = |arm: &neuroretract::env::ArmEnv| {
+        let (along, across) = arm.world().blade_tilt_rad();
+        let pose = BladePose {
+            depth_m: arm.sensing().x_true_m,
+            tilt_along_rad: along,
+            tilt_across_rad: across,
+        };
+        (solve(&tissue, &cfg, &pose, 1e-10, None), along, across)
+    };
+    let r = rollout(arm, &mut Eq1::for_task(&config.task), 0);
+    assert!(r.success);
+    let (flat_of_arm, along, across) = map_of_pose(arm);
+    let flat = solve(
+        &tissue,
+        &cfg,
+        &BladePose {
+            depth_m: arm.sensing().x_true_m,
+            ..BladePose::default()
+        },
+        1e-10,
+        None,
+    );
+    let rel = (flat_of_arm.peak_pa() - flat.peak_pa()).abs() / flat.peak_pa();
+    println!(
+        "square: the arm's tilt {:.2e} / {:.2e} rad, its map's peak {:.2e} off the flat blade's",
+        along, across, rel
+    );
+    assert!(
+        along.abs() < 1e-4 && across.abs() < 1e-4,
+        "{along} {across}"
+    );
+    assert!(rel < 1e-3, "{rel}");
+
+    // Eq. 1 opens to 10 mm square; then, in the fold, 2 deg for 1 s.
+    use neuroretract::control::Controller;
+    let tilt = 2f64.to_radians();
+    let mut eq1 = Eq1::for_task(&config.task);
+    eq1.reset();
+    let mut obs = arm.reset_to(config.task.target.nominal_m(), 0);
+    for k in 0..200 {
+        if k == 150 {
+            arm.set_blade_tilt_rad(tilt, 0.0).unwrap();
+            assert!((arm.world().held_tilt_rad().0 - tilt).abs() < 1e-12);
+            assert!(arm.world().held_tilt_rad().1.abs() < 1e-12);
+        }
+        let step = arm.step(eq1.act(&obs));
+        assert!(!step.terminated, "step {k}: {:?}", step.info);
+        obs = step.obs;
+    }
+    println!(
+        "tilted for the last 50 steps: x {:.3} mm, orientation error max {:.3} deg",
+        arm.sensing().x_true_m * 1e3,
+        arm.stats().orientation_max_deg
+    );
+    let (map, along, across) = map_of_pose(arm);
+    let h = cfg.cell_m;
+    let end = 0.5 * cfg.blade_length_m - 0.5 * h;
+    let (tip, heel) = (map.pressure_at(0.0, end), map.pressure_at(0.0, -end));
+    println!(
+        "2 deg commanded: the arm holds {:.4} / {:.4} deg, tip end {tip:.0} Pa, heel end {heel:.0} Pa ({:.2} x), peak over mean {:.2} (flat {:.2})",
+        along.to_degrees(),
+        across.to_degrees(),
+        tip / heel,
+        map.peak_pa() / map.mean_pa(),
+        flat.peak_pa() / flat.mean_pa()
+    );
+    assert!((along - tilt).abs() < 1e-4, "{along} against {tilt}");
+    assert!(across.abs() < 1e-4, "{across}");
+    // 0.7 mm more at the tip's end of a 10 mm deep face: 1.15 x the heel's.
+    assert!(tip > 1.1 * heel, "{tip} {heel}");
+    assert!(map.peak_pa() / map.mean_pa() > flat.peak_pa() / flat.mean_pa());
+
+    // The peak-cell shield's bound is a flat blade's: a tilt is refused.
+    let mut peak = config.clone();
+    peak.task.shield_peak_cell_m = Some(2e-3);
+    let mut env = neuroretract::run::EnvKind::Arm
+        .build(&peak, None)
+        .unwrap()
+        .boxed();
+    let e = env
+        .as_arm_mut()
+        .unwrap()
+        .set_blade_tilt_rad(tilt, 0.0)
+        .unwrap_err();
+    assert!(e.to_string().contains("task.shield_peak_cell_m"), "{e}");
+}

@@ -45,6 +45,12 @@ pub struct ArmWorld {
     pub(super) link_colliders: Vec<LinkShape>,
     pub(super) fold_rest: Isometry3<f64>,
     pub(super) line: RetractionLine,
+    /// The blade link orientation with the blade face square to the axis
+    /// (world): [`RetractionLine::rotation`] before any commanded tilt.
+    pub(super) untilted: UnitQuaternion<f64>,
+    /// The blade's length direction, tip-wards (world, unit, normal to the
+    /// axis).
+    pub(super) blade_dir: Unit<Vector3<f64>>,
     pub(super) q_start: Vec<f64>,
     pub(super) q_settled: Vec<f64>,
     pub(super) integral_settled: RateIntegral,
@@ -192,6 +198,8 @@ impl ArmWorld {
             skull_body: RigidBodyHandle::invalid(),
             fold_rest,
             line,
+            untilted: rotation,
+            blade_dir: dir,
             q_settled: q_start.clone(),
             q_start,
             integral_settled: RateIntegral::default(),
@@ -217,6 +225,7 @@ impl ArmWorld {
     /// Rebuilds the world in the start pose, settles it and sets time to 0
     /// (bit-identical for equal seeds). `seed` drives only the sensor noise.
     pub fn reset(&mut self, seed: u64) {
+        self.line.rotation = self.untilted;
         if let Err(e) = self.rebuild(seed) {
             // `new` built this world from the same template, so rebuilding cannot fail.
             unreachable!("rebuilding a validated world failed: {e}");
@@ -369,6 +378,49 @@ impl ArmWorld {
             }
         }
         (q, qd)
+    }
+
+    /// The blade's tilt from its actual pose, in the contact map's
+    /// convention ([`crate::pressure_map::BladePose`]), rad: about the
+    /// across axis (positive: the tip end, along the blade direction,
+    /// deeper) and about the blade's length (positive: the edge on
+    /// `axis x direction` deeper).
+    pub fn blade_tilt_rad(&self) -> (f64, f64) {
+        let rotation = self.chain_state().tool_link_pose.rotation;
+        self.tilt_of(&rotation)
+    }
+
+    /// The tilt held by the orientation loop, rad (as
+    /// [`ArmWorld::blade_tilt_rad`]).
+    pub fn held_tilt_rad(&self) -> (f64, f64) {
+        self.tilt_of(&self.line.rotation)
+    }
+
+    fn tilt_of(&self, rotation: &UnitQuaternion<f64>) -> (f64, f64) {
+        let n = rotation * self.model.blade_normal.into_inner();
+        let axis = self.line.axis.into_inner();
+        let dir = self.blade_dir.into_inner();
+        let u = axis.cross(&dir);
+        let along = (-n.dot(&dir)).atan2(n.dot(&axis));
+        let across = (-n.dot(&u)).atan2(n.dot(&axis));
+        (along, across)
+    }
+
+    /// Hold the blade tilted by `along_rad` and `across_rad` (rad, the
+    /// contact map's convention) about its face centre, the retraction line
+    /// unchanged, from the next step until the next reset (which holds it
+    /// square again): the orientation loop of the resolved-rate law tracks
+    /// it, as it tracks the line. Command it with the blade in the fold: at
+    /// rest the fold's surface passes through the face centre, so a blade
+    /// tilted there has its tip end already in the tissue.
+    pub fn set_blade_tilt_rad(&mut self, along_rad: f64, across_rad: f64) {
+        let axis = self.line.axis;
+        let u = Unit::new_normalize(axis.cross(&self.blade_dir));
+        // About u by -along turns the normal towards -dir (the tip deeper);
+        // about the blade direction by +across turns it towards -u.
+        let tilt = UnitQuaternion::from_axis_angle(&self.blade_dir, across_rad)
+            * UnitQuaternion::from_axis_angle(&u, -along_rad);
+        self.line.rotation = tilt * self.untilted;
     }
 
     /// Forward kinematics at the measured joints.

@@ -96,6 +96,9 @@ pub const RUNAWAY_SPEED_FACTOR: f64 = 10.0;
 /// after the stop stays under the limit (`tests/shield.rs` measures it).
 pub const GUARD_STOP_FRACTION: f64 = 0.95;
 
+/// Largest blade tilt [`ArmEnv::set_blade_tilt_rad`] takes, rad (10 deg).
+pub const MAX_BLADE_TILT_RAD: f64 = 0.1745;
+
 /// When the shield certifies the map's peak cell, the guard's limit holds
 /// for a blade within two steps at `v_max` and this much (m) of where it was
 /// sensed: the ratio's bound is taken over that reach.
@@ -186,6 +189,31 @@ impl ArmEnv {
     /// The simulated world (poses, contact, fold, for recorders and tests).
     pub fn world(&self) -> &ArmWorld {
         &self.world
+    }
+
+    /// Hold the blade tilted (rad, the contact map's convention,
+    /// [`ArmWorld::set_blade_tilt_rad`]) from the next step until the next
+    /// reset: the arm's orientation loop tracks it. Refused while the shield certifies the
+    /// contact map's peak cell, whose ratio bound is a flat blade's.
+    pub fn set_blade_tilt_rad(&mut self, along_rad: f64, across_rad: f64) -> crate::Result<()> {
+        if let Some(cell_m) = self.core.task().shield_peak_cell_m {
+            return Err(crate::Error::invalid(
+                "task.shield_peak_cell_m",
+                cell_m,
+                "the peak-cell certificate is for a flat blade: a tilted blade needs the mean's shield",
+            ));
+        }
+        for (name, v) in [("along", along_rad), ("across", across_rad)] {
+            if !(v.is_finite() && v.abs() <= MAX_BLADE_TILT_RAD) {
+                return Err(crate::Error::invalid(
+                    format!("blade tilt {name} (rad)"),
+                    v,
+                    format!("must be finite and at most {MAX_BLADE_TILT_RAD} rad in size"),
+                ));
+            }
+        }
+        self.world.set_blade_tilt_rad(along_rad, across_rad);
+        Ok(())
     }
 
     /// This episode's tracking and sensing statistics.
