@@ -9,9 +9,13 @@
 //!
 //! `cargo run --release --example surgery_learner [-- --deep] [--seeds N]
 //! [--episodes N] [--test N] [--sample N] [--train N] [--variants a,b]
-//! [--reuse]` (`--reuse`: read the yardsticks an earlier run with the same
-//! settings kept in `runs/`, instead of tuning them again: about 12 min).
-//! Two runs at a time, over the two cores.
+//! [--reuse] [--score-last] [--custom 'NAME|TOML'] [--residual-mm R]`
+//! (`--reuse`: read the yardsticks an earlier run with the same settings
+//! kept in `runs/`, instead of tuning them again: about 12 min;
+//! `--score-last`: score the agent at the end of training beside the kept
+//! one; `--custom`: the preset's `[train]` patched, a name starting
+//! `residual-pop` or `residual` learning a correction of the population rule
+//! or the MPC of up to `R` mm). Two runs at a time, over the two cores.
 
 use std::sync::Mutex;
 use std::time::Instant;

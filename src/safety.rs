@@ -49,6 +49,16 @@
 //! (tests), not a theorem, because the fold's inertia and the contact's
 //! compliance add to the tissue law.
 //!
+//! With `task.shield_peak_cell_m` set, the limit applies to the contact
+//! map's peak cell instead of the blade's mean ([`PeakRatio`]): the bounds
+//! above are multiplied by a bound on the peak-to-mean ratio over the depths
+//! the step may cross (the elastic one by the ratio at each depth), and the
+//! sensed pressure is read as the peak cell's by the ratio's bound at the
+//! sensed depth. The ratio's bound is tabulated from the map of every
+//! covered tissue, so that part is certified on the map's model at its
+//! tabulated depths, and between them searched by the tests
+//! (`tests/peak_shield.rs`).
+//!
 //! Outside the assumptions (a tissue stiffer than the envelope, a wrong
 //! relaxation model, noise beyond its bound) the pressure can pass the
 //! limit; the shield then retreats the blade, [`SafetyEnvelope`]'s stiffness
