@@ -9,7 +9,7 @@ mod common;
 use common::{neuroretract, write_file};
 use neuroretract::config::Config;
 use neuroretract::control::adversary::{
-    bursts, creep_then_jump, piecewise, play, release_and_return,
+    bursts, cem_worst, creep_then_jump, piecewise, play, release_and_return,
 };
 use neuroretract::control::Rollout;
 use neuroretract::pressure_map::{MapConfig, RatioTable};
@@ -200,6 +200,14 @@ fn kinematic_adversaries_keep_the_peak_cell_under_the_limit() {
             if ratio > worst.0 {
                 worst = (ratio, what);
             }
+        }
+        // The cross-entropy search for the highest mean pressure, its worst
+        // episode read on the peak cell.
+        let w = cem_worst(env.as_mut(), 10, 8, 24, 5, seed);
+        let t = truth.as_ref().unwrap();
+        let ratio = peak_cell_over_limit(&w.rollout, t, limit, false);
+        if ratio > worst.0 {
+            worst = (ratio, format!("CEM: {}", w.what));
         }
         let label = format!("{} seed {seed}: {}", preset.name(), worst.1);
         println!("kinematic peak cell: {:.5} x the limit ({label})", worst.0);
