@@ -290,10 +290,14 @@ fn arm_adversaries_keep_the_peak_cell_under_the_limit() {
     // Through the arm: the clinical patient (1 s steps, releases, the first
     // 60 s where the opening meets the limit) and the seed's tissue in
     // tension with the fold that swings back (20 ms steps at v_max 30% of
-    // the time, 15 mm target).
+    // the time, 15 mm target); and a drawn clinical-robust patient.
     let mut rng = ChaCha8Rng::seed_from_u64(43);
     let mut overall = (0.0, String::new());
-    for (preset, horizon) in [(Preset::Clinical, 60), (Preset::Variational, 200)] {
+    for (preset, horizon, seed) in [
+        (Preset::Clinical, 60, 0),
+        (Preset::Variational, 200, 0),
+        (Preset::ClinicalRobust, 60, 1),
+    ] {
         let mut config = peak_config(preset);
         config.task.horizon_steps = horizon;
         if preset == Preset::Variational {
@@ -307,7 +311,7 @@ fn arm_adversaries_keep_the_peak_cell_under_the_limit() {
         } else {
             0.0
         };
-        let truth = Truth::new(env.tissue().unwrap(), task.deformation_limit_m, 37);
+        let mut truth: Option<Truth> = None;
         let mut plays = vec![
             ("v_max".to_string(), vec![v_max; h]),
             (
@@ -323,18 +327,28 @@ fn arm_adversaries_keep_the_peak_cell_under_the_limit() {
         }
         let mut worst = (0.0, String::new());
         for (what, speeds) in plays {
-            let r = play(env.as_mut(), speeds, 0);
+            let r = play(env.as_mut(), speeds, seed);
             assert!(!r.faulted, "{}: {what} faulted", preset.name());
-            let ratio = peak_cell_over_limit(&r, &truth, limit, true);
+            // The episode's own tissue (a drawn patient's after the reset).
+            let t = truth.get_or_insert_with(|| {
+                Truth::new(env.tissue().unwrap(), task.deformation_limit_m, 37)
+            });
+            let ratio = peak_cell_over_limit(&r, t, limit, true);
             if ratio > worst.0 {
                 worst = (ratio, what);
             }
         }
-        let label = format!("{}: {}", preset.name(), worst.1);
+        let label = format!("{} seed {seed}: {}", preset.name(), worst.1);
         println!("arm peak cell: {:.5} x the limit ({label})", worst.0);
         assert!(worst.0 <= ARM_TOLERANCE, "{label}: {:.5} x limit", worst.0);
+        // A drawn patient stops shorter: the bound is the range's worst.
+        let floor = if preset == Preset::ClinicalRobust {
+            0.7
+        } else {
+            0.8
+        };
         assert!(
-            worst.0 > 0.8,
+            worst.0 > floor,
             "{label}: the arm reaches near the limit: {:.4}",
             worst.0
         );
