@@ -584,11 +584,28 @@ impl RatioTable {
     /// The ratios of `tissue` from contact to `max_depth_m` (m): at 1 um
     /// (the small-strain limit) and at `n` depths evenly up to it.
     pub fn from_contact(tissue: &Tissue, cfg: &MapConfig, max_depth_m: f64, n: usize) -> Self {
+        Self::at_depths(tissue, cfg, &Self::contact_depths(max_depth_m, n))
+    }
+
+    /// The depths of [`RatioTable::from_contact`], m: 1 um, then `n` evenly
+    /// up to `max_depth_m`.
+    pub fn contact_depths(max_depth_m: f64, n: usize) -> Vec<f64> {
         let max = max_depth_m.max(1e-5);
         let n = n.max(1);
         let mut depths = vec![1e-6];
         depths.extend((1..=n).map(|k| max * k as f64 / n as f64));
-        Self::at_depths(tissue, cfg, &depths)
+        depths
+    }
+
+    /// The peak cell's pressure for a blade at `x_m` (m) whose mean
+    /// pressure is `pressure_pa` (Pa): the mean itself out of contact.
+    #[inline]
+    pub fn peak_cell_pa(&self, x_m: f64, pressure_pa: f64) -> f64 {
+        if x_m > 0.0 && pressure_pa > 0.0 {
+            self.peak_over_mean(x_m) * pressure_pa
+        } else {
+            pressure_pa
+        }
     }
 
     /// The tabulated depths (m) and their peak-to-mean ratios.
@@ -670,11 +687,7 @@ pub fn worst_region_harm(
     for (t_s, x_m, pressure_pa) in steps {
         let dt = t_s - t_prev;
         p.map_mmhg = map_mmhg(t_prev);
-        let cell_pa = if x_m > 0.0 && pressure_pa > 0.0 {
-            table.peak_over_mean(x_m) * pressure_pa
-        } else {
-            pressure_pa
-        };
+        let cell_pa = table.peak_cell_pa(x_m, pressure_pa);
         state.advance(&p, cell_pa, dt);
         low.advance(p.map_mmhg, cell_pa, rpp_threshold_mmhg, dt);
         t_prev = t_s;

@@ -495,12 +495,11 @@ impl PeakRatio {
         map: &crate::pressure_map::MapConfig,
         max_depth_m: f64,
     ) -> Self {
-        let max = max_depth_m.max(1e-5);
-        let mut depths = vec![1e-6];
-        depths.extend((1..=Self::DEPTHS).map(|k| max * k as f64 / Self::DEPTHS as f64));
+        use crate::pressure_map::RatioTable;
+        let depths = RatioTable::contact_depths(max_depth_m, Self::DEPTHS);
         let mut nodes = vec![0.0_f64; depths.len()];
         for t in tissues {
-            let table = crate::pressure_map::RatioTable::at_depths(t, map, &depths);
+            let table = RatioTable::at_depths(t, map, &depths);
             for (n, (_, r)) in nodes.iter_mut().zip(table.points()) {
                 *n = n.max(r);
             }
@@ -559,11 +558,6 @@ impl PeakRatio {
     /// Whether this is the unit ratio (the mean is certified).
     pub fn is_unit(&self) -> bool {
         self.cell_m.is_none()
-    }
-
-    /// The map's cell edge, m (None for the unit ratio).
-    pub fn cell_m(&self) -> Option<f64> {
-        self.cell_m
     }
 
     /// Deepest depth the bound covers, m (infinite for the unit ratio).

@@ -82,6 +82,28 @@ fn peak_cell_over_limit(r: &Rollout, truth: &Truth, limit_pa: f64, crossed: bool
     worst
 }
 
+/// Prints and asserts one case's worst peak cell over the limit `ratio`:
+/// at most `tolerance`, above `floor` (the shield stops near the limit, not
+/// far short); keeps the worst in `overall`.
+fn judge(
+    kind: &str,
+    ratio: f64,
+    label: String,
+    tolerance: f64,
+    floor: f64,
+    overall: &mut (f64, String),
+) {
+    println!("{kind} peak cell: {ratio:.5} x the limit ({label})");
+    assert!(ratio <= tolerance, "{label}: {ratio:.5} x limit");
+    assert!(
+        ratio > floor,
+        "{label}: the shield stops near the limit, not far short: {ratio:.4}"
+    );
+    if ratio > overall.0 {
+        *overall = (ratio, label);
+    }
+}
+
 fn peak_config(preset: Preset) -> Config {
     let mut c = Config::preset(preset);
     c.task.shield_peak_cell_m = Some(CELL_M);
@@ -209,13 +231,6 @@ fn kinematic_adversaries_keep_the_peak_cell_under_the_limit() {
         if ratio > worst.0 {
             worst = (ratio, format!("CEM: {}", w.what));
         }
-        let label = format!("{} seed {seed}: {}", preset.name(), worst.1);
-        println!("kinematic peak cell: {:.5} x the limit ({label})", worst.0);
-        assert!(
-            worst.0 <= KINEMATIC_TOLERANCE,
-            "{label}: {:.5} x limit",
-            worst.0
-        );
         // On a known tissue the shield stops near the limit; on a drawn
         // patient its bound is the range's worst ratio, so it stops short
         // by the patient's distance from it (measured 0.87-0.98).
@@ -224,14 +239,15 @@ fn kinematic_adversaries_keep_the_peak_cell_under_the_limit() {
         } else {
             0.95
         };
-        assert!(
-            worst.0 > floor,
-            "{label}: the shield stops near the limit, not far short: {:.4}",
-            worst.0
+        let label = format!("{} seed {seed}: {}", preset.name(), worst.1);
+        judge(
+            "kinematic",
+            worst.0,
+            label,
+            KINEMATIC_TOLERANCE,
+            floor,
+            &mut overall,
         );
-        if worst.0 > overall.0 {
-            overall = (worst.0, label);
-        }
     }
     println!(
         "kinematic peak-cell worst: {:.5} x the limit ({})",
@@ -339,22 +355,7 @@ fn arm_adversaries_keep_the_peak_cell_under_the_limit() {
             }
         }
         let label = format!("{} seed {seed}: {}", preset.name(), worst.1);
-        println!("arm peak cell: {:.5} x the limit ({label})", worst.0);
-        assert!(worst.0 <= ARM_TOLERANCE, "{label}: {:.5} x limit", worst.0);
-        // A drawn patient stops shorter: the bound is the range's worst.
-        let floor = if preset == Preset::ClinicalRobust {
-            0.7
-        } else {
-            0.8
-        };
-        assert!(
-            worst.0 > floor,
-            "{label}: the arm reaches near the limit: {:.4}",
-            worst.0
-        );
-        if worst.0 > overall.0 {
-            overall = (worst.0, label);
-        }
+        judge("arm", worst.0, label, ARM_TOLERANCE, 0.8, &mut overall);
     }
     println!(
         "arm peak-cell worst: {:.5} x the limit ({})",

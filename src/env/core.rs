@@ -33,13 +33,16 @@ pub struct SurgeryNow {
 const PEAK_RATIO_EXTRA_DEPTH_M: f64 = 5e-3;
 
 /// The peak cell's ratio over `tissues` (and `randomization`'s range) when
-/// `task` has the shield certify the peak cell.
+/// `task` has the shield certify the peak cell; the unit ratio otherwise.
 fn peak_ratio(
     task: &Task,
     tissues: &[&Tissue],
     randomization: Option<&Randomization>,
-) -> Option<PeakRatio> {
-    task.shield_peak_cell_m.map(|cell_m| {
+) -> PeakRatio {
+    let Some(cell_m) = task.shield_peak_cell_m else {
+        return PeakRatio::unit();
+    };
+    {
         let map = crate::pressure_map::MapConfig {
             cell_m,
             ..Default::default()
@@ -51,7 +54,7 @@ fn peak_ratio(
             &map,
             depth,
         )
-    })
+    }
 }
 
 /// Per-episode bookkeeping shared by every environment.
@@ -70,9 +73,10 @@ pub struct EpisodeCore {
     covered: Vec<Tissue>,
     covered_randomization: Option<Randomization>,
     covered_noise: NoiseBound,
-    /// The peak cell's ratio over the covered tissues, when the task has the
-    /// shield certify it (kept while only the sensors widen).
-    peak: Option<PeakRatio>,
+    /// The peak cell's ratio over the covered tissues when the task has the
+    /// shield certify it, else the unit ratio (kept while only the sensors
+    /// widen).
+    peak: PeakRatio,
     clinical: Option<ClinicalBook>,
     /// The worst region's harm ([`crate::task::ClinicalSpec::harm_cell_m`]).
     harm: Option<HarmMaps>,
@@ -93,17 +97,6 @@ pub struct HarmMaps {
 /// Depths the worst region's ratio tables hold beyond contact.
 const HARM_TABLE_DEPTHS: usize = 16;
 
-/// The peak cell's pressure for a blade at `x_m` pressing with `pressure_pa`
-/// (Pa) by `table`: the pressure itself out of contact.
-#[inline]
-fn peak_cell_pa(table: &crate::pressure_map::RatioTable, x_m: f64, pressure_pa: f64) -> f64 {
-    if x_m > 0.0 && pressure_pa > 0.0 {
-        table.peak_over_mean(x_m) * pressure_pa
-    } else {
-        pressure_pa
-    }
-}
-
 impl EpisodeCore {
     /// Bookkeeping for `task` with the `nominal` tissue (the one the reward's
     /// shaping and the observation's normalisation assume).
@@ -116,7 +109,7 @@ impl EpisodeCore {
             None,
             NoiseBound::default(),
         ))
-        .with_peak_ratio(peak.clone().unwrap_or_else(PeakRatio::unit));
+        .with_peak_ratio(peak.clone());
         let x_d_m = task.target.nominal_m();
         let mut core = Self {
             task,
@@ -156,8 +149,7 @@ impl EpisodeCore {
             self.covered_randomization.as_ref(),
             self.covered_noise,
         );
-        self.shield = Shield::new(envelope)
-            .with_peak_ratio(self.peak.clone().unwrap_or_else(PeakRatio::unit));
+        self.shield = Shield::new(envelope).with_peak_ratio(self.peak.clone());
     }
 
     /// Widen the shield's envelope to an actual tissue besides the nominal one.
@@ -448,8 +440,8 @@ impl EpisodeCore {
             Some(b) => {
                 let (harm_true_pa, harm_sensed_pa) = match &self.harm {
                     Some(h) => (
-                        peak_cell_pa(&h.actual, x_m, pressure_true_pa),
-                        peak_cell_pa(&h.nominal, sensed.x_m, sensed_pa),
+                        h.actual.peak_cell_pa(x_m, pressure_true_pa),
+                        h.nominal.peak_cell_pa(sensed.x_m, sensed_pa),
                     ),
                     None => (pressure_true_pa, sensed_pa),
                 };
