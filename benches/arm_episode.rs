@@ -15,9 +15,10 @@ use std::time::Instant;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use neuroretract::arm::{ArmModel, ArmParams};
-use neuroretract::config::Config;
-use neuroretract::control::{rollout, Eq1};
+use neuroretract::config::{ArmConfig, Config};
+use neuroretract::control::{rollout, Controller, Eq1};
 use neuroretract::env::ArmEnv;
+use neuroretract::pressure_map::{solve, BladePose, MapConfig, RatioTable};
 use neuroretract::task::Preset;
 
 fn env(params: ArmParams) -> ArmEnv {
@@ -63,9 +64,97 @@ fn report(label: &str, params: ArmParams) {
     );
 }
 
+/// Eq. 1 with the contact map computed at every control step from the
+/// sensed displacement: `solve` (the whole map, warm-started from the
+/// previous step's) or the ratio table the books and the shield read.
+struct WithMap {
+    law: Eq1,
+    tissue: neuroretract::tissue::Tissue,
+    cfg: MapConfig,
+    table: Option<RatioTable>,
+    warm: Option<Vec<f64>>,
+    /// Largest peak-cell pressure seen, Pa (so the work is not optimised away).
+    peak_pa: f64,
+}
+
+impl Controller for WithMap {
+    fn act(&mut self, obs: &neuroretract::env::Obs) -> f64 {
+        let x = obs.x_m.max(0.0);
+        let peak = match &self.table {
+            Some(t) => t.peak_cell_pa(x, obs.force_n / self.tissue.area_m2),
+            None => {
+                let pose = BladePose {
+                    depth_m: x,
+                    ..BladePose::default()
+                };
+                let m = solve(&self.tissue, &self.cfg, &pose, 1e-9, self.warm.as_deref());
+                // The map distributes the sensed (lumped) pressure.
+                let mean = m.mean_pa();
+                let p = if mean > 0.0 {
+                    m.peak_pa() / mean * obs.force_n / self.tissue.area_m2
+                } else {
+                    0.0
+                };
+                self.warm = Some(m.deflection_m);
+                p
+            }
+        };
+        self.peak_pa = self.peak_pa.max(peak);
+        self.law.act(obs)
+    }
+    fn reset(&mut self) {
+        self.warm = None;
+        self.law.reset();
+    }
+}
+
+/// The 4 s episode at `params` with the map at every control step.
+fn report_with_map(params: ArmParams, whole_map: bool) {
+    let c = Config::preset(Preset::Variational);
+    let tissue = c.tissue.build().expect("tissue");
+    let cfg = MapConfig::default();
+    let table = (!whole_map).then(|| RatioTable::from_contact(&tissue, &cfg, 0.02, 16));
+    let mut e = env(params.clone());
+    let mut ctl = WithMap {
+        law: Eq1::for_task(&c.task),
+        tissue,
+        cfg,
+        table,
+        warm: None,
+        peak_pa: 0.0,
+    };
+    let _ = rollout(&mut e, &mut ctl, 0);
+    let n = 10;
+    let start = Instant::now();
+    let mut steps = 0;
+    for _ in 0..n {
+        steps += rollout(&mut e, &mut ctl, 0).steps.len();
+    }
+    let wall = start.elapsed().as_secs_f64() / f64::from(n);
+    let sim_s = steps as f64 / f64::from(n) * c.task.ts_s;
+    println!(
+        "with the map ({}) every 20 ms: {} substeps x {} iterations: {:.2} ms per episode ({:.0}x real time; peak cell {:.1} mmHg)",
+        if whole_map { "the whole map solved, warm-started" } else { "the ratio table" },
+        params.substeps,
+        params.solver_iterations,
+        wall * 1e3,
+        sim_s / wall,
+        neuroretract::tissue::pa_to_mmhg(ctl.peak_pa)
+    );
+}
+
 fn bench(c: &mut Criterion) {
     report("default", ArmParams::default());
-    for (s, i) in [(40, 4), (20, 1), (10, 2), (5, 1)] {
+    let two_ms = ArmConfig {
+        physics_step_s: 0.002,
+    }
+    .params()
+    .expect("2 ms");
+    for params in [ArmParams::default(), two_ms.clone()] {
+        report_with_map(params.clone(), false);
+        report_with_map(params, true);
+    }
+    for (s, i) in [(40, 4), (20, 1), (10, 2), (10, 1), (5, 1)] {
         report(
             "alternative",
             ArmParams {
@@ -80,6 +169,8 @@ fn bench(c: &mut Criterion) {
     c.bench_function("arm_episode_4s_default", |b| {
         b.iter(|| episode(&mut e, &task))
     });
+    let mut e = env(two_ms);
+    c.bench_function("arm_episode_4s_2ms", |b| b.iter(|| episode(&mut e, &task)));
 }
 
 criterion_group! {

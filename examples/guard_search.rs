@@ -8,7 +8,8 @@
 //! overall, as a multiple of the 20 mmHg limit.
 //!
 //! `cargo run --release --example guard_search` (two worker threads;
-//! `-- --quick` for a tenth of the search).
+//! `-- --quick` for a tenth of the search; `-- --substeps N` for the arm's
+//! physics substeps per control step, default `ArmParams::default()`'s).
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
@@ -102,7 +103,23 @@ fn cases(quick: bool) -> Vec<Case> {
 }
 
 fn main() {
-    let quick = std::env::args().any(|a| a == "--quick");
+    let args: Vec<String> = std::env::args().collect();
+    let quick = args.iter().any(|a| a == "--quick");
+    let mut params = ArmParams::default();
+    if let Some(i) = args.iter().position(|a| a == "--substeps") {
+        let text = args.get(i + 1).map(String::as_str).unwrap_or("");
+        match text.parse::<u32>() {
+            Ok(n) if n > 0 => params.substeps = n,
+            _ => {
+                eprintln!("error: --substeps: expected a positive integer, got {text:?}");
+                std::process::exit(2);
+            }
+        }
+    }
+    println!(
+        "arm: {} substeps x {} solver iterations per control step",
+        params.substeps, params.solver_iterations
+    );
     let cases = cases(quick);
     let next = AtomicUsize::new(0);
     let results: Mutex<Vec<(usize, String, Worst, f64)>> = Mutex::new(Vec::new());
@@ -119,7 +136,7 @@ fn main() {
                         case.task.clone(),
                         case.tissue.clone(),
                         ArmModel::default_arm(),
-                        ArmParams::default(),
+                        params.clone(),
                     )
                     .expect("arm env")
                     .with_randomization(case.randomization.clone());

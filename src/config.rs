@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::arm::ArmParams;
 use crate::error::{Error, Result};
 use crate::task::{Preset, Task};
 use crate::tissue::{
@@ -185,6 +186,75 @@ pub struct Config {
     pub tissue: TissueConfig,
     /// Per-episode tissue and sensor draws (off except in `robust`).
     pub randomization: Randomization,
+    /// The arm co-simulation's physics step (`[arm]`), read wherever a run
+    /// builds the arm environment.
+    #[serde(default)]
+    pub arm: ArmConfig,
+}
+
+/// The arm co-simulation's settings a config file may set (`[arm]`): its
+/// physics step. The rest of `ArmParams` keeps its defaults.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ArmConfig {
+    /// rapier's physics step, s. Default 0.001: Eq. 1's `J` through the arm
+    /// within 0.35% of a 0.5 ms, 4-iteration reference. 0.002 runs the arm
+    /// twice as fast and is 1.02% off that reference. The seed's 20 ms
+    /// control period must be a whole number of steps, from 10 (2 ms) to 20
+    /// (1 ms): the range over which the shield's substep guard was searched
+    /// for violations (`examples/guard_search.rs -- --substeps N`,
+    /// `tests/shield.rs`).
+    pub physics_step_s: f64,
+}
+
+impl Default for ArmConfig {
+    fn default() -> Self {
+        Self {
+            physics_step_s: 0.001,
+        }
+    }
+}
+
+impl ArmConfig {
+    /// The control period the step divides, s (`ArmParams::ts_s`'s default;
+    /// the arm environment scales the count to the task's own period).
+    const PERIOD_S: f64 = 0.02;
+    /// Fewest and most physics steps per 20 ms the guard was searched at.
+    pub const SUBSTEPS_RANGE: (u32, u32) = (10, 20);
+
+    /// Physics steps per 20 ms of control time.
+    pub fn substeps(&self) -> Result<u32> {
+        let dt = self.physics_step_s;
+        let (lo, hi) = Self::SUBSTEPS_RANGE;
+        let n = Self::PERIOD_S / dt;
+        let whole = n.round();
+        if !(dt.is_finite() && dt > 0.0) || (n - whole).abs() > 1e-6 * whole.max(1.0) {
+            return Err(Error::invalid(
+                "arm.physics_step_s",
+                dt,
+                "must divide the 0.02 s control period into a whole number of steps",
+            ));
+        }
+        if whole < f64::from(lo) || whole > f64::from(hi) {
+            return Err(Error::invalid(
+                "arm.physics_step_s",
+                dt,
+                format!(
+                    "0.02 s / step must be from {lo} to {hi} (1 ms to 2 ms): the range over \
+                     which the substep guard was searched; this gives {whole}"
+                ),
+            ));
+        }
+        Ok(whole as u32)
+    }
+
+    /// The arm's parameters: the defaults at this physics step.
+    pub fn params(&self) -> Result<ArmParams> {
+        Ok(ArmParams {
+            substeps: self.substeps()?,
+            ..ArmParams::default()
+        })
+    }
 }
 
 impl Config {
@@ -251,6 +321,7 @@ impl Config {
             task: Task::preset(preset),
             tissue,
             randomization,
+            arm: ArmConfig::default(),
         }
     }
 
@@ -339,6 +410,7 @@ impl Config {
         self.task.validate()?;
         let tissue = self.tissue.build()?;
         self.randomization.validate("randomization")?;
+        self.arm.substeps()?;
         self.check_travel(&tissue)?;
         Ok(())
     }

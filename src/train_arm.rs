@@ -54,6 +54,10 @@ pub struct TrainArmArgs {
     /// Greedy evaluation in the arm every this many arm episodes.
     #[arg(long, default_value_t = 10)]
     pub arm_eval_every: usize,
+    /// rapier's physics step in the arm, s (`[arm] physics_step_s`): 0.001
+    /// (the default) or up to 0.002, twice as fast (see `ArmConfig`).
+    #[arg(long, default_value_t = 0.001)]
+    pub physics_step_s: f64,
     /// Overwrite an existing run in `--out`.
     #[arg(long)]
     pub force: bool,
@@ -112,6 +116,8 @@ pub struct TrainArmReport {
     /// Largest `J / J_eq1` over the depths.
     #[serde(rename = "max_J_ratio")]
     pub max_j_ratio: f64,
+    /// rapier's physics step in the arm, s.
+    pub physics_step_s: f64,
     /// Wall time of the whole job, s.
     pub wall_s: f64,
     /// Files written.
@@ -123,8 +129,10 @@ pub struct TrainArmReport {
 pub fn run(args: &TrainArmArgs) -> anyhow::Result<TrainArmReport> {
     let start = Instant::now();
     args.sink.validate()?;
+    let mut config = Config::preset(Preset::Goal);
+    config.arm.physics_step_s = args.physics_step_s;
+    config.validate()?;
     run_dir::prepare(&args.out, args.force)?;
-    let config = Config::preset(Preset::Goal);
     let mut train_cfg = TrainConfig::preset(Preset::Goal);
     train_cfg.max_episodes = args.episodes;
     train_cfg.eval_targets_m = DEPTHS_M.to_vec();
@@ -300,6 +308,7 @@ pub fn run(args: &TrainArmArgs) -> anyhow::Result<TrainArmReport> {
         mean_j_ratio: results.iter().map(|r| r.j_ratio).sum::<f64>() / n,
         max_j_ratio: results.iter().map(|r| r.j_ratio).fold(0.0, f64::max),
         results,
+        physics_step_s: config.arm.physics_step_s,
         wall_s: start.elapsed().as_secs_f64(),
         files,
     };

@@ -89,19 +89,65 @@ fn default_physics_settings_match_a_2_khz_4_iteration_reference() {
     };
     let mut reference = arm_env(fine);
     let r = rollout(&mut reference, &mut Eq1::for_task(&task), 0);
-    let mut default = arm_env(ArmParams::default());
-    let d = rollout(&mut default, &mut Eq1::for_task(&task), 0);
-    let rel = d.j / r.j - 1.0;
-    println!(
-        "J default {:.6e} reference (2 kHz, 4 it) {:.6e}: {:+.4}%",
-        d.j,
-        r.j,
-        rel * 100.0
-    );
-    assert!(
-        rel.abs() < 0.015,
-        "default settings off the reference by {rel}"
-    );
+    // The default (1 ms) and the coarsest step a config may set (2 ms,
+    // `[arm] physics_step_s`): measured -0.33% and -1.02%.
+    for (step_s, tolerance) in [(0.001, 0.005), (0.002, 0.0125)] {
+        let params = neuroretract::config::ArmConfig {
+            physics_step_s: step_s,
+        }
+        .params()
+        .expect("a configurable step");
+        let mut env = arm_env(params);
+        let d = rollout(&mut env, &mut Eq1::for_task(&task), 0);
+        let rel = d.j / r.j - 1.0;
+        println!(
+            "J at {} ms {:.6e} reference (0.5 ms, 4 it) {:.6e}: {:+.4}%",
+            step_s * 1e3,
+            d.j,
+            r.j,
+            rel * 100.0
+        );
+        assert!(d.success, "Eq. 1 at {step_s} s steps failed");
+        assert!(
+            rel.abs() < tolerance,
+            "{step_s} s steps off the reference by {rel}"
+        );
+    }
+}
+
+#[test]
+fn the_physics_step_comes_from_the_config_and_bad_steps_name_the_key() {
+    let text = "preset = \"variational\"\n[arm]\nphysics_step_s = 0.002\n";
+    let c = Config::parse(text, "step.toml", Preset::Variational).expect("2 ms parses");
+    let env = neuroretract::run::build::arm(&c, None).expect("arm env");
+    assert_eq!(env.world().params().substeps, 10);
+    assert!((env.world().dt_s() - 0.002).abs() < 1e-9);
+    let c = Config::parse("preset = \"clinical\"\n", "step.toml", Preset::Clinical).unwrap();
+    assert_eq!(c.arm.physics_step_s, 0.001);
+    // The clinical task's 1 s period: 1000 steps of 1 ms.
+    let env = neuroretract::run::build::arm(&c, None).expect("arm env");
+    assert_eq!(env.world().params().substeps, 1000);
+    for (value, why) in [
+        ("0.004", "from 10 to 20"),
+        ("0.0005", "from 10 to 20"),
+        ("0.0015", "whole number"),
+        ("-0.001", "whole number"),
+        ("nan", "whole number"),
+        ("0.0", "whole number"),
+    ] {
+        let text = format!("[arm]\nphysics_step_s = {value}\n");
+        let e = Config::parse(&text, "step.toml", Preset::Variational)
+            .expect_err(value)
+            .to_string();
+        assert!(
+            e.contains("arm.physics_step_s") && e.contains(why),
+            "{value}: {e}"
+        );
+    }
+    let e = Config::parse("[arm]\nsubsteps = 10\n", "step.toml", Preset::Variational)
+        .expect_err("unknown key")
+        .to_string();
+    assert!(e.contains("step.toml") && e.contains("substeps"), "{e}");
 }
 
 /// The shield's stated tolerance on the pressure limit in the arm: the

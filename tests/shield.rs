@@ -323,6 +323,87 @@ fn arm_cross_entropy_search_on_the_stiffest_sets() {
 }
 
 #[test]
+fn at_the_coarsest_physics_step_the_arm_adversaries_stay_under_the_limit() {
+    // `[arm] physics_step_s = 0.002`, the coarsest step a config may set
+    // (10 physics steps per 20 ms): the swing-back bursts on both folds and
+    // the cross-entropy search on the stiffest sets, with and without
+    // releases. The full search at this step is `cargo run --release
+    // --example guard_search -- --substeps 10`.
+    let arm = neuroretract::config::ArmConfig {
+        physics_step_s: 0.002,
+    };
+    let base = arm.params().expect("2 ms is a configurable step");
+    assert_eq!(base.substeps, 10);
+    let env_on = |task: Task, tissue: Tissue, fold: FoldParams| {
+        let params = ArmParams {
+            fold,
+            ..base.clone()
+        };
+        ArmEnv::new(task, tissue, ArmModel::default_arm(), params).expect("arm env")
+    };
+    let mut overall: Option<Worst> = None;
+    let qlv_tension = tissue(
+        ParameterSet::MillerChinzei2002,
+        Some(Prony::miller_chinzei()),
+        Loading::Tension,
+    );
+    let task = task_15mm();
+    let (limit, h, v_max) = (task.pressure_limit_pa, task.horizon_steps, task.v_max_m_s);
+    for (fold, tag) in [
+        (FoldParams::default(), "brain-damped fold"),
+        (
+            FoldParams {
+                loss_tangent: 0.0,
+                damping_n_s_m: 0.1,
+                ..FoldParams::default()
+            },
+            "ringing fold",
+        ),
+    ] {
+        let mut env = env_on(task.clone(), qlv_tension.clone(), fold);
+        let mut rng = ChaCha8Rng::seed_from_u64(19);
+        let mut worst = None;
+        for k in 0..12 {
+            let r = play(
+                &mut env,
+                bursts(&mut rng, 0.3, v_max, 0.0, 0.1 * v_max, h),
+                k,
+            );
+            Worst::note(&mut worst, r, limit, || format!("bursts {k}"));
+        }
+        let w = worst.unwrap();
+        let label = format!("2 ms, Miller-Chinzei QLV tension 15 mm, {tag}");
+        assert_arm_worst(&label, &w);
+        Worst::note(&mut overall, w.rollout, limit, || {
+            format!("{label}: {}", w.what)
+        });
+    }
+    for (set, visco, loading) in [
+        (ParameterSet::Rashid2013, false, Loading::Tension),
+        (ParameterSet::MillerChinzei2002, true, Loading::Compression),
+    ] {
+        for releases in [false, true] {
+            let t = tissue(set, visco.then(Prony::miller_chinzei), loading);
+            let mut env = env_on(deep_task(releases), t, FoldParams::default());
+            let limit = env.task().pressure_limit_pa;
+            let w = cem_worst(&mut env, 6, 3, 8, 3, 0);
+            let label = format!(
+                "2 ms, {set:?} {}{}{}",
+                loading.name(),
+                if visco { " QLV" } else { "" },
+                if releases { ", releases" } else { "" }
+            );
+            assert_arm_worst(&label, &w);
+            Worst::note(&mut overall, w.rollout, limit, || {
+                format!("{label}: {}", w.what)
+            });
+        }
+    }
+    let o = overall.unwrap();
+    println!("arm at 2 ms worst: {:.5} x the limit ({})", o.ratio, o.what);
+}
+
+#[test]
 fn arm_clinical_patients_under_adversaries_stay_under_the_limit() {
     // The clinical patient and drawn clinical-robust patients: 1 s steps at
     // up to 2 mm/s either way; the adversaries play the first 60 s, where

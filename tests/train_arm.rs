@@ -16,7 +16,7 @@ mod common;
 use common::{by_entity, kept_recordings_dir, recording_chunks, temporal_rows, translations};
 
 #[test]
-fn train_arm_succeeds_at_every_depth_within_5_percent_of_eq1_and_records_the_arm() {
+fn train_arm_succeeds_at_every_depth_within_2_percent_of_eq1_and_records_the_arm() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("train_arm");
     let args = TrainArmArgs {
@@ -25,6 +25,7 @@ fn train_arm_succeeds_at_every_depth_within_5_percent_of_eq1_and_records_the_arm
         episodes: 1000,
         arm_episodes: 5,
         arm_eval_every: 5,
+        physics_step_s: 0.001,
         force: false,
         sink: SinkArgs::default(),
     };
@@ -42,7 +43,8 @@ fn train_arm_succeeds_at_every_depth_within_5_percent_of_eq1_and_records_the_arm
     for r in &report.results {
         assert!(r.eq1_success, "Eq. 1 through the arm succeeds at {}", r.x_d);
         assert!(r.success, "the agent succeeds at {} m", r.x_d);
-        assert!(r.j_ratio <= 1.05, "J/J_eq1 {} at {} m", r.j_ratio, r.x_d);
+        // The line; measured worst 1.0167 (15 mm).
+        assert!(r.j_ratio <= 1.02, "J/J_eq1 {} at {} m", r.j_ratio, r.x_d);
         assert!(r.peak_pressure_mmhg < 20.0);
     }
 
@@ -168,4 +170,41 @@ fn train_arm_succeeds_at_every_depth_within_5_percent_of_eq1_and_records_the_arm
         temporal_rows(&entities[entity::EPISODE_REWARD]),
         report.kinematic.episodes + report.arm.as_ref().map_or(0, |a| a.episodes)
     );
+}
+
+#[test]
+fn train_arm_at_the_2_ms_physics_step_stays_within_2_percent_of_eq1() {
+    // `--physics-step-s 0.002`: half the physics steps. Measured: mean
+    // J/J_eq1 1.0079, worst 1.0176 (15 mm).
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("train_arm_2ms");
+    let mut args = TrainArmArgs {
+        seed: 0,
+        out: out.clone(),
+        episodes: 1000,
+        arm_episodes: 5,
+        arm_eval_every: 5,
+        physics_step_s: 0.0015,
+        force: false,
+        sink: SinkArgs::default(),
+    };
+    // A step that does not divide the control period is refused by name,
+    // and nothing is written.
+    let err = run(&args).unwrap_err().to_string();
+    assert!(
+        err.contains("arm.physics_step_s") && err.contains("0.0015"),
+        "{err}"
+    );
+    assert!(!out.exists(), "nothing written for a refused step");
+    args.physics_step_s = 0.002;
+    let report = run(&args).expect("the main job runs at 2 ms");
+    assert_eq!(report.physics_step_s, 0.002);
+    for r in &report.results {
+        println!("2 ms: x_d {:.1} mm: J/J_eq1 {:.4}", r.x_d * 1e3, r.j_ratio);
+        assert!(r.success && r.eq1_success, "success at {} m", r.x_d);
+        assert!(r.j_ratio <= 1.02, "J/J_eq1 {} at {} m", r.j_ratio, r.x_d);
+        assert!(r.peak_pressure_mmhg < 20.0);
+    }
+    let config = std::fs::read_to_string(out.join("config.toml")).unwrap();
+    assert!(config.contains("physics_step_s = 0.002"), "{config}");
 }

@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use crate::arm::{ArmModel, ArmParams};
+use crate::arm::ArmModel;
 use crate::config::Config;
 use crate::env::{ArmEnv, Env, KinematicEnv};
 use crate::error::Result;
@@ -38,7 +38,8 @@ pub fn kinematic(config: &Config) -> Result<KinematicEnv> {
 }
 
 /// The arm co-simulation of `config`, the arm from `urdf` (the packaged arm
-/// when `None`), with the default arm parameters.
+/// when `None`), with the default arm parameters at the config's physics
+/// step (`[arm] physics_step_s`).
 pub fn arm(config: &Config, urdf: Option<&Path>) -> Result<ArmEnv> {
     let model = match urdf {
         Some(path) => ArmModel::load(path)?,
@@ -48,7 +49,7 @@ pub fn arm(config: &Config, urdf: Option<&Path>) -> Result<ArmEnv> {
         config.task.clone(),
         config.tissue.build()?,
         model,
-        ArmParams::default(),
+        config.arm.params()?,
     )?
     .with_randomization(config.randomization.clone()))
 }
