@@ -475,7 +475,12 @@ impl Config {
 
 /// Float keys a preset may leave unset (an `Option` that is None is not
 /// written), which a config may still set.
-const OPTIONAL_FLOAT_KEYS: &[&str] = &["task.shield_peak_cell_m", "task.clinical.harm_cell_m"];
+const OPTIONAL_FLOAT_KEYS: &[&str] = &[
+    "task.shield_peak_cell_m",
+    "task.clinical.harm_cell_m",
+    "task.tilt_max_rad",
+    "task.surface_incline_rad",
+];
 
 /// Patch `base` with `user`, checking every key exists and keeps its type.
 /// A table holding one key is an enum variant: the user may switch it.

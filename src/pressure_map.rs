@@ -253,6 +253,37 @@ impl PressureMap {
         self.force_n() / (self.config.blade_width_m * self.config.blade_length_m)
     }
 
+    /// Mean pressure over the blade's two end rows of cells, Pa: `(heel,
+    /// tip)`, the heel at -z and the tip at +z (what pressure sensors along
+    /// the blade's two ends, one cell long, read).
+    pub fn end_rows_pa(&self) -> (f64, f64) {
+        let (half_w, half_l) = (
+            0.5 * self.config.blade_width_m,
+            0.5 * self.config.blade_length_m,
+        );
+        let under = |k: usize| self.cell_centre(0, k).1.abs() < half_l;
+        let row_mean = |k: usize| {
+            let (mut sum, mut n) = (0.0, 0usize);
+            for i in 0..self.nx {
+                if self.cell_centre(i, k).0.abs() < half_w {
+                    sum += self.pressure_pa[k * self.nx + i];
+                    n += 1;
+                }
+            }
+            if n == 0 {
+                0.0
+            } else {
+                sum / n as f64
+            }
+        };
+        let heel = (0..self.nz).find(|&k| under(k));
+        let tip = (0..self.nz).rev().find(|&k| under(k));
+        match (heel, tip) {
+            (Some(h), Some(t)) => (row_mean(h), row_mean(t)),
+            _ => (0.0, 0.0),
+        }
+    }
+
     /// Pressure at the cell nearest `(x, z)`, Pa.
     pub fn pressure_at(&self, x_m: f64, z_m: f64) -> f64 {
         let h = self.config.cell_m;
@@ -646,6 +677,165 @@ impl RatioTable {
                 self.ratio[k - 1] + f * (self.ratio[k] - self.ratio[k - 1])
             }
         }
+    }
+}
+
+/// What the map of a tilted blade gives, over the blade's mean pressure.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TiltRatios {
+    /// The peak cell's pressure over the mean.
+    pub peak_over_mean: f64,
+    /// The tip's end row ([`PressureMap::end_rows_pa`]) over the mean.
+    pub tip_over_mean: f64,
+    /// The heel's end row over the mean.
+    pub heel_over_mean: f64,
+}
+
+impl TiltRatios {
+    /// `(tip - heel) / (tip + heel)`: positive when the tip is loaded more,
+    /// 0 for a square blade on a flat fold (and out of contact).
+    pub fn imbalance(&self) -> f64 {
+        let sum = self.tip_over_mean + self.heel_over_mean;
+        if sum > 0.0 {
+            (self.tip_over_mean - self.heel_over_mean) / sum
+        } else {
+            0.0
+        }
+    }
+}
+
+/// The map of a blade tilted about its width against the fold's surface
+/// (its tilt relative to the surface, rad, positive: tip deeper) over
+/// depths, for one tissue: the peak cell and the two end rows over the
+/// mean, solved once and read at every step (bilinear, held at the
+/// table's edges). Tilts of either sign come from the solved non-negative
+/// ones by the blade's mirror symmetry (tip and heel swap).
+#[derive(Clone, Debug, PartialEq)]
+pub struct TiltTable {
+    /// The map's settings.
+    pub config: MapConfig,
+    depth_m: Vec<f64>,
+    /// Non-negative relative tilts, rad, increasing from 0.
+    tilt_rad: Vec<f64>,
+    /// `[depth][tilt]`, row-major by depth.
+    ratios: Vec<TiltRatios>,
+}
+
+impl TiltTable {
+    /// The table of `tissue` at [`RatioTable::contact_depths`]`(max_depth_m,
+    /// n_depths)` and `n_tilts` relative tilts evenly from 0 to
+    /// `max_tilt_rad` (rad).
+    pub fn new(
+        tissue: &Tissue,
+        cfg: &MapConfig,
+        max_depth_m: f64,
+        n_depths: usize,
+        max_tilt_rad: f64,
+        n_tilts: usize,
+    ) -> Self {
+        let depth_m = RatioTable::contact_depths(max_depth_m, n_depths);
+        let n_t = n_tilts.max(2);
+        let max_t = max_tilt_rad.abs().max(1e-6);
+        let tilt_rad: Vec<f64> = (0..n_t)
+            .map(|j| max_t * j as f64 / (n_t - 1) as f64)
+            .collect();
+        let mut ratios = vec![
+            TiltRatios {
+                peak_over_mean: 1.0,
+                tip_over_mean: 1.0,
+                heel_over_mean: 1.0,
+            };
+            depth_m.len() * n_t
+        ];
+        for (j, &t) in tilt_rad.iter().enumerate() {
+            let mut warm: Option<Vec<f64>> = None;
+            for (d_i, &d) in depth_m.iter().enumerate() {
+                let pose = BladePose {
+                    depth_m: d,
+                    tilt_along_rad: t,
+                    tilt_across_rad: 0.0,
+                };
+                let map = solve(tissue, cfg, &pose, 1e-10, warm.as_deref());
+                let mean = map.mean_pa();
+                if mean > 0.0 {
+                    let (mut heel, mut tip) = map.end_rows_pa();
+                    if t == 0.0 {
+                        // A square blade is its own mirror image: its ends
+                        // differ by the solver's rounding only.
+                        let both = 0.5 * (heel + tip);
+                        (heel, tip) = (both, both);
+                    }
+                    ratios[d_i * n_t + j] = TiltRatios {
+                        peak_over_mean: map.peak_pa() / mean,
+                        tip_over_mean: tip / mean,
+                        heel_over_mean: heel / mean,
+                    };
+                }
+                warm = Some(map.deflection_m);
+            }
+        }
+        Self {
+            config: *cfg,
+            depth_m,
+            tilt_rad,
+            ratios,
+        }
+    }
+
+    /// The largest relative tilt tabulated, rad.
+    pub fn max_tilt_rad(&self) -> f64 {
+        *self.tilt_rad.last().unwrap_or(&0.0)
+    }
+
+    /// The ratios at depth `x_m` (m) and relative tilt `tilt_rad` (rad).
+    pub fn at(&self, x_m: f64, tilt_rad: f64) -> TiltRatios {
+        let n_t = self.tilt_rad.len();
+        let (d_lo, d_hi, fd) = bracket(&self.depth_m, x_m);
+        let (t_lo, t_hi, ft) = bracket(&self.tilt_rad, tilt_rad.abs());
+        let get = |d: usize, t: usize| self.ratios[d * n_t + t];
+        let lerp = |a: TiltRatios, b: TiltRatios, f: f64| TiltRatios {
+            peak_over_mean: a.peak_over_mean + f * (b.peak_over_mean - a.peak_over_mean),
+            tip_over_mean: a.tip_over_mean + f * (b.tip_over_mean - a.tip_over_mean),
+            heel_over_mean: a.heel_over_mean + f * (b.heel_over_mean - a.heel_over_mean),
+        };
+        let lo = lerp(get(d_lo, t_lo), get(d_lo, t_hi), ft);
+        let hi = lerp(get(d_hi, t_lo), get(d_hi, t_hi), ft);
+        let r = lerp(lo, hi, fd);
+        if tilt_rad < 0.0 {
+            // The mirror image: the heel is the deeper end.
+            TiltRatios {
+                tip_over_mean: r.heel_over_mean,
+                heel_over_mean: r.tip_over_mean,
+                ..r
+            }
+        } else {
+            r
+        }
+    }
+
+    /// The peak cell's pressure for a blade at `x_m` (m) and relative tilt
+    /// `tilt_rad` (rad) whose mean pressure is `pressure_pa` (Pa): the
+    /// mean itself out of contact.
+    #[inline]
+    pub fn peak_cell_pa(&self, x_m: f64, tilt_rad: f64, pressure_pa: f64) -> f64 {
+        if x_m > 0.0 && pressure_pa > 0.0 {
+            self.at(x_m, tilt_rad).peak_over_mean * pressure_pa
+        } else {
+            pressure_pa
+        }
+    }
+}
+
+/// The interval of increasing `grid` holding `x`, and where in it: held at
+/// the ends.
+fn bracket(grid: &[f64], x: f64) -> (usize, usize, f64) {
+    let n = grid.len();
+    if n < 2 || x <= grid[0] {
+        return (0, 0, 0.0);
+    }
+    match grid.iter().position(|&g| g >= x) {
+        None => (n - 1, n - 1, 0.0),
+        Some(k) => (k - 1, k, (x - grid[k - 1]) / (grid[k] - grid[k - 1])),
     }
 }
 

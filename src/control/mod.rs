@@ -24,6 +24,87 @@ pub trait Controller {
     fn act(&mut self, obs: &Obs) -> f64;
     /// Forget any internal state before an episode.
     fn reset(&mut self) {}
+    /// The blade's tilt about its width for this step, rad, for a task
+    /// with the tilt control ([`crate::task::Task::tilt_max_rad`]); None
+    /// (the default, every displacement controller) keeps the blade as it
+    /// is, square unless tilted.
+    fn tilt_rad(&mut self, obs: &Obs) -> Option<f64> {
+        let _ = obs;
+        None
+    }
+}
+
+/// A displacement controller with the blade's tilt evened out: integral
+/// action on the blade's end-row imbalance `(tip - heel) / (tip + heel)`,
+/// the observation's last feature on a task with the tilt control. The
+/// tilt turns at `-gain_rad_s` times the imbalance (rad/s), so a tip
+/// loaded more lifts the tip, until the two ends press alike. With
+/// `gain_rad_s` 0 it holds `start_rad` (an oracle that knows the fold's
+/// incline holds minus it). Out of contact the imbalance is 0 and the tilt
+/// stays.
+#[derive(Clone, Debug)]
+pub struct TiltEvener<C> {
+    /// The displacement controller.
+    pub inner: C,
+    /// Tilt rate per unit imbalance, rad/s.
+    pub gain_rad_s: f64,
+    /// The control period, s.
+    pub ts_s: f64,
+    /// Tilt at the start of an episode, rad.
+    pub start_rad: f64,
+    /// Largest tilt, rad (the task's).
+    pub max_rad: f64,
+    tilt_rad: f64,
+}
+
+impl<C: Controller> TiltEvener<C> {
+    /// `inner` with the tilt evened at `gain_rad_s` (rad/s) per unit
+    /// imbalance, on `task` (its control period and tilt range).
+    pub fn new(inner: C, gain_rad_s: f64, task: &crate::task::Task) -> Self {
+        Self {
+            inner,
+            gain_rad_s,
+            ts_s: task.ts_s,
+            start_rad: 0.0,
+            max_rad: task.tilt_max_rad.unwrap_or(0.0),
+            tilt_rad: 0.0,
+        }
+    }
+
+    /// `inner` with the blade held at `tilt_rad` throughout, on `task`.
+    pub fn holding(inner: C, tilt_rad: f64, task: &crate::task::Task) -> Self {
+        let max_rad = task.tilt_max_rad.unwrap_or(0.0);
+        Self {
+            inner,
+            gain_rad_s: 0.0,
+            ts_s: task.ts_s,
+            start_rad: tilt_rad.clamp(-max_rad, max_rad),
+            max_rad,
+            tilt_rad: tilt_rad.clamp(-max_rad, max_rad),
+        }
+    }
+}
+
+impl<C: Controller> Controller for TiltEvener<C> {
+    fn act(&mut self, obs: &Obs) -> f64 {
+        self.inner.act(obs)
+    }
+    fn reset(&mut self) {
+        self.tilt_rad = self.start_rad;
+        self.inner.reset();
+    }
+    fn tilt_rad(&mut self, obs: &Obs) -> Option<f64> {
+        let imbalance = if obs.dim > 0 {
+            obs.features[obs.dim - 1]
+        } else {
+            0.0
+        };
+        if imbalance.is_finite() {
+            self.tilt_rad = (self.tilt_rad - self.gain_rad_s * self.ts_s * imbalance)
+                .clamp(-self.max_rad, self.max_rad);
+        }
+        Some(self.tilt_rad)
+    }
 }
 
 /// The predecessor's optimal speed law, seed Eq. 1, fed the measured force,
@@ -108,6 +189,22 @@ pub struct StepRecord {
     pub v_eq1_m_s: f64,
     /// Reward.
     pub reward: f64,
+    /// The blade's tilt about its width after the step, rad (0 without the
+    /// task's tilt control; not written then).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub tilt_rad: f64,
+    /// With the task's tilt control: the contact map's peak cell after the
+    /// step, Pa, and the end rows' imbalance the controller observes.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub peak_cell_pa: Option<f64>,
+    /// The end rows' imbalance `(tip - heel) / (tip + heel)` in the
+    /// observation after the step (tilt control only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub end_imbalance: Option<f64>,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 impl StepRecord {
@@ -125,6 +222,11 @@ impl StepRecord {
             v_m_s: i.v_m_s,
             v_eq1_m_s,
             reward: step.reward,
+            tilt_rad: i.tilt_rad,
+            peak_cell_pa: i.peak_cell_pa,
+            end_imbalance: i
+                .peak_cell_pa
+                .map(|_| step.obs.features[step.obs.dim.saturating_sub(1)]),
         }
     }
 }
@@ -307,7 +409,10 @@ pub fn rollout<E: Env + ?Sized, C: Controller + ?Sized>(
             .eq1_speed_m_s(obs.x_d_m - obs.x_m, obs.force_n)
             .min(task.v_max_m_s);
         let action = controller.act(&obs);
-        let step = env.step(action);
+        let step = match controller.tilt_rad(&obs) {
+            Some(tilt) => env.step_tilted(action, tilt),
+            None => env.step(action),
+        };
         books.absorb(env, x_d_m, &step);
         let t_s = steps.len() as f64 * task.ts_s + task.ts_s;
         steps.push(StepRecord::of(t_s, &step, v_eq1));

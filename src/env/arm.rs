@@ -139,6 +139,19 @@ impl ArmEnv {
         model: ArmModel,
         mut params: ArmParams,
     ) -> Result<Self, ArmError> {
+        if let Some(incline) = task.surface_incline_rad.filter(|i| *i != 0.0) {
+            // The fold's collider is a box square to the retraction axis:
+            // an inclined surface would need an inclined one, and a blade
+            // tilted against a rigid box presses it at its deeper end, not
+            // at the face centre the kinematic model's law reads.
+            return Err(ArmError::InvalidParameter {
+                name: "task.surface_incline_rad",
+                value: incline.to_string(),
+                reason: "the arm's fold is a box square to the retraction axis; an inclined \
+                         fold is the kinematic model's only (the tilt control itself runs in the arm)"
+                    .into(),
+            });
+        }
         // Keep the physics substep (1 ms by default) whatever the control
         // period: the clinical task's 1 s steps take 1000 substeps.
         let dt_s = params.ts_s / f64::from(params.substeps.max(1));
@@ -354,8 +367,29 @@ impl Env for ArmEnv {
         self.last = s;
         // The record's last substep is the step's end point: it covers it.
         let substeps = Some((record.peak_pressure_pa, record.breaches));
+        if self.core.task().tilt_max_rad.is_some() {
+            // The map reads the blade as the arm holds it.
+            self.core.set_tilt_rad(self.world.blade_tilt_rad().0);
+        }
         self.core
             .finish_step(truth, sensed, command, fault, substeps)
+    }
+
+    fn step_tilted(&mut self, action_m_s: f64, tilt_rad: f64) -> Step {
+        if self.core.task().tilt_max_rad.is_some() {
+            // The orientation loop tracks the commanded tilt (NaN: the one
+            // it holds).
+            let held = self.world.held_tilt_rad().0;
+            let tilt = if tilt_rad.is_nan() {
+                held
+            } else {
+                self.core.clamp_tilt_rad(tilt_rad)
+            };
+            if tilt != held {
+                self.world.set_blade_tilt_rad(tilt, 0.0);
+            }
+        }
+        self.step(action_m_s)
     }
 
     fn x_d_m(&self) -> f64 {

@@ -80,7 +80,25 @@ pub struct EpisodeCore {
     clinical: Option<ClinicalBook>,
     /// The worst region's harm ([`crate::task::ClinicalSpec::harm_cell_m`]).
     harm: Option<HarmMaps>,
+    /// The blade's tilt about its width now, rad ([`Task::tilt_max_rad`]).
+    tilt_rad: f64,
+    /// The tilt table of the episode's tissue, with the task's tilt control.
+    tilt: Option<TiltMaps>,
 }
+
+/// The tilt table of the tissue the blade meets ([`Task::tilt_max_rad`]).
+#[derive(Clone, Debug)]
+pub struct TiltMaps {
+    /// The tissue it was solved for.
+    tissue: Tissue,
+    /// Its map by depth and relative tilt.
+    pub table: crate::pressure_map::TiltTable,
+}
+
+/// Depths (the worst region's: at no tilt the two tables agree to the bit)
+/// and non-negative relative tilts the tilt table holds.
+const TILT_TABLE_DEPTHS: usize = HARM_TABLE_DEPTHS;
+const TILT_TABLE_TILTS: usize = 7;
 
 /// The contact maps the worst region's harm reads: the actual tissue's (the
 /// truth) and the nominal one's (the controller's estimate).
@@ -127,6 +145,8 @@ impl EpisodeCore {
             peak,
             clinical: None,
             harm: None,
+            tilt_rad: 0.0,
+            tilt: None,
         };
         core.clinical = core.task.clinical.map(ClinicalBook::new);
         let nominal = core.nominal.clone();
@@ -177,6 +197,7 @@ impl EpisodeCore {
     /// the tissue is new (about 0.2 s at 2 mm cells). Environments call it
     /// at every reset.
     pub fn set_harm_tissue(&mut self, tissue: &Tissue) {
+        self.set_tilt_tissue(tissue);
         let Some(cell_m) = self.task.clinical.and_then(|c| c.harm_cell_m) else {
             return;
         };
@@ -211,6 +232,72 @@ impl EpisodeCore {
     /// it.
     pub fn harm_maps(&self) -> Option<&HarmMaps> {
         self.harm.as_ref()
+    }
+
+    /// With the task's tilt control, the tilt table of `tissue` (solved
+    /// when the tissue is new: about 1 s at 2 mm cells), on the worst
+    /// region's cells when the task scores it, else 2 mm ones.
+    fn set_tilt_tissue(&mut self, tissue: &Tissue) {
+        let Some(tilt_max) = self.task.tilt_max_rad else {
+            return;
+        };
+        if self.tilt.as_ref().is_some_and(|t| t.tissue == *tissue) {
+            return;
+        }
+        let cfg = crate::pressure_map::MapConfig {
+            cell_m: self
+                .task
+                .clinical
+                .and_then(|c| c.harm_cell_m)
+                .unwrap_or(crate::pressure_map::MapConfig::default().cell_m),
+            ..Default::default()
+        };
+        let depth = self.task.deformation_limit_m + self.task.v_max_m_s * self.task.ts_s;
+        let table = crate::pressure_map::TiltTable::new(
+            tissue,
+            &cfg,
+            depth,
+            TILT_TABLE_DEPTHS,
+            tilt_max + self.task.incline_rad().abs(),
+            TILT_TABLE_TILTS,
+        );
+        self.tilt = Some(TiltMaps {
+            tissue: tissue.clone(),
+            table,
+        });
+    }
+
+    /// The tilt table of the episode's tissue, with the task's tilt control.
+    pub fn tilt_maps(&self) -> Option<&TiltMaps> {
+        self.tilt.as_ref()
+    }
+
+    /// The blade's tilt about its width now, rad.
+    pub fn tilt_rad(&self) -> f64 {
+        self.tilt_rad
+    }
+
+    /// The blade's tilt relative to the fold's surface, rad (positive: the
+    /// tip pressed deeper).
+    pub fn relative_tilt_rad(&self) -> f64 {
+        self.tilt_rad + self.task.incline_rad()
+    }
+
+    /// The blade's tilt for the step being closed, rad: the command in the
+    /// kinematic model, the pose in the arm. Environments call it before
+    /// [`EpisodeCore::finish_step`].
+    pub fn set_tilt_rad(&mut self, tilt_rad: f64) {
+        self.tilt_rad = tilt_rad;
+    }
+
+    /// A tilt command held to the task's range, rad (0 without the tilt
+    /// control; NaN holds the present tilt).
+    pub fn clamp_tilt_rad(&self, tilt_rad: f64) -> f64 {
+        match self.task.tilt_max_rad {
+            None => 0.0,
+            Some(_) if tilt_rad.is_nan() => self.tilt_rad,
+            Some(m) => tilt_rad.clamp(-m, m),
+        }
     }
 
     /// The shield (its envelope, counters).
@@ -329,6 +416,7 @@ impl EpisodeCore {
         self.set_target(x_d_m);
         self.x_prev_m = truth.x_m;
         self.steps = 0;
+        self.tilt_rad = 0.0;
         self.clinical = self.task.clinical.map(ClinicalBook::new);
         self.shield
             .reset(sensed.x_m, self.nominal.pressure_pa(sensed.force_n));
@@ -371,6 +459,16 @@ impl EpisodeCore {
             3
         } else {
             2
+        };
+        let dim = match (self.task.tilt_max_rad, &self.tilt) {
+            (Some(max), Some(t)) => {
+                // The tilt, and what sensors along the blade's two ends
+                // read of the map (the truth's map at the sensed depth).
+                features[dim] = self.tilt_rad / max;
+                features[dim + 1] = t.table.at(x_m, self.relative_tilt_rad()).imbalance();
+                dim + 2
+            }
+            _ => dim,
         };
         Obs {
             x_m,
@@ -436,11 +534,19 @@ impl EpisodeCore {
         let x_prev = self.x_prev_m;
         let v_m_s = (x_m - x_prev) / task.ts_s;
         let pressure_true_pa = self.nominal.pressure_pa(force_n);
+        let rel_tilt = self.tilt_rad + task.incline_rad();
+        let peak_cell_pa = self
+            .tilt
+            .as_ref()
+            .map(|t| t.table.peak_cell_pa(x_m, rel_tilt, pressure_true_pa));
         let (mut cost_j, clinical_done) = match &mut self.clinical {
             Some(b) => {
                 let (harm_true_pa, harm_sensed_pa) = match &self.harm {
                     Some(h) => (
-                        h.actual.peak_cell_pa(x_m, pressure_true_pa),
+                        // At the blade's tilt on the fold's surface when
+                        // the task has the tilt control.
+                        peak_cell_pa
+                            .unwrap_or_else(|| h.actual.peak_cell_pa(x_m, pressure_true_pa)),
                         h.nominal.peak_cell_pa(sensed.x_m, sensed_pa),
                     ),
                     None => (pressure_true_pa, sensed_pa),
@@ -506,6 +612,8 @@ impl EpisodeCore {
                     .as_ref()
                     .and_then(|b| b.surgery.as_ref())
                     .map_or(0.0, |s| s.low.current_s),
+                tilt_rad: self.tilt_rad,
+                peak_cell_pa,
             },
         }
     }

@@ -98,6 +98,13 @@ impl Env for KinematicEnv {
         self.core.finish_step(truth, sensed, command, None, None)
     }
 
+    fn step_tilted(&mut self, action_m_s: f64, tilt_rad: f64) -> Step {
+        // The kinematic blade takes its tilt at once.
+        let tilt = self.core.clamp_tilt_rad(tilt_rad);
+        self.core.set_tilt_rad(tilt);
+        self.step(action_m_s)
+    }
+
     fn x_d_m(&self) -> f64 {
         self.core.x_d_m()
     }

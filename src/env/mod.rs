@@ -23,7 +23,7 @@ use crate::task::Task;
 use crate::tissue::Tissue;
 
 /// Most observation features any preset uses.
-pub const MAX_OBS: usize = 6;
+pub const MAX_OBS: usize = 8;
 
 /// Time scale of the clinical observation's "time since the last release",
 /// s: the 5 min of accepted practice.
@@ -57,8 +57,15 @@ pub trait Env {
         let x_d_m = self.task().target_for_seed(seed);
         self.reset_to(x_d_m, seed)
     }
-    /// Apply a blade speed (m/s) for one control period `Ts`.
+    /// Apply a blade speed (m/s) for one control period `Ts`; the blade
+    /// keeps its present tilt (square unless a tilt was commanded).
     fn step(&mut self, action_m_s: f64) -> Step;
+    /// [`Env::step`] with the blade tilted about its width by `tilt_rad`
+    /// (rad, positive: tip deeper) when the task has the tilt control
+    /// ([`Task::tilt_max_rad`]): held to its range, NaN keeps the present
+    /// tilt. Without the tilt control the blade stays square whatever
+    /// `tilt_rad` says.
+    fn step_tilted(&mut self, action_m_s: f64, tilt_rad: f64) -> Step;
     /// This episode's target, m.
     fn x_d_m(&self) -> f64;
     /// The shared bookkeeping (cost-to-go, normalisation).

@@ -147,6 +147,15 @@ pub struct StepInfo {
     /// task. The criterion's infarct is a stretch past the patient's hidden
     /// 6-8 min.
     pub low_perfusion_s: f64,
+    /// The blade's tilt about its width after the step, rad (positive: tip
+    /// deeper; commanded in the kinematic model, measured from the blade's
+    /// pose in the arm). 0 without the task's tilt control.
+    pub tilt_rad: f64,
+    /// With the task's tilt control: the contact map's peak cell after the
+    /// step, Pa, at the blade's tilt relative to the fold's surface (the
+    /// tilt table of the episode's tissue, scaled to the true mean
+    /// pressure). None without it.
+    pub peak_cell_pa: Option<f64>,
 }
 
 /// A measured (or true) state: displacement and force.

@@ -27,6 +27,10 @@ pub trait Wrapper {
     fn step(&mut self, action_m_s: f64) -> Step {
         self.inner_mut().step(action_m_s)
     }
+    /// [`Env::step_tilted`]; forwards by default.
+    fn step_tilted(&mut self, action_m_s: f64, tilt_rad: f64) -> Step {
+        self.inner_mut().step_tilted(action_m_s, tilt_rad)
+    }
 }
 
 impl<W: Wrapper> Env for W {
@@ -47,6 +51,9 @@ impl<W: Wrapper> Env for W {
     }
     fn step(&mut self, action_m_s: f64) -> Step {
         Wrapper::step(self, action_m_s)
+    }
+    fn step_tilted(&mut self, action_m_s: f64, tilt_rad: f64) -> Step {
+        Wrapper::step_tilted(self, action_m_s, tilt_rad)
     }
     fn x_d_m(&self) -> f64 {
         self.inner().x_d_m()

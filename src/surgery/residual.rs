@@ -71,6 +71,9 @@ impl<E: Env, C: SurgeryController> Env for Residual<E, C> {
         self.env.reset_to(x_d_m, seed)
     }
     fn step(&mut self, action_m_s: f64) -> Step {
+        self.step_tilted(action_m_s, f64::NAN)
+    }
+    fn step_tilted(&mut self, action_m_s: f64, tilt_rad: f64) -> Step {
         let (x, p) = self.sensed;
         let o = surgery_obs(&self.env, x, p);
         let v_base = self.base.act(&o);
@@ -81,7 +84,9 @@ impl<E: Env, C: SurgeryController> Env for Residual<E, C> {
             (action_m_s / v_max).clamp(-1.0, 1.0) * self.range_m
         };
         let target = x + v_base * o.ts_s + shift;
-        let step = self.env.step(((target - x) / o.ts_s).clamp(-v_max, v_max));
+        let step = self
+            .env
+            .step_tilted(((target - x) / o.ts_s).clamp(-v_max, v_max), tilt_rad);
         self.sensed = (
             step.info.sensed_x_m,
             self.env

@@ -156,7 +156,28 @@ pub struct Task {
     /// (default): the mean.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub shield_peak_cell_m: Option<f64>,
+    /// The blade's tilt about its width as a second control, up to this
+    /// size (rad, at most 10 deg; positive presses the tip deeper): the
+    /// environments' [`crate::env::Env::step_tilted`], the observation's
+    /// two more features (the tilt over this, the end rows' imbalance
+    /// `(tip - heel) / (tip + heel)`) and the contact map at the blade's
+    /// tilt relative to the fold's surface. None (default): the blade is
+    /// held square and the action is its speed alone.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tilt_max_rad: Option<f64>,
+    /// The fold's surface inclined about the blade's width against the
+    /// blade held square, rad (positive: the surface meets the tip first,
+    /// so a square blade presses as one tilted by it on a square fold
+    /// would, and a blade tilted by minus it presses evenly); hidden from
+    /// the controller, which reads the end rows' imbalance. Needs `tilt_max_rad`; at most
+    /// 10 deg. None (default): 0. A modelling choice: Rosenorn 1987 found
+    /// the tip above the centre, with no ratio or cause published.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub surface_incline_rad: Option<f64>,
 }
+
+/// The largest blade tilt and surface incline a task may set, rad (10 deg).
+pub const MAX_TILT_RAD: f64 = 0.174_532_925_199_432_95;
 
 /// The named tasks other code relies on.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -236,6 +257,8 @@ impl Default for Task {
             position_resolution_m: 0.0,
             clinical: None,
             shield_peak_cell_m: None,
+            tilt_max_rad: None,
+            surface_incline_rad: None,
         }
     }
 }
@@ -326,7 +349,7 @@ impl Task {
     /// task ([`crate::env::Obs`]): 6 surgery, 5 clinical, 3 with the
     /// target observed, else 2.
     pub fn obs_dim(&self) -> usize {
-        if self.clinical.is_some_and(|c| c.surgery.is_some()) {
+        let base = if self.clinical.is_some_and(|c| c.surgery.is_some()) {
             6
         } else if self.clinical.is_some() {
             5
@@ -334,7 +357,13 @@ impl Task {
             3
         } else {
             2
-        }
+        };
+        base + if self.tilt_max_rad.is_some() { 2 } else { 0 }
+    }
+
+    /// The fold surface's incline, rad (0 unless set).
+    pub fn incline_rad(&self) -> f64 {
+        self.surface_incline_rad.unwrap_or(0.0)
     }
 
     /// The blade speed, m/s, of a learner's normalised action `a` at the
@@ -383,6 +412,42 @@ impl Task {
                     field: "task.shield_peak_cell_m".into(),
                     value: c.to_string(),
                     reason: "must be in [0.0005, 0.01] m (the map's cell edge)".into(),
+                });
+            }
+        }
+        if let Some(t) = self.tilt_max_rad {
+            if !(t > 0.0 && t <= MAX_TILT_RAD) {
+                return Err(Error::Invalid {
+                    field: "task.tilt_max_rad".into(),
+                    value: t.to_string(),
+                    reason: format!("must be in (0, {MAX_TILT_RAD}] rad (10 deg)"),
+                });
+            }
+            if let Some(c) = self.shield_peak_cell_m {
+                return Err(Error::Invalid {
+                    field: "task.tilt_max_rad".into(),
+                    value: t.to_string(),
+                    reason: format!(
+                        "the peak-cell shield (task.shield_peak_cell_m = {c}) is certified for \
+                         a square blade: a tilted blade needs the mean's shield"
+                    ),
+                });
+            }
+        }
+        if let Some(i) = self.surface_incline_rad {
+            if !(i.is_finite() && i.abs() <= MAX_TILT_RAD) {
+                return Err(Error::Invalid {
+                    field: "task.surface_incline_rad".into(),
+                    value: i.to_string(),
+                    reason: format!("must be at most {MAX_TILT_RAD} rad (10 deg) in size"),
+                });
+            }
+            if self.tilt_max_rad.is_none() {
+                return Err(Error::Invalid {
+                    field: "task.surface_incline_rad".into(),
+                    value: i.to_string(),
+                    reason: "needs task.tilt_max_rad: the inclined fold's map is the tilt table's"
+                        .into(),
                 });
             }
         }
