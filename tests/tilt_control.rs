@@ -3,6 +3,7 @@
 //! oracle on an inclined fold, the tilt through the arm, and bad settings
 //! refused by name.
 
+mod common;
 use neuroretract::config::Config;
 use neuroretract::control::{
     rollout, ClinicalGeometry, Controller, Eq1, PressureRegulator, Rollout, TiltEvener,
@@ -276,4 +277,47 @@ fn bad_tilt_settings_are_refused_by_name() {
         .expect("refused")
         .to_string();
     assert!(e.contains("task.surface_incline_rad"), "{e}");
+}
+
+#[test]
+fn eval_evens_the_tilt_from_the_command_line_and_refuses_it_without_the_control() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("tilt.toml");
+    std::fs::write(
+        &cfg,
+        "preset = \"clinical\"\n[task]\ntilt_max_rad = 0.0873\nsurface_incline_rad = 0.0524\n\
+         [task.clinical]\nharm_cell_m = 0.004\n",
+    )
+    .unwrap();
+    let run = |extra: &[&str]| {
+        let out = common::bin()
+            .args(["eval", "--controller", "pressure", "--json", "--config"])
+            .arg(&cfg)
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice::<serde_json::Value>(&out.stdout).unwrap()
+    };
+    let square = run(&[]);
+    let even = run(&["--tilt-gain", "0.1"]);
+    let (js, je) = (square["J"].as_f64().unwrap(), even["J"].as_f64().unwrap());
+    let (ps, pe) = (
+        square["peak_cell_pressure_mmHg"].as_f64().unwrap(),
+        even["peak_cell_pressure_mmHg"].as_f64().unwrap(),
+    );
+    println!("eval: J {js:.1} -> {je:.1} s, peak cell {ps:.1} -> {pe:.1} mmHg");
+    assert!(je < 0.6 * js && pe < 0.85 * ps, "{square}\n{even}");
+    // Without the tilt control the gain is refused by name, exit 2.
+    let out = common::bin()
+        .args(["eval", "--preset", "clinical", "--controller", "pressure"])
+        .args(["--tilt-gain", "0.1"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--tilt-gain"));
 }

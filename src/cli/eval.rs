@@ -71,6 +71,11 @@ pub struct EvalArgs {
     /// Print JSON.
     #[arg(long)]
     pub json: bool,
+    /// Even out the blade's tilt with `control::TiltEvener` at this gain
+    /// (rad/s per unit end-row imbalance) around the controller; needs a
+    /// task with the tilt control (`[task] tilt_max_rad`).
+    #[arg(long)]
+    pub tilt_gain: Option<f64>,
     /// Where to record the episodes (none by default): episode `2k` is the
     /// controller's `k`-th, `2k + 1` the Eq. 1 law's on the same seed. A
     /// file recording gets `NAME_episode.png` (the first episode against
@@ -157,13 +162,38 @@ fn episode_worst_cell(
     r: &Rollout,
     env: &dyn Env,
 ) -> (crate::pressure_map::WorstCell, Option<RegionHarms>) {
-    use crate::pressure_map::{worst_cell, worst_region_harm, RatioTable};
+    use crate::pressure_map::{worst_cell, worst_region_harm, RatioTable, WorstCell};
     let max_x = r.steps.iter().map(|s| s.x_m).fold(0.0, f64::max);
     let cfg = map_config(env.task());
-    let table = (max_x > 0.0).then(|| RatioTable::new(tissue, &cfg, max_x, MAP_TABLE_DEPTHS));
-    let cell = table.as_ref().map_or_else(Default::default, |t| {
-        worst_cell(t, r.steps.iter().map(|s| (s.x_m, s.peak_pressure_pa)))
-    });
+    // With the tilt control the episode's own records hold the map at the
+    // blade's tilt on the fold (its peak cell at each step's end): the
+    // figures are read from them, on a ratio of 1.
+    let tilted = r.steps.iter().any(|s| s.peak_cell_pa.is_some());
+    let peak_of = |s: &crate::control::StepRecord| s.peak_cell_pa.unwrap_or(s.pressure_pa);
+    let table =
+        (max_x > 0.0 && !tilted).then(|| RatioTable::new(tissue, &cfg, max_x, MAP_TABLE_DEPTHS));
+    let cell = if tilted {
+        r.steps
+            .iter()
+            .filter(|s| s.x_m > 0.0 && s.pressure_pa > 0.0)
+            .fold(WorstCell::default(), |w, s| {
+                let peak = peak_of(s);
+                if peak > w.peak_cell_pa {
+                    WorstCell {
+                        peak_cell_pa: peak,
+                        mean_pa: s.pressure_pa,
+                        peak_over_mean: peak / s.pressure_pa,
+                        depth_m: s.x_m,
+                    }
+                } else {
+                    w
+                }
+            })
+    } else {
+        table.as_ref().map_or_else(Default::default, |t| {
+            worst_cell(t, r.steps.iter().map(|s| (s.x_m, s.peak_pressure_pa)))
+        })
+    };
     let core = env.core();
     let region = core.ischaemia_params().map(|params| {
         let procedure = core.procedure();
@@ -172,13 +202,17 @@ fn episode_worst_cell(
             |s| s.rpp_threshold_mmhg,
         );
         let map = |t: f64| procedure.map_or(params.map_mmhg, |p| p.map_mmhg(t));
-        let steps = r.steps.iter().map(|s| (s.t_s, s.x_m, s.pressure_pa));
+        let steps = r.steps.iter().map(|s| {
+            let p = if tilted { peak_of(s) } else { s.pressure_pa };
+            (s.t_s, s.x_m, p)
+        });
         let uniform = RatioTable::uniform(&cfg);
         let table = table.as_ref().unwrap_or(&uniform);
         let worst = worst_region_harm(table, &params, map, threshold, steps);
         RegionHarms {
             worst,
-            one_peak_cell: table.one_peak_cell(),
+            // A tilted blade's peak moves between cells.
+            one_peak_cell: !tilted && table.one_peak_cell(),
             worst_infarct_criterion: procedure
                 .map(|p| f64::from(u8::from(worst.longest_low_rpp_s > p.rpp_duration_s))),
         }
@@ -413,6 +447,29 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             }
         }
     };
+    if let Some(gain) = args.tilt_gain {
+        if config.task.tilt_max_rad.is_none() {
+            return Err(crate::Error::invalid(
+                "--tilt-gain",
+                gain,
+                "needs a task with the tilt control ([task] tilt_max_rad in --config)",
+            )
+            .into());
+        }
+        if !(gain.is_finite() && gain >= 0.0) {
+            return Err(crate::Error::invalid(
+                "--tilt-gain",
+                gain,
+                "must be a finite number >= 0 (rad/s per unit imbalance)",
+            )
+            .into());
+        }
+        controller = Box::new(crate::control::TiltEvener::new(
+            controller,
+            gain,
+            &config.task,
+        ));
+    }
     // The clinical optimum applies to the nominal tissue (not to drawn patients).
     let clinical_j_opt = if config.task.clinical.is_some() && !config.randomization.enabled {
         Some(clinical_reference(&config)?.j_opt)

@@ -34,6 +34,18 @@ pub trait Controller {
     }
 }
 
+impl<C: Controller + ?Sized> Controller for Box<C> {
+    fn act(&mut self, obs: &Obs) -> f64 {
+        (**self).act(obs)
+    }
+    fn reset(&mut self) {
+        (**self).reset()
+    }
+    fn tilt_rad(&mut self, obs: &Obs) -> Option<f64> {
+        (**self).tilt_rad(obs)
+    }
+}
+
 /// A displacement controller with the blade's tilt evened out: integral
 /// action on the blade's end-row imbalance `(tip - heel) / (tip + heel)`,
 /// the observation's last feature on a task with the tilt control. The

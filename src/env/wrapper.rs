@@ -27,7 +27,8 @@ pub trait Wrapper {
     fn step(&mut self, action_m_s: f64) -> Step {
         self.inner_mut().step(action_m_s)
     }
-    /// [`Env::step_tilted`]; forwards by default.
+    /// [`Env::step_tilted`]; forwards by default (a wrapper that overrides
+    /// [`Wrapper::step`] overrides this too).
     fn step_tilted(&mut self, action_m_s: f64, tilt_rad: f64) -> Step {
         self.inner_mut().step_tilted(action_m_s, tilt_rad)
     }

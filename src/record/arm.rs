@@ -205,6 +205,11 @@ impl Wrapper for Filming<'_> {
         self.film();
         step
     }
+    fn step_tilted(&mut self, action_m_s: f64, tilt_rad: f64) -> Step {
+        let step = self.env.step_tilted(action_m_s, tilt_rad);
+        self.film();
+        step
+    }
 }
 
 /// One episode of `controller` on `env` (at `x_d_m` if given, else the
