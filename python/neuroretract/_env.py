@@ -63,7 +63,7 @@ class RetractEnv(gym.Env):
         self._core = _core.Core(env, preset, config, x_desired, default_preset, PACKAGED_TABLE)
         self.render_mode = None
         self.observation_space = observation_space(self._core.obs_dim)
-        self.action_space = action_space()
+        self.action_space = action_space(self._core.action_dim)
 
     # -- Gymnasium API -------------------------------------------------------
 
@@ -88,7 +88,9 @@ class RetractEnv(gym.Env):
         return self._core.reset(int(seed), x_d)
 
     def step(self, action):
-        """Apply action ``u`` in [-1, 1] (shape (1,)) for one control period."""
+        """Apply action ``u`` in [-1, 1] (shape (1,)) for one control period;
+        with the task's tilt control (``task.tilt_max_rad``) the action is
+        ``(u, w)`` (shape (2,)), ``w`` the blade's tilt over its range."""
         return self._core.step(action)
 
     def close(self):

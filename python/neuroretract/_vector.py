@@ -73,7 +73,7 @@ class RetractVectorEnv(VectorEnv):
         self.render_mode = None
         self.num_envs = int(num_envs)
         self.single_observation_space = observation_space(self._core.obs_dim)
-        self.single_action_space = action_space()
+        self.single_action_space = action_space(self._core.action_dim)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._masks: dict[int, dict[str, np.ndarray]] = {}

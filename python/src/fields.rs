@@ -139,7 +139,9 @@ pub(crate) const FIELDS: &[Field] = &[
     field("completed", Some(true), |o| {
         Val::B(outcome(o, |c| c.completed))
     }),
-    field("demand_s", Some(true), |o| Val::F(outcome(o, |c| c.demand_s))),
+    field("demand_s", Some(true), |o| {
+        Val::F(outcome(o, |c| c.demand_s))
+    }),
     field("longest_low_rpp_s", Some(true), |o| {
         Val::F(outcome(o, |c| c.longest_low_rpp_s))
     }),

@@ -90,8 +90,34 @@ impl EnvState {
 
     #[inline]
     pub(crate) fn step(&mut self, u: f64) -> Step {
+        self.step_tilted(u, None)
+    }
+
+    /// Actions per step: 2 (speed, tilt) with the task's tilt control, else 1.
+    pub(crate) fn action_dim(&self) -> usize {
+        if self.task().tilt_max_rad.is_some() {
+            2
+        } else {
+            1
+        }
+    }
+
+    /// [`EnvState::step`] with the blade's tilt `w` in `[-1, 1]` of the
+    /// task's range (clipped; None keeps the present tilt).
+    #[inline]
+    pub(crate) fn step_tilted(&mut self, u: f64, w: Option<f64>) -> Step {
         let v = self.speed_of(u);
-        let step = self.sim.env().step(v);
+        let step = match (w, self.task().tilt_max_rad) {
+            (Some(w), Some(max)) => {
+                let tilt = if w.is_nan() {
+                    w
+                } else {
+                    w.clamp(-1.0, 1.0) * max
+                };
+                self.sim.env().step_tilted(v, tilt)
+            }
+            _ => self.sim.env().step(v),
+        };
         let x_d_m = self.obs.x_d_m;
         self.books.absorb(self.sim.env_ref(), x_d_m, &step);
         self.obs = step.obs;
@@ -210,6 +236,29 @@ pub(crate) fn action_value(action: &Bound<'_, PyAny>) -> PyResult<f64> {
             .map(|r| r.to_string())
             .unwrap_or_else(|_| "?".into())
     )))
+}
+
+/// The `(speed, tilt)` actions in `[-1, 1]` of a Python value with the
+/// task's tilt control: an array or sequence of two numbers.
+pub(crate) fn action_pair(action: &Bound<'_, PyAny>) -> PyResult<(f64, f64)> {
+    let values = action.extract::<Vec<f64>>().or_else(|_| {
+        action
+            .call_method0("__array__")
+            .and_then(|a| a.call_method0("ravel"))
+            .and_then(|a| a.call_method0("tolist"))
+            .and_then(|a| a.extract::<Vec<f64>>())
+    });
+    match values {
+        Ok(v) if v.len() == 2 => Ok((v[0], v[1])),
+        _ => Err(PyValueError::new_err(format!(
+            "action = {}: expected two numbers in [-1, 1] (shape (2,)): the speed and, with \
+             the task's tilt control (task.tilt_max_rad), the blade's tilt over its range",
+            action
+                .repr()
+                .map(|r| r.to_string())
+                .unwrap_or_else(|_| "?".into())
+        ))),
+    }
 }
 
 pub(crate) fn features_f32<'py>(py: Python<'py>, obs: &Obs) -> Bound<'py, PyArray1<f32>> {
@@ -344,7 +393,12 @@ impl Core {
         bool,
         Bound<'py, PyDict>,
     )> {
-        let u = action_value(action)?;
+        let (u, w) = if self.config.task.tilt_max_rad.is_some() {
+            let (u, w) = action_pair(action)?;
+            (u, Some(w))
+        } else {
+            (action_value(action)?, None)
+        };
         let clinical = self.config.task.clinical.is_some();
         let mut guard = self.lock();
         let s: &mut EnvState = &mut guard;
@@ -357,9 +411,9 @@ impl Core {
         let step = if self.arm {
             // An arm step is about 0.3 ms (15 ms on the clinical task's
             // 1 s steps): let other Python threads run meanwhile.
-            py.detach(|| s.step(u))
+            py.detach(|| s.step_tilted(u, w))
         } else {
-            s.step(u)
+            s.step_tilted(u, w)
         };
         let info = step_info(py, s, &step, clinical)?;
         Ok((
@@ -408,6 +462,12 @@ impl Core {
     #[getter]
     fn obs_dim(&self) -> usize {
         self.lock().sim.env_ref().obs_dim()
+    }
+
+    /// Actions per step: 2 (speed, tilt) with the task's tilt control, else 1.
+    #[getter]
+    fn action_dim(&self) -> usize {
+        self.lock().action_dim()
     }
 
     #[getter]

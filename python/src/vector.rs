@@ -17,6 +17,8 @@ pub(crate) struct VecCore {
     pub(crate) envs: std::sync::Mutex<Vec<EnvState>>,
     pub(crate) pool: SpinPool,
     pub(crate) dim: usize,
+    /// Actions per environment (2 with the task's tilt control).
+    pub(crate) action_dim: usize,
     pub(crate) clinical: bool,
     /// Gymnasium's NEXT_STEP (true) or SAME_STEP (false) autoreset.
     pub(crate) next_step: bool,
@@ -76,10 +78,12 @@ impl VecCore {
         let pool = SpinPool::new(threads)
             .map_err(|e| PyRuntimeError::new_err(format!("thread pool: {e}")))?;
         let dim = envs[0].sim.env_ref().obs_dim();
+        let action_dim = envs[0].action_dim();
         Ok(Self {
             envs: std::sync::Mutex::new(envs),
             pool,
             dim,
+            action_dim,
             clinical: config.task.clinical.is_some(),
             next_step,
             pending: vec![false; num_envs],
@@ -91,6 +95,13 @@ impl VecCore {
     #[getter]
     fn obs_dim(&self) -> usize {
         self.dim
+    }
+
+    /// Actions per environment: 2 (speed, tilt) with the task's tilt
+    /// control, else 1.
+    #[getter]
+    fn action_dim(&self) -> usize {
+        self.action_dim
     }
 
     #[getter]
@@ -148,10 +159,11 @@ impl VecCore {
         actions: PyReadonlyArray1<'py, f64>,
     ) -> PyResult<Bound<'py, PyAny>> {
         let n = self.pending.len();
+        let a_dim = self.action_dim;
         let actions = actions.as_slice()?.to_vec();
-        if actions.len() != n {
+        if actions.len() != n * a_dim {
             return Err(PyValueError::new_err(format!(
-                "actions of length {} for {n} environments (expected shape ({n}, 1))",
+                "actions of length {} for {n} environments (expected shape ({n}, {a_dim}))",
                 actions.len()
             )));
         }
@@ -175,7 +187,11 @@ impl VecCore {
                     e.reset(seed, None);
                     return reset_out(e);
                 }
-                let step = e.step(actions[k]);
+                let step = if a_dim == 2 {
+                    e.step_tilted(actions[2 * k], Some(actions[2 * k + 1]))
+                } else {
+                    e.step(actions[k])
+                };
                 let mut out = step_out(e, &step);
                 if !next_step && step.done() {
                     out.final_obs = Some(out.obs);
