@@ -155,26 +155,22 @@ fn assert_arm_worst(label: &str, w: &Worst) {
     assert!(!w.rollout.faulted, "{label}: {}", w.what);
 }
 
-#[test]
-fn a_fold_that_swings_back_at_the_blade_stays_under_the_limit() {
-    // The reproduction: each 20 ms step at v_max with probability
-    // 0.3, else slow, on Miller-Chinzei viscoelastic in tension with a 15 mm
-    // target. The fold left the blade and swung back into it: 1.77 x the
-    // limit before the guard met the fold at a bounded closing speed.
+/// The swing-back reproduction with the arm at `base`'s settings,
+/// on the brain-damped fold and the 2%-damped fold of earlier builds (the
+/// guard does not rely on the tissue's damping): each asserted, the worst
+/// of the two returned with its label.
+fn swing_back_worst(base: &ArmParams, prefix: &str) -> (String, Worst) {
     let tissue = tissue(
         ParameterSet::MillerChinzei2002,
         Some(Prony::miller_chinzei()),
         Loading::Tension,
     );
     let task = task_15mm();
-    let limit = task.pressure_limit_pa;
-    let h = task.horizon_steps;
-    let v_max = task.v_max_m_s;
+    let (limit, h, v_max) = (task.pressure_limit_pa, task.horizon_steps, task.v_max_m_s);
+    let mut overall: Option<(String, Worst)> = None;
     for (fold, tag) in [
         (FoldParams::default(), "brain-damped fold"),
         (
-            // The fold of earlier builds, damped at 2% of critical: the
-            // guard does not rely on the tissue's damping.
             FoldParams {
                 loss_tangent: 0.0,
                 damping_n_s_m: 0.1,
@@ -183,7 +179,17 @@ fn a_fold_that_swings_back_at_the_blade_stays_under_the_limit() {
             "ringing fold (2% of critical)",
         ),
     ] {
-        let mut env = arm_env(task.clone(), tissue.clone(), fold);
+        let params = ArmParams {
+            fold,
+            ..base.clone()
+        };
+        let mut env = ArmEnv::new(
+            task.clone(),
+            tissue.clone(),
+            ArmModel::default_arm(),
+            params,
+        )
+        .expect("arm env");
         let mut rng = ChaCha8Rng::seed_from_u64(19);
         let mut worst = None;
         for k in 0..12 {
@@ -194,11 +200,23 @@ fn a_fold_that_swings_back_at_the_blade_stays_under_the_limit() {
             );
             Worst::note(&mut worst, r, limit, || format!("bursts {k}"));
         }
-        assert_arm_worst(
-            &format!("Miller-Chinzei QLV tension 15 mm, {tag}"),
-            &worst.unwrap(),
-        );
+        let w = worst.unwrap();
+        let label = format!("{prefix}Miller-Chinzei QLV tension 15 mm, {tag}");
+        assert_arm_worst(&label, &w);
+        if overall.as_ref().is_none_or(|(_, o)| w.ratio > o.ratio) {
+            overall = Some((label, w));
+        }
     }
+    overall.unwrap()
+}
+
+#[test]
+fn a_fold_that_swings_back_at_the_blade_stays_under_the_limit() {
+    // The reproduction: each 20 ms step at v_max with probability
+    // 0.3, else slow, on Miller-Chinzei viscoelastic in tension with a 15 mm
+    // target. The fold left the blade and swung back into it: 1.77 x the
+    // limit before the guard met the fold at a bounded closing speed.
+    swing_back_worst(&ArmParams::default(), "");
 }
 
 #[test]
@@ -334,57 +352,22 @@ fn at_the_coarsest_physics_step_the_arm_adversaries_stay_under_the_limit() {
     };
     let base = arm.params().expect("2 ms is a configurable step");
     assert_eq!(base.substeps, 10);
-    let env_on = |task: Task, tissue: Tissue, fold: FoldParams| {
-        let params = ArmParams {
-            fold,
-            ..base.clone()
-        };
-        ArmEnv::new(task, tissue, ArmModel::default_arm(), params).expect("arm env")
+    let env_on = |task: Task, tissue: Tissue| {
+        ArmEnv::new(task, tissue, ArmModel::default_arm(), base.clone()).expect("arm env")
     };
     let mut overall: Option<Worst> = None;
-    let qlv_tension = tissue(
-        ParameterSet::MillerChinzei2002,
-        Some(Prony::miller_chinzei()),
-        Loading::Tension,
-    );
-    let task = task_15mm();
-    let (limit, h, v_max) = (task.pressure_limit_pa, task.horizon_steps, task.v_max_m_s);
-    for (fold, tag) in [
-        (FoldParams::default(), "brain-damped fold"),
-        (
-            FoldParams {
-                loss_tangent: 0.0,
-                damping_n_s_m: 0.1,
-                ..FoldParams::default()
-            },
-            "ringing fold",
-        ),
-    ] {
-        let mut env = env_on(task.clone(), qlv_tension.clone(), fold);
-        let mut rng = ChaCha8Rng::seed_from_u64(19);
-        let mut worst = None;
-        for k in 0..12 {
-            let r = play(
-                &mut env,
-                bursts(&mut rng, 0.3, v_max, 0.0, 0.1 * v_max, h),
-                k,
-            );
-            Worst::note(&mut worst, r, limit, || format!("bursts {k}"));
-        }
-        let w = worst.unwrap();
-        let label = format!("2 ms, Miller-Chinzei QLV tension 15 mm, {tag}");
-        assert_arm_worst(&label, &w);
-        Worst::note(&mut overall, w.rollout, limit, || {
-            format!("{label}: {}", w.what)
-        });
-    }
+    let (label, w) = swing_back_worst(&base, "2 ms, ");
+    let limit = task_15mm().pressure_limit_pa;
+    Worst::note(&mut overall, w.rollout, limit, || {
+        format!("{label}: {}", w.what)
+    });
     for (set, visco, loading) in [
         (ParameterSet::Rashid2013, false, Loading::Tension),
         (ParameterSet::MillerChinzei2002, true, Loading::Compression),
     ] {
         for releases in [false, true] {
             let t = tissue(set, visco.then(Prony::miller_chinzei), loading);
-            let mut env = env_on(deep_task(releases), t, FoldParams::default());
+            let mut env = env_on(deep_task(releases), t);
             let limit = env.task().pressure_limit_pa;
             let w = cem_worst(&mut env, 6, 3, 8, 3, 0);
             let label = format!(
