@@ -10,6 +10,11 @@
 //! 15.4 us per physics step); 40 x 4 327 ms; 10 x 2 47 ms; 5 x 1 15.8 ms.
 //! Eq. 1's `J` against the 40 x 4 reference: 10 substeps -1.02%, 20 -0.33%,
 //! 40 +0.01% (solver iterations change it by under 0.02%).
+//! The same host on 2026-12-18, about 25% slower: default 82 ms (49x);
+//! 10 x 1 (`[arm] physics_step_s = 0.002`) 42-43 ms (94-95x); with the map's
+//! peak cell from the ratio table every control step 79-82 ms at 1 ms and
+//! 40-43 ms at 2 ms (93-100x over three runs); with the whole map solved
+//! every control step 383-390 and 360-366 ms (10-11x).
 
 use std::time::Instant;
 
