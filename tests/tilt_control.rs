@@ -321,3 +321,47 @@ fn eval_evens_the_tilt_from_the_command_line_and_refuses_it_without_the_control(
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--tilt-gain"));
 }
+
+#[test]
+fn over_drawn_patients_the_evener_reads_each_map() {
+    // clinical-robust patients (stiffness, alpha, L0, relaxation, MAP and
+    // sensor noise drawn per episode), the fold inclined 3 deg, harm on
+    // the worst 4 mm cell: each patient's own tilt table is solved at its
+    // reset. The README's 20-patient figures come from `eval`.
+    let incline = 3f64.to_radians();
+    let mut c = Config::preset(Preset::ClinicalRobust);
+    if let Some(cl) = &mut c.task.clinical {
+        cl.harm_cell_m = Some(0.004);
+    }
+    c.task.tilt_max_rad = Some(TILT_MAX_RAD);
+    c.task.surface_incline_rad = Some(incline);
+    c.validate().unwrap();
+    let mut env = KinematicEnv::new(c.task.clone(), c.tissue.build().unwrap())
+        .with_randomization(c.randomization.clone());
+    let g = ClinicalGeometry::of(&c.task, c.tissue.area_m2).unwrap();
+    let (mut square_j, mut even_j) = (0.0, 0.0);
+    for seed in 0..6 {
+        let s = rollout(&mut env, &mut PressureRegulator::tuned(g), seed);
+        let e = rollout(
+            &mut env,
+            &mut TiltEvener::new(PressureRegulator::tuned(g), 0.1, &c.task),
+            seed,
+        );
+        println!("patient {seed}: J square {:.1} s, evener {:.1} s", s.j, e.j);
+        let end = e.steps.last().unwrap();
+        assert!(
+            (end.tilt_rad + incline).abs() < 1e-4,
+            "patient {seed}: {}",
+            end.tilt_rad
+        );
+        assert!(e.j <= s.j * 1.001, "patient {seed}: {} vs {}", e.j, s.j);
+        square_j += s.j;
+        even_j += e.j;
+    }
+    println!(
+        "mean J: square {:.1} s, evener {:.1} s",
+        square_j / 6.0,
+        even_j / 6.0
+    );
+    assert!(even_j < 0.8 * square_j, "{even_j} vs {square_j}");
+}
