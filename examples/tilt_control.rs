@@ -154,6 +154,8 @@ fn main() -> anyhow::Result<()> {
         best.1
     );
 
+    drawn_inclines(harm_cell_mm)?;
+
     if no_arm {
         return Ok(());
     }
@@ -212,6 +214,93 @@ fn main() -> anyhow::Result<()> {
             sn.x_true_m * 1e3,
             sn.fold_x_m * 1e3,
             tilt - held
+        );
+    }
+    Ok(())
+}
+
+/// Patients whose fold inclines differently: `clinical-robust` tissues and
+/// an incline drawn per patient in [-4, 4] deg. The best constant tilt is
+/// chosen on training patients (seeds 0-19) from a 1-deg grid and scored,
+/// with the square blade, the evener and the oracle (minus each patient's
+/// incline), on 20 held-out patients (seeds 1000-1019).
+fn drawn_inclines(harm_cell_mm: f64) -> anyhow::Result<()> {
+    let max_incline = 4f64.to_radians();
+    let mut c = Config::preset(Preset::ClinicalRobust);
+    if let Some(cl) = &mut c.task.clinical {
+        cl.harm_cell_m = Some(harm_cell_mm * 1e-3);
+    }
+    c.task.tilt_max_rad = Some(TILT_MAX_RAD);
+    c.task.surface_incline_range_rad = Some([-max_incline, max_incline]);
+    c.validate()?;
+    let mut env = KinematicEnv::new(c.task.clone(), c.tissue.build()?)
+        .with_randomization(c.randomization.clone());
+    let g = ClinicalGeometry::of(&c.task, c.tissue.area_m2)
+        .ok_or_else(|| anyhow::anyhow!("the clinical task has a geometry"))?;
+    let grid: Vec<f64> = (-4..=4).map(|d| f64::from(d).to_radians()).collect();
+    // Seed by seed, so each patient's tilt table is solved once.
+    let mut train_j = vec![0.0; grid.len()];
+    for seed in 0..20 {
+        for (k, &t) in grid.iter().enumerate() {
+            let mut ctl = TiltEvener::holding(PressureRegulator::tuned(g), t, &c.task);
+            train_j[k] += rollout(&mut env, &mut ctl, seed).j / 20.0;
+        }
+    }
+    let (best_k, _) = train_j
+        .iter()
+        .enumerate()
+        .min_by(|a, b| a.1.total_cmp(b.1))
+        .expect("a grid");
+    let best = grid[best_k];
+    println!(
+        "\npatients with drawn inclines (clinical-robust, incline uniform in [-4, 4] deg, harm on the worst {harm_cell_mm} mm cell)"
+    );
+    println!(
+        "constant tilts on training patients 0-19, mean J (s): {}",
+        grid.iter()
+            .zip(&train_j)
+            .map(|(t, j)| format!("{:.0} deg {j:.1}", t.to_degrees()))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    println!("| controller (held-out patients 1000-1019) | J mean (s) | J p50 (s) | peak cell mean of the episode maxima (mmHg) |");
+    println!("|---|---:|---:|---:|");
+    let names = [
+        "blade square".to_string(),
+        format!("best constant tilt ({:.0} deg)", best.to_degrees()),
+        "tilt evener, 0.1 rad/s".to_string(),
+        "oracle (minus each patient's incline)".to_string(),
+    ];
+    let mut js = vec![Vec::new(); names.len()];
+    let mut peaks = vec![0.0; names.len()];
+    for seed in 1000..1020u64 {
+        let incline = c.task.incline_for_seed(seed);
+        for (k, js_k) in js.iter_mut().enumerate() {
+            let mut ctl: Box<dyn Controller> = match k {
+                0 => Box::new(PressureRegulator::tuned(g)),
+                1 => Box::new(TiltEvener::holding(
+                    PressureRegulator::tuned(g),
+                    best,
+                    &c.task,
+                )),
+                2 => Box::new(TiltEvener::new(PressureRegulator::tuned(g), 0.1, &c.task)),
+                _ => Box::new(TiltEvener::holding(
+                    PressureRegulator::tuned(g),
+                    -incline,
+                    &c.task,
+                )),
+            };
+            let r = rollout(&mut env, ctl.as_mut(), seed);
+            peaks[k] += figures(&r).0 / 20.0;
+            js_k.push(r.j);
+        }
+    }
+    for ((name, j), peak) in names.iter().zip(&mut js).zip(&peaks) {
+        j.sort_by(f64::total_cmp);
+        let mean = j.iter().sum::<f64>() / j.len() as f64;
+        println!(
+            "| {name} | {mean:.1} | {:.1} | {peak:.1} |",
+            0.5 * (j[9] + j[10])
         );
     }
     Ok(())

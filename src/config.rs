@@ -482,6 +482,10 @@ const OPTIONAL_FLOAT_KEYS: &[&str] = &[
     "task.surface_incline_rad",
 ];
 
+/// `[lo, hi]` float ranges a preset may leave unset, which a config may
+/// still set.
+const OPTIONAL_RANGE_KEYS: &[&str] = &["task.surface_incline_range_rad"];
+
 /// Patch `base` with `user`, checking every key exists and keeps its type.
 /// A table holding one key is an enum variant: the user may switch it.
 fn merge(
@@ -514,6 +518,28 @@ fn merge(
                 }
             };
             base.insert(key.clone(), toml::Value::Float(v));
+            continue;
+        }
+        if !base.contains_key(key) && OPTIONAL_RANGE_KEYS.contains(&path.as_str()) {
+            let number = |v: &toml::Value| match v {
+                toml::Value::Float(f) => Some(*f),
+                toml::Value::Integer(i) => Some(*i as f64),
+                _ => None,
+            };
+            let range = match value {
+                toml::Value::Array(a) if a.len() == 2 => a.iter().map(number).collect(),
+                _ => None,
+            };
+            let Some(range) = range.filter(|r: &Vec<f64>| r.len() == 2) else {
+                return Err(format!(
+                    "`{path}` expects two numbers [lo, hi], found {} `{value}`",
+                    value.type_str()
+                ));
+            };
+            base.insert(
+                key.clone(),
+                toml::Value::Array(range.into_iter().map(toml::Value::Float).collect()),
+            );
             continue;
         }
         let Some(slot) = base.get_mut(key) else {

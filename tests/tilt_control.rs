@@ -255,6 +255,30 @@ fn bad_tilt_settings_are_refused_by_name() {
             "task.surface_incline_rad",
         ),
         ("[task]\ntilt_max_rad = \"x\"\n", "task.tilt_max_rad"),
+        (
+            "[task]\nsurface_incline_range_rad = [-0.05, 0.05]\n",
+            "task.surface_incline_range_rad",
+        ),
+        (
+            "[task]\ntilt_max_rad = 0.05\nsurface_incline_range_rad = [0.05, -0.05]\n",
+            "task.surface_incline_range_rad",
+        ),
+        (
+            "[task]\ntilt_max_rad = 0.05\nsurface_incline_range_rad = [-0.3, 0.05]\n",
+            "task.surface_incline_range_rad",
+        ),
+        (
+            "[task]\ntilt_max_rad = 0.05\nsurface_incline_rad = 0.01\nsurface_incline_range_rad = [0.0, 0.05]\n",
+            "task.surface_incline_range_rad",
+        ),
+        (
+            "[task]\ntilt_max_rad = 0.05\nsurface_incline_range_rad = 0.05\n",
+            "task.surface_incline_range_rad",
+        ),
+        (
+            "[task]\ntilt_max_rad = 0.05\nsurface_incline_range_rad = [0.01, \"x\"]\n",
+            "task.surface_incline_range_rad",
+        ),
     ] {
         let e = Config::parse(text, "tilt.toml", Preset::Variational)
             .expect_err(text)
@@ -277,6 +301,20 @@ fn bad_tilt_settings_are_refused_by_name() {
         .expect("refused")
         .to_string();
     assert!(e.contains("task.surface_incline_rad"), "{e}");
+    let drawn = Config::parse(
+        "[task]\ntilt_max_rad = 0.05\nsurface_incline_range_rad = [-0.02, 0.03]\n",
+        "tilt.toml",
+        Preset::Variational,
+    )
+    .expect("a valid range");
+    assert_eq!(drawn.task.surface_incline_range_rad, Some([-0.02, 0.03]));
+    let again = Config::parse(&drawn.to_toml(), "again.toml", Preset::Variational).unwrap();
+    assert_eq!(again, drawn);
+    let e = neuroretract::run::build::arm(&drawn, None)
+        .err()
+        .expect("refused")
+        .to_string();
+    assert!(e.contains("task.surface_incline_range_rad"), "{e}");
 }
 
 #[test]
@@ -364,4 +402,75 @@ fn over_drawn_patients_the_evener_reads_each_map() {
         even_j / 6.0
     );
     assert!(even_j < 0.8 * square_j, "{even_j} vs {square_j}");
+}
+
+#[test]
+fn with_an_incline_drawn_per_patient_the_evener_is_the_oracle_and_no_constant_tilt_beats_it() {
+    // `task.surface_incline_range_rad`: each patient's fold inclines by a
+    // hidden draw in [-4, 4] deg. The evener reads each. The best constant
+    // tilt is chosen here on the same patients it is scored on (an upper
+    // bound on what tuning can give it). Measured on these 8: evener 193.3
+    // s, oracle 193.3 s, best constant (-4 deg) 193.6 s, square 288 s: the
+    // mean is carried by the few patients the incline harms.
+    let max_incline = 4f64.to_radians();
+    let mut c = Config::preset(Preset::ClinicalRobust);
+    if let Some(cl) = &mut c.task.clinical {
+        cl.harm_cell_m = Some(0.004);
+    }
+    c.task.tilt_max_rad = Some(TILT_MAX_RAD);
+    c.task.surface_incline_range_rad = Some([-max_incline, max_incline]);
+    c.validate().unwrap();
+    let mut env = KinematicEnv::new(c.task.clone(), c.tissue.build().unwrap())
+        .with_randomization(c.randomization.clone());
+    let g = ClinicalGeometry::of(&c.task, c.tissue.area_m2).unwrap();
+    let grid: Vec<f64> = (-4..=4).map(|d| f64::from(d).to_radians()).collect();
+    let seeds = 1000..1008u64;
+    let mut constant_j = vec![0.0; grid.len()];
+    let (mut even_j, mut oracle_j) = (0.0, 0.0);
+    let mut inclines = Vec::new();
+    for seed in seeds.clone() {
+        let incline = c.task.incline_for_seed(seed);
+        inclines.push(incline.to_degrees());
+        for (k, &t) in grid.iter().enumerate() {
+            let mut hold = TiltEvener::holding(PressureRegulator::tuned(g), t, &c.task);
+            constant_j[k] += rollout(&mut env, &mut hold, seed).j;
+        }
+        let mut oracle = TiltEvener::holding(PressureRegulator::tuned(g), -incline, &c.task);
+        let o = rollout(&mut env, &mut oracle, seed);
+        assert_eq!(env.core().incline_rad(), incline);
+        let e = rollout(
+            &mut env,
+            &mut TiltEvener::new(PressureRegulator::tuned(g), 0.1, &c.task),
+            seed,
+        );
+        let end = e.steps.last().unwrap().tilt_rad;
+        assert!(
+            (end + incline).abs() < 1e-4,
+            "patient {seed}: {end} vs {incline}"
+        );
+        assert!(
+            e.j <= o.j * 1.002 + 1.0,
+            "patient {seed}: {} vs the oracle's {}",
+            e.j,
+            o.j
+        );
+        even_j += e.j;
+        oracle_j += o.j;
+    }
+    let n = inclines.len() as f64;
+    let best = constant_j.iter().copied().fold(f64::INFINITY, f64::min);
+    println!(
+        "inclines {inclines:.2?} deg; mean J: evener {:.1} s, oracle {:.1} s, best constant tilt {:.1} s (by tilt: {:?})",
+        even_j / n,
+        oracle_j / n,
+        best / n,
+        constant_j.iter().map(|j| (j / n).round()).collect::<Vec<_>>()
+    );
+    // The draws differ: the inclines span more than half the range.
+    let spread = inclines.iter().copied().fold(f64::MIN, f64::max)
+        - inclines.iter().copied().fold(f64::MAX, f64::min);
+    assert!(spread > 4.0, "{inclines:?}");
+    assert!(even_j <= best, "evener {even_j} vs best constant {best}");
+    let square = constant_j[grid.len() / 2];
+    assert!(even_j < 0.8 * square, "evener {even_j} vs square {square}");
 }

@@ -139,14 +139,21 @@ impl ArmEnv {
         model: ArmModel,
         mut params: ArmParams,
     ) -> Result<Self, ArmError> {
-        if let Some(incline) = task.surface_incline_rad.filter(|i| *i != 0.0) {
+        let inclined = match (task.surface_incline_rad, task.surface_incline_range_rad) {
+            (Some(i), _) if i != 0.0 => Some(("task.surface_incline_rad", i.to_string())),
+            (_, Some([lo, hi])) if lo != 0.0 || hi != 0.0 => {
+                Some(("task.surface_incline_range_rad", format!("[{lo}, {hi}]")))
+            }
+            _ => None,
+        };
+        if let Some((name, value)) = inclined {
             // The fold's collider is a box square to the retraction axis:
             // an inclined surface would need an inclined one, and a blade
             // tilted against a rigid box presses it at its deeper end, not
             // at the face centre the kinematic model's law reads.
             return Err(ArmError::InvalidParameter {
-                name: "task.surface_incline_rad",
-                value: incline.to_string(),
+                name,
+                value,
                 reason: "the arm's fold is a box square to the retraction axis; an inclined \
                          fold is the kinematic model's only (the tilt control itself runs in the arm)"
                     .into(),

@@ -84,6 +84,8 @@ pub struct EpisodeCore {
     tilt_rad: f64,
     /// The tilt table of the episode's tissue, with the task's tilt control.
     tilt: Option<TiltMaps>,
+    /// The fold's incline this episode, rad ([`Task::incline_for_seed`]).
+    incline_rad: f64,
 }
 
 /// The tilt table of the tissue the blade meets ([`Task::tilt_max_rad`]).
@@ -147,8 +149,10 @@ impl EpisodeCore {
             harm: None,
             tilt_rad: 0.0,
             tilt: None,
+            incline_rad: 0.0,
         };
         core.clinical = core.task.clinical.map(ClinicalBook::new);
+        core.incline_rad = core.task.incline_rad();
         let nominal = core.nominal.clone();
         core.set_harm_tissue(&nominal);
         core.set_target(x_d_m);
@@ -258,7 +262,7 @@ impl EpisodeCore {
             &cfg,
             depth,
             TILT_TABLE_DEPTHS,
-            tilt_max + self.task.incline_rad().abs(),
+            tilt_max + self.task.max_incline_rad(),
             TILT_TABLE_TILTS,
         );
         self.tilt = Some(TiltMaps {
@@ -280,7 +284,12 @@ impl EpisodeCore {
     /// The blade's tilt relative to the fold's surface, rad (positive: the
     /// tip pressed deeper).
     pub fn relative_tilt_rad(&self) -> f64 {
-        self.tilt_rad + self.task.incline_rad()
+        self.tilt_rad + self.incline_rad
+    }
+
+    /// The fold's incline this episode, rad (hidden from the controller).
+    pub fn incline_rad(&self) -> f64 {
+        self.incline_rad
     }
 
     /// The blade's tilt for the step being closed, rad: the command in the
@@ -329,6 +338,7 @@ impl EpisodeCore {
     /// Draw this episode's procedure on the surgery benchmark (`seed` is
     /// the episode seed); call after `begin`. Nothing on other tasks.
     pub(crate) fn set_episode_seed(&mut self, seed: u64) {
+        self.incline_rad = self.task.incline_for_seed(seed);
         if let Some(b) = &mut self.clinical {
             b.draw_procedure(seed);
         }
@@ -534,7 +544,7 @@ impl EpisodeCore {
         let x_prev = self.x_prev_m;
         let v_m_s = (x_m - x_prev) / task.ts_s;
         let pressure_true_pa = self.nominal.pressure_pa(force_n);
-        let rel_tilt = self.tilt_rad + task.incline_rad();
+        let rel_tilt = self.tilt_rad + self.incline_rad;
         let peak_cell_pa = self
             .tilt
             .as_ref()

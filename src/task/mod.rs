@@ -174,6 +174,12 @@ pub struct Task {
     /// the tip above the centre, with no ratio or cause published.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub surface_incline_rad: Option<f64>,
+    /// The fold's incline drawn per episode, uniform in `[lo, hi]` (rad;
+    /// from the episode seed, on its own random stream), instead of the
+    /// fixed `surface_incline_rad`: a patient whose tilt must be read.
+    /// Needs `tilt_max_rad`; each end at most 10 deg in size.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub surface_incline_range_rad: Option<[f64; 2]>,
 }
 
 /// The largest blade tilt and surface incline a task may set, rad (10 deg).
@@ -259,6 +265,7 @@ impl Default for Task {
             shield_peak_cell_m: None,
             tilt_max_rad: None,
             surface_incline_rad: None,
+            surface_incline_range_rad: None,
         }
     }
 }
@@ -361,9 +368,29 @@ impl Task {
         base + if self.tilt_max_rad.is_some() { 2 } else { 0 }
     }
 
-    /// The fold surface's incline, rad (0 unless set).
+    /// The fold surface's fixed incline, rad (0 unless set; see
+    /// `surface_incline_range_rad` for a drawn one).
     pub fn incline_rad(&self) -> f64 {
         self.surface_incline_rad.unwrap_or(0.0)
+    }
+
+    /// The largest incline an episode can have, rad (in size).
+    pub fn max_incline_rad(&self) -> f64 {
+        self.surface_incline_range_rad
+            .map_or(self.incline_rad().abs(), |[lo, hi]| lo.abs().max(hi.abs()))
+    }
+
+    /// The episode's incline, rad: the fixed one, or the draw of episode
+    /// `seed` from `surface_incline_range_rad`.
+    pub fn incline_for_seed(&self, seed: u64) -> f64 {
+        match self.surface_incline_range_rad {
+            None => self.incline_rad(),
+            Some([lo, hi]) => {
+                use rand::{Rng, SeedableRng};
+                let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x7117_0000_7117);
+                lo + (hi - lo) * rng.random::<f64>()
+            }
+        }
     }
 
     /// The blade speed, m/s, of a learner's normalised action `a` at the
@@ -449,6 +476,30 @@ impl Task {
                     reason: "needs task.tilt_max_rad: the inclined fold's map is the tilt table's"
                         .into(),
                 });
+            }
+        }
+        if let Some([lo, hi]) = self.surface_incline_range_rad {
+            let value = format!("[{lo}, {hi}]");
+            let bad = |reason: String| {
+                Err(Error::Invalid {
+                    field: "task.surface_incline_range_rad".into(),
+                    value: value.clone(),
+                    reason,
+                })
+            };
+            if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+                return bad("must be finite with lo <= hi".into());
+            }
+            if lo.abs().max(hi.abs()) > MAX_TILT_RAD {
+                return bad(format!(
+                    "each end at most {MAX_TILT_RAD} rad (10 deg) in size"
+                ));
+            }
+            if self.tilt_max_rad.is_none() {
+                return bad("needs task.tilt_max_rad".into());
+            }
+            if self.surface_incline_rad.is_some() {
+                return bad("set either it or task.surface_incline_rad, not both".into());
             }
         }
         positive("task.weights.lambda_v", self.weights.lambda_v)?;
