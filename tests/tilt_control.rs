@@ -360,23 +360,32 @@ fn eval_evens_the_tilt_from_the_command_line_and_refuses_it_without_the_control(
     assert!(String::from_utf8_lossy(&out.stderr).contains("--tilt-gain"));
 }
 
-#[test]
-fn over_drawn_patients_the_evener_reads_each_map() {
-    // clinical-robust patients (stiffness, alpha, L0, relaxation, MAP and
-    // sensor noise drawn per episode), the fold inclined 3 deg, harm on
-    // the worst 4 mm cell: each patient's own tilt table is solved at its
-    // reset. The README's 20-patient figures come from `eval`.
-    let incline = 3f64.to_radians();
+/// `clinical-robust` patients (stiffness, alpha, L0, relaxation, MAP and
+/// sensor noise drawn per episode) with the tilt control, harm on the worst
+/// 4 mm cell and the fold's incline set by `incline`; each patient's own
+/// tilt table is solved at its reset.
+fn robust_tilted(
+    incline: impl FnOnce(&mut neuroretract::task::Task),
+) -> (Config, KinematicEnv, ClinicalGeometry) {
     let mut c = Config::preset(Preset::ClinicalRobust);
     if let Some(cl) = &mut c.task.clinical {
         cl.harm_cell_m = Some(0.004);
     }
     c.task.tilt_max_rad = Some(TILT_MAX_RAD);
-    c.task.surface_incline_rad = Some(incline);
+    incline(&mut c.task);
     c.validate().unwrap();
-    let mut env = KinematicEnv::new(c.task.clone(), c.tissue.build().unwrap())
+    let env = KinematicEnv::new(c.task.clone(), c.tissue.build().unwrap())
         .with_randomization(c.randomization.clone());
     let g = ClinicalGeometry::of(&c.task, c.tissue.area_m2).unwrap();
+    (c, env, g)
+}
+
+#[test]
+fn over_drawn_patients_the_evener_reads_each_map() {
+    // The fold inclined 3 deg on every patient. The README's 20-patient
+    // figures come from `eval`.
+    let incline = 3f64.to_radians();
+    let (c, mut env, g) = robust_tilted(|t| t.surface_incline_rad = Some(incline));
     let (mut square_j, mut even_j) = (0.0, 0.0);
     for seed in 0..6 {
         let s = rollout(&mut env, &mut PressureRegulator::tuned(g), seed);
@@ -413,16 +422,8 @@ fn with_an_incline_drawn_per_patient_the_evener_is_the_oracle_and_no_constant_ti
     // s, oracle 193.3 s, best constant (-4 deg) 193.6 s, square 288 s: the
     // mean is carried by the few patients the incline harms.
     let max_incline = 4f64.to_radians();
-    let mut c = Config::preset(Preset::ClinicalRobust);
-    if let Some(cl) = &mut c.task.clinical {
-        cl.harm_cell_m = Some(0.004);
-    }
-    c.task.tilt_max_rad = Some(TILT_MAX_RAD);
-    c.task.surface_incline_range_rad = Some([-max_incline, max_incline]);
-    c.validate().unwrap();
-    let mut env = KinematicEnv::new(c.task.clone(), c.tissue.build().unwrap())
-        .with_randomization(c.randomization.clone());
-    let g = ClinicalGeometry::of(&c.task, c.tissue.area_m2).unwrap();
+    let (c, mut env, g) =
+        robust_tilted(|t| t.surface_incline_range_rad = Some([-max_incline, max_incline]));
     let grid: Vec<f64> = (-4..=4).map(|d| f64::from(d).to_radians()).collect();
     let seeds = 1000..1008u64;
     let mut constant_j = vec![0.0; grid.len()];
