@@ -505,27 +505,23 @@ fn merge(
         } else {
             format!("{prefix}.{key}")
         };
+        // Unset in the preset (None is not written): the user sets it.
+        let number = |v: &toml::Value| match v {
+            toml::Value::Float(f) => Some(*f),
+            toml::Value::Integer(i) => Some(*i as f64),
+            _ => None,
+        };
         if !base.contains_key(key) && OPTIONAL_FLOAT_KEYS.contains(&path.as_str()) {
-            // Unset in the preset (None is not written): the user sets it.
-            let v = match value {
-                toml::Value::Float(f) => *f,
-                toml::Value::Integer(i) => *i as f64,
-                other => {
-                    return Err(format!(
-                        "`{path}` expects a float, found {} `{other}`",
-                        other.type_str()
-                    ))
-                }
+            let Some(v) = number(value) else {
+                return Err(format!(
+                    "`{path}` expects a float, found {} `{value}`",
+                    value.type_str()
+                ));
             };
             base.insert(key.clone(), toml::Value::Float(v));
             continue;
         }
         if !base.contains_key(key) && OPTIONAL_RANGE_KEYS.contains(&path.as_str()) {
-            let number = |v: &toml::Value| match v {
-                toml::Value::Float(f) => Some(*f),
-                toml::Value::Integer(i) => Some(*i as f64),
-                _ => None,
-            };
             let range = match value {
                 toml::Value::Array(a) if a.len() == 2 => a.iter().map(number).collect(),
                 _ => None,

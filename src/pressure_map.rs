@@ -632,11 +632,7 @@ impl RatioTable {
     /// pressure is `pressure_pa` (Pa): the mean itself out of contact.
     #[inline]
     pub fn peak_cell_pa(&self, x_m: f64, pressure_pa: f64) -> f64 {
-        if x_m > 0.0 && pressure_pa > 0.0 {
-            self.peak_over_mean(x_m) * pressure_pa
-        } else {
-            pressure_pa
-        }
+        peak_in_contact(x_m, pressure_pa, || self.peak_over_mean(x_m))
     }
 
     /// The tabulated depths (m) and their peak-to-mean ratios.
@@ -666,17 +662,19 @@ impl RatioTable {
     /// between the table's depths, its first ratio below them, its last
     /// beyond).
     pub fn peak_over_mean(&self, x_m: f64) -> f64 {
-        let d = &self.depth_m;
-        if x_m <= d[0] {
-            return self.ratio[0];
-        }
-        match d.iter().position(|&v| v >= x_m) {
-            None => *self.ratio.last().unwrap_or(&1.0),
-            Some(k) => {
-                let f = (x_m - d[k - 1]) / (d[k] - d[k - 1]);
-                self.ratio[k - 1] + f * (self.ratio[k] - self.ratio[k - 1])
-            }
-        }
+        let (lo, hi, f) = bracket(&self.depth_m, x_m);
+        self.ratio[lo] + f * (self.ratio[hi] - self.ratio[lo])
+    }
+}
+
+/// `pressure_pa` (Pa) times the map's peak-to-mean `ratio` for a blade in
+/// contact at `x_m` (m); the pressure itself out of contact.
+#[inline]
+fn peak_in_contact(x_m: f64, pressure_pa: f64, ratio: impl FnOnce() -> f64) -> f64 {
+    if x_m > 0.0 && pressure_pa > 0.0 {
+        ratio() * pressure_pa
+    } else {
+        pressure_pa
     }
 }
 
@@ -782,11 +780,6 @@ impl TiltTable {
         }
     }
 
-    /// The largest relative tilt tabulated, rad.
-    pub fn max_tilt_rad(&self) -> f64 {
-        *self.tilt_rad.last().unwrap_or(&0.0)
-    }
-
     /// The ratios at depth `x_m` (m) and relative tilt `tilt_rad` (rad).
     pub fn at(&self, x_m: f64, tilt_rad: f64) -> TiltRatios {
         let n_t = self.tilt_rad.len();
@@ -818,16 +811,12 @@ impl TiltTable {
     /// mean itself out of contact.
     #[inline]
     pub fn peak_cell_pa(&self, x_m: f64, tilt_rad: f64, pressure_pa: f64) -> f64 {
-        if x_m > 0.0 && pressure_pa > 0.0 {
-            self.at(x_m, tilt_rad).peak_over_mean * pressure_pa
-        } else {
-            pressure_pa
-        }
+        peak_in_contact(x_m, pressure_pa, || self.at(x_m, tilt_rad).peak_over_mean)
     }
 }
 
 /// The interval of increasing `grid` holding `x`, and where in it: held at
-/// the ends.
+/// the ends (a one-point grid is held everywhere).
 fn bracket(grid: &[f64], x: f64) -> (usize, usize, f64) {
     let n = grid.len();
     if n < 2 || x <= grid[0] {

@@ -214,49 +214,45 @@ pub(crate) fn action_value(action: &Bound<'_, PyAny>) -> PyResult<f64> {
     if let Ok(v) = action.extract::<f64>() {
         return Ok(v);
     }
-    if let Ok(v) = action.extract::<Vec<f64>>() {
-        if v.len() == 1 {
-            return Ok(v[0]);
-        }
-    }
-    if let Ok(v) = action
-        .call_method0("__array__")
-        .and_then(|a| a.call_method0("ravel"))
-        .and_then(|a| a.call_method0("tolist"))
-        .and_then(|a| a.extract::<Vec<f64>>())
-    {
-        if v.len() == 1 {
-            return Ok(v[0]);
-        }
+    if let Some(v) = action_list(action).filter(|v| v.len() == 1) {
+        return Ok(v[0]);
     }
     Err(PyValueError::new_err(format!(
         "action = {}: expected one number in [-1, 1] (shape (1,))",
-        action
-            .repr()
-            .map(|r| r.to_string())
-            .unwrap_or_else(|_| "?".into())
+        action_repr(action)
     )))
 }
 
-/// The `(speed, tilt)` actions in `[-1, 1]` of a Python value with the
-/// task's tilt control: an array or sequence of two numbers.
-pub(crate) fn action_pair(action: &Bound<'_, PyAny>) -> PyResult<(f64, f64)> {
-    let values = action.extract::<Vec<f64>>().or_else(|_| {
+/// The numbers of a Python sequence or array-like, flattened; None if it is
+/// neither.
+fn action_list(action: &Bound<'_, PyAny>) -> Option<Vec<f64>> {
+    action.extract::<Vec<f64>>().ok().or_else(|| {
         action
             .call_method0("__array__")
             .and_then(|a| a.call_method0("ravel"))
             .and_then(|a| a.call_method0("tolist"))
             .and_then(|a| a.extract::<Vec<f64>>())
-    });
-    match values {
-        Ok(v) if v.len() == 2 => Ok((v[0], v[1])),
+            .ok()
+    })
+}
+
+/// An action as Python shows it, for errors.
+fn action_repr(action: &Bound<'_, PyAny>) -> String {
+    action
+        .repr()
+        .map(|r| r.to_string())
+        .unwrap_or_else(|_| "?".into())
+}
+
+/// The `(speed, tilt)` actions in `[-1, 1]` of a Python value with the
+/// task's tilt control: an array or sequence of two numbers.
+pub(crate) fn action_pair(action: &Bound<'_, PyAny>) -> PyResult<(f64, f64)> {
+    match action_list(action) {
+        Some(v) if v.len() == 2 => Ok((v[0], v[1])),
         _ => Err(PyValueError::new_err(format!(
             "action = {}: expected two numbers in [-1, 1] (shape (2,)): the speed and, with \
              the task's tilt control (task.tilt_max_rad), the blade's tilt over its range",
-            action
-                .repr()
-                .map(|r| r.to_string())
-                .unwrap_or_else(|_| "?".into())
+            action_repr(action)
         ))),
     }
 }

@@ -202,10 +202,8 @@ fn episode_worst_cell(
             |s| s.rpp_threshold_mmhg,
         );
         let map = |t: f64| procedure.map_or(params.map_mmhg, |p| p.map_mmhg(t));
-        let steps = r.steps.iter().map(|s| {
-            let p = if tilted { peak_of(s) } else { s.pressure_pa };
-            (s.t_s, s.x_m, p)
-        });
+        // Without the tilt control `peak_of` is the step's pressure.
+        let steps = r.steps.iter().map(|s| (s.t_s, s.x_m, peak_of(s)));
         let uniform = RatioTable::uniform(&cfg);
         let table = table.as_ref().unwrap_or(&uniform);
         let worst = worst_region_harm(table, &params, map, threshold, steps);

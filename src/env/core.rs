@@ -42,19 +42,22 @@ fn peak_ratio(
     let Some(cell_m) = task.shield_peak_cell_m else {
         return PeakRatio::unit();
     };
-    {
-        let map = crate::pressure_map::MapConfig {
-            cell_m,
-            ..Default::default()
-        };
-        let depth =
-            task.deformation_limit_m + task.v_max_m_s * task.ts_s + PEAK_RATIO_EXTRA_DEPTH_M;
-        PeakRatio::of_tissues(
-            &PeakRatio::covered_tissues(tissues, randomization),
-            &map,
-            depth,
-        )
-    }
+    let map = crate::pressure_map::MapConfig {
+        cell_m,
+        ..Default::default()
+    };
+    let depth = map_depth_m(task) + PEAK_RATIO_EXTRA_DEPTH_M;
+    PeakRatio::of_tissues(
+        &PeakRatio::covered_tissues(tissues, randomization),
+        &map,
+        depth,
+    )
+}
+
+/// The deepest the blade can be at a step's end, m: the deformation limit
+/// plus one step at `v_max` (the depth the maps are tabulated to).
+fn map_depth_m(task: &Task) -> f64 {
+    task.deformation_limit_m + task.v_max_m_s * task.ts_s
 }
 
 /// Per-episode bookkeeping shared by every environment.
@@ -212,7 +215,7 @@ impl EpisodeCore {
             cell_m,
             ..Default::default()
         };
-        let depth = self.task.deformation_limit_m + self.task.v_max_m_s * self.task.ts_s;
+        let depth = map_depth_m(&self.task);
         let table = |t: &Tissue| {
             crate::pressure_map::RatioTable::from_contact(t, &cfg, depth, HARM_TABLE_DEPTHS)
         };
@@ -256,7 +259,7 @@ impl EpisodeCore {
                 .unwrap_or(crate::pressure_map::MapConfig::default().cell_m),
             ..Default::default()
         };
-        let depth = self.task.deformation_limit_m + self.task.v_max_m_s * self.task.ts_s;
+        let depth = map_depth_m(&self.task);
         let table = crate::pressure_map::TiltTable::new(
             tissue,
             &cfg,
@@ -544,7 +547,7 @@ impl EpisodeCore {
         let x_prev = self.x_prev_m;
         let v_m_s = (x_m - x_prev) / task.ts_s;
         let pressure_true_pa = self.nominal.pressure_pa(force_n);
-        let rel_tilt = self.tilt_rad + self.incline_rad;
+        let rel_tilt = self.relative_tilt_rad();
         let peak_cell_pa = self
             .tilt
             .as_ref()
