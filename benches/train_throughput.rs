@@ -16,7 +16,7 @@ fn filled_replay(rng: &mut ChaCha8Rng) -> ReplayBuffer {
         let o = [rng.random_range(0.0..1.0), rng.random_range(0.0..1.0)];
         replay.push(
             &o,
-            rng.random_range(0.0..1.0),
+            &[rng.random_range(0.0..1.0)],
             -rng.random_range(0.0..1.0),
             &o,
             false,

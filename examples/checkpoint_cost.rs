@@ -21,14 +21,14 @@ fn main() -> anyhow::Result<()> {
         let env = KinematicEnv::new(c.task.clone(), c.tissue.build()?);
         let cfg = TrainConfig::preset(preset);
         let d = env.obs_dim();
-        let mut state = TrainState::new(d, &cfg, 0, None);
+        let mut state = TrainState::new(d, 1, &cfg, 0, None);
         // A full buffer of arbitrary transitions: the cost depends on the sizes only.
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
         let obs: Vec<f64> = (0..d).map(|_| rng.random()).collect();
         for _ in 0..cfg.replay_capacity {
             state
                 .replay
-                .push(&obs, rng.random(), rng.random(), &obs, false);
+                .push(&obs, &[rng.random()], rng.random(), &obs, false);
         }
         state.best = Some(state.agent.clone());
         let path = dir.path().join("last.safetensors");
@@ -38,7 +38,7 @@ fn main() -> anyhow::Result<()> {
             train_state::save(&state, None, "bench", &path)?;
             write_ms = write_ms.min(t.elapsed().as_secs_f64() * 1e3);
             let t = Instant::now();
-            let back = train_state::load(&path, d, &cfg)?;
+            let back = train_state::load(&path, d, 1, &cfg)?;
             read_ms = read_ms.min(t.elapsed().as_secs_f64() * 1e3);
             assert_eq!(back.replay.len(), cfg.replay_capacity);
         }

@@ -725,6 +725,7 @@ fn main() -> anyhow::Result<()> {
                     let init = if seed == 0 {
                         let fresh = neuroretract::train::TrainState::new(
                             cfg.agent.history.input_dim(env.obs_dim()),
+                            1,
                             &cfg,
                             seed,
                             None,

@@ -91,12 +91,16 @@ fn check_linear(b: usize, n_in: usize, n_out: usize, seed: u64) {
 }
 
 fn check_actor(output: ActorOutput, hidden: Vec<usize>, seed: u64) {
+    check_actor_of(output, hidden, 1, seed);
+}
+
+fn check_actor_of(output: ActorOutput, hidden: Vec<usize>, act_dim: usize, seed: u64) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let arch = ActorArch { hidden, output };
-    let mut actor = Actor::new(3, &arch, &mut rng);
+    let mut actor = Actor::with_actions(3, act_dim, &arch, &mut rng);
     let b = 16;
     let x = random_matrix(&mut rng, b, 3, 0.0, 1.5);
-    let c = random_matrix(&mut rng, b, 1, -1.0, 1.0);
+    let c = random_matrix(&mut rng, b, act_dim, -1.0, 1.0);
     let mut cache = ActorCache::default();
     actor.forward(&x, &mut cache);
     let live = cache
@@ -105,7 +109,7 @@ fn check_actor(output: ActorOutput, hidden: Vec<usize>, seed: u64) {
         .filter(|&&a| a > 0.0 && a < 1.0)
         .count();
     assert!(
-        live > b / 4,
+        live > b * act_dim / 4,
         "too few unsaturated outputs ({live}) for a meaningful check"
     );
     let mut g = vec![0.0; actor.params.len()];
@@ -139,8 +143,44 @@ fn wide_actor_gradients_match_finite_differences_on_the_packed_kernel() {
 }
 
 #[test]
+fn actor_of_two_actions_gradients_match_finite_differences() {
+    // The speed and the tilt: both outputs' gradients, both squashings.
+    check_actor_of(ActorOutput::ReluClamp, vec![10, 10, 10], 2, 7);
+    check_actor_of(ActorOutput::TanhScaled, vec![16, 8], 2, 8);
+}
+
+#[test]
+fn one_action_is_the_one_output_network_bit_for_bit() {
+    // Widening the action must not move a one-action agent's draws.
+    let arch = ActorArch::default();
+    let a = Actor::new(5, &arch, &mut ChaCha8Rng::seed_from_u64(9));
+    let b = Actor::with_actions(5, 1, &arch, &mut ChaCha8Rng::seed_from_u64(9));
+    assert_eq!(a, b);
+    let c = Critic::new(
+        5,
+        &CriticArch { hidden: 10 },
+        &mut ChaCha8Rng::seed_from_u64(9),
+    );
+    let d = Critic::with_actions(
+        5,
+        1,
+        &CriticArch { hidden: 10 },
+        &mut ChaCha8Rng::seed_from_u64(9),
+    );
+    assert_eq!(c, d);
+    let two = Actor::with_actions(5, 2, &arch, &mut ChaCha8Rng::seed_from_u64(9));
+    assert_eq!(two.act_dim(), 2);
+    assert_eq!(two.params.len(), a.params.len() + 10 + 1);
+}
+
+#[test]
 fn critic_gradients_match_finite_differences_for_params_and_action() {
     check_critic(10, 4);
+}
+
+#[test]
+fn critic_of_two_actions_gradients_match_finite_differences() {
+    check_critic_of(10, 2, 10);
 }
 
 #[test]
@@ -150,20 +190,24 @@ fn wide_critic_gradients_match_finite_differences_on_the_packed_kernel() {
 }
 
 fn check_critic(hidden: usize, seed: u64) {
+    check_critic_of(hidden, 1, seed);
+}
+
+fn check_critic_of(hidden: usize, act_dim: usize, seed: u64) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut critic = Critic::new(2, &CriticArch { hidden }, &mut rng);
+    let mut critic = Critic::with_actions(2, act_dim, &CriticArch { hidden }, &mut rng);
     let b = 16;
     let obs = random_matrix(&mut rng, b, 2, 0.0, 1.5);
-    let mut act = random_matrix(&mut rng, b, 1, 0.0, 1.0);
+    let mut act = random_matrix(&mut rng, b, act_dim, 0.0, 1.0);
     let c = random_matrix(&mut rng, b, 1, -1.0, 1.0);
     let mut cache = CriticCache::default();
     critic.forward(&obs, &act, &mut cache);
     let mut g = vec![0.0; critic.params.len()];
-    let mut da = DMatrix::zeros(b, 1);
+    let mut da = DMatrix::zeros(b, act_dim);
     critic.backward(&mut cache, &c, Some(&mut g), Some(&mut da));
 
     // The action-only path must give the same dQ/da as the full backward pass.
-    let mut da_only = DMatrix::zeros(b, 1);
+    let mut da_only = DMatrix::zeros(b, act_dim);
     critic.backward(&mut cache, &c, None, Some(&mut da_only));
     assert_eq!(da, da_only);
 
@@ -178,12 +222,12 @@ fn check_critic(hidden: usize, seed: u64) {
         assert_close(g[i], fd, &format!("critic param {i}"));
     }
     critic.params.copy_from_slice(&params);
-    for i in 0..b {
+    for i in 0..b * act_dim {
         let fd = numeric(act.as_mut_slice(), i, |a| {
             let mut cache = CriticCache::default();
-            critic.forward(&obs, &DMatrix::from_column_slice(b, 1, a), &mut cache);
+            critic.forward(&obs, &DMatrix::from_column_slice(b, act_dim, a), &mut cache);
             cache.q().component_mul(&c).sum()
         });
-        assert_close(da[(i, 0)], fd, &format!("critic action input {i}"));
+        assert_close(da.as_slice()[i], fd, &format!("critic action input {i}"));
     }
 }

@@ -36,7 +36,7 @@ fn train_bandit(cfg: DdpgConfig, seed: u64, steps: usize) -> (Ddpg, f64, f64) {
         let obs = [rng.random_range(0.0..1.0), rng.random_range(0.0..1.0)];
         let a = (agent.act(&obs) + 0.2 * rng.random_range(-1.0..1.0)).clamp(0.0, 1.0);
         let r = -(a - optimum(&obs)).powi(2);
-        replay.push(&obs, a, r, &obs, true);
+        replay.push(&obs, &[a], r, &obs, true);
         replay.sample_into(&mut rng, &mut batch);
         agent.update(&batch, &mut rng);
     }
@@ -159,7 +159,7 @@ fn adam_minimises_a_quadratic_with_l2_and_clipping() {
 fn replay_ring_overwrites_the_oldest_and_samples_only_stored() {
     let mut replay = ReplayBuffer::new(4, 1);
     for i in 0..6 {
-        replay.push(&[i as f64], 0.0, i as f64, &[0.0], i % 2 == 0);
+        replay.push(&[i as f64], &[0.0], i as f64, &[0.0], i % 2 == 0);
     }
     assert_eq!(replay.len(), 4);
     let mut rng = ChaCha8Rng::seed_from_u64(0);
@@ -252,7 +252,7 @@ fn a_zeroed_output_layer_starts_at_the_middle_and_burn_in_holds_the_actor() {
     for _ in 0..500 {
         let o: Vec<f64> = (0..3).map(|_| rng.random_range(-1.0..1.0)).collect();
         let a = rng.random::<f64>();
-        replay.push(&o, a, -(a - 0.8).powi(2), &o, true);
+        replay.push(&o, &[a], -(a - 0.8).powi(2), &o, true);
     }
     let mut batch = Batch::new(cfg.batch_size, 3);
     let actor0 = agent.actor.params.clone();

@@ -27,7 +27,7 @@ fn n_step_returns_match_a_brute_force_sum_over_the_episode() {
             ns.push(
                 &mut replay,
                 &state(t),
-                t as f64 / 100.0,
+                &[t as f64 / 100.0],
                 r,
                 &state(t + 1),
                 last && terminated,
@@ -78,8 +78,8 @@ fn one_step_returns_are_plain_transitions() {
     for t in 0..50 {
         let term = t == 49;
         let (s, s1, r) = ([t as f64], [t as f64 + 1.0], (t as f64).sin());
-        a.push(&s, 0.5, r, &s1, term);
-        ns.push(&mut b, &s, 0.5, r, &s1, term);
+        a.push(&s, &[0.5], r, &s1, term);
+        ns.push(&mut b, &s, &[0.5], r, &s1, term);
     }
     ns.flush(&mut b, &[50.0], true);
     assert_eq!(a.parts(), b.parts());

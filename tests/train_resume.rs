@@ -120,26 +120,39 @@ fn assert_same(reference: &Outcome, resumed: &Outcome, what: &str) {
 /// Train uninterrupted, then resume from each of `picks` (indices into the
 /// checkpoints) and compare.
 fn check_resume(preset: Preset, cfg: &TrainConfig, seed: u64, picks: &[usize]) -> usize {
+    check_resume_on(&|| env(preset), &format!("{preset:?}"), cfg, seed, picks)
+}
+
+/// [`check_resume`] on the environments `env` builds.
+fn check_resume_on(
+    env: &dyn Fn() -> KinematicEnv,
+    name: &str,
+    cfg: &TrainConfig,
+    seed: u64,
+    picks: &[usize],
+) -> usize {
     let dir = tempfile::tempdir().unwrap();
     let mut full = Capture::new(dir.path());
-    let reference = train(&mut env(preset), cfg, seed, None, &mut full);
+    let reference = train(&mut env(), cfg, seed, None, &mut full);
     assert!(
         full.states.len() > *picks.iter().max().unwrap(),
         "only {} checkpoints",
         full.states.len()
     );
+    let e = env();
+    let act_dim = neuroretract::env::Env::task(&e).action_dim();
     let obs_dim = cfg
         .agent
         .history
-        .input_dim(neuroretract::env::Env::obs_dim(&env(preset)));
+        .input_dim_with(neuroretract::env::Env::obs_dim(&e), act_dim);
     for &i in picks {
         let (episodes, path) = &full.states[i];
-        let state = train_state::load(path, obs_dim, cfg).unwrap();
+        let state = train_state::load(path, obs_dim, act_dim, cfg).unwrap();
         assert_eq!(state.episodes, *episodes);
         let later = tempfile::tempdir().unwrap();
         let mut part = Capture::new(later.path());
-        let resumed = train_resumed(&mut env(preset), cfg, state, &mut part);
-        let what = format!("{preset:?} resumed after episode {episodes}");
+        let resumed = train_resumed(&mut env(), cfg, state, &mut part);
+        let what = format!("{name} resumed after episode {episodes}");
         assert_same(&reference, &resumed, &what);
         // The resumed run logs exactly the uninterrupted run's later episodes.
         let tail: Vec<_> = full
@@ -230,6 +243,56 @@ fn an_agent_with_memory_resumes_bit_identical() {
     check_resume(Preset::Variational, &cfg, 5, &[0, 1]);
 }
 
+#[test]
+fn an_agent_that_also_sets_the_tilt_resumes_bit_identical() {
+    // Two actions: the speed and the blade's tilt, each with its own OU
+    // process; a memory window of both; TD3's target smoothing on both;
+    // the fold's incline drawn per episode.
+    let make = || {
+        let mut c = neuroretract::config::Config::preset(Preset::Variational);
+        c.task.tilt_max_rad = Some(5f64.to_radians());
+        c.task.surface_incline_range_rad = Some([-4f64.to_radians(), 4f64.to_radians()]);
+        c.validate().unwrap();
+        KinematicEnv::new(c.task.clone(), c.tissue.build().unwrap())
+    };
+    let mut cfg = TrainConfig {
+        max_episodes: 12,
+        checkpoint_every_episodes: 4,
+        eval_every_episodes: 3,
+        warmup_steps: 200,
+        stop_eval_j_ratio: None,
+        stop_after_stale_evals: None,
+        ..TrainConfig::preset(Preset::Variational)
+    };
+    cfg.agent = cfg.agent.clone().td3();
+    cfg.agent.history = neuroretract::agent::HistoryConfig {
+        steps: 2,
+        stride: 3,
+    };
+    cfg.noise.kind = NoiseKind::OrnsteinUhlenbeck;
+    cfg.noise.sigma = 0.3;
+    let dir = tempfile::tempdir().unwrap();
+    let mut full = Capture::new(dir.path());
+    let out = train(&mut make(), &cfg, 4, None, &mut full);
+    assert_eq!(out.last.act_dim(), 2);
+    // The tilt was explored: the stored tilt actions are not all one value.
+    let state = train_state::load(
+        &full.states[0].1,
+        cfg.agent
+            .history
+            .input_dim_with(neuroretract::env::Env::obs_dim(&make()), 2),
+        2,
+        &cfg,
+    );
+    let state = state.unwrap_or_else(|e| panic!("the state loads: {e}"));
+    let [_, act, ..] = state.replay.parts();
+    let tilts: Vec<f64> = act.chunks_exact(2).map(|a| a[1]).collect();
+    let spread = tilts.iter().fold(f64::NEG_INFINITY, |m, &t| m.max(t))
+        - tilts.iter().fold(f64::INFINITY, |m, &t| m.min(t));
+    assert!(spread > 0.1, "tilt actions span only {spread}");
+    check_resume_on(&make, "variational with the tilt", &cfg, 4, &[0, 1]);
+}
+
 /// An 8-episode `variational` run from `seed` with a checkpoint after
 /// episode 4: its folder, settings and that state file.
 fn short_run(
@@ -257,7 +320,7 @@ fn a_state_file_round_trips_exactly_and_is_also_an_agent_checkpoint() {
     let (dir, cfg, path) = short_run(1, None);
     let path = &path;
     let obs_dim = neuroretract::env::Env::obs_dim(&env(Preset::Variational));
-    let state = train_state::load(path, obs_dim, &cfg).unwrap();
+    let state = train_state::load(path, obs_dim, 1, &cfg).unwrap();
     let again = dir.path().join("again.safetensors");
     train_state::save(&state, None, "test", &again).unwrap();
     assert!(
@@ -287,7 +350,7 @@ fn a_state_file_round_trips_exactly_and_is_also_an_agent_checkpoint() {
             },
         ),
     ] {
-        let err = train_state::load(path, obs_dim, &other)
+        let err = train_state::load(path, obs_dim, 1, &other)
             .unwrap_err()
             .to_string();
         assert!(err.contains(key), "{key}: {err}");
@@ -383,7 +446,7 @@ fn corrupted_state_files_are_refused_never_a_panic() {
         std::fs::write(&path, &bytes).unwrap();
         let cfg = cfg.clone();
         let result = common::guarded(Duration::from_secs(20), move || {
-            train_state::load(&path, obs_dim, &cfg).map(|s| {
+            train_state::load(&path, obs_dim, 1, &cfg).map(|s| {
                 // A state that loads must also train on without a panic.
                 let mut e = env(Preset::Variational);
                 let more = TrainConfig {

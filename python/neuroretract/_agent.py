@@ -23,8 +23,10 @@ class Agent:
 
     ``agent(obs)`` maps observation features (shape ``(obs_dim,)`` or
     ``(N, obs_dim)``) to the environment's action ``u = 2 a - 1`` in [-1, 1]
-    (float64, shape ``(1,)`` or ``(N, 1)``), where ``a`` in [0, 1] is the Rust
-    actor's output; :meth:`normalised` returns ``a``. Fed the float64
+    (float64, shape ``(act_dim,)`` or ``(N, act_dim)``), where ``a`` in
+    [0, 1] is the Rust actor's output; :meth:`normalised` returns ``a``.
+    ``act_dim`` is 1, or 2 for an agent trained with the tilt control (the
+    speed's action, then the tilt's, as the environment's 2-D action). Fed the float64
     features (``env.unwrapped.features``), it acts like the Rust agent in
     ``neuroretract eval --agent``.
     """
@@ -35,6 +37,7 @@ class Agent:
         self.obs_dim = int(metadata["obs_dim"])
         self.hidden = [int(w) for w in metadata["actor_hidden"].split(",") if w]
         self.output = metadata["actor_output"]
+        self.act_dim = int(metadata.get("act_dim", "1"))
         self._layers = weights
         run_config = path.parent / "config.toml"
         #: The run's resolved configuration, if beside the checkpoint (pass it
@@ -42,7 +45,8 @@ class Agent:
         self.config_path = run_config if run_config.is_file() else None
 
     def normalised(self, obs) -> np.ndarray:
-        """The actor's output ``a`` in [0, 1], shape ``(N,)`` for ``(N, obs_dim)``."""
+        """The actor's output ``a`` in [0, 1], shape ``(N,)`` for ``(N, obs_dim)``
+        (``(N, 2)`` for an agent of two actions)."""
         x = np.asarray(obs, dtype=np.float64)
         single = x.ndim == 1
         x = np.atleast_2d(x)
@@ -54,20 +58,26 @@ class Agent:
         for w, b in self._layers[:-1]:
             h = np.maximum(h @ w.T + b, 0.0)
         w, b = self._layers[-1]
-        z = (h @ w.T + b)[:, 0]
+        z = h @ w.T + b
+        if self.act_dim == 1:
+            z = z[:, 0]
         if self.output == "relu_clamp":
             a = np.clip(z, 0.0, 1.0)
         else:  # tanh_scaled
             a = 0.5 * (np.tanh(z) + 1.0)
-        return a[0:1] if single else a
+        if not single:
+            return a
+        return a[0:1] if self.act_dim == 1 else a[0]
 
     def __call__(self, obs) -> np.ndarray:
         a = self.normalised(obs)
         u = 2.0 * a - 1.0
-        return u if np.ndim(obs) == 1 else u.reshape(-1, 1)
+        if self.act_dim > 1 or np.ndim(obs) == 1:
+            return u
+        return u.reshape(-1, 1)
 
     def __repr__(self) -> str:
-        return f"Agent({str(self.path)!r}, obs_dim={self.obs_dim}, hidden={self.hidden}, output={self.output!r})"
+        return f"Agent({str(self.path)!r}, obs_dim={self.obs_dim}, act_dim={self.act_dim}, hidden={self.hidden}, output={self.output!r})"
 
 
 def read_safetensors(path: Path) -> tuple[dict[str, np.ndarray], dict[str, str]]:
@@ -118,8 +128,11 @@ def load_agent(run_dir: str | os.PathLike) -> Agent:
         n_in = int(meta["obs_dim"])
     except ValueError:
         raise ValueError(f"{path}: metadata obs_dim {meta['obs_dim']!r} / actor_hidden {meta['actor_hidden']!r} are not integers") from None
+    act_dim = meta.get("act_dim", "1")
+    if act_dim not in ("1", "2"):
+        raise ValueError(f"{path}: metadata 'act_dim' is {act_dim!r}, expected 1 or 2")
     names = [f"fc{i + 1}" for i in range(len(hidden))] + ["act1"]
-    widths = hidden + [1]
+    widths = hidden + [int(act_dim)]
     layers = []
     for name, n_out in zip(names, widths):
         w = tensors.get(f"actor.{name}.weight")

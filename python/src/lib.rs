@@ -16,7 +16,7 @@ use neuroretract::env::{Fault, MAX_OBS};
 use neuroretract::safety::Intervention;
 use neuroretract::task::{Task, Termination};
 
-use numpy::{PyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use numpy::{PyArray1, PyArray2, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -38,13 +38,14 @@ use vector::*;
 
 /// The Rust agent's normalised actions `a` in `[0, 1]` for each row of
 /// `features` (N x obs_dim), computed by `agent::Policy` one observation at
-/// a time, as the agent acts in `neuroretract eval`.
+/// a time, as the agent acts in `neuroretract eval`: N of them, or N x 2
+/// (the speed's and the tilt's) for an agent that also sets the tilt.
 #[pyfunction]
 fn policy_actions<'py>(
     py: Python<'py>,
     checkpoint: PathBuf,
     features: PyReadonlyArray2<'py, f64>,
-) -> PyResult<Bound<'py, PyArray1<f64>>> {
+) -> PyResult<Bound<'py, PyAny>> {
     let actor = checkpoint::load_actor(&checkpoint).map_err(|e| py_err(e.into()))?;
     let shape = features.shape();
     if shape[1] != actor.obs_dim() {
@@ -61,11 +62,17 @@ fn policy_actions<'py>(
         .into_iter()
         .map(|r| r.to_vec())
         .collect();
+    let m = actor.act_dim();
     let mut policy = Policy::new(actor, &Task::default());
-    Ok(PyArray1::from_vec(
-        py,
-        rows.iter().map(|r| policy.action(r)).collect(),
-    ))
+    if m == 1 {
+        return Ok(
+            PyArray1::from_vec(py, rows.iter().map(|r| policy.action(r)).collect()).into_any(),
+        );
+    }
+    let rows: Vec<Vec<f64>> = rows.iter().map(|r| policy.actions(r).to_vec()).collect();
+    Ok(PyArray2::from_vec2(py, &rows)
+        .map_err(|e| PyValueError::new_err(e.to_string()))?
+        .into_any())
 }
 
 /// Resolve a configuration as `neuroretract eval` would and return it as

@@ -70,3 +70,46 @@ def test_the_vector_environment_tilts_as_the_single_ones(tmp_path):
             assert vrew[i] == r
     with pytest.raises(ValueError, match=r"expected shape \(3, 2\)"):
         venv.step(np.zeros(n))
+
+
+def test_an_agent_of_two_actions_acts_in_python_as_in_the_cli(cli, tmp_path):
+    """A run trained with the tilt control: its checkpoint holds two
+    actions (`act_dim`), the numpy policy gives the Rust policy's (speed,
+    tilt) pairs, and it drives the 2-D environment to the J of `eval
+    --agent`."""
+    import gymnasium as gym
+    import subprocess
+
+    from conftest import REPO, run_cli
+    from neuroretract import _core, load_agent
+
+    cfg = tmp_path / "tilt_variational.toml"
+    cfg.write_text(
+        'preset = "variational"\n'
+        f"[task]\ntilt_max_rad = {TILT_MAX}\nsurface_incline_rad = {INCLINE}\n"
+    )
+    run = tmp_path / "run"
+    subprocess.run(
+        [str(cli), "train", "--config", str(cfg), "--max-episodes", "10", "--seed", "1",
+         "--out", str(run), "--force"],
+        cwd=REPO, check=True, capture_output=True, timeout=600,
+    )
+    agent = load_agent(run)
+    assert agent.act_dim == 2 and agent.metadata["act_dim"] == "2"
+    obs = np.random.default_rng(2).uniform(-0.2, 1.5, size=(2000, agent.obs_dim))
+    rust_a = _core.policy_actions(str(agent.path), obs)
+    assert rust_a.shape == (2000, 2)
+    np.testing.assert_allclose(agent.normalised(obs), rust_a, rtol=0, atol=1e-12)
+    assert np.ptp(rust_a[:, 1]) > 1e-4  # the tilt output varies
+    assert agent(obs[0]).shape == (2,) and agent(obs).shape == (2000, 2)
+
+    ref = run_cli(cli, "eval", "--agent", str(run), "--seed", "0", "--json")
+    env = gym.make("neuroretract/Retract-v0", config=agent.config_path)
+    env.reset(seed=0)
+    while True:
+        _, _, term, trunc, _ = env.step(agent(env.unwrapped.features))
+        if term or trunc:
+            break
+    ep = env.unwrapped.episode
+    assert ep["steps"] == ref["steps"]
+    assert ep["j"] == pytest.approx(ref["J"], rel=1e-9)

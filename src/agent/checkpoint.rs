@@ -7,7 +7,8 @@
 //! (`[out]`). The header's `__metadata__` records the architecture, so a
 //! checkpoint of another shape is refused by name instead of misread; an
 //! agent with memory also records its window (`history_steps`,
-//! `history_stride`).
+//! `history_stride`), and one that also sets the blade's tilt its action
+//! width (`act_dim`, 2; absent means 1).
 
 use std::collections::HashMap;
 use std::fs;
@@ -49,6 +50,10 @@ pub(crate) fn metadata(agent: &Ddpg) -> HashMap<String, String> {
         agent.critic.net.arch().hidden.to_string(),
     );
     m.insert("twin_critics".into(), agent.critic2.is_some().to_string());
+    // One-action agents' headers stay as they were before the tilt existed.
+    if agent.act_dim() != 1 {
+        m.insert("act_dim".into(), agent.act_dim().to_string());
+    }
     // Memoryless agents' headers stay as they were before memory existed.
     let h = agent.config.history;
     if h.steps > 0 {
@@ -292,11 +297,54 @@ pub fn read_config(path: &Path) -> Result<Option<String>, CheckpointError> {
 pub fn load_into(agent: &mut Ddpg, path: &Path) -> Result<(), CheckpointError> {
     let bytes = read(path)?;
     let (st, meta) = parse(path, &bytes)?;
-    for (k, v) in metadata(agent) {
-        check_meta(path, &meta, &k, &v)?;
-    }
+    check_metadata(path, &meta, agent)?;
     fill_networks(path, &st, "", agent)
 }
+
+/// Checks that a header's architecture is `agent`'s, including an action
+/// width it leaves out (1).
+pub(crate) fn check_metadata(
+    path: &Path,
+    meta: &HashMap<String, String>,
+    agent: &Ddpg,
+) -> Result<(), CheckpointError> {
+    for (k, v) in metadata(agent) {
+        check_meta(path, meta, &k, &v)?;
+    }
+    let found = meta.get("act_dim").map_or("1", String::as_str);
+    if found != agent.act_dim().to_string() {
+        return Err(CheckpointError::Architecture {
+            path: path.into(),
+            key: "act_dim".into(),
+            found: Some(found.into()),
+            expected: agent.act_dim().to_string(),
+        });
+    }
+    Ok(())
+}
+
+/// The action width a header records (1 when it names none).
+pub(crate) fn act_dim_of(
+    path: &Path,
+    meta: &HashMap<String, String>,
+) -> Result<usize, CheckpointError> {
+    match meta.get("act_dim") {
+        None => Ok(1),
+        Some(v) => v
+            .parse::<usize>()
+            .ok()
+            .filter(|n| (1..=MAX_ACT_DIM).contains(n))
+            .ok_or_else(|| CheckpointError::Architecture {
+                path: path.into(),
+                key: "act_dim".into(),
+                found: Some(v.clone()),
+                expected: format!("1 to {MAX_ACT_DIM}"),
+            }),
+    }
+}
+
+/// Most actions an agent outputs: the blade's speed and its tilt.
+pub const MAX_ACT_DIM: usize = 2;
 
 /// Loads only the policy (`actor.*`) of a checkpoint, building its
 /// architecture from the header metadata.
@@ -328,9 +376,10 @@ pub fn load_actor(path: &Path) -> Result<Actor, CheckpointError> {
         _ => return Err(bad("actor_output")),
     };
     let arch = ActorArch { hidden, output };
+    let act_dim = act_dim_of(path, &meta)?;
     // Initialisation is overwritten by the file; any seed will do.
     let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
-    let mut actor = Actor::new(obs_dim, &arch, &mut rng);
+    let mut actor = Actor::with_actions(obs_dim, act_dim, &arch, &mut rng);
     let tensors = actor.tensors().to_vec();
     fill(path, &st, "actor", &tensors, &mut actor.params)?;
     Ok(actor)

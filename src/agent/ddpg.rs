@@ -156,8 +156,8 @@ pub struct CriticSet {
 }
 
 impl CriticSet {
-    fn new<R: Rng>(obs_dim: usize, cfg: &DdpgConfig, rng: &mut R) -> Self {
-        let net = Critic::new(obs_dim, &cfg.critic, rng);
+    fn new<R: Rng>(obs_dim: usize, act_dim: usize, cfg: &DdpgConfig, rng: &mut R) -> Self {
+        let net = Critic::with_actions(obs_dim, act_dim, &cfg.critic, rng);
         let n = net.params.len();
         Self {
             target: net.clone(),
@@ -216,9 +216,22 @@ pub struct Ddpg {
 }
 
 impl Ddpg {
-    /// A fresh agent for `obs_dim` observation features, initialised from `rng`.
+    /// A fresh agent for `obs_dim` observation features and one action
+    /// (the blade speed), initialised from `rng`.
     pub fn new<R: Rng>(obs_dim: usize, config: DdpgConfig, rng: &mut R) -> Self {
-        let mut actor = Actor::new(obs_dim, &config.actor, rng);
+        Self::with_actions(obs_dim, 1, config, rng)
+    }
+
+    /// A fresh agent of `act_dim` actions ([`crate::task::Task::action_dim`]:
+    /// the speed, then the tilt); one action draws exactly what
+    /// [`Ddpg::new`] draws.
+    pub fn with_actions<R: Rng>(
+        obs_dim: usize,
+        act_dim: usize,
+        config: DdpgConfig,
+        rng: &mut R,
+    ) -> Self {
+        let mut actor = Actor::with_actions(obs_dim, act_dim, &config.actor, rng);
         if config.init_output_scale != 1.0 {
             // The output layer: the last weight and bias tensors.
             let tensors = actor.tensors().to_vec();
@@ -233,10 +246,10 @@ impl Ddpg {
                 }
             }
         }
-        let critic = CriticSet::new(obs_dim, &config, rng);
+        let critic = CriticSet::new(obs_dim, act_dim, &config, rng);
         let critic2 = config
             .twin_critics
-            .then(|| CriticSet::new(obs_dim, &config, rng));
+            .then(|| CriticSet::new(obs_dim, act_dim, &config, rng));
         let n_actor = actor.params.len();
         let b = config.batch_size;
         Self {
@@ -251,10 +264,10 @@ impl Ddpg {
             act_cache: ActorCache::default(),
             act_input: DMatrix::zeros(1, obs_dim),
             actor_grads: vec![0.0; n_actor],
-            next_act: DMatrix::zeros(b, 1),
+            next_act: DMatrix::zeros(b, act_dim),
             y: DVector::zeros(b),
             dq: DMatrix::zeros(b, 1),
-            da: DMatrix::zeros(b, 1),
+            da: DMatrix::zeros(b, act_dim),
             config,
         }
     }
@@ -287,11 +300,23 @@ impl Ddpg {
         }
     }
 
-    /// Greedy normalised action in `[0, 1]` for one observation.
+    /// Action width (1: the speed; 2: the speed and the tilt).
+    pub fn act_dim(&self) -> usize {
+        self.actor.act_dim()
+    }
+
+    /// Greedy normalised action in `[0, 1]` for one observation (the
+    /// first, the speed's, of several).
     pub fn act(&mut self, features: &[Real]) -> Real {
+        self.act_all(features)[0]
+    }
+
+    /// Every greedy normalised action in `[0, 1]` for one observation, in
+    /// order (the speed, then the tilt).
+    pub fn act_all(&mut self, features: &[Real]) -> &[Real] {
         self.act_input.copy_from_slice(features);
         self.actor.forward(&self.act_input, &mut self.act_cache);
-        self.act_cache.action()[(0, 0)]
+        self.act_cache.action().as_slice()
     }
 
     /// One gradient step on a batch: critic(s), then (every `policy_delay`

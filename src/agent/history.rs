@@ -8,7 +8,8 @@
 //! then, for `j = 1..=steps`, the features and the normalised action of
 //! step `t - j * stride`: `[o_t, o_{t-S}, a_{t-S}, o_{t-2S}, a_{t-2S}, ...]`.
 //! Before the episode's first step the window holds the reset observation
-//! with action 0. With `steps = 0` the input is the observation itself, so a
+//! with action 0. An agent that also sets the blade's tilt remembers both
+//! its actions: each past sample is the features, then the actions. With `steps = 0` the input is the observation itself, so a
 //! memoryless agent trains exactly as before.
 
 use serde::{Deserialize, Serialize};
@@ -41,13 +42,20 @@ impl Default for HistoryConfig {
 }
 
 impl HistoryConfig {
-    /// The networks' input width for `obs_dim` observation features.
+    /// The networks' input width for `obs_dim` observation features and
+    /// one action.
     pub fn input_dim(&self, obs_dim: usize) -> usize {
-        obs_dim + self.steps * (obs_dim + 1)
+        self.input_dim_with(obs_dim, 1)
     }
 
-    /// The observation width behind an input of `input_dim` features, if
-    /// the window's shape fits it.
+    /// The networks' input width for `obs_dim` observation features and
+    /// `act_dim` actions.
+    pub fn input_dim_with(&self, obs_dim: usize, act_dim: usize) -> usize {
+        obs_dim + self.steps * (obs_dim + act_dim)
+    }
+
+    /// The observation width behind an input of `input_dim` features (one
+    /// action), if the window's shape fits it.
     pub fn obs_dim_of(&self, input_dim: usize) -> Option<usize> {
         let rest = input_dim.checked_sub(self.steps)?;
         (rest % (self.steps + 1) == 0 && rest > 0).then_some(rest / (self.steps + 1))
@@ -64,16 +72,23 @@ impl HistoryConfig {
 pub struct History {
     config: HistoryConfig,
     obs_dim: usize,
-    /// The last `span` rows `(features, action)`, `obs_dim + 1` wide, as a
-    /// ring; `head` is the next row written.
+    act_dim: usize,
+    /// The last `span` rows `(features, actions)`, `obs_dim + act_dim`
+    /// wide, as a ring; `head` is the next row written.
     ring: Vec<f64>,
     head: usize,
     input: Vec<f64>,
 }
 
 impl History {
-    /// An empty window of shape `config` over `obs_dim` features.
+    /// An empty window of shape `config` over `obs_dim` features and one action.
     pub fn new(config: HistoryConfig, obs_dim: usize) -> Self {
+        Self::with_actions(config, obs_dim, 1)
+    }
+
+    /// An empty window of shape `config` over `obs_dim` features and
+    /// `act_dim` actions.
+    pub fn with_actions(config: HistoryConfig, obs_dim: usize, act_dim: usize) -> Self {
         let config = HistoryConfig {
             stride: config.stride.max(1),
             ..config
@@ -81,9 +96,10 @@ impl History {
         Self {
             config,
             obs_dim,
-            ring: vec![0.0; config.span() * (obs_dim + 1)],
+            act_dim,
+            ring: vec![0.0; config.span() * (obs_dim + act_dim)],
             head: 0,
-            input: vec![0.0; config.input_dim(obs_dim)],
+            input: vec![0.0; config.input_dim_with(obs_dim, act_dim)],
         }
     }
 
@@ -100,25 +116,31 @@ impl History {
     /// Start an episode at the reset observation's `features`: every past
     /// sample is that observation with action 0.
     pub fn reset(&mut self, features: &[f64]) {
-        let w = self.obs_dim + 1;
+        let w = self.obs_dim + self.act_dim;
         for row in self.ring.chunks_exact_mut(w) {
             row[..self.obs_dim].copy_from_slice(&features[..self.obs_dim]);
-            row[self.obs_dim] = 0.0;
+            row[self.obs_dim..].fill(0.0);
         }
         self.head = 0;
     }
 
     /// Remember the step just taken: its observation's `features` and the
-    /// normalised action `a` chosen there.
+    /// normalised action `a` chosen there (of a one-action window).
     pub fn push(&mut self, features: &[f64], a: f64) {
+        self.push_actions(features, &[a]);
+    }
+
+    /// Remember the step just taken: its observation's `features` and the
+    /// normalised actions `a` chosen there, `act_dim` of them.
+    pub fn push_actions(&mut self, features: &[f64], a: &[f64]) {
         let span = self.config.span();
         if span == 0 {
             return;
         }
-        let w = self.obs_dim + 1;
+        let w = self.obs_dim + self.act_dim;
         let row = &mut self.ring[self.head * w..(self.head + 1) * w];
         row[..self.obs_dim].copy_from_slice(&features[..self.obs_dim]);
-        row[self.obs_dim] = a;
+        row[self.obs_dim..].copy_from_slice(&a[..self.act_dim]);
         self.head = (self.head + 1) % span;
     }
 
@@ -127,7 +149,7 @@ impl History {
         let d = self.obs_dim;
         self.input[..d].copy_from_slice(&features[..d]);
         let span = self.config.span();
-        let w = d + 1;
+        let w = d + self.act_dim;
         for j in 1..=self.config.steps {
             // The sample `j * stride` steps back: the latest push is one back.
             let row = (self.head + span - j * self.config.stride) % span;

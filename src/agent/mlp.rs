@@ -327,7 +327,7 @@ impl Default for ActorArch {
 }
 
 /// Critic topology: observation path `obs -> h -> ReLU -> h`, action path
-/// `1 -> h`, their sum, ReLU, `h`, ReLU, `1` (the seed's shape, width `h`).
+/// `act_dim -> h`, their sum, ReLU, `h`, ReLU, `1` (the seed's shape, width `h`).
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CriticArch {
@@ -346,14 +346,14 @@ impl Default for CriticArch {
 pub struct ActorCache {
     /// Input copy (`B x obs_dim`).
     x: DMatrix<Real>,
-    /// Post-activation output of every layer; the last is the action (`B x 1`).
+    /// Post-activation output of every layer; the last is the action (`B x act_dim`).
     h: Vec<DMatrix<Real>>,
     /// Gradient scratch, one per layer output.
     dh: Vec<DMatrix<Real>>,
 }
 
 impl ActorCache {
-    /// The actions of the last forward pass (`B x 1`).
+    /// The actions of the last forward pass (`B x act_dim`).
     pub fn action(&self) -> &DMatrix<Real> {
         self.h.last().expect("actor has an output layer")
     }
@@ -364,6 +364,7 @@ impl ActorCache {
 pub struct Actor {
     arch: ActorArch,
     obs_dim: usize,
+    act_dim: usize,
     layers: Vec<Linear>,
     tensors: Vec<TensorSpec>,
     /// All parameters, flat (see the module doc for the layout).
@@ -375,6 +376,18 @@ impl Actor {
     /// output; zero biases except the `relu_clamp` output's, 0.5, so the
     /// policy starts mid-range with a live output unit).
     pub fn new<R: Rng>(obs_dim: usize, arch: &ActorArch, rng: &mut R) -> Self {
+        Self::with_actions(obs_dim, 1, arch, rng)
+    }
+
+    /// A freshly initialised actor with `act_dim` outputs (the blade speed,
+    /// then the tilt on a task with the tilt control), initialised as
+    /// [`Actor::new`]; one output draws exactly what [`Actor::new`] draws.
+    pub fn with_actions<R: Rng>(
+        obs_dim: usize,
+        act_dim: usize,
+        arch: &ActorArch,
+        rng: &mut R,
+    ) -> Self {
         let mut tensors = Vec::new();
         let mut len = 0;
         let mut layers = Vec::new();
@@ -389,7 +402,7 @@ impl Actor {
             ));
             n_in = w;
         }
-        layers.push(Linear::push(&mut tensors, &mut len, "act1", n_in, 1));
+        layers.push(Linear::push(&mut tensors, &mut len, "act1", n_in, act_dim));
         let mut params = vec![0.0; len];
         let n = layers.len();
         for (i, l) in layers.iter().enumerate() {
@@ -406,6 +419,7 @@ impl Actor {
         Self {
             arch: arch.clone(),
             obs_dim,
+            act_dim,
             layers,
             tensors,
             params,
@@ -420,6 +434,11 @@ impl Actor {
     /// Observation width.
     pub fn obs_dim(&self) -> usize {
         self.obs_dim
+    }
+
+    /// Action width (1: the speed; 2: the speed and the tilt).
+    pub fn act_dim(&self) -> usize {
+        self.act_dim
     }
 
     /// Named tensors of the flat parameter vector.
@@ -454,7 +473,7 @@ impl Actor {
         }
     }
 
-    /// Backward pass from `da = dL/da` (`B x 1`) of the last forward pass:
+    /// Backward pass from `da = dL/da` (`B x act_dim`) of the last forward pass:
     /// writes `dL/dparams` into `grads` (same layout as `params`).
     pub fn backward(&self, cache: &mut ActorCache, da: &DMatrix<Real>, grads: &mut [Real]) {
         let n = self.layers.len();
@@ -462,7 +481,7 @@ impl Actor {
         {
             let a = &cache.h[n - 1];
             let dz = &mut cache.dh[n - 1];
-            ensure(dz, b, 1);
+            ensure(dz, b, self.act_dim);
             match self.arch.output {
                 ActorOutput::ReluClamp => dz.zip_zip_apply(da, a, |d, g, a| {
                     *d = if a > 0.0 && a < 1.0 { g } else { 0.0 }
@@ -513,6 +532,7 @@ impl CriticCache {
 pub struct Critic {
     arch: CriticArch,
     obs_dim: usize,
+    act_dim: usize,
     fc1: Linear,
     fc2: Linear,
     fact: Linear,
@@ -526,12 +546,23 @@ pub struct Critic {
 impl Critic {
     /// A freshly initialised critic (He before ReLUs, uniform +-3e-3 for `value`, zero biases).
     pub fn new<R: Rng>(obs_dim: usize, arch: &CriticArch, rng: &mut R) -> Self {
+        Self::with_actions(obs_dim, 1, arch, rng)
+    }
+
+    /// A freshly initialised critic of `act_dim` actions, initialised as
+    /// [`Critic::new`]; one action draws exactly what [`Critic::new`] draws.
+    pub fn with_actions<R: Rng>(
+        obs_dim: usize,
+        act_dim: usize,
+        arch: &CriticArch,
+        rng: &mut R,
+    ) -> Self {
         let h = arch.hidden;
         let mut tensors = Vec::new();
         let mut len = 0;
         let fc1 = Linear::push(&mut tensors, &mut len, "fc1", obs_dim, h);
         let fc2 = Linear::push(&mut tensors, &mut len, "fc2", h, h);
-        let fact = Linear::push(&mut tensors, &mut len, "fact", 1, h);
+        let fact = Linear::push(&mut tensors, &mut len, "fact", act_dim, h);
         let fc3 = Linear::push(&mut tensors, &mut len, "fc3", h, h);
         let value = Linear::push(&mut tensors, &mut len, "value", h, 1);
         let mut params = vec![0.0; len];
@@ -542,6 +573,7 @@ impl Critic {
         Self {
             arch: arch.clone(),
             obs_dim,
+            act_dim,
             fc1,
             fc2,
             fact,
@@ -555,6 +587,11 @@ impl Critic {
     /// Topology.
     pub fn arch(&self) -> &CriticArch {
         &self.arch
+    }
+
+    /// Action width.
+    pub fn act_dim(&self) -> usize {
+        self.act_dim
     }
 
     /// Observation width.
@@ -573,7 +610,7 @@ impl Critic {
         let h = self.arch.hidden;
         let p = &self.params;
         ensure(&mut cache.obs, b, self.obs_dim);
-        ensure(&mut cache.act, b, 1);
+        ensure(&mut cache.act, b, self.act_dim);
         ensure(&mut cache.h1, b, h);
         ensure(&mut cache.h2, b, h);
         ensure(&mut cache.h3, b, h);
@@ -591,7 +628,7 @@ impl Critic {
     }
 
     /// Backward pass from `dq = dL/dQ` (`B x 1`) of the last forward pass.
-    /// Writes `dL/dparams` into `grads` when given and `dL/da` (`B x 1`) into
+    /// Writes `dL/dparams` into `grads` when given and `dL/da` (`B x act_dim`) into
     /// `d_action` when given (the actor update needs only the latter).
     pub fn backward(
         &self,
@@ -617,7 +654,7 @@ impl Critic {
         self.fc3.backward_input(p, &cache.dh3, &mut cache.dh2);
         relu_backward(&cache.h2, &mut cache.dh2);
         if let Some(da) = d_action {
-            ensure(da, b, 1);
+            ensure(da, b, self.act_dim);
             self.fact.backward_input(p, &cache.dh2, da);
         }
         if let Some(g) = grads {

@@ -10,8 +10,10 @@ use crate::env::Obs;
 use crate::task::Task;
 
 /// A greedy policy: the actor's normalised action mapped to a speed as the
-/// task says ([`Task::speed_of_action`]). With memory it keeps its window
-/// of past observations and actions, forgotten at [`Controller::reset`].
+/// task says ([`Task::speed_of_action`]), and an actor of two actions'
+/// second to the blade's tilt ([`Task::tilt_of_action`]). With memory it
+/// keeps its window of past observations and actions, forgotten at
+/// [`Controller::reset`].
 #[derive(Clone, Debug)]
 pub struct Policy {
     /// The network.
@@ -24,6 +26,8 @@ pub struct Policy {
     obs_dim: usize,
     /// No observation yet this episode: the next one starts the window.
     fresh: bool,
+    /// The tilt chosen with the last speed, rad (two actions only).
+    tilt_rad: Option<f64>,
 }
 
 impl Policy {
@@ -40,7 +44,7 @@ impl Policy {
         Self::build(
             agent.actor.clone(),
             task,
-            History::new(agent.config.history, d),
+            History::with_actions(agent.config.history, d, agent.act_dim()),
             d,
         )
     }
@@ -50,7 +54,18 @@ impl Policy {
     /// fit the window.
     pub fn with_history(actor: Actor, task: &Task, history: HistoryConfig) -> crate::Result<Self> {
         let d = task.obs_dim();
-        if history.input_dim(d) != actor.obs_dim() {
+        let m = actor.act_dim();
+        if m > task.action_dim() {
+            return Err(crate::Error::invalid(
+                "task.tilt_max_rad",
+                format!("{:?}", task.tilt_max_rad),
+                format!(
+                    "the agent sets {m} actions (the speed and the tilt); \
+                     its task needs the tilt control"
+                ),
+            ));
+        }
+        if history.input_dim_with(d, m) != actor.obs_dim() {
             return Err(
             crate::Error::invalid(
                 "agent.history",
@@ -61,7 +76,12 @@ impl Policy {
                 ),
             ));
         }
-        Ok(Self::build(actor, task, History::new(history, d), d))
+        Ok(Self::build(
+            actor,
+            task,
+            History::with_actions(history, d, m),
+            d,
+        ))
     }
 
     fn build(actor: Actor, task: &Task, history: History, obs_dim: usize) -> Self {
@@ -74,6 +94,7 @@ impl Policy {
             history,
             obs_dim,
             fresh: true,
+            tilt_rad: None,
         }
     }
 
@@ -86,9 +107,15 @@ impl Policy {
     /// The normalised action in `[0, 1]` for the network's input (with
     /// memory, the whole window).
     pub fn action(&mut self, input: &[Real]) -> Real {
+        self.actions(input)[0]
+    }
+
+    /// Every normalised action in `[0, 1]` for the network's input (the
+    /// speed's, then the tilt's for an actor of two).
+    pub fn actions(&mut self, input: &[Real]) -> &[Real] {
         self.input.copy_from_slice(input);
         self.actor.forward(&self.input, &mut self.cache);
-        self.cache.action()[(0, 0)]
+        self.cache.action().as_slice()
     }
 }
 
@@ -101,12 +128,18 @@ impl Controller for Policy {
         }
         self.input.copy_from_slice(self.history.input(f));
         self.actor.forward(&self.input, &mut self.cache);
-        let a = self.cache.action()[(0, 0)];
-        self.history.push(f, a);
-        self.task.speed_of_action(a, obs.x_m, obs.x_d_m)
+        let a = self.cache.action().as_slice();
+        self.history.push_actions(f, a);
+        self.tilt_rad = a.get(1).map(|&w| self.task.tilt_of_action(w));
+        self.task.speed_of_action(a[0], obs.x_m, obs.x_d_m)
     }
 
     fn reset(&mut self) {
         self.fresh = true;
+        self.tilt_rad = None;
+    }
+
+    fn tilt_rad(&mut self, _obs: &Obs) -> Option<f64> {
+        self.tilt_rad
     }
 }

@@ -10,7 +10,7 @@ use super::mlp::Real;
 pub struct Batch {
     /// Observation features, `B x obs_dim`.
     pub obs: DMatrix<Real>,
-    /// Normalised actions in `[0, 1]`, `B x 1`.
+    /// Normalised actions in `[0, 1]`, `B x act_dim`.
     pub act: DMatrix<Real>,
     /// Rewards.
     pub reward: DVector<Real>,
@@ -24,11 +24,16 @@ pub struct Batch {
 }
 
 impl Batch {
-    /// A zeroed batch of `batch_size` transitions.
+    /// A zeroed batch of `batch_size` transitions of one action.
     pub fn new(batch_size: usize, obs_dim: usize) -> Self {
+        Self::with_actions(batch_size, obs_dim, 1)
+    }
+
+    /// A zeroed batch of `batch_size` transitions of `act_dim` actions.
+    pub fn with_actions(batch_size: usize, obs_dim: usize, act_dim: usize) -> Self {
         Self {
             obs: DMatrix::zeros(batch_size, obs_dim),
-            act: DMatrix::zeros(batch_size, 1),
+            act: DMatrix::zeros(batch_size, act_dim),
             reward: DVector::zeros(batch_size),
             next_obs: DMatrix::zeros(batch_size, obs_dim),
             not_terminated: DVector::zeros(batch_size),
@@ -52,6 +57,7 @@ impl Batch {
 pub struct ReplayBuffer {
     capacity: usize,
     obs_dim: usize,
+    act_dim: usize,
     len: usize,
     next: usize,
     obs: Vec<Real>,
@@ -62,16 +68,24 @@ pub struct ReplayBuffer {
 }
 
 impl ReplayBuffer {
-    /// An empty buffer holding at most `capacity` transitions.
+    /// An empty buffer holding at most `capacity` transitions of one action.
     pub fn new(capacity: usize, obs_dim: usize) -> Self {
+        Self::with_actions(capacity, obs_dim, 1)
+    }
+
+    /// An empty buffer holding at most `capacity` transitions of `act_dim`
+    /// actions each.
+    pub fn with_actions(capacity: usize, obs_dim: usize, act_dim: usize) -> Self {
         assert!(capacity > 0, "replay capacity must be positive");
+        assert!(act_dim > 0, "a transition has at least one action");
         Self {
             capacity,
             obs_dim,
+            act_dim,
             len: 0,
             next: 0,
             obs: vec![0.0; capacity * obs_dim],
-            act: vec![0.0; capacity],
+            act: vec![0.0; capacity * act_dim],
             reward: vec![0.0; capacity],
             next_obs: vec![0.0; capacity * obs_dim],
             not_terminated: vec![0.0; capacity],
@@ -98,13 +112,19 @@ impl ReplayBuffer {
         self.obs_dim
     }
 
+    /// Actions per transition.
+    pub fn act_dim(&self) -> usize {
+        self.act_dim
+    }
+
     /// Ring position of the next write.
     pub fn next_index(&self) -> usize {
         self.next
     }
 
     /// The stored rows `0..len` of each array `(obs, act, reward, next_obs,
-    /// not_terminated)`, observations `len x obs_dim` row major: with the
+    /// not_terminated)`, observations `len x obs_dim` and actions `len x
+    /// act_dim` row major: with the
     /// length and ring position, everything [`ReplayBuffer::from_parts`]
     /// needs to rebuild this buffer exactly (rows past `len` were never
     /// written).
@@ -112,7 +132,7 @@ impl ReplayBuffer {
         let (n, d) = (self.len, self.obs_dim);
         [
             &self.obs[..n * d],
-            &self.act[..n],
+            &self.act[..n * self.act_dim],
             &self.reward[..n],
             &self.next_obs[..n * d],
             &self.not_terminated[..n],
@@ -124,10 +144,17 @@ impl ReplayBuffer {
     pub fn from_parts(
         capacity: usize,
         obs_dim: usize,
+        act_dim: usize,
         next: usize,
         [obs, act, reward, next_obs, not_terminated]: [&[Real]; 5],
     ) -> Result<Self, String> {
-        let len = act.len();
+        let len = reward.len();
+        if act_dim == 0 || act.len() != len * act_dim {
+            return Err(format!(
+                "{} actions for {len} transitions of {act_dim} actions",
+                act.len()
+            ));
+        }
         if capacity == 0 || len > capacity {
             return Err(format!("{len} transitions for a capacity of {capacity}"));
         }
@@ -146,10 +173,10 @@ impl ReplayBuffer {
                 "ring position {next} with {len} of {capacity} transitions"
             ));
         }
-        let mut b = Self::new(capacity, obs_dim);
+        let mut b = Self::with_actions(capacity, obs_dim, act_dim);
         b.obs[..len * obs_dim].copy_from_slice(obs);
         b.next_obs[..len * obs_dim].copy_from_slice(next_obs);
-        b.act[..len].copy_from_slice(act);
+        b.act[..len * act_dim].copy_from_slice(act);
         b.reward[..len].copy_from_slice(reward);
         b.not_terminated[..len].copy_from_slice(not_terminated);
         b.len = len;
@@ -157,11 +184,11 @@ impl ReplayBuffer {
         Ok(b)
     }
 
-    /// Stores one transition (`action` normalised to `[0, 1]`).
+    /// Stores one transition (`action`, `act_dim` long, normalised to `[0, 1]`).
     pub fn push(
         &mut self,
         obs: &[Real],
-        action: Real,
+        action: &[Real],
         reward: Real,
         next_obs: &[Real],
         terminated: bool,
@@ -170,7 +197,8 @@ impl ReplayBuffer {
         let i = self.next;
         self.obs[i * d..(i + 1) * d].copy_from_slice(obs);
         self.next_obs[i * d..(i + 1) * d].copy_from_slice(next_obs);
-        self.act[i] = action;
+        let m = self.act_dim;
+        self.act[i * m..(i + 1) * m].copy_from_slice(action);
         self.reward[i] = reward;
         self.not_terminated[i] = if terminated { 0.0 } else { 1.0 };
         self.next = (i + 1) % self.capacity;
@@ -184,7 +212,7 @@ impl ReplayBuffer {
     pub fn push_n_step(
         &mut self,
         obs: &[Real],
-        action: Real,
+        action: &[Real],
         reward: Real,
         next_obs: &[Real],
         bootstrap: Real,
@@ -205,7 +233,9 @@ impl ReplayBuffer {
                 batch.obs[(row, k)] = self.obs[i * d + k];
                 batch.next_obs[(row, k)] = self.next_obs[i * d + k];
             }
-            batch.act[(row, 0)] = self.act[i];
+            for k in 0..self.act_dim {
+                batch.act[(row, k)] = self.act[i * self.act_dim + k];
+            }
             batch.reward[row] = self.reward[i];
             batch.not_terminated[row] = self.not_terminated[i];
         }
@@ -223,7 +253,7 @@ impl ReplayBuffer {
 pub struct NStepReturns {
     n: usize,
     gamma: Real,
-    pending: std::collections::VecDeque<(Vec<Real>, Real, Real)>,
+    pending: std::collections::VecDeque<(Vec<Real>, Vec<Real>, Real)>,
 }
 
 impl NStepReturns {
@@ -242,12 +272,12 @@ impl NStepReturns {
         &mut self,
         replay: &mut ReplayBuffer,
         input: &[Real],
-        a: Real,
+        a: &[Real],
         reward: Real,
         next: &[Real],
         terminated: bool,
     ) {
-        self.pending.push_back((input.to_vec(), a, reward));
+        self.pending.push_back((input.to_vec(), a.to_vec(), reward));
         if self.pending.len() >= self.n {
             self.store_oldest(replay, next, terminated);
         }
@@ -272,6 +302,6 @@ impl NStepReturns {
             discount / self.gamma
         };
         let (input, a, _) = self.pending.pop_front().expect("a pending transition");
-        replay.push_n_step(&input, a, ret, next, bootstrap);
+        replay.push_n_step(&input, &a, ret, next, bootstrap);
     }
 }

@@ -407,12 +407,12 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             };
             let actor = crate::agent::checkpoint::load_actor(&path)?;
             let history = crate::agent::checkpoint::load_history(&path)?;
-            if actor.obs_dim() != history.input_dim(env.obs_dim()) {
+            let inputs = history.input_dim_with(env.obs_dim(), actor.act_dim());
+            if actor.obs_dim() != inputs {
                 return Err(crate::Error::invalid(format!("{}: actor input", path.display()), actor.obs_dim().to_string(), format!(
-                        "the {} task observes {} features, {} inputs with the agent's memory window (was the agent trained on another preset?)",
+                        "the {} task observes {} features, {inputs} inputs with the agent's memory window (was the agent trained on another preset?)",
                         config.preset.name(),
                         env.obs_dim(),
-                        history.input_dim(env.obs_dim())
                     ))
                 .into());
             }

@@ -157,12 +157,17 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         );
     }
     let mut env = args.env.build(&config, args.urdf.as_deref())?;
-    let obs_dim = env.env().obs_dim();
+    // The networks' input (with memory, the window) and the actions.
+    let act_dim = env.env().task().action_dim();
+    let obs_dim = train_cfg
+        .agent
+        .history
+        .input_dim_with(env.env().obs_dim(), act_dim);
     // Load the checkpoint before touching `--out`: a bad one changes nothing.
     let settings = resume_settings(&args, &config, &train_cfg);
     let resume = match &args.resume {
         None => Resume::Fresh,
-        Some(dir) => load_resume(dir, obs_dim, &args, &train_cfg, &settings)?,
+        Some(dir) => load_resume(dir, obs_dim, act_dim, &args, &train_cfg, &settings)?,
     };
     let resuming_in_place = args.resume.as_ref().is_some_and(|d| same_dir(d, &args.out));
     run_dir::prepare(&args.out, args.force || resuming_in_place)?;
@@ -274,6 +279,7 @@ fn resume_settings(args: &TrainArgs, config: &Config, train_cfg: &TrainConfig) -
 fn load_resume(
     dir: &Path,
     obs_dim: usize,
+    act_dim: usize,
     args: &TrainArgs,
     train_cfg: &TrainConfig,
     settings: &str,
@@ -287,7 +293,7 @@ fn load_resume(
     if path.exists() {
         match crate::train::state_file::settings(&path)? {
             Some(saved) if saved == settings => {
-                let state = crate::train::state_file::load(&path, obs_dim, train_cfg)?;
+                let state = crate::train::state_file::load(&path, obs_dim, act_dim, train_cfg)?;
                 eprintln!(
                     "resuming {} exactly after episode {}",
                     path.display(),
@@ -303,8 +309,9 @@ fn load_resume(
             None => {}
         }
     }
-    let mut agent = Ddpg::new(
+    let mut agent = Ddpg::with_actions(
         obs_dim,
+        act_dim,
         train_cfg.agent.clone(),
         &mut ChaCha8Rng::seed_from_u64(args.seed),
     );

@@ -393,6 +393,20 @@ impl Task {
         }
     }
 
+    /// Actions a learner sets per step: 2 (the speed, then the tilt) with
+    /// the tilt control, else 1.
+    pub fn action_dim(&self) -> usize {
+        1 + usize::from(self.tilt_max_rad.is_some())
+    }
+
+    /// The blade tilt, rad, of a learner's normalised action `a` in `[0,
+    /// 1]`: `(2 a - 1) tilt_max_rad`, so the middle holds the blade square
+    /// (0 without the tilt control).
+    pub fn tilt_of_action(&self, a: f64) -> f64 {
+        self.tilt_max_rad
+            .map_or(0.0, |m| (2.0 * a.clamp(0.0, 1.0) - 1.0) * m)
+    }
+
     /// The blade speed, m/s, of a learner's normalised action `a` at the
     /// measured displacement `x_m` ([`ActionScaling`]).
     #[inline]

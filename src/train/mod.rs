@@ -36,8 +36,10 @@ pub fn train<E: Env + ?Sized>(
     observer: &mut dyn Observer,
 ) -> Outcome {
     let resumed = resume.is_some();
+    let m = env.task().action_dim();
     let mut state = TrainState::new(
-        cfg.agent.history.input_dim(env.obs_dim()),
+        cfg.agent.history.input_dim_with(env.obs_dim(), m),
+        m,
         cfg,
         seed,
         resume,
@@ -45,7 +47,7 @@ pub fn train<E: Env + ?Sized>(
     if !resumed && cfg.agent.init_active_at_reset {
         // Every reset starts at the same observation (up to sensor noise).
         let o = env.reset(0);
-        let mut history = History::new(cfg.agent.history, env.obs_dim());
+        let mut history = History::with_actions(cfg.agent.history, env.obs_dim(), m);
         history.reset(o.features());
         state.agent.activate_at(history.input(o.features()));
     }
@@ -85,12 +87,20 @@ pub fn train_resumed<E: Env + ?Sized>(
     let elapsed = |start: &Instant| wall0 + start.elapsed().as_secs_f64();
     let task = env.task().clone();
     let ts = task.ts_s;
-    let mut batch = Batch::new(
+    // The actions: the speed, and on a task with the tilt control the tilt.
+    let m = s.agent.act_dim();
+    assert_eq!(
+        m,
+        task.action_dim(),
+        "the agent's actions are the task's (checked by the caller)"
+    );
+    let mut batch = Batch::with_actions(
         cfg.agent.batch_size,
-        cfg.agent.history.input_dim(env.obs_dim()),
+        cfg.agent.history.input_dim_with(env.obs_dim(), m),
+        m,
     );
     // The networks' input: the observation, with memory its window.
-    let mut history = History::new(cfg.agent.history, env.obs_dim());
+    let mut history = History::with_actions(cfg.agent.history, env.obs_dim(), m);
     let mut input = vec![0.0; history.input_dim()];
     let mut n_step = NStepReturns::new(cfg.n_step, cfg.agent.gamma);
     // Eq. 1 on the evaluation episodes, from the first evaluation on.
@@ -101,18 +111,35 @@ pub fn train_resumed<E: Env + ?Sized>(
         history.reset(obs.features());
         input.copy_from_slice(history.input(obs.features()));
         s.noise.reset();
+        if let Some(n) = s.tilt_noise.as_mut() {
+            n.reset();
+        }
         let (mut ep_reward, mut steps, mut loss_sum, mut n_updates) = (0.0, 0, 0.0, 0);
         let (mut actor_loss_sum, mut n_actor) = (0.0, 0);
         let mut faulted = false;
         let mut ended_terminated = false;
         for _ in 0..cfg.max_steps_per_episode {
-            // Collect: random during warm-up, then the actor plus noise.
-            let a = if (s.env_steps as usize) < cfg.warmup_steps && !cfg.warmup_with_policy {
-                s.rng.random::<f64>()
+            // Collect: random during warm-up, then the actor plus noise
+            // (the speed's draws first, then the tilt's).
+            let mut a = [0.0; crate::agent::checkpoint::MAX_ACT_DIM];
+            if (s.env_steps as usize) < cfg.warmup_steps && !cfg.warmup_with_policy {
+                for x in &mut a[..m] {
+                    *x = s.rng.random::<f64>();
+                }
             } else {
-                (s.agent.act(&input) + s.noise.sample(&mut s.rng, ts)).clamp(0.0, 1.0)
+                a[..m].copy_from_slice(s.agent.act_all(&input));
+                a[0] = (a[0] + s.noise.sample(&mut s.rng, ts)).clamp(0.0, 1.0);
+                if let Some(n) = s.tilt_noise.as_mut() {
+                    a[1] = (a[1] + n.sample(&mut s.rng, ts)).clamp(0.0, 1.0);
+                }
+            }
+            let speed = task.speed_of_action(a[0], obs.x_m, obs.x_d_m);
+            let step = if m > 1 {
+                env.step_tilted(speed, task.tilt_of_action(a[1]))
+            } else {
+                env.step(speed)
             };
-            let step = env.step(task.speed_of_action(a, obs.x_m, obs.x_d_m));
+            let a = &a[..m];
             if step
                 .info
                 .fault
@@ -124,7 +151,7 @@ pub fn train_resumed<E: Env + ?Sized>(
                 break;
             }
             // Store; only termination masks the bootstrap.
-            history.push(obs.features(), a);
+            history.push_actions(obs.features(), a);
             let next_input = history.input(step.obs.features());
             // The clinical rewards are costs in s over the working time.
             let penalty = cfg.perfusion_penalty.cost_s(step.info.low_perfusion_s, ts)

@@ -20,8 +20,11 @@ pub struct TrainState {
     pub agent: Ddpg,
     /// Stored transitions.
     pub replay: ReplayBuffer,
-    /// Exploration noise with its state.
+    /// Exploration noise with its state (on the speed's action).
     pub noise: Noise,
+    /// The tilt's exploration noise, an independent process of the same
+    /// settings, when the agent also sets the tilt.
+    pub tilt_noise: Option<Noise>,
     /// The one random stream: episode seeds, warm-up actions, noise, batches.
     pub rng: ChaCha8Rng,
     /// The last `score_window` episode rewards.
@@ -57,15 +60,24 @@ pub struct TrainState {
 }
 
 impl TrainState {
-    /// The state before the first episode: a fresh agent drawn from `seed`
-    /// (or `agent`, continued), an empty buffer.
-    pub fn new(obs_dim: usize, cfg: &TrainConfig, seed: u64, agent: Option<Ddpg>) -> Self {
+    /// The state before the first episode: a fresh agent of `act_dim`
+    /// actions drawn from `seed` (or `agent`, continued), an empty buffer.
+    pub fn new(
+        obs_dim: usize,
+        act_dim: usize,
+        cfg: &TrainConfig,
+        seed: u64,
+        agent: Option<Ddpg>,
+    ) -> Self {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let agent = agent.unwrap_or_else(|| Ddpg::new(obs_dim, cfg.agent.clone(), &mut rng));
+        let agent = agent
+            .unwrap_or_else(|| Ddpg::with_actions(obs_dim, act_dim, cfg.agent.clone(), &mut rng));
+        let act_dim = agent.act_dim();
         Self {
             agent,
-            replay: ReplayBuffer::new(cfg.replay_capacity, obs_dim),
+            replay: ReplayBuffer::with_actions(cfg.replay_capacity, obs_dim, act_dim),
             noise: Noise::new(cfg.noise.clone()),
+            tilt_noise: (act_dim > 1).then(|| Noise::new(cfg.noise.clone())),
             rng,
             window: VecDeque::with_capacity(cfg.score_window.max(1)),
             episodes: 0,

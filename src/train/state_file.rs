@@ -9,7 +9,8 @@
 //!   (and `critic2`), their step counts in the metadata `adam.<net>.t`;
 //! - `best.*` and `saved.*`: the same for the best agent by evaluation and
 //!   the one kept by the save criterion, when there are;
-//! - `replay.obs`, `replay.next_obs` (`[len, obs_dim]`), `replay.act`,
+//! - `replay.obs`, `replay.next_obs` (`[len, obs_dim]`), `replay.act`
+//!   (`[len]`, or `[len, act_dim]` for more than one action),
 //!   `replay.reward`, `replay.not_terminated` (`[len]`): the stored
 //!   transitions, with `state.replay_next` the ring position;
 //! - `state.window`: the rewards in the score window;
@@ -115,12 +116,14 @@ pub fn save(
         }
     }
     let r = &state.replay;
-    let (n, d) = (r.len(), r.obs_dim());
+    let (n, d, m) = (r.len(), r.obs_dim(), r.act_dim());
     let [obs, act, reward, next_obs, not_terminated] = r.parts();
+    // One action per transition keeps the shape it had before the tilt.
+    let act_shape = if m == 1 { vec![n] } else { vec![n, m] };
     for (name, shape, values) in [
         ("replay.obs", vec![n, d], obs),
         ("replay.next_obs", vec![n, d], next_obs),
-        ("replay.act", vec![n], act),
+        ("replay.act", act_shape, act),
         ("replay.reward", vec![n], reward),
         ("replay.not_terminated", vec![n], not_terminated),
     ] {
@@ -142,6 +145,11 @@ pub fn save(
     put("rng_word_pos", rng.get_word_pos().to_string());
     put("noise_x", hex(x));
     put("noise_sigma", hex(sigma));
+    if let Some(noise) = &state.tilt_noise {
+        let (x, sigma) = noise.state();
+        put("tilt_noise_x", hex(x));
+        put("tilt_noise_sigma", hex(sigma));
+    }
     put("replay_next", r.next_index().to_string());
     put("replay_capacity", r.capacity().to_string());
     put("episodes", state.episodes.to_string());
@@ -205,10 +213,15 @@ pub fn settings(path: &Path) -> Result<Option<String>, CheckpointError> {
     })
 }
 
-/// Reads the state [`save`] wrote, for training `obs_dim` features with
-/// `cfg` (the architecture, the buffer capacity and the noise settings come
-/// from it and must match the file's).
-pub fn load(path: &Path, obs_dim: usize, cfg: &TrainConfig) -> Result<TrainState, CheckpointError> {
+/// Reads the state [`save`] wrote, for training `obs_dim` features and
+/// `act_dim` actions with `cfg` (the architecture, the buffer capacity and
+/// the noise settings come from it and must match the file's).
+pub fn load(
+    path: &Path,
+    obs_dim: usize,
+    act_dim: usize,
+    cfg: &TrainConfig,
+) -> Result<TrainState, CheckpointError> {
     let bytes = checkpoint::read(path)?;
     let (st, meta) = checkpoint::parse(path, &bytes)?;
     let r = Reader {
@@ -218,14 +231,13 @@ pub fn load(path: &Path, obs_dim: usize, cfg: &TrainConfig) -> Result<TrainState
     };
     checkpoint::check_meta(path, &meta, "train_state", FORMAT)?;
     // The template's initial weights are all overwritten.
-    let template = Ddpg::new(
+    let template = Ddpg::with_actions(
         obs_dim,
+        act_dim,
         cfg.agent.clone(),
         &mut ChaCha8Rng::seed_from_u64(0),
     );
-    for (k, v) in checkpoint::metadata(&template) {
-        checkpoint::check_meta(path, &meta, &k, &v)?;
-    }
+    checkpoint::check_metadata(path, &meta, &template)?;
     let agent = r.agent("", &template)?;
     let best = r.optional_agent("best.", &template)?;
     let saved = r.optional_agent("saved.", &template)?;
@@ -238,8 +250,13 @@ pub fn load(path: &Path, obs_dim: usize, cfg: &TrainConfig) -> Result<TrainState
         ));
     }
     let d = obs_dim;
-    let act = r.floats("replay.act", None)?;
-    let n = act.len();
+    let n = r.floats("replay.reward", None)?.len();
+    let act_shape = if act_dim == 1 {
+        vec![n]
+    } else {
+        vec![n, act_dim]
+    };
+    let act = r.floats("replay.act", Some(&act_shape))?;
     let obs = r.floats("replay.obs", Some(&[n, d]))?;
     let next_obs = r.floats("replay.next_obs", Some(&[n, d]))?;
     let reward = r.floats("replay.reward", Some(&[n]))?;
@@ -247,6 +264,7 @@ pub fn load(path: &Path, obs_dim: usize, cfg: &TrainConfig) -> Result<TrainState
     let replay = ReplayBuffer::from_parts(
         capacity,
         d,
+        act_dim,
         r.int("state.replay_next")?,
         [&obs, &act, &reward, &next_obs, &not_terminated],
     )
@@ -298,6 +316,17 @@ pub fn load(path: &Path, obs_dim: usize, cfg: &TrainConfig) -> Result<TrainState
             cfg.noise.clone(),
             (r.float("state.noise_x")?, r.float("state.noise_sigma")?),
         ),
+        tilt_noise: if act_dim > 1 {
+            Some(Noise::with_state(
+                cfg.noise.clone(),
+                (
+                    r.float("state.tilt_noise_x")?,
+                    r.float("state.tilt_noise_sigma")?,
+                ),
+            ))
+        } else {
+            None
+        },
         rng,
         window,
         episodes: r.int("state.episodes")?,

@@ -1,0 +1,340 @@
+//! The learner with the blade's tilt as its second action. On the clinical
+//! task with the tilt control, the fold's surface inclined per patient
+//! (uniform in [-4, 4] deg, hidden; the observation carries the blade's
+//! tilt and the imbalance of its two end rows), and the harm scored on the
+//! worst 4 mm cell, DDPG sets the blade's position (the clinical action
+//! map) and its tilt (`Task::tilt_of_action`: the middle is square). It is
+//! scored on held-out patients beside:
+//! - the policy as initialised;
+//! - the best constant action of the same map (position and tilt), chosen
+//!   on training patients from a grid;
+//! - the tuned pressure PI regulator with the blade square, with the best
+//!   constant tilt (chosen the same way), with the tilt evener (0.1 rad/s,
+//!   the gain `examples/tilt_control.rs` sweeps), and with each patient's
+//!   own incline (the oracle).
+//!
+//! `cargo run --release --example tilt_learner [-- --seeds N]
+//! [--patients N] [--episodes N]` (default 3 training seeds, 50 held-out
+//! patients, 300 episodes at most, the clinical preset's budget).
+
+use neuroretract::agent::{Ddpg, History, Policy};
+use neuroretract::config::Config;
+use neuroretract::control::{
+    rollout, ClinicalGeometry, Controller, PressureRegulator, Rollout, TiltEvener,
+};
+use neuroretract::env::{Env, KinematicEnv, Obs};
+use neuroretract::task::{Preset, Task};
+use neuroretract::train::{train, Quiet, TrainConfig, TrainState};
+
+/// The largest tilt the control may command, rad (5 deg).
+const TILT_MAX_RAD: f64 = 0.087_266_462_599_716_48;
+
+/// First held-out patient (incline draw) seed.
+const HELD_OUT: u64 = 1000;
+
+fn arg(name: &str, default: u64) -> anyhow::Result<u64> {
+    let args: Vec<String> = std::env::args().collect();
+    match args.iter().position(|a| a == name) {
+        None => Ok(default),
+        Some(i) => args
+            .get(i + 1)
+            .and_then(|s| s.parse().ok())
+            .ok_or_else(|| anyhow::anyhow!("{name}: needs a whole number")),
+    }
+}
+
+/// A constant position action of the learner's map, the blade square.
+#[derive(Clone)]
+struct Hold {
+    task: Task,
+    a: f64,
+}
+
+impl Controller for Hold {
+    fn act(&mut self, obs: &Obs) -> f64 {
+        self.task.speed_of_action(self.a, obs.x_m, obs.x_d_m)
+    }
+}
+
+/// A constant normalised action pair of the learner's map.
+struct Constant {
+    task: Task,
+    a: [f64; 2],
+}
+
+impl Controller for Constant {
+    fn act(&mut self, obs: &Obs) -> f64 {
+        self.task.speed_of_action(self.a[0], obs.x_m, obs.x_d_m)
+    }
+    fn tilt_rad(&mut self, _obs: &Obs) -> Option<f64> {
+        Some(self.task.tilt_of_action(self.a[1]))
+    }
+}
+
+/// Mean, median and 95th percentile of `j`.
+fn stats(j: &[f64]) -> (f64, f64, f64) {
+    let mut s = j.to_vec();
+    s.sort_by(f64::total_cmp);
+    let q = |p: f64| s[((s.len() - 1) as f64 * p).round() as usize];
+    (s.iter().sum::<f64>() / s.len() as f64, q(0.5), q(0.95))
+}
+
+fn main() -> anyhow::Result<()> {
+    let seeds = arg("--seeds", 3)?;
+    let patients = arg("--patients", 50)?;
+    let max_episodes = arg("--episodes", 300)? as usize;
+
+    let mut config = Config::preset(Preset::Clinical);
+    if let Some(c) = &mut config.task.clinical {
+        c.harm_cell_m = Some(4e-3);
+    }
+    config.task.tilt_max_rad = Some(TILT_MAX_RAD);
+    let max_incline = 4f64.to_radians();
+    config.task.surface_incline_range_rad = Some([-max_incline, max_incline]);
+    config.validate()?;
+    let task = config.task.clone();
+    let mut env = KinematicEnv::new(task.clone(), config.tissue.build()?);
+    let g = ClinicalGeometry::of(&task, config.tissue.area_m2)
+        .ok_or_else(|| anyhow::anyhow!("the clinical task has a geometry"))?;
+    println!(
+        "clinical, nominal tissue, fold incline uniform in [-4, 4] deg per patient, harm on the worst 4 mm cell, tilt up to 5 deg; {patients} held-out patients (seeds {HELD_OUT}..)"
+    );
+    let held_out: Vec<u64> = (HELD_OUT..HELD_OUT + patients).collect();
+    let score = |env: &mut KinematicEnv, c: &mut dyn Controller| -> Vec<Rollout> {
+        held_out.iter().map(|&s| rollout(env, c, s)).collect()
+    };
+    let mut rows: Vec<(String, Vec<Rollout>, Option<f64>)> = Vec::new();
+
+    // Constants chosen on training patients 0-19.
+    let train_patients = 0..20u64;
+    let tilts: Vec<f64> = (-5..=5).map(|d| f64::from(d).to_radians()).collect();
+    let mut best_tilt = (f64::INFINITY, 0.0);
+    for &t in &tilts {
+        let j: f64 = train_patients
+            .clone()
+            .map(|s| {
+                rollout(
+                    &mut env,
+                    &mut TiltEvener::holding(PressureRegulator::tuned(g), t, &task),
+                    s,
+                )
+                .j
+            })
+            .sum::<f64>()
+            / 20.0;
+        if j < best_tilt.0 {
+            best_tilt = (j, t);
+        }
+    }
+    // The learner's map: position actions over the working window's upper
+    // half (where a hold sits) and below, tilt actions every 1 deg.
+    let positions: Vec<f64> = (0..=10).map(|k| 0.5 + 0.05 * f64::from(k)).collect();
+    let mut best_const = (f64::INFINITY, [0.5, 0.5]);
+    for &p in &positions {
+        for &t in &tilts {
+            let a = [p, 0.5 + 0.5 * t / TILT_MAX_RAD];
+            let mut c = Constant {
+                task: task.clone(),
+                a,
+            };
+            let j: f64 = train_patients
+                .clone()
+                .map(|s| rollout(&mut env, &mut c, s).j)
+                .sum::<f64>()
+                / 20.0;
+            if j < best_const.0 {
+                best_const = (j, a);
+            }
+        }
+    }
+    // The best hold with each patient's own incline (an oracle's tilt).
+    let mut best_hold = (f64::INFINITY, 0.5);
+    for &p in &positions {
+        let j: f64 = train_patients
+            .clone()
+            .map(|s| {
+                let hold = Hold {
+                    task: task.clone(),
+                    a: p,
+                };
+                let incline = task.incline_for_seed(s);
+                rollout(&mut env, &mut TiltEvener::holding(hold, -incline, &task), s).j
+            })
+            .sum::<f64>()
+            / 20.0;
+        if j < best_hold.0 {
+            best_hold = (j, p);
+        }
+    }
+    let hold = Hold {
+        task: task.clone(),
+        a: best_hold.1,
+    };
+    println!(
+        "best hold with each patient's incline: position {:.2} (J mean {:.1} s on training patients)",
+        best_hold.1, best_hold.0
+    );
+    println!(
+        "tuned on training patients 0-19: best constant tilt under the PI regulator {:.0} deg (J mean {:.1} s); best constant action (position {:.2}, tilt {:.0} deg) J mean {:.1} s",
+        best_tilt.1.to_degrees(),
+        best_tilt.0,
+        best_const.1[0],
+        task.tilt_of_action(best_const.1[1]).to_degrees(),
+        best_const.0
+    );
+
+    rows.push((
+        "pressure PI, blade square".into(),
+        score(&mut env, &mut PressureRegulator::tuned(g)),
+        None,
+    ));
+    rows.push((
+        format!(
+            "pressure PI, best constant tilt ({:.0} deg)",
+            best_tilt.1.to_degrees()
+        ),
+        score(
+            &mut env,
+            &mut TiltEvener::holding(PressureRegulator::tuned(g), best_tilt.1, &task),
+        ),
+        None,
+    ));
+    rows.push((
+        "pressure PI + tilt evener, 0.1 rad/s".into(),
+        score(
+            &mut env,
+            &mut TiltEvener::new(PressureRegulator::tuned(g), 0.1, &task),
+        ),
+        None,
+    ));
+    let oracle: Vec<Rollout> = held_out
+        .iter()
+        .map(|&s| {
+            let incline = task.incline_for_seed(s);
+            rollout(
+                &mut env,
+                &mut TiltEvener::holding(PressureRegulator::tuned(g), -incline, &task),
+                s,
+            )
+        })
+        .collect();
+    rows.push((
+        "pressure PI, each patient's incline (oracle)".into(),
+        oracle,
+        None,
+    ));
+    rows.push((
+        format!(
+            "best constant action (position {:.2}, tilt {:.0} deg)",
+            best_const.1[0],
+            task.tilt_of_action(best_const.1[1]).to_degrees()
+        ),
+        score(
+            &mut env,
+            &mut Constant {
+                task: task.clone(),
+                a: best_const.1,
+            },
+        ),
+        None,
+    ));
+
+    rows.push((
+        format!("hold at position {:.2}, blade square", best_hold.1),
+        score(&mut env, &mut hold.clone()),
+        None,
+    ));
+    rows.push((
+        format!(
+            "hold at position {:.2} + tilt evener, 0.1 rad/s",
+            best_hold.1
+        ),
+        score(&mut env, &mut TiltEvener::new(hold.clone(), 0.1, &task)),
+        None,
+    ));
+    let oracle_hold: Vec<Rollout> = held_out
+        .iter()
+        .map(|&s| {
+            let incline = task.incline_for_seed(s);
+            rollout(
+                &mut env,
+                &mut TiltEvener::holding(hold.clone(), -incline, &task),
+                s,
+            )
+        })
+        .collect();
+    rows.push((
+        format!(
+            "hold at position {:.2}, each patient's incline (oracle tilt)",
+            best_hold.1
+        ),
+        oracle_hold,
+        None,
+    ));
+
+    let mut cfg = TrainConfig::preset(Preset::Clinical);
+    cfg.max_episodes = max_episodes;
+    // The kept agent is chosen on four patients' inclines, not one.
+    cfg.eval_seeds = 4;
+    cfg.validate()?;
+    for seed in 0..seeds {
+        let mut init: Ddpg = TrainState::new(
+            cfg.agent
+                .history
+                .input_dim_with(env.obs_dim(), task.action_dim()),
+            task.action_dim(),
+            &cfg,
+            seed,
+            None,
+        )
+        .agent;
+        if seed == 0 {
+            // As `train` starts it: every first-layer unit live at the reset.
+            let o = env.reset(0);
+            let mut h = History::with_actions(cfg.agent.history, env.obs_dim(), task.action_dim());
+            h.reset(o.features());
+            init.activate_at(h.input(o.features()));
+            let mut p = Policy::of(&init, &task);
+            rows.push((
+                "DDPG as initialised (seed 0)".into(),
+                score(&mut env, &mut p),
+                None,
+            ));
+        }
+        let t0 = std::time::Instant::now();
+        let out = train(&mut env, &cfg, seed, None, &mut Quiet);
+        let wall = t0.elapsed().as_secs_f64();
+        let mut p = Policy::of(out.kept(), &task);
+        rows.push((
+            format!(
+                "DDPG, speed and tilt, seed {seed} ({} episodes)",
+                out.summary.episodes
+            ),
+            score(&mut env, &mut p),
+            Some(wall),
+        ));
+    }
+
+    println!("| controller | J mean (s) | J p50 (s) | J p95 (s) | success | tilt at the end minus the oracle's, mean abs (deg) | training (s) |");
+    println!("|---|---:|---:|---:|---:|---:|---:|");
+    for (name, runs, wall) in &rows {
+        let j: Vec<f64> = runs.iter().map(|r| r.j).collect();
+        let (mean, p50, p95) = stats(&j);
+        let success = runs.iter().filter(|r| r.success).count() as f64 / runs.len() as f64;
+        let tilt_err = runs
+            .iter()
+            .zip(&held_out)
+            .map(|(r, &s)| {
+                let last = r.steps.last().map_or(0.0, |st| st.tilt_rad);
+                (last + task.incline_for_seed(s)).abs().to_degrees()
+            })
+            .sum::<f64>()
+            / runs.len() as f64;
+        println!(
+            "| {name} | {mean:.1} | {p50:.1} | {p95:.1} | {:.0}% | {tilt_err:.2} | {} |",
+            100.0 * success,
+            wall.map_or(String::new(), |w| format!("{w:.0}"))
+        );
+    }
+    Ok(())
+}
