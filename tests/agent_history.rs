@@ -148,6 +148,26 @@ fn a_memory_agent_trains_saves_and_is_evaluated_with_its_window() {
         trained_j,
         "eval reads the window the agent was trained with"
     );
+    // `--resume` continues it: the networks' input is the window's width,
+    // not the observation's.
+    let more = dir.path().join("more");
+    let (code, _, err) = neuroretract(&[
+        "train",
+        "--preset",
+        "variational",
+        "--config",
+        &config,
+        "--seed",
+        "0",
+        "--max-episodes",
+        "35",
+        "--resume",
+        run.to_str().unwrap(),
+        "--out",
+        more.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "resume with memory: {err}");
+    assert!(more.join("agent.safetensors").is_file());
 
     // A header whose window is not a number, or too long, is refused by key.
     let bytes = std::fs::read(&agent).unwrap();
