@@ -13,17 +13,35 @@
 //!   the gain `examples/tilt_control.rs` sweeps), and with each patient's
 //!   own incline (the oracle).
 //!
+//! - the best constant action of each held-out patient, told its incline
+//!   (a per-patient grid over holds and tilts about minus the incline);
+//! - the reference optimum's family without releases (`Schedule`: ride a
+//!   pressure while opening at a capped speed, hold under the exposure),
+//!   its three numbers tuned on the training patients from a grid, with
+//!   the evener and with each patient's incline; and the same grid's best
+//!   for each held-out patient, told its incline;
+//! - the reference optimum (`clinical_optimum`: that family with 0-3
+//!   releases) searched on the fold without its incline, which is where
+//!   each patient's oracle tilt puts the blade (the map reads the tilt
+//!   relative to the surface; the tissue is the nominal one for every
+//!   patient), with the evener and with each patient's incline.
+//!
 //! `cargo run --release --example tilt_learner [-- --seeds N]
-//! [--patients N] [--episodes N]` (default 3 training seeds, 50 held-out
-//! patients, 300 episodes at most, the clinical preset's budget).
+//! [--patients N] [--episodes N] [--out DIR [--reuse]]` (default 3
+//! training seeds, 50 held-out patients, 300 episodes at most, the clinical
+//! preset's budget). With `--out` the kept agents are saved there
+//! (`agent_seed<N>.safetensors`); `--reuse` scores the saved ones instead
+//! of training again.
 
-use neuroretract::agent::{Ddpg, History, Policy};
+use neuroretract::agent::{checkpoint, Ddpg, History, Policy};
 use neuroretract::config::Config;
 use neuroretract::control::{
-    rollout, ClinicalGeometry, Controller, PressureRegulator, Rollout, TiltEvener,
+    clinical_optimum, rollout, ClinicalGeometry, Controller, PressureRegulator, Rollout, Schedule,
+    TiltEvener,
 };
 use neuroretract::env::{Env, KinematicEnv, Obs};
 use neuroretract::task::{Preset, Task};
+use neuroretract::tissue::PA_PER_MMHG;
 use neuroretract::train::{train, Quiet, TrainConfig, TrainState};
 
 /// The largest tilt the control may command, rad (5 deg).
@@ -272,6 +290,163 @@ fn main() -> anyhow::Result<()> {
         None,
     ));
 
+    // Each held-out patient's own best constant action, told its incline.
+    let oracle_grid: Vec<Rollout> = held_out
+        .iter()
+        .map(|&s| {
+            let incline = task.incline_for_seed(s);
+            let mut best: Option<Rollout> = None;
+            for k in 0..=10 {
+                let p = 0.5 + 0.02 * f64::from(k);
+                for d in -4..=4 {
+                    let t = -incline + f64::from(d) * 0.5f64.to_radians();
+                    let mut c = Constant {
+                        task: task.clone(),
+                        a: [p, (0.5 + 0.5 * t / TILT_MAX_RAD).clamp(0.0, 1.0)],
+                    };
+                    let r = rollout(&mut env, &mut c, s);
+                    if best.as_ref().is_none_or(|b| r.j < b.j) {
+                        best = Some(r);
+                    }
+                }
+            }
+            best.expect("a grid")
+        })
+        .collect();
+    rows.push((
+        "each patient's best constant action, told its incline (holds 0.50-0.70, tilts within 2 deg of minus the incline)".into(),
+        oracle_grid,
+        None,
+    ));
+
+    // The optimum's family without releases, tuned on training patients
+    // with each one's own incline, then with the evener and the oracle.
+    let schedule = |(p_mmhg, v_mm_s, off_mm): (f64, f64, f64)| {
+        Schedule::new(
+            g,
+            p_mmhg * PA_PER_MMHG,
+            v_mm_s * 1e-3,
+            off_mm * 1e-3,
+            0.0,
+            Vec::new(),
+        )
+    };
+    let mut grid = Vec::new();
+    for p in [4.0, 6.0, 8.0, 10.0, 12.0, 14.0, 17.0, 20.0] {
+        for v in [2.0, 1.0, 0.5, 0.25] {
+            for off in [0.5, 0.25, 0.0] {
+                grid.push((p, v, off));
+            }
+        }
+    }
+    let told = |env: &mut KinematicEnv, k: (f64, f64, f64), s: u64| {
+        let incline = task.incline_for_seed(s);
+        rollout(
+            env,
+            &mut TiltEvener::holding(schedule(k), -incline, &task),
+            s,
+        )
+    };
+    let mut best_schedule = (f64::INFINITY, grid[0]);
+    for &k in &grid {
+        let j = train_patients
+            .clone()
+            .map(|s| told(&mut env, k, s).j)
+            .sum::<f64>()
+            / 20.0;
+        if j < best_schedule.0 {
+            best_schedule = (j, k);
+        }
+    }
+    let (bp, bv, boff) = best_schedule.1;
+    println!(
+        "best schedule told each training patient's incline: ride {bp} mmHg at up to {bv} mm/s, hold {boff} mm under the exposure (J mean {:.1} s on training patients)",
+        best_schedule.0
+    );
+    rows.push((
+        format!("schedule ({bp} mmHg, {bv} mm/s, {boff} mm) + tilt evener, 0.1 rad/s"),
+        score(
+            &mut env,
+            &mut TiltEvener::new(schedule(best_schedule.1), 0.1, &task),
+        ),
+        None,
+    ));
+    let runs = held_out
+        .iter()
+        .map(|&s| told(&mut env, best_schedule.1, s))
+        .collect();
+    rows.push((
+        format!("schedule ({bp} mmHg, {bv} mm/s, {boff} mm), each patient's incline (oracle tilt)"),
+        runs,
+        None,
+    ));
+    let runs = held_out
+        .iter()
+        .map(|&s| {
+            grid.iter()
+                .map(|&k| told(&mut env, k, s))
+                .min_by(|a, b| a.j.total_cmp(&b.j))
+                .expect("a grid")
+        })
+        .collect();
+    rows.push((
+        "each patient's best schedule of the grid, told its incline".into(),
+        runs,
+        None,
+    ));
+
+    // The reference optimum with releases, on the fold the oracle tilt
+    // sees (no incline): one search serves every patient.
+    let mut flat = task.clone();
+    flat.surface_incline_range_rad = None;
+    flat.surface_incline_rad = None;
+    flat.tilt_max_rad = None;
+    let mut flat_env = KinematicEnv::new(flat, config.tissue.build()?);
+    let opt = clinical_optimum(&mut flat_env, config.tissue.area_m2, 3, 4, 0)
+        .ok_or_else(|| anyhow::anyhow!("the clinical task has an optimum"))?;
+    println!(
+        "the reference optimum on the fold without its incline: J {:.1} s with {} releases (best by number of releases: {})",
+        opt.j_opt,
+        opt.best.releases.len(),
+        opt.j_by_releases
+            .iter()
+            .map(|j| format!("{j:.1}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    rows.push((
+        "the optimum's schedule + tilt evener, 0.1 rad/s".into(),
+        score(
+            &mut env,
+            &mut TiltEvener::new(opt.best.controller(g), 0.1, &task),
+        ),
+        None,
+    ));
+    let runs = held_out
+        .iter()
+        .map(|&s| {
+            let incline = task.incline_for_seed(s);
+            rollout(
+                &mut env,
+                &mut TiltEvener::holding(opt.best.controller(g), -incline, &task),
+                s,
+            )
+        })
+        .collect();
+    rows.push((
+        "the optimum's schedule, each patient's incline (the oracle)".into(),
+        runs,
+        None,
+    ));
+
+    let out_dir = std::env::args()
+        .position(|a| a == "--out")
+        .and_then(|i| std::env::args().nth(i + 1))
+        .map(std::path::PathBuf::from);
+    let reuse = std::env::args().any(|a| a == "--reuse");
+    if let Some(d) = &out_dir {
+        std::fs::create_dir_all(d)?;
+    }
     let mut cfg = TrainConfig::preset(Preset::Clinical);
     cfg.max_episodes = max_episodes;
     // The kept agent is chosen on four patients' inclines, not one.
@@ -301,22 +476,40 @@ fn main() -> anyhow::Result<()> {
                 None,
             ));
         }
-        let t0 = std::time::Instant::now();
-        let out = train(&mut env, &cfg, seed, None, &mut Quiet);
-        let wall = t0.elapsed().as_secs_f64();
-        let mut p = Policy::of(out.kept(), &task);
+        let saved = out_dir
+            .as_ref()
+            .map(|d| d.join(format!("agent_seed{seed}.safetensors")));
+        let (kept, episodes, wall) = match &saved {
+            Some(path) if reuse && path.exists() => {
+                let actor = checkpoint::load_actor(path)?;
+                let mut a = init.clone();
+                a.actor = actor;
+                (a, "saved".to_string(), None)
+            }
+            _ => {
+                let t0 = std::time::Instant::now();
+                let out = train(&mut env, &cfg, seed, None, &mut Quiet);
+                let wall = t0.elapsed().as_secs_f64();
+                if let Some(path) = &saved {
+                    checkpoint::save(out.kept(), path)?;
+                }
+                (
+                    out.kept().clone(),
+                    format!("{} episodes", out.summary.episodes),
+                    Some(wall),
+                )
+            }
+        };
+        let mut p = Policy::of(&kept, &task);
         rows.push((
-            format!(
-                "DDPG, speed and tilt, seed {seed} ({} episodes)",
-                out.summary.episodes
-            ),
+            format!("DDPG, speed and tilt, seed {seed} ({episodes})"),
             score(&mut env, &mut p),
-            Some(wall),
+            wall,
         ));
     }
 
-    println!("| controller | J mean (s) | J p50 (s) | J p95 (s) | success | tilt at the end minus the oracle's, mean abs (deg) | training (s) |");
-    println!("|---|---:|---:|---:|---:|---:|---:|");
+    println!("| controller | J mean (s) | J p50 (s) | J p95 (s) | success | lost time mean (s) | infarct probability mean | hold at the end mean (mm) | tilt at the end minus the incline's, mean abs (deg) | training (s) |");
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for (name, runs, wall) in &rows {
         let j: Vec<f64> = runs.iter().map(|r| r.j).collect();
         let (mean, p50, p95) = stats(&j);
@@ -330,8 +523,16 @@ fn main() -> anyhow::Result<()> {
             })
             .sum::<f64>()
             / runs.len() as f64;
+        let avg = |f: &dyn Fn(&Rollout) -> f64| runs.iter().map(f).sum::<f64>() / runs.len() as f64;
+        let lost = avg(&|r| r.clinical.as_ref().map_or(f64::NAN, |c| c.lost_time_s));
+        let infarct = avg(&|r| {
+            r.clinical
+                .as_ref()
+                .map_or(f64::NAN, |c| c.infarct_probability)
+        });
+        let x_end = avg(&|r| r.x_end_m) * 1e3;
         println!(
-            "| {name} | {mean:.1} | {p50:.1} | {p95:.1} | {:.0}% | {tilt_err:.2} | {} |",
+            "| {name} | {mean:.1} | {p50:.1} | {p95:.1} | {:.0}% | {lost:.1} | {infarct:.4} | {x_end:.2} | {tilt_err:.2} | {} |",
             100.0 * success,
             wall.map_or(String::new(), |w| format!("{w:.0}"))
         );
