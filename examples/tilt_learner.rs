@@ -27,7 +27,8 @@
 //!   patient), with the evener and with each patient's incline.
 //!
 //! `cargo run --release --example tilt_learner [-- --seeds N]
-//! [--patients N] [--episodes N] [--out DIR [--reuse]]` (default 3
+//! [--patients N] [--episodes N] [--history STEPS STRIDE] [--out DIR
+//! [--reuse]]` (`--history`: the agent's memory window; default 3
 //! training seeds, 50 held-out patients, 300 episodes at most, the clinical
 //! preset's budget). With `--out` the kept agents are saved there
 //! (`agent_seed<N>.safetensors`); `--reuse` scores the saved ones instead
@@ -451,6 +452,18 @@ fn main() -> anyhow::Result<()> {
     cfg.max_episodes = max_episodes;
     // The kept agent is chosen on four patients' inclines, not one.
     cfg.eval_seeds = 4;
+    let args: Vec<String> = std::env::args().collect();
+    if let Some(i) = args.iter().position(|a| a == "--history") {
+        let n = |k: usize| -> anyhow::Result<usize> {
+            args.get(i + k)
+                .and_then(|s| s.parse().ok())
+                .ok_or_else(|| anyhow::anyhow!("--history: needs STEPS and STRIDE"))
+        };
+        cfg.agent.history = neuroretract::agent::HistoryConfig {
+            steps: n(1)?,
+            stride: n(2)?,
+        };
+    }
     cfg.validate()?;
     for seed in 0..seeds {
         let mut init: Ddpg = TrainState::new(
@@ -502,7 +515,18 @@ fn main() -> anyhow::Result<()> {
         };
         let mut p = Policy::of(&kept, &task);
         rows.push((
-            format!("DDPG, speed and tilt, seed {seed} ({episodes})"),
+            format!(
+                "DDPG, speed and tilt{}, seed {seed} ({episodes})",
+                if cfg.agent.history.steps > 0 {
+                    format!(
+                        ", window of {} samples {} s apart",
+                        cfg.agent.history.steps,
+                        cfg.agent.history.stride as f64 * task.ts_s
+                    )
+                } else {
+                    String::new()
+                }
+            ),
             score(&mut env, &mut p),
             wall,
         ));

@@ -133,3 +133,73 @@ fn an_agent_of_two_actions_is_refused_where_there_is_no_tilt() {
         .to_string();
     assert!(err.contains("act_dim"), "{err}");
 }
+
+/// The header of a safetensors file rewritten by `edit` (its metadata).
+fn with_metadata(
+    bytes: &[u8],
+    edit: impl Fn(&mut serde_json::Map<String, serde_json::Value>),
+) -> Vec<u8> {
+    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let mut header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
+    edit(header["__metadata__"].as_object_mut().unwrap());
+    let mut json = serde_json::to_vec(&header).unwrap();
+    while !json.len().is_multiple_of(8) {
+        json.push(b' ');
+    }
+    let mut out = (json.len() as u64).to_le_bytes().to_vec();
+    out.extend(json);
+    out.extend(&bytes[8 + n..]);
+    out
+}
+
+#[test]
+fn a_hostile_action_width_is_refused_never_a_panic() {
+    let c = task();
+    let env = KinematicEnv::new(c.task.clone(), c.tissue.build().unwrap());
+    let cfg = TrainConfig::preset(Preset::Clinical);
+    let agent = neuroretract::train::TrainState::new(env.obs_dim(), 2, &cfg, 1, None).agent;
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("agent.safetensors");
+    checkpoint::save(&agent, &path).unwrap();
+    let good = std::fs::read(&path).unwrap();
+    let bad = dir.path().join("bad.safetensors");
+    // Widths the loader must refuse by name, and the one-action width,
+    // which the tensors' shapes then refuse.
+    for value in ["", "0", "3", "-1", "x", "2.0", "18446744073709551617", "1"] {
+        std::fs::write(
+            &bad,
+            with_metadata(&good, |m| {
+                m.insert("act_dim".into(), value.into());
+            }),
+        )
+        .unwrap();
+        let err = checkpoint::load_actor(&bad).expect_err(value).to_string();
+        let named = if value == "1" { "act1" } else { "act_dim" };
+        assert!(
+            err.contains(named) && err.contains("bad.safetensors"),
+            "{value}: {err}"
+        );
+    }
+    // Without the key the file reads as one action, which its shapes refuse.
+    std::fs::write(
+        &bad,
+        with_metadata(&good, |m| {
+            m.remove("act_dim");
+        }),
+    )
+    .unwrap();
+    assert!(checkpoint::load_actor(&bad).is_err());
+    // Truncations and byte flips: an error or a loaded actor, never a panic.
+    for k in 0..48 {
+        let mut b = good[..good.len() * k / 48].to_vec();
+        if k % 2 == 1 {
+            b = good.clone();
+            let at = (k * 7919) % b.len();
+            b[at] ^= 0x5a;
+        }
+        std::fs::write(&bad, &b).unwrap();
+        if let Ok(a) = checkpoint::load_actor(&bad) {
+            assert!(a.act_dim() <= 2);
+        }
+    }
+}
