@@ -6,6 +6,8 @@
 //! the incline; an agent of two actions is refused by a task without the
 //! tilt.
 
+mod common;
+
 use neuroretract::agent::{checkpoint, Policy};
 use neuroretract::config::Config;
 use neuroretract::control::{rollout, Controller, TiltEvener};
@@ -134,24 +136,6 @@ fn an_agent_of_two_actions_is_refused_where_there_is_no_tilt() {
     assert!(err.contains("act_dim"), "{err}");
 }
 
-/// The header of a safetensors file rewritten by `edit` (its metadata).
-fn with_metadata(
-    bytes: &[u8],
-    edit: impl Fn(&mut serde_json::Map<String, serde_json::Value>),
-) -> Vec<u8> {
-    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
-    let mut header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
-    edit(header["__metadata__"].as_object_mut().unwrap());
-    let mut json = serde_json::to_vec(&header).unwrap();
-    while !json.len().is_multiple_of(8) {
-        json.push(b' ');
-    }
-    let mut out = (json.len() as u64).to_le_bytes().to_vec();
-    out.extend(json);
-    out.extend(&bytes[8 + n..]);
-    out
-}
-
 #[test]
 fn a_hostile_action_width_is_refused_never_a_panic() {
     let c = task();
@@ -168,7 +152,7 @@ fn a_hostile_action_width_is_refused_never_a_panic() {
     for value in ["", "0", "3", "-1", "x", "2.0", "18446744073709551617", "1"] {
         std::fs::write(
             &bad,
-            with_metadata(&good, |m| {
+            common::edit_metadata(&good, |m| {
                 m.insert("act_dim".into(), value.into());
             }),
         )
@@ -183,7 +167,7 @@ fn a_hostile_action_width_is_refused_never_a_panic() {
     // Without the key the file reads as one action, which its shapes refuse.
     std::fs::write(
         &bad,
-        with_metadata(&good, |m| {
+        common::edit_metadata(&good, |m| {
             m.remove("act_dim");
         }),
     )

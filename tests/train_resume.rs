@@ -363,27 +363,9 @@ fn a_state_file_round_trips_exactly_and_is_also_an_agent_checkpoint() {
     );
 }
 
-/// Rewrites the header's metadata of a safetensors file with `edit`.
-fn edit_metadata(
-    bytes: &[u8],
-    edit: impl Fn(&mut serde_json::Map<String, serde_json::Value>),
-) -> Vec<u8> {
-    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
-    let mut header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
-    edit(header["__metadata__"].as_object_mut().unwrap());
-    let mut json = serde_json::to_vec(&header).unwrap();
-    while !json.len().is_multiple_of(8) {
-        json.push(b' ');
-    }
-    let mut out = (json.len() as u64).to_le_bytes().to_vec();
-    out.extend(json);
-    out.extend(&bytes[8 + n..]);
-    out
-}
-
 /// A state file's bytes with its wall-time metadata removed.
 fn without_wall_times(path: &Path) -> Vec<u8> {
-    edit_metadata(&std::fs::read(path).unwrap(), |m| {
+    common::edit_metadata(&std::fs::read(path).unwrap(), |m| {
         m.retain(|k, _| !k.contains("wall_s"));
     })
 }
@@ -427,7 +409,7 @@ fn corrupted_state_files_are_refused_never_a_panic() {
             "99999999999",
         ] {
             let k = key.clone();
-            let bytes = edit_metadata(&good, move |m| {
+            let bytes = common::edit_metadata(&good, move |m| {
                 m.insert(k.clone(), value.into());
             });
             cases.push((format!("{key} = {value:?}"), bytes));
@@ -435,7 +417,7 @@ fn corrupted_state_files_are_refused_never_a_panic() {
         let k = key.clone();
         cases.push((
             format!("{key} removed"),
-            edit_metadata(&good, move |m| {
+            common::edit_metadata(&good, move |m| {
                 m.remove(&k);
             }),
         ));
