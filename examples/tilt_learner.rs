@@ -90,6 +90,27 @@ impl Controller for Constant {
     }
 }
 
+/// The learner's normalised tilt action of a tilt `t_rad` (clamped to the range).
+fn tilt_action(t_rad: f64) -> f64 {
+    (0.5 + 0.5 * t_rad / TILT_MAX_RAD).clamp(0.0, 1.0)
+}
+
+/// Patient `seed`'s episode under `inner` with the blade held at minus the
+/// patient's incline (an oracle's tilt: it is told the incline).
+fn told<C: Controller>(env: &mut KinematicEnv, task: &Task, inner: C, seed: u64) -> Rollout {
+    let incline = task.incline_for_seed(seed);
+    rollout(env, &mut TiltEvener::holding(inner, -incline, task), seed)
+}
+
+/// Mean `J` over the training patients 0-19 of the controller `make` builds
+/// for each (fresh per patient).
+fn train_mean<C: Controller>(env: &mut KinematicEnv, mut make: impl FnMut(u64) -> C) -> f64 {
+    (0..20u64)
+        .map(|s| rollout(env, &mut make(s), s).j)
+        .sum::<f64>()
+        / 20.0
+}
+
 /// Mean, median and 95th percentile of `j`.
 fn stats(j: &[f64]) -> (f64, f64, f64) {
     let mut s = j.to_vec();
@@ -125,22 +146,12 @@ fn main() -> anyhow::Result<()> {
     let mut rows: Vec<(String, Vec<Rollout>, Option<f64>)> = Vec::new();
 
     // Constants chosen on training patients 0-19.
-    let train_patients = 0..20u64;
     let tilts: Vec<f64> = (-5..=5).map(|d| f64::from(d).to_radians()).collect();
     let mut best_tilt = (f64::INFINITY, 0.0);
     for &t in &tilts {
-        let j: f64 = train_patients
-            .clone()
-            .map(|s| {
-                rollout(
-                    &mut env,
-                    &mut TiltEvener::holding(PressureRegulator::tuned(g), t, &task),
-                    s,
-                )
-                .j
-            })
-            .sum::<f64>()
-            / 20.0;
+        let j = train_mean(&mut env, |_| {
+            TiltEvener::holding(PressureRegulator::tuned(g), t, &task)
+        });
         if j < best_tilt.0 {
             best_tilt = (j, t);
         }
@@ -151,16 +162,11 @@ fn main() -> anyhow::Result<()> {
     let mut best_const = (f64::INFINITY, [0.5, 0.5]);
     for &p in &positions {
         for &t in &tilts {
-            let a = [p, 0.5 + 0.5 * t / TILT_MAX_RAD];
-            let mut c = Constant {
+            let a = [p, tilt_action(t)];
+            let j = train_mean(&mut env, |_| Constant {
                 task: task.clone(),
                 a,
-            };
-            let j: f64 = train_patients
-                .clone()
-                .map(|s| rollout(&mut env, &mut c, s).j)
-                .sum::<f64>()
-                / 20.0;
+            });
             if j < best_const.0 {
                 best_const = (j, a);
             }
@@ -169,18 +175,17 @@ fn main() -> anyhow::Result<()> {
     // The best hold with each patient's own incline (an oracle's tilt).
     let mut best_hold = (f64::INFINITY, 0.5);
     for &p in &positions {
-        let j: f64 = train_patients
-            .clone()
-            .map(|s| {
-                let hold = Hold {
+        let j = train_mean(&mut env, |s| {
+            let incline = task.incline_for_seed(s);
+            TiltEvener::holding(
+                Hold {
                     task: task.clone(),
                     a: p,
-                };
-                let incline = task.incline_for_seed(s);
-                rollout(&mut env, &mut TiltEvener::holding(hold, -incline, &task), s).j
-            })
-            .sum::<f64>()
-            / 20.0;
+                },
+                -incline,
+                &task,
+            )
+        });
         if j < best_hold.0 {
             best_hold = (j, p);
         }
@@ -228,14 +233,7 @@ fn main() -> anyhow::Result<()> {
     ));
     let oracle: Vec<Rollout> = held_out
         .iter()
-        .map(|&s| {
-            let incline = task.incline_for_seed(s);
-            rollout(
-                &mut env,
-                &mut TiltEvener::holding(PressureRegulator::tuned(g), -incline, &task),
-                s,
-            )
-        })
+        .map(|&s| told(&mut env, &task, PressureRegulator::tuned(g), s))
         .collect();
     rows.push((
         "pressure PI, each patient's incline (oracle)".into(),
@@ -273,14 +271,7 @@ fn main() -> anyhow::Result<()> {
     ));
     let oracle_hold: Vec<Rollout> = held_out
         .iter()
-        .map(|&s| {
-            let incline = task.incline_for_seed(s);
-            rollout(
-                &mut env,
-                &mut TiltEvener::holding(hold.clone(), -incline, &task),
-                s,
-            )
-        })
+        .map(|&s| told(&mut env, &task, hold.clone(), s))
         .collect();
     rows.push((
         format!(
@@ -303,7 +294,7 @@ fn main() -> anyhow::Result<()> {
                     let t = -incline + f64::from(d) * 0.5f64.to_radians();
                     let mut c = Constant {
                         task: task.clone(),
-                        a: [p, (0.5 + 0.5 * t / TILT_MAX_RAD).clamp(0.0, 1.0)],
+                        a: [p, tilt_action(t)],
                     };
                     let r = rollout(&mut env, &mut c, s);
                     if best.as_ref().is_none_or(|b| r.j < b.j) {
@@ -340,21 +331,11 @@ fn main() -> anyhow::Result<()> {
             }
         }
     }
-    let told = |env: &mut KinematicEnv, k: (f64, f64, f64), s: u64| {
-        let incline = task.incline_for_seed(s);
-        rollout(
-            env,
-            &mut TiltEvener::holding(schedule(k), -incline, &task),
-            s,
-        )
-    };
     let mut best_schedule = (f64::INFINITY, grid[0]);
     for &k in &grid {
-        let j = train_patients
-            .clone()
-            .map(|s| told(&mut env, k, s).j)
-            .sum::<f64>()
-            / 20.0;
+        let j = train_mean(&mut env, |s| {
+            TiltEvener::holding(schedule(k), -task.incline_for_seed(s), &task)
+        });
         if j < best_schedule.0 {
             best_schedule = (j, k);
         }
@@ -374,7 +355,7 @@ fn main() -> anyhow::Result<()> {
     ));
     let runs = held_out
         .iter()
-        .map(|&s| told(&mut env, best_schedule.1, s))
+        .map(|&s| told(&mut env, &task, schedule(best_schedule.1), s))
         .collect();
     rows.push((
         format!("schedule ({bp} mmHg, {bv} mm/s, {boff} mm), each patient's incline (oracle tilt)"),
@@ -385,7 +366,7 @@ fn main() -> anyhow::Result<()> {
         .iter()
         .map(|&s| {
             grid.iter()
-                .map(|&k| told(&mut env, k, s))
+                .map(|&k| told(&mut env, &task, schedule(k), s))
                 .min_by(|a, b| a.j.total_cmp(&b.j))
                 .expect("a grid")
         })
@@ -425,14 +406,7 @@ fn main() -> anyhow::Result<()> {
     ));
     let runs = held_out
         .iter()
-        .map(|&s| {
-            let incline = task.incline_for_seed(s);
-            rollout(
-                &mut env,
-                &mut TiltEvener::holding(opt.best.controller(g), -incline, &task),
-                s,
-            )
-        })
+        .map(|&s| told(&mut env, &task, opt.best.controller(g), s))
         .collect();
     rows.push((
         "the optimum's schedule, each patient's incline (the oracle)".into(),

@@ -311,12 +311,12 @@ pub(crate) fn check_metadata(
     for (k, v) in metadata(agent) {
         check_meta(path, meta, &k, &v)?;
     }
-    let found = meta.get("act_dim").map_or("1", String::as_str);
-    if found != agent.act_dim().to_string() {
+    // A header without the key is one action, which `metadata` leaves out.
+    if act_dim_of(path, meta)? != agent.act_dim() {
         return Err(CheckpointError::Architecture {
             path: path.into(),
             key: "act_dim".into(),
-            found: Some(found.into()),
+            found: meta.get("act_dim").cloned(),
             expected: agent.act_dim().to_string(),
         });
     }

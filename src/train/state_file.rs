@@ -118,12 +118,10 @@ pub fn save(
     let r = &state.replay;
     let (n, d, m) = (r.len(), r.obs_dim(), r.act_dim());
     let [obs, act, reward, next_obs, not_terminated] = r.parts();
-    // One action per transition keeps the shape it had before the tilt.
-    let act_shape = if m == 1 { vec![n] } else { vec![n, m] };
     for (name, shape, values) in [
         ("replay.obs", vec![n, d], obs),
         ("replay.next_obs", vec![n, d], next_obs),
-        ("replay.act", act_shape, act),
+        ("replay.act", replay_act_shape(n, m), act),
         ("replay.reward", vec![n], reward),
         ("replay.not_terminated", vec![n], not_terminated),
     ] {
@@ -202,6 +200,16 @@ pub fn save(
     })
 }
 
+/// The shape of `replay.act` for `n` transitions of `m` actions: `[n]`
+/// for one action (the shape it had before the tilt), else `[n, m]`.
+fn replay_act_shape(n: usize, m: usize) -> Vec<usize> {
+    if m == 1 {
+        vec![n]
+    } else {
+        vec![n, m]
+    }
+}
+
 /// Whether `path` holds a training state (not only an agent), and the
 /// `settings` it was saved with.
 pub fn settings(path: &Path) -> Result<Option<String>, CheckpointError> {
@@ -251,12 +259,7 @@ pub fn load(
     }
     let d = obs_dim;
     let n = r.floats("replay.reward", None)?.len();
-    let act_shape = if act_dim == 1 {
-        vec![n]
-    } else {
-        vec![n, act_dim]
-    };
-    let act = r.floats("replay.act", Some(&act_shape))?;
+    let act = r.floats("replay.act", Some(&replay_act_shape(n, act_dim)))?;
     let obs = r.floats("replay.obs", Some(&[n, d]))?;
     let next_obs = r.floats("replay.next_obs", Some(&[n, d]))?;
     let reward = r.floats("replay.reward", Some(&[n]))?;
