@@ -23,7 +23,10 @@ use std::time::Instant;
 use neuroretract::agent::{Ddpg, HistoryConfig, Policy};
 use neuroretract::env::Env;
 use neuroretract::surgery::residual::Residual;
-use neuroretract::surgery::rules::{tune, ConstantPosition, Mpc, ReactiveRule, RuleParams, Search};
+use neuroretract::surgery::rules::{
+    tune, tune_hold, tune_mpc, ConstantPosition, Mpc, ReactiveRule, RuleParams, Search,
+    POPULATION_SEARCH,
+};
 use neuroretract::surgery::{
     kinematic_env, oracle, par_map, percentile, run, run_env_controller, SurgeryController,
     SurgeryOutcome, SurgerySpec,
@@ -403,14 +406,6 @@ struct Yardsticks {
     pop_params: Option<RuleParams>,
 }
 
-/// The population rule's search over the training patients.
-const POP_SEARCH: Search = Search {
-    restarts: 3,
-    samples: 40,
-    refine: 4,
-    seed: 7,
-};
-
 fn yardsticks(
     spec: &SurgerySpec,
     train_seeds: &[u64],
@@ -420,22 +415,11 @@ fn yardsticks(
     start: Instant,
 ) -> anyhow::Result<Yardsticks> {
     let spec = *spec;
-    let exposure_m = spec.exposure_m[1];
-    let mut best_c = (0.0, f64::INFINITY);
-    for k in 0..=40 {
-        let v = (exposure_m + 1.5e-3) * k as f64 / 40.0;
-        let o = par_map(&spec, train_seeds, |e, &s| {
-            run(e, &mut ConstantPosition(v), s, harm_weight_s).j_s
-        });
-        let j = mean(&o);
-        if j < best_c.1 {
-            best_c = (v, j);
-        }
-    }
+    let best_c = tune_hold(&spec, train_seeds, harm_weight_s);
     let mut env = kinematic_env(&spec)?;
-    let pop = tune(&mut env, train_seeds, harm_weight_s, POP_SEARCH);
+    let pop = tune(&mut env, train_seeds, harm_weight_s, POPULATION_SEARCH);
     let nominal = env.core().nominal_tissue().clone();
-    let (m_off, m_margin) = tune_mpc(&spec, &nominal, train_seeds, harm_weight_s);
+    let ((m_off, m_margin), _) = tune_mpc(&spec, &nominal, train_seeds, harm_weight_s);
     let hold = best_c.0;
     let const_o = par_map(&spec, test, |e, &s| {
         run(e, &mut ConstantPosition(hold), s, harm_weight_s)
@@ -510,35 +494,6 @@ fn yardsticks(
     })
 }
 
-/// The MPC's two freedoms chosen on the training patients (the grid of
-/// `surgery_need`): hold offset (m) and perfusion margin (mmHg).
-fn tune_mpc(
-    spec: &SurgerySpec,
-    nominal: &neuroretract::tissue::Tissue,
-    train_seeds: &[u64],
-    harm_weight_s: f64,
-) -> (f64, f64) {
-    let mut best_m = ((0.0, 10.0), f64::INFINITY);
-    for off in [0.0, 1e-3, 2e-3, 3e-3, 4e-3, 5e-3, 6e-3] {
-        for margin in [10.0, 15.0, 20.0, 30.0] {
-            let o = par_map(spec, train_seeds, |e, &s| {
-                run(
-                    e,
-                    &mut Mpc::new(nominal.clone(), off, margin),
-                    s,
-                    harm_weight_s,
-                )
-                .j_s
-            });
-            let j = mean(&o);
-            if j < best_m.1 {
-                best_m = ((off, margin), j);
-            }
-        }
-    }
-    best_m.0
-}
-
 fn main() -> anyhow::Result<()> {
     let start = Instant::now();
     let deep = std::env::args().any(|a| a == "--deep");
@@ -594,14 +549,14 @@ fn main() -> anyhow::Result<()> {
     if y.mpc_params.is_none() {
         // A cache from before the residual learner: tune the MPC, and keep
         // its parameters for the next `--reuse`.
-        y.mpc_params = Some(tune_mpc(&spec, &nominal, &train_seeds, harm_weight_s));
+        y.mpc_params = Some(tune_mpc(&spec, &nominal, &train_seeds, harm_weight_s).0);
         std::fs::write(&cache, serde_json::to_string(&y)?)?;
     }
     if y.pop_params.is_none() {
         // A cache from before the residual on the population rule: tune the
         // rule again (the same search, so the same parameters) and keep them.
         let mut env = kinematic_env(&spec)?;
-        y.pop_params = Some(tune(&mut env, &train_seeds, harm_weight_s, POP_SEARCH).params);
+        y.pop_params = Some(tune(&mut env, &train_seeds, harm_weight_s, POPULATION_SEARCH).params);
         std::fs::write(&cache, serde_json::to_string(&y)?)?;
     }
     let Yardsticks {

@@ -10,7 +10,9 @@
 use std::time::Instant;
 
 use neuroretract::env::Env;
-use neuroretract::surgery::rules::{tune, ConstantPosition, Mpc, ReactiveRule, RuleParams, Search};
+use neuroretract::surgery::rules::{
+    tune, tune_hold, tune_mpc, ConstantPosition, Mpc, ReactiveRule, RuleParams, Search,
+};
 use neuroretract::surgery::{kinematic_env, par_map, percentile, SurgeryOutcome, SurgerySpec};
 
 fn summary(name: &str, o: &[SurgeryOutcome], reference: Option<&[f64]>) {
@@ -68,7 +70,6 @@ fn main() -> anyhow::Result<()> {
     let test: Vec<u64> = (1_000_000..1_000_000 + n_test).collect();
     let sample: Vec<u64> = test[..n_tuned as usize].to_vec();
     let mut env = kinematic_env(&spec)?;
-    let exposure_m = spec.exposure_m[1];
     let mut lines: Vec<neuroretract::plot::TradeOffLine> = Vec::new();
     let mut add = |name: &str, w_min: f64, o: &[SurgeryOutcome]| {
         let mean = o.iter().map(|o| o.j_s).sum::<f64>() / o.len().max(1) as f64;
@@ -96,17 +97,7 @@ fn main() -> anyhow::Result<()> {
         );
         // Best constant action: a grid of hold positions, 0 to the window's
         // top (1.5 mm over its edge), on the training patients.
-        let mut best_c = (0.0, f64::INFINITY);
-        for k in 0..=40 {
-            let v = (exposure_m + 1.5e-3) * k as f64 / 40.0;
-            let o = par_map(&spec, &train, |e, &s| {
-                neuroretract::surgery::run(e, &mut ConstantPosition(v), s, harm_weight_s).j_s
-            });
-            let j = o.iter().sum::<f64>() / o.len() as f64;
-            if j < best_c.1 {
-                best_c = (v, j);
-            }
-        }
+        let best_c = tune_hold(&spec, &train, harm_weight_s);
         // The population rule: tuned on the training patients.
         let pop = tune(
             &mut env,
@@ -156,21 +147,7 @@ fn main() -> anyhow::Result<()> {
         // The MPC estimator: its two freedoms (hold offset, perfusion
         // margin) on a grid over the training patients.
         let nominal = env.core().nominal_tissue().clone();
-        let mut best_m = ((0.0, 10.0), f64::INFINITY);
-        for off in [0.0, 1e-3, 2e-3, 3e-3, 4e-3, 5e-3, 6e-3] {
-            for margin in [10.0, 15.0, 20.0, 30.0] {
-                let nominal = nominal.clone();
-                let o = par_map(&spec, &train, move |e, &s| {
-                    let mut c = Mpc::new(nominal.clone(), off, margin);
-                    neuroretract::surgery::run(e, &mut c, s, harm_weight_s).j_s
-                });
-                let j = o.iter().sum::<f64>() / o.len() as f64;
-                if j < best_m.1 {
-                    best_m = ((off, margin), j);
-                }
-            }
-        }
-        let ((m_off, m_margin), _) = best_m;
+        let ((m_off, m_margin), _) = tune_mpc(&spec, &nominal, &train, harm_weight_s);
         // The oracle on the sample: the best open-loop schedule of hold
         // positions (one per segment), four restarts: from the best constant
         // action, from the MPC's and the patient-tuned rule's positions on

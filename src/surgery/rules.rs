@@ -4,7 +4,7 @@
 //! patients (the population rule) or on one known patient (the
 //! patient-tuned rule).
 
-use super::{run, SurgeryController, SurgeryObs, SurgeryOutcome};
+use super::{par_map, run, SurgeryController, SurgeryObs, SurgeryOutcome, SurgerySpec};
 use crate::env::Env;
 use crate::tissue::PA_PER_MMHG;
 
@@ -190,6 +190,65 @@ pub struct Tuned {
     pub restarts_j_s: Vec<f64>,
     /// Procedures simulated.
     pub evaluations: usize,
+}
+
+/// The population rule's search budget over the training patients (the
+/// benchmark's examples use it: `surgery_need`, `surgery_learner`,
+/// `surgery_arm`).
+pub const POPULATION_SEARCH: Search = Search {
+    restarts: 3,
+    samples: 40,
+    refine: 4,
+    seed: 7,
+};
+
+/// The best constant action over `seeds` on `spec`'s kinematic model: the
+/// hold position (m) with the lowest mean `J` on a grid of 41 positions
+/// from 0 to 1.5 mm past the deepest exposure, and that mean, s.
+pub fn tune_hold(spec: &SurgerySpec, seeds: &[u64], harm_weight_s: f64) -> (f64, f64) {
+    let top_m = spec.exposure_m[1] + 1.5e-3;
+    let mut best = (0.0, f64::INFINITY);
+    for k in 0..=40 {
+        let v = top_m * k as f64 / 40.0;
+        let o = par_map(spec, seeds, |e, &s| {
+            run(e, &mut ConstantPosition(v), s, harm_weight_s).j_s
+        });
+        let j = o.iter().sum::<f64>() / o.len().max(1) as f64;
+        if j < best.1 {
+            best = (v, j);
+        }
+    }
+    best
+}
+
+/// The MPC's two freedoms over `seeds` on `spec`'s kinematic model, on a
+/// grid: hold offset 0-6 mm by 1 mm and perfusion margin 10, 15, 20 or
+/// 30 mmHg. Returns `((offset_m, margin_mmhg), mean J in s)`.
+pub fn tune_mpc(
+    spec: &SurgerySpec,
+    nominal: &crate::tissue::Tissue,
+    seeds: &[u64],
+    harm_weight_s: f64,
+) -> ((f64, f64), f64) {
+    let mut best = ((0.0, 10.0), f64::INFINITY);
+    for off in [0.0, 1e-3, 2e-3, 3e-3, 4e-3, 5e-3, 6e-3] {
+        for margin in [10.0, 15.0, 20.0, 30.0] {
+            let o = par_map(spec, seeds, |e, &s| {
+                run(
+                    e,
+                    &mut Mpc::new(nominal.clone(), off, margin),
+                    s,
+                    harm_weight_s,
+                )
+                .j_s
+            });
+            let j = o.iter().sum::<f64>() / o.len().max(1) as f64;
+            if j < best.1 {
+                best = ((off, margin), j);
+            }
+        }
+    }
+    best
 }
 
 /// The tuner's budget.
