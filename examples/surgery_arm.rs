@@ -12,7 +12,8 @@
 //! `cargo run --release --example surgery_arm -- [--deep] [--patients N] [--physics-step-s S]`
 //!
 //! Defaults: the sourced surgery defaults, 20 patients, a 2 ms physics step
-//! (a procedure takes about 45 s of wall time; 1 ms doubles it).
+//! (a procedure through the arm took 43 s of wall time alone and 65-72 s
+//! two at a time on this 2-core host; 1 ms doubles it).
 
 use std::time::Instant;
 
@@ -21,7 +22,9 @@ use neuroretract::env::Env;
 use neuroretract::surgery::rules::{
     tune, tune_hold, tune_mpc, ConstantPosition, Mpc, ReactiveRule, RuleParams, POPULATION_SEARCH,
 };
-use neuroretract::surgery::{kinematic_env, percentile, run, SurgeryOutcome, SurgerySpec};
+use neuroretract::surgery::{
+    kinematic_env, par_map, par_map_with, percentile, run, SurgeryOutcome, SurgerySpec,
+};
 
 fn arg<T: std::str::FromStr>(name: &str, default: T) -> anyhow::Result<T> {
     let args: Vec<String> = std::env::args().collect();
@@ -58,36 +61,6 @@ impl Yardstick {
             ),
         }
     }
-}
-
-/// `f` on each seed over two threads, each with its own environment from
-/// `make`, the results in the seeds' order.
-fn on_two_threads<E: Env, T: Send>(
-    seeds: &[u64],
-    make: impl Fn() -> anyhow::Result<E> + Sync,
-    f: impl Fn(&mut dyn Env, u64) -> T + Sync,
-) -> anyhow::Result<Vec<T>> {
-    let half = seeds.len().div_ceil(2).max(1);
-    std::thread::scope(|s| {
-        let handles: Vec<_> = seeds
-            .chunks(half)
-            .map(|chunk| {
-                let (make, f) = (&make, &f);
-                s.spawn(move || -> anyhow::Result<Vec<T>> {
-                    let mut env = make()?;
-                    Ok(chunk.iter().map(|&k| f(&mut env, k)).collect())
-                })
-            })
-            .collect();
-        let mut out = Vec::with_capacity(seeds.len());
-        for h in handles {
-            out.extend(
-                h.join()
-                    .map_err(|_| anyhow::anyhow!("a worker panicked"))??,
-            );
-        }
-        Ok(out)
-    })
 }
 
 fn mean(v: &[f64]) -> f64 {
@@ -149,16 +122,12 @@ fn main() -> anyhow::Result<()> {
     let mut results: Vec<[Vec<SurgeryOutcome>; 2]> = Vec::new();
     let mut walls = Vec::new();
     for (name, y) in &yardsticks {
-        let kin = on_two_threads(
-            &test,
-            || Ok(kinematic_env(&spec)?),
-            |e, s| y.run(e, s, harm_weight_s),
-        )?;
+        let kin = par_map(&spec, &test, |e, &s| y.run(e, s, harm_weight_s));
         let t = Instant::now();
-        let arm = on_two_threads(
+        let arm = par_map_with(
             &test,
-            || Ok(neuroretract::run::build::arm(&config, None)?),
-            |e, s| y.run(e, s, harm_weight_s),
+            || neuroretract::run::build::arm(&config, None),
+            |e, &s| y.run(e, s, harm_weight_s),
         )?;
         // Two threads: each procedure's wall time is twice the share.
         let wall = 2.0 * t.elapsed().as_secs_f64() / n_test.max(1) as f64;

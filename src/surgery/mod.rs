@@ -271,22 +271,34 @@ pub fn par_map<I: Sync, T: Send>(
     items: &[I],
     f: impl Fn(&mut dyn Env, &I) -> T + Sync,
 ) -> Vec<T> {
+    par_map_with(items, || kinematic_env(spec), f).expect("the surgery environment builds")
+}
+
+/// [`par_map`] on environments built by `make` (one per thread; the arm
+/// co-simulation, say): the first error `make` returns, or the results in
+/// the items' order.
+pub fn par_map_with<E: Env, I: Sync, T: Send>(
+    items: &[I],
+    make: impl Fn() -> crate::Result<E> + Sync,
+    f: impl Fn(&mut dyn Env, &I) -> T + Sync,
+) -> crate::Result<Vec<T>> {
     let half = items.len().div_ceil(2);
     std::thread::scope(|s| {
         let handles: Vec<_> = items
             .chunks(half.max(1))
             .map(|chunk| {
-                let f = &f;
-                s.spawn(move || {
-                    let mut env = kinematic_env(spec).expect("the surgery environment builds");
-                    chunk.iter().map(|k| f(&mut env, k)).collect::<Vec<T>>()
+                let (make, f) = (&make, &f);
+                s.spawn(move || -> crate::Result<Vec<T>> {
+                    let mut env = make()?;
+                    Ok(chunk.iter().map(|k| f(&mut env, k)).collect())
                 })
             })
             .collect();
-        handles
-            .into_iter()
-            .flat_map(|h| h.join().expect("a worker finished"))
-            .collect()
+        let mut out = Vec::with_capacity(items.len());
+        for h in handles {
+            out.extend(h.join().expect("a worker finished")?);
+        }
+        Ok(out)
     })
 }
 
