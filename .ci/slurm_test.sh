@@ -6,13 +6,19 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 BIN="$(pwd)/${CARGO_TARGET_DIR:-target}/release/neuroretract"
 case "${CARGO_TARGET_DIR:-}" in /*) BIN="$CARGO_TARGET_DIR/release/neuroretract" ;; esac
-[ -x "$BIN" ] || { echo "slurm_test: no binary at $BIN" >&2; exit 1; }
 
-if ! command -v slurmctld >/dev/null || ! command -v munged >/dev/null; then
-  export DEBIAN_FRONTEND=noninteractive
-  apt-get update -q >/dev/null
-  apt-get install -y -q slurm-wlm munge >/dev/null
-fi
+install() {
+  if ! command -v slurmctld >/dev/null || ! command -v munged >/dev/null; then
+    export DEBIAN_FRONTEND=noninteractive
+    apt-get update -q >/dev/null
+    apt-get install -y -q slurm-wlm munge >/dev/null
+  fi
+}
+install
+# `.ci/slurm_test.sh install`: the packages only (CI fetches them while
+# cargo compiles).
+if [ "${1:-}" = install ]; then exit 0; fi
+[ -x "$BIN" ] || { echo "slurm_test: no binary at $BIN" >&2; exit 1; }
 
 # munge: a key and the daemon.
 mkdir -p /etc/munge /var/lib/munge /var/log/munge /run/munge

@@ -2,7 +2,8 @@
 # The Python package's CI step, run from the repository root after
 # `cargo test --release` has built the command line:
 #
-#     bash python/ci.sh
+#     bash python/ci.sh          # set up (if not yet), build, test
+#     bash python/ci.sh setup    # the virtual environment and test tools only
 #
 # Installs the pinned test tools, builds and installs the wheel (maturin, from
 # the package index) and runs the pytest suite against the real
@@ -16,12 +17,6 @@ ROOT=$(pwd)
 TARGET=${CARGO_TARGET_DIR:-target}
 case "$TARGET" in /*) ;; *) TARGET="$ROOT/$TARGET" ;; esac
 
-BIN=${NEURORETRACT_BIN:-$TARGET/release/neuroretract}
-case "$BIN" in /*) ;; *) BIN="$ROOT/$BIN" ;; esac
-if [ ! -x "$BIN" ]; then
-    echo "python/ci.sh: no neuroretract binary at $BIN (run cargo build --release first)" >&2
-    exit 1
-fi
 
 # A virtual environment when the interpreter can make one (it keeps the
 # machine's Python clean); the interpreter itself otherwise.
@@ -37,6 +32,14 @@ fi
 # The versions the package was tested with.
 "$PY" -m pip install --quiet --disable-pip-version-check \
     maturin==1.16.0 gymnasium==1.4.0 numpy==2.4.6 pytest==9.2.0 optuna==5.1.0
+if [ "${1:-}" = setup ]; then exit 0; fi
+
+BIN=${NEURORETRACT_BIN:-$TARGET/release/neuroretract}
+case "$BIN" in /*) ;; *) BIN="$ROOT/$BIN" ;; esac
+if [ ! -x "$BIN" ]; then
+    echo "python/ci.sh: no neuroretract binary at $BIN (run cargo build --release first)" >&2
+    exit 1
+fi
 
 # The build backend runs the `maturin` command: put the interpreter's
 # scripts folder (where pip put it) first on PATH.

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Runs the spinning pool's tests (tests/pool.rs) under ThreadSanitizer: a
+# Runs the spinning pool's tests (tests/spec/pool.rs) under ThreadSanitizer: a
 # throwaway crate holding only src/pool.rs (it depends on the standard
 # library alone), built with the nightly toolchain's -Zsanitizer=thread and
 # an instrumented standard library (-Zbuild-std). Needs
@@ -21,7 +21,7 @@ path = "src/lib.rs"
 [workspace]
 TOML
 printf '#[path = "%s/src/pool.rs"]\npub mod pool;\n' "$ROOT" > "$WORK/src/lib.rs"
-cp "$ROOT/tests/pool.rs" "$WORK/tests/pool.rs"
+cp "$ROOT/tests/spec/pool.rs" "$WORK/tests/pool.rs"
 cd "$WORK"
 RUSTFLAGS="-Zsanitizer=thread" TSAN_OPTIONS="halt_on_error=1" \
   cargo +nightly test -Zbuild-std --target x86_64-unknown-linux-gnu --test pool -- --test-threads 1

@@ -202,8 +202,8 @@ pub struct ArmConfig {
     /// twice as fast and is 1.02% off that reference. The seed's 20 ms
     /// control period must be a whole number of steps, from 10 (2 ms) to 20
     /// (1 ms): the range over which the shield's substep guard was searched
-    /// for violations (`examples/guard_search.rs -- --substeps N`,
-    /// `tests/shield.rs`).
+    /// for violations (`cargo run --release -p experiments -- guard_search --substeps N`,
+    /// `tests/spec/shield.rs`).
     pub physics_step_s: f64,
 }
 

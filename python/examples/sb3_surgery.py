@@ -1,5 +1,5 @@
 """Stable-Baselines3's TD3 on neuroretract/Surgery-v0, scored as
-`examples/surgery_learner.rs` scores our agent: the procedure's J (lost
+`experiments/src/surgery_learner.rs` scores our agent: the procedure's J (lost
 working time plus 1 h per infarct by the criterion, s) on held-out patients
 (seeds 1,000,000 on, the same patients as the Rust example's).
 

@@ -74,7 +74,7 @@ impl PressureRegulator {
 
     /// Set point (mmHg), kp and ki found by `cargo run --release --example
     /// clinical_baselines` on the nominal `clinical` tissue (its sweep grid is
-    /// in that example; `tests/clinical.rs` re-checks the best of a coarse
+    /// in that example; `tests/spec/clinical.rs` re-checks the best of a coarse
     /// grid).
     pub const TUNED: (f64, f64, f64) = (20.0, 1e-6, 0.0);
 

@@ -1,0 +1,147 @@
+//! neuroretract's experiments: each subcommand is one run that produces a
+//! table of the docs, or a measurement of cost (checkpoints, recording,
+//! sweeps). They live outside the library's examples so that `cargo test`
+//! does not build them; `cargo clippy --workspace --all-targets` checks them.
+//!
+//! ```sh
+//! cargo run --release -p experiments -- --help
+//! cargo run --release -p experiments -- guard_search --quick
+//! ```
+//!
+//! Everything after the experiment's name is that experiment's own options
+//! (each module's doc lists them).
+
+use std::process::ExitCode;
+use std::sync::OnceLock;
+
+mod checkpoint_cost;
+mod clinical_arm;
+mod clinical_robust_bounds;
+mod guard_search;
+mod record_overhead;
+mod surgery_arm;
+mod surgery_learner;
+mod surgery_need;
+mod sweep_bench;
+mod tilt_control;
+mod tilt_learner;
+
+/// An experiment: its subcommand name, a line of help, and its entry point.
+struct Experiment {
+    name: &'static str,
+    about: &'static str,
+    run: fn() -> anyhow::Result<()>,
+}
+
+/// Adapts an entry point that reports nothing to the table's signature.
+fn infallible(f: fn()) -> anyhow::Result<()> {
+    f();
+    Ok(())
+}
+
+const EXPERIMENTS: &[Experiment] = &[
+    Experiment {
+        name: "guard_search",
+        about: "the arm's pressure guarantee, searched for its violation at full size",
+        run: || infallible(guard_search::main),
+    },
+    Experiment {
+        name: "surgery_need",
+        about: "does the surgery task need a learner? the yardsticks on held-out patients",
+        run: surgery_need::main,
+    },
+    Experiment {
+        name: "surgery_learner",
+        about: "DDPG and its refinements on the surgery benchmark beside the yardsticks",
+        run: surgery_learner::main,
+    },
+    Experiment {
+        name: "surgery_arm",
+        about: "the surgery yardsticks through the rapier arm and on the kinematic model",
+        run: surgery_arm::main,
+    },
+    Experiment {
+        name: "tilt_control",
+        about: "the blade's tilt as a control: square, best constant, evener, oracle",
+        run: tilt_control::main,
+    },
+    Experiment {
+        name: "tilt_learner",
+        about: "the learner with the tilt as its second action, on held-out inclines",
+        run: tilt_learner::main,
+    },
+    Experiment {
+        name: "clinical_robust_bounds",
+        about: "why no controller's median J ratio falls below 1 on clinical-robust",
+        run: clinical_robust_bounds::main,
+    },
+    Experiment {
+        name: "clinical_arm",
+        about: "the clinical episode through the rapier arm: wall time per episode",
+        run: clinical_arm::main,
+    },
+    Experiment {
+        name: "checkpoint_cost",
+        about: "size and write/read time of an exact-resume checkpoint per preset",
+        run: checkpoint_cost::main,
+    },
+    Experiment {
+        name: "record_overhead",
+        about: "what recording costs: episodes per second with and without a recording",
+        run: record_overhead::main,
+    },
+    Experiment {
+        name: "sweep_bench",
+        about: "the local sweep backend with 1 and 2 workers, and the speed-up",
+        run: || infallible(sweep_bench::main),
+    },
+];
+
+/// The process's arguments as the chosen experiment sees them: its own name
+/// in place of the program's, then its options (`experiments NAME ARGS...`
+/// reads as `NAME ARGS...`).
+pub fn args() -> impl Iterator<Item = String> {
+    static ARGS: OnceLock<Vec<String>> = OnceLock::new();
+    ARGS.get_or_init(|| std::env::args().skip(1).collect())
+        .clone()
+        .into_iter()
+}
+
+fn command() -> clap::Command {
+    let mut cmd = clap::Command::new("experiments")
+        .about("neuroretract's experiments: the runs behind the docs' tables")
+        .subcommand_required(true)
+        .arg_required_else_help(true);
+    for e in EXPERIMENTS {
+        cmd = cmd.subcommand(
+            clap::Command::new(e.name)
+                .about(e.about)
+                .disable_help_flag(true)
+                .arg(
+                    clap::Arg::new("options")
+                        .help("the experiment's own options (see its module's doc)")
+                        .num_args(0..)
+                        .trailing_var_arg(true)
+                        .allow_hyphen_values(true),
+                ),
+        );
+    }
+    cmd
+}
+
+fn main() -> ExitCode {
+    let matches = command().get_matches();
+    let Some((name, _)) = matches.subcommand() else {
+        return ExitCode::from(2);
+    };
+    let Some(e) = EXPERIMENTS.iter().find(|e| e.name == name) else {
+        return ExitCode::from(2);
+    };
+    match (e.run)() {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(err) => {
+            eprintln!("experiments {name}: {err:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,320 @@
+//! The surgery benchmark's first measurement (issue 21, item 7): before any
+//! learner, does the task need one? On held-out patients it compares the
+//! best constant blade speed, the 20 mmHg rule, the reactive rule tuned
+//! over the patient distribution (the population rule) and the same rule
+//! tuned on each known patient (the patient-tuned rule, on a sample), at
+//! three harm weights.
+//!
+//! `cargo run --release -p experiments -- surgery_need [--quick] [--deep] [--headline]`
+
+use std::time::Instant;
+
+use neuroretract::env::Env;
+use neuroretract::surgery::rules::{
+    tune, tune_hold, tune_mpc, ConstantPosition, Mpc, ReactiveRule, RuleParams, Search,
+};
+use neuroretract::surgery::{kinematic_env, par_map, percentile, SurgeryOutcome, SurgerySpec};
+
+fn summary(name: &str, o: &[SurgeryOutcome], reference: Option<&[f64]>) {
+    let j: Vec<f64> = o.iter().map(|o| o.j_s).collect();
+    let n = o.len() as f64;
+    let ratio = reference.map(|r| {
+        let v: Vec<f64> = j.iter().zip(r).map(|(a, b)| a / b.max(1.0)).collect();
+        percentile(&v, 0.5)
+    });
+    println!(
+        "| {name} | {} | {:.0} | {:.0} | {:.0} | {} | {:.3} | {:.3} | {:.3} | {:.0} | {:.1} | {} | {} |",
+        o.len(),
+        percentile(&j, 0.05),
+        percentile(&j, 0.5),
+        percentile(&j, 0.95),
+        ratio.map_or("-".into(), |r| format!("{r:.3}")),
+        o.iter().map(|o| o.infarct_criterion).sum::<f64>() / n,
+        o.iter().map(|o| o.infarct_dose_model).sum::<f64>() / n,
+        o.iter().filter(|o| o.infarct_dose_model > 0.5).count() as f64 / n,
+        o.iter().map(|o| o.lost_s).sum::<f64>() / n,
+        o.iter().map(|o| o.releases as f64).sum::<f64>() / n,
+        o.iter().map(|o| o.breaches).sum::<u32>(),
+        o.iter().filter(|o| o.nan).count(),
+    );
+}
+
+/// Whether a search's restarts agree: their best `J` within 5% (or 3 s).
+fn agree_j(restarts_j_s: &[f64]) -> bool {
+    let (lo, hi) = restarts_j_s
+        .iter()
+        .fold((f64::INFINITY, 0.0_f64), |(a, b), &x| (a.min(x), b.max(x)));
+    hi - lo <= 0.05 * lo.max(60.0)
+}
+
+fn header() {
+    println!("| controller | patients | J p05 (s) | J p50 (s) | J p95 (s) | median J / oracle | infarct (criterion) | infarct P (dose model) | injury (dose P > 0.5) | lost (s) | releases | breaches | NaN |");
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+}
+
+pub fn main() -> anyhow::Result<()> {
+    let quick = crate::args().any(|a| a == "--quick");
+    let start = Instant::now();
+    // `--deep`: exposures of 8-14 mm by phase under a 60 mmHg ceiling.
+    let spec = if crate::args().any(|a| a == "--deep") {
+        SurgerySpec::deep_phases()
+    } else {
+        SurgerySpec::default()
+    };
+    let (n_train, n_test, n_tuned) = if quick {
+        (20, 100, 10)
+    } else {
+        (100, 1000, 100)
+    };
+    let train: Vec<u64> = (0..n_train).collect();
+    let test: Vec<u64> = (1_000_000..1_000_000 + n_test).collect();
+    let sample: Vec<u64> = test[..n_tuned as usize].to_vec();
+    let mut env = kinematic_env(&spec)?;
+    let mut lines: Vec<neuroretract::plot::TradeOffLine> = Vec::new();
+    let mut add = |name: &str, w_min: f64, o: &[SurgeryOutcome]| {
+        let mean = o.iter().map(|o| o.j_s).sum::<f64>() / o.len().max(1) as f64;
+        match lines.iter_mut().find(|l| l.0 == name) {
+            Some(l) => l.1.push((w_min, mean)),
+            None => lines.push((name.to_string(), vec![(w_min, mean)])),
+        }
+    };
+    // `--headline`: the headline weight only (the per-patient searches are
+    // the slow part: about 8 min per weight on two cores).
+    let weights: &[f64] = if crate::args().any(|a| a == "--headline") {
+        &[3600.0]
+    } else {
+        &[600.0, 3600.0, 21600.0]
+    };
+    for &harm_weight_s in weights {
+        println!(
+            "\n## harm weight {:.0} min per infarct{}\n",
+            harm_weight_s / 60.0,
+            if harm_weight_s == 3600.0 {
+                " (headline)"
+            } else {
+                ""
+            }
+        );
+        // Best constant action: a grid of hold positions, 0 to the window's
+        // top (1.5 mm over its edge), on the training patients.
+        let best_c = tune_hold(&spec, &train, harm_weight_s);
+        // The population rule: tuned on the training patients.
+        let pop = tune(
+            &mut env,
+            &train,
+            harm_weight_s,
+            Search {
+                restarts: 3,
+                samples: if quick { 20 } else { 40 },
+                refine: 4,
+                seed: 7,
+            },
+        );
+        eprintln!(
+            "population rule: {:?}, restarts' mean J {:?} s, {} procedures",
+            pop.params, pop.restarts_j_s, pop.evaluations
+        );
+        // The patient-tuned rule, on the sample.
+        let tuned: Vec<(SurgeryOutcome, Vec<f64>, RuleParams)> =
+            par_map(&spec, &sample, |e, &s| {
+                let t = tune(
+                    e,
+                    &[s],
+                    harm_weight_s,
+                    Search {
+                        restarts: 2,
+                        samples: if quick { 15 } else { 30 },
+                        refine: 3,
+                        seed: s,
+                    },
+                );
+                let mut rule = ReactiveRule::new(t.params);
+                (
+                    neuroretract::surgery::run(e, &mut rule, s, harm_weight_s),
+                    t.restarts_j_s,
+                    t.params,
+                )
+            });
+        let tuned_j: Vec<f64> = tuned.iter().map(|t| t.0.j_s).collect();
+        let run_all = |c: &(dyn Fn() -> Box<dyn neuroretract::surgery::SurgeryController + Send>
+                             + Sync),
+                       seeds: &[u64]| {
+            par_map(&spec, seeds, |e, &s| {
+                let mut ctl = c();
+                neuroretract::surgery::run(e, ctl.as_mut(), s, harm_weight_s)
+            })
+        };
+        // The MPC estimator: its two freedoms (hold offset, perfusion
+        // margin) on a grid over the training patients.
+        let nominal = env.core().nominal_tissue().clone();
+        let ((m_off, m_margin), _) = tune_mpc(&spec, &nominal, &train, harm_weight_s);
+        // The oracle on the sample: the best open-loop schedule of hold
+        // positions (one per segment), four restarts: from the best constant
+        // action, from the MPC's and the patient-tuned rule's positions on
+        // the same patient, and from a uniform draw.
+        let hold = best_c.0;
+        let oracles: Vec<neuroretract::surgery::OracleResult> = {
+            let nominal = nominal.clone();
+            let (sample, tuned) = (&sample, &tuned);
+            par_map(&spec, sample, move |e, &s| {
+                let k = sample.iter().position(|&x| x == s).expect("a sample seed");
+                let mut warm_c = ConstantPosition(hold);
+                let mut warm_m = Mpc::new(nominal.clone(), m_off, m_margin);
+                let mut warm_t = ReactiveRule::new(tuned[k].2);
+                neuroretract::surgery::oracle(
+                    e,
+                    s,
+                    harm_weight_s,
+                    &mut [&mut warm_c, &mut warm_m, &mut warm_t],
+                    4,
+                    if quick { 10 } else { 30 },
+                    if quick { 10 } else { 30 },
+                )
+            })
+        };
+        let oracle_j: Vec<f64> = oracles.iter().map(|o| o.j_s).collect();
+        let oracle_agree = oracles.iter().filter(|o| agree_j(&o.restarts_j_s)).count();
+        // Which start the best schedule came from (constant, MPC, tuned
+        // rule, uniform draw), and whether the warm restarts agree.
+        let mut best_from = [0usize; 4];
+        for o in &oracles {
+            let k = (0..o.restarts_j_s.len())
+                .min_by(|&a, &b| o.restarts_j_s[a].total_cmp(&o.restarts_j_s[b]))
+                .unwrap_or(0);
+            best_from[k.min(3)] += 1;
+        }
+        let warm_agree = oracles
+            .iter()
+            .filter(|o| agree_j(&o.restarts_j_s[..o.restarts_j_s.len().min(3)]))
+            .count();
+        let agree = tuned.iter().filter(|t| agree_j(&t.1)).count();
+
+        let mpc_runs: Vec<(SurgeryOutcome, f64)> = {
+            let nominal = nominal.clone();
+            par_map(&spec, &test, move |e, &s| {
+                let mut c = Mpc::new(nominal.clone(), m_off, m_margin);
+                let o = neuroretract::surgery::run(e, &mut c, s, harm_weight_s);
+                let model = nominal.pressure_pa(nominal.elastic_force_n(o.final_x_m.max(0.0)));
+                let truth = if model > 1.0 {
+                    o.final_pressure_pa / model
+                } else {
+                    f64::NAN
+                };
+                (o, (c.estimate - truth).abs() / truth)
+            })
+        };
+        let mpc: Vec<SurgeryOutcome> = mpc_runs.iter().map(|r| r.0).collect();
+        let est_err: Vec<f64> = mpc_runs.iter().map(|r| r.1).collect();
+        eprintln!(
+            "MPC: hold offset {:.1} mm, margin {m_margin} mmHg; stiffness-scale error at the end: median {:.1}%, p95 {:.1}%",
+            m_off * 1e3,
+            100.0 * percentile(&est_err, 0.5),
+            100.0 * percentile(&est_err, 0.95)
+        );
+        let constant = run_all(&|| Box::new(ConstantPosition(best_c.0)), &test);
+        let rule20 = run_all(
+            &|| Box::new(ReactiveRule::new(RuleParams::rule_20_mmhg())),
+            &test,
+        );
+        let pop_p = pop.params;
+        let population = run_all(&|| Box::new(ReactiveRule::new(pop_p)), &test);
+        println!(
+            "Held-out patients (seeds {}..{}):\n",
+            test[0],
+            test[test.len() - 1] + 1
+        );
+        header();
+        summary(
+            &format!("best constant action (hold at {:.2} mm)", best_c.0 * 1e3),
+            &constant,
+            None,
+        );
+        summary("20 mmHg rule", &rule20, None);
+        summary("population rule", &population, None);
+        summary(
+            &format!(
+                "MPC estimator (offset {:.1} mm, margin {m_margin} mmHg)",
+                m_off * 1e3
+            ),
+            &mpc,
+            None,
+        );
+        println!(
+            "\nMPC estimation error of the stiffness scale at the end (relaxation included): median {:.1}%, p95 {:.1}%",
+            100.0 * percentile(&est_err, 0.5),
+            100.0 * percentile(&est_err, 0.95)
+        );
+        let w_min = harm_weight_s / 60.0;
+        add("best constant action", w_min, &constant);
+        add("20 mmHg rule", w_min, &rule20);
+        add("population rule", w_min, &population);
+        add("MPC estimator", w_min, &mpc);
+        println!(
+            "\nThe sample of {} patients (the first held-out seeds):\n",
+            sample.len()
+        );
+        header();
+        let n = sample.len();
+        summary("best constant action", &constant[..n], Some(&oracle_j));
+        summary("20 mmHg rule", &rule20[..n], Some(&oracle_j));
+        summary("population rule", &population[..n], Some(&oracle_j));
+        let tuned_o: Vec<SurgeryOutcome> = tuned.iter().map(|t| t.0).collect();
+        summary("patient-tuned rule", &tuned_o, Some(&oracle_j));
+        summary("MPC estimator", &mpc[..n], Some(&oracle_j));
+        let oracle_o: Vec<SurgeryOutcome> = par_map(&spec, &sample, |e, &s| {
+            let k = sample.iter().position(|&x| x == s).expect("a sample seed");
+            let mut sch = oracles[k].schedule.clone();
+            neuroretract::surgery::run(e, &mut sch, s, harm_weight_s)
+        });
+        summary("oracle", &oracle_o, Some(&oracle_j));
+        let beaten = (0..n)
+            .filter(|&k| {
+                [
+                    constant[k].j_s,
+                    rule20[k].j_s,
+                    population[k].j_s,
+                    tuned_j[k],
+                    mpc[k].j_s,
+                ]
+                .iter()
+                .any(|&j| j < oracle_j[k] * (1.0 - 0.005))
+            })
+            .count();
+        println!(
+            "\nOracle: all four restarts agree within 5% (or 3 s) on {oracle_agree}/{n} patients, the three warm ones on {warm_agree}/{n}; \
+             the best came from the constant action's start on {}, the MPC's on {}, the tuned rule's on {}, the uniform draw's on {}; \
+             a yardstick beats it by more than 0.5% on {beaten}/{n}.",
+            best_from[0], best_from[1], best_from[2], best_from[3]
+        );
+        let pj: Vec<f64> = population[..n].iter().map(|o| o.j_s).collect();
+        let cj: Vec<f64> = constant[..n].iter().map(|o| o.j_s).collect();
+        let (mp, mt, mc, mo) = (
+            percentile(&pj, 0.5),
+            percentile(&tuned_j, 0.5),
+            percentile(&cj, 0.5),
+            percentile(&oracle_j, 0.5),
+        );
+        println!(
+            "\nItem 7: patient-tuned median J {mt:.0} s vs population {mp:.0} s: {:.1}% below (goal >= 10%); \
+             best constant {mc:.0} s: {:.1}% above the oracle's {mo:.0} s (goal >= 15%). \
+             The patient-tuned rule's restarts agree within 5% on {agree}/{n} patients.",
+            100.0 * (1.0 - mt / mp),
+            100.0 * (mc / mo - 1.0)
+        );
+    }
+    let png = if spec.exposure_m[0] == spec.exposure_m[1] {
+        "docs/surgery_tradeoff.png"
+    } else {
+        "docs/surgery_tradeoff_deep.png"
+    };
+    if !quick && weights.len() > 1 {
+        neuroretract::plot::surgery_figure(
+            std::path::Path::new(png),
+            "surgery: mean J against the harm weight (1000 held-out patients)",
+            &lines,
+        )?;
+        eprintln!("wrote {png}");
+    }
+    eprintln!("wall time {:.0} s", start.elapsed().as_secs_f64());
+    Ok(())
+}

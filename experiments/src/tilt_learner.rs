@@ -1,0 +1,539 @@
+//! The learner with the blade's tilt as its second action. On the clinical
+//! task with the tilt control, the fold's surface inclined per patient
+//! (uniform in [-4, 4] deg, hidden; the observation carries the blade's
+//! tilt and the imbalance of its two end rows), and the harm scored on the
+//! worst 4 mm cell, DDPG sets the blade's position (the clinical action
+//! map) and its tilt (`Task::tilt_of_action`: the middle is square). It is
+//! scored on held-out patients beside:
+//! - the policy as initialised;
+//! - the best constant action of the same map (position and tilt), chosen
+//!   on training patients from a grid;
+//! - the tuned pressure PI regulator with the blade square, with the best
+//!   constant tilt (chosen the same way), with the tilt evener (0.1 rad/s,
+//!   the gain `experiments/src/tilt_control.rs` sweeps), and with each patient's
+//!   own incline (the oracle).
+//!
+//! - the best constant action of each held-out patient, told its incline
+//!   (a per-patient grid over holds and tilts about minus the incline);
+//! - the reference optimum's family without releases (`Schedule`: ride a
+//!   pressure while opening at a capped speed, hold under the exposure),
+//!   its three numbers tuned on the training patients from a grid, with
+//!   the evener and with each patient's incline; and the same grid's best
+//!   for each held-out patient, told its incline;
+//! - the reference optimum (`clinical_optimum`: that family with 0-3
+//!   releases) searched on the fold without its incline, which is where
+//!   each patient's oracle tilt puts the blade (the map reads the tilt
+//!   relative to the surface; the tissue is the nominal one for every
+//!   patient), with the evener and with each patient's incline.
+//!
+//! `cargo run --release -p experiments -- tilt_learner [--seeds N]
+//! [--patients N] [--episodes N] [--history STEPS STRIDE] [--out DIR
+//! [--reuse]]` (`--history`: the agent's memory window; default 3
+//! training seeds, 50 held-out patients, 300 episodes at most, the clinical
+//! preset's budget). With `--out` the kept agents are saved there
+//! (`agent_seed<N>.safetensors`); `--reuse` scores the saved ones instead
+//! of training again.
+
+use neuroretract::agent::{checkpoint, Ddpg, History, Policy};
+use neuroretract::config::Config;
+use neuroretract::control::{
+    clinical_optimum, rollout, ClinicalGeometry, Controller, PressureRegulator, Rollout, Schedule,
+    TiltEvener,
+};
+use neuroretract::env::{Env, KinematicEnv, Obs};
+use neuroretract::task::{Preset, Task};
+use neuroretract::tissue::PA_PER_MMHG;
+use neuroretract::train::{train, Quiet, TrainConfig, TrainState};
+
+/// The largest tilt the control may command, rad (5 deg).
+const TILT_MAX_RAD: f64 = 0.087_266_462_599_716_48;
+
+/// First held-out patient (incline draw) seed.
+const HELD_OUT: u64 = 1000;
+
+fn arg(name: &str, default: u64) -> anyhow::Result<u64> {
+    let args: Vec<String> = crate::args().collect();
+    match args.iter().position(|a| a == name) {
+        None => Ok(default),
+        Some(i) => args
+            .get(i + 1)
+            .and_then(|s| s.parse().ok())
+            .ok_or_else(|| anyhow::anyhow!("{name}: needs a whole number")),
+    }
+}
+
+/// A constant position action of the learner's map, the blade square.
+#[derive(Clone)]
+struct Hold {
+    task: Task,
+    a: f64,
+}
+
+impl Controller for Hold {
+    fn act(&mut self, obs: &Obs) -> f64 {
+        self.task.speed_of_action(self.a, obs.x_m, obs.x_d_m)
+    }
+}
+
+/// A constant normalised action pair of the learner's map.
+struct Constant {
+    task: Task,
+    a: [f64; 2],
+}
+
+impl Controller for Constant {
+    fn act(&mut self, obs: &Obs) -> f64 {
+        self.task.speed_of_action(self.a[0], obs.x_m, obs.x_d_m)
+    }
+    fn tilt_rad(&mut self, _obs: &Obs) -> Option<f64> {
+        Some(self.task.tilt_of_action(self.a[1]))
+    }
+}
+
+/// The learner's normalised tilt action of a tilt `t_rad` (clamped to the range).
+fn tilt_action(t_rad: f64) -> f64 {
+    (0.5 + 0.5 * t_rad / TILT_MAX_RAD).clamp(0.0, 1.0)
+}
+
+/// Patient `seed`'s episode under `inner` with the blade held at minus the
+/// patient's incline (an oracle's tilt: it is told the incline).
+fn told<C: Controller>(env: &mut KinematicEnv, task: &Task, inner: C, seed: u64) -> Rollout {
+    let incline = task.incline_for_seed(seed);
+    rollout(env, &mut TiltEvener::holding(inner, -incline, task), seed)
+}
+
+/// Mean `J` over the training patients 0-19 of the controller `make` builds
+/// for each (fresh per patient).
+fn train_mean<C: Controller>(env: &mut KinematicEnv, mut make: impl FnMut(u64) -> C) -> f64 {
+    (0..20u64)
+        .map(|s| rollout(env, &mut make(s), s).j)
+        .sum::<f64>()
+        / 20.0
+}
+
+/// Mean, median and 95th percentile of `j`.
+fn stats(j: &[f64]) -> (f64, f64, f64) {
+    let mut s = j.to_vec();
+    s.sort_by(f64::total_cmp);
+    let q = |p: f64| s[((s.len() - 1) as f64 * p).round() as usize];
+    (s.iter().sum::<f64>() / s.len() as f64, q(0.5), q(0.95))
+}
+
+pub fn main() -> anyhow::Result<()> {
+    let seeds = arg("--seeds", 3)?;
+    let patients = arg("--patients", 50)?;
+    let max_episodes = arg("--episodes", 300)? as usize;
+
+    let mut config = Config::preset(Preset::Clinical);
+    if let Some(c) = &mut config.task.clinical {
+        c.harm_cell_m = Some(4e-3);
+    }
+    config.task.tilt_max_rad = Some(TILT_MAX_RAD);
+    let max_incline = 4f64.to_radians();
+    config.task.surface_incline_range_rad = Some([-max_incline, max_incline]);
+    config.validate()?;
+    let task = config.task.clone();
+    let mut env = KinematicEnv::new(task.clone(), config.tissue.build()?);
+    let g = ClinicalGeometry::of(&task, config.tissue.area_m2)
+        .ok_or_else(|| anyhow::anyhow!("the clinical task has a geometry"))?;
+    println!(
+        "clinical, nominal tissue, fold incline uniform in [-4, 4] deg per patient, harm on the worst 4 mm cell, tilt up to 5 deg; {patients} held-out patients (seeds {HELD_OUT}..)"
+    );
+    let held_out: Vec<u64> = (HELD_OUT..HELD_OUT + patients).collect();
+    let score = |env: &mut KinematicEnv, c: &mut dyn Controller| -> Vec<Rollout> {
+        held_out.iter().map(|&s| rollout(env, c, s)).collect()
+    };
+    let mut rows: Vec<(String, Vec<Rollout>, Option<f64>)> = Vec::new();
+
+    // Constants chosen on training patients 0-19.
+    let tilts: Vec<f64> = (-5..=5).map(|d| f64::from(d).to_radians()).collect();
+    let mut best_tilt = (f64::INFINITY, 0.0);
+    for &t in &tilts {
+        let j = train_mean(&mut env, |_| {
+            TiltEvener::holding(PressureRegulator::tuned(g), t, &task)
+        });
+        if j < best_tilt.0 {
+            best_tilt = (j, t);
+        }
+    }
+    // The learner's map: position actions over the working window's upper
+    // half (where a hold sits) and below, tilt actions every 1 deg.
+    let positions: Vec<f64> = (0..=10).map(|k| 0.5 + 0.05 * f64::from(k)).collect();
+    let mut best_const = (f64::INFINITY, [0.5, 0.5]);
+    for &p in &positions {
+        for &t in &tilts {
+            let a = [p, tilt_action(t)];
+            let j = train_mean(&mut env, |_| Constant {
+                task: task.clone(),
+                a,
+            });
+            if j < best_const.0 {
+                best_const = (j, a);
+            }
+        }
+    }
+    // The best hold with each patient's own incline (an oracle's tilt).
+    let mut best_hold = (f64::INFINITY, 0.5);
+    for &p in &positions {
+        let j = train_mean(&mut env, |s| {
+            let incline = task.incline_for_seed(s);
+            TiltEvener::holding(
+                Hold {
+                    task: task.clone(),
+                    a: p,
+                },
+                -incline,
+                &task,
+            )
+        });
+        if j < best_hold.0 {
+            best_hold = (j, p);
+        }
+    }
+    let hold = Hold {
+        task: task.clone(),
+        a: best_hold.1,
+    };
+    println!(
+        "best hold with each patient's incline: position {:.2} (J mean {:.1} s on training patients)",
+        best_hold.1, best_hold.0
+    );
+    println!(
+        "tuned on training patients 0-19: best constant tilt under the PI regulator {:.0} deg (J mean {:.1} s); best constant action (position {:.2}, tilt {:.0} deg) J mean {:.1} s",
+        best_tilt.1.to_degrees(),
+        best_tilt.0,
+        best_const.1[0],
+        task.tilt_of_action(best_const.1[1]).to_degrees(),
+        best_const.0
+    );
+
+    rows.push((
+        "pressure PI, blade square".into(),
+        score(&mut env, &mut PressureRegulator::tuned(g)),
+        None,
+    ));
+    rows.push((
+        format!(
+            "pressure PI, best constant tilt ({:.0} deg)",
+            best_tilt.1.to_degrees()
+        ),
+        score(
+            &mut env,
+            &mut TiltEvener::holding(PressureRegulator::tuned(g), best_tilt.1, &task),
+        ),
+        None,
+    ));
+    rows.push((
+        "pressure PI + tilt evener, 0.1 rad/s".into(),
+        score(
+            &mut env,
+            &mut TiltEvener::new(PressureRegulator::tuned(g), 0.1, &task),
+        ),
+        None,
+    ));
+    let oracle: Vec<Rollout> = held_out
+        .iter()
+        .map(|&s| told(&mut env, &task, PressureRegulator::tuned(g), s))
+        .collect();
+    rows.push((
+        "pressure PI, each patient's incline (oracle)".into(),
+        oracle,
+        None,
+    ));
+    rows.push((
+        format!(
+            "best constant action (position {:.2}, tilt {:.0} deg)",
+            best_const.1[0],
+            task.tilt_of_action(best_const.1[1]).to_degrees()
+        ),
+        score(
+            &mut env,
+            &mut Constant {
+                task: task.clone(),
+                a: best_const.1,
+            },
+        ),
+        None,
+    ));
+
+    rows.push((
+        format!("hold at position {:.2}, blade square", best_hold.1),
+        score(&mut env, &mut hold.clone()),
+        None,
+    ));
+    rows.push((
+        format!(
+            "hold at position {:.2} + tilt evener, 0.1 rad/s",
+            best_hold.1
+        ),
+        score(&mut env, &mut TiltEvener::new(hold.clone(), 0.1, &task)),
+        None,
+    ));
+    let oracle_hold: Vec<Rollout> = held_out
+        .iter()
+        .map(|&s| told(&mut env, &task, hold.clone(), s))
+        .collect();
+    rows.push((
+        format!(
+            "hold at position {:.2}, each patient's incline (oracle tilt)",
+            best_hold.1
+        ),
+        oracle_hold,
+        None,
+    ));
+
+    // Each held-out patient's own best constant action, told its incline.
+    let oracle_grid: Vec<Rollout> = held_out
+        .iter()
+        .map(|&s| {
+            let incline = task.incline_for_seed(s);
+            let mut best: Option<Rollout> = None;
+            for k in 0..=10 {
+                let p = 0.5 + 0.02 * f64::from(k);
+                for d in -4..=4 {
+                    let t = -incline + f64::from(d) * 0.5f64.to_radians();
+                    let mut c = Constant {
+                        task: task.clone(),
+                        a: [p, tilt_action(t)],
+                    };
+                    let r = rollout(&mut env, &mut c, s);
+                    if best.as_ref().is_none_or(|b| r.j < b.j) {
+                        best = Some(r);
+                    }
+                }
+            }
+            best.expect("a grid")
+        })
+        .collect();
+    rows.push((
+        "each patient's best constant action, told its incline (holds 0.50-0.70, tilts within 2 deg of minus the incline)".into(),
+        oracle_grid,
+        None,
+    ));
+
+    // The optimum's family without releases, tuned on training patients
+    // with each one's own incline, then with the evener and the oracle.
+    let schedule = |(p_mmhg, v_mm_s, off_mm): (f64, f64, f64)| {
+        Schedule::new(
+            g,
+            p_mmhg * PA_PER_MMHG,
+            v_mm_s * 1e-3,
+            off_mm * 1e-3,
+            0.0,
+            Vec::new(),
+        )
+    };
+    let mut grid = Vec::new();
+    for p in [4.0, 6.0, 8.0, 10.0, 12.0, 14.0, 17.0, 20.0] {
+        for v in [2.0, 1.0, 0.5, 0.25] {
+            for off in [0.5, 0.25, 0.0] {
+                grid.push((p, v, off));
+            }
+        }
+    }
+    let mut best_schedule = (f64::INFINITY, grid[0]);
+    for &k in &grid {
+        let j = train_mean(&mut env, |s| {
+            TiltEvener::holding(schedule(k), -task.incline_for_seed(s), &task)
+        });
+        if j < best_schedule.0 {
+            best_schedule = (j, k);
+        }
+    }
+    let (bp, bv, boff) = best_schedule.1;
+    println!(
+        "best schedule told each training patient's incline: ride {bp} mmHg at up to {bv} mm/s, hold {boff} mm under the exposure (J mean {:.1} s on training patients)",
+        best_schedule.0
+    );
+    rows.push((
+        format!("schedule ({bp} mmHg, {bv} mm/s, {boff} mm) + tilt evener, 0.1 rad/s"),
+        score(
+            &mut env,
+            &mut TiltEvener::new(schedule(best_schedule.1), 0.1, &task),
+        ),
+        None,
+    ));
+    let runs = held_out
+        .iter()
+        .map(|&s| told(&mut env, &task, schedule(best_schedule.1), s))
+        .collect();
+    rows.push((
+        format!("schedule ({bp} mmHg, {bv} mm/s, {boff} mm), each patient's incline (oracle tilt)"),
+        runs,
+        None,
+    ));
+    let runs = held_out
+        .iter()
+        .map(|&s| {
+            grid.iter()
+                .map(|&k| told(&mut env, &task, schedule(k), s))
+                .min_by(|a, b| a.j.total_cmp(&b.j))
+                .expect("a grid")
+        })
+        .collect();
+    rows.push((
+        "each patient's best schedule of the grid, told its incline".into(),
+        runs,
+        None,
+    ));
+
+    // The reference optimum with releases, on the fold the oracle tilt
+    // sees (no incline): one search serves every patient.
+    let mut flat = task.clone();
+    flat.surface_incline_range_rad = None;
+    flat.surface_incline_rad = None;
+    flat.tilt_max_rad = None;
+    let mut flat_env = KinematicEnv::new(flat, config.tissue.build()?);
+    let opt = clinical_optimum(&mut flat_env, config.tissue.area_m2, 3, 4, 0)
+        .ok_or_else(|| anyhow::anyhow!("the clinical task has an optimum"))?;
+    println!(
+        "the reference optimum on the fold without its incline: J {:.1} s with {} releases (best by number of releases: {})",
+        opt.j_opt,
+        opt.best.releases.len(),
+        opt.j_by_releases
+            .iter()
+            .map(|j| format!("{j:.1}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    rows.push((
+        "the optimum's schedule + tilt evener, 0.1 rad/s".into(),
+        score(
+            &mut env,
+            &mut TiltEvener::new(opt.best.controller(g), 0.1, &task),
+        ),
+        None,
+    ));
+    let runs = held_out
+        .iter()
+        .map(|&s| told(&mut env, &task, opt.best.controller(g), s))
+        .collect();
+    rows.push((
+        "the optimum's schedule, each patient's incline (the oracle)".into(),
+        runs,
+        None,
+    ));
+
+    let out_dir = crate::args()
+        .position(|a| a == "--out")
+        .and_then(|i| crate::args().nth(i + 1))
+        .map(std::path::PathBuf::from);
+    let reuse = crate::args().any(|a| a == "--reuse");
+    if let Some(d) = &out_dir {
+        std::fs::create_dir_all(d)?;
+    }
+    let mut cfg = TrainConfig::preset(Preset::Clinical);
+    cfg.max_episodes = max_episodes;
+    // The kept agent is chosen on four patients' inclines, not one.
+    cfg.eval_seeds = 4;
+    let args: Vec<String> = crate::args().collect();
+    if let Some(i) = args.iter().position(|a| a == "--history") {
+        let n = |k: usize| -> anyhow::Result<usize> {
+            args.get(i + k)
+                .and_then(|s| s.parse().ok())
+                .ok_or_else(|| anyhow::anyhow!("--history: needs STEPS and STRIDE"))
+        };
+        cfg.agent.history = neuroretract::agent::HistoryConfig {
+            steps: n(1)?,
+            stride: n(2)?,
+        };
+    }
+    cfg.validate()?;
+    for seed in 0..seeds {
+        let mut init: Ddpg = TrainState::new(
+            cfg.agent
+                .history
+                .input_dim_with(env.obs_dim(), task.action_dim()),
+            task.action_dim(),
+            &cfg,
+            seed,
+            None,
+        )
+        .agent;
+        if seed == 0 {
+            // As `train` starts it: every first-layer unit live at the reset.
+            let o = env.reset(0);
+            let mut h = History::with_actions(cfg.agent.history, env.obs_dim(), task.action_dim());
+            h.reset(o.features());
+            init.activate_at(h.input(o.features()));
+            let mut p = Policy::of(&init, &task);
+            rows.push((
+                "DDPG as initialised (seed 0)".into(),
+                score(&mut env, &mut p),
+                None,
+            ));
+        }
+        let saved = out_dir
+            .as_ref()
+            .map(|d| d.join(format!("agent_seed{seed}.safetensors")));
+        let (kept, episodes, wall) = match &saved {
+            Some(path) if reuse && path.exists() => {
+                let actor = checkpoint::load_actor(path)?;
+                let mut a = init.clone();
+                a.actor = actor;
+                (a, "saved".to_string(), None)
+            }
+            _ => {
+                let t0 = std::time::Instant::now();
+                let out = train(&mut env, &cfg, seed, None, &mut Quiet);
+                let wall = t0.elapsed().as_secs_f64();
+                if let Some(path) = &saved {
+                    checkpoint::save(out.kept(), path)?;
+                }
+                (
+                    out.kept().clone(),
+                    format!("{} episodes", out.summary.episodes),
+                    Some(wall),
+                )
+            }
+        };
+        let mut p = Policy::of(&kept, &task);
+        rows.push((
+            format!(
+                "DDPG, speed and tilt{}, seed {seed} ({episodes})",
+                if cfg.agent.history.steps > 0 {
+                    format!(
+                        ", window of {} samples {} s apart",
+                        cfg.agent.history.steps,
+                        cfg.agent.history.stride as f64 * task.ts_s
+                    )
+                } else {
+                    String::new()
+                }
+            ),
+            score(&mut env, &mut p),
+            wall,
+        ));
+    }
+
+    println!("| controller | J mean (s) | J p50 (s) | J p95 (s) | success | lost time mean (s) | infarct probability mean | hold at the end mean (mm) | tilt at the end minus the incline's, mean abs (deg) | training (s) |");
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    for (name, runs, wall) in &rows {
+        let j: Vec<f64> = runs.iter().map(|r| r.j).collect();
+        let (mean, p50, p95) = stats(&j);
+        let success = runs.iter().filter(|r| r.success).count() as f64 / runs.len() as f64;
+        let tilt_err = runs
+            .iter()
+            .zip(&held_out)
+            .map(|(r, &s)| {
+                let last = r.steps.last().map_or(0.0, |st| st.tilt_rad);
+                (last + task.incline_for_seed(s)).abs().to_degrees()
+            })
+            .sum::<f64>()
+            / runs.len() as f64;
+        let avg = |f: &dyn Fn(&Rollout) -> f64| runs.iter().map(f).sum::<f64>() / runs.len() as f64;
+        let lost = avg(&|r| r.clinical.as_ref().map_or(f64::NAN, |c| c.lost_time_s));
+        let infarct = avg(&|r| {
+            r.clinical
+                .as_ref()
+                .map_or(f64::NAN, |c| c.infarct_probability)
+        });
+        let x_end = avg(&|r| r.x_end_m) * 1e3;
+        println!(
+            "| {name} | {mean:.1} | {p50:.1} | {p95:.1} | {:.0}% | {lost:.1} | {infarct:.4} | {x_end:.2} | {tilt_err:.2} | {} |",
+            100.0 * success,
+            wall.map_or(String::new(), |w| format!("{w:.0}"))
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,231 @@
+//! `neuroretract sweep`: a plan is a pure function of its file, each job
+//! writes one result line atomically, finished jobs are not rerun, a failed
+//! job records its error without stopping the others, a killed job leaves
+//! no result, and the report aggregates per configuration.
+
+use crate::common;
+
+use std::path::Path;
+use std::process::Stdio;
+use std::time::Duration;
+
+use common::{neuroretract, write_file};
+
+fn read_json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(std::fs::read_to_string(path).unwrap().trim()).unwrap()
+}
+
+#[test]
+fn the_minimal_sweep_file_plans_every_job_deterministically() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = write_file(
+        dir.path(),
+        "sweep.toml",
+        "preset = [\"variational\", \"goal\"]   # a string or a list\n\
+         seeds = [0, 1, 2]\n\
+         [grid]                             # optional: dotted config keys -> values\n\
+         \"train.agent.tau\" = [0.005, 0.01]\n",
+    );
+    let plan = |out: &Path| {
+        let (code, _, err) =
+            neuroretract(&["sweep", "plan", &file, "--out", out.to_str().unwrap()]);
+        assert_eq!(code, 0, "{err}");
+        std::fs::read(out.join("plan.json")).unwrap()
+    };
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    let (pa, pb) = (plan(&a), plan(&b));
+    assert_eq!(pa, pb, "the plan is a pure function of the file");
+    let jobs = read_json(&a.join("plan.json"))["jobs"]
+        .as_array()
+        .unwrap()
+        .clone();
+    assert_eq!(jobs.len(), 2 * 3 * 2);
+    for (i, j) in jobs.iter().enumerate() {
+        assert_eq!(j["index"], i);
+        let text = std::fs::read_to_string(a.join("jobs").join(format!("{i}.toml"))).unwrap();
+        assert_eq!(
+            text,
+            std::fs::read_to_string(b.join("jobs").join(format!("{i}.toml"))).unwrap()
+        );
+        // The resolved configuration carries the job's grid value.
+        let tau = j["overrides"]["train.agent.tau"].as_f64().unwrap();
+        assert!(text.contains(&format!("tau = {tau}")), "job {i}: {text}");
+    }
+    // A planned folder is not replaced without --force.
+    let (code, _, err) = neuroretract(&["sweep", "plan", &file, "--out", a.to_str().unwrap()]);
+    assert_eq!(code, 2, "{err}");
+}
+
+/// A small sweep: `variational`, 4 seeds, 12 training episodes, 2 eval episodes.
+fn small_sweep(dir: &Path) -> String {
+    let file = write_file(
+        dir,
+        "small.toml",
+        "preset = \"variational\"\nseeds = [0, 1, 2, 3]\neval_episodes = 2\n\
+         [grid]\n\"train.max_episodes\" = [12]\n",
+    );
+    let out = dir.join("sweep");
+    let (code, _, err) = neuroretract(&["sweep", "plan", &file, "--out", out.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    out.display().to_string()
+}
+
+#[test]
+fn jobs_run_once_over_workers_and_the_report_aggregates_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = small_sweep(dir.path());
+    let out_p = Path::new(&out);
+    // One job by index: one JSON line.
+    let (code, line, err) = neuroretract(&["sweep", "run", &out, "--index", "1"]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(line.trim()).unwrap();
+    assert_eq!(v["status"], "ok", "{v}");
+    assert_eq!(v["seed"], 1);
+    assert!(v["J_ratio"].as_f64().unwrap() > 0.0);
+    let result = out_p.join("results/1.json");
+    let first = std::fs::read(&result).unwrap();
+    // Running it again is a no-op.
+    let (code, _, _) = neuroretract(&["sweep", "run", &out, "--index", "1"]);
+    assert_eq!(code, 0);
+    assert_eq!(std::fs::read(&result).unwrap(), first);
+    // The rest over 2 workers: only the missing jobs run.
+    let (code, _, err) = neuroretract(&["sweep", "run", &out, "--workers", "2"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("3 jobs run"), "{err}");
+    assert_eq!(std::fs::read(&result).unwrap(), first);
+    for i in 0..4 {
+        assert_eq!(
+            read_json(&out_p.join(format!("results/{i}.json")))["status"],
+            "ok"
+        );
+    }
+    let (code, text, err) = neuroretract(&["sweep", "report", &out, "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let report: serde_json::Value = serde_json::from_str(text.trim()).unwrap();
+    let rows = report["configurations"].as_array().unwrap();
+    assert_eq!(rows.len(), 1);
+    assert_eq!(rows[0]["runs"], 4);
+    let mean = rows[0]["J_ratio_mean"].as_f64().unwrap();
+    let ci = rows[0]["J_ratio_ci95"].as_array().unwrap();
+    let (lo, hi) = (ci[0].as_f64().unwrap(), ci[1].as_f64().unwrap());
+    assert!(lo <= mean && mean <= hi && lo < hi, "{lo} {mean} {hi}");
+    let ratios: Vec<f64> = (0..4)
+        .map(|i| {
+            read_json(&out_p.join(format!("results/{i}.json")))["J_ratio"]
+                .as_f64()
+                .unwrap()
+        })
+        .collect();
+    assert!((mean - ratios.iter().sum::<f64>() / 4.0).abs() < 1e-12);
+    assert!(out_p.join("report.json").is_file() && out_p.join("report.png").is_file());
+}
+
+#[test]
+fn a_failed_job_records_its_error_and_the_others_finish() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = small_sweep(dir.path());
+    let out_p = Path::new(&out);
+    // Job 2's run folder is a file: its training cannot write.
+    std::fs::write(out_p.join("runs/2"), "").unwrap();
+    let (code, _, err) = neuroretract(&["sweep", "run", &out, "--workers", "2"]);
+    assert_eq!(code, 0, "{err}");
+    let failed = read_json(&out_p.join("results/2.json"));
+    assert_eq!(failed["status"], "failed");
+    assert!(
+        failed["error"].as_str().unwrap().contains("runs/2"),
+        "{failed}"
+    );
+    for i in [0, 1, 3] {
+        assert_eq!(
+            read_json(&out_p.join(format!("results/{i}.json")))["status"],
+            "ok"
+        );
+    }
+    let (code, text, _) = neuroretract(&["sweep", "report", &out]);
+    assert_eq!(code, 0);
+    assert!(text.contains("variational"), "{text}");
+}
+
+#[test]
+fn a_job_killed_inside_its_result_write_leaves_no_result_and_runs_again() {
+    // The result write is held open between its synced temporary file and
+    // the rename (the atomic writer's test hook), and the job is killed
+    // there: inside the write, not somewhere in the training.
+    let dir = tempfile::tempdir().unwrap();
+    let file = write_file(
+        dir.path(),
+        "short.toml",
+        "preset = \"variational\"\nseeds = [0, 1]\neval_episodes = 1\n\
+         [grid]\n\"train.max_episodes\" = [5]\n",
+    );
+    let out = dir.path().join("sweep");
+    let (code, _, err) = neuroretract(&["sweep", "plan", &file, "--out", out.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    let results = out.join("results");
+    let temporaries = || -> Vec<String> {
+        std::fs::read_dir(&results)
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .filter(|n| n.starts_with(".0.json.tmp-"))
+            .collect()
+    };
+    let mut child = common::bin()
+        .args(["sweep", "run"])
+        .arg(&out)
+        .args(["--index", "0"])
+        .env(neuroretract::atomic::PAUSE_ENV, "0.json=60000")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let deadline = std::time::Instant::now() + Duration::from_secs(120);
+    while temporaries().is_empty() && std::time::Instant::now() < deadline {
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the write is held open"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    assert_eq!(temporaries().len(), 1, "killed inside the write");
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(!results.join("0.json").exists(), "no partial result");
+    // The job runs again (it has no result), clears what the killed write
+    // left and writes a whole result.
+    let (code, _, err) = neuroretract(&["sweep", "run", out.to_str().unwrap(), "--index", "0"]);
+    assert_eq!(code, 0, "{err}");
+    let text = std::fs::read_to_string(results.join("0.json")).unwrap();
+    let line: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(line["status"], "ok", "{text}");
+    assert!(temporaries().is_empty(), "the stale temporary file is gone");
+}
+
+#[test]
+fn bad_sweep_files_exit_2_naming_file_and_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("x").display().to_string();
+    for (text, needle) in [
+        ("preset = \"nope\"\n", "nope"),
+        ("preset = \"variational\"\nseed = [0]\n", "seed"),
+        ("preset = \"variational\"\nseeds = [-1]\n", "seeds"),
+        (
+            "preset = \"variational\"\n[grid]\n\"train.agent.tau\" = [2.0]\n",
+            "train.agent.tau",
+        ),
+        (
+            "preset = \"variational\"\n[grid]\n\"task.nope\" = [1]\n",
+            "nope",
+        ),
+        ("seeds = [0]\n", "preset"),
+    ] {
+        let file = write_file(dir.path(), "bad.toml", text);
+        let (code, _, err) = neuroretract(&["sweep", "plan", &file, "--out", &out]);
+        assert_eq!(code, 2, "{text}: {err}");
+        assert!(err.contains(needle), "{text}: `{needle}` in {err}");
+        assert!(
+            !Path::new(&out).join("plan.json").exists(),
+            "nothing planned"
+        );
+    }
+}

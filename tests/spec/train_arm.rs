@@ -1,0 +1,210 @@
+//! The main job end to end, shortened only in its arm fine-tuning: a `goal`
+//! agent warm-started on the kinematic environment and evaluated in the
+//! rapier arm at 5 depths succeeds at each with `J/J_eq1 <= 1.05` against
+//! Eq. 1 through the same arm; the run folder holds the agent, config,
+//! summary, figures and a recording that rerun's decoder reads back with
+//! every arm link moving and one force row per control step. The recording
+//! is kept at `<target>/test-recordings/train_arm.rrd` for CI's
+//! `rerun rrd verify`.
+
+use std::collections::BTreeSet;
+
+use crate::common;
+use common::{by_entity, kept_recordings_dir, recording_chunks, temporal_rows, translations};
+use neuroretract::arm::ArmModel;
+use neuroretract::record::{entity, SinkArgs};
+use neuroretract::train_arm::{run, TrainArmArgs, DEPTHS_M};
+
+#[test]
+fn train_arm_succeeds_at_every_depth_within_2_percent_of_eq1_and_records_the_arm() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("train_arm");
+    let args = TrainArmArgs {
+        seed: 0,
+        out: out.clone(),
+        episodes: 1000,
+        arm_episodes: 5,
+        arm_eval_every: 5,
+        physics_step_s: 0.001,
+        force: false,
+        sink: SinkArgs::default(),
+    };
+    let report = run(&args).expect("the main job runs");
+    for r in &report.results {
+        println!(
+            "x_d {:.1} mm: J/J_eq1 {:.4}, success {}, Eq. 1 success {}",
+            r.x_d * 1e3,
+            r.j_ratio,
+            r.success,
+            r.eq1_success
+        );
+    }
+    assert_eq!(report.results.len(), DEPTHS_M.len());
+    for r in &report.results {
+        assert!(r.eq1_success, "Eq. 1 through the arm succeeds at {}", r.x_d);
+        assert!(r.success, "the agent succeeds at {} m", r.x_d);
+        // The line; measured worst 1.0167 (15 mm).
+        assert!(r.j_ratio <= 1.02, "J/J_eq1 {} at {} m", r.j_ratio, r.x_d);
+        assert!(r.peak_pressure_mmhg < 20.0);
+    }
+
+    // The run folder.
+    for f in [
+        "agent.safetensors",
+        "config.toml",
+        "summary.json",
+        "recording.rrd",
+        "recording_episode.png",
+        "recording_training.png",
+    ] {
+        assert!(out.join(f).is_file(), "{f} written");
+    }
+    for png in ["recording_episode.png", "recording_training.png"] {
+        let bytes = std::fs::read(out.join(png)).unwrap();
+        assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{png} is a PNG");
+        assert!(bytes.len() > 20_000, "{png} has content");
+    }
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    for key in [
+        "kinematic",
+        "arm_eval_warm_start",
+        "results",
+        "mean_J_ratio",
+        "wall_s",
+    ] {
+        assert!(summary.get(key).is_some(), "summary.json has {key}");
+    }
+    assert_eq!(summary["results"].as_array().unwrap().len(), 5);
+    // The saved agent drives the arm from the command line to the same figure.
+    let agent = out.join("agent.safetensors");
+    let eval = common::bin()
+        .args([
+            "eval",
+            "--env",
+            "arm",
+            "--preset",
+            "goal",
+            "--x-desired",
+            "0.01",
+        ])
+        .args(["--controller", "agent", "--json", "--agent"])
+        .arg(&agent)
+        .output()
+        .unwrap();
+    assert!(
+        eval.status.success(),
+        "{}",
+        String::from_utf8_lossy(&eval.stderr)
+    );
+    let e: serde_json::Value = serde_json::from_slice(&eval.stdout).unwrap();
+    let at_10 = &report.results[2];
+    assert!(
+        (e["J_ratio"].as_f64().unwrap() - at_10.j_ratio).abs() < 1e-9,
+        "{e}"
+    );
+
+    // A second run into the same folder is refused without --force.
+    let err = run(&args).unwrap_err().to_string();
+    assert!(err.contains("--force"), "{err}");
+
+    // The recording, through rerun's own decoder.
+    let rrd = out.join("recording.rrd");
+    let kept = kept_recordings_dir();
+    std::fs::create_dir_all(&kept).unwrap();
+    std::fs::copy(&rrd, kept.join("train_arm.rrd")).unwrap();
+    let chunks = recording_chunks(&rrd);
+    let entities = by_entity(&chunks);
+    let present: BTreeSet<&str> = entities.keys().map(String::as_str).collect();
+    let model = ArmModel::default_arm();
+    let mut expected: Vec<String> = model
+        .robot
+        .links
+        .iter()
+        .map(|l| entity::link(&l.name))
+        .collect();
+    expected.extend(
+        [
+            entity::WORLD,
+            entity::FOLD,
+            entity::SKULL,
+            entity::FORCE_ARROW,
+            entity::X,
+            entity::FORCE,
+            entity::PRESSURE,
+            entity::PRESSURE_LIMIT,
+            entity::VELOCITY_COMMAND,
+            entity::VELOCITY_MEASURED,
+            entity::EQ1_VELOCITY,
+            entity::REWARD,
+            entity::EPISODE_REWARD,
+            entity::AVERAGE_REWARD,
+            entity::EVAL_J_RATIO,
+            entity::CRITIC_LOSS,
+        ]
+        .map(String::from),
+    );
+    for e in &expected {
+        assert!(
+            present.contains(e.as_str()),
+            "missing {e}; have {present:?}"
+        );
+    }
+    // 5 depths x (agent, Eq. 1) episodes of 200 control steps each.
+    let steps = 2 * DEPTHS_M.len() * 200;
+    assert_eq!(temporal_rows(&entities[entity::FORCE]), steps);
+    // Every moving link moves; the base does not.
+    for link in model.robot.links.iter().skip(1) {
+        let t = translations(&entities[&entity::link(&link.name)]);
+        assert_eq!(
+            t.len(),
+            steps + 2 * DEPTHS_M.len(),
+            "{}: one pose per step and at rest",
+            link.name
+        );
+        if link.name != "base_link" && link.name != "shoulder_link" {
+            assert!(t.windows(2).any(|w| w[0] != w[1]), "{} moves", link.name);
+        }
+    }
+    assert_eq!(
+        temporal_rows(&entities[entity::EPISODE_REWARD]),
+        report.kinematic.episodes + report.arm.as_ref().map_or(0, |a| a.episodes)
+    );
+}
+
+#[test]
+fn train_arm_at_the_2_ms_physics_step_stays_within_2_percent_of_eq1() {
+    // `--physics-step-s 0.002`: half the physics steps. Measured: mean
+    // J/J_eq1 1.0079, worst 1.0176 (15 mm).
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("train_arm_2ms");
+    let mut args = TrainArmArgs {
+        seed: 0,
+        out: out.clone(),
+        episodes: 1000,
+        arm_episodes: 5,
+        arm_eval_every: 5,
+        physics_step_s: 0.0015,
+        force: false,
+        sink: SinkArgs::default(),
+    };
+    // A step that does not divide the control period is refused by name,
+    // and nothing is written.
+    let err = run(&args).unwrap_err().to_string();
+    assert!(
+        err.contains("arm.physics_step_s") && err.contains("0.0015"),
+        "{err}"
+    );
+    assert!(!out.exists(), "nothing written for a refused step");
+    args.physics_step_s = 0.002;
+    let report = run(&args).expect("the main job runs at 2 ms");
+    assert_eq!(report.physics_step_s, 0.002);
+    for r in &report.results {
+        println!("2 ms: x_d {:.1} mm: J/J_eq1 {:.4}", r.x_d * 1e3, r.j_ratio);
+        assert!(r.success && r.eq1_success, "success at {} m", r.x_d);
+        assert!(r.j_ratio <= 1.02, "J/J_eq1 {} at {} m", r.j_ratio, r.x_d);
+        assert!(r.peak_pressure_mmhg < 20.0);
+    }
+    let config = std::fs::read_to_string(out.join("config.toml")).unwrap();
+    assert!(config.contains("physics_step_s = 0.002"), "{config}");
+}
