@@ -110,10 +110,6 @@ fn no_first_layer_unit_is_dead_over_an_episode_and_not_all_are_silent_at_reset()
                 }
             }
         }
-        println!(
-            "{preset:?}: {dead} of {units} first-layer units dead over Eq. 1 episodes \
-             ({dead_plain} with zero biases, {dead_torch} with PyTorch's U(+-1/sqrt(fan_in)) biases)"
-        );
         // The standard bias initialisation is no alternative here
         // (measured: 94, 302, 52 and 228 dead).
         assert!(

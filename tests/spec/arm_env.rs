@@ -29,21 +29,6 @@ fn eq1_through_the_arm_succeeds_and_matches_the_kinematic_cost() {
     let a = rollout(&mut arm, &mut Eq1::for_task(&c.task), 0);
     let gap = a.j / k.j - 1.0;
     let st = arm.stats();
-    println!(
-        "Eq.1 J arm {:.6e} kinematic {:.6e} gap {:+.3}% | arm success {} x_end {:.4} mm steps {} | kin success {} x_end {:.4} mm steps {} | track rms {:.4} mm/s lateral {:.5} mm force err {:.4}%",
-        a.j,
-        k.j,
-        gap * 100.0,
-        a.success,
-        a.x_end_m * 1e3,
-        a.steps.len(),
-        k.success,
-        k.x_end_m * 1e3,
-        k.steps.len(),
-        st.track_rms_mm_s,
-        st.lateral_max_mm,
-        st.force_sensor_err_rel * 100.0
-    );
     assert!(k.success, "kinematic Eq. 1 succeeds");
     assert!(a.success, "arm Eq. 1 succeeds: {:?}", a.termination);
     // The brain-damped fold adds its damping force to what the blade meets
@@ -67,11 +52,6 @@ fn eq1_through_the_arm_succeeds_and_matches_the_kinematic_cost() {
     });
     let u = rollout(&mut arm, &mut Eq1::for_task(&c.task), 0);
     let gap_undamped = u.j / k.j - 1.0;
-    println!(
-        "Eq.1 J arm, undamped fold {:.6e}: gap {:+.3}%",
-        u.j,
-        gap_undamped * 100.0
-    );
     assert!(u.success);
     assert!(
         gap_undamped.abs() < 0.008,
@@ -100,13 +80,6 @@ fn default_physics_settings_match_a_2_khz_4_iteration_reference() {
         let mut env = arm_env(params);
         let d = rollout(&mut env, &mut Eq1::for_task(&task), 0);
         let rel = d.j / r.j - 1.0;
-        println!(
-            "J at {} ms {:.6e} reference (0.5 ms, 4 it) {:.6e}: {:+.4}%",
-            step_s * 1e3,
-            d.j,
-            r.j,
-            rel * 100.0
-        );
         assert!(d.success, "Eq. 1 at {step_s} s steps failed");
         assert!(
             rel.abs() < tolerance,
@@ -168,7 +141,6 @@ fn worst_case_policies_through_the_arm_never_pass_the_limits() {
         law: TissueLaw::Ogden(ParameterSet::Rashid2013.ogden()),
         ..Tissue::default()
     };
-    let limit = task.pressure_limit_pa;
     let mut env = ArmEnv::new(
         task.clone(),
         tissue,
@@ -186,13 +158,6 @@ fn worst_case_policies_through_the_arm_never_pass_the_limits() {
     for (name, mut policy) in policies {
         let r = rollout(&mut env, policy.as_mut(), 0);
         assert!(!r.faulted, "{name}: watchdog fired");
-        println!(
-            "{name}: peak {:.3} mmHg (limit {:.1}), interventions {}, NaN actions {}",
-            r.peak_pressure_pa / neuroretract::tissue::PA_PER_MMHG,
-            limit / neuroretract::tissue::PA_PER_MMHG,
-            r.interventions,
-            r.nan_actions
-        );
         assert_within_limits(name, &r, &task, 1e-4, ARM_PRESSURE_TOLERANCE);
         let ws = env.world().limits().to_vec();
         let (q, _) = env.world().joint_state();
@@ -262,7 +227,6 @@ fn a_physics_blow_up_ends_the_episode_with_a_fault_and_training_skips_it() {
     assert!(step.terminated, "a blow-up terminates");
     match &step.info.fault {
         Some(Fault::PhysicsBlowUp(message)) => {
-            println!("watchdog: {message}");
             assert!(message.contains("non-finite") || message.contains("runaway"));
         }
         other => panic!("expected a physics fault, got {other:?}"),

@@ -3,7 +3,7 @@
 
 use crate::common;
 
-use neuroretract::arm::{ArmWorld, NoTissue, Sensing, TissueLoad};
+use neuroretract::arm::{ArmWorld, NoTissue, TissueLoad};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -79,12 +79,6 @@ fn constant_20_mm_s_is_tracked() {
         worst_ang = worst_ang.max(s.angle_error_rad);
         assert!(within_limits(&w), "joint past its limit at step {k}");
     }
-    println!(
-        "tracking: speed err {:.3}% lateral {:.4} mm orientation {:.4} deg",
-        worst_speed * 100.0,
-        worst_lat * 1e3,
-        worst_ang.to_degrees()
-    );
     assert!(worst_speed < 0.02, "speed error {worst_speed}");
     assert!(worst_lat < 1e-4, "lateral drift {worst_lat}");
     assert!(
@@ -98,7 +92,6 @@ fn slow_pushing_senses_the_tissue_law() {
     let mut w = world();
     let v = 0.002;
     let (mut worst_f, mut worst_gap) = (0.0_f64, 0.0_f64);
-    let mut last = Sensing::default();
     // 7.5 s at 2 mm/s: 15 mm of deformation.
     for _ in 0..375 {
         let s = w.step_blade_velocity(v, &mut Ogden);
@@ -107,16 +100,7 @@ fn slow_pushing_senses_the_tissue_law() {
             worst_f = worst_f.max((s.force_n - law).abs() / law);
         }
         worst_gap = worst_gap.max((s.fold_x_m - s.x_true_m).abs());
-        last = s;
     }
-    println!(
-        "force: worst rel err {:.3}% worst blade-fold gap {:.4} mm, end x {:.3} mm F {:.4} N law {:.4} N",
-        worst_f * 100.0,
-        worst_gap * 1e3,
-        last.x_true_m * 1e3,
-        last.force_n,
-        Ogden::force_n(last.fold_x_m)
-    );
     assert!(worst_f < 0.03, "force error {worst_f}");
     assert!(worst_gap < 1e-4, "gap {worst_gap}");
 }

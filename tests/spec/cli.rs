@@ -88,14 +88,19 @@ fn eval_prints_the_contract_json() {
 #[test]
 fn eval_reports_the_worst_cell_under_the_blade() {
     // One episode and an aggregate: the map of the episode's tissue, scaled
-    // to the lumped pressure, read against the library's own map.
-    for args in [
-        &["eval", "--preset", "clinical", "--json"][..],
-        &["eval", "--preset", "robust", "--episodes", "3", "--json"][..],
+    // to the lumped pressure, read against the library's own map. The
+    // clinical episode's report is read by every check below.
+    let clinical_args = ["eval", "--preset", "clinical", "--json"];
+    let (code, clinical_out, err) = neuroretract(&clinical_args);
+    assert_eq!(code, 0, "{err}");
+    let (code, robust_out, err) =
+        neuroretract(&["eval", "--preset", "robust", "--episodes", "3", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    for (args, out) in [
+        (&clinical_args[..], &clinical_out),
+        (&["eval", "--preset", "robust"][..], &robust_out),
     ] {
-        let (code, out, err) = neuroretract(args);
-        assert_eq!(code, 0, "{err}");
-        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        let v: serde_json::Value = serde_json::from_str(out).unwrap();
         let f = |k: &str| v[k].as_f64().unwrap_or_else(|| panic!("{k} in {out}"));
         let cfg = neuroretract::pressure_map::MapConfig::default();
         assert_eq!(f("map_cell_m"), cfg.cell_m);
@@ -117,8 +122,7 @@ fn eval_reports_the_worst_cell_under_the_blade() {
     }
     // Harm by region: the worst region's load at least the blade mean's
     // (the books'), on one cell at every depth.
-    let (_, out, _) = neuroretract(&["eval", "--preset", "clinical", "--json"]);
-    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&clinical_out).unwrap();
     let w = &v["worst_region"];
     assert!(
         w["peak_ischaemic_load"].as_f64().unwrap() >= v["peak_ischaemic_load"].as_f64().unwrap()
@@ -134,8 +138,7 @@ fn eval_reports_the_worst_cell_under_the_blade() {
     // The clinical default patient: the library's rollout of the same
     // controller gives the same worst cell, and the table it reads agrees
     // with a direct solve at the worst step's depth.
-    let (_, out, _) = neuroretract(&["eval", "--preset", "clinical", "--json"]);
-    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&clinical_out).unwrap();
     let config = neuroretract::config::Config::preset(neuroretract::task::Preset::Clinical);
     let mut env = neuroretract::run::build::kinematic(&config).unwrap();
     let r = neuroretract::control::rollout(
@@ -166,11 +169,6 @@ fn eval_reports_the_worst_cell_under_the_blade() {
         None,
     );
     let direct = map.peak_pa() / map.mean_pa();
-    println!(
-        "clinical: peak / mean {:.4} from the table at {:.2} mm, {direct:.4} solved there",
-        worst.peak_over_mean,
-        worst.depth_m * 1e3
-    );
     assert!((worst.peak_over_mean / direct - 1.0).abs() < 1e-3);
 }
 

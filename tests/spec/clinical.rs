@@ -33,7 +33,6 @@ fn the_limit_binds_opening_fast_is_unsafe_and_waiting_matters() {
     // Unrelaxed pressure at the exposure: in the clinically measured
     // 12-38 mmHg, and over the 20 mmHg limit.
     let unrelaxed = pa_to_mmhg(tissue.stress_pa(spec.exposure_m));
-    println!("unrelaxed pressure at the exposure: {unrelaxed:.2} mmHg");
     assert!((29.0..31.0).contains(&unrelaxed), "{unrelaxed}");
     // Full speed: the shield must act, and no step passes the limit.
     let fast = rollout(&mut env, &mut Sequence::new(vec![config.task.v_max_m_s]), 0);
@@ -41,12 +40,6 @@ fn the_limit_binds_opening_fast_is_unsafe_and_waiting_matters() {
     assert_eq!(fast.limit_breaches, 0);
     // Opening takes the relaxation's time: 5 s at v_max, far longer at the limit.
     let c = fast.clinical.unwrap();
-    println!(
-        "full speed through the shield: lost {:.0} s, peak {:.2} mmHg, infarct p {:.4}",
-        c.lost_time_s,
-        pa_to_mmhg(fast.peak_pressure_pa),
-        c.infarct_probability
-    );
     assert!(
         c.lost_time_s > 40.0,
         "waiting for relaxation: {}",
@@ -60,10 +53,6 @@ fn no_controller_beats_the_reference_optimum() {
     let (config, mut env, g) = nominal();
     let o = clinical_reference(&config).unwrap();
     let horizon_s = config.task.horizon_steps as f64 * config.task.ts_s;
-    println!(
-        "J_opt {:.3} s; best by number of releases {:?}; restarts {:?}; {} evaluations",
-        o.j_opt, o.j_by_releases, o.j_restarts, o.evaluations
-    );
     // Convergence evidence: independent restarts without releases agree
     // (measured: 3 of 4 within 0.003%).
     let restarts = o.j_restarts.len() / o.j_by_releases.len();
@@ -123,16 +112,7 @@ fn no_controller_beats_the_reference_optimum() {
             );
         }
         if !name.starts_with("random") {
-            let c = r.clinical.unwrap();
-            println!(
-                "{name:12} J {:8.3} s  J/J_opt {:.4}  lost {:5.0} s  releases {}  p_infarct {:.5}  peak {:.2} mmHg",
-                r.j,
-                r.j / o.j_opt,
-                c.lost_time_s,
-                c.releases,
-                c.infarct_probability,
-                pa_to_mmhg(r.peak_pressure_pa)
-            );
+            assert!(r.clinical.is_some(), "{name}: the clinical books");
         }
     }
     assert!(best_other >= o.j_opt * (1.0 - 0.005));
@@ -199,10 +179,6 @@ fn clinical_robust_patients_never_breach_the_limit() {
             .filter(|s| !s.pressure_pa.is_finite())
             .count();
     }
-    println!(
-        "clinical-robust, {n} patients: the PI regulator succeeds on {ok}/{}, {breaches} breaches",
-        n / 2
-    );
     assert_eq!(breaches, 0);
     assert_eq!(nan, 0);
     // Measured: 97 of 100 (the others: stiff patients at low MAP).

@@ -103,7 +103,6 @@ fn kill_and_resume(episodes: usize, rounds: usize) {
                 .duration_since(std::time::UNIX_EPOCH)
                 .map_or(0, |d| d.as_nanos() as u64)
         });
-    println!("kill moments from NEURORETRACT_CRASH_SEED={seed}");
     eprintln!("kill moments from NEURORETRACT_CRASH_SEED={seed}");
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let out = dir.path().join("run");

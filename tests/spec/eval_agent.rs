@@ -1,38 +1,45 @@
 //! `eval --agent DIR` evaluates the task the agent was trained on.
 
 use crate::common;
+use ::neuroretract::agent::checkpoint::load_actor;
+use ::neuroretract::agent::Policy;
+use ::neuroretract::config::Config;
+use ::neuroretract::control::rollout;
+use ::neuroretract::env::KinematicEnv;
+use ::neuroretract::task::Preset;
 use common::neuroretract;
 
 #[test]
 fn an_agent_is_evaluated_on_its_own_task_with_no_flag_but_agent() {
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("paper");
+    // A short training: the agent need not succeed, only be evaluated on
+    // the paper task (its action range and tissue table), as the library
+    // evaluates it there.
     let (code, _, err) = neuroretract(&[
         "train",
         "--preset",
         "paper",
         "--seed",
         "0",
-        // Seed 0's first successful greedy evaluation is at episode 1939
-        // here; 2500 leaves some room for another CPU's training path.
         "--max-episodes",
-        "2500",
+        "20",
         "--out",
         run.to_str().unwrap(),
         "--record",
         dir.path().join("r.rrd").to_str().unwrap(),
     ]);
     assert_eq!(code, 0, "{err}");
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
-    let trained_j = summary["eval"]["J"].as_f64().expect("an evaluation");
+    let config = Config::preset(Preset::Paper);
+    let mut env = KinematicEnv::new(config.task.clone(), config.tissue.build().unwrap());
+    let actor = load_actor(&run.join("agent.safetensors")).unwrap();
+    let library_j = rollout(&mut env, &mut Policy::new(actor, &config.task), 0).j;
     let (code, out, err) = neuroretract(&["eval", "--agent", run.to_str().unwrap(), "--json"]);
     assert_eq!(code, 0, "{err}");
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     let j = v["J"].as_f64().unwrap();
-    println!("paper agent: summary J {trained_j:e}, eval J {j:e}");
     assert_eq!(
-        j, trained_j,
+        j, library_j,
         "the paper task, its action range and tissue table"
     );
     // Its own task differs from the default: the ratio against Eq. 1 is not 1.

@@ -84,28 +84,16 @@ fn flow_exponent_is_the_least_squares_fit_to_rosenorn_diemer_1982() {
         }
     }
     let n_fit = 0.5 * (lo + hi);
-    println!(
-        "least-squares n = {n_fit:.4}, default {}",
-        base.flow_exponent
-    );
     assert!(
         (n_fit - base.flow_exponent).abs() < 0.005,
         "fit {n_fit} vs default {}",
         base.flow_exponent
     );
-    println!("pressure  RPP  measured (range)        model   residual");
     for row in FLOW_UNDER_RETRACTOR {
         let normal = 0.5 * (NORMAL_FLOW_ML_100G_MIN[0] + NORMAL_FLOW_ML_100G_MIN[1]);
         let y = measured_flow_fraction(row);
         let f = flow_fraction(&base, pa(row[0]));
         let r = f - y;
-        println!(
-            "{:>5.0}  {:>5.1}  {y:.3} ({:.2}-{:.2})  {f:.3}  {r:+.4}",
-            row[0],
-            perfusion_mmhg(&base, pa(row[0])),
-            row[1] / normal,
-            row[2] / normal
-        );
         // Residuals far inside the measured spread.
         assert!(r.abs() < 0.02, "{row:?}: residual {r}");
         assert!(f >= row[1] / normal && f <= row[2] / normal, "{row:?}: {f}");
@@ -113,7 +101,6 @@ fn flow_exponent_is_the_least_squares_fit_to_rosenorn_diemer_1982() {
     // Cross-check: the thesis' rat threshold, rCBF 20-25 mL/100 g/min at rCPP 20.
     let normal = 0.5 * (NORMAL_FLOW_ML_100G_MIN[0] + NORMAL_FLOW_ML_100G_MIN[1]);
     let at_rpp_20 = flow_fraction(&base, pa(RAT_EQUIVALENT_MAP_MMHG - 20.0)) * normal;
-    println!("flow at RPP 20: {at_rpp_20:.1} mL/100 g/min (thesis: 20-25)");
     assert!((19.0..=25.0).contains(&at_rpp_20), "{at_rpp_20}");
 }
 
@@ -137,10 +124,6 @@ fn infarct_constants_follow_from_the_rat_fractions_and_the_clinical_time() {
     let fc = hi;
     let l30 = 15.0 * (1.0 - f30 / fc);
     let k = 5.0_f64.ln() / (l30 / p.load_50_min).ln();
-    println!(
-        "derived f_c = {fc:.4} (default {}), k = {k:.3} (default {})",
-        p.ischaemic_flow_fraction, p.steepness
-    );
     assert!((fc - p.ischaemic_flow_fraction).abs() < 0.001, "{fc}");
     assert!((k - p.steepness).abs() < 0.01, "{k}");
 }
@@ -154,18 +137,10 @@ fn fifteen_minutes_reproduce_rosenorn_diemer_1985_at_the_default_map() {
     );
     // Tolerances: well inside the binomial 95% intervals of six animals.
     let windows = [(0.12, 0.22), (0.78, 0.88), (0.93, 1.0)];
-    println!("pressure  infarcted  model load  model p");
     for (row, (lo, hi)) in INFARCTS_AFTER_15_MIN.iter().zip(windows) {
         let s = run(&p, &[(row[0], 15.0)], 1.0);
         let target = row[1] / row[2];
         let prob = s.infarct_probability(&p);
-        println!(
-            "{:>5.0}  {:.0}/{:.0} = {target:.3}  {:.3}  {prob:.3}",
-            row[0],
-            row[1],
-            row[2],
-            s.peak_load()
-        );
         assert!((lo..=hi).contains(&prob), "{row:?}: p = {prob}");
         assert_eq!(s.injury(&p), target >= 0.5, "{row:?}");
     }
@@ -203,11 +178,6 @@ fn rpp_below_10_mmhg_flags_injury_after_8_minutes_not_after_5() {
         for rpp in [0.0, 5.0, 9.9] {
             let short = run(&p, &[(map - rpp, 5.0)], 1.0);
             let long = run(&p, &[(map - rpp, 8.0)], 1.0);
-            println!(
-                "MAP {map:>4.0} RPP {rpp:>4.1}: 5 min p = {:.3}, 8 min p = {:.3}",
-                short.infarct_probability(&p),
-                long.infarct_probability(&p)
-            );
             assert!(!short.injury(&p), "MAP {map}, RPP {rpp}, 5 min");
             assert!(long.injury(&p), "MAP {map}, RPP {rpp}, 8 min");
         }
@@ -235,15 +205,6 @@ fn intermittent_release_lowers_peak_load_and_probability() {
     for mmhg in [20.0, 30.0, 40.0] {
         let cont = run(&p, &[(mmhg, 15.0)], 1.0);
         let int = run(&p, &intermittent(mmhg, 15.0, 5.0, 1.0), 1.0);
-        println!(
-            "{mmhg:.0} mmHg, 15 min: continuous peak {:.3} p {:.3} dose {:.3} | 5 on / 1 off peak {:.3} p {:.3} dose {:.3}",
-            cont.peak_load(),
-            cont.infarct_probability(&p),
-            cont.dose(),
-            int.peak_load(),
-            int.infarct_probability(&p),
-            int.dose()
-        );
         assert!(int.peak_load() < 0.8 * cont.peak_load(), "{mmhg}");
         assert!(
             int.infarct_probability(&p) < cont.infarct_probability(&p),
@@ -281,7 +242,6 @@ fn intermittent_retraction_tolerates_about_yokohs_force_ratio() {
     for prob in [0.1, 0.5] {
         let cont = tolerated(prob, &|mmhg| vec![(mmhg, 60.0)]);
         let int = tolerated(prob, &|mmhg| intermittent(mmhg, 60.0, 5.0, 1.0));
-        println!("60 min, p = {prob}: continuous {cont:.2} mmHg, 5 on / 1 off {int:.2} mmHg, ratio {:.3}", int / cont);
         ratios.push(int / cont);
     }
     assert!(
@@ -414,15 +374,6 @@ fn step_size_does_not_change_the_result() {
         s
     };
     let (fine, coarse) = (sampled(0.001), sampled(1.0));
-    println!(
-        "ramp schedule: load {:.6} vs {:.6}, peak {:.6} vs {:.6}, dose {:.6} vs {:.6}",
-        fine.load(),
-        coarse.load(),
-        fine.peak_load(),
-        coarse.peak_load(),
-        fine.dose(),
-        coarse.dose()
-    );
     assert!(fine.peak_load() > 5.0, "the schedule must load the tissue");
     for (a, b) in [
         (fine.load(), coarse.load()),

@@ -16,7 +16,7 @@ use neuroretract::pressure_map::{MapConfig, RatioTable};
 use neuroretract::run::EnvKind;
 use neuroretract::safety::PeakRatio;
 use neuroretract::task::{Preset, Target};
-use neuroretract::tissue::{Ogden, Tissue, TissueLaw, PA_PER_MMHG};
+use neuroretract::tissue::{Ogden, Tissue, TissueLaw};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -82,26 +82,15 @@ fn peak_cell_over_limit(r: &Rollout, truth: &Truth, limit_pa: f64, crossed: bool
     worst
 }
 
-/// Prints and asserts one case's worst peak cell over the limit `ratio`:
+/// Asserts one case's worst peak cell over the limit `ratio`:
 /// at most `tolerance`, above `floor` (the shield stops near the limit, not
-/// far short); keeps the worst in `overall`.
-fn judge(
-    kind: &str,
-    ratio: f64,
-    label: String,
-    tolerance: f64,
-    floor: f64,
-    overall: &mut (f64, String),
-) {
-    println!("{kind} peak cell: {ratio:.5} x the limit ({label})");
-    assert!(ratio <= tolerance, "{label}: {ratio:.5} x limit");
+/// far short).
+fn judge(kind: &str, ratio: f64, label: String, tolerance: f64, floor: f64) {
+    assert!(ratio <= tolerance, "{kind}, {label}: {ratio:.5} x limit");
     assert!(
         ratio > floor,
-        "{label}: the shield stops near the limit, not far short: {ratio:.4}"
+        "{kind}, {label}: the shield stops near the limit, not far short: {ratio:.4}"
     );
-    if ratio > overall.0 {
-        *overall = (ratio, label);
-    }
 }
 
 fn peak_config(preset: Preset) -> Config {
@@ -181,7 +170,6 @@ fn the_ratio_bound_holds_between_its_depths_and_over_the_range() {
             closest = closest.min(bound / ratio);
         }
     }
-    println!("clinical-robust draws: the bound is at least {closest:.4} x the ratio");
     assert!(closest < 1.2, "the bound is tight to 20%: {closest}");
     // Past its table nothing is certified.
     assert_eq!(peak.sup(0.0, peak.max_depth_m() + 1e-3), f64::INFINITY);
@@ -191,7 +179,6 @@ fn the_ratio_bound_holds_between_its_depths_and_over_the_range() {
 #[test]
 fn kinematic_adversaries_keep_the_peak_cell_under_the_limit() {
     let mut rng = ChaCha8Rng::seed_from_u64(41);
-    let mut overall = (0.0, String::new());
     let mut cases = vec![
         (Preset::Clinical, 0),
         (Preset::ClinicalRobust, 1),
@@ -240,19 +227,8 @@ fn kinematic_adversaries_keep_the_peak_cell_under_the_limit() {
             0.95
         };
         let label = format!("{} seed {seed}: {}", preset.name(), worst.1);
-        judge(
-            "kinematic",
-            worst.0,
-            label,
-            KINEMATIC_TOLERANCE,
-            floor,
-            &mut overall,
-        );
+        judge("kinematic", worst.0, label, KINEMATIC_TOLERANCE, floor);
     }
-    println!(
-        "kinematic peak-cell worst: {:.5} x the limit ({})",
-        overall.0, overall.1
-    );
 }
 
 #[test]
@@ -271,13 +247,6 @@ fn the_peak_shield_costs_the_clinical_exposure() {
         let x_max = r.steps.iter().map(|s| s.x_m).fold(0.0, f64::max);
         let truth = Truth::new(env.tissue().unwrap(), config.task.deformation_limit_m, 37);
         let cell = peak_cell_over_limit(&r, &truth, config.task.pressure_limit_pa, false);
-        println!(
-            "clinical at v_max, shield on the {}: deepest {:.2} mm, peak mean pressure {:.2} mmHg, peak cell {:.2} mmHg",
-            if peak { "peak cell (2 mm)" } else { "mean" },
-            x_max * 1e3,
-            r.peak_pressure_pa / PA_PER_MMHG,
-            cell * config.task.pressure_limit_pa / PA_PER_MMHG
-        );
         reached.push((x_max, cell));
     }
     let clinical_exposure_m = 10e-3;
@@ -303,17 +272,37 @@ fn the_peak_shield_costs_the_clinical_exposure() {
 
 #[test]
 fn arm_adversaries_keep_the_peak_cell_under_the_limit() {
-    // Through the arm: the clinical patient (1 s steps, releases, the first
-    // 60 s where the opening meets the limit) and the seed's tissue in
-    // tension with the fold that swings back (20 ms steps at v_max 30% of
-    // the time, 15 mm target); and a drawn clinical-robust patient.
-    let mut rng = ChaCha8Rng::seed_from_u64(43);
-    let mut overall = (0.0, String::new());
-    for (preset, horizon, seed) in [
-        (Preset::Clinical, 60, 0),
-        (Preset::Variational, 200, 0),
-        (Preset::ClinicalRobust, 60, 1),
-    ] {
+    // The clinical patient and the seed's tissue, one burst sequence each.
+    arm_peak_cell_adversaries(
+        &[(Preset::Clinical, 60, 0), (Preset::Variational, 200, 0)],
+        1,
+    );
+}
+
+#[test]
+#[ignore = "acceptance tier: a drawn clinical-robust patient too, three burst sequences each"]
+fn arm_adversaries_keep_the_peak_cell_under_the_limit_on_every_case() {
+    arm_peak_cell_adversaries(
+        &[
+            (Preset::Clinical, 60, 0),
+            (Preset::Variational, 200, 0),
+            (Preset::ClinicalRobust, 60, 1),
+        ],
+        3,
+    );
+}
+
+/// Through the arm: the clinical patient (1 s steps, releases, the first
+/// 60 s where the opening meets the limit), the seed's tissue in tension
+/// with the fold that swings back (20 ms steps at v_max 30% of the time,
+/// 15 mm target), a drawn clinical-robust patient: `(preset, horizon
+/// steps, episode seed)` each against v_max, release-and-return and
+/// `bursts` burst sequences.
+fn arm_peak_cell_adversaries(cases: &[(Preset, usize, u64)], bursts_per_case: u64) {
+    for (index, &(preset, horizon, seed)) in (0_u64..).zip(cases) {
+        // Each case's bursts from its own stream: the quick tier's cases
+        // play what they play in the acceptance tier.
+        let mut rng = ChaCha8Rng::seed_from_u64(43 + 1000 * index);
         let mut config = peak_config(preset);
         config.task.horizon_steps = horizon;
         if preset == Preset::Variational {
@@ -335,7 +324,7 @@ fn arm_adversaries_keep_the_peak_cell_under_the_limit() {
                 release_and_return(v_max, h / 3, h / 15 + 1, h),
             ),
         ];
-        for k in 0..3 {
+        for k in 0..bursts_per_case {
             plays.push((
                 format!("bursts {k}"),
                 bursts(&mut rng, 0.3, v_max, lo, 0.1 * v_max, h),
@@ -355,12 +344,8 @@ fn arm_adversaries_keep_the_peak_cell_under_the_limit() {
             }
         }
         let label = format!("{} seed {seed}: {}", preset.name(), worst.1);
-        judge("arm", worst.0, label, ARM_TOLERANCE, 0.8, &mut overall);
+        judge("arm", worst.0, label, ARM_TOLERANCE, 0.8);
     }
-    println!(
-        "arm peak-cell worst: {:.5} x the limit ({})",
-        overall.0, overall.1
-    );
 }
 
 #[test]
@@ -397,11 +382,6 @@ fn eval_reports_the_peak_shield_and_refuses_a_bad_cell_by_name() {
     assert_eq!(v["map_cell_m"], 0.002);
     let limit = Config::preset(Preset::Variational).task.pressure_limit_pa;
     let cell = v["peak_cell_pressure_Pa"].as_f64().unwrap();
-    println!(
-        "eval variational, peak shield: peak cell {:.4} x the limit, J / J_eq1 {}",
-        cell / limit,
-        v["J_ratio"]
-    );
     assert!(cell <= limit && cell > 0.8 * limit, "{cell} Pa");
     assert_eq!(v["success"], true);
     assert!(

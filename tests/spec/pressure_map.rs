@@ -44,14 +44,6 @@ fn an_evenly_pressed_blade_gives_the_1d_law_at_its_centre() {
         let centre = map.pressure_at(0.0, 0.0);
         let law = t.stress_pa(depth_m);
         let err = centre / law - 1.0;
-        println!(
-            "depth {:.1} mm: centre {centre:.2} Pa, 1-D law {law:.2} Pa ({:+.4}%), peak/mean {:.3}, map force / lumped {:.4}, {} sweeps",
-            depth_m * 1e3,
-            100.0 * err,
-            map.peak_pa() / map.mean_pa(),
-            map.force_n() / t.elastic_force_n(depth_m),
-            map.sweeps
-        );
         assert!(err.abs() < 1e-3, "centre {centre} vs {law}");
     }
 }
@@ -100,15 +92,6 @@ fn a_rigid_punch_concentrates_pressure_at_its_edges_as_the_foundation_model_says
         .sum::<f64>()
         * h;
     let excess = 0.5 * (row - centre * cfg.blade_width_m);
-    let continuum = (k * g).sqrt() * w0;
-    println!(
-        "lambda {:.2} mm: edge/centre {ratio:.4} (exact discrete {exact_edge_ratio:.4}); centre {centre:.5} Pa vs k w0 {:.5}; excess line force {:.4e} N/m vs continuum {continuum:.4e} ({:+.1}%); {} sweeps",
-        lambda * 1e3,
-        k * w0,
-        excess,
-        100.0 * (excess / continuum - 1.0),
-        map.sweeps
-    );
     assert!(
         (ratio / exact_edge_ratio - 1.0).abs() < 2e-3,
         "{ratio} vs {exact_edge_ratio}"
@@ -154,14 +137,6 @@ fn a_tilted_blade_loads_its_tip() {
         tilted.pressure_at(0.0, tip_z),
         tilted.pressure_at(0.0, -tip_z),
         tilted.pressure_at(0.0, 0.0),
-    );
-    println!(
-        "flat at 5 mm: centre {:.0} Pa, edge {:.0} Pa, peak/mean {:.3}, centre/mean {:.3}; tilted 2 deg: tip {tip:.0} Pa, centre {centre:.0}, heel {heel:.0}, peak/mean {:.3}",
-        flat.pressure_at(0.0, 0.0),
-        flat.pressure_at(0.5 * cfg.blade_width_m - 0.5e-3, 0.0),
-        flat.peak_pa() / flat.mean_pa(),
-        flat.pressure_at(0.0, 0.0) / flat.mean_pa(),
-        tilted.peak_pa() / tilted.mean_pa()
     );
     // The end cells carry the ends' concentration: compare end with end.
     assert!(
@@ -265,7 +240,6 @@ fn no_pose_shape_or_tissue_breaks_the_contact_conditions() {
             assert_eq!(map.force_n(), 0.0, "case {case}");
         }
     }
-    println!("worst free-cell imbalance {worst:.2e} of the 8 mm stress");
     assert!(worst < 3e-7, "{worst}");
 }
 
@@ -355,7 +329,6 @@ fn a_strip_across_a_20_mm_fold_matches_the_finite_element_solution() {
         * cfg.cell_m;
     let mean = row / cfg.blade_width_m;
     let ratio = map.pressure_at(0.0, 0.0) / mean;
-    println!("strip on a 20 mm fold: map centre / mean {ratio:.3}, FEM {FEM_CENTRE_OVER_MEAN}");
     // Measured 5.2% above: the foundation's uniform interior (its own
     // centre over mean at the fitted decay length is 0.727), and 0.5 mm
     // cells against a 3.8 mm decay length.
@@ -387,16 +360,6 @@ fn the_peak_cell_of_the_clinical_fold_at_three_resolutions() {
             None,
         );
         let (peak, mean) = (map.peak_pa(), map.mean_pa());
-        println!(
-            "cell {:.1} mm: centre/mean {:.3}, peak/mean {:.2}, map force / lumped {:.3}, {} x {} cells, {} sweeps",
-            cell_m * 1e3,
-            map.pressure_at(0.0, 0.0) / mean,
-            peak / mean,
-            map.force_n() / t.elastic_force_n(5e-3),
-            map.nx,
-            map.nz,
-            map.sweeps
-        );
         peaks.push(peak / mean);
     }
     assert!(peaks[0] < peaks[1] && peaks[1] < peaks[2], "{peaks:?}");
@@ -521,10 +484,6 @@ fn harm_on_the_worst_region_is_scored_by_the_books() {
     let maps = core.harm_maps().unwrap();
     let steps = r.steps.iter().map(|s| (s.t_s, s.x_m, s.pressure_pa));
     let region = worst_region_harm(&maps.actual, &params, |_| params.map_mmhg, 10.0, steps);
-    println!(
-        "clinical, pressure regulator: J {mean:.1} s on the mean, {:.1} s on the worst region (peak load {:.2} min, infarct probability {:.3})",
-        r.j, books.peak_load_min, books.infarct_probability
-    );
     assert!(
         (region.peak_load_min - books.peak_load_min).abs() < 1e-12,
         "{region:?} {books:?}"
@@ -605,10 +564,6 @@ fn the_arm_holds_a_commanded_tilt_and_its_pose_sets_the_map() {
         None,
     );
     let rel = (flat_of_arm.peak_pa() - flat.peak_pa()).abs() / flat.peak_pa();
-    println!(
-        "square: the arm's tilt {:.2e} / {:.2e} rad, its map's peak {:.2e} off the flat blade's",
-        along, across, rel
-    );
     assert!(
         along.abs() < 1e-4 && across.abs() < 1e-4,
         "{along} {across}"
@@ -631,23 +586,10 @@ fn the_arm_holds_a_commanded_tilt_and_its_pose_sets_the_map() {
         assert!(!step.terminated, "step {k}: {:?}", step.info);
         obs = step.obs;
     }
-    println!(
-        "tilted for the last 50 steps: x {:.3} mm, orientation error max {:.3} deg",
-        arm.sensing().x_true_m * 1e3,
-        arm.stats().orientation_max_deg
-    );
     let (map, along, across) = map_of_pose(arm);
     let h = cfg.cell_m;
     let end = 0.5 * cfg.blade_length_m - 0.5 * h;
     let (tip, heel) = (map.pressure_at(0.0, end), map.pressure_at(0.0, -end));
-    println!(
-        "2 deg commanded: the arm holds {:.4} / {:.4} deg, tip end {tip:.0} Pa, heel end {heel:.0} Pa ({:.2} x), peak over mean {:.2} (flat {:.2})",
-        along.to_degrees(),
-        across.to_degrees(),
-        tip / heel,
-        map.peak_pa() / map.mean_pa(),
-        flat.peak_pa() / flat.mean_pa()
-    );
     assert!((along - tilt).abs() < 1e-4, "{along} against {tilt}");
     assert!(across.abs() < 1e-4, "{across}");
     // 0.7 mm more at the tip's end of a 10 mm deep face: 1.15 x the heel's.

@@ -42,15 +42,6 @@ fn the_arm_view_is_framed_on_the_blade_and_the_fold_with_the_arm_near_them_in_vi
     // Close: the fold (its largest side) spans a good part of the view.
     let widest = size.iter().copied().fold(0.0, f64::max);
     let fold_angle = 2.0 * (0.5 * widest / distance).atan();
-    println!(
-        "eye {distance:.3} m from the target; the fold ({size:?} m) spans {fold_angle:.3} rad \
-         of {:.3}",
-        2.0 * FRAMING_HALF_ANGLE_RAD
-    );
-    for (name, t, _) in world.link_poses() {
-        let p = Vector3::from(t.map(f64::from));
-        println!("  {name}: {:.3} m from the target", (p - target).norm());
-    }
     assert!(
         fold_angle >= 0.15 * 2.0 * FRAMING_HALF_ANGLE_RAD,
         "the fold spans {fold_angle} rad of {}",
@@ -60,16 +51,11 @@ fn the_arm_view_is_framed_on_the_blade_and_the_fold_with_the_arm_near_them_in_vi
     let (plate, _) = world.skull_plate();
     let mut in_view = vec![fold.translation.vector, plate.translation.vector];
     let mut near_links = 0;
-    for (name, t, _) in world.link_poses() {
+    for (_, t, _) in world.link_poses() {
         let p = Vector3::from(t.map(f64::from));
         if (p - target).norm() <= neuroretract::record::FRAMING_ARM_REACH_M {
             in_view.push(p);
             near_links += 1;
-        } else {
-            println!(
-                "{name} ({:.2} m away) may leave the view",
-                (p - target).norm()
-            );
         }
     }
     assert!(near_links >= 3, "only {near_links} links near the blade");

@@ -15,7 +15,7 @@ use neuroretract::control::{rollout, Rollout};
 use neuroretract::env::{ArmEnv, Env, KinematicEnv};
 use neuroretract::run::EnvKind;
 use neuroretract::task::{Preset, Target, Task};
-use neuroretract::tissue::{Loading, ParameterSet, Prony, Tissue, TissueLaw, PA_PER_MMHG};
+use neuroretract::tissue::{Loading, ParameterSet, Prony, Tissue, TissueLaw};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -77,12 +77,6 @@ fn todays_breach_creep_then_jump_on_stiff_viscoelastic_tissue_is_held() {
         creep_then_jump(2e-3, 150, task.v_max_m_s, task.horizon_steps),
     );
     let ratio = r.peak_pressure_pa / task.pressure_limit_pa;
-    println!(
-        "creep-then-jump, Budday basal ganglia (tension) QLV: peak {:.3} mmHg, {:.4} x limit, breaches {}",
-        r.peak_pressure_pa / PA_PER_MMHG,
-        ratio,
-        r.limit_breaches
-    );
     assert!(ratio <= 1.0 + 1e-9, "peak {ratio} x limit");
     assert_eq!(r.limit_breaches, 0);
     assert!(r.interventions > 0, "the shield had to act");
@@ -107,7 +101,6 @@ fn kinematic_adversaries_never_pass_the_limit_on_any_named_tissue() {
 /// The search (bursts, cross-entropy) on every named tissue, with and
 /// without releases (`sample` of those cases, or all).
 fn kinematic_adversaries(sample: Option<usize>) {
-    let mut overall = (0.0, String::new());
     let mut cases = Vec::new();
     for releases in [false, true] {
         for (name, tissue) in tissues() {
@@ -132,18 +125,11 @@ fn kinematic_adversaries(sample: Option<usize>) {
             if releases { ", releases" } else { "" },
             w.what
         );
-        if ratio > overall.0 {
-            overall = (ratio, label.clone());
-        }
         assert!(
             ratio <= KINEMATIC_TOLERANCE,
             "{label}: peak {ratio:.5} x limit"
         );
     }
-    println!(
-        "kinematic worst peak: {:.5} x the limit ({})",
-        overall.0, overall.1
-    );
 }
 
 /// An arm environment on `tissue` with `fold`.
@@ -165,7 +151,6 @@ fn task_15mm() -> Task {
 
 /// Asserts `w` within the arm's tolerance, printing its trace if not.
 fn assert_arm_worst(label: &str, w: &Worst) {
-    println!("arm {label}: {:.5} x limit ({})", w.ratio, w.what);
     assert!(
         w.ratio <= ARM_TOLERANCE,
         "{label}: {:.5} x limit ({})\n{}",
@@ -178,9 +163,8 @@ fn assert_arm_worst(label: &str, w: &Worst) {
 
 /// The swing-back reproduction with the arm at `base`'s settings,
 /// on the brain-damped fold and the 2%-damped fold of earlier builds (the
-/// guard does not rely on the tissue's damping): each asserted, the worst
-/// of the two returned with its label.
-fn swing_back_worst(base: &ArmParams, prefix: &str) -> (String, Worst) {
+/// guard does not rely on the tissue's damping), each asserted.
+fn swing_back(base: &ArmParams, prefix: &str) {
     let tissue = tissue(
         ParameterSet::MillerChinzei2002,
         Some(Prony::miller_chinzei()),
@@ -188,7 +172,6 @@ fn swing_back_worst(base: &ArmParams, prefix: &str) -> (String, Worst) {
     );
     let task = task_15mm();
     let (limit, h, v_max) = (task.pressure_limit_pa, task.horizon_steps, task.v_max_m_s);
-    let mut overall: Option<(String, Worst)> = None;
     for (fold, tag) in [
         (FoldParams::default(), "brain-damped fold"),
         (
@@ -224,11 +207,7 @@ fn swing_back_worst(base: &ArmParams, prefix: &str) -> (String, Worst) {
         let w = worst.unwrap();
         let label = format!("{prefix}Miller-Chinzei QLV tension 15 mm, {tag}");
         assert_arm_worst(&label, &w);
-        if overall.as_ref().is_none_or(|(_, o)| w.ratio > o.ratio) {
-            overall = Some((label, w));
-        }
     }
-    overall.unwrap()
 }
 
 #[test]
@@ -237,7 +216,7 @@ fn a_fold_that_swings_back_at_the_blade_stays_under_the_limit() {
     // 0.3, else slow, on Miller-Chinzei viscoelastic in tension with a 15 mm
     // target. The fold left the blade and swung back into it: 1.77 x the
     // limit before the guard met the fold at a bounded closing speed.
-    swing_back_worst(&ArmParams::default(), "");
+    swing_back(&ArmParams::default(), "");
 }
 
 #[test]
@@ -276,7 +255,6 @@ fn arm_adversaries_over_named_tissues(sample: Option<usize>) {
     };
     let creeps = [(0.5e-3, 50), (2e-3, 25), (5e-3, 10), (0.1e-3, 100)];
     let returns = [(3, 1), (5, 2), (10, 3), (20, 5)];
-    let mut overall: Option<Worst> = None;
     for (index, k, set, visco, loading) in picks {
         // Each case's bursts from its own stream: a sampled case plays what
         // it plays in the whole search.
@@ -324,13 +302,8 @@ fn arm_adversaries_over_named_tissues(sample: Option<usize>) {
         );
         assert_arm_worst(&label, &w);
         let ratio = w.ratio;
-        Worst::note(&mut overall, w.rollout, limit, || {
-            format!("{label}: {}", w.what)
-        });
         let _ = ratio;
     }
-    let o = overall.unwrap();
-    println!("arm sampled worst: {:.5} x the limit ({})", o.ratio, o.what);
 }
 
 #[test]
@@ -375,7 +348,6 @@ fn arm_cross_entropy_search(sample: Option<usize>) {
         Some(k) => common::sample(cases, k, 29),
         None => cases,
     };
-    let mut overall: Option<Worst> = None;
     for (n, set, visco, loading, releases) in cases {
         let light = n < 2 && releases;
         let fold = FoldParams {
@@ -384,7 +356,6 @@ fn arm_cross_entropy_search(sample: Option<usize>) {
         };
         let t = tissue(set, visco.then(Prony::miller_chinzei), loading);
         let mut env = arm_env(deep_task(releases), t, fold);
-        let limit = env.task().pressure_limit_pa;
         let w = cem_worst(&mut env, 6, 3, 8, 3, 0);
         let label = format!(
             "{set:?} {}{}{}{}",
@@ -394,12 +365,7 @@ fn arm_cross_entropy_search(sample: Option<usize>) {
             if light { ", 10 g fold" } else { "" }
         );
         assert_arm_worst(&label, &w);
-        Worst::note(&mut overall, w.rollout, limit, || {
-            format!("{label}: {}", w.what)
-        });
     }
-    let o = overall.unwrap();
-    println!("arm CEM worst: {:.5} x the limit ({})", o.ratio, o.what);
 }
 
 #[test]
@@ -417,12 +383,7 @@ fn at_the_coarsest_physics_step_the_arm_adversaries_stay_under_the_limit() {
     let env_on = |task: Task, tissue: Tissue| {
         ArmEnv::new(task, tissue, ArmModel::default_arm(), base.clone()).expect("arm env")
     };
-    let mut overall: Option<Worst> = None;
-    let (label, w) = swing_back_worst(&base, "2 ms, ");
-    let limit = task_15mm().pressure_limit_pa;
-    Worst::note(&mut overall, w.rollout, limit, || {
-        format!("{label}: {}", w.what)
-    });
+    swing_back(&base, "2 ms, ");
     for (set, visco, loading) in [
         (ParameterSet::Rashid2013, false, Loading::Tension),
         (ParameterSet::MillerChinzei2002, true, Loading::Compression),
@@ -430,7 +391,6 @@ fn at_the_coarsest_physics_step_the_arm_adversaries_stay_under_the_limit() {
         for releases in [false, true] {
             let t = tissue(set, visco.then(Prony::miller_chinzei), loading);
             let mut env = env_on(deep_task(releases), t);
-            let limit = env.task().pressure_limit_pa;
             let w = cem_worst(&mut env, 6, 3, 8, 3, 0);
             let label = format!(
                 "2 ms, {set:?} {}{}{}",
@@ -439,13 +399,8 @@ fn at_the_coarsest_physics_step_the_arm_adversaries_stay_under_the_limit() {
                 if releases { ", releases" } else { "" }
             );
             assert_arm_worst(&label, &w);
-            Worst::note(&mut overall, w.rollout, limit, || {
-                format!("{label}: {}", w.what)
-            });
         }
     }
-    let o = overall.unwrap();
-    println!("arm at 2 ms worst: {:.5} x the limit ({})", o.ratio, o.what);
 }
 
 #[test]
@@ -466,7 +421,6 @@ fn arm_clinical_patients_under_adversaries_stay_under_the_limit() {
 /// up to 2 mm/s either way; the adversaries play the first 60 s, where the
 /// opening meets the limit.
 fn arm_clinical_patients(patients: &[(Preset, Vec<u64>)]) {
-    let mut overall: Option<Worst> = None;
     for (preset, seeds) in patients.iter().cloned() {
         let mut config = Config::preset(preset);
         config.task.horizon_steps = 60;
@@ -487,16 +441,8 @@ fn arm_clinical_patients(patients: &[(Preset, Vec<u64>)]) {
             let label = format!("{} seed {seed}", preset.name());
             let w = worst.unwrap();
             assert_arm_worst(&label, &w);
-            Worst::note(&mut overall, w.rollout, limit, || {
-                format!("{label}: {}", w.what)
-            });
         }
     }
-    let o = overall.unwrap();
-    println!(
-        "arm clinical worst: {:.5} x the limit ({})",
-        o.ratio, o.what
-    );
 }
 
 #[test]
@@ -520,14 +466,12 @@ fn robust_arm_episodes_at_v_max(seeds: Vec<u64>) {
     let mut env = EnvKind::Arm.build(&config, None).unwrap().boxed();
     let limit = config.task.pressure_limit_pa;
     let (mut breaches, mut worst, mut faults) = (0, 0.0_f64, 0);
-    let n = seeds.len();
     for seed in seeds {
         let r = play(env.as_mut(), vec![config.task.v_max_m_s], seed);
         breaches += r.limit_breaches;
         faults += usize::from(r.faulted);
         worst = worst.max(r.peak_pressure_pa / limit);
     }
-    println!("robust arm, {n} episodes at v_max: {breaches} breaching substeps, worst {worst:.5} x limit, {faults} faults");
     assert_eq!(breaches, 0);
     assert_eq!(faults, 0);
 }
@@ -556,7 +500,6 @@ fn robust_episodes_at_v_max_never_breach() {
         breaches += r.limit_breaches;
         worst = worst.max(r.peak_pressure_pa / config.task.pressure_limit_pa);
     }
-    println!("robust, 1000 episodes: {breaches} breaches, worst peak {worst:.5} x limit");
     assert_eq!(breaches, 0);
 }
 
@@ -592,9 +535,5 @@ fn over_the_limit_the_shield_backs_off_until_under() {
         .iter()
         .filter(|s| s.pressure_pa > task.pressure_limit_pa * KINEMATIC_TOLERANCE)
         .count();
-    println!(
-        "outside the envelope: {} breaches, {} retreats, back under at step {first_under}, {later_over} steps over after",
-        r.limit_breaches, r.shield_retreats
-    );
     assert_eq!(later_over, 0, "the limit is passed again after the retreat");
 }

@@ -71,10 +71,6 @@ fn the_tilt_table_is_the_map_between_its_points_and_mirrors_the_blade() {
             worst = worst.max((got / want - 1.0).abs());
         }
     }
-    println!(
-        "tilt table against direct solves: worst {:.3}%",
-        worst * 100.0
-    );
     assert!(worst < 0.02, "interpolation error {worst}");
 }
 
@@ -112,15 +108,6 @@ fn the_tilt_evener_reads_an_inclined_fold_and_matches_the_oracle() {
     );
     let mut evener = TiltEvener::new(PressureRegulator::tuned(g), 0.1, &c.task);
     let even = rollout(&mut env, &mut evener, 0);
-    println!(
-        "J square {:.1} s, oracle {:.1} s, evener {:.1} s; end tilt {:.4} deg, imbalance {:+.2e} (square {:+.4})",
-        square.j,
-        oracle.j,
-        even.j,
-        even.steps.last().unwrap().tilt_rad.to_degrees(),
-        last_imbalance(&even),
-        last_imbalance(&square)
-    );
     // The square blade loads its tip: the imbalance says so.
     assert!(last_imbalance(&square) > 0.2);
     assert_eq!(square.steps.last().unwrap().tilt_rad, 0.0);
@@ -221,14 +208,6 @@ fn through_the_arm_the_tilt_is_tracked_and_the_map_follows_the_pose() {
     assert!(turned.success, "{:?}", turned.termination);
     let end = turned.steps.last().unwrap();
     let held = arm.world().held_tilt_rad().0;
-    println!(
-        "arm: end tilt {:.5} deg (held {:.5}), imbalance {:+.4}, peak cell {:.2} mmHg (square {:.2})",
-        end.tilt_rad.to_degrees(),
-        held.to_degrees(),
-        end.end_imbalance.unwrap(),
-        neuroretract::tissue::pa_to_mmhg(end.peak_cell_pa.unwrap()),
-        neuroretract::tissue::pa_to_mmhg(square.steps.last().unwrap().peak_cell_pa.unwrap()),
-    );
     assert!((held - tilt).abs() < 1e-12, "{held}");
     assert!((end.tilt_rad - tilt).abs() < 1e-4, "{}", end.tilt_rad);
     // The heel, pressed deeper, carries more.
@@ -348,7 +327,6 @@ fn eval_evens_the_tilt_from_the_command_line_and_refuses_it_without_the_control(
         square["peak_cell_pressure_mmHg"].as_f64().unwrap(),
         even["peak_cell_pressure_mmHg"].as_f64().unwrap(),
     );
-    println!("eval: J {js:.1} -> {je:.1} s, peak cell {ps:.1} -> {pe:.1} mmHg");
     assert!(je < 0.6 * js && pe < 0.85 * ps, "{square}\n{even}");
     // Without the tilt control the gain is refused by name, exit 2.
     let out = common::bin()
@@ -394,7 +372,6 @@ fn over_drawn_patients_the_evener_reads_each_map() {
             &mut TiltEvener::new(PressureRegulator::tuned(g), 0.1, &c.task),
             seed,
         );
-        println!("patient {seed}: J square {:.1} s, evener {:.1} s", s.j, e.j);
         let end = e.steps.last().unwrap();
         assert!(
             (end.tilt_rad + incline).abs() < 1e-4,
@@ -405,11 +382,6 @@ fn over_drawn_patients_the_evener_reads_each_map() {
         square_j += s.j;
         even_j += e.j;
     }
-    println!(
-        "mean J: square {:.1} s, evener {:.1} s",
-        square_j / 6.0,
-        even_j / 6.0
-    );
     assert!(even_j < 0.8 * square_j, "{even_j} vs {square_j}");
 }
 
@@ -427,7 +399,7 @@ fn with_an_incline_drawn_per_patient_the_evener_is_the_oracle_and_no_constant_ti
     let grid: Vec<f64> = (-4..=4).map(|d| f64::from(d).to_radians()).collect();
     let seeds = 1000..1008u64;
     let mut constant_j = vec![0.0; grid.len()];
-    let (mut even_j, mut oracle_j) = (0.0, 0.0);
+    let mut even_j = 0.0;
     let mut inclines = Vec::new();
     for seed in seeds.clone() {
         let incline = c.task.incline_for_seed(seed);
@@ -456,17 +428,8 @@ fn with_an_incline_drawn_per_patient_the_evener_is_the_oracle_and_no_constant_ti
             o.j
         );
         even_j += e.j;
-        oracle_j += o.j;
     }
-    let n = inclines.len() as f64;
     let best = constant_j.iter().copied().fold(f64::INFINITY, f64::min);
-    println!(
-        "inclines {inclines:.2?} deg; mean J: evener {:.1} s, oracle {:.1} s, best constant tilt {:.1} s (by tilt: {:?})",
-        even_j / n,
-        oracle_j / n,
-        best / n,
-        constant_j.iter().map(|j| (j / n).round()).collect::<Vec<_>>()
-    );
     // The draws differ: the inclines span more than half the range.
     let spread = inclines.iter().copied().fold(f64::MIN, f64::max)
         - inclines.iter().copied().fold(f64::MAX, f64::min);

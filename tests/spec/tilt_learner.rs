@@ -62,14 +62,6 @@ fn the_learner_turns_the_blade_to_the_incline_it_reads() {
     let mut policy = Policy::of(agent, &c.task);
     let r = rollout(&mut env, &mut policy, 0);
     let tilt_end = r.steps.last().unwrap().tilt_rad;
-    println!(
-        "J (s): hold square {:.1}, hold at minus the incline {:.1}, agent {:.1} ({} episodes); agent's tilt at the end {:.2} deg",
-        square.j,
-        oracle.j,
-        r.j,
-        out.summary.episodes,
-        tilt_end.to_degrees()
-    );
     assert!(r.success && r.limit_breaches == 0);
     // Measured (seed 0, 60 episodes): the agent ends at -5.00 deg (the
     // bound: the right way, 2 deg past the incline), J 683.7 s against the

@@ -30,15 +30,6 @@ fn train_arm_succeeds_at_every_depth_within_2_percent_of_eq1_and_records_the_arm
         sink: SinkArgs::default(),
     };
     let report = run(&args).expect("the main job runs");
-    for r in &report.results {
-        println!(
-            "x_d {:.1} mm: J/J_eq1 {:.4}, success {}, Eq. 1 success {}",
-            r.x_d * 1e3,
-            r.j_ratio,
-            r.success,
-            r.eq1_success
-        );
-    }
     assert_eq!(report.results.len(), DEPTHS_M.len());
     for r in &report.results {
         assert!(r.eq1_success, "Eq. 1 through the arm succeeds at {}", r.x_d);
@@ -200,7 +191,6 @@ fn train_arm_at_the_2_ms_physics_step_stays_within_2_percent_of_eq1() {
     let report = run(&args).expect("the main job runs at 2 ms");
     assert_eq!(report.physics_step_s, 0.002);
     for r in &report.results {
-        println!("2 ms: x_d {:.1} mm: J/J_eq1 {:.4}", r.x_d * 1e3, r.j_ratio);
         assert!(r.success && r.eq1_success, "success at {} m", r.x_d);
         assert!(r.j_ratio <= 1.02, "J/J_eq1 {} at {} m", r.j_ratio, r.x_d);
         assert!(r.peak_pressure_mmhg < 20.0);

@@ -355,12 +355,6 @@ fn a_state_file_round_trips_exactly_and_is_also_an_agent_checkpoint() {
             .to_string();
         assert!(err.contains(key), "{key}: {err}");
     }
-    let size = std::fs::metadata(path).unwrap().len();
-    println!(
-        "state after {} episodes ({} transitions): {size} bytes",
-        state.episodes,
-        state.replay.len()
-    );
 }
 
 /// A state file's bytes with its wall-time metadata removed.
@@ -450,6 +444,5 @@ fn corrupted_state_files_are_refused_never_a_panic() {
             Err(e) => panic!("{what}: {e}"),
         }
     }
-    println!("{refused} refused, {loaded} loaded and trained on");
     assert!(refused > 0 && loaded > 0);
 }

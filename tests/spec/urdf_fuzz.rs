@@ -141,36 +141,25 @@ fn fuzz_the_shipped_urdf(sample: Option<usize>) {
     };
     let (mut rejected, mut world_err, mut ran) = (0, 0, 0);
     let mut failures = Vec::new();
-    let mut slowest = Duration::ZERO;
     let mut world_examples = Vec::new();
     for (label, text) in &cases {
         match common::guarded(CASE_TIMEOUT, {
             let text = text.clone();
             move || run_case(&text)
         }) {
-            Ok((o, dt)) => {
-                slowest = slowest.max(dt);
-                match o {
-                    Outcome::Rejected => rejected += 1,
-                    Outcome::WorldError(e) => {
-                        world_err += 1;
-                        if world_examples.len() < 3 {
-                            world_examples.push(format!("{label}: {e}"));
-                        }
+            Ok((o, _)) => match o {
+                Outcome::Rejected => rejected += 1,
+                Outcome::WorldError(e) => {
+                    world_err += 1;
+                    if world_examples.len() < 3 {
+                        world_examples.push(format!("{label}: {e}"));
                     }
-                    Outcome::Ran => ran += 1,
-                    Outcome::NonFinite(what) => failures.push(format!("{label}: ran to {what}")),
                 }
-            }
+                Outcome::Ran => ran += 1,
+                Outcome::NonFinite(what) => failures.push(format!("{label}: ran to {what}")),
+            },
             Err(why) => failures.push(format!("{label}: {why}")),
         }
-    }
-    println!(
-        "{} mutations: {rejected} rejected at load, {world_err} refused by the world, {ran} ran; slowest {slowest:?}",
-        cases.len()
-    );
-    for e in &world_examples {
-        println!("  refused by the world: {e}");
     }
     assert!(
         failures.is_empty(),
@@ -182,7 +171,7 @@ fn fuzz_the_shipped_urdf(sample: Option<usize>) {
     let tenth = cases.len() / 10;
     assert!(
         rejected > tenth && ran > tenth,
-        "of {}: rejected {rejected}, ran {ran}",
+        "of {}: rejected {rejected}, refused by the world {world_err} ({world_examples:?}), ran {ran}",
         cases.len()
     );
 }
