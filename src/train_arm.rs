@@ -23,7 +23,7 @@ use crate::agent::Policy;
 
 use crate::config::Config;
 use crate::control::{Eq1, Rollout};
-use crate::env::Env;
+use crate::env::{Env, FoldDamping};
 use crate::plot::{episode_figure, training_figure};
 use crate::record::{arm_scene, figure_path, filmed_rollout, RecordOptions, Recorder, SinkArgs};
 use crate::run::dir as run_dir;
@@ -33,6 +33,28 @@ use crate::train::{evaluate, train, EvalLog, Progress, Summary, TrainConfig, Tra
 
 /// The evaluation depths, m.
 pub const DEPTHS_M: [f64; 5] = [0.005, 0.0075, 0.010, 0.0125, 0.015];
+
+/// The main job's defaults (its options' defaults and [`TrainArmArgs`]'s
+/// `Default`).
+pub mod defaults {
+    /// Most warm-start episodes.
+    pub const EPISODES: usize = 500;
+    /// The warm start's stopping ratio: the sampled-data optimum lies 0.2%
+    /// under Eq. 1 on the seed's task, so 0.999 is reachable; most seeds
+    /// stop on their patience first, with their best evaluation kept.
+    pub const WARM_STOP_J_RATIO: f64 = 0.999;
+    /// Evaluations (every 5 episodes) without a better one before the
+    /// warm start stops.
+    pub const WARM_PATIENCE: usize = 40;
+    /// Training episodes through the arm after the warm start: none (the
+    /// fine-tuning never beat the warm start through the arm on seeds 0-9;
+    /// `--arm-episodes N` runs it).
+    pub const ARM_EPISODES: usize = 0;
+    /// Greedy evaluation in the arm every this many arm episodes.
+    pub const ARM_EVAL_EVERY: usize = 10;
+    /// rapier's physics step in the arm, s.
+    pub const PHYSICS_STEP_S: f64 = 0.001;
+}
 
 /// Options of the main job.
 #[derive(Debug, Clone, clap::Args)]
@@ -44,19 +66,34 @@ pub struct TrainArmArgs {
     /// recording.rrd, figures).
     #[arg(long, default_value = "runs/train_arm")]
     pub out: PathBuf,
-    /// Most warm-start episodes on the kinematic environment (it stops
-    /// earlier once the agent is within 1% of Eq. 1 at every depth).
-    #[arg(long, default_value_t = 1000)]
+    /// Most warm-start episodes on the kinematic environment.
+    #[arg(long, default_value_t = defaults::EPISODES)]
     pub episodes: usize,
-    /// Training episodes in the arm co-simulation after the warm start.
-    #[arg(long, default_value_t = 30)]
+    /// The warm start stops at the first greedy evaluation whose mean
+    /// `J/J_eq1` over the five depths (on the kinematic model) is at most
+    /// this.
+    #[arg(long, default_value_t = defaults::WARM_STOP_J_RATIO)]
+    pub warm_stop_j_ratio: f64,
+    /// The warm start stops after this many evaluations (every 5 episodes)
+    /// without a better one; the best evaluated agent is kept.
+    #[arg(long, default_value_t = defaults::WARM_PATIENCE)]
+    pub warm_patience: usize,
+    /// Warm-start on a kinematic model that carries the arm fold's damping
+    /// force ([`crate::env::FoldDamping`]). Measured worse: on seeds 0-9,
+    /// three warm starts stalled at 1.07-1.11 x Eq. 1.
+    #[arg(long)]
+    pub damped_warm_start: bool,
+    /// Training episodes in the arm co-simulation after the warm start (0:
+    /// none; the kept agent is the best by the arm's evaluation, the warm
+    /// start included).
+    #[arg(long, default_value_t = defaults::ARM_EPISODES)]
     pub arm_episodes: usize,
     /// Greedy evaluation in the arm every this many arm episodes.
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = defaults::ARM_EVAL_EVERY)]
     pub arm_eval_every: usize,
     /// rapier's physics step in the arm, s (`[arm] physics_step_s`): 0.001
     /// (the default) or up to 0.002, twice as fast (see `ArmConfig`).
-    #[arg(long, default_value_t = 0.001)]
+    #[arg(long, default_value_t = defaults::PHYSICS_STEP_S)]
     pub physics_step_s: f64,
     /// Overwrite an existing run in `--out`.
     #[arg(long)]
@@ -64,6 +101,26 @@ pub struct TrainArmArgs {
     /// Where to record (default: `OUT/recording.rrd`).
     #[command(flatten)]
     pub sink: SinkArgs,
+}
+
+impl Default for TrainArmArgs {
+    /// The command line's defaults: `cargo run --release --example
+    /// train_arm` with no option.
+    fn default() -> Self {
+        Self {
+            seed: 0,
+            out: PathBuf::from("runs/train_arm"),
+            episodes: defaults::EPISODES,
+            warm_stop_j_ratio: defaults::WARM_STOP_J_RATIO,
+            warm_patience: defaults::WARM_PATIENCE,
+            damped_warm_start: false,
+            arm_episodes: defaults::ARM_EPISODES,
+            arm_eval_every: defaults::ARM_EVAL_EVERY,
+            physics_step_s: defaults::PHYSICS_STEP_S,
+            force: false,
+            sink: SinkArgs::default(),
+        }
+    }
 }
 
 /// One evaluation depth in the arm: the agent against Eq. 1.
@@ -135,11 +192,18 @@ pub fn run(args: &TrainArmArgs) -> anyhow::Result<TrainArmReport> {
     run_dir::prepare(&args.out, args.force)?;
     let mut train_cfg = TrainConfig::preset(Preset::Goal);
     train_cfg.max_episodes = args.episodes;
+    train_cfg.stop_eval_j_ratio = Some(args.warm_stop_j_ratio);
+    train_cfg.stop_after_stale_evals = Some(args.warm_patience);
     train_cfg.eval_targets_m = DEPTHS_M.to_vec();
 
     // 1. Warm start on the kinematic environment.
     eprintln!("[1/3] warm start: kinematic environment (seed Eq. 2)");
+    // The seed's kinematic model (Eq. 2), or with the arm fold's damping.
+    let fold = config.arm.params()?.fold;
     let mut kin = crate::run::build::kinematic(&config)?;
+    if args.damped_warm_start {
+        kin = kin.with_fold_damping(FoldDamping::of(&fold));
+    }
     let mut curve = TrainingCurve::default();
     let warm = {
         let mut observer = (Progress::new(train_cfg.max_episodes), &mut curve);

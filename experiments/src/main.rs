@@ -25,6 +25,7 @@ mod surgery_need;
 mod sweep_bench;
 mod tilt_control;
 mod tilt_learner;
+mod train_arm_seeds;
 
 /// An experiment: its subcommand name, a line of help, and its entry point.
 struct Experiment {
@@ -40,6 +41,11 @@ fn infallible(f: fn()) -> anyhow::Result<()> {
 }
 
 const EXPERIMENTS: &[Experiment] = &[
+    Experiment {
+        name: "train_arm_seeds",
+        about: "the main job (train_arm) on seeds 0-9 through the arm: mean and worst J/J_eq1",
+        run: train_arm_seeds::main,
+    },
     Experiment {
         name: "guard_search",
         about: "the arm's pressure guarantee, searched for its violation at full size",

@@ -12,30 +12,43 @@ use std::collections::BTreeSet;
 use crate::common;
 use common::{by_entity, kept_recordings_dir, recording_chunks, temporal_rows, translations};
 use neuroretract::arm::ArmModel;
-use neuroretract::record::{entity, SinkArgs};
+use neuroretract::record::entity;
 use neuroretract::train_arm::{run, TrainArmArgs, DEPTHS_M};
 
 #[test]
-fn train_arm_succeeds_at_every_depth_within_2_percent_of_eq1_and_records_the_arm() {
+fn the_main_jobs_options_default_to_its_documented_defaults() {
+    #[derive(clap::Parser)]
+    struct Cli {
+        #[command(flatten)]
+        args: TrainArmArgs,
+    }
+    let parsed = <Cli as clap::Parser>::parse_from(["train_arm"]).args;
+    assert_eq!(
+        format!("{parsed:?}"),
+        format!("{:?}", TrainArmArgs::default())
+    );
+}
+
+#[test]
+fn train_arm_succeeds_at_every_depth_within_1_percent_of_eq1_and_records_the_arm() {
+    // The main job's defaults, and five episodes of fine-tuning through the
+    // arm (off by default) so that its path is checked too.
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("train_arm");
     let args = TrainArmArgs {
-        seed: 0,
         out: out.clone(),
-        episodes: 1000,
         arm_episodes: 5,
         arm_eval_every: 5,
-        physics_step_s: 0.001,
-        force: false,
-        sink: SinkArgs::default(),
+        ..TrainArmArgs::default()
     };
     let report = run(&args).expect("the main job runs");
     assert_eq!(report.results.len(), DEPTHS_M.len());
     for r in &report.results {
         assert!(r.eq1_success, "Eq. 1 through the arm succeeds at {}", r.x_d);
         assert!(r.success, "the agent succeeds at {} m", r.x_d);
-        // The line; measured worst 1.0167 (15 mm).
-        assert!(r.j_ratio <= 1.02, "J/J_eq1 {} at {} m", r.j_ratio, r.x_d);
+        // The line; measured on seeds 0-9 (`experiments
+        // train_arm_seeds`): worst 1.0074 (seed 4), seed 0's 1.0071.
+        assert!(r.j_ratio <= 1.01, "J/J_eq1 {} at {} m", r.j_ratio, r.x_d);
         assert!(r.peak_pressure_mmhg < 20.0);
     }
 
@@ -169,15 +182,16 @@ fn train_arm_at_the_2_ms_physics_step_stays_within_2_percent_of_eq1() {
     // J/J_eq1 1.0079, worst 1.0176 (15 mm).
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("train_arm_2ms");
+    // The quick warm start of earlier builds (the first evaluation within
+    // 1% of Eq. 1): this checks the physics step, not the learner.
     let mut args = TrainArmArgs {
-        seed: 0,
         out: out.clone(),
         episodes: 1000,
+        warm_stop_j_ratio: 1.01,
         arm_episodes: 5,
         arm_eval_every: 5,
         physics_step_s: 0.0015,
-        force: false,
-        sink: SinkArgs::default(),
+        ..TrainArmArgs::default()
     };
     // A step that does not divide the control period is refused by name,
     // and nothing is written.
