@@ -113,6 +113,24 @@ pub fn args() -> impl Iterator<Item = String> {
         .into_iter()
 }
 
+/// The value after `flag` among the experiment's options, parsed (`None`
+/// when the flag is absent; an error naming the flag and the value when it
+/// cannot be read).
+pub fn flag<T: std::str::FromStr>(flag: &str) -> anyhow::Result<Option<T>> {
+    let args: Vec<String> = args().collect();
+    match args.iter().position(|a| a == flag) {
+        None => Ok(None),
+        Some(i) => {
+            let v = args
+                .get(i + 1)
+                .ok_or_else(|| anyhow::anyhow!("{flag} needs a value"))?;
+            v.parse()
+                .map(Some)
+                .map_err(|_| anyhow::anyhow!("{flag}: cannot read `{v}`"))
+        }
+    }
+}
+
 fn command() -> clap::Command {
     let mut cmd = clap::Command::new("experiments")
         .about("neuroretract's experiments: the runs behind the docs' tables")

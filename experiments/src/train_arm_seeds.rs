@@ -16,21 +16,7 @@ use std::path::PathBuf;
 
 use neuroretract::train_arm::{run, TrainArmArgs, TrainArmReport};
 
-/// The value after `flag` on the command line, parsed.
-fn flag<T: std::str::FromStr>(flag: &str) -> anyhow::Result<Option<T>> {
-    let args: Vec<String> = crate::args().collect();
-    match args.iter().position(|a| a == flag) {
-        None => Ok(None),
-        Some(i) => {
-            let v = args
-                .get(i + 1)
-                .ok_or_else(|| anyhow::anyhow!("{flag} needs a value"))?;
-            v.parse()
-                .map(Some)
-                .map_err(|_| anyhow::anyhow!("{flag}: cannot read `{v}`"))
-        }
-    }
-}
+use crate::flag;
 
 /// The results page (Markdown) of a `seeds.json`: its command and commit,
 /// a line per seed, the summary over seeds.

@@ -21,7 +21,7 @@ pub(crate) fn py_err(e: Error) -> PyErr {
         Error::Checkpoint(neuroretract::agent::CheckpointError::Io { path, source }) => {
             io_err(&path.display().to_string(), &source.to_string())
         }
-        Error::Record { .. } => PyRuntimeError::new_err(e.to_string()),
+        Error::Record { .. } | Error::Failed { .. } => PyRuntimeError::new_err(e.to_string()),
         other => PyValueError::new_err(other.to_string()),
     }
 }

@@ -56,6 +56,15 @@ pub enum Error {
         /// What went wrong.
         message: String,
     },
+    /// Work that ran and failed: a sweep job whose training or evaluation
+    /// failed (a runtime failure: exit code 1). Its record names the cause.
+    #[error("{what} failed: {message}")]
+    Failed {
+        /// What failed (`sweep job 2`, `sweep jobs [2, 5]`).
+        what: String,
+        /// The cause, and where the failure's record is.
+        message: String,
+    },
     /// A recording or a plot could not be written or sent.
     #[error("{target}: {message}")]
     Record {
@@ -118,7 +127,7 @@ impl Error {
     /// value the user gave).
     pub fn exit_code(&self) -> u8 {
         match self {
-            Error::Write { .. } | Error::Record { .. } => 1,
+            Error::Write { .. } | Error::Record { .. } | Error::Failed { .. } => 1,
             _ => 2,
         }
     }

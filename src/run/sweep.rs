@@ -270,8 +270,18 @@ fn result_path(dir: &Path, index: usize) -> PathBuf {
     dir.join("results").join(format!("{index}.json"))
 }
 
+/// The `status` of job `index`'s recorded result (`ok`, `failed`), `None`
+/// when it has none or the record cannot be read.
+fn recorded_status(dir: &Path, index: usize) -> Option<String> {
+    let text = std::fs::read_to_string(result_path(dir, index)).ok()?;
+    let v: serde_json::Value = serde_json::from_str(text.trim()).ok()?;
+    v.get("status")?.as_str().map(str::to_owned)
+}
+
 /// Run job `index` of the sweep in `dir`; its result line (also written to
-/// `results/I.json`). A job with a result is not run again unless `force`.
+/// `results/I.json`). A job with an `ok` result is not run again unless
+/// `force`; a failed one is run again. A job that fails records its error
+/// in its result and returns [`Error::Failed`] (exit code 1).
 pub fn run_job(dir: &Path, index: usize, force: bool) -> Result<String> {
     let jobs = load_plan(dir)?;
     let job = jobs
@@ -285,7 +295,7 @@ pub fn run_job(dir: &Path, index: usize, force: bool) -> Result<String> {
         })?
         .clone();
     let path = result_path(dir, index);
-    if path.exists() && !force {
+    if !force && recorded_status(dir, index).as_deref() == Some("ok") {
         return std::fs::read_to_string(&path)
             .map(|s| s.trim().to_string())
             .map_err(|e| Error::Io {
@@ -303,16 +313,18 @@ pub fn run_job(dir: &Path, index: usize, force: bool) -> Result<String> {
         "overrides": job.overrides,
     });
     let mut line = base.as_object().cloned().unwrap_or_default();
-    match outcome {
+    let failure = match outcome {
         Ok(fields) => {
             line.insert("status".into(), json!("ok"));
             line.extend(fields);
+            None
         }
         Err(e) => {
             line.insert("status".into(), json!("failed"));
             line.insert("error".into(), json!(e.to_string()));
+            Some(e.to_string())
         }
-    }
+    };
     line.insert("wall_s".into(), json!(start.elapsed().as_secs_f64()));
     let text = serde_json::to_string(&line).map_err(|e| Error::Write {
         path: path.display().to_string(),
@@ -321,7 +333,13 @@ pub fn run_job(dir: &Path, index: usize, force: bool) -> Result<String> {
     // A run of this job killed inside its write left its temporary file.
     crate::atomic::remove_stale_temporaries(&path);
     run_dir::write_atomic(&path, format!("{text}\n").as_bytes())?;
-    Ok(text)
+    match failure {
+        None => Ok(text),
+        Some(message) => Err(Error::Failed {
+            what: format!("sweep job {index}"),
+            message: format!("{message} (recorded in {})", path.display()),
+        }),
+    }
 }
 
 fn train_and_evaluate(dir: &Path, job: &Job) -> Result<serde_json::Map<String, serde_json::Value>> {
@@ -356,7 +374,7 @@ pub fn run_workers(exe: &Path, dir: &Path, workers: usize, force: bool) -> Resul
     let pending: Vec<usize> = jobs
         .iter()
         .map(|j| j.index)
-        .filter(|&i| force || !result_path(dir, i).exists())
+        .filter(|&i| force || recorded_status(dir, i).as_deref() != Some("ok"))
         .collect();
     let started = pending.len();
     let mut queue = pending.into_iter();
@@ -403,16 +421,24 @@ pub fn run_workers(exe: &Path, dir: &Path, workers: usize, force: bool) -> Resul
             }
         }
     }
-    Ok(format!(
-        "sweep: {} jobs run in {:.1} s on {workers} workers{}",
+    let summary = format!(
+        "{} jobs run in {:.1} s on {workers} workers",
         started,
-        start.elapsed().as_secs_f64(),
-        if failed.is_empty() {
-            String::new()
-        } else {
-            format!("; workers failed on jobs {failed:?}")
-        }
-    ))
+        start.elapsed().as_secs_f64()
+    );
+    if failed.is_empty() {
+        return Ok(format!("sweep: {summary}"));
+    }
+    failed.sort_unstable();
+    Err(Error::Failed {
+        what: format!("sweep jobs {failed:?}"),
+        message: format!(
+            "{summary}; {} of them failed (their errors are in {}; `sweep run` \
+             again runs the failed jobs and skips the others)",
+            failed.len(),
+            dir.join("results").display()
+        ),
+    })
 }
 
 /// `dir/slurm.sh`: an `sbatch --array` script over the plan's jobs; submitted

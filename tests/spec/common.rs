@@ -260,14 +260,14 @@ pub fn edit_metadata(
 }
 
 /// The quick tier's sample of a search: `n` of `cases` (all of them when
-/// there are no more), drawn without replacement by `seed`, kept in their
-/// order. The acceptance tier (`cargo test --release -- --ignored`) runs
-/// every case.
-pub fn sample<T>(cases: Vec<T>, n: usize, seed: u64) -> Vec<T> {
+/// `n` is `None`, the acceptance tier's `cargo test --release -- --ignored`,
+/// or there are no more), drawn without replacement by `seed`, kept in
+/// their order.
+pub fn sample<T>(cases: Vec<T>, n: Option<usize>, seed: u64) -> Vec<T> {
     use rand::SeedableRng;
-    if cases.len() <= n {
+    let Some(n) = n.filter(|&n| n < cases.len()) else {
         return cases;
-    }
+    };
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mut keep = rand::seq::index::sample(&mut rng, cases.len(), n).into_vec();
     keep.sort_unstable();

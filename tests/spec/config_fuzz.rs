@@ -189,10 +189,7 @@ fn fuzz_the_presets(sample: Option<usize>) {
         }
     }
     assert!(all.len() >= 1000, "only {} mutations", all.len());
-    let cases = match sample {
-        Some(n) => common::sample(all, n, 13),
-        None => all,
-    };
+    let cases = common::sample(all, sample, 13);
     let n = cases.len();
     let (mut rejected, mut ran) = (0, 0);
     let mut failures = Vec::new();

@@ -107,10 +107,7 @@ fn kinematic_adversaries(sample: Option<usize>) {
             cases.push((releases, name, tissue));
         }
     }
-    let cases = match sample {
-        Some(n) => common::sample(cases, n, 17),
-        None => cases,
-    };
+    let cases = common::sample(cases, sample, 17);
     for (releases, name, tissue) in cases {
         let mut env = KinematicEnv::new(deep_task(releases), tissue);
         let plan = SearchPlan {
@@ -249,10 +246,7 @@ fn arm_adversaries_over_named_tissues(sample: Option<usize>) {
             }
         }
     }
-    let picks = match sample {
-        Some(n) => common::sample(picks, n, 19),
-        None => picks,
-    };
+    let picks = common::sample(picks, sample, 19);
     let creeps = [(0.5e-3, 50), (2e-3, 25), (5e-3, 10), (0.1e-3, 100)];
     let returns = [(3, 1), (5, 2), (10, 3), (20, 5)];
     for (index, k, set, visco, loading) in picks {
@@ -344,10 +338,7 @@ fn arm_cross_entropy_search(sample: Option<usize>) {
             cases.push((n, set, visco, loading, releases));
         }
     }
-    let cases = match sample {
-        Some(k) => common::sample(cases, k, 29),
-        None => cases,
-    };
+    let cases = common::sample(cases, sample, 29);
     for (n, set, visco, loading, releases) in cases {
         let light = n < 2 && releases;
         let fold = FoldParams {
@@ -448,7 +439,7 @@ fn arm_clinical_patients(patients: &[(Preset, Vec<u64>)]) {
 #[test]
 fn sampled_robust_arm_episodes_at_v_max_never_breach() {
     // 50 of the acceptance tier's 1000 episodes, drawn by a fixed seed.
-    robust_arm_episodes_at_v_max(common::sample((0..1000).collect(), 50, 31));
+    robust_arm_episodes_at_v_max(common::sample((0..1000).collect(), Some(50), 31));
 }
 
 #[test]

@@ -128,7 +128,12 @@ fn a_failed_job_records_its_error_and_the_others_finish() {
     // Job 2's run folder is a file: its training cannot write.
     std::fs::write(out_p.join("runs/2"), "").unwrap();
     let (code, _, err) = neuroretract(&["sweep", "run", &out, "--workers", "2"]);
-    assert_eq!(code, 0, "{err}");
+    // A failure is not a success: exit 1, the failed job named.
+    assert_eq!(code, 1, "{err}");
+    assert!(
+        err.contains("sweep jobs [2]") && err.contains("results"),
+        "{err}"
+    );
     let failed = read_json(&out_p.join("results/2.json"));
     assert_eq!(failed["status"], "failed");
     assert!(
@@ -144,6 +149,27 @@ fn a_failed_job_records_its_error_and_the_others_finish() {
     let (code, text, _) = neuroretract(&["sweep", "report", &out]);
     assert_eq!(code, 0);
     assert!(text.contains("variational"), "{text}");
+    // The one job alone exits 1 too, naming its record.
+    let (code, _, err) = neuroretract(&["sweep", "run", &out, "--index", "2"]);
+    assert_eq!(code, 1, "{err}");
+    assert!(
+        err.contains("sweep job 2") && err.contains("2.json"),
+        "{err}"
+    );
+    // A later run does not take the failed job for done: with the cause
+    // removed it runs job 2 again (and only job 2), and succeeds.
+    let done: Vec<_> = [0, 1, 3]
+        .map(|i| std::fs::read(out_p.join(format!("results/{i}.json"))).unwrap())
+        .into();
+    std::fs::remove_file(out_p.join("runs/2")).unwrap();
+    let (code, _, err) = neuroretract(&["sweep", "run", &out, "--workers", "2"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("1 jobs run"), "{err}");
+    assert_eq!(read_json(&out_p.join("results/2.json"))["status"], "ok");
+    for (k, i) in [0, 1, 3].into_iter().enumerate() {
+        let now = std::fs::read(out_p.join(format!("results/{i}.json"))).unwrap();
+        assert_eq!(now, done[k], "job {i}'s result is left as it was");
+    }
 }
 
 #[test]

@@ -135,10 +135,7 @@ fn every_mutation_of_the_shipped_urdf_never_panics_or_hangs() {
 fn fuzz_the_shipped_urdf(sample: Option<usize>) {
     let all = mutations(DEFAULT_URDF);
     assert!(all.len() >= 1000, "only {} mutations", all.len());
-    let cases = match sample {
-        Some(n) => common::sample(all, n, 11),
-        None => all,
-    };
+    let cases = common::sample(all, sample, 11);
     let (mut rejected, mut world_err, mut ran) = (0, 0, 0);
     let mut failures = Vec::new();
     let mut world_examples = Vec::new();
