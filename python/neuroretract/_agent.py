@@ -106,7 +106,36 @@ def read_safetensors(path: Path) -> tuple[dict[str, np.ndarray], dict[str, str]]
         if not (0 <= begin <= end <= len(body)) or end - begin != 8 * int(np.prod(shape, dtype=np.int64)):
             raise ValueError(f"{path}: tensor {name!r} has offsets {begin}..{end} for shape {shape}")
         tensors[name] = np.frombuffer(body[begin:end], dtype="<f8").reshape(shape).astype(np.float64)
+        bad = np.flatnonzero(~np.isfinite(tensors[name]))
+        if bad.size:
+            k = int(bad[0])
+            raise ValueError(f"{path}: tensor {name!r} holds {tensors[name].flat[k]} at element {k}, expected finite values")
+    recorded = meta.get("content_digest")
+    if recorded is not None:
+        found = content_digest((name, t["shape"], bytes(body[t["data_offsets"][0] : t["data_offsets"][1]])) for name, t in header.items())
+        if found != recorded:
+            raise ValueError(f"{path}: metadata 'content_digest' is {recorded!r}, expected {found!r}, the digest of the tensors in the file: they were changed after it was written")
     return tensors, meta
+
+
+def content_digest(tensors) -> str:
+    """The file's content digest as the Rust writer computes it: FNV-1a, 64
+    bits, over each tensor's name, shape and bytes in name order (lengths as
+    little-endian u64)."""
+    h = 0xCBF29CE484222325
+    mask = (1 << 64) - 1
+
+    def eat(b: bytes) -> None:
+        nonlocal h
+        for byte in b:
+            h = ((h ^ byte) * 0x100000001B3) & mask
+
+    for name, shape, data in sorted(tensors, key=lambda t: t[0].encode()):
+        raw = name.encode()
+        eat(struct.pack("<Q", len(raw)) + raw)
+        eat(struct.pack("<Q", len(shape)) + b"".join(struct.pack("<Q", d) for d in shape))
+        eat(struct.pack("<Q", len(data)) + data)
+    return f"fnv1a64:{h:016x}"
 
 
 def load_agent(run_dir: str | os.PathLike) -> Agent:

@@ -76,3 +76,42 @@ def test_load_agent_bad_input(tmp_path, run_dirs):
         load_agent(run_dirs["paper"])(np.zeros(3))
     with pytest.raises(FileNotFoundError, match="nowhere"):
         _core.policy_actions(str(tmp_path / "nowhere.safetensors"), np.zeros((1, 2)))
+
+
+def test_a_damaged_checkpoint_is_refused_by_both_loaders(tmp_path, run_dirs):
+    # A tensor byte changed after the file was written (its digest no
+    # longer matches), and a NaN weight in a file whose digest is recomputed
+    # (well-formed, damaged numbers): numpy's loader and the Rust core's
+    # refuse both, naming the file.
+    from neuroretract._agent import content_digest
+    import json
+    import struct
+
+    good = (run_dirs["variational"] / "agent.safetensors").read_bytes()
+    (n,) = struct.unpack("<Q", good[:8])
+    header = json.loads(good[8 : 8 + n])
+    assert header["__metadata__"]["content_digest"].startswith("fnv1a64:")
+    changed = bytearray(good)
+    changed[-3] ^= 0x10
+    path = tmp_path / "changed.safetensors"
+    path.write_bytes(bytes(changed))
+    with pytest.raises(ValueError, match="changed.safetensors.*content_digest"):
+        load_agent(path)
+    with pytest.raises(ValueError, match="changed.safetensors"):
+        _core.policy_actions(str(path), np.zeros((1, 2)))
+
+    body = bytearray(good[8 + n :])
+    begin, _ = header["actor.fc1.weight"]["data_offsets"]
+    body[begin : begin + 8] = struct.pack("<d", float("nan"))
+    meta = header.pop("__metadata__")
+    meta["content_digest"] = content_digest(
+        (name, t["shape"], bytes(body[t["data_offsets"][0] : t["data_offsets"][1]])) for name, t in header.items()
+    )
+    text = json.dumps({"__metadata__": meta, **header}).encode()
+    text += b" " * (-len(text) % 8)
+    path = tmp_path / "nan.safetensors"
+    path.write_bytes(struct.pack("<Q", len(text)) + text + bytes(body))
+    with pytest.raises(ValueError, match="nan.safetensors.*actor.fc1.weight.*finite"):
+        load_agent(path)
+    with pytest.raises(ValueError, match="nan.safetensors.*actor.fc1.weight.*finite"):
+        _core.policy_actions(str(path), np.zeros((1, 2)))

@@ -149,6 +149,14 @@ pub fn save_with_config(
     if let Some(c) = config_toml {
         meta.insert("config".into(), c.to_string());
     }
+    meta.insert(
+        DIGEST_KEY.into(),
+        content_digest(
+            blobs
+                .iter()
+                .map(|(n, s, b)| (n.as_str(), s.as_slice(), b.as_slice())),
+        ),
+    );
     let bytes = safetensors::serialize(views, Some(meta))
         .map_err(|e| e.to_string())
         .and_then(|b| deterministic_header(&b))
@@ -221,7 +229,9 @@ pub(crate) fn parse<'a>(
         path: path.into(),
         reason: e.to_string(),
     })?;
-    Ok((st, meta.metadata().clone().unwrap_or_default()))
+    let meta = meta.metadata().clone().unwrap_or_default();
+    check_digest(path, &st, &meta)?;
+    Ok((st, meta))
 }
 
 pub(crate) fn check_meta(
@@ -271,8 +281,85 @@ pub(crate) fn fill(
         {
             *p = Real::from_le_bytes(chunk.try_into().expect("8-byte chunk"));
         }
+        check_finite(path, &name, &params[t.offset..t.offset + t.len()])?;
     }
     Ok(())
+}
+
+/// Refuses a tensor holding a NaN or an infinity (a well-formed file whose
+/// numbers are damaged), naming the tensor, the value and its element.
+pub(crate) fn check_finite(
+    path: &Path,
+    tensor: &str,
+    values: &[Real],
+) -> Result<(), CheckpointError> {
+    match values.iter().position(|v| !v.is_finite()) {
+        None => Ok(()),
+        Some(k) => Err(CheckpointError::Tensor {
+            path: path.into(),
+            tensor: tensor.into(),
+            found: format!("{} at element {k}", values[k]),
+            expected: "finite values".into(),
+        }),
+    }
+}
+
+/// The metadata key of a file's content digest.
+pub(crate) const DIGEST_KEY: &str = "content_digest";
+
+/// A digest of a file's tensors (FNV-1a, 64 bits, over each tensor's name,
+/// shape and bytes in name order), written into the header at save and
+/// checked at load: bytes changed after the file was written are refused.
+/// It detects damage, not tampering (anyone can recompute it).
+pub(crate) fn content_digest<'a>(
+    tensors: impl IntoIterator<Item = (&'a str, &'a [usize], &'a [u8])>,
+) -> String {
+    const OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
+    const PRIME: u64 = 0x0000_0100_0000_01b3;
+    let mut sorted: Vec<_> = tensors.into_iter().collect();
+    sorted.sort_by(|a, b| a.0.cmp(b.0));
+    let mut h = OFFSET;
+    let mut eat = |bytes: &[u8]| {
+        for &b in bytes {
+            h ^= u64::from(b);
+            h = h.wrapping_mul(PRIME);
+        }
+    };
+    for (name, shape, data) in sorted {
+        eat(&(name.len() as u64).to_le_bytes());
+        eat(name.as_bytes());
+        eat(&(shape.len() as u64).to_le_bytes());
+        for d in shape {
+            eat(&(*d as u64).to_le_bytes());
+        }
+        eat(&(data.len() as u64).to_le_bytes());
+        eat(data);
+    }
+    format!("fnv1a64:{h:016x}")
+}
+
+/// Checks a parsed file's content digest, when its header has one (files of
+/// earlier builds have none).
+fn check_digest(
+    path: &Path,
+    st: &SafeTensors<'_>,
+    meta: &HashMap<String, String>,
+) -> Result<(), CheckpointError> {
+    let Some(recorded) = meta.get(DIGEST_KEY) else {
+        return Ok(());
+    };
+    let views = st.tensors();
+    let found = content_digest(views.iter().map(|(n, v)| (n.as_str(), v.shape(), v.data())));
+    if &found == recorded {
+        Ok(())
+    } else {
+        Err(CheckpointError::Architecture {
+            path: path.into(),
+            key: DIGEST_KEY.into(),
+            found: Some(recorded.clone()),
+            expected: format!("{found}, the digest of the tensors in the file: they were changed after it was written"),
+        })
+    }
 }
 
 /// The resolved configuration a checkpoint was saved with (the metadata key

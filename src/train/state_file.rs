@@ -181,6 +181,14 @@ pub fn save(
         }
     }
 
+    meta.insert(
+        checkpoint::DIGEST_KEY.into(),
+        checkpoint::content_digest(
+            blobs
+                .iter()
+                .map(|(n, s, b)| (n.as_str(), s.as_slice(), b.as_slice())),
+        ),
+    );
     let views = blobs.iter().map(|(name, shape, b)| {
         (
             name.clone(),
@@ -414,11 +422,13 @@ impl Reader<'_> {
                 expected: format!("F64 {:?}", shape.unwrap_or(&[])),
             });
         }
-        Ok(view
+        let values: Vec<f64> = view
             .data()
             .chunks_exact(8)
             .map(|c| f64::from_le_bytes(c.try_into().expect("8-byte chunk")))
-            .collect())
+            .collect();
+        checkpoint::check_finite(self.path, name, &values)?;
+        Ok(values)
     }
 
     fn agent(&self, prefix: &str, template: &Ddpg) -> Result<Ddpg, CheckpointError> {

@@ -4,6 +4,8 @@
 
 use std::path::Path;
 
+use crate::common;
+
 use neuroretract::agent::checkpoint::{load_actor, load_into, save};
 use neuroretract::agent::{ActorArch, ActorOutput, CheckpointError, CriticArch, Ddpg, DdpgConfig};
 use rand::SeedableRng;
@@ -191,4 +193,74 @@ fn the_same_agent_always_gives_the_same_bytes() {
     let mut b = agent(DdpgConfig::default().td3(), 4);
     load_into(&mut b, &first).unwrap();
     assert_eq!(a.actor.params, b.actor.params);
+}
+
+#[test]
+fn a_well_formed_checkpoint_with_a_nan_weight_is_refused_naming_the_tensor() {
+    // Written by the library itself (its digest matches): the damage is in
+    // the numbers, which every loader checks.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("agent.safetensors");
+    for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+        let mut a = agent(DdpgConfig::default(), 1);
+        a.actor.params[3] = bad;
+        save(&a, &path).unwrap();
+        for err in [
+            load_actor(&path).unwrap_err(),
+            load_into(&mut agent(DdpgConfig::default(), 2), &path).unwrap_err(),
+        ] {
+            assert!(
+                matches!(err, CheckpointError::Tensor { .. }),
+                "{bad}: {err}"
+            );
+            let text = err.to_string();
+            assert!(
+                text.contains("agent.safetensors")
+                    && text.contains("actor.")
+                    && text.contains(&bad.to_string())
+                    && text.contains("finite"),
+                "{text}"
+            );
+        }
+    }
+}
+
+#[test]
+fn every_byte_of_a_checkpoints_tensors_changed_is_refused_by_its_digest() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("agent.safetensors");
+    save(&agent(DdpgConfig::default(), 1), &path).unwrap();
+    let good = std::fs::read(&path).unwrap();
+    let n = u64::from_le_bytes(good[..8].try_into().unwrap()) as usize;
+    let data = 8 + n..good.len();
+    assert!(
+        header(&path)["__metadata__"]["content_digest"]
+            .as_str()
+            .unwrap()
+            .starts_with("fnv1a64:"),
+        "the header records the digest"
+    );
+    let case = dir.path().join("case.safetensors");
+    for at in data.clone() {
+        let mut bytes = good.clone();
+        // A change that keeps every number finite: the low mantissa bit.
+        bytes[at] ^= if (at - data.start) % 8 == 0 {
+            0x01
+        } else {
+            0x10
+        };
+        std::fs::write(&case, &bytes).unwrap();
+        let err = load_actor(&case).expect_err("a changed byte is refused");
+        let text = err.to_string();
+        assert!(
+            text.contains("case.safetensors") && text.contains("content_digest"),
+            "byte {at}: {text}"
+        );
+    }
+    // A file of an earlier build (no digest) still loads.
+    let old = common::edit_metadata(&good, |m| {
+        m.remove("content_digest");
+    });
+    std::fs::write(&case, &old).unwrap();
+    load_actor(&case).expect("a file without a digest loads");
 }

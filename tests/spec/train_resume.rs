@@ -446,3 +446,31 @@ fn corrupted_state_files_are_refused_never_a_panic() {
     }
     assert!(refused > 0 && loaded > 0);
 }
+
+#[test]
+fn a_state_file_whose_replay_rewards_were_changed_is_refused_not_resumed() {
+    // The rewards rewritten to 1.8e8 (finite, well-formed, wrong): the
+    // file's digest no longer matches its tensors.
+    let (_dir, cfg, path) = short_run(3, None);
+    let good = std::fs::read(&path).unwrap();
+    let obs_dim = neuroretract::env::Env::obs_dim(&env(Preset::Variational));
+    train_state::load(&path, obs_dim, 1, &cfg).expect("the written file loads");
+    let n = u64::from_le_bytes(good[..8].try_into().unwrap()) as usize;
+    let header: serde_json::Value = serde_json::from_slice(&good[8..8 + n]).unwrap();
+    let [start, end] = [0, 1]
+        .map(|k| header["replay.reward"]["data_offsets"][k].as_u64().unwrap() as usize + 8 + n);
+    assert!(end > start, "the replay holds rewards");
+    let mut bytes = good.clone();
+    for chunk in bytes[start..end].chunks_exact_mut(8) {
+        chunk.copy_from_slice(&1.8e8_f64.to_le_bytes());
+    }
+    std::fs::write(&path, &bytes).unwrap();
+    let Err(err) = train_state::load(&path, obs_dim, 1, &cfg) else {
+        panic!("a changed replay is refused");
+    };
+    let text = err.to_string();
+    assert!(
+        text.contains(&path.display().to_string()) && text.contains("content_digest"),
+        "{text}"
+    );
+}
