@@ -9,7 +9,7 @@ use std::path::Path;
 /// Test hook: with this variable set to `NAME=MS`, an atomic write of a file
 /// named `NAME` pauses `MS` milliseconds between its synced temporary file
 /// and the rename, so a test can interrupt the write inside it
-/// (`tests/sweep.rs`).
+/// (`tests/spec/sweep.rs`).
 pub const PAUSE_ENV: &str = "NEURORETRACT_TEST_WRITE_PAUSE_MS";
 
 /// The test hook's pause for a file named `name`, ms.

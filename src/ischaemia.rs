@@ -5,7 +5,7 @@
 //! No surgical simulator scores this today (LapGym, SurRoL and
 //! ORBIT-Surgical reward geometry). Every constant below is either taken
 //! from a source, derived from one by a fit written out here (and re-derived
-//! by `tests/ischaemia.rs`), or marked a modelling choice.
+//! by `tests/spec/ischaemia.rs`), or marked a modelling choice.
 //!
 //! # The model
 //!

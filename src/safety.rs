@@ -57,7 +57,7 @@
 //! sensed depth. The ratio's bound is tabulated from the map of every
 //! covered tissue, so that part is certified on the map's model at its
 //! tabulated depths, and between them searched by the tests
-//! (`tests/peak_shield.rs`).
+//! (`tests/spec/peak_shield.rs`).
 //!
 //! Outside the assumptions (a tissue stiffer than the envelope, a wrong
 //! relaxation model, noise beyond its bound) the pressure can pass the

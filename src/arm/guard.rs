@@ -43,7 +43,7 @@ impl ArmWorld {
     /// Near the limit (from [`ArmWorld::GUARD_GENTLE_FROM`] of the stop
     /// pressure) the braking is gentler still: this fraction of the contact
     /// force over the fold's mass, so the contact force hardly moves while
-    /// the blade stops (measured in `tests/shield.rs`).
+    /// the blade stops (measured in `tests/spec/shield.rs`).
     pub const GUARD_DECELERATION_FRACTION: f64 = 0.05;
 
     /// The gentle deceleration applies from this fraction of the stop
@@ -83,7 +83,7 @@ impl ArmWorld {
     /// than the gentle band's, which the step may reach before the blade
     /// stops. Below a tenth of the stop pressure the force is taken as that
     /// tenth: there the blade may run on with the fold for longer, at
-    /// pressures far from the limit (`tests/shield.rs` measures the worst).
+    /// pressures far from the limit (`tests/spec/shield.rs` measures the worst).
     pub fn guarded_braking_bound_m_s2(&self, pressure_pa: f64, guard: &SubstepGuard) -> f64 {
         let m = self.params.fold.mass_kg;
         let gentle = Self::GUARD_GENTLE_FROM * guard.stop_pressure_pa;

@@ -92,7 +92,7 @@ pub struct ArmParams {
     /// Physics substeps per control step. Default 20 (1 kHz at Ts = 0.02 s):
     /// the slowest rate whose Eq. 1 `J` is within 0.5% of a 2 kHz,
     /// 4-iteration reference (measured: 500 Hz -1.02%, 1 kHz -0.33%,
-    /// 2 kHz +0.01%, whatever the iteration count; `tests/arm_env.rs`,
+    /// 2 kHz +0.01%, whatever the iteration count; `tests/spec/arm_env.rs`,
     /// `benches/arm_episode.rs`).
     pub substeps: u32,
     /// Solver iterations per substep. Default 1: 2 or 4 change `J` by under

@@ -93,7 +93,7 @@ pub const RUNAWAY_SPEED_FACTOR: f64 = 10.0;
 
 /// The substep guard stops an advancing blade when the pressure it will
 /// reach once stopped is this fraction of the limit: the contact's rebound
-/// after the stop stays under the limit (`tests/shield.rs` measures it).
+/// after the stop stays under the limit (`tests/spec/shield.rs` measures it).
 pub const GUARD_STOP_FRACTION: f64 = 0.95;
 
 /// Largest blade tilt [`ArmEnv::set_blade_tilt_rad`] takes, rad (10 deg).

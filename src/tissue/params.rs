@@ -6,7 +6,7 @@
 //! Model`, `Hyperelasticity/Literature/Hyperelastic.py`: "Mod 1-term Ogden",
 //! compression then tension per region); not checked against the paper's
 //! table. The cortex and corona radiata sets reproduce Budday's published
-//! mean curves to R^2 > 0.99 (`tests/tissue.rs`).
+//! mean curves to R^2 > 0.99 (`tests/spec/tissue.rs`).
 
 use serde::{Deserialize, Serialize};
 

@@ -52,7 +52,7 @@ impl Prony {
     /// +0.0101, +0.0051, -0.0014, -0.0066 at 211-2112 s; clinical -0.0019
     /// at 396 s. The data start at 211 s, so the 1 s term (1.6%) only says
     /// that a little relaxation happens before; they cannot tell 1 s from
-    /// 10 s. `tests/tissue.rs` re-runs the fit and checks these constants.
+    /// 10 s. `tests/spec/tissue.rs` re-runs the fit and checks these constants.
     pub fn clinical() -> Self {
         Self {
             g: vec![0.0160, 0.4212, 0.2222],

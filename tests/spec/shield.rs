@@ -364,8 +364,8 @@ fn at_the_coarsest_physics_step_the_arm_adversaries_stay_under_the_limit() {
     // `[arm] physics_step_s = 0.002`, the coarsest step a config may set
     // (10 physics steps per 20 ms): the swing-back bursts on both folds and
     // the cross-entropy search on the stiffest sets, with and without
-    // releases. The full search at this step is `cargo run --release
-    // --example guard_search -- --substeps 10`.
+    // releases. The full search at this step is `cargo run --release -p
+    // experiments -- guard_search --substeps 10`.
     let arm = neuroretract::config::ArmConfig {
         physics_step_s: 0.002,
     };

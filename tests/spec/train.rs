@@ -150,7 +150,7 @@ fn paper_setup_keeps_an_agent_that_ends_within_the_seeds_window() {
     let task = env.task().clone();
     let x_d = task.target.nominal_m();
     assert!(eval.x_end >= x_d && eval.x_end <= x_d + task.overshoot_tolerance_m);
-    // Table 3's save threshold is out of reach (see tests/task.rs).
+    // Table 3's save threshold is out of reach (see tests/spec/task.rs).
     assert!(out.summary.saved_episode_reward.is_none());
     assert!(out.summary.best_episode_reward < -1.0 + 1e-9);
 }
