@@ -23,7 +23,7 @@ use crate::agent::Policy;
 
 use crate::config::Config;
 use crate::control::{Eq1, Rollout};
-use crate::env::{Env, FoldDamping};
+use crate::env::Env;
 use crate::plot::{episode_figure, training_figure};
 use crate::record::{arm_scene, figure_path, filmed_rollout, RecordOptions, Recorder, SinkArgs};
 use crate::run::dir as run_dir;
@@ -79,7 +79,7 @@ pub struct TrainArmArgs {
     #[arg(long, default_value_t = defaults::WARM_PATIENCE)]
     pub warm_patience: usize,
     /// Warm-start on a kinematic model that carries the arm fold's damping
-    /// force ([`crate::env::FoldDamping`]). Measured worse: on seeds 0-9,
+    /// force ([`crate::env::KinematicEnv::with_fold_damping`]). Measured worse: on seeds 0-9,
     /// three warm starts stalled at 1.07-1.11 x Eq. 1.
     #[arg(long)]
     pub damped_warm_start: bool,
@@ -202,7 +202,7 @@ pub fn run(args: &TrainArmArgs) -> anyhow::Result<TrainArmReport> {
     let fold = config.arm.params()?.fold;
     let mut kin = crate::run::build::kinematic(&config)?;
     if args.damped_warm_start {
-        kin = kin.with_fold_damping(FoldDamping::of(&fold));
+        kin = kin.with_fold_damping(fold);
     }
     let mut curve = TrainingCurve::default();
     let warm = {

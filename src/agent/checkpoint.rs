@@ -149,14 +149,7 @@ pub fn save_with_config(
     if let Some(c) = config_toml {
         meta.insert("config".into(), c.to_string());
     }
-    meta.insert(
-        DIGEST_KEY.into(),
-        content_digest(
-            blobs
-                .iter()
-                .map(|(n, s, b)| (n.as_str(), s.as_slice(), b.as_slice())),
-        ),
-    );
+    record_digest(&mut meta, &blobs);
     let bytes = safetensors::serialize(views, Some(meta))
         .map_err(|e| e.to_string())
         .and_then(|b| deterministic_header(&b))
@@ -336,6 +329,19 @@ pub(crate) fn content_digest<'a>(
         eat(data);
     }
     format!("fnv1a64:{h:016x}")
+}
+
+/// Writes the content digest of `blobs` (name, shape, bytes) into `meta`.
+pub(crate) fn record_digest(
+    meta: &mut HashMap<String, String>,
+    blobs: &[(String, Vec<usize>, Vec<u8>)],
+) {
+    let digest = content_digest(
+        blobs
+            .iter()
+            .map(|(n, s, b)| (n.as_str(), s.as_slice(), b.as_slice())),
+    );
+    meta.insert(DIGEST_KEY.into(), digest);
 }
 
 /// Checks a parsed file's content digest, when its header has one (files of

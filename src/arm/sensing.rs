@@ -46,8 +46,7 @@ impl ArmWorld {
     /// The fold's viscous damping at tangent stiffness `k_n_per_m` (N/m),
     /// N s/m: `loss_tangent * sqrt(k m)` plus the constant term.
     pub fn fold_damping_n_s_m(&self, k_n_per_m: f64) -> f64 {
-        let f = &self.params.fold;
-        f.loss_tangent * (k_n_per_m.max(0.0) * f.mass_kg).sqrt() + f.damping_n_s_m
+        self.params.fold.damping_n_s_m_at(k_n_per_m)
     }
 
     /// The fold's displacement (m) and velocity (m/s) along the retraction

@@ -2,6 +2,7 @@
 //! `x' = x + v Ts`, and the force is the tissue's at `x'`.
 
 use super::{Env, EpisodeCore, EpisodeDraws, Measurement, Obs, Step};
+use crate::arm::FoldParams;
 use crate::task::Task;
 use crate::tissue::{Randomization, Tissue, TissueState};
 
@@ -13,40 +14,8 @@ pub struct KinematicEnv {
     state: TissueState,
     draws: EpisodeDraws,
     x_m: f64,
-    damping: Option<FoldDamping>,
-}
-
-/// The arm fold's viscous damping, carried into the kinematic model: the
-/// force on the blade gains `c(x) v`, with `c(x) = loss_tangent sqrt(k(x)
-/// m) + constant` (`k` the tissue's elastic tangent stiffness at the
-/// displacement, N/m; `m` the fold's mass) and `v` the step's speed, as the
-/// arm's fold joint carries it (`arm::FoldParams`, `docs/fold_damping.md`).
-/// Off in the seed's model (Eq. 2 has none); the main job's warm start
-/// turns it on so that it learns the force the arm's blade meets.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct FoldDamping {
-    /// Loss tangent of the tissue (dimensionless).
-    pub loss_tangent: f64,
-    /// The fold's moving mass, kg.
-    pub mass_kg: f64,
-    /// Additional constant damping, N s/m.
-    pub constant_n_s_m: f64,
-}
-
-impl FoldDamping {
-    /// The damping of the arm's fold `fold`.
-    pub fn of(fold: &crate::arm::FoldParams) -> Self {
-        Self {
-            loss_tangent: fold.loss_tangent,
-            mass_kg: fold.mass_kg,
-            constant_n_s_m: fold.damping_n_s_m,
-        }
-    }
-
-    /// The damping coefficient at tangent stiffness `k_n_per_m`, N s/m.
-    pub fn coefficient_n_s_m(&self, k_n_per_m: f64) -> f64 {
-        self.loss_tangent * (k_n_per_m.max(0.0) * self.mass_kg).sqrt() + self.constant_n_s_m
-    }
+    /// The arm fold whose viscous damping joins the tissue's force, if any.
+    damping: Option<FoldParams>,
 }
 
 impl KinematicEnv {
@@ -63,10 +32,13 @@ impl KinematicEnv {
         }
     }
 
-    /// The fold's viscous damping force joins the tissue's (see
-    /// [`FoldDamping`]).
-    pub fn with_fold_damping(mut self, damping: FoldDamping) -> Self {
-        self.damping = Some(damping);
+    /// The arm fold's viscous damping force joins the tissue's: the force
+    /// on the blade gains `c(x) v`, `c` the fold's damping at the tissue's
+    /// elastic tangent stiffness there ([`FoldParams::damping_n_s_m_at`],
+    /// `docs/fold_damping.md`) and `v` the step's speed, as the arm's fold
+    /// joint carries it. Off in the seed's model (Eq. 2 has none).
+    pub fn with_fold_damping(mut self, fold: FoldParams) -> Self {
+        self.damping = Some(fold);
         self
     }
 
@@ -136,7 +108,7 @@ impl Env for KinematicEnv {
         if let Some(d) = &self.damping {
             // The fold moves with the blade; the contact cannot pull.
             let v_m_s = (self.x_m - x_before_m) / ts;
-            let c = d.coefficient_n_s_m(self.tissue.elastic_stiffness_n_per_m(self.x_m));
+            let c = d.damping_n_s_m_at(self.tissue.elastic_stiffness_n_per_m(self.x_m));
             force_n = (force_n + c * v_m_s).max(0.0);
         }
         let truth = Measurement {

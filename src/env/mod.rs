@@ -15,7 +15,7 @@ pub use arm::{ArmEnv, ArmEpisodeStats, FoldTissue};
 pub use clinical::{ClinicalOutcome, RE_RETRACTION_DEPTH_FRACTION};
 pub use core::{EpisodeCore, HarmMaps, SurgeryNow, MAP_HALF_RANGE_MMHG, MAP_REF_MMHG};
 pub(crate) use draws::EpisodeDraws;
-pub use kinematic::{FoldDamping, KinematicEnv};
+pub use kinematic::KinematicEnv;
 pub use step::{centred, Command, Fault, Measurement, Obs, Step, StepInfo};
 pub use wrapper::{FixedTarget, Wrapper};
 

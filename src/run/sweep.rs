@@ -270,12 +270,13 @@ fn result_path(dir: &Path, index: usize) -> PathBuf {
     dir.join("results").join(format!("{index}.json"))
 }
 
-/// The `status` of job `index`'s recorded result (`ok`, `failed`), `None`
-/// when it has none or the record cannot be read.
-fn recorded_status(dir: &Path, index: usize) -> Option<String> {
+/// Job `index`'s recorded result line when its `status` is `ok`; `None`
+/// when it has none, failed, or the record cannot be read.
+fn ok_result(dir: &Path, index: usize) -> Option<String> {
     let text = std::fs::read_to_string(result_path(dir, index)).ok()?;
-    let v: serde_json::Value = serde_json::from_str(text.trim()).ok()?;
-    v.get("status")?.as_str().map(str::to_owned)
+    let line = text.trim();
+    let v: serde_json::Value = serde_json::from_str(line).ok()?;
+    (v.get("status")?.as_str()? == "ok").then(|| line.to_string())
 }
 
 /// Run job `index` of the sweep in `dir`; its result line (also written to
@@ -295,13 +296,10 @@ pub fn run_job(dir: &Path, index: usize, force: bool) -> Result<String> {
         })?
         .clone();
     let path = result_path(dir, index);
-    if !force && recorded_status(dir, index).as_deref() == Some("ok") {
-        return std::fs::read_to_string(&path)
-            .map(|s| s.trim().to_string())
-            .map_err(|e| Error::Io {
-                path: path.display().to_string(),
-                message: e.to_string(),
-            });
+    if !force {
+        if let Some(line) = ok_result(dir, index) {
+            return Ok(line);
+        }
     }
     let start = Instant::now();
     let outcome = train_and_evaluate(dir, &job);
@@ -374,7 +372,7 @@ pub fn run_workers(exe: &Path, dir: &Path, workers: usize, force: bool) -> Resul
     let pending: Vec<usize> = jobs
         .iter()
         .map(|j| j.index)
-        .filter(|&i| force || recorded_status(dir, i).as_deref() != Some("ok"))
+        .filter(|&i| force || ok_result(dir, i).is_none())
         .collect();
     let started = pending.len();
     let mut queue = pending.into_iter();

@@ -181,14 +181,7 @@ pub fn save(
         }
     }
 
-    meta.insert(
-        checkpoint::DIGEST_KEY.into(),
-        checkpoint::content_digest(
-            blobs
-                .iter()
-                .map(|(n, s, b)| (n.as_str(), s.as_slice(), b.as_slice())),
-        ),
-    );
+    checkpoint::record_digest(&mut meta, &blobs);
     let views = blobs.iter().map(|(name, shape, b)| {
         (
             name.clone(),
