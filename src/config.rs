@@ -399,9 +399,13 @@ impl Config {
         let base = Self::preset(preset);
         let mut merged = toml::Table::try_from(&base).map_err(|e| cfg_err(e.to_string()))?;
         merge(&mut merged, &user, "").map_err(cfg_err)?;
-        let config: Config = toml::Value::Table(merged)
-            .try_into()
-            .map_err(|e: toml::de::Error| cfg_err(e.message().to_string()))?;
+        // The path of the field at fault (`task.clinical.surgery.pause_s`):
+        // serde's own message does not say where.
+        let config: Config = serde_path_to_error::deserialize(toml::Value::Table(merged)).map_err(
+            |e: serde_path_to_error::Error<toml::de::Error>| {
+                cfg_err(format!("`{}`: {}", e.path(), e.inner().message()))
+            },
+        )?;
         Ok(config)
     }
 

@@ -12,7 +12,7 @@ fn main() -> ExitCode {
     match neuroretract::cli::run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", neuroretract::cli::error_text(&e));
             ExitCode::from(neuroretract::cli::exit_code(&e))
         }
     }

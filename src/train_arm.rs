@@ -189,6 +189,13 @@ pub fn run(args: &TrainArmArgs) -> anyhow::Result<TrainArmReport> {
     let mut config = Config::preset(Preset::Goal);
     config.arm.physics_step_s = args.physics_step_s;
     config.validate()?;
+    if let Some(record) = &args.sink.record {
+        run_dir::refuse_existing(
+            "--record",
+            run_dir::recording_files(record).iter().map(|p| p.as_path()),
+            args.force,
+        )?;
+    }
     run_dir::prepare(&args.out, args.force)?;
     let mut train_cfg = TrainConfig::preset(Preset::Goal);
     train_cfg.max_episodes = args.episodes;

@@ -42,6 +42,17 @@ def check_kwargs(env, preset, config, x_desired):
     return config, x_desired
 
 
+def int_arg(name: str, value, lo: int = 0, hi: int = 2**64 - 1) -> int:
+    """``value`` as an int in ``[lo, hi]``; otherwise an error naming the
+    argument (``TypeError`` for a non-integer, ``ValueError`` out of range)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise TypeError(f"{name} = {value!r}: expected an integer")
+    value = int(value)
+    if not lo <= value <= hi:
+        raise ValueError(f"{name} = {value}: must be an integer from {lo} to {hi}")
+    return value
+
+
 def observation_space(dim: int) -> spaces.Box:
     return spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(dim,), dtype=np.float32)
 

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import math
+import numbers
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
 from . import _core
-from ._common import PACKAGED_TABLE, action_space, check_kwargs, observation_space
+from ._common import PACKAGED_TABLE, action_space, check_kwargs, int_arg, observation_space
 
 #: The registered ids, with the simulation and the default preset of each.
 ENVS = {
@@ -72,6 +74,8 @@ class RetractEnv(gym.Env):
         the arm's reset); an unseeded reset after a seeded one uses the last
         seed plus 1, as ``neuroretract eval --seed S --episodes N`` does.
         ``options={"x_desired": m}`` aims this episode at another target."""
+        if seed is not None:
+            seed = int_arg("seed", seed)
         super().reset(seed=seed)
         if seed is None:
             seed = self._core.next_seed
@@ -84,7 +88,11 @@ class RetractEnv(gym.Env):
                 raise ValueError(f"reset options {sorted(unknown)}: only 'x_desired' (m) is known")
             x_d = options.get("x_desired")
             if x_d is not None:
+                if isinstance(x_d, bool) or not isinstance(x_d, numbers.Real):
+                    raise TypeError(f"options['x_desired'] = {x_d!r}: expected a target displacement in metres")
                 x_d = float(x_d)
+                if not (math.isfinite(x_d) and x_d > 0.0):
+                    raise ValueError(f"options['x_desired'] = {x_d!r} m: must be a positive, finite target")
         return self._core.reset(int(seed), x_d)
 
     def step(self, action):

@@ -9,7 +9,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from . import _core
-from ._common import PACKAGED_TABLE, action_space, check_kwargs, observation_space
+from ._common import PACKAGED_TABLE, action_space, check_kwargs, int_arg, observation_space
 
 #: ``info["termination_code"]`` -> reason (index 0: none).
 TERMINATIONS = tuple(_core.TERMINATIONS)
@@ -62,8 +62,9 @@ class RetractVectorEnv(VectorEnv):
             mode = None
         if mode not in _MODES:
             raise ValueError(f"autoreset_mode = {autoreset_mode!r}: expected AutoresetMode.NEXT_STEP or SAME_STEP")
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise ValueError(f"num_envs = {num_envs!r}: expected a positive integer")
+        num_envs = int_arg("num_envs", num_envs, 1, 65536)
+        if num_threads is not None:
+            num_threads = int_arg("num_threads", num_threads, 1, 1024)
         config, x_desired = check_kwargs(env, preset, config, x_desired)
         self._core = _core.VecCore(
             int(num_envs), env, preset, config, x_desired, default_preset, PACKAGED_TABLE,
@@ -105,19 +106,26 @@ class RetractVectorEnv(VectorEnv):
                 seeds = [base + i for i in range(self.num_envs)]
             else:
                 seeds = None
-        elif isinstance(seed, (int, np.integer)):
-            super().reset(seed=int(seed))
-            seeds = [int(seed) + i for i in range(self.num_envs)]
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            # Environment i takes seed + i: the last must fit in 64 bits.
+            seed = int_arg("seed", seed, 0, 2**64 - self.num_envs)
+            super().reset(seed=seed)
+            seeds = [seed + i for i in range(self.num_envs)]
         else:
-            seeds = [int(s) for s in seed]
+            try:
+                seeds = [int_arg(f"seed[{i}]", s) for i, s in enumerate(seed)]
+            except TypeError as e:
+                if "seed[" in str(e):
+                    raise
+                raise TypeError(f"seed = {seed!r}: expected an integer, a list of integers or None") from None
             if len(seeds) != self.num_envs:
-                raise ValueError(f"{len(seeds)} seeds for {self.num_envs} environments")
+                raise ValueError(f"seed: {len(seeds)} seeds for {self.num_envs} environments")
         obs, info = self._core.reset(seeds)
         self._seeds = np.asarray(self._core.seeds(), dtype=np.uint64)
         return obs, self._with_masks(info)
 
     def step(self, actions):
-        a = np.ascontiguousarray(actions, dtype=np.float64).reshape(-1)
+        a = np.ascontiguousarray(actions, dtype=np.float64)
         obs, rew, term, trunc, info = self._core.step(a)
         if "_final_obs" in info:
             # SAME_STEP, as Gymnasium's SyncVectorEnv lays it out: the

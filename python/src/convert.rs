@@ -36,7 +36,8 @@ pub(crate) fn io_err(path: &str, message: &str) -> PyErr {
 
 pub(crate) fn unknown_preset(name: &str) -> PyErr {
     PyValueError::new_err(format!(
-        "unknown preset {name:?} (expected one of: {PRESETS})"
+        "unknown preset {name:?} (expected one of: {})",
+        Preset::names()
     ))
 }
 
@@ -85,9 +86,33 @@ pub(crate) fn resolve(
             PyValueError::new_err(format!("x_desired = {value}: {reason} (field {field})")),
         ),
         Err(Error::UnknownPreset { name }) => Err(PyValueError::new_err(format!(
-            "{}: unknown preset {name:?} (expected one of: {PRESETS})",
-            config.map_or("preset".into(), |p| p.display().to_string())
+            "{}: unknown preset {name:?} (expected one of: {})",
+            config.map_or("preset".into(), |p| p.display().to_string()),
+            Preset::names()
         ))),
         Err(e) => Err(py_err(e)),
+    }
+}
+
+/// An integer argument in `[lo, hi]`, or an error naming it: `TypeError`
+/// for a non-integer (a bool included), `ValueError` out of range (Python's
+/// own overflow message does not say which argument).
+pub(crate) fn int_arg(name: &str, value: &Bound<'_, PyAny>, lo: u64, hi: u64) -> PyResult<u64> {
+    let int = if value.is_instance_of::<pyo3::types::PyBool>() {
+        None
+    } else {
+        value.call_method0("__index__").ok()
+    };
+    let Some(int) = int else {
+        let shown = value.repr().map_or_else(|_| "?".into(), |r| r.to_string());
+        return Err(pyo3::exceptions::PyTypeError::new_err(format!(
+            "{name} = {shown}: expected an integer"
+        )));
+    };
+    match int.extract::<u64>() {
+        Ok(v) if (lo..=hi).contains(&v) => Ok(v),
+        _ => Err(PyValueError::new_err(format!(
+            "{name} = {int}: must be an integer from {lo} to {hi}"
+        ))),
     }
 }

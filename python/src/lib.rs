@@ -22,7 +22,6 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 /// The preset names, in the order the documentation lists them.
-const PRESETS: &str = "paper, variational, goal, robust, clinical, clinical-robust, surgery";
 
 mod convert;
 mod fields;
@@ -130,9 +129,11 @@ fn train_eval<'py>(
     py: Python<'py>,
     preset: &str,
     overrides: Option<&Bound<'py, PyDict>>,
-    seed: u64,
-    eval_episodes: u64,
+    seed: &Bound<'py, PyAny>,
+    eval_episodes: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let seed = int_arg("seed", seed, 0, u64::MAX)?;
+    let eval_episodes = int_arg("eval_episodes", eval_episodes, 1, 100_000)?;
     let preset = parse_preset(preset)?;
     let mut map = std::collections::BTreeMap::new();
     if let Some(d) = overrides {
@@ -166,7 +167,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<VecCore>()?;
     m.add_function(wrap_pyfunction!(policy_actions, m)?)?;
     m.add_function(wrap_pyfunction!(resolve_config, m)?)?;
-    m.add("PRESETS", PRESETS)?;
+    m.add("PRESETS", neuroretract::task::Preset::names())?;
     let with_none = |names: Vec<&'static str>| [vec![""], names].concat();
     m.add(
         "TERMINATIONS",

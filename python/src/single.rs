@@ -106,9 +106,14 @@ impl EnvState {
     /// task's range (clipped; None keeps the present tilt).
     #[inline]
     pub(crate) fn step_tilted(&mut self, u: f64, w: Option<f64>) -> Step {
+        // A NaN in any component of the action is a fault: the blade is
+        // stopped for the step and holds its tilt (`Fault::NanAction`),
+        // counted like a NaN speed.
+        let u = if w.is_some_and(f64::is_nan) { f64::NAN } else { u };
         let v = self.speed_of(u);
         let step = match (w, self.task().tilt_max_rad) {
             (Some(w), Some(max)) => {
+                // NaN (a fault, above) holds the present tilt.
                 let tilt = if w.is_nan() {
                     w
                 } else {
@@ -223,16 +228,17 @@ pub(crate) fn action_value(action: &Bound<'_, PyAny>) -> PyResult<f64> {
     )))
 }
 
-/// The numbers of a Python sequence or array-like, flattened; None if it is
-/// neither.
+/// The numbers of a flat Python sequence or a one-dimensional array-like;
+/// None otherwise (a nested list or an array of shape (1, 2) is not an
+/// action of shape (2,)).
 fn action_list(action: &Bound<'_, PyAny>) -> Option<Vec<f64>> {
     action.extract::<Vec<f64>>().ok().or_else(|| {
-        action
-            .call_method0("__array__")
-            .and_then(|a| a.call_method0("ravel"))
-            .and_then(|a| a.call_method0("tolist"))
-            .and_then(|a| a.extract::<Vec<f64>>())
-            .ok()
+        let a = action.call_method0("__array__").ok()?;
+        let ndim: usize = a.getattr("ndim").ok()?.extract().ok()?;
+        if ndim != 1 {
+            return None;
+        }
+        a.call_method0("tolist").ok()?.extract::<Vec<f64>>().ok()
     })
 }
 

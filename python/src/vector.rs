@@ -3,7 +3,7 @@
 
 use neuroretract::env::MAX_OBS;
 use neuroretract::pool::{block_range, SendPtr, SpinPool};
-use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1};
+use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -156,17 +156,25 @@ impl VecCore {
     fn step<'py>(
         &mut self,
         py: Python<'py>,
-        actions: PyReadonlyArray1<'py, f64>,
+        actions: PyReadonlyArrayDyn<'py, f64>,
     ) -> PyResult<Bound<'py, PyAny>> {
         let n = self.pending.len();
         let a_dim = self.action_dim;
-        let actions = actions.as_slice()?.to_vec();
-        if actions.len() != n * a_dim {
+        let shape = actions.shape().to_vec();
+        // (N, A); with one action per environment also (N,).
+        let fits = shape == [n, a_dim] || (a_dim == 1 && shape == [n]);
+        if !fits {
+            let expected = if a_dim == 1 {
+                format!("({n},) or ({n}, 1)")
+            } else {
+                format!("({n}, {a_dim})")
+            };
             return Err(PyValueError::new_err(format!(
-                "actions of length {} for {n} environments (expected shape ({n}, {a_dim}))",
-                actions.len()
+                "actions: shape {shape:?} for {n} environments of {a_dim} action(s) each \
+                 (expected shape {expected})"
             )));
         }
+        let actions: Vec<f64> = actions.as_array().iter().copied().collect();
         let next_step = self.next_step;
         let outs: Vec<Out> = {
             let mut guard = self.envs.lock().unwrap_or_else(|p| p.into_inner());

@@ -167,6 +167,20 @@ impl ReplayBuffer {
                 "arrays of unequal length for {len} transitions of width {obs_dim}"
             ));
         }
+        // The ranges a run can store: actions in [0, 1] (the agent's outputs
+        // with their exploration noise, clipped), the bootstrap factor a
+        // discount in [0, 1].
+        for (name, values) in [("action", act), ("not_terminated", not_terminated)] {
+            if let Some((i, v)) = values
+                .iter()
+                .enumerate()
+                .find(|(_, v)| !(0.0..=1.0).contains(*v))
+            {
+                return Err(format!(
+                    "{name} {i} = {v}: outside [0, 1], the range a run stores"
+                ));
+            }
+        }
         // Filling up, the next write is at the end; once full, anywhere.
         if (len < capacity && next != len) || next >= capacity {
             return Err(format!(

@@ -82,6 +82,9 @@ pub struct EvalArgs {
     /// Eq. 1) beside it.
     #[command(flatten)]
     pub sink: SinkArgs,
+    /// Write over an existing `--record` file and its figures.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// One evaluated episode beside the Eq. 1 law on the same environment.
@@ -311,6 +314,51 @@ pub fn evaluate(
 /// The task to evaluate: with `--agent DIR` and neither `--config` nor
 /// `--preset`, the run's own `config.toml` (the task the agent was trained
 /// on); an explicit `--preset` that differs from the run's is refused.
+/// Refuse, by name, an option that does not apply to the chosen controller,
+/// environment or task (it would otherwise be ignored silently).
+fn refuse_inapplicable(
+    args: &EvalArgs,
+    controller: ControllerKind,
+    config: &Config,
+) -> crate::Result<()> {
+    let refuse =
+        |flag: &str, value: String, reason: String| Err(crate::Error::invalid(flag, value, reason));
+    if let (Some(speed), false) = (args.speed_m_s, controller == ControllerKind::Constant) {
+        return refuse(
+            "--speed",
+            speed.to_string(),
+            format!("only with --controller constant, not {controller:?}").to_lowercase(),
+        );
+    }
+    if let (Some(urdf), false) = (&args.urdf, args.env == EnvKind::Arm) {
+        return refuse(
+            "--urdf",
+            urdf.display().to_string(),
+            "only with --env arm".into(),
+        );
+    }
+    if args.dp_gap {
+        let elastic = !config.tissue.viscoelastic;
+        if config.task.clinical.is_some() || !elastic {
+            return refuse(
+                "--dp-gap",
+                "true".into(),
+                format!(
+                    "the dynamic-programming optimum is for the elastic, non-clinical tasks; \
+                     the `{}` task {}",
+                    config.preset.name(),
+                    if config.task.clinical.is_some() {
+                        "is clinical (its reference optimum is reported without --dp-gap)"
+                    } else {
+                        "has a viscoelastic tissue"
+                    }
+                ),
+            );
+        }
+    }
+    Ok(())
+}
+
 fn agent_task(args: &EvalArgs) -> crate::Result<Config> {
     let run_config = args
         .agent
@@ -372,6 +420,16 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     }
     if args.episodes == 0 {
         return Err(crate::Error::invalid("--episodes", "0", "must be at least 1").into());
+    }
+    refuse_inapplicable(&args, controller_kind, &config)?;
+    if let Some(record) = &args.sink.record {
+        crate::run::dir::refuse_existing(
+            "--record",
+            crate::run::dir::recording_files(record)
+                .iter()
+                .map(|p| p.as_path()),
+            args.force,
+        )?;
     }
     let mut env = args.env.build(&config, args.urdf.as_deref())?.boxed();
     let mut controller: Box<dyn Controller> = match controller_kind {

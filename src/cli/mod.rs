@@ -97,6 +97,21 @@ pub fn exit_code(e: &anyhow::Error) -> u8 {
     1
 }
 
+/// An error's message with its causes, each said once: a cause whose text
+/// the message already holds (a file error that quotes the operating
+/// system's) is not repeated.
+pub fn error_text(e: &anyhow::Error) -> String {
+    let mut text = e.to_string();
+    for cause in e.chain().skip(1) {
+        let c = cause.to_string();
+        if !text.contains(&c) {
+            text.push_str(": ");
+            text.push_str(&c);
+        }
+    }
+    text
+}
+
 /// Run the parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {

@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use crate::error::Error;
-use crate::run::sweep::{plan, report, report_table, run_job, run_workers, slurm};
+use crate::run::sweep::{report_table, run_job, run_workers};
 
 /// Options of `sweep`.
 #[derive(Debug, clap::Args)]
@@ -27,6 +27,9 @@ pub enum SweepCommand {
         /// Replace an existing plan in `--out` (its results are removed).
         #[arg(long)]
         force: bool,
+        /// Refuse a sweep of more jobs than this (counted before any is built).
+        #[arg(long, default_value_t = crate::run::sweep::DEFAULT_MAX_JOBS)]
+        max_jobs: usize,
     },
     /// Run one job (`--index`) or every missing job over `--workers` processes.
     Run {
@@ -58,6 +61,9 @@ pub enum SweepCommand {
         /// Write the script only.
         #[arg(long)]
         no_submit: bool,
+        /// Replace an existing `slurm.sh`.
+        #[arg(long)]
+        force: bool,
     },
     /// Aggregate the results per configuration.
     Report {
@@ -66,14 +72,22 @@ pub enum SweepCommand {
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
+        /// Replace an existing `report.json` and `report.png`.
+        #[arg(long)]
+        force: bool,
     },
 }
 
 /// Run `sweep`.
 pub fn run(args: SweepArgs) -> anyhow::Result<()> {
     match args.command {
-        SweepCommand::Plan { file, out, force } => {
-            let jobs = plan(&file, &out, force)?;
+        SweepCommand::Plan {
+            file,
+            out,
+            force,
+            max_jobs,
+        } => {
+            let jobs = crate::run::sweep::plan_at_most(&file, &out, force, max_jobs)?;
             println!("{} jobs planned in {}", jobs.len(), out.display());
         }
         SweepCommand::Run {
@@ -106,9 +120,19 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
             mem_mb,
             time_min,
             no_submit,
-        } => slurm(&dir, cpus, mem_mb, time_min, no_submit)?,
-        SweepCommand::Report { dir, json } => {
-            let report = report(&dir)?;
+            force,
+        } => crate::run::sweep::slurm_with(
+            &dir,
+            crate::run::sweep::SlurmResources {
+                cpus,
+                mem_mb,
+                time_min,
+            },
+            no_submit,
+            force,
+        )?,
+        SweepCommand::Report { dir, json, force } => {
+            let report = crate::run::sweep::report_with(&dir, force)?;
             if json {
                 println!("{}", serde_json::to_string(&report)?);
             } else {

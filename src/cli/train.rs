@@ -170,7 +170,29 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         Some(dir) => load_resume(dir, obs_dim, act_dim, &args, &train_cfg, &settings)?,
     };
     let resuming_in_place = args.resume.as_ref().is_some_and(|d| same_dir(d, &args.out));
-    run_dir::prepare(&args.out, args.force || resuming_in_place)?;
+    // Only a killed run continued exactly writes into its own folder without
+    // `--force`: it rewrites the files it was writing. Fine-tuning a
+    // finished run in place would replace its agent, summary and recording.
+    let exact_in_place = resuming_in_place && matches!(resume, Resume::Exact(_));
+    if resuming_in_place && !exact_in_place && !args.force {
+        return Err(Error::invalid(
+            "--out",
+            args.out.display().to_string(),
+            "is the folder of the run being resumed, which cannot continue exactly \
+             (it is a finished run, without last.safetensors, or was saved with other \
+             settings), and fine-tuning would replace its agent, summary and recording; \
+             give a new --out, or pass --force",
+        )
+        .into());
+    }
+    if let Some(record) = &args.sink.record {
+        run_dir::refuse_existing(
+            "--record",
+            run_dir::recording_files(record).iter().map(|p| p.as_path()),
+            args.force || exact_in_place,
+        )?;
+    }
+    run_dir::prepare(&args.out, args.force || exact_in_place)?;
     run_dir::write_config(&args.out, &config, &train_cfg)?;
     let (mut log, curve) = match &resume {
         Resume::Exact(state) if resuming_in_place => {

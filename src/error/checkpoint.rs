@@ -22,7 +22,11 @@ pub enum CheckpointError {
         reason: String,
     },
     /// Metadata is missing or describes another architecture.
-    #[error("checkpoint {path}: metadata `{key}` is {found:?}, expected {expected:?}")]
+    #[error(
+        "checkpoint {path}: metadata `{key}` is {}, expected {expected}{}",
+        found.as_deref().map_or_else(|| "missing".to_string(), |f| format!("`{f}`")),
+        architecture_hint(key)
+    )]
     Architecture {
         /// File concerned.
         path: PathBuf,
@@ -53,4 +57,15 @@ pub enum CheckpointError {
         /// dtype and shape expected.
         expected: String,
     },
+}
+
+/// What a differing architecture key usually means, for its message.
+fn architecture_hint(key: &str) -> &'static str {
+    match key {
+        "obs_dim" | "act_dim" | "history" | "history_len" => {
+            " (the checkpoint was trained on a task of other observations or actions: \
+             another preset, a memory window or the tilt control)"
+        }
+        _ => "",
+    }
 }

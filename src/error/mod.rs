@@ -75,7 +75,8 @@ pub enum Error {
     },
     /// A preset name that does not exist.
     #[error(
-        "unknown preset `{name}` (expected one of: paper, variational, goal, robust, clinical, clinical-robust)"
+        "unknown preset `{name}` (expected one of: {})",
+        crate::task::Preset::names()
     )]
     UnknownPreset {
         /// The name given.
@@ -110,6 +111,24 @@ impl Error {
         Error::Config {
             path: path.into(),
             message: message.into(),
+        }
+    }
+
+    /// This error as found in `source` (a configuration file, or the
+    /// overrides' name): a range error ([`Error::Invalid`]) becomes an
+    /// [`Error::Config`] naming the source, the field and the value; other
+    /// errors already say where they are.
+    pub fn in_source(self, source: &str) -> Self {
+        match self {
+            Error::Invalid {
+                field,
+                value,
+                reason,
+            } => Error::Config {
+                path: source.into(),
+                message: format!("invalid {field} = {value}: {reason}"),
+            },
+            e => e,
         }
     }
 

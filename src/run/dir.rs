@@ -32,19 +32,30 @@ pub const RUN_MARKERS: [&str; 3] = ["agent.safetensors", "summary.json", "config
 /// The per-episode training log's file name.
 pub const PROGRESS_LOG: &str = "progress.jsonl";
 
-/// Refuse a folder that holds a run unless `force`; create it and check it
-/// is writable. Nothing is overwritten on error.
+/// Refuse a folder that holds anything unless `force`: a run writes its
+/// files (`agent.safetensors`, `summary.json`, `config.toml`,
+/// `progress.jsonl`, `last.safetensors`, the recording and its figures)
+/// only into a new or empty folder, so nothing it did not create is
+/// replaced. With `force` the run's files are written over and other files
+/// are left alone. Create the folder and check it is writable. Nothing is
+/// written on error.
 pub fn prepare(dir: &Path, force: bool) -> Result<()> {
-    let marker = RUN_MARKERS.iter().map(|f| dir.join(f)).find(|p| p.exists());
-    if let (Some(existing), false) = (marker, force) {
-        return Err(Error::invalid(
-            "--out",
-            dir.display().to_string(),
-            format!(
-                "already holds a run ({}); pass --force to overwrite it",
-                existing.display()
-            ),
-        ));
+    if !force {
+        if let Some(existing) = first_entry(dir) {
+            let what = if RUN_MARKERS.iter().any(|m| dir.join(m) == existing) {
+                "already holds a run"
+            } else {
+                "is not empty"
+            };
+            return Err(Error::invalid(
+                "--out",
+                dir.display().to_string(),
+                format!(
+                    "{what} ({}); pass --force to write over it, or choose a new folder",
+                    existing.display()
+                ),
+            ));
+        }
     }
     fs::create_dir_all(dir).map_err(|e| Error::Io {
         path: dir.display().to_string(),
@@ -57,6 +68,55 @@ pub fn prepare(dir: &Path, force: bool) -> Result<()> {
     })?;
     let _ = fs::remove_file(probe);
     Ok(())
+}
+
+/// A run marker of `dir` if it has one, else its first entry (by name), if
+/// any; `None` for a missing or empty folder. A path that is a file is its
+/// own entry.
+fn first_entry(dir: &Path) -> Option<PathBuf> {
+    if let Some(marker) = RUN_MARKERS.iter().map(|f| dir.join(f)).find(|p| p.exists()) {
+        return Some(marker);
+    }
+    if dir.is_file() {
+        return Some(dir.to_path_buf());
+    }
+    let mut entries: Vec<PathBuf> = fs::read_dir(dir)
+        .ok()?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .collect();
+    entries.sort();
+    entries.into_iter().next()
+}
+
+/// Refuse to write over any of `paths` that exists, unless `force`: the
+/// error names the option (`flag`), the file and `--force`. Commands call it
+/// with every file they will write, before they start.
+pub fn refuse_existing<'a>(
+    flag: &str,
+    paths: impl IntoIterator<Item = &'a Path>,
+    force: bool,
+) -> Result<()> {
+    if force {
+        return Ok(());
+    }
+    match paths.into_iter().find(|p| p.exists()) {
+        Some(p) => Err(Error::invalid(
+            flag,
+            p.display().to_string(),
+            "already exists; pass --force to write over it",
+        )),
+        None => Ok(()),
+    }
+}
+
+/// The files a recording to `recording` writes: the `.rrd` and the figures
+/// drawn beside it (`NAME_episode.png`, `NAME_training.png`).
+pub fn recording_files(recording: &Path) -> [PathBuf; 3] {
+    [
+        recording.to_path_buf(),
+        crate::record::figure_path(recording, "episode"),
+        crate::record::figure_path(recording, "training"),
+    ]
 }
 
 /// Create a folder (and its parents) for results; an error names it.

@@ -139,7 +139,20 @@ impl Request {
                 config.tissue.table_csv = copy.clone();
             }
         }
-        config.validate()?;
+        // Only what the file or the overrides set can be out of range (the
+        // presets validate), so range errors name them; with neither, the
+        // field speaks for itself.
+        let named = |e: Error| match &e {
+            // `x_desired_m` (`--x-desired`) replaced the file's target.
+            Error::Invalid { field, .. }
+                if self.x_desired_m.is_some() && field.starts_with("task.target") =>
+            {
+                e
+            }
+            _ if self.file.is_some() || !self.overrides.is_empty() => e.in_source(&source),
+            _ => e,
+        };
+        config.validate().map_err(named)?;
         let mut train = match &train_table {
             Some(t) => train_config_with(config.preset, t, &source)?,
             None => TrainConfig::preset(config.preset),
@@ -147,7 +160,7 @@ impl Request {
         if let Some(n) = self.max_episodes {
             train.max_episodes = n;
         }
-        train.validate()?;
+        train.validate().map_err(named)?;
         Ok(Resolved {
             config,
             train,
@@ -178,9 +191,14 @@ pub fn train_config_with(preset: Preset, user: &toml::Table, source: &str) -> Re
     let mut base =
         toml::Table::try_from(TrainConfig::preset(preset)).expect("a train config serialises");
     overlay(&mut base, user);
-    toml::Value::Table(base)
-        .try_into()
-        .map_err(|e: toml::de::Error| Error::config(source, format!("[train]: {}", e.message())))
+    serde_path_to_error::deserialize(toml::Value::Table(base)).map_err(
+        |e: serde_path_to_error::Error<toml::de::Error>| {
+            Error::config(
+                source,
+                format!("[train]: `train.{}`: {}", e.path(), e.inner().message()),
+            )
+        },
+    )
 }
 
 /// Set a dotted key (`a.b.c`) in a nested table.

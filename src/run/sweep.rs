@@ -97,6 +97,16 @@ pub fn job_config(job: &Job, source: &str) -> Result<(Config, TrainConfig)> {
 
 /// Expand `file` into `out/plan.json` and `out/jobs/I.toml`.
 pub fn plan(file: &Path, out: &Path, force: bool) -> Result<Vec<Job>> {
+    plan_at_most(file, out, force, DEFAULT_MAX_JOBS)
+}
+
+/// The cap on a plan's jobs unless `--max-jobs` raises it.
+pub const DEFAULT_MAX_JOBS: usize = 10_000;
+
+/// [`plan`], refusing a sweep of more than `max_jobs` jobs: the count is the
+/// product of the presets, the grid's axes and the seeds, taken before
+/// anything is built.
+pub fn plan_at_most(file: &Path, out: &Path, force: bool, max_jobs: usize) -> Result<Vec<Job>> {
     let source = file.display().to_string();
     let text = std::fs::read_to_string(file).map_err(|e| Error::Io {
         path: source.clone(),
@@ -184,6 +194,33 @@ pub fn plan(file: &Path, out: &Path, force: bool) -> Result<Vec<Job>> {
                 other => vec![other.clone()],
             };
             axes.push((k.clone(), values));
+        }
+    }
+    let count = axes
+        .iter()
+        .map(|(_, v)| v.len())
+        .chain([presets.len(), seeds.len()])
+        .try_fold(1_usize, usize::checked_mul);
+    match count {
+        Some(n) if n <= max_jobs => {}
+        _ => {
+            let factors: Vec<String> = [("presets", presets.len()), ("seeds", seeds.len())]
+                .into_iter()
+                .map(|(k, n)| format!("{n} {k}"))
+                .chain(
+                    axes.iter()
+                        .map(|(k, v)| format!("{} values of `{k}`", v.len())),
+                )
+                .collect();
+            return Err(Error::invalid(
+                "--max-jobs",
+                max_jobs,
+                format!(
+                    "{source} plans {} jobs ({}); pass a larger --max-jobs to plan them",
+                    count.map_or_else(|| "more than 2^64".to_string(), |n| n.to_string()),
+                    factors.join(" x ")
+                ),
+            ));
         }
     }
     let mut combos: Vec<BTreeMap<String, toml::Value>> = vec![BTreeMap::new()];
@@ -442,7 +479,71 @@ pub fn run_workers(exe: &Path, dir: &Path, workers: usize, force: bool) -> Resul
 /// `dir/slurm.sh`: an `sbatch --array` script over the plan's jobs; submitted
 /// with `sbatch` when it is on `PATH` and `no_submit` is false.
 pub fn slurm(dir: &Path, cpus: u32, mem_mb: u32, time_min: u32, no_submit: bool) -> Result<()> {
+    slurm_with(
+        dir,
+        SlurmResources {
+            cpus,
+            mem_mb,
+            time_min,
+        },
+        no_submit,
+        true,
+    )
+}
+
+/// What each job of a Slurm array asks for.
+#[derive(Clone, Copy, Debug)]
+pub struct SlurmResources {
+    /// CPUs per job, 1 to 1024.
+    pub cpus: u32,
+    /// Memory per job, MB, 64 to 16 777 216 (Slurm reads 0 as the whole node's).
+    pub mem_mb: u32,
+    /// Time limit per job, minutes, 1 to 525 600 (a year; Slurm reads 0 as none).
+    pub time_min: u32,
+}
+
+impl SlurmResources {
+    /// Each resource within its range, or an error naming the option.
+    pub fn validate(&self) -> Result<()> {
+        let check = |flag: &str, v: u32, lo: u32, hi: u32, why: &str| {
+            if (lo..=hi).contains(&v) {
+                Ok(())
+            } else {
+                Err(Error::invalid(
+                    flag,
+                    v,
+                    format!("must be from {lo} to {hi}{why}"),
+                ))
+            }
+        };
+        check("--cpus", self.cpus, 1, 1024, "")?;
+        check(
+            "--mem-mb",
+            self.mem_mb,
+            64,
+            16_777_216,
+            " (Slurm reads --mem=0 as all of a node's memory)",
+        )?;
+        check(
+            "--time-min",
+            self.time_min,
+            1,
+            525_600,
+            " (Slurm reads --time=0 as no limit)",
+        )
+    }
+}
+
+/// [`slurm`]; an existing `slurm.sh` is replaced only when `force`.
+pub fn slurm_with(dir: &Path, res: SlurmResources, no_submit: bool, force: bool) -> Result<()> {
+    res.validate()?;
+    let SlurmResources {
+        cpus,
+        mem_mb,
+        time_min,
+    } = res;
     let jobs = load_plan(dir)?;
+    run_dir::refuse_existing("DIR", [dir.join("slurm.sh").as_path()], force)?;
     let exe = std::env::current_exe().map_err(|e| Error::Io {
         path: "the neuroretract binary".into(),
         message: e.to_string(),
@@ -516,7 +617,21 @@ fn t975(df: usize) -> f64 {
 /// The per-configuration aggregate of the results in `dir`; also writes
 /// `report.json` and `report.png`.
 pub fn report(dir: &Path) -> Result<serde_json::Value> {
+    report_with(dir, true)
+}
+
+/// [`report`]; an existing `report.json` or `report.png` is replaced only
+/// when `force`.
+pub fn report_with(dir: &Path, force: bool) -> Result<serde_json::Value> {
     let jobs = load_plan(dir)?;
+    run_dir::refuse_existing(
+        "DIR",
+        [
+            dir.join("report.json").as_path(),
+            dir.join("report.png").as_path(),
+        ],
+        force,
+    )?;
     let mut by_config: BTreeMap<String, Vec<serde_json::Value>> = BTreeMap::new();
     let mut order: Vec<String> = Vec::new();
     let mut missing = Vec::new();

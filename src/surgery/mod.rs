@@ -337,7 +337,7 @@ impl SurgeryController for Schedule {
             let edge = o.exposure_m - o.tolerance_m;
             self.shortfall_mm_s += (edge - o.x_m).max(0.0) * 1e3 * o.ts_s;
         }
-        let k = self.switches_s.iter().take_while(|&&s| s <= o.t_s).count();
+        let k = self.switches_s.partition_point(|&s| s <= o.t_s);
         let k = k.min(self.targets_m.len().saturating_sub(1));
         let target = self.targets_m.get(k).copied().unwrap_or(0.0);
         ((target - o.x_m) / o.ts_s).clamp(-o.v_max_m_s, o.v_max_m_s)
@@ -433,7 +433,7 @@ pub fn oracle(
             let mut per: Vec<Vec<f64>> = vec![Vec::new(); phases];
             for st in &r.steps {
                 let t = st.t_s - task.ts_s;
-                let k = switches_s.iter().take_while(|&&b| b <= t).count();
+                let k = switches_s.partition_point(|&b| b <= t);
                 per[k].push(st.x_m);
             }
             per.into_iter()

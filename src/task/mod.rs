@@ -228,6 +228,22 @@ impl std::str::FromStr for Preset {
 }
 
 impl Preset {
+    /// Every preset, in the order the help lists them.
+    pub const ALL: [Preset; 7] = [
+        Preset::Paper,
+        Preset::Variational,
+        Preset::Goal,
+        Preset::Robust,
+        Preset::Clinical,
+        Preset::ClinicalRobust,
+        Preset::Surgery,
+    ];
+
+    /// Every preset's name, comma-separated (for messages).
+    pub fn names() -> String {
+        Self::ALL.map(Preset::name).join(", ")
+    }
+
     /// The preset's name as on the command line.
     pub fn name(self) -> &'static str {
         match self {

@@ -97,6 +97,12 @@ impl Default for SurgerySpec {
     }
 }
 
+/// The longest procedure a surgery task takes, s (a day).
+pub const MAX_DURATION_S: f64 = 86_400.0;
+
+/// The most phases (working stretches and pauses) a procedure may hold.
+pub const MAX_PHASES: f64 = 100_000.0;
+
 impl SurgerySpec {
     /// Check every field: finite, ranges ordered, durations positive.
     /// Errors name the field as `task.clinical.surgery.<field>`.
@@ -135,6 +141,35 @@ impl SurgerySpec {
                     "must be a positive finite number",
                 ));
             }
+        }
+        if self.duration_s > MAX_DURATION_S {
+            return Err(Error::invalid(
+                field("duration_s"),
+                self.duration_s,
+                format!(
+                    "must be at most {MAX_DURATION_S} s (a day; retraction lasts 14-290 min, \
+                     Krayenbuhl 2011): an episode's work and memory grow with it"
+                ),
+            ));
+        }
+        // The draw makes one phase per working stretch or pause: bounded.
+        let shortest = self.work_phase_s[0].min(self.pause_s[0]);
+        if self.duration_s / shortest > MAX_PHASES {
+            let name = if self.work_phase_s[0] <= self.pause_s[0] {
+                "work_phase_s"
+            } else {
+                "pause_s"
+            };
+            return Err(Error::invalid(
+                field(name),
+                shortest,
+                format!(
+                    "is the shortest phase, s: task.clinical.surgery.duration_s = {} s would \
+                     hold up to {:.0} phases, more than {MAX_PHASES}",
+                    self.duration_s,
+                    self.duration_s / shortest
+                ),
+            ));
         }
         let [m, sd] = self.map_normal_mmhg;
         if !(m.is_finite() && sd.is_finite() && m > 0.0 && sd >= 0.0) {
@@ -261,12 +296,19 @@ impl Procedure {
 
     /// Whether the surgeon needs the exposure at time `t_s`.
     pub fn demand(&self, t_s: f64) -> bool {
-        self.switches_s.iter().take_while(|&&s| s <= t_s).count() % 2 == 0
+        self.switches_before(t_s) % 2 == 0
+    }
+
+    /// How many switches happen at or before `t_s`: a binary search (the
+    /// switches are increasing), so a step costs the same however long the
+    /// procedure.
+    fn switches_before(&self, t_s: f64) -> usize {
+        self.switches_s.partition_point(|&s| s <= t_s)
     }
 
     /// The exposure the surgeon needs (or last needed) at time `t_s`, m.
     pub fn exposure_m(&self, t_s: f64) -> f64 {
-        let k = self.switches_s.iter().take_while(|&&s| s <= t_s).count();
+        let k = self.switches_before(t_s);
         let k = if k % 2 == 0 { k } else { k - 1 };
         self.exposures_m
             .get(k)

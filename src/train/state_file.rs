@@ -313,7 +313,7 @@ pub fn load(
             best: r.int("state.best_eval.best")?,
         }),
     };
-    Ok(TrainState {
+    let state = TrainState {
         agent,
         replay,
         noise: Noise::with_state(
@@ -347,7 +347,58 @@ pub fn load(
         faulted_episodes: r.int("state.faulted_episodes")?,
         stale_evals: r.int("state.stale_evals")?,
         wall_s: r.float("state.wall_s")?,
-    })
+    };
+    plausible(&r, &state)?;
+    Ok(state)
+}
+
+/// The counters and scalars of a state within what a run can produce: each
+/// episode takes at least one step, the best, faulted and stale counts are
+/// at most the episodes run, times and noise scales are not negative. A
+/// file that breaks one is refused naming the key.
+fn plausible(r: &Reader, s: &TrainState) -> Result<(), CheckpointError> {
+    let episodes = s.episodes as u64;
+    for (key, v, max, what) in [
+        ("state.episodes", episodes, s.env_steps, "state.env_steps"),
+        (
+            "state.best_episode",
+            s.best_episode as u64,
+            episodes,
+            "state.episodes",
+        ),
+        (
+            "state.faulted_episodes",
+            s.faulted_episodes as u64,
+            episodes,
+            "state.episodes",
+        ),
+        (
+            "state.stale_evals",
+            s.stale_evals as u64,
+            episodes,
+            "state.episodes",
+        ),
+    ] {
+        if v > max {
+            return Err(r.bad(key, &format!("at most {what} = {max}")));
+        }
+    }
+    let mut scalars = vec![
+        ("state.wall_s", s.wall_s),
+        ("state.noise_sigma", s.noise.state().1),
+    ];
+    if let Some(n) = &s.tilt_noise {
+        scalars.push(("state.tilt_noise_sigma", n.state().1));
+    }
+    if let Some(w) = s.wall_s_to_target {
+        scalars.push(("state.wall_s_to_target", w));
+    }
+    for (key, v) in scalars {
+        if !(v >= 0.0 && v.is_finite()) {
+            return Err(r.bad(key, "a finite number >= 0"));
+        }
+    }
+    Ok(())
 }
 
 /// Typed reads of one parsed state file; errors name the key.
@@ -386,7 +437,10 @@ impl Reader<'_> {
             .ok()
             .filter(|_| t.len() == 16)
             .map(f64::from_bits)
-            .ok_or_else(|| self.bad(key, "an f64 bit pattern in 16 hexadecimal digits"))
+            // No counter, score or time a run keeps is NaN (a best not yet
+            // set is infinite).
+            .filter(|v| !v.is_nan())
+            .ok_or_else(|| self.bad(key, "an f64 bit pattern (not NaN) in 16 hexadecimal digits"))
     }
 
     fn optional_float(&self, key: &str) -> Result<Option<f64>, CheckpointError> {

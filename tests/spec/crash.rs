@@ -201,7 +201,8 @@ fn resume_with_other_settings_fine_tunes_the_weights() {
     std::thread::sleep(Duration::from_millis(200));
     child.kill().unwrap();
     child.wait().unwrap();
-    let resumed = bin()
+    let mut resumed = bin();
+    resumed
         .args([
             "train",
             "--preset",
@@ -214,9 +215,14 @@ fn resume_with_other_settings_fine_tunes_the_weights() {
         .args(["--max-episodes", "3", "--resume"])
         .arg(&out)
         .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
+        .arg(&out);
+    // Fine-tuning in the killed run's own folder replaces its files: only
+    // with --force.
+    let refused = resumed.output().unwrap();
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert_eq!(refused.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("--force"), "{stderr}");
+    let resumed = resumed.arg("--force").output().unwrap();
     let stderr = String::from_utf8_lossy(&resumed.stderr);
     assert!(resumed.status.success(), "{stderr}");
     assert!(stderr.contains("weights of"), "{stderr}");

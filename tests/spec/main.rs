@@ -29,6 +29,7 @@ mod crash;
 mod eval_agent;
 mod ischaemia;
 mod n_step;
+mod no_overwrite;
 mod peak_shield;
 mod plot_figures;
 mod pool;
