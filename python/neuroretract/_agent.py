@@ -80,6 +80,11 @@ class Agent:
         return f"Agent({str(self.path)!r}, obs_dim={self.obs_dim}, act_dim={self.act_dim}, hidden={self.hidden}, output={self.output!r})"
 
 
+#: The largest magnitude a checkpoint's number may have (the Rust loaders'
+#: ``neuroretract::agent::checkpoint::MAX_ABS_VALUE``).
+MAX_ABS_VALUE = 1e30
+
+
 def read_safetensors(path: Path) -> tuple[dict[str, np.ndarray], dict[str, str]]:
     """Every tensor of a safetensors file (float64 only) and its metadata."""
     try:
@@ -106,10 +111,14 @@ def read_safetensors(path: Path) -> tuple[dict[str, np.ndarray], dict[str, str]]
         if not (0 <= begin <= end <= len(body)) or end - begin != 8 * int(np.prod(shape, dtype=np.int64)):
             raise ValueError(f"{path}: tensor {name!r} has offsets {begin}..{end} for shape {shape}")
         tensors[name] = np.frombuffer(body[begin:end], dtype="<f8").reshape(shape).astype(np.float64)
-        bad = np.flatnonzero(~np.isfinite(tensors[name]))
+        with np.errstate(invalid="ignore"):
+            bad = np.flatnonzero(~(np.abs(tensors[name]) <= MAX_ABS_VALUE))
         if bad.size:
             k = int(bad[0])
-            raise ValueError(f"{path}: tensor {name!r} holds {tensors[name].flat[k]} at element {k}, expected finite values")
+            raise ValueError(
+                f"{path}: tensor {name!r} holds {tensors[name].flat[k]} at element {k}, "
+                f"expected finite values of magnitude at most {MAX_ABS_VALUE:g} (no training stores more)"
+            )
     recorded = meta.get("content_digest")
     if recorded is not None:
         found = content_digest((name, t["shape"], bytes(body[t["data_offsets"][0] : t["data_offsets"][1]])) for name, t in header.items())

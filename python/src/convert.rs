@@ -82,9 +82,9 @@ pub(crate) fn resolve(
             field,
             value,
             reason,
-        }) if x_desired_m.is_some() && field.starts_with("task.target") => Err(
-            PyValueError::new_err(format!("x_desired = {value}: {reason} (field {field})")),
-        ),
+        }) if field == neuroretract::run::resolve::X_DESIRED_FLAG => Err(PyValueError::new_err(
+            format!("x_desired = {value}: {reason}"),
+        )),
         Err(Error::UnknownPreset { name }) => Err(PyValueError::new_err(format!(
             "{}: unknown preset {name:?} (expected one of: {})",
             config.map_or("preset".into(), |p| p.display().to_string()),

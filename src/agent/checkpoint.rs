@@ -279,23 +279,32 @@ pub(crate) fn fill(
     Ok(())
 }
 
-/// Refuses a tensor holding a NaN or an infinity (a well-formed file whose
-/// numbers are damaged), naming the tensor, the value and its element.
+/// Refuses a tensor holding a NaN, an infinity or a number beyond
+/// [`MAX_ABS_VALUE`] (a well-formed file whose numbers are damaged), naming
+/// the tensor, the value and its element.
 pub(crate) fn check_finite(
     path: &Path,
     tensor: &str,
     values: &[Real],
 ) -> Result<(), CheckpointError> {
-    match values.iter().position(|v| !v.is_finite()) {
+    match values.iter().position(|v| !(v.abs() <= MAX_ABS_VALUE)) {
         None => Ok(()),
         Some(k) => Err(CheckpointError::Tensor {
             path: path.into(),
             tensor: tensor.into(),
             found: format!("{} at element {k}", values[k]),
-            expected: "finite values".into(),
+            expected: format!(
+                "finite values of magnitude at most {MAX_ABS_VALUE:e} (no training stores more)"
+            ),
         }),
     }
 }
+
+/// The largest magnitude a checkpoint's number may have. Weights, Adam's
+/// moments, observations and rewards of any run stay many orders below it;
+/// a value beyond it is damage (and its square would overflow a network's
+/// arithmetic sooner or later).
+pub const MAX_ABS_VALUE: Real = 1e30;
 
 /// The metadata key of a file's content digest.
 pub(crate) const DIGEST_KEY: &str = "content_digest";

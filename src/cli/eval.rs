@@ -238,6 +238,9 @@ fn run_episode(
     }
 }
 
+/// The most episodes one `eval` runs (`--episodes`).
+pub const MAX_EPISODES: u64 = 10_000;
+
 /// Episodes of an arm evaluation whose 3D frames a recording keeps (the
 /// others are recorded as time series only).
 pub const FILMED_EPISODES: u64 = 10;
@@ -418,8 +421,16 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     if args.randomize {
         config.randomization.enabled = true;
     }
-    if args.episodes == 0 {
-        return Err(crate::Error::invalid("--episodes", "0", "must be at least 1").into());
+    if !(1..=MAX_EPISODES).contains(&args.episodes) {
+        return Err(crate::Error::invalid(
+            "--episodes",
+            args.episodes,
+            format!(
+                "must be from 1 to {MAX_EPISODES} (each episode's traces are kept in memory \
+                 for the report)"
+            ),
+        )
+        .into());
     }
     refuse_inapplicable(&args, controller_kind, &config)?;
     if let Some(record) = &args.sink.record {
@@ -435,12 +446,16 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let mut controller: Box<dyn Controller> = match controller_kind {
         ControllerKind::Eq1 => Box::new(Eq1::for_task(&config.task)),
         ControllerKind::Constant => {
-            let speed = args.speed_m_s.unwrap_or(config.task.v_max_m_s);
-            if !(speed.is_finite() && speed > 0.0) {
+            let v_max = config.task.v_max_m_s;
+            let speed = args.speed_m_s.unwrap_or(v_max);
+            if !(speed.is_finite() && speed > 0.0 && speed <= v_max) {
                 return Err(crate::Error::invalid(
                     "--speed",
                     speed.to_string(),
-                    "must be a positive speed in m/s",
+                    format!(
+                        "must be a positive speed in m/s, at most the task's \
+                         task.v_max_m_s = {v_max}"
+                    ),
                 )
                 .into());
             }

@@ -13,32 +13,52 @@ pub struct OptimumArgs {
     /// The task.
     #[command(flatten)]
     pub task: TaskArgs,
-    /// Position grid cells between 0 and `x_d`.
-    #[arg(long, default_value_t = DpGrid::default().cells_to_target)]
-    pub cells: usize,
+    /// Position grid cells between 0 and `x_d`, 10 to 20000 (the elastic
+    /// tasks' dynamic programme; default 2000).
+    #[arg(long)]
+    pub cells: Option<usize>,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
-    /// Surgery: the patient (episode seed) the oracle plans for.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
+    /// Surgery: the patient (episode seed) the oracle plans for (default 0).
+    #[arg(long)]
+    pub seed: Option<u64>,
 }
 
 /// Run `optimum`.
 pub fn run(args: OptimumArgs) -> anyhow::Result<()> {
     let config = args.task.resolve()?;
-    if args.cells < 10 || args.cells > 20_000 {
-        return Err(crate::Error::Invalid {
-            field: "--cells".into(),
-            value: args.cells.to_string(),
-            reason: "must be between 10 and 20000".into(),
-        }
+    let cells = args.cells.unwrap_or(DpGrid::default().cells_to_target);
+    if !(10..=20_000).contains(&cells) {
+        return Err(crate::Error::invalid("--cells", cells, "must be between 10 and 20000").into());
+    }
+    // Options of another task's optimum are refused, not ignored.
+    let surgery_task = config.task.clinical.is_some_and(|c| c.surgery.is_some());
+    if let (Some(seed), false) = (args.seed, surgery_task) {
+        return Err(crate::Error::invalid(
+            "--seed",
+            seed,
+            format!(
+                "only for the surgery task's oracle (one patient per seed); the `{}` task's \
+                 optimum has no patient draw",
+                config.preset.name()
+            ),
+        )
+        .into());
+    }
+    if let (Some(cells), Some(_)) = (args.cells, config.task.clinical) {
+        return Err(crate::Error::invalid(
+            "--cells",
+            cells,
+            "only for the elastic tasks' dynamic programme; the clinical reference optimum \
+             searches release schedules",
+        )
         .into());
     }
     let tissue = config.tissue.build()?;
     if let Some(cl) = config.task.clinical {
         if cl.surgery.is_some() {
-            return surgery(&config, cl.harm_weight_s, args.seed, args.json);
+            return surgery(&config, cl.harm_weight_s, args.seed.unwrap_or(0), args.json);
         }
         return clinical(&config, args.json);
     }
@@ -60,7 +80,7 @@ pub fn run(args: OptimumArgs) -> anyhow::Result<()> {
         &tissue,
         eq1.x_d_m,
         DpGrid {
-            cells_to_target: args.cells,
+            cells_to_target: cells,
         },
     );
     let report = json!({
@@ -69,7 +89,7 @@ pub fn run(args: OptimumArgs) -> anyhow::Result<()> {
         "J_eq1": eq1.j,
         "J_eq1_over_J_opt": eq1.j / dp.j_opt,
         "J_star_continuous": env.core().j_star(),
-        "cells": args.cells,
+        "cells": cells,
         "cell_m": dp.cell_m,
     });
     if args.json {

@@ -21,6 +21,10 @@ use crate::train::TrainConfig;
 /// packaged copy ([`Request::packaged_table`]).
 pub const PAPER_TABLE_REL: &str = "assets/ogden_miller_chinzei.csv";
 
+/// How errors name [`Request::x_desired_m`]: the command line's option
+/// (the Python package names its own argument).
+pub const X_DESIRED_FLAG: &str = "--x-desired";
+
 /// What the user asked for. `Request::default()` is the `variational`
 /// preset as it stands.
 #[derive(Clone, Debug)]
@@ -127,6 +131,13 @@ impl Request {
             }
         };
         let mut config = Config::merged(user, &source, preset)?;
+        if let Some(x) = self.x_desired_m.filter(|x| !(x.is_finite() && *x > 0.0)) {
+            return Err(Error::invalid(
+                X_DESIRED_FLAG,
+                x,
+                "must be a positive, finite target displacement in metres",
+            ));
+        }
         if let Some(x_d_m) = self.x_desired_m {
             config.task.target = Target::Fixed { x_d_m };
         }
@@ -142,12 +153,10 @@ impl Request {
         // Only what the file or the overrides set can be out of range (the
         // presets validate), so range errors name them; with neither, the
         // field speaks for itself.
-        let named = |e: Error| match &e {
+        let named = |e: Error| match (&e, self.x_desired_m) {
             // `x_desired_m` (`--x-desired`) replaced the file's target.
-            Error::Invalid { field, .. }
-                if self.x_desired_m.is_some() && field.starts_with("task.target") =>
-            {
-                e
+            (Error::Invalid { field, reason, .. }, Some(x)) if field.starts_with("task.target") => {
+                Error::invalid(X_DESIRED_FLAG, x, reason.clone())
             }
             _ if self.file.is_some() || !self.overrides.is_empty() => e.in_source(&source),
             _ => e,

@@ -296,7 +296,7 @@ impl Procedure {
 
     /// Whether the surgeon needs the exposure at time `t_s`.
     pub fn demand(&self, t_s: f64) -> bool {
-        self.switches_before(t_s) % 2 == 0
+        self.switches_before(t_s).is_multiple_of(2)
     }
 
     /// How many switches happen at or before `t_s`: a binary search (the
@@ -309,7 +309,7 @@ impl Procedure {
     /// The exposure the surgeon needs (or last needed) at time `t_s`, m.
     pub fn exposure_m(&self, t_s: f64) -> f64 {
         let k = self.switches_before(t_s);
-        let k = if k % 2 == 0 { k } else { k - 1 };
+        let k = if k.is_multiple_of(2) { k } else { k - 1 };
         self.exposures_m
             .get(k)
             .copied()

@@ -265,6 +265,21 @@ pub fn load(
     let next_obs = r.floats("replay.next_obs", Some(&[n, d]))?;
     let reward = r.floats("replay.reward", Some(&[n]))?;
     let not_terminated = r.floats("replay.not_terminated", Some(&[n]))?;
+    // The ranges a run stores: actions (the agent's outputs with their
+    // exploration noise, clipped) and bootstrap factors (discounts) in [0, 1].
+    for (name, values) in [
+        ("replay.act", &act),
+        ("replay.not_terminated", &not_terminated),
+    ] {
+        if let Some(k) = values.iter().position(|v| !(0.0..=1.0).contains(v)) {
+            return Err(CheckpointError::Tensor {
+                path: path.into(),
+                tensor: name.into(),
+                found: format!("{} at element {k}", values[k]),
+                expected: "values in [0, 1], the range a run stores".into(),
+            });
+        }
+    }
     let replay = ReplayBuffer::from_parts(
         capacity,
         d,

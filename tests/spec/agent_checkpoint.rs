@@ -264,3 +264,100 @@ fn every_byte_of_a_checkpoints_tensors_changed_is_refused_by_its_digest() {
     std::fs::write(&case, &old).unwrap();
     load_actor(&case).expect("a file without a digest loads");
 }
+
+/// Mutation fuzz of an agent checkpoint: every metadata key set to hostile
+/// values (empty, negative, huge, not a number, the wrong type) or removed,
+/// and every tensor's first, middle and last element set to NaN, an
+/// infinity or 1e300 (digest removed, as a file of an earlier build). No
+/// case panics or hangs; a case that loads gives an actor whose actions are
+/// finite; a refused one names the file.
+fn agent_checkpoint_mutations(sample: Option<usize>) {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("agent.safetensors");
+    save(&agent(DdpgConfig::default().td3(), 5), &path).unwrap();
+    let good = std::fs::read(&path).unwrap();
+    let h = header(&path);
+    let mut cases: Vec<(String, Vec<u8>)> = Vec::new();
+    for key in h["__metadata__"].as_object().unwrap().keys() {
+        for value in [
+            "",
+            "-1",
+            "0",
+            "18446744073709551616",
+            "NaN",
+            "1e308",
+            "zz",
+            "{\"a\": 1}",
+        ] {
+            let k = key.clone();
+            let bytes = common::edit_metadata(&good, move |m| {
+                m.insert(k.clone(), value.into());
+            });
+            cases.push((format!("{key} = {value:?}"), bytes));
+        }
+        let k = key.clone();
+        cases.push((
+            format!("{key} removed"),
+            common::edit_metadata(&good, move |m| {
+                m.remove(&k);
+            }),
+        ));
+    }
+    let unsigned = common::edit_metadata(&good, |m| {
+        m.remove("content_digest");
+    });
+    let base = u64::from_le_bytes(unsigned[..8].try_into().unwrap()) as usize + 8;
+    for (name, t) in h.as_object().unwrap() {
+        if name == "__metadata__" {
+            continue;
+        }
+        let [start, end] = [0, 1].map(|k| t["data_offsets"][k].as_u64().unwrap() as usize);
+        let len = (end - start) / 8;
+        for element in [0, len / 2, len.saturating_sub(1)] {
+            for v in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, 1e300] {
+                let mut bytes = unsigned.clone();
+                let at = base + start + 8 * element;
+                bytes[at..at + 8].copy_from_slice(&v.to_le_bytes());
+                cases.push((format!("{name}[{element}] = {v}"), bytes));
+            }
+        }
+    }
+    assert!(cases.len() > 100, "{} cases", cases.len());
+    let case = dir.path().join("case.safetensors");
+    let (mut loaded, mut refused) = (0, 0);
+    for (what, bytes) in common::sample(cases, sample, 35) {
+        std::fs::write(&case, &bytes).unwrap();
+        let c = case.clone();
+        let result = common::guarded(std::time::Duration::from_secs(20), move || {
+            load_actor(&c).map(|actor| {
+                let x = nalgebra::DMatrix::from_element(1, actor.obs_dim(), 0.5);
+                let mut cache = neuroretract::agent::ActorCache::default();
+                actor.forward(&x, &mut cache);
+                cache.action().iter().copied().collect::<Vec<f64>>()
+            })
+        });
+        match result {
+            Ok((Ok(action), _)) => {
+                assert!(action.iter().all(|a| a.is_finite()), "{what}: {action:?}");
+                loaded += 1;
+            }
+            Ok((Err(e), _)) => {
+                assert!(e.to_string().contains("case.safetensors"), "{what}: {e}");
+                refused += 1;
+            }
+            Err(e) => panic!("{what}: {e}"),
+        }
+    }
+    assert!(refused > 0, "{loaded} loaded, none refused");
+}
+
+#[test]
+fn agent_checkpoint_mutations_sampled() {
+    agent_checkpoint_mutations(Some(80));
+}
+
+#[test]
+#[ignore = "acceptance tier: every metadata key and tensor element mutated"]
+fn agent_checkpoint_mutations_all() {
+    agent_checkpoint_mutations(None);
+}

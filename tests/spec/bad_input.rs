@@ -203,3 +203,181 @@ fn bad_checkpoints_and_output_folders_exit_2_and_change_nothing() {
         "a failed resume creates nothing"
     );
 }
+
+/// Every numeric option, given a value out of its range (zero, negative,
+/// NaN, infinite, huge), exits 2 naming the option; none panics or starts
+/// work it cannot bound.
+#[test]
+fn every_numeric_option_out_of_range_is_refused_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let tilt = write_file(
+        d,
+        "tilt.toml",
+        "preset = \"variational\"\n[task]\ntilt_max_rad = 0.1\n",
+    );
+    let sweep_file = write_file(d, "sweep.toml", "preset = \"variational\"\nseeds = [0]\n");
+    let sweep = d.join("sweep").display().to_string();
+    let (code, _, err) = common::neuroretract(&["sweep", "plan", &sweep_file, "--out", &sweep]);
+    assert_eq!(code, 0, "{err}");
+    let out = d.join("out").display().to_string();
+    let bad_reals = ["NaN", "inf", "-inf", "0", "-0.5", "1e308"];
+    let mut cases: Vec<(Vec<String>, Vec<String>)> = Vec::new();
+    for v in bad_reals {
+        let flag = |f: &str| format!("{f}={v}");
+        cases.push((s(&["eval", &flag("--x-desired")]), s(&["--x-desired"])));
+        cases.push((
+            s(&["train", &flag("--x-desired"), "--out", &out]),
+            s(&["--x-desired"]),
+        ));
+        cases.push((
+            s(&["eval", "--controller", "constant", &flag("--speed")]),
+            s(&["--speed"]),
+        ));
+        cases.push((s(&["tissue", "relax", &flag("--x")]), s(&["--x"])));
+        if v != "0" && v != "1e308" {
+            // A gain of 0 (no evening) and a large one are in range.
+            cases.push((
+                s(&["eval", "--config", &tilt, &flag("--tilt-gain")]),
+                s(&["--tilt-gain"]),
+            ));
+        }
+    }
+    for v in ["0", "10001", "100000000000"] {
+        cases.push((s(&["eval", "--episodes", v]), s(&["--episodes", v])));
+    }
+    for v in ["0", "9", "20001"] {
+        cases.push((s(&["optimum", "--cells", v]), s(&["--cells", v])));
+    }
+    cases.push((
+        s(&["train", "--max-episodes", "0", "--out", &out]),
+        s(&["max_episodes", "0"]),
+    ));
+    cases.push((
+        s(&["sweep", "run", &sweep, "--workers", "0"]),
+        s(&["--workers"]),
+    ));
+    cases.push((
+        s(&["sweep", "run", &sweep, "--index", "7"]),
+        s(&["--index", "7"]),
+    ));
+    for (flag, values) in [
+        ("--cpus", ["0", "1025"].as_slice()),
+        ("--mem-mb", ["0", "63", "16777217"].as_slice()),
+        ("--time-min", ["0", "525601"].as_slice()),
+    ] {
+        for v in values {
+            cases.push((
+                s(&["sweep", "slurm", &sweep, "--no-submit", flag, v]),
+                s(&[flag, v]),
+            ));
+        }
+    }
+    cases.push((
+        s(&["urdf-info", "--joints", "NaN,0,0,0,0,0"]),
+        s(&["--joints"]),
+    ));
+    assert_bad_input(&cases);
+    assert!(
+        !Path::new(&sweep).join("slurm.sh").exists(),
+        "no script is written for refused resources"
+    );
+    assert!(
+        !Path::new(&out).exists(),
+        "no run folder for a refused train"
+    );
+}
+
+/// An option that does not apply to the chosen controller, environment or
+/// task is refused by name instead of being ignored.
+#[test]
+fn an_option_that_does_not_apply_is_refused_by_name() {
+    let urdf = "urdf/retractor_arm.urdf";
+    assert_bad_input(&[
+        (
+            s(&["eval", "--preset", "surgery", "--dp-gap"]),
+            s(&["--dp-gap", "surgery"]),
+        ),
+        (
+            s(&["eval", "--preset", "clinical", "--dp-gap"]),
+            s(&["--dp-gap", "clinical"]),
+        ),
+        (s(&["eval", "--urdf", urdf]), s(&["--urdf", "--env arm"])),
+        (
+            s(&["eval", "--speed", "0.01"]),
+            s(&["--speed", "--controller constant"]),
+        ),
+        (
+            s(&["eval", "--tilt-gain", "1"]),
+            s(&["--tilt-gain", "tilt_max_rad"]),
+        ),
+        (
+            s(&["train", "--urdf", urdf, "--out", "/nonexistent/x"]),
+            s(&["--urdf", "--env arm"]),
+        ),
+        (
+            s(&["optimum", "--preset", "variational", "--seed", "3"]),
+            s(&["--seed", "surgery"]),
+        ),
+        (
+            s(&["optimum", "--preset", "clinical", "--cells", "100"]),
+            s(&["--cells", "clinical"]),
+        ),
+        (
+            s(&["optimum", "--preset", "clinical", "--seed", "1"]),
+            s(&["--seed", "clinical"]),
+        ),
+    ]);
+}
+
+/// Work is counted before it is built: a sweep whose grid multiplies to
+/// more jobs than `--max-jobs` is refused at once, naming the count and its
+/// factors, without a folder; raising the cap plans it.
+#[test]
+fn a_sweep_grid_is_counted_before_it_is_built() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let values: Vec<String> = (0..1000)
+        .map(|i| format!("{}", 0.001 + i as f64 * 1e-6))
+        .collect();
+    let seeds: Vec<String> = (0..1000).map(|i| i.to_string()).collect();
+    let file = write_file(
+        d,
+        "huge.toml",
+        &format!(
+            "preset = \"variational\"\nseeds = [{}]\n[grid]\n\"train.agent.tau\" = [{}]\n\"train.agent.gamma\" = [{}]\n",
+            seeds.join(", "),
+            values.join(", "),
+            values
+                .iter()
+                .map(|v| format!("0.9{}", &v[2..]))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+    );
+    let out = d.join("sweep").display().to_string();
+    let (code, _, err) = common::guarded(std::time::Duration::from_secs(60), {
+        let (file, out) = (file.clone(), out.clone());
+        move || common::neuroretract(&["sweep", "plan", &file, "--out", &out])
+    })
+    .expect("answers at once")
+    .0;
+    assert_eq!(code, 2, "{err}");
+    for needle in ["--max-jobs", "1000000000 jobs", "1000 seeds", "huge.toml"] {
+        assert!(err.contains(needle), "`{needle}` not in {err}");
+    }
+    assert!(!Path::new(&out).exists(), "nothing written");
+    // Under the cap, a small grid plans; the cap is an option.
+    let small = write_file(
+        d,
+        "small.toml",
+        "preset = \"variational\"\nseeds = [0, 1, 2]\n[grid]\n\"train.agent.tau\" = [0.01, 0.02]\n",
+    );
+    let (code, _, err) =
+        common::neuroretract(&["sweep", "plan", &small, "--out", &out, "--max-jobs", "5"]);
+    assert_eq!(code, 2, "6 jobs over a cap of 5: {err}");
+    assert!(err.contains("6 jobs"), "{err}");
+    let (code, _, err) =
+        common::neuroretract(&["sweep", "plan", &small, "--out", &out, "--max-jobs", "6"]);
+    assert_eq!(code, 0, "{err}");
+}

@@ -9,6 +9,32 @@ use neuroretract::surgery::rules::{tune, ConstantPosition, ReactiveRule, RulePar
 use neuroretract::surgery::{kinematic_env, run, Procedure, SurgerySpec};
 
 #[test]
+fn the_demand_and_exposure_read_by_search_match_a_scan_of_the_phases() {
+    // The per-step look-up is a binary search over the switches (a step
+    // costs the same however long the procedure); it must agree with the
+    // plain count of the switches passed, at and around every switch.
+    let spec = SurgerySpec {
+        duration_s: neuroretract::task::MAX_DURATION_S,
+        ..SurgerySpec::default()
+    };
+    for seed in 0..20 {
+        let p = Procedure::draw(&spec, seed);
+        let scan = |t: f64| p.switches_s.iter().take_while(|&&s| s <= t).count();
+        let mut times = vec![-1.0, 0.0, spec.duration_s + 1.0];
+        for &s in &p.switches_s {
+            times.extend([s - 1e-6, s, s + 1e-6]);
+        }
+        for t in times {
+            let k = scan(t);
+            assert_eq!(p.demand(t), k % 2 == 0, "seed {seed}, t = {t} s");
+            let j = if k % 2 == 0 { k } else { k - 1 };
+            let want = p.exposures_m.get(j).copied().unwrap_or(p.exposures_m[0]);
+            assert_eq!(p.exposure_m(t), want, "seed {seed}, t = {t} s");
+        }
+    }
+}
+
+#[test]
 fn procedures_alternate_work_and_pauses_within_their_ranges() {
     let spec = SurgerySpec::default();
     for seed in 0..200 {
@@ -370,6 +396,24 @@ fn bad_surgery_settings_name_the_field_and_value() {
             "[task.clinical.surgery]\nexposure_m = [0.008, 0.014]\n",
             "task.clinical.surgery.exposure_m",
             "[0.008, 0.014]",
+        ),
+        (
+            // Unbounded work: a 10^7 s procedure is refused before it is drawn.
+            "[task.clinical.surgery]\nduration_s = 1e7\n",
+            "task.clinical.surgery.duration_s",
+            "10000000",
+        ),
+        (
+            // Phases of a microsecond over an hour: 3.6e9 of them.
+            "[task.clinical.surgery]\nwork_phase_s = [1e-6, 1e-6]\npause_s = [1e-6, 1e-6]\n",
+            "task.clinical.surgery.work_phase_s",
+            "0.000001",
+        ),
+        (
+            // An array of the wrong length names its field.
+            "[task.clinical.surgery]\npause_s = []\n",
+            "task.clinical.surgery.pause_s",
+            "length 0",
         ),
     ] {
         let e = Config::parse(text, "surgery.toml", Preset::Surgery)

@@ -474,3 +474,75 @@ fn a_state_file_whose_replay_rewards_were_changed_is_refused_not_resumed() {
         "{text}"
     );
 }
+
+/// Every tensor of a state file, one element at a time set to a value no
+/// run stores (NaN, infinities, 1e300, and for the replay's actions and
+/// bootstrap factors a number outside [0, 1]), with the digest removed (a
+/// file of an earlier build, or one a buggy writer produced): each is
+/// refused naming the file and the tensor. The quick tier samples the
+/// cases; the acceptance tier runs them all.
+fn damaged_tensor_values_are_refused(sample: Option<usize>) {
+    let (dir, cfg, path) = short_run(4, Some(f64::MIN));
+    let good = std::fs::read(&path).unwrap();
+    let obs_dim = neuroretract::env::Env::obs_dim(&env(Preset::Variational));
+    let n = u64::from_le_bytes(good[..8].try_into().unwrap()) as usize;
+    let header: serde_json::Value = serde_json::from_slice(&good[8..8 + n]).unwrap();
+    let mut cases = Vec::new();
+    for (name, t) in header.as_object().unwrap() {
+        if name == "__metadata__" {
+            continue;
+        }
+        let [start, end] = [0, 1].map(|k| t["data_offsets"][k].as_u64().unwrap() as usize);
+        let len = (end - start) / 8;
+        if len == 0 {
+            continue;
+        }
+        let mut values = vec![f64::NAN, f64::INFINITY, f64::NEG_INFINITY, 1e300, -1e300];
+        if name == "replay.act" || name == "replay.not_terminated" {
+            values.extend([-0.5, 1.5]);
+        }
+        for element in [0, len / 2, len - 1] {
+            for &v in &values {
+                cases.push((name.clone(), start + 8 * element, v));
+            }
+        }
+    }
+    assert!(cases.len() > 100, "{} cases", cases.len());
+    let cases = common::sample(cases, sample, 35);
+    let unsigned = common::edit_metadata(&good, |m| {
+        m.remove("content_digest");
+    });
+    let base = u64::from_le_bytes(unsigned[..8].try_into().unwrap()) as usize + 8;
+    let case = dir.path().join("case.safetensors");
+    for (name, at, v) in cases {
+        let mut bytes = unsigned.clone();
+        bytes[base + at..base + at + 8].copy_from_slice(&v.to_le_bytes());
+        std::fs::write(&case, &bytes).unwrap();
+        let (c, cfg) = (case.clone(), cfg.clone());
+        let result = common::guarded(Duration::from_secs(20), move || {
+            train_state::load(&c, obs_dim, 1, &cfg).map(|_| ())
+        });
+        match result {
+            Ok((Err(e), _)) => {
+                let text = e.to_string();
+                assert!(
+                    text.contains("case.safetensors") && text.contains(&name),
+                    "{name} = {v}: the error names the file and tensor: {text}"
+                );
+            }
+            Ok((Ok(()), _)) => panic!("{name} = {v} at byte {at}: loaded"),
+            Err(e) => panic!("{name} = {v}: {e}"),
+        }
+    }
+}
+
+#[test]
+fn damaged_tensor_values_of_a_state_file_are_refused_sampled() {
+    damaged_tensor_values_are_refused(Some(60));
+}
+
+#[test]
+#[ignore = "acceptance tier: every tensor, three elements, every hostile value"]
+fn damaged_tensor_values_of_a_state_file_are_refused_all() {
+    damaged_tensor_values_are_refused(None);
+}
