@@ -287,7 +287,10 @@ pub(crate) fn check_finite(
     tensor: &str,
     values: &[Real],
 ) -> Result<(), CheckpointError> {
-    match values.iter().position(|v| !(v.abs() <= MAX_ABS_VALUE)) {
+    match values
+        .iter()
+        .position(|v| !v.is_finite() || v.abs() > MAX_ABS_VALUE)
+    {
         None => Ok(()),
         Some(k) => Err(CheckpointError::Tensor {
             path: path.into(),

@@ -44,7 +44,7 @@ pub use layout::{
 };
 pub use options::RecordOptions;
 #[cfg(feature = "rerun")]
-pub use recorder::{default_blueprint, figure_path, Recorder, ViewerLayout};
-pub use sink::{partial_path, viewer_installed, Sink, SinkArgs, DEFAULT_CONNECT_URL};
+pub use recorder::{default_blueprint, Recorder, ViewerLayout};
+pub use sink::{figure_path, partial_path, viewer_installed, Sink, SinkArgs, DEFAULT_CONNECT_URL};
 #[cfg(feature = "rerun")]
 pub use writer::kinematic_frames;

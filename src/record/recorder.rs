@@ -5,7 +5,7 @@
 //! (`send_columns`), never one call per sample, and rerun's own threads
 //! encode and write it.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::mpsc::{sync_channel, SyncSender};
 use std::thread::JoinHandle;
 
@@ -462,14 +462,4 @@ impl Recorder {
             _ => Ok(None),
         }
     }
-}
-
-/// The path of a figure written beside a recording:
-/// `DIR/NAME.rrd` + `episode` -> `DIR/NAME_episode.png`.
-pub fn figure_path(recording: &Path, figure: &str) -> PathBuf {
-    let stem = recording
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "recording".into());
-    recording.with_file_name(format!("{stem}_{figure}.png"))
 }

@@ -119,3 +119,13 @@ pub fn viewer_installed() -> bool {
         candidate.is_file()
     })
 }
+
+/// The path of a figure written beside a recording:
+/// `DIR/NAME.rrd` + `episode` -> `DIR/NAME_episode.png`.
+pub fn figure_path(recording: &Path, figure: &str) -> PathBuf {
+    let stem = recording
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "recording".into());
+    recording.with_file_name(format!("{stem}_{figure}.png"))
+}
