@@ -33,13 +33,20 @@ struct Args {
     /// A trained clinical agent's run folder, drawn beside the baselines.
     #[arg(long)]
     agent: Option<std::path::PathBuf>,
-    /// Folder for the figure and the recording (none: print only).
+    /// Folder for the figure and the recording (none: print only); new or
+    /// empty unless `--force`.
     #[arg(long)]
     out: Option<std::path::PathBuf>,
+    /// Write into a `--out` folder that is not empty.
+    #[arg(long)]
+    force: bool,
 }
 
 fn main() -> anyhow::Result<()> {
     let args = <Args as clap::Parser>::parse();
+    if let Some(out) = &args.out {
+        neuroretract::run::dir::prepare(out, args.force)?;
+    }
     let config = Config::preset(Preset::Clinical);
     let tissue = config.tissue.build()?;
     let mut env = KinematicEnv::new(config.task.clone(), tissue);

@@ -8,7 +8,7 @@
 //! PI regulator; each map is scaled to the lumped pressure of its step (the
 //! map distributes the lumped fold's force).
 //!
-//! `cargo run --release --example pressure_map_record [-- --out FILE] [--tilt-deg D] [--every N]`
+//! `cargo run --release --example pressure_map_record [-- --out FILE] [--force] [--tilt-deg D] [--every N]`
 //! (default `runs/pressure_map.rrd`, 2 deg, every 20th step); then `rerun FILE`.
 
 use neuroretract::config::Config;
@@ -136,6 +136,12 @@ fn layout() -> ViewerLayout {
 fn main() -> anyhow::Result<()> {
     let out =
         std::path::PathBuf::from(arg("--out").unwrap_or_else(|| "runs/pressure_map.rrd".into()));
+    // An existing recording is replaced only with --force.
+    neuroretract::run::dir::refuse_existing(
+        "--out",
+        [out.as_path()],
+        std::env::args().any(|a| a == "--force"),
+    )?;
     let tilt_deg: f64 = match arg("--tilt-deg") {
         Some(s) => s
             .parse()

@@ -6,7 +6,7 @@
 //! MPC estimator, with the settings `surgery_need` chose for them
 //! (`docs/surgery_need_default.md`, `docs/surgery_need_deep.md`).
 //!
-//! `cargo run --release --example surgery_record [-- --deep] [--seed N] [--out FILE]`
+//! `cargo run --release --example surgery_record [-- --deep] [--seed N] [--out FILE] [--force]`
 //! (default: patient 1000000, the first held-out one, to
 //! `runs/surgery_record.rrd`); then `rerun FILE`.
 
@@ -38,6 +38,12 @@ fn main() -> anyhow::Result<()> {
     let out = std::path::PathBuf::from(
         arg("--out").unwrap_or_else(|| "runs/surgery_record.rrd".to_string()),
     );
+    // An existing recording is replaced only with --force.
+    neuroretract::run::dir::refuse_existing(
+        "--out",
+        [out.as_path()],
+        std::env::args().any(|a| a == "--force"),
+    )?;
     let mut env = kinematic_env(&spec)?;
     let nominal = env.core().nominal_tissue().clone();
     // The settings surgery_need chose (hold, MPC offset and margin).

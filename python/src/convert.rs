@@ -9,8 +9,6 @@ use pyo3::exceptions::{PyFileNotFoundError, PyOSError, PyRuntimeError, PyValueEr
 use pyo3::prelude::*;
 use std::path::Path;
 
-use crate::*;
-
 /// A library error as the Python exception a user expects: files that
 /// cannot be read are `OSError` (`FileNotFoundError` when missing), every
 /// bad value `ValueError`; the message names the file, field and value.

@@ -22,7 +22,6 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 /// The preset names, in the order the documentation lists them.
-
 mod convert;
 mod fields;
 mod single;
@@ -124,16 +123,18 @@ fn toml_value(key: &str, v: &Bound<'_, PyAny>) -> PyResult<toml::Value> {
 /// (mean `J / J_eq1`), `success_rate`, `episodes`, `train_episodes`,
 /// `train_wall_s`, `eval_wall_s`.
 #[pyfunction]
-#[pyo3(signature = (preset, overrides=None, seed=0, eval_episodes=10))]
+#[pyo3(signature = (preset, overrides=None, seed=None, eval_episodes=None))]
 fn train_eval<'py>(
     py: Python<'py>,
     preset: &str,
     overrides: Option<&Bound<'py, PyDict>>,
-    seed: &Bound<'py, PyAny>,
-    eval_episodes: &Bound<'py, PyAny>,
+    seed: Option<&Bound<'py, PyAny>>,
+    eval_episodes: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let seed = int_arg("seed", seed, 0, u64::MAX)?;
-    let eval_episodes = int_arg("eval_episodes", eval_episodes, 1, 100_000)?;
+    // Defaults: seed 0, 10 evaluation episodes.
+    let seed = seed.map_or(Ok(0), |v| int_arg("seed", v, 0, u64::MAX))?;
+    let eval_episodes =
+        eval_episodes.map_or(Ok(10), |v| int_arg("eval_episodes", v, 1, 100_000))?;
     let preset = parse_preset(preset)?;
     let mut map = std::collections::BTreeMap::new();
     if let Some(d) = overrides {

@@ -109,7 +109,11 @@ impl EnvState {
         // A NaN in any component of the action is a fault: the blade is
         // stopped for the step and holds its tilt (`Fault::NanAction`),
         // counted like a NaN speed.
-        let u = if w.is_some_and(f64::is_nan) { f64::NAN } else { u };
+        let u = if w.is_some_and(f64::is_nan) {
+            f64::NAN
+        } else {
+            u
+        };
         let v = self.speed_of(u);
         let step = match (w, self.task().tilt_max_rad) {
             (Some(w), Some(max)) => {
@@ -204,6 +208,18 @@ impl EnvState {
 /// The action `u` of a Python value: a float, a numpy scalar, or an array
 /// or sequence holding one number.
 pub(crate) fn action_value(action: &Bound<'_, PyAny>) -> PyResult<f64> {
+    // An array of two or more dimensions (shape (1, 1)) is not an action of
+    // shape (1,), though numpy would convert it to a number.
+    let ndim = action
+        .getattr("ndim")
+        .ok()
+        .and_then(|n| n.extract::<usize>().ok());
+    if ndim.is_some_and(|n| n > 1) {
+        return Err(PyValueError::new_err(format!(
+            "action = {}: expected one number in [-1, 1] (shape (1,))",
+            action_repr(action)
+        )));
+    }
     if let Ok(f) = action.cast::<PyFloat>() {
         return Ok(f.value());
     }

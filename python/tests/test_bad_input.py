@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import neuroretract
-from neuroretract import RetractEnv
+from neuroretract import RetractEnv, RetractVectorEnv
 
 
 def test_bad_preset():
@@ -100,3 +100,78 @@ def test_step_after_the_end():
         env.step(np.array([1.0]))
     env.reset()
     env.step(np.array([1.0]))
+
+
+def _tilt_config(tmp_path):
+    cfg = tmp_path / "tilt.toml"
+    cfg.write_text('preset = "clinical"\n[task]\ntilt_max_rad = 0.0873\n')
+    return cfg
+
+
+SHAPES = [(), (1,), (2,), (3,), (1, 1), (1, 2), (2, 1), (3, 1), (1, 3), (3, 2), (2, 3), (6,), (3, 2, 1), (0,), (3, 3)]
+
+
+@pytest.mark.parametrize("tilt", [False, True])
+def test_every_action_shape_but_the_right_ones_is_refused(tmp_path, tilt):
+    """The single environment takes shape (A,) (and a bare number for one
+    action); the vector one (N, A) (and (N,) for one action); every other
+    shape is a ValueError naming it, the environment untouched."""
+    cfg = _tilt_config(tmp_path) if tilt else None
+    a_dim = 2 if tilt else 1
+    env = RetractEnv(config=cfg, preset=None if tilt else "clinical")
+    env.reset(seed=0)
+    for shape in SHAPES:
+        ok = shape == (a_dim,) or (a_dim == 1 and shape == ())
+        a = np.zeros(shape)
+        if ok:
+            env.step(a)
+        else:
+            with pytest.raises(ValueError, match="action = "):
+                env.step(a)
+    n = 3
+    venv = RetractVectorEnv(n, config=cfg, preset=None if tilt else "clinical")
+    venv.reset(seed=0)
+    accepted = {(n, a_dim)} | ({(n,)} if a_dim == 1 else set())
+    for shape in SHAPES:
+        a = np.zeros(shape)
+        if shape in accepted:
+            venv.step(a)
+        else:
+            with pytest.raises(ValueError, match=r"actions: shape \[" + ", ".join(map(str, shape))):
+                venv.step(a)
+
+
+def test_a_nan_tilt_is_a_fault_counted_like_a_nan_speed(tmp_path):
+    env = RetractEnv(config=_tilt_config(tmp_path))
+    env.reset(seed=0)
+    for _ in range(5):
+        obs, *_ = env.step(np.array([0.5, 0.5]))
+    tilt_before = obs[-2]
+    obs, r, term, trunc, info = env.step(np.array([0.5, np.nan]))
+    assert info["fault"] == "nan_action", info
+    assert obs[-2] == tilt_before, "the tilt is held"
+    assert np.all(np.isfinite(obs)) and np.isfinite(r)
+    assert env.episode["nan_actions"] == 1
+    venv = RetractVectorEnv(2, config=_tilt_config(tmp_path))
+    venv.reset(seed=0)
+    _, _, _, _, info = venv.step(np.array([[0.5, 0.0], [0.5, np.nan]]))
+    codes = info["fault_code"]
+    assert codes[0] == 0 and neuroretract.FAULTS[codes[1]] == "nan_action", codes
+
+
+@pytest.mark.parametrize("call,needle,exc", [
+    (lambda: RetractEnv().reset(seed=2**70), "seed = 1180591620717411303424", ValueError),
+    (lambda: RetractEnv().reset(seed=-1), "seed = -1", ValueError),
+    (lambda: RetractEnv().reset(seed=1.5), "seed = 1.5", TypeError),
+    (lambda: RetractVectorEnv(3).reset(seed=2**64 - 2), "seed = 18446744073709551614", ValueError),
+    (lambda: RetractVectorEnv(2).reset(seed=[0, 2**70]), r"seed\[1\] = ", ValueError),
+    (lambda: RetractVectorEnv(2, num_threads=0), "num_threads = 0", ValueError),
+    (lambda: RetractVectorEnv(2**70), "num_envs = ", ValueError),
+    (lambda: neuroretract._core.train_eval("variational", seed=-1), "seed = -1", ValueError),
+    (lambda: neuroretract._core.train_eval("variational", seed=2**64), "seed = 18446744073709551616", ValueError),
+    (lambda: neuroretract._core.train_eval("variational", eval_episodes=0), "eval_episodes = 0", ValueError),
+    (lambda: neuroretract._core.train_eval("variational", eval_episodes="3"), "eval_episodes = '3'", TypeError),
+])
+def test_integer_arguments_out_of_range_name_the_argument(call, needle, exc):
+    with pytest.raises(exc, match=needle):
+        call()

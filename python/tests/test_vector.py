@@ -151,7 +151,7 @@ def test_vector_bad_input():
         RetractVectorEnv(2, preset="nope")
     venv = RetractVectorEnv(2)
     venv.reset(seed=0)
-    with pytest.raises(ValueError, match="actions of length 3"):
+    with pytest.raises(ValueError, match=r"actions: shape \[3, 1\] for 2 environments"):
         venv.step(np.zeros((3, 1)))
     with pytest.raises(ValueError, match="3 seeds for 2"):
         venv.reset(seed=[1, 2, 3])

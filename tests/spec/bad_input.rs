@@ -381,3 +381,70 @@ fn a_sweep_grid_is_counted_before_it_is_built() {
         common::neuroretract(&["sweep", "plan", &small, "--out", &out, "--max-jobs", "6"]);
     assert_eq!(code, 0, "{err}");
 }
+
+/// Every error names the file, the field and the value, in words.
+#[test]
+fn errors_name_the_file_the_field_and_the_value_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let range = write_file(
+        d,
+        "range.toml",
+        "preset = \"surgery\"\n[task.clinical.surgery]\nduration_s = -10\n",
+    );
+    let length = write_file(
+        d,
+        "length.toml",
+        "preset = \"surgery\"\n[task.clinical.surgery]\npause_s = []\n",
+    );
+    let train_range = write_file(d, "train.toml", "[train]\nreplay_capacity = 0\n");
+    let unknown = write_file(d, "unknown.toml", "preset = \"nope\"\n");
+    let missing = d.join("missing.toml").display().to_string();
+    let missing_agent = d.join("no_run").display().to_string();
+    assert_bad_input(&[
+        (
+            s(&["eval", "--config", &range]),
+            s(&[&range, "task.clinical.surgery.duration_s", "-10"]),
+        ),
+        (
+            s(&["eval", "--config", &length]),
+            s(&[&length, "task.clinical.surgery.pause_s", "length 0"]),
+        ),
+        (
+            s(&["train", "--config", &train_range, "--out", "/nonexistent/x"]),
+            s(&[&train_range, "replay_capacity", "0"]),
+        ),
+        (
+            s(&["eval", "--config", &unknown]),
+            s(&["nope", "surgery", "clinical-robust"]),
+        ),
+        (s(&["eval", "--config", &missing]), s(&[&missing])),
+        (
+            s(&["eval", "--agent", &missing_agent]),
+            s(&[&missing_agent]),
+        ),
+    ]);
+    // The operating system's reason is said once.
+    for args in [
+        vec!["eval", "--config", &missing],
+        vec!["eval", "--agent", &missing_agent],
+        vec!["urdf-info", &missing],
+    ] {
+        let (_, _, err) = neuroretract(&args);
+        assert_eq!(err.matches("No such file").count(), 1, "{args:?}: {err}");
+    }
+    // Resuming onto another preset says what differs in words, not Rust's
+    // debug text.
+    let paper = d.join("paper");
+    let paper_s = paper.display().to_string();
+    train_one_episode("paper", &paper_s);
+    let out = d.join("resumed").display().to_string();
+    let (code, _, err) = neuroretract(&[
+        "train", "--preset", "goal", "--resume", &paper_s, "--out", &out,
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("obs_dim") && !err.contains("Some(") && err.contains("another preset"),
+        "{err}"
+    );
+}

@@ -220,3 +220,108 @@ fn fuzz_the_presets(sample: Option<usize>) {
         "of {n}: rejected {rejected}, ran {ran}"
     );
 }
+
+/// Dotted paths of every array (of numbers or tables) in `v`.
+fn arrays(v: &toml::Value, prefix: &str, out: &mut Vec<String>) {
+    match v {
+        toml::Value::Table(t) => {
+            for (k, v) in t {
+                let p = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                arrays(v, &p, out);
+            }
+        }
+        toml::Value::Array(_) => out.push(prefix.to_string()),
+        _ => {}
+    }
+}
+
+/// Every array of every preset's configuration, written to a file with the
+/// wrong length (empty, one, three elements), nested, or of strings: a
+/// refused file's error names the file and the array's key; an accepted
+/// one runs an episode with a finite cost.
+fn fuzz_the_arrays(sample: Option<usize>) {
+    use toml::Value::{Array, Float, String as Str};
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("arrays.toml");
+    let mut cases = Vec::new();
+    for preset in [
+        Preset::Variational,
+        Preset::Robust,
+        Preset::ClinicalRobust,
+        Preset::Surgery,
+    ] {
+        let base = toml::Value::try_from(Config::preset(preset)).expect("serialises");
+        let mut paths = Vec::new();
+        arrays(&base, "", &mut paths);
+        for p in paths {
+            for new in [
+                Array(vec![]),
+                Array(vec![Float(0.01)]),
+                Array(vec![Float(0.01), Float(0.02), Float(0.03)]),
+                Array(vec![Array(vec![Float(1.0)]), Array(vec![Float(2.0)])]),
+                Array(vec![Str("a".into()), Str("b".into())]),
+            ] {
+                let mut v = base.clone();
+                set(&mut v, &p, new.clone());
+                cases.push((preset, p.clone(), new, toml::to_string(&v).unwrap()));
+            }
+        }
+    }
+    assert!(cases.len() >= 60, "{} cases", cases.len());
+    let mut failures = Vec::new();
+    let mut refused = 0;
+    for (preset, key, new, text) in common::sample(cases, sample, 17) {
+        std::fs::write(&path, text).unwrap();
+        let request = neuroretract::run::Request {
+            preset: Some(preset),
+            file: Some(path.clone()),
+            ..Default::default()
+        };
+        let label = format!("{preset:?} {key} = {new}");
+        match request.resolve() {
+            Err(e) => {
+                refused += 1;
+                let text = e.to_string();
+                let field = key.rsplit('.').next().unwrap();
+                if !(text.contains("arrays.toml") && text.contains(field)) {
+                    failures.push(format!("{label}: {text}"));
+                }
+            }
+            Ok(r) => {
+                let c = r.config;
+                let outcome = common::guarded(CASE_TIMEOUT, move || {
+                    let tissue = c.tissue.build().map_err(|e| e.to_string())?;
+                    let mut env = KinematicEnv::new(c.task.clone(), tissue)
+                        .with_randomization(c.randomization.clone());
+                    let j = rollout(&mut env, &mut Eq1::for_task(&c.task), 0).j;
+                    if j.is_finite() {
+                        Ok(())
+                    } else {
+                        Err(format!("J = {j}"))
+                    }
+                });
+                match outcome {
+                    Ok((Ok(()), _)) => {}
+                    Ok((Err(why), _)) | Err(why) => failures.push(format!("{label}: {why}")),
+                }
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+    assert!(refused > 0);
+}
+
+#[test]
+fn sampled_config_arrays_of_the_wrong_shape_are_named() {
+    fuzz_the_arrays(Some(40));
+}
+
+#[test]
+#[ignore = "acceptance tier: every array of every preset, five shapes"]
+fn every_config_array_of_the_wrong_shape_is_named() {
+    fuzz_the_arrays(None);
+}
