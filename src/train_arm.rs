@@ -14,6 +14,7 @@
 //!    rerun recording of every evaluated episode (3D arm, fold, force
 //!    arrow, time series, training curves) and PNG figures.
 
+use crate::Error;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -186,9 +187,30 @@ pub struct TrainArmReport {
 pub fn run(args: &TrainArmArgs) -> anyhow::Result<TrainArmReport> {
     let start = Instant::now();
     args.sink.validate()?;
+    // Each option checked by its own name before anything is written.
+    let refuse = |flag: &str, v: String, why: &str| Err(Error::invalid(flag, v, why).into());
+    if args.episodes == 0 {
+        return refuse("--episodes", "0".into(), "at least 1 warm-start episode");
+    }
+    if args.warm_patience == 0 {
+        return refuse("--warm-patience", "0".into(), "at least 1 evaluation");
+    }
+    let r = args.warm_stop_j_ratio;
+    if !(r.is_finite() && r > 0.0) {
+        return refuse(
+            "--warm-stop-j-ratio",
+            r.to_string(),
+            "a positive, finite J/J_eq1 (the warm start stops when its evaluation reaches it)",
+        );
+    }
     let mut config = Config::preset(Preset::Goal);
     config.arm.physics_step_s = args.physics_step_s;
-    config.validate()?;
+    config.validate().map_err(|e| match e {
+        Error::Invalid { field, reason, .. } if field.starts_with("arm.physics_step_s") => {
+            Error::invalid("--physics-step-s", args.physics_step_s, reason)
+        }
+        e => e,
+    })?;
     if let Some(record) = &args.sink.record {
         run_dir::refuse_existing(
             "--record",
@@ -196,12 +218,13 @@ pub fn run(args: &TrainArmArgs) -> anyhow::Result<TrainArmReport> {
             args.force,
         )?;
     }
-    run_dir::prepare(&args.out, args.force)?;
     let mut train_cfg = TrainConfig::preset(Preset::Goal);
     train_cfg.max_episodes = args.episodes;
     train_cfg.stop_eval_j_ratio = Some(args.warm_stop_j_ratio);
     train_cfg.stop_after_stale_evals = Some(args.warm_patience);
     train_cfg.eval_targets_m = DEPTHS_M.to_vec();
+    train_cfg.validate()?;
+    run_dir::prepare(&args.out, args.force)?;
 
     // 1. Warm start on the kinematic environment.
     eprintln!("[1/3] warm start: kinematic environment (seed Eq. 2)");

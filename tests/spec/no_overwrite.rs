@@ -202,3 +202,63 @@ fn the_main_job_refuses_a_folder_or_recording_it_did_not_create() {
     assert_eq!(std::fs::read(&record).unwrap(), SENTINEL);
     assert!(!dir.path().join("fresh").exists(), "nothing created");
 }
+
+#[test]
+fn the_main_jobs_options_out_of_range_are_refused_by_name_before_any_file() {
+    use neuroretract::train_arm::{run, TrainArmArgs};
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let base = TrainArmArgs {
+        out: out.clone(),
+        ..TrainArmArgs::default()
+    };
+    let cases: Vec<(TrainArmArgs, &str)> = vec![
+        (
+            TrainArmArgs {
+                episodes: 0,
+                ..base.clone()
+            },
+            "--episodes",
+        ),
+        (
+            TrainArmArgs {
+                warm_patience: 0,
+                ..base.clone()
+            },
+            "--warm-patience",
+        ),
+        (
+            TrainArmArgs {
+                warm_stop_j_ratio: f64::NAN,
+                ..base.clone()
+            },
+            "--warm-stop-j-ratio",
+        ),
+        (
+            TrainArmArgs {
+                warm_stop_j_ratio: -1.0,
+                ..base.clone()
+            },
+            "--warm-stop-j-ratio",
+        ),
+        (
+            TrainArmArgs {
+                physics_step_s: 0.5,
+                ..base.clone()
+            },
+            "--physics-step-s",
+        ),
+        (
+            TrainArmArgs {
+                physics_step_s: f64::NAN,
+                ..base.clone()
+            },
+            "--physics-step-s",
+        ),
+    ];
+    for (args, flag) in cases {
+        let err = format!("{:#}", run(&args).expect_err(flag));
+        assert!(err.contains(flag), "{flag}: {err}");
+        assert!(!out.exists(), "{flag}: no folder is created");
+    }
+}
