@@ -413,7 +413,10 @@ pub(crate) fn check_metadata(
     meta: &HashMap<String, String>,
     agent: &Ddpg,
 ) -> Result<(), CheckpointError> {
-    for (k, v) in metadata(agent) {
+    // In a fixed order, so the same file always gives the same message.
+    let mut expected: Vec<(String, String)> = metadata(agent).into_iter().collect();
+    expected.sort();
+    for (k, v) in expected {
         check_meta(path, meta, &k, &v)?;
     }
     // A header without the key is one action, which `metadata` leaves out.

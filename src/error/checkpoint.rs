@@ -62,10 +62,11 @@ pub enum CheckpointError {
 /// What a differing architecture key usually means, for its message.
 fn architecture_hint(key: &str) -> &'static str {
     match key {
-        "obs_dim" | "act_dim" | "history" | "history_len" => {
-            " (the checkpoint was trained on a task of other observations or actions: \
-             another preset, a memory window or the tilt control)"
+        "format" | "train_state" | "content_digest" => "",
+        k if k.starts_with("state.") => "",
+        _ => {
+            " (the checkpoint was trained with other settings: another preset, network, \
+             memory window or the tilt control)"
         }
-        _ => "",
     }
 }

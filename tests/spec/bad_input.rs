@@ -444,7 +444,7 @@ fn errors_name_the_file_the_field_and_the_value_once() {
     ]);
     assert_eq!(code, 2, "{err}");
     assert!(
-        err.contains("obs_dim") && !err.contains("Some(") && err.contains("another preset"),
+        err.contains("metadata") && !err.contains("Some(") && err.contains("another preset"),
         "{err}"
     );
 }

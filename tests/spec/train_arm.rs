@@ -197,7 +197,7 @@ fn train_arm_at_the_2_ms_physics_step_stays_within_2_percent_of_eq1() {
     // and nothing is written.
     let err = run(&args).unwrap_err().to_string();
     assert!(
-        err.contains("arm.physics_step_s") && err.contains("0.0015"),
+        err.contains("--physics-step-s") && err.contains("0.0015"),
         "{err}"
     );
     assert!(!out.exists(), "nothing written for a refused step");
