@@ -277,32 +277,23 @@ fn agent_checkpoint_mutations(sample: Option<usize>) {
     save(&agent(DdpgConfig::default().td3(), 5), &path).unwrap();
     let good = std::fs::read(&path).unwrap();
     let h = header(&path);
-    let mut cases: Vec<(String, Vec<u8>)> = Vec::new();
-    for key in h["__metadata__"].as_object().unwrap().keys() {
-        for value in [
-            "",
-            "-1",
-            "0",
-            "18446744073709551616",
-            "NaN",
-            "1e308",
-            "zz",
-            "{\"a\": 1}",
-        ] {
-            let k = key.clone();
-            let bytes = common::edit_metadata(&good, move |m| {
-                m.insert(k.clone(), value.into());
-            });
-            cases.push((format!("{key} = {value:?}"), bytes));
-        }
-        let k = key.clone();
-        cases.push((
-            format!("{key} removed"),
-            common::edit_metadata(&good, move |m| {
-                m.remove(&k);
-            }),
-        ));
-    }
+    let keys: Vec<String> = h["__metadata__"]
+        .as_object()
+        .unwrap()
+        .keys()
+        .cloned()
+        .collect();
+    let hostile = [
+        "",
+        "-1",
+        "0",
+        "18446744073709551616",
+        "NaN",
+        "1e308",
+        "zz",
+        "{\"a\": 1}",
+    ];
+    let mut cases = common::metadata_mutations(&good, &keys, &hostile);
     let unsigned = common::edit_metadata(&good, |m| {
         m.remove("content_digest");
     });

@@ -283,3 +283,31 @@ pub fn sample<T>(cases: Vec<T>, n: Option<usize>, seed: u64) -> Vec<T> {
         })
         .collect()
 }
+
+/// A safetensors file's bytes with each of `keys`' metadata values replaced
+/// by each of `values`, and with each key removed: the cases of a metadata
+/// mutation fuzz, labelled.
+pub fn metadata_mutations(
+    bytes: &[u8],
+    keys: &[String],
+    values: &[&str],
+) -> Vec<(String, Vec<u8>)> {
+    let mut cases = Vec::new();
+    for key in keys {
+        for &value in values {
+            let k = key.clone();
+            let mutated = edit_metadata(bytes, move |m| {
+                m.insert(k.clone(), value.into());
+            });
+            cases.push((format!("{key} = {value:?}"), mutated));
+        }
+        let k = key.clone();
+        cases.push((
+            format!("{key} removed"),
+            edit_metadata(bytes, move |m| {
+                m.remove(&k);
+            }),
+        ));
+    }
+    cases
+}

@@ -221,22 +221,26 @@ fn fuzz_the_presets(sample: Option<usize>) {
     );
 }
 
-/// Dotted paths of every array (of numbers or tables) in `v`.
+/// Dotted paths of every array (of numbers or tables) in `v`: the leaves'
+/// walk, stopping at arrays.
 fn arrays(v: &toml::Value, prefix: &str, out: &mut Vec<String>) {
-    match v {
-        toml::Value::Table(t) => {
-            for (k, v) in t {
-                let p = if prefix.is_empty() {
-                    k.clone()
-                } else {
-                    format!("{prefix}.{k}")
-                };
-                arrays(v, &p, out);
+    let mut all = Vec::new();
+    leaves(v, prefix, &mut all);
+    for p in all {
+        if let Some(i) = p.find('[') {
+            let key = p[..i].to_string();
+            if !out.contains(&key) {
+                out.push(key);
             }
+        } else if matches!(lookup(v, &p), Some(toml::Value::Array(_))) {
+            out.push(p);
         }
-        toml::Value::Array(_) => out.push(prefix.to_string()),
-        _ => {}
     }
+}
+
+/// The value at a dotted path without indices.
+fn lookup<'a>(v: &'a toml::Value, path: &str) -> Option<&'a toml::Value> {
+    path.split('.').try_fold(v, |v, k| v.get(k))
 }
 
 /// Every array of every preset's configuration, written to a file with the

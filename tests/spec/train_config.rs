@@ -8,15 +8,7 @@ use neuroretract::train::TrainConfig;
 
 #[test]
 fn every_preset_trains_with_valid_settings() {
-    for p in [
-        Preset::Paper,
-        Preset::Variational,
-        Preset::Goal,
-        Preset::Robust,
-        Preset::Clinical,
-        Preset::ClinicalRobust,
-        Preset::Surgery,
-    ] {
+    for p in Preset::ALL {
         TrainConfig::preset(p).validate().unwrap();
         // A training episode is the whole task episode: a cap below the
         // task's horizon would cut every episode short (the surgery

@@ -390,8 +390,10 @@ fn corrupted_state_files_are_refused_never_a_panic() {
         .filter(|k| k.contains("state.") || k.contains("adam.") || k.contains("gradient_steps"))
         .cloned()
         .collect();
-    for key in &keys {
-        for value in [
+    cases.extend(common::metadata_mutations(
+        &good,
+        &keys,
+        &[
             "",
             "-1",
             "18446744073709551616",
@@ -401,21 +403,8 @@ fn corrupted_state_files_are_refused_never_a_panic() {
             "true",
             "0",
             "99999999999",
-        ] {
-            let k = key.clone();
-            let bytes = common::edit_metadata(&good, move |m| {
-                m.insert(k.clone(), value.into());
-            });
-            cases.push((format!("{key} = {value:?}"), bytes));
-        }
-        let k = key.clone();
-        cases.push((
-            format!("{key} removed"),
-            common::edit_metadata(&good, move |m| {
-                m.remove(&k);
-            }),
-        ));
-    }
+        ],
+    ));
     let (mut refused, mut loaded) = (0, 0);
     for (what, bytes) in cases {
         let path = dir.path().join("case.safetensors");
