@@ -4,6 +4,7 @@
 pub mod agent;
 pub mod arm;
 pub mod atomic;
+pub mod bench;
 #[cfg(feature = "rerun")]
 pub mod cli;
 pub mod config;

@@ -1,5 +1,6 @@
 //! The `neuroretract` command line: one file per subcommand.
 
+pub mod bench;
 pub mod eval;
 pub mod optimum;
 pub mod sweep;
@@ -47,6 +48,9 @@ pub enum Command {
     /// Sweeps of seeds x presets x settings: plan, run (locally or on
     /// Slurm), report.
     Sweep(sweep::SweepArgs),
+    /// Score a controller on a suite's held-out patients beside its
+    /// yardsticks (`bench SUITE`); tune the yardsticks (`bench tune SUITE`).
+    Bench(bench::BenchArgs),
 }
 
 /// Options every task-running subcommand shares.
@@ -121,5 +125,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Tissue(args) => tissue::run(args),
         Command::Train(args) => train::run(args),
         Command::Sweep(args) => sweep::run(args),
+        Command::Bench(args) => bench::run(args),
     }
 }

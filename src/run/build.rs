@@ -10,7 +10,10 @@ use crate::env::{ArmEnv, Env, KinematicEnv};
 use crate::error::Result;
 
 /// Which environment to run in.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize,
+)]
+#[serde(rename_all = "snake_case")]
 pub enum EnvKind {
     /// Seed Eq. 2.
     Kinematic,

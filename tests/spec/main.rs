@@ -20,6 +20,7 @@ mod arm_env;
 mod arm_urdf;
 mod arm_world;
 mod bad_input;
+mod bench;
 mod cli;
 mod clinical;
 mod common;

@@ -1,0 +1,730 @@
+//! `neuroretract bench`: score a controller on a suite's held-out patients
+//! beside every yardstick of the suite, on the same patients.
+//!
+//! A [`Suite`] names a task, its training patients (episode seeds
+//! `0..TRAINING_PATIENTS`, on which the yardsticks are tuned) and its
+//! held-out patients (seeds from [`HELD_OUT_FIRST_SEED`], on which every
+//! controller is scored). A [`Yardstick`] is a named controller of the
+//! suite's family, its free parameters tuned once on the training patients
+//! by [`tune`] and kept, with their per-patient scores, in a file
+//! ([`Yardsticks`], `bench/SUITE.json` in the repository): scoring one
+//! controller does not rerun them.
+//!
+//! The episode loops are the library's own: [`crate::control::rollout`] for
+//! the seed's and the clinical tasks, [`crate::surgery::run`] (and
+//! [`crate::surgery::run_env_controller`] for a learned policy) for the
+//! surgery tasks. Patients are spread over the machine's available
+//! parallelism, one environment per thread; the scores do not depend on the
+//! thread count.
+
+pub mod scorecard;
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::agent::{Ddpg, Policy};
+use crate::config::Config;
+use crate::control::{rollout, ClinicalGeometry, ConstantSpeed, Controller, Eq1};
+use crate::env::Env;
+use crate::error::{Error, Result};
+use crate::run::EnvKind;
+use crate::surgery::rules::{tune_hold, tune_mpc, ConstantPosition, Mpc, ReactiveRule, RuleParams};
+use crate::surgery::{SurgeryController, SurgerySpec};
+use crate::task::Preset;
+
+pub use scorecard::{ControllerScore, Scorecard, Stat, Wins};
+
+/// The first held-out patient's episode seed: every suite scores on seeds
+/// `HELD_OUT_FIRST_SEED..HELD_OUT_FIRST_SEED + n`, apart from the training
+/// seeds and from the seeds training runs draw.
+pub const HELD_OUT_FIRST_SEED: u64 = 1_000_000;
+
+/// The training patients, episode seeds `0..TRAINING_PATIENTS`, on which the
+/// yardsticks are tuned.
+pub const TRAINING_PATIENTS: u64 = 100;
+
+/// The most patients one bench run scores.
+pub const MAX_PATIENTS: usize = 100_000;
+
+/// A benchmark suite: a task and its patients.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, clap::ValueEnum, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Suite {
+    /// The seed's task: open the fold 10 mm (the `variational` preset).
+    Seed,
+    /// Targets drawn from 5-15 mm (the `goal` preset).
+    Goal,
+    /// As `goal`, with a tissue and sensor noise drawn per patient.
+    Robust,
+    /// The clinical task: a 15-min hold with releases and ischaemia.
+    Clinical,
+    /// As `clinical`, the patient's tissue and blood pressure drawn.
+    ClinicalRobust,
+    /// The surgery benchmark: a 60-min procedure (the `surgery` preset).
+    Surgery,
+    /// The surgery benchmark's deep variant: exposures of 8-14 mm under a
+    /// 60 mmHg ceiling ([`SurgerySpec::deep_phases`]).
+    SurgeryDeep,
+}
+
+/// Which episode loop and yardsticks a suite has.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Family {
+    /// The seed's tasks: reach a target displacement.
+    Seed,
+    /// The clinical hold.
+    Clinical,
+    /// The surgery procedure.
+    Surgery,
+}
+
+impl Suite {
+    /// Every suite.
+    pub const ALL: [Suite; 7] = [
+        Suite::Seed,
+        Suite::Goal,
+        Suite::Robust,
+        Suite::Clinical,
+        Suite::ClinicalRobust,
+        Suite::Surgery,
+        Suite::SurgeryDeep,
+    ];
+
+    /// The suite's name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Suite::Seed => "seed",
+            Suite::Goal => "goal",
+            Suite::Robust => "robust",
+            Suite::Clinical => "clinical",
+            Suite::ClinicalRobust => "clinical-robust",
+            Suite::Surgery => "surgery",
+            Suite::SurgeryDeep => "surgery-deep",
+        }
+    }
+
+    /// The suite's task, tissue and randomisation.
+    pub fn config(self) -> Config {
+        match self {
+            Suite::Seed => Config::preset(Preset::Variational),
+            Suite::Goal => Config::preset(Preset::Goal),
+            Suite::Robust => Config::preset(Preset::Robust),
+            Suite::Clinical => Config::preset(Preset::Clinical),
+            Suite::ClinicalRobust => Config::preset(Preset::ClinicalRobust),
+            Suite::Surgery => Config::preset(Preset::Surgery),
+            Suite::SurgeryDeep => crate::surgery::config(&SurgerySpec::deep_phases()),
+        }
+    }
+
+    /// The preset the suite's agents train on.
+    pub fn preset(self) -> Preset {
+        self.config().preset
+    }
+
+    /// The suite's family.
+    pub fn family(self) -> Family {
+        match self {
+            Suite::Seed | Suite::Goal | Suite::Robust => Family::Seed,
+            Suite::Clinical | Suite::ClinicalRobust => Family::Clinical,
+            Suite::Surgery | Suite::SurgeryDeep => Family::Surgery,
+        }
+    }
+
+    /// The suite's yardsticks, in the scorecard's order.
+    pub fn yardsticks(self) -> &'static [Yardstick] {
+        use Yardstick::*;
+        match self.family() {
+            Family::Seed => &[Eq1, Constant, Untrained],
+            Family::Clinical => &[Eq1, Constant, Pressure, Practice, Untrained],
+            Family::Surgery => &[Hold, Rule20Mmhg, PopulationRule, Mpc, Untrained],
+        }
+    }
+
+    /// The patients scored by default: 1000 in the kinematic model, 20
+    /// through the arm (each arm episode is a physics simulation).
+    pub fn default_patients(self, env: EnvKind) -> usize {
+        match env {
+            EnvKind::Kinematic => 1000,
+            EnvKind::Arm => 20,
+        }
+    }
+
+    /// The held-out patients' episode seeds, `n` of them.
+    pub fn held_out(self, n: usize) -> Vec<u64> {
+        (HELD_OUT_FIRST_SEED..HELD_OUT_FIRST_SEED + n as u64).collect()
+    }
+
+    /// The training patients' episode seeds.
+    pub fn training(self) -> Vec<u64> {
+        (0..TRAINING_PATIENTS).collect()
+    }
+
+    /// The lost time a certain infarct costs in the suite's score, s (the
+    /// clinical and surgery tasks).
+    pub fn harm_weight_s(self) -> Option<f64> {
+        self.config().task.clinical.map(|c| c.harm_weight_s)
+    }
+}
+
+impl std::str::FromStr for Suite {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        Suite::ALL
+            .into_iter()
+            .find(|x| x.name() == s)
+            .ok_or_else(|| {
+                Error::invalid(
+                    "SUITE",
+                    s,
+                    format!(
+                        "unknown suite (expected one of: {})",
+                        Suite::ALL.map(Suite::name).join(", ")
+                    ),
+                )
+            })
+    }
+}
+
+/// A named controller a suite is scored against.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, clap::ValueEnum, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Yardstick {
+    /// The seed's Eq. 1 law (the seed's and clinical tasks).
+    Eq1,
+    /// The best constant blade speed, tuned on the training patients.
+    Constant,
+    /// An untrained agent: the suite's preset's networks at their initial
+    /// weights (training seed 0).
+    Untrained,
+    /// Clinical: PI regulation of the contact pressure, then hold.
+    Pressure,
+    /// Clinical: accepted practice, slow opening and a release every 5 min.
+    Practice,
+    /// Surgery: the best constant hold position, tuned on the training
+    /// patients (the best constant action).
+    Hold,
+    /// Surgery: the 20 mmHg rule of practice (release when the retraction
+    /// pressure passes 20 mmHg).
+    #[value(name = "rule-20mmhg")]
+    #[serde(rename = "rule-20mmhg")]
+    Rule20Mmhg,
+    /// Surgery: the reactive rule with its six freedoms tuned on the
+    /// training patients.
+    PopulationRule,
+    /// Surgery: the model-predictive estimator (stiffness from the force),
+    /// its hold offset and perfusion margin tuned on the training patients.
+    Mpc,
+}
+
+impl Yardstick {
+    /// The name on the command line and in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Yardstick::Eq1 => "eq1",
+            Yardstick::Constant => "constant",
+            Yardstick::Untrained => "untrained",
+            Yardstick::Pressure => "pressure",
+            Yardstick::Practice => "practice",
+            Yardstick::Hold => "hold",
+            Yardstick::Rule20Mmhg => "rule-20mmhg",
+            Yardstick::PopulationRule => "population-rule",
+            Yardstick::Mpc => "mpc",
+        }
+    }
+}
+
+/// The yardsticks' tuned parameters of one suite.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TunedParams {
+    /// The best constant speed, m/s (the seed's and clinical tasks).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub constant_speed_m_s: Option<f64>,
+    /// The best constant hold position, m (surgery).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hold_m: Option<f64>,
+    /// The population rule's freedoms (surgery).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub population_rule: Option<RuleParams>,
+    /// The MPC's hold offset, m, and perfusion margin, mmHg (surgery).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mpc_hold_offset_m: Option<f64>,
+    /// See [`TunedParams::mpc_hold_offset_m`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mpc_rpp_margin_mmhg: Option<f64>,
+}
+
+/// One patient's result.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PatientScore {
+    /// The episode seed (the patient).
+    pub seed: u64,
+    /// The suite's cost `J`: the seed's Eq. 3 cost for the seed's tasks,
+    /// lost working time plus the weighted harm for the clinical and
+    /// surgery tasks, s.
+    pub j: f64,
+    /// The episode succeeded: the target reached without a fault (seed's
+    /// tasks), the hold completed (clinical), no infarct by the criterion
+    /// and no non-finite reading (surgery).
+    pub success: bool,
+    /// Working time lost, s (clinical and surgery).
+    pub lost_s: Option<f64>,
+    /// Infarct probability by the human criterion (surgery).
+    pub infarct_criterion: Option<f64>,
+    /// Infarct probability by the dose model (clinical and surgery).
+    pub infarct_dose_model: Option<f64>,
+    /// Steps whose true pressure passed the limit.
+    pub breaches: u64,
+    /// Peak true pressure, Pa.
+    pub peak_pressure_pa: f64,
+}
+
+/// A suite's yardsticks as shipped: their tuned parameters, with the
+/// command and commit that produced them, and their scores on the
+/// default held-out patients.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Yardsticks {
+    /// The suite.
+    pub suite: Suite,
+    /// The command that produced this file.
+    pub command: String,
+    /// The commit it was produced at (`git describe`; "unknown" outside a
+    /// checkout).
+    pub commit: String,
+    /// The training patients the parameters were tuned on (seeds `0..n`).
+    pub training_patients: u64,
+    /// The tuned parameters.
+    pub params: TunedParams,
+    /// The environment the scores were taken in.
+    pub env: EnvKind,
+    /// Each yardstick's per-patient scores on the held-out patients from
+    /// [`HELD_OUT_FIRST_SEED`], in the suite's order.
+    pub scores: Vec<ScoreColumns>,
+}
+
+/// One yardstick's per-patient scores, a column per field (the file stays
+/// small): patient `k` is episode seed `first_seed + k`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ScoreColumns {
+    /// The yardstick.
+    pub yardstick: Yardstick,
+    /// The first patient's seed.
+    pub first_seed: u64,
+    /// [`PatientScore::j`] of each patient.
+    pub j: Vec<f64>,
+    /// [`PatientScore::success`].
+    pub success: Vec<bool>,
+    /// [`PatientScore::lost_s`], where the suite has it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lost_s: Option<Vec<f64>>,
+    /// [`PatientScore::infarct_criterion`], where the suite has it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub infarct_criterion: Option<Vec<f64>>,
+    /// [`PatientScore::infarct_dose_model`], where the suite has it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub infarct_dose_model: Option<Vec<f64>>,
+    /// [`PatientScore::breaches`].
+    pub breaches: Vec<u64>,
+    /// [`PatientScore::peak_pressure_pa`].
+    pub peak_pressure_pa: Vec<f64>,
+}
+
+impl ScoreColumns {
+    /// The columns of `scores` (consecutive seeds from the first).
+    pub fn of(yardstick: Yardstick, scores: &[PatientScore]) -> Self {
+        let opt = |f: &dyn Fn(&PatientScore) -> Option<f64>| -> Option<Vec<f64>> {
+            scores.iter().map(f).collect()
+        };
+        Self {
+            yardstick,
+            first_seed: scores.first().map_or(HELD_OUT_FIRST_SEED, |s| s.seed),
+            j: scores.iter().map(|s| s.j).collect(),
+            success: scores.iter().map(|s| s.success).collect(),
+            lost_s: opt(&|s| s.lost_s),
+            infarct_criterion: opt(&|s| s.infarct_criterion),
+            infarct_dose_model: opt(&|s| s.infarct_dose_model),
+            breaches: scores.iter().map(|s| s.breaches).collect(),
+            peak_pressure_pa: scores.iter().map(|s| s.peak_pressure_pa).collect(),
+        }
+    }
+
+    /// The per-patient scores, or an error naming the column whose length
+    /// differs from `j`'s.
+    pub fn patients(&self, path: &Path) -> Result<Vec<PatientScore>> {
+        let n = self.j.len();
+        if self.first_seed.checked_add(n as u64).is_none() {
+            return Err(Error::config(
+                path.display().to_string(),
+                format!(
+                    "yardstick `{}`: first_seed {} + {n} patients passes the last seed",
+                    self.yardstick.name(),
+                    self.first_seed
+                ),
+            ));
+        }
+        let lens = [
+            ("success", Some(self.success.len())),
+            ("lost_s", self.lost_s.as_ref().map(Vec::len)),
+            (
+                "infarct_criterion",
+                self.infarct_criterion.as_ref().map(Vec::len),
+            ),
+            (
+                "infarct_dose_model",
+                self.infarct_dose_model.as_ref().map(Vec::len),
+            ),
+            ("breaches", Some(self.breaches.len())),
+            ("peak_pressure_pa", Some(self.peak_pressure_pa.len())),
+        ];
+        if let Some((name, Some(len))) = lens.iter().find(|(_, l)| l.is_some_and(|l| l != n)) {
+            return Err(Error::config(
+                path.display().to_string(),
+                format!(
+                    "yardstick `{}`: column `{name}` has {len} patients, `j` has {n}",
+                    self.yardstick.name()
+                ),
+            ));
+        }
+        Ok((0..n)
+            .map(|k| PatientScore {
+                seed: self.first_seed + k as u64,
+                j: self.j[k],
+                success: self.success[k],
+                lost_s: self.lost_s.as_ref().map(|v| v[k]),
+                infarct_criterion: self.infarct_criterion.as_ref().map(|v| v[k]),
+                infarct_dose_model: self.infarct_dose_model.as_ref().map(|v| v[k]),
+                breaches: self.breaches[k],
+                peak_pressure_pa: self.peak_pressure_pa[k],
+            })
+            .collect())
+    }
+}
+
+/// Where a suite's yardsticks file lives in the repository.
+pub fn yardsticks_path(suite: Suite, env: EnvKind) -> PathBuf {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("bench");
+    match env {
+        EnvKind::Kinematic => dir.join(format!("{}.json", suite.name())),
+        EnvKind::Arm => dir.join(format!("{}-arm.json", suite.name())),
+    }
+}
+
+impl Yardsticks {
+    /// Read a yardsticks file; errors name the file.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::Io {
+            path: path.display().to_string(),
+            message: format!("{e} (run `neuroretract bench tune SUITE` to make it)"),
+        })?;
+        serde_json::from_str(&text)
+            .map_err(|e| Error::config(path.display().to_string(), e.to_string()))
+    }
+
+    /// The scores of `y` read from `path` (empty if the file has none).
+    pub fn scores_of(&self, y: Yardstick, path: &Path) -> Result<Vec<PatientScore>> {
+        match self.scores.iter().find(|c| c.yardstick == y) {
+            Some(c) => c.patients(path),
+            None => Ok(Vec::new()),
+        }
+    }
+}
+
+/// What a bench run drives: a controller of the environment's observation
+/// (the seed's and clinical loops, or a learned policy anywhere) or of the
+/// operating room's ([`crate::surgery::SurgeryObs`]).
+pub enum Driven {
+    /// A controller of [`crate::env::Obs`].
+    Env(Box<dyn Controller>),
+    /// A surgery controller.
+    Surgery(Box<dyn SurgeryController>),
+}
+
+/// Run one patient of `suite` on `env` with `driven`.
+pub fn score_patient(
+    suite: Suite,
+    env: &mut dyn Env,
+    driven: &mut Driven,
+    seed: u64,
+) -> PatientScore {
+    match (suite.family(), driven) {
+        (Family::Surgery, d) => {
+            let w = suite.harm_weight_s().unwrap_or(0.0);
+            let o = match d {
+                Driven::Env(c) => crate::surgery::run_env_controller(env, c.as_mut(), seed, w),
+                Driven::Surgery(c) => crate::surgery::run(env, c.as_mut(), seed, w),
+            };
+            PatientScore {
+                seed,
+                j: o.j_s,
+                success: o.infarct_criterion == 0.0 && !o.nan,
+                lost_s: Some(o.lost_s),
+                infarct_criterion: Some(o.infarct_criterion),
+                infarct_dose_model: Some(o.infarct_dose_model),
+                breaches: u64::from(o.breaches),
+                peak_pressure_pa: o.peak_pressure_pa,
+            }
+        }
+        (_, Driven::Env(c)) => {
+            let r = rollout(env, c.as_mut(), seed);
+            PatientScore {
+                seed,
+                j: r.j,
+                success: r.success,
+                lost_s: r.clinical.map(|c| c.lost_time_s),
+                infarct_criterion: None,
+                infarct_dose_model: r.clinical.map(|c| c.infarct_probability),
+                breaches: r.limit_breaches,
+                peak_pressure_pa: r.peak_pressure_pa,
+            }
+        }
+        (_, Driven::Surgery(_)) => unreachable!("surgery controllers are built for surgery suites"),
+    }
+}
+
+/// Score `make`'s controller (one per thread) on `seeds` of `suite` in
+/// environments of kind `env`, over the machine's available parallelism;
+/// the scores in the seeds' order.
+pub fn score(
+    suite: Suite,
+    env: EnvKind,
+    seeds: &[u64],
+    make: &(dyn Fn(&dyn Env) -> Result<Driven> + Sync),
+) -> Result<Vec<PatientScore>> {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let config = suite.config();
+    config.validate()?;
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .min(seeds.len().max(1));
+    let next = AtomicUsize::new(0);
+    let results: Vec<Result<Vec<(usize, PatientScore)>>> = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..threads)
+            .map(|_| {
+                let (config, next) = (&config, &next);
+                s.spawn(move || -> Result<Vec<(usize, PatientScore)>> {
+                    let mut built = env.build(config, None)?;
+                    let mut driven = make(built.env_ref())?;
+                    let mut out = Vec::new();
+                    loop {
+                        let k = next.fetch_add(1, Ordering::Relaxed);
+                        let Some(&seed) = seeds.get(k) else { break };
+                        out.push((k, score_patient(suite, built.env(), &mut driven, seed)));
+                    }
+                    Ok(out)
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().expect("a bench worker finished"))
+            .collect()
+    });
+    let mut all = Vec::with_capacity(seeds.len());
+    for r in results {
+        all.extend(r?);
+    }
+    all.sort_by_key(|(k, _)| *k);
+    Ok(all.into_iter().map(|(_, s)| s).collect())
+}
+
+/// The controller of yardstick `y` on `env` (a `suite` environment) with
+/// the tuned `params`; an error names a yardstick the suite does not have
+/// or a parameter the file lacks.
+pub fn yardstick(
+    suite: Suite,
+    y: Yardstick,
+    params: &TunedParams,
+    env: &dyn Env,
+) -> Result<Driven> {
+    if !suite.yardsticks().contains(&y) {
+        return Err(Error::invalid(
+            "--controller",
+            y.name(),
+            format!(
+                "not a yardstick of the `{}` suite (its yardsticks: {})",
+                suite.name(),
+                suite
+                    .yardsticks()
+                    .iter()
+                    .map(|y| y.name())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+        ));
+    }
+    let task = env.task().clone();
+    let missing = |what: &str| {
+        Error::invalid(
+            "--controller",
+            y.name(),
+            format!(
+                "the yardsticks file has no `{what}`: run `neuroretract bench tune {}`",
+                suite.name()
+            ),
+        )
+    };
+    let area_m2 = suite.config().tissue.area_m2;
+    Ok(match y {
+        Yardstick::Eq1 => Driven::Env(Box::new(Eq1::for_task(&task))),
+        Yardstick::Constant => Driven::Env(Box::new(ConstantSpeed {
+            speed_m_s: params
+                .constant_speed_m_s
+                .ok_or_else(|| missing("constant_speed_m_s"))?,
+            ts_s: task.ts_s,
+        })),
+        Yardstick::Untrained => Driven::Env(Box::new(untrained_policy(suite, env)?)),
+        Yardstick::Pressure | Yardstick::Practice => {
+            let g = ClinicalGeometry::of(&task, area_m2).ok_or_else(|| missing("clinical task"))?;
+            let horizon_s = task.horizon_steps as f64 * task.ts_s;
+            if y == Yardstick::Pressure {
+                Driven::Env(Box::new(crate::control::PressureRegulator::tuned(g)))
+            } else {
+                Driven::Env(Box::new(crate::control::Schedule::practice_tuned(
+                    g, horizon_s,
+                )))
+            }
+        }
+        Yardstick::Hold => Driven::Surgery(Box::new(ConstantPosition(
+            params.hold_m.ok_or_else(|| missing("hold_m"))?,
+        ))),
+        Yardstick::Rule20Mmhg => {
+            Driven::Surgery(Box::new(ReactiveRule::new(RuleParams::rule_20_mmhg())))
+        }
+        Yardstick::PopulationRule => Driven::Surgery(Box::new(ReactiveRule::new(
+            params
+                .population_rule
+                .ok_or_else(|| missing("population_rule"))?,
+        ))),
+        Yardstick::Mpc => Driven::Surgery(Box::new(Mpc::new(
+            env.core().nominal_tissue().clone(),
+            params
+                .mpc_hold_offset_m
+                .ok_or_else(|| missing("mpc_hold_offset_m"))?,
+            params
+                .mpc_rpp_margin_mmhg
+                .ok_or_else(|| missing("mpc_rpp_margin_mmhg"))?,
+        ))),
+    })
+}
+
+/// The suite's preset's networks at their initial weights (seed 0): what
+/// a learner starts from.
+pub fn untrained_policy(suite: Suite, env: &dyn Env) -> Result<Policy> {
+    use rand::SeedableRng;
+    let train = crate::train::TrainConfig::preset(suite.preset());
+    let act_dim = env.task().action_dim();
+    let obs_dim = train.agent.history.input_dim_with(env.obs_dim(), act_dim);
+    let agent = Ddpg::with_actions(
+        obs_dim,
+        act_dim,
+        train.agent.clone(),
+        &mut rand_chacha::ChaCha8Rng::seed_from_u64(0),
+    );
+    Policy::with_history(agent.actor, env.task(), train.agent.history)
+}
+
+/// A trained agent's policy from its run folder (or `.safetensors` file),
+/// checked against the suite's observation.
+pub fn agent_policy(path: &Path, env: &dyn Env) -> Result<Policy> {
+    let file = if path.is_dir() {
+        path.join("agent.safetensors")
+    } else {
+        path.to_path_buf()
+    };
+    let actor = crate::agent::checkpoint::load_actor(&file)?;
+    let history = crate::agent::checkpoint::load_history(&file)?;
+    let inputs = history.input_dim_with(env.obs_dim(), actor.act_dim());
+    if actor.obs_dim() != inputs || actor.act_dim() != env.task().action_dim() {
+        return Err(Error::invalid(
+            format!("{}: actor", file.display()),
+            format!("{} inputs, {} actions", actor.obs_dim(), actor.act_dim()),
+            format!(
+                "the suite's task gives {inputs} inputs and takes {} actions (was the agent \
+                 trained on another task?)",
+                env.task().action_dim()
+            ),
+        ));
+    }
+    Policy::with_history(actor, env.task(), history)
+}
+
+/// Tune `suite`'s yardsticks on its training patients (in the kinematic
+/// model): the constant speed over a grid (seed's and clinical tasks), the
+/// hold position, the population rule and the MPC's two freedoms (surgery),
+/// each by the search the surgery study documented.
+pub fn tune(suite: Suite) -> Result<TunedParams> {
+    let config = suite.config();
+    config.validate()?;
+    let train = suite.training();
+    let mut p = TunedParams::default();
+    match suite.family() {
+        Family::Seed | Family::Clinical => {
+            // 40 speeds, geometric from v_max / 100 to v_max.
+            let v_max = config.task.v_max_m_s;
+            let speeds: Vec<f64> = (0..40)
+                .map(|k| v_max * 100f64.powf(k as f64 / 39.0) / 100.0)
+                .collect();
+            let mut best = (f64::INFINITY, v_max);
+            for &v in &speeds {
+                let make = move |e: &dyn Env| -> Result<Driven> {
+                    Ok(Driven::Env(Box::new(ConstantSpeed {
+                        speed_m_s: v,
+                        ts_s: e.task().ts_s,
+                    })))
+                };
+                let s = score(suite, EnvKind::Kinematic, &train, &make)?;
+                let mean = s.iter().map(|s| s.j).sum::<f64>() / s.len() as f64;
+                if mean < best.0 {
+                    best = (mean, v);
+                }
+            }
+            p.constant_speed_m_s = Some(best.1);
+        }
+        Family::Surgery => {
+            let spec = config
+                .task
+                .clinical
+                .and_then(|c| c.surgery)
+                .expect("a surgery suite has a surgery spec");
+            let w = suite.harm_weight_s().unwrap_or(0.0);
+            p.hold_m = Some(tune_hold(&spec, &train, w).0);
+            let mut env = crate::surgery::kinematic_env(&spec)?;
+            let pop = crate::surgery::rules::tune(
+                &mut env,
+                &train,
+                w,
+                crate::surgery::rules::Search {
+                    restarts: 3,
+                    samples: 40,
+                    refine: 4,
+                    seed: 7,
+                },
+            );
+            p.population_rule = Some(pop.params);
+            let nominal = env.core().nominal_tissue().clone();
+            let ((off, margin), _) = tune_mpc(&spec, &nominal, &train, w);
+            p.mpc_hold_offset_m = Some(off);
+            p.mpc_rpp_margin_mmhg = Some(margin);
+        }
+    }
+    Ok(p)
+}
+
+/// Every yardstick of `suite` scored on `patients` held-out patients in
+/// `env` with `params`.
+pub fn score_yardsticks(
+    suite: Suite,
+    env: EnvKind,
+    params: &TunedParams,
+    patients: usize,
+) -> Result<Vec<(Yardstick, Vec<PatientScore>)>> {
+    let seeds = suite.held_out(patients);
+    suite
+        .yardsticks()
+        .iter()
+        .map(|&y| {
+            let make = |e: &dyn Env| yardstick(suite, y, params, e);
+            Ok((y, score(suite, env, &seeds, &make)?))
+        })
+        .collect()
+}

@@ -1,0 +1,300 @@
+//! The scorecard: each controller's distribution of `J` over the same
+//! patients, with bootstrap 95% intervals, its success, harm, breaches and
+//! lost time, and its per-patient wins against every yardstick.
+
+use rand::{Rng, SeedableRng};
+use serde::Serialize;
+
+use super::{PatientScore, Suite};
+use crate::run::EnvKind;
+
+/// Bootstrap resamples behind each interval.
+pub const BOOTSTRAP_RESAMPLES: usize = 1000;
+
+/// A statistic with its bootstrap 95% interval (percentile method, a fixed
+/// resampling seed: the same scores give the same interval).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Stat {
+    /// The statistic on the patients.
+    pub value: f64,
+    /// The 2.5% and 97.5% percentiles of its resampled values.
+    pub ci95: [f64; 2],
+}
+
+/// How a controller fared against another on the same patients.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Wins {
+    /// The other controller.
+    pub against: String,
+    /// Patients on which this controller's `J` was lower.
+    pub better: usize,
+    /// Patients with the same `J` (within 1e-9 relative).
+    pub tied: usize,
+    /// Patients on which it was higher.
+    pub worse: usize,
+}
+
+/// One controller's line of the scorecard.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ControllerScore {
+    /// The controller's name (a yardstick's, or `agent DIR`).
+    pub name: String,
+    /// Patients scored.
+    pub patients: usize,
+    /// Mean `J`.
+    pub j_mean: Stat,
+    /// 5th percentile of `J`.
+    pub j_p05: Stat,
+    /// Median `J`.
+    pub j_p50: Stat,
+    /// 95th percentile of `J`.
+    pub j_p95: Stat,
+    /// Share of successful episodes.
+    pub success_rate: f64,
+    /// Mean lost working time, s (clinical and surgery).
+    pub lost_s_mean: Option<f64>,
+    /// Share of patients infarcted by the human criterion (surgery).
+    pub infarct_criterion_rate: Option<f64>,
+    /// Mean infarct probability of the dose model (clinical and surgery).
+    pub infarct_dose_model_mean: Option<f64>,
+    /// Steps over the pressure limit, all patients.
+    pub breaches: u64,
+    /// Per-patient wins against each yardstick.
+    pub wins: Vec<Wins>,
+}
+
+/// A bench run's report.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Scorecard {
+    /// The suite.
+    pub suite: Suite,
+    /// The environment.
+    pub env: EnvKind,
+    /// The first patient's seed; the patients are the consecutive seeds.
+    pub first_seed: u64,
+    /// Patients scored.
+    pub patients: usize,
+    /// The lost time a certain infarct costs in `J`, s.
+    pub harm_weight_s: Option<f64>,
+    /// The yardsticks' file, its command and commit.
+    pub yardsticks_from: String,
+    /// The controller scored first, then the yardsticks.
+    pub controllers: Vec<ControllerScore>,
+}
+
+/// Percentile `q` in [0, 1] of `v` (nearest rank of the sorted finite
+/// values; NaN for none).
+pub fn percentile(v: &[f64], q: f64) -> f64 {
+    crate::surgery::percentile(v, q)
+}
+
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len() as f64
+}
+
+/// `stat` on `v` with its bootstrap 95% interval.
+pub fn bootstrap(v: &[f64], stat: impl Fn(&[f64]) -> f64) -> Stat {
+    let value = stat(v);
+    if v.len() < 2 {
+        return Stat {
+            value,
+            ci95: [value, value],
+        };
+    }
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x5c0e);
+    let mut sample = vec![0.0; v.len()];
+    let mut values: Vec<f64> = (0..BOOTSTRAP_RESAMPLES)
+        .map(|_| {
+            for s in sample.iter_mut() {
+                *s = v[rng.random_range(0..v.len())];
+            }
+            stat(&sample)
+        })
+        .collect();
+    values.sort_by(f64::total_cmp);
+    Stat {
+        value,
+        ci95: [percentile(&values, 0.025), percentile(&values, 0.975)],
+    }
+}
+
+/// Wins of `a` against `b`, patient by patient (the same seeds).
+pub fn wins(a: &[PatientScore], b: &[PatientScore], against: &str) -> Wins {
+    let (mut better, mut tied, mut worse) = (0, 0, 0);
+    for (x, y) in a.iter().zip(b) {
+        debug_assert_eq!(x.seed, y.seed);
+        let tol = 1e-9 * x.j.abs().max(y.j.abs()).max(f64::MIN_POSITIVE);
+        if (x.j - y.j).abs() <= tol {
+            tied += 1;
+        } else if x.j < y.j {
+            better += 1;
+        } else {
+            worse += 1;
+        }
+    }
+    Wins {
+        against: against.into(),
+        better,
+        tied,
+        worse,
+    }
+}
+
+/// The line of `name` with `scores`, its wins counted against each of
+/// `others` (name, scores on the same patients).
+pub fn line(
+    name: &str,
+    scores: &[PatientScore],
+    others: &[(String, &[PatientScore])],
+) -> ControllerScore {
+    let j: Vec<f64> = scores.iter().map(|s| s.j).collect();
+    let n = scores.len();
+    let opt_mean = |f: &dyn Fn(&PatientScore) -> Option<f64>| {
+        let v: Vec<f64> = scores.iter().filter_map(f).collect();
+        (!v.is_empty()).then(|| mean(&v))
+    };
+    ControllerScore {
+        name: name.into(),
+        patients: n,
+        j_mean: bootstrap(&j, mean),
+        j_p05: bootstrap(&j, |v| percentile(v, 0.05)),
+        j_p50: bootstrap(&j, |v| percentile(v, 0.5)),
+        j_p95: bootstrap(&j, |v| percentile(v, 0.95)),
+        success_rate: scores.iter().filter(|s| s.success).count() as f64 / n.max(1) as f64,
+        lost_s_mean: opt_mean(&|s| s.lost_s),
+        infarct_criterion_rate: opt_mean(&|s| s.infarct_criterion),
+        infarct_dose_model_mean: opt_mean(&|s| s.infarct_dose_model),
+        breaches: scores.iter().map(|s| s.breaches).sum(),
+        wins: others
+            .iter()
+            .filter(|(other, _)| other != name)
+            .map(|(other, s)| wins(scores, s, other))
+            .collect(),
+    }
+}
+
+/// The scorecard as a table for the terminal.
+pub fn table(card: &Scorecard) -> String {
+    let mut out = format!(
+        "suite {} ({}), {} held-out patients from seed {}{}\nyardsticks: {}\n\n",
+        card.suite.name(),
+        match card.env {
+            EnvKind::Kinematic => "kinematic",
+            EnvKind::Arm => "arm",
+        },
+        card.patients,
+        card.first_seed,
+        card.harm_weight_s.map_or(String::new(), |w| format!(
+            ", harm weight {w} s per infarct"
+        )),
+        card.yardsticks_from
+    );
+    out.push_str(&format!(
+        "{:<28} {:>24} {:>12} {:>12} {:>12} {:>8} {:>10} {:>9} {:>8}\n",
+        "controller",
+        "J mean [95% CI]",
+        "J p05",
+        "J p50",
+        "J p95",
+        "success",
+        "lost s",
+        "infarct",
+        "breach"
+    ));
+    for c in &card.controllers {
+        out.push_str(&format!(
+            "{:<28} {:>24} {:>12.5e} {:>12.5e} {:>12.5e} {:>7.1}% {:>10} {:>9} {:>8}\n",
+            c.name,
+            format!(
+                "{:.5e} [{:.3e}, {:.3e}]",
+                c.j_mean.value, c.j_mean.ci95[0], c.j_mean.ci95[1]
+            ),
+            c.j_p05.value,
+            c.j_p50.value,
+            c.j_p95.value,
+            100.0 * c.success_rate,
+            c.lost_s_mean.map_or("-".into(), |v| format!("{v:.1}")),
+            c.infarct_criterion_rate
+                .or(c.infarct_dose_model_mean)
+                .map_or("-".into(), |v| format!("{:.1}%", 100.0 * v)),
+            c.breaches
+        ));
+    }
+    if let Some(first) = card.controllers.first() {
+        out.push_str(&format!(
+            "\n{} per patient (better / tied / worse):\n",
+            first.name
+        ));
+        for w in &first.wins {
+            out.push_str(&format!(
+                "  against {:<24} {:>6} / {:>6} / {:>6}\n",
+                w.against, w.better, w.tied, w.worse
+            ));
+        }
+    }
+    out
+}
+
+/// The scorecard as a results page (Markdown): its command and the commit
+/// it ran at, then the table and the first controller's wins, generated
+/// from the report, never typed.
+pub fn page(card: &Scorecard, command: &str, commit: &str) -> String {
+    let unit = if card.harm_weight_s.is_some() {
+        " (s)"
+    } else {
+        ""
+    };
+    let mut out = format!(
+        "# Bench: `{}`\n\nGenerated by `{command}` at commit `{commit}`: {} held-out patients \
+         (episode seeds {}-{}) in the {} model.{}\n\nYardsticks: {}.\n\n",
+        card.suite.name(),
+        card.patients,
+        card.first_seed,
+        card.first_seed + card.patients as u64 - 1,
+        match card.env {
+            EnvKind::Kinematic => "kinematic",
+            EnvKind::Arm => "arm",
+        },
+        card.harm_weight_s.map_or(String::new(), |w| format!(
+            " `J` is the lost working time plus {w} s per infarct by the criterion."
+        )),
+        card.yardsticks_from
+    );
+    out.push_str(&format!(
+        "| controller | J mean{unit} [95% CI] | J p05 | J p50 [95% CI] | J p95 | success | lost s | infarct | breaches |\n\
+         |---|---|---|---|---|---|---|---|---|\n"
+    ));
+    for c in &card.controllers {
+        out.push_str(&format!(
+            "| {} | {:.4e} [{:.4e}, {:.4e}] | {:.4e} | {:.4e} [{:.4e}, {:.4e}] | {:.4e} | {:.1}% | {} | {} | {} |\n",
+            c.name,
+            c.j_mean.value,
+            c.j_mean.ci95[0],
+            c.j_mean.ci95[1],
+            c.j_p05.value,
+            c.j_p50.value,
+            c.j_p50.ci95[0],
+            c.j_p50.ci95[1],
+            c.j_p95.value,
+            100.0 * c.success_rate,
+            c.lost_s_mean.map_or("-".into(), |v| format!("{v:.1}")),
+            c.infarct_criterion_rate
+                .or(c.infarct_dose_model_mean)
+                .map_or("-".into(), |v| format!("{:.1}%", 100.0 * v)),
+            c.breaches
+        ));
+    }
+    if let Some(first) = card.controllers.first() {
+        out.push_str(&format!(
+            "\n`{}` patient by patient (better / tied / worse):\n\n",
+            first.name
+        ));
+        for w in &first.wins {
+            out.push_str(&format!(
+                "- against `{}`: {} / {} / {}\n",
+                w.against, w.better, w.tied, w.worse
+            ));
+        }
+    }
+    out
+}

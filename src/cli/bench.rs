@@ -1,0 +1,257 @@
+//! `neuroretract bench`: a controller's scorecard on a suite's held-out
+//! patients beside the suite's yardsticks (`crate::bench`), and `bench tune`,
+//! which tunes the yardsticks and writes their file.
+
+use std::path::PathBuf;
+
+use crate::bench::{
+    score, score_yardsticks, scorecard, tune, yardstick, yardsticks_path, Driven, Suite, Yardstick,
+    Yardsticks, HELD_OUT_FIRST_SEED, MAX_PATIENTS, TRAINING_PATIENTS,
+};
+use crate::error::Error;
+use crate::run::EnvKind;
+
+/// Options of `bench`.
+#[derive(Debug, clap::Args)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+pub struct BenchArgs {
+    /// `bench tune SUITE`: tune the yardsticks and write their file.
+    #[command(subcommand)]
+    pub command: Option<BenchCommand>,
+    /// The suite.
+    #[arg(value_enum, required = true)]
+    pub suite: Option<Suite>,
+    /// Score this yardstick (run now, not read from the file). The seed's
+    /// tasks: eq1, constant, untrained; clinical: eq1, constant, pressure,
+    /// practice, untrained; surgery: hold, rule-20mmhg, population-rule,
+    /// mpc, untrained.
+    #[arg(long, value_enum, conflicts_with = "agent")]
+    pub controller: Option<Yardstick>,
+    /// Score a trained agent (its run folder or `.safetensors` file).
+    #[arg(long)]
+    pub agent: Option<PathBuf>,
+    /// Held-out patients (default: 1000 in the kinematic model, 20 in the arm).
+    #[arg(long)]
+    pub patients: Option<usize>,
+    /// Environment.
+    #[arg(long, value_enum, default_value = "kinematic")]
+    pub env: EnvKind,
+    /// Score the yardsticks again (with the file's tuned parameters) instead
+    /// of reading their scores from the file.
+    #[arg(long)]
+    pub recompute: bool,
+    /// Print the scorecard as JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Also write the scorecard's JSON to this file.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Also write the scorecard as a results page (Markdown, with this
+    /// command and the commit) to this file.
+    #[arg(long)]
+    pub page: Option<PathBuf>,
+    /// Write over an existing `--out` or `--page` file.
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// `bench`'s subcommands.
+#[derive(Debug, clap::Subcommand)]
+pub enum BenchCommand {
+    /// Tune the suite's yardsticks on its training patients (seeds 0-99),
+    /// score them on the held-out patients and write `bench/SUITE.json`.
+    Tune {
+        /// The suite.
+        #[arg(value_enum)]
+        suite: Suite,
+        /// The environment the yardsticks are scored in (their parameters
+        /// are tuned in the kinematic model).
+        #[arg(long, value_enum, default_value = "kinematic")]
+        env: EnvKind,
+        /// Held-out patients to score them on (default: the suite's).
+        #[arg(long)]
+        patients: Option<usize>,
+        /// Write over an existing yardsticks file.
+        #[arg(long)]
+        force: bool,
+    },
+}
+
+fn patients_of(suite: Suite, env: EnvKind, n: Option<usize>) -> crate::Result<usize> {
+    let n = n.unwrap_or_else(|| suite.default_patients(env));
+    if !(1..=MAX_PATIENTS).contains(&n) {
+        return Err(Error::invalid(
+            "--patients",
+            n,
+            format!("must be from 1 to {MAX_PATIENTS}"),
+        ));
+    }
+    Ok(n)
+}
+
+/// The commit of the working tree (`git describe --always --dirty`), or
+/// "unknown".
+fn commit() -> String {
+    std::process::Command::new("git")
+        .args(["describe", "--always", "--dirty"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+        .unwrap_or_else(|| "unknown".into())
+}
+
+/// Run `bench`.
+pub fn run(args: BenchArgs) -> anyhow::Result<()> {
+    if let Some(BenchCommand::Tune {
+        suite,
+        env,
+        patients,
+        force,
+    }) = args.command
+    {
+        let n = patients_of(suite, env, patients)?;
+        let path = yardsticks_path(suite, env);
+        crate::run::dir::refuse_existing("SUITE", [path.as_path()], force)?;
+        eprintln!(
+            "tuning the {} yardsticks on {TRAINING_PATIENTS} training patients",
+            suite.name()
+        );
+        let params = tune(suite)?;
+        eprintln!("scoring them on {n} held-out patients ({env:?})");
+        let scores = score_yardsticks(suite, env, &params, n)?
+            .iter()
+            .map(|(y, s)| crate::bench::ScoreColumns::of(*y, s))
+            .collect();
+        let mut command = format!("neuroretract bench tune {}", suite.name());
+        if env != EnvKind::Kinematic {
+            command.push_str(" --env arm");
+        }
+        if patients.is_some() {
+            command.push_str(&format!(" --patients {n}"));
+        }
+        let file = Yardsticks {
+            suite,
+            command,
+            commit: commit(),
+            training_patients: TRAINING_PATIENTS,
+            params,
+            env,
+            scores,
+        };
+        crate::run::dir::prepare_folder(path.parent().expect("a folder"))?;
+        // Compact: the columns of 1000 patients stay a few tens of kB.
+        let text = serde_json::to_string(&file)?;
+        crate::run::dir::write_atomic(&path, format!("{text}\n").as_bytes())?;
+        eprintln!("wrote {}", path.display());
+        return Ok(());
+    }
+    let suite = args.suite.expect("clap requires the suite");
+    let n = patients_of(suite, args.env, args.patients)?;
+    if let Some(out) = &args.out {
+        crate::run::dir::refuse_existing("--out", [out.as_path()], args.force)?;
+    }
+    if let Some(page) = &args.page {
+        crate::run::dir::refuse_existing("--page", [page.as_path()], args.force)?;
+    }
+    let path = yardsticks_path(suite, args.env);
+    let file = Yardsticks::load(&path)?;
+    let seeds = suite.held_out(n);
+    let yardsticks: Vec<(String, Vec<crate::bench::PatientScore>)> = if args.recompute {
+        score_yardsticks(suite, args.env, &file.params, n)?
+            .into_iter()
+            .map(|(y, s)| (y.name().to_string(), s))
+            .collect()
+    } else {
+        let mut v = Vec::new();
+        for &y in suite.yardsticks() {
+            let cached = file.scores_of(y, &path)?;
+            if cached.len() < n {
+                return Err(Error::invalid(
+                    "--patients",
+                    n,
+                    format!(
+                        "{} holds {} patients' scores of `{}`; pass --recompute to score more",
+                        path.display(),
+                        cached.len(),
+                        y.name()
+                    ),
+                )
+                .into());
+            }
+            v.push((y.name().to_string(), cached[..n].to_vec()));
+        }
+        v
+    };
+    let scored = match (&args.controller, &args.agent) {
+        (Some(y), _) => {
+            let make = |e: &dyn crate::env::Env| yardstick(suite, *y, &file.params, e);
+            Some((
+                format!("{} (run now)", y.name()),
+                score(suite, args.env, &seeds, &make)?,
+            ))
+        }
+        (None, Some(dir)) => {
+            // Checked once here, so a wrong agent is refused before any work.
+            let probe = args.env.build(&suite.config(), None)?;
+            crate::bench::agent_policy(dir, probe.env_ref())?;
+            let make = |e: &dyn crate::env::Env| -> crate::Result<Driven> {
+                Ok(Driven::Env(Box::new(crate::bench::agent_policy(dir, e)?)))
+            };
+            Some((
+                format!("agent {}", dir.display()),
+                score(suite, args.env, &seeds, &make)?,
+            ))
+        }
+        (None, None) => None,
+    };
+    let others: Vec<(String, &[crate::bench::PatientScore])> = yardsticks
+        .iter()
+        .map(|(name, s)| (name.clone(), s.as_slice()))
+        .collect();
+    let mut controllers = Vec::new();
+    if let Some((name, s)) = &scored {
+        controllers.push(scorecard::line(name, s, &others));
+    }
+    for (name, s) in &yardsticks {
+        controllers.push(scorecard::line(name, s, &others));
+    }
+    let card = crate::bench::Scorecard {
+        suite,
+        env: args.env,
+        first_seed: HELD_OUT_FIRST_SEED,
+        patients: n,
+        harm_weight_s: suite.harm_weight_s(),
+        yardsticks_from: format!(
+            "{} ({}, commit {}{})",
+            path.display(),
+            file.command,
+            file.commit,
+            if args.recompute { ", rescored now" } else { "" }
+        ),
+        controllers,
+    };
+    let json = serde_json::to_string_pretty(&card)?;
+    if let Some(out) = &args.out {
+        crate::run::dir::write_atomic(out, json.as_bytes())?;
+    }
+    if let Some(page) = &args.page {
+        let mut command = String::from("neuroretract bench");
+        for a in std::env::args().skip(2) {
+            if a == "--force" {
+                continue;
+            }
+            command.push(' ');
+            command.push_str(&a);
+        }
+        let text = scorecard::page(&card, &command, &commit());
+        crate::run::dir::write_atomic(page, text.as_bytes())?;
+    }
+    if args.json {
+        println!("{json}");
+    } else {
+        print!("{}", scorecard::table(&card));
+    }
+    Ok(())
+}

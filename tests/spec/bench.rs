@@ -1,0 +1,284 @@
+//! `neuroretract bench`: the scores do not depend on the threads, the
+//! shipped yardstick files are what their parameters score today, the
+//! scorecard's statistics are right, and bad input is refused by name.
+
+use crate::common;
+
+use neuroretract::bench::{
+    score, score_patient, scorecard, yardstick, yardsticks_path, PatientScore, Suite, Yardstick,
+    Yardsticks,
+};
+use neuroretract::run::EnvKind;
+
+use common::{assert_bad_input, neuroretract};
+
+fn patient(seed: u64, j: f64) -> PatientScore {
+    PatientScore {
+        seed,
+        j,
+        success: true,
+        lost_s: None,
+        infarct_criterion: None,
+        infarct_dose_model: None,
+        breaches: 0,
+        peak_pressure_pa: 0.0,
+    }
+}
+
+#[test]
+fn the_scorecards_statistics_are_right() {
+    let v: Vec<f64> = (1..=101).map(f64::from).collect();
+    assert_eq!(scorecard::percentile(&v, 0.5), 51.0);
+    assert_eq!(scorecard::percentile(&v, 0.05), 6.0);
+    assert_eq!(scorecard::percentile(&v, 0.95), 96.0);
+    let mean = |x: &[f64]| x.iter().sum::<f64>() / x.len() as f64;
+    let s = scorecard::bootstrap(&v, mean);
+    assert_eq!(s.value, 51.0);
+    // The mean's standard error is 29.3 / sqrt(101) = 2.9: the interval
+    // spans about +-1.96 of it.
+    let half = 0.5 * (s.ci95[1] - s.ci95[0]);
+    assert!(s.ci95[0] < 51.0 && 51.0 < s.ci95[1], "{s:?}");
+    assert!((half - 1.96 * 2.92).abs() < 1.0, "{s:?}");
+    assert_eq!(scorecard::bootstrap(&v, mean), s, "a fixed resampling seed");
+    let a: Vec<PatientScore> = (0..5).map(|k| patient(k, k as f64)).collect();
+    let b: Vec<PatientScore> = (0..5).map(|k| patient(k, 2.0)).collect();
+    let w = scorecard::wins(&a, &b, "b");
+    assert_eq!((w.better, w.tied, w.worse), (2, 1, 2));
+}
+
+#[test]
+fn scores_do_not_depend_on_the_threads() {
+    // The parallel score equals a plain loop over the patients on one
+    // environment, patient by patient, bit for bit.
+    for suite in [Suite::Robust, Suite::ClinicalRobust, Suite::SurgeryDeep] {
+        let path = yardsticks_path(suite, EnvKind::Kinematic);
+        let file = Yardsticks::load(&path).unwrap();
+        let y = suite.yardsticks()[0];
+        let seeds = suite.held_out(6);
+        let make = |e: &dyn neuroretract::env::Env| yardstick(suite, y, &file.params, e);
+        let parallel = score(suite, EnvKind::Kinematic, &seeds, &make).unwrap();
+        let mut built = EnvKind::Kinematic.build(&suite.config(), None).unwrap();
+        let mut driven = make(built.env_ref()).unwrap();
+        let serial: Vec<PatientScore> = seeds
+            .iter()
+            .map(|&s| score_patient(suite, built.env(), &mut driven, s))
+            .collect();
+        assert_eq!(parallel, serial, "{suite:?}");
+        assert!(
+            parallel.windows(2).any(|w| w[0].j != w[1].j) || suite == Suite::Seed,
+            "{suite:?}: patients differ"
+        );
+    }
+}
+
+/// Every shipped yardstick file's cached scores are what its parameters
+/// score now on its first `n` patients (bit for bit): the cache is true.
+fn the_shipped_yardsticks_score_what_they_say(n: usize) {
+    for suite in Suite::ALL {
+        let path = yardsticks_path(suite, EnvKind::Kinematic);
+        let file = Yardsticks::load(&path).unwrap();
+        assert_eq!(file.suite, suite);
+        let names: Vec<Yardstick> = file.scores.iter().map(|c| c.yardstick).collect();
+        assert_eq!(
+            names,
+            suite.yardsticks(),
+            "{suite:?}: every yardstick, in order"
+        );
+        for &y in suite.yardsticks() {
+            let cached = file.scores_of(y, &path).unwrap();
+            assert!(cached.len() >= 1000, "{suite:?} {y:?}: {}", cached.len());
+            let seeds = suite.held_out(n);
+            let make = |e: &dyn neuroretract::env::Env| yardstick(suite, y, &file.params, e);
+            let now = score(suite, EnvKind::Kinematic, &seeds, &make).unwrap();
+            for (a, b) in now.iter().zip(&cached[..n]) {
+                assert_eq!(a, b, "{suite:?} {y:?}: scored now, then the file's");
+            }
+        }
+    }
+}
+
+#[test]
+fn the_shipped_yardsticks_score_what_they_say_sampled() {
+    the_shipped_yardsticks_score_what_they_say(4);
+}
+
+#[test]
+#[ignore = "acceptance tier: 200 patients of every yardstick of every suite"]
+fn the_shipped_yardsticks_score_what_they_say_on_200_patients() {
+    the_shipped_yardsticks_score_what_they_say(200);
+}
+
+#[test]
+fn a_controller_scored_now_ties_its_cached_self_on_every_patient() {
+    let (code, out, err) = neuroretract(&[
+        "bench",
+        "surgery-deep",
+        "--controller",
+        "mpc",
+        "--patients",
+        "8",
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let card: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let first = &card["controllers"][0];
+    assert_eq!(first["name"], "mpc (run now)");
+    let wins = first["wins"].as_array().unwrap();
+    let cached = wins.iter().find(|w| w["against"] == "mpc").unwrap();
+    assert_eq!(cached["tied"], 8, "{cached}");
+    let names: Vec<&str> = card["controllers"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        names,
+        [
+            "mpc (run now)",
+            "hold",
+            "rule-20mmhg",
+            "population-rule",
+            "mpc",
+            "untrained"
+        ]
+    );
+}
+
+#[test]
+fn bad_bench_input_is_refused_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = common::write_file(dir.path(), "card.json", "mine");
+    // An agent of the seed's task (2 inputs) on the surgery suite.
+    let run = dir.path().join("paper");
+    let run_s = run.display().to_string();
+    let (code, _, err) = neuroretract(&[
+        "train",
+        "--preset",
+        "paper",
+        "--max-episodes",
+        "1",
+        "--out",
+        &run_s,
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert_bad_input(&[
+        (vec!["bench", "nope"], vec!["nope", "surgery-deep"]),
+        (
+            vec!["bench", "surgery", "--controller", "eq1"],
+            vec!["eq1", "surgery", "mpc"],
+        ),
+        (
+            vec!["bench", "seed", "--patients", "0"],
+            vec!["--patients", "0"],
+        ),
+        (
+            vec!["bench", "seed", "--patients", "5000"],
+            vec!["--patients", "--recompute", "seed.json"],
+        ),
+        (
+            vec!["bench", "seed", "--out", &out],
+            vec![out.as_str(), "--force"],
+        ),
+        (
+            vec![
+                "bench",
+                "surgery-deep",
+                "--agent",
+                &run_s,
+                "--patients",
+                "2",
+            ],
+            vec!["agent.safetensors", "another task"],
+        ),
+        (
+            vec!["bench", "seed", "--controller", "eq1", "--agent", &run_s],
+            vec!["--agent"],
+        ),
+    ]);
+    assert_eq!(std::fs::read_to_string(&out).unwrap(), "mine");
+}
+
+#[test]
+fn the_deep_variants_shipped_medians_are_the_published_ones() {
+    // docs/surgery_need_deep.md, 1000 held-out patients: the best constant
+    // hold 18 s, the population rule 15 s, the MPC 7 s.
+    let suite = Suite::SurgeryDeep;
+    let path = yardsticks_path(suite, EnvKind::Kinematic);
+    let file = Yardsticks::load(&path).unwrap();
+    for (y, median_s) in [
+        (Yardstick::Hold, 18.0),
+        (Yardstick::PopulationRule, 15.0),
+        (Yardstick::Mpc, 7.0),
+    ] {
+        let j: Vec<f64> = file.scores_of(y, &path).unwrap()[..1000]
+            .iter()
+            .map(|s| s.j)
+            .collect();
+        assert_eq!(scorecard::percentile(&j, 0.5), median_s, "{y:?}");
+    }
+}
+
+/// The yardsticks file's loader under mutation: cut short, a column made
+/// shorter, a value of the wrong type, a seed that overflows, an unknown
+/// yardstick. Each is refused naming the file, never a panic.
+#[test]
+fn a_damaged_yardsticks_file_is_refused_by_name() {
+    let good = std::fs::read_to_string(yardsticks_path(Suite::Goal, EnvKind::Kinematic)).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&good).unwrap();
+    let mut cases: Vec<(String, String)> = (1..20)
+        .map(|k| {
+            (
+                format!("cut at {k}/20"),
+                good[..good.len() * k / 20].to_string(),
+            )
+        })
+        .collect();
+    let edit = |f: &dyn Fn(&mut serde_json::Value)| {
+        let mut w = v.clone();
+        f(&mut w);
+        serde_json::to_string(&w).unwrap()
+    };
+    cases.push((
+        "a shorter column".into(),
+        edit(&|w| {
+            w["scores"][0]["breaches"].as_array_mut().unwrap().pop();
+        }),
+    ));
+    cases.push((
+        "a string J".into(),
+        edit(&|w| w["scores"][1]["j"][3] = "fast".into()),
+    ));
+    cases.push((
+        "an overflowing seed".into(),
+        edit(&|w| w["scores"][0]["first_seed"] = u64::MAX.into()),
+    ));
+    cases.push((
+        "an unknown yardstick".into(),
+        edit(&|w| w["scores"][0]["yardstick"] = "oracle2".into()),
+    ));
+    cases.push((
+        "a missing suite".into(),
+        edit(&|w| {
+            w.as_object_mut().unwrap().remove("suite");
+        }),
+    ));
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("damaged.json");
+    for (what, text) in cases {
+        std::fs::write(&path, text).unwrap();
+        let p = path.clone();
+        let result = common::guarded(std::time::Duration::from_secs(20), move || {
+            Yardsticks::load(&p).and_then(|f| {
+                for &y in Suite::Goal.yardsticks() {
+                    f.scores_of(y, &p)?;
+                }
+                Ok(())
+            })
+        })
+        .unwrap_or_else(|e| panic!("{what}: {e}"))
+        .0;
+        let err = result.expect_err(&what).to_string();
+        assert!(err.contains("damaged.json"), "{what}: {err}");
+    }
+}
