@@ -89,17 +89,36 @@ fn patients_of(suite: Suite, env: EnvKind, n: Option<usize>) -> crate::Result<us
     Ok(n)
 }
 
-/// The commit of the working tree (`git describe --always --dirty`), or
-/// "unknown".
+/// The commit of the working tree (`git rev-parse --short HEAD`, with
+/// `-dirty` when a tracked file outside `bench/` differs: the yardsticks
+/// files being rewritten do not count), or "unknown" outside a checkout.
 fn commit() -> String {
-    std::process::Command::new("git")
-        .args(["describe", "--always", "--dirty"])
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .ok()
-        .filter(|o| o.status.success())
-        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
-        .unwrap_or_else(|| "unknown".into())
+    let git = |args: &[&str]| {
+        std::process::Command::new("git")
+            .args(args)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .ok()
+            .filter(|o| o.status.success())
+            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+    };
+    let Some(hash) = git(&["rev-parse", "--short", "HEAD"]) else {
+        return "unknown".into();
+    };
+    let dirty = git(&[
+        "status",
+        "--porcelain",
+        "--untracked-files=no",
+        "--",
+        ".",
+        ":(exclude)bench",
+    ])
+    .is_some_and(|s| !s.is_empty());
+    if dirty {
+        format!("{hash}-dirty")
+    } else {
+        hash
+    }
 }
 
 /// Run `bench`.
