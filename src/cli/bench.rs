@@ -244,7 +244,9 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         harm_weight_s: suite.harm_weight_s(),
         yardsticks_from: format!(
             "{} ({}, commit {}{})",
-            path.display(),
+            path.strip_prefix(env!("CARGO_MANIFEST_DIR"))
+                .unwrap_or(&path)
+                .display(),
             file.command,
             file.commit,
             if args.recompute { ", rescored now" } else { "" }
