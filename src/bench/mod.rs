@@ -414,10 +414,32 @@ impl Yardsticks {
     pub fn load(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::Io {
             path: path.display().to_string(),
-            message: format!("{e} (run `neuroretract bench tune SUITE` to make it)"),
+            message: format!(
+                "{e} (run `neuroretract bench tune SUITE` to make it, with `--env arm` for \
+                 the arm's)"
+            ),
         })?;
         serde_json::from_str(&text)
             .map_err(|e| Error::config(path.display().to_string(), e.to_string()))
+    }
+
+    /// [`Yardsticks::load`] of the file of `suite` in `env`, refusing a file
+    /// that says it is another suite's or another environment's.
+    pub fn load_for(suite: Suite, env: EnvKind) -> Result<Self> {
+        let path = yardsticks_path(suite, env);
+        let file = Self::load(&path)?;
+        if (file.suite, file.env) != (suite, env) {
+            return Err(Error::config(
+                path.display().to_string(),
+                format!(
+                    "holds the yardsticks of suite `{}` in {:?}, not of `{}` in {env:?}",
+                    file.suite.name(),
+                    file.env,
+                    suite.name()
+                ),
+            ));
+        }
+        Ok(file)
     }
 
     /// The scores of `y` read from `path` (empty if the file has none).

@@ -175,7 +175,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         crate::run::dir::refuse_existing("--page", [page.as_path()], args.force)?;
     }
     let path = yardsticks_path(suite, args.env);
-    let file = Yardsticks::load(&path)?;
+    let file = Yardsticks::load_for(suite, args.env)?;
     let seeds = suite.held_out(n);
     let yardsticks: Vec<(String, Vec<crate::bench::PatientScore>)> = if args.recompute {
         score_yardsticks(suite, args.env, &file.params, n)?

@@ -195,6 +195,11 @@ fn bad_bench_input_is_refused_by_name() {
             vec!["bench", "seed", "--controller", "eq1", "--agent", &run_s],
             vec!["--agent"],
         ),
+        (
+            // No arm yardsticks are shipped for the surgery suite.
+            vec!["bench", "surgery", "--env", "arm"],
+            vec!["surgery-arm.json", "--env arm"],
+        ),
     ]);
     assert_eq!(std::fs::read_to_string(&out).unwrap(), "mine");
 }
