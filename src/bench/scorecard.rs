@@ -173,6 +173,19 @@ pub fn line(
     }
 }
 
+/// A line's mean lost time, s, or "-" where the task has none.
+fn lost_cell(c: &ControllerScore) -> String {
+    c.lost_s_mean.map_or("-".into(), |v| format!("{v:.1}"))
+}
+
+/// A line's harm: the criterion's infarct rate (surgery), else the dose
+/// model's mean probability (clinical), else "-".
+fn harm_cell(c: &ControllerScore) -> String {
+    c.infarct_criterion_rate
+        .or(c.infarct_dose_model_mean)
+        .map_or("-".into(), |v| format!("{:.1}%", 100.0 * v))
+}
+
 /// The scorecard as a table for the terminal.
 pub fn table(card: &Scorecard) -> String {
     let mut out = format!(
@@ -213,10 +226,8 @@ pub fn table(card: &Scorecard) -> String {
             c.j_p50.value,
             c.j_p95.value,
             100.0 * c.success_rate,
-            c.lost_s_mean.map_or("-".into(), |v| format!("{v:.1}")),
-            c.infarct_criterion_rate
-                .or(c.infarct_dose_model_mean)
-                .map_or("-".into(), |v| format!("{:.1}%", 100.0 * v)),
+            lost_cell(c),
+            harm_cell(c),
             c.breaches
         ));
     }
@@ -277,10 +288,8 @@ pub fn page(card: &Scorecard, command: &str, commit: &str) -> String {
             c.j_p50.ci95[1],
             c.j_p95.value,
             100.0 * c.success_rate,
-            c.lost_s_mean.map_or("-".into(), |v| format!("{v:.1}")),
-            c.infarct_criterion_rate
-                .or(c.infarct_dose_model_mean)
-                .map_or("-".into(), |v| format!("{:.1}%", 100.0 * v)),
+            lost_cell(c),
+            harm_cell(c),
             c.breaches
         ));
     }
