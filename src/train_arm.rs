@@ -212,11 +212,7 @@ pub fn run(args: &TrainArmArgs) -> anyhow::Result<TrainArmReport> {
         e => e,
     })?;
     if let Some(record) = &args.sink.record {
-        run_dir::refuse_existing(
-            "--record",
-            run_dir::recording_files(record).iter().map(|p| p.as_path()),
-            args.force,
-        )?;
+        run_dir::refuse_existing_recording(record, args.force)?;
     }
     let mut train_cfg = TrainConfig::preset(Preset::Goal);
     train_cfg.max_episodes = args.episodes;

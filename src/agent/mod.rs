@@ -11,6 +11,7 @@ mod mlp;
 mod noise;
 mod policy;
 mod replay;
+pub(crate) use replay::first_outside_unit;
 
 pub use adam::{Adam, AdamConfig};
 pub use checkpoint::CheckpointError;

@@ -67,6 +67,16 @@ pub struct ReplayBuffer {
     not_terminated: Vec<Real>,
 }
 
+/// The first value outside [0, 1] (the range of a stored action and of a
+/// bootstrap factor), with its index.
+pub(crate) fn first_outside_unit(values: &[Real]) -> Option<(usize, Real)> {
+    values
+        .iter()
+        .copied()
+        .enumerate()
+        .find(|(_, v)| !(0.0..=1.0).contains(v))
+}
+
 impl ReplayBuffer {
     /// An empty buffer holding at most `capacity` transitions of one action.
     pub fn new(capacity: usize, obs_dim: usize) -> Self {
@@ -171,11 +181,7 @@ impl ReplayBuffer {
         // with their exploration noise, clipped), the bootstrap factor a
         // discount in [0, 1].
         for (name, values) in [("action", act), ("not_terminated", not_terminated)] {
-            if let Some((i, v)) = values
-                .iter()
-                .enumerate()
-                .find(|(_, v)| !(0.0..=1.0).contains(*v))
-            {
+            if let Some((i, v)) = first_outside_unit(values) {
                 return Err(format!(
                     "{name} {i} = {v}: outside [0, 1], the range a run stores"
                 ));

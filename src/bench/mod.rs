@@ -432,10 +432,11 @@ impl Yardsticks {
             return Err(Error::config(
                 path.display().to_string(),
                 format!(
-                    "holds the yardsticks of suite `{}` in {:?}, not of `{}` in {env:?}",
+                    "holds the yardsticks of suite `{}` in the {} model, not of `{}` in the {} model",
                     file.suite.name(),
-                    file.env,
-                    suite.name()
+                    file.env.name(),
+                    suite.name(),
+                    env.name()
                 ),
             ));
         }

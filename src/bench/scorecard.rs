@@ -191,10 +191,7 @@ pub fn table(card: &Scorecard) -> String {
     let mut out = format!(
         "suite {} ({}), {} held-out patients from seed {}{}\nyardsticks: {}\n\n",
         card.suite.name(),
-        match card.env {
-            EnvKind::Kinematic => "kinematic",
-            EnvKind::Arm => "arm",
-        },
+        card.env.name(),
         card.patients,
         card.first_seed,
         card.harm_weight_s.map_or(String::new(), |w| format!(
@@ -262,10 +259,7 @@ pub fn page(card: &Scorecard, command: &str, commit: &str) -> String {
         card.patients,
         card.first_seed,
         card.first_seed + card.patients as u64 - 1,
-        match card.env {
-            EnvKind::Kinematic => "kinematic",
-            EnvKind::Arm => "arm",
-        },
+        card.env.name(),
         card.harm_weight_s.map_or(String::new(), |w| format!(
             " `J` is the lost working time plus {w} s per infarct by the criterion."
         )),

@@ -138,14 +138,14 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             suite.name()
         );
         let params = tune(suite)?;
-        eprintln!("scoring them on {n} held-out patients ({env:?})");
+        eprintln!("scoring them on {n} held-out patients ({})", env.name());
         let scores = score_yardsticks(suite, env, &params, n)?
             .iter()
             .map(|(y, s)| crate::bench::ScoreColumns::of(*y, s))
             .collect();
         let mut command = format!("neuroretract bench tune {}", suite.name());
         if env != EnvKind::Kinematic {
-            command.push_str(" --env arm");
+            command.push_str(&format!(" --env {}", env.name()));
         }
         if patients.is_some() {
             command.push_str(&format!(" --patients {n}"));

@@ -314,9 +314,6 @@ pub fn evaluate(
         .collect()
 }
 
-/// The task to evaluate: with `--agent DIR` and neither `--config` nor
-/// `--preset`, the run's own `config.toml` (the task the agent was trained
-/// on); an explicit `--preset` that differs from the run's is refused.
 /// Refuse, by name, an option that does not apply to the chosen controller,
 /// environment or task (it would otherwise be ignored silently).
 fn refuse_inapplicable(
@@ -362,6 +359,9 @@ fn refuse_inapplicable(
     Ok(())
 }
 
+/// The task to evaluate: with `--agent DIR` and neither `--config` nor
+/// `--preset`, the run's own `config.toml` (the task the agent was trained
+/// on); an explicit `--preset` that differs from the run's is refused.
 fn agent_task(args: &EvalArgs) -> crate::Result<Config> {
     let run_config = args
         .agent
@@ -434,13 +434,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     }
     refuse_inapplicable(&args, controller_kind, &config)?;
     if let Some(record) = &args.sink.record {
-        crate::run::dir::refuse_existing(
-            "--record",
-            crate::run::dir::recording_files(record)
-                .iter()
-                .map(|p| p.as_path()),
-            args.force,
-        )?;
+        crate::run::dir::refuse_existing_recording(record, args.force)?;
     }
     let mut env = args.env.build(&config, args.urdf.as_deref())?.boxed();
     let mut controller: Box<dyn Controller> = match controller_kind {

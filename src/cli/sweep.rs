@@ -121,7 +121,7 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
             time_min,
             no_submit,
             force,
-        } => crate::run::sweep::slurm_with(
+        } => crate::run::sweep::slurm(
             &dir,
             crate::run::sweep::SlurmResources {
                 cpus,
@@ -132,7 +132,7 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
             force,
         )?,
         SweepCommand::Report { dir, json, force } => {
-            let report = crate::run::sweep::report_with(&dir, force)?;
+            let report = crate::run::sweep::report(&dir, force)?;
             if json {
                 println!("{}", serde_json::to_string(&report)?);
             } else {

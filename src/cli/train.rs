@@ -186,11 +186,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         .into());
     }
     if let Some(record) = &args.sink.record {
-        run_dir::refuse_existing(
-            "--record",
-            run_dir::recording_files(record).iter().map(|p| p.as_path()),
-            args.force || exact_in_place,
-        )?;
+        run_dir::refuse_existing_recording(record, args.force || exact_in_place)?;
     }
     run_dir::prepare(&args.out, args.force || exact_in_place)?;
     run_dir::write_config(&args.out, &config, &train_cfg)?;

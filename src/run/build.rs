@@ -22,6 +22,14 @@ pub enum EnvKind {
 }
 
 impl EnvKind {
+    /// The name on the command line (`--env NAME`).
+    pub fn name(self) -> &'static str {
+        match self {
+            EnvKind::Kinematic => "kinematic",
+            EnvKind::Arm => "arm",
+        }
+    }
+
     /// Build this environment for `config`: the task, the tissue and its
     /// randomisation; the arm from `urdf` (the packaged arm when `None`).
     pub fn build(self, config: &Config, urdf: Option<&Path>) -> Result<Built> {

@@ -41,12 +41,7 @@ pub const PROGRESS_LOG: &str = "progress.jsonl";
 /// written on error.
 pub fn prepare(dir: &Path, force: bool) -> Result<()> {
     if !force {
-        if let Some(existing) = first_entry(dir) {
-            let what = if RUN_MARKERS.iter().any(|m| dir.join(m) == existing) {
-                "already holds a run"
-            } else {
-                "is not empty"
-            };
+        if let Some((existing, what)) = first_entry(dir) {
             return Err(Error::invalid(
                 "--out",
                 dir.display().to_string(),
@@ -70,22 +65,22 @@ pub fn prepare(dir: &Path, force: bool) -> Result<()> {
     Ok(())
 }
 
-/// A run marker of `dir` if it has one, else its first entry (by name), if
-/// any; `None` for a missing or empty folder. A path that is a file is its
-/// own entry.
-fn first_entry(dir: &Path) -> Option<PathBuf> {
+/// A run marker of `dir` if it has one ("already holds a run"), else its
+/// first entry by name ("is not empty"); `None` for a missing or empty
+/// folder. A path that is a file is its own entry.
+fn first_entry(dir: &Path) -> Option<(PathBuf, &'static str)> {
     if let Some(marker) = RUN_MARKERS.iter().map(|f| dir.join(f)).find(|p| p.exists()) {
-        return Some(marker);
+        return Some((marker, "already holds a run"));
     }
     if dir.is_file() {
-        return Some(dir.to_path_buf());
+        return Some((dir.to_path_buf(), "is not empty"));
     }
     let mut entries: Vec<PathBuf> = fs::read_dir(dir)
         .ok()?
         .filter_map(|e| e.ok().map(|e| e.path()))
         .collect();
     entries.sort();
-    entries.into_iter().next()
+    entries.into_iter().next().map(|e| (e, "is not empty"))
 }
 
 /// Refuse to write over any of `paths` that exists, unless `force`: the
@@ -109,14 +104,15 @@ pub fn refuse_existing<'a>(
     }
 }
 
-/// The files a recording to `recording` writes: the `.rrd` and the figures
-/// drawn beside it (`NAME_episode.png`, `NAME_training.png`).
-pub fn recording_files(recording: &Path) -> [PathBuf; 3] {
-    [
+/// Refuse a `--record` file that exists, or whose figures beside it
+/// (`NAME_episode.png`, `NAME_training.png`) exist, unless `force`.
+pub fn refuse_existing_recording(recording: &Path, force: bool) -> Result<()> {
+    let files = [
         recording.to_path_buf(),
         crate::record::figure_path(recording, "episode"),
         crate::record::figure_path(recording, "training"),
-    ]
+    ];
+    refuse_existing("--record", files.iter().map(PathBuf::as_path), force)
 }
 
 /// Create a folder (and its parents) for results; an error names it.

@@ -38,6 +38,7 @@ use serde_json::json;
 use crate::config::Config;
 use crate::error::{Error, Result};
 use crate::run::dir as run_dir;
+use crate::run::trial::MAX_EVAL_EPISODES;
 use crate::task::Preset;
 use crate::train::TrainConfig;
 
@@ -165,11 +166,14 @@ pub fn plan_at_most(file: &Path, out: &Path, force: bool, max_jobs: usize) -> Re
         None => 10,
         Some(v) => v
             .as_integer()
-            .filter(|i| (1..=100_000).contains(i))
+            .filter(|&i| (1..=MAX_EVAL_EPISODES as i64).contains(&i))
             .ok_or_else(|| {
                 Error::config(
                     source.clone(),
-                    format!("`eval_episodes` must be an integer from 1 to 100000, found {v}"),
+                    format!(
+                        "`eval_episodes` must be an integer from 1 to {MAX_EVAL_EPISODES}, \
+                         found {v}"
+                    ),
                 )
             })? as u64,
     };
@@ -476,21 +480,6 @@ pub fn run_workers(exe: &Path, dir: &Path, workers: usize, force: bool) -> Resul
     })
 }
 
-/// `dir/slurm.sh`: an `sbatch --array` script over the plan's jobs; submitted
-/// with `sbatch` when it is on `PATH` and `no_submit` is false.
-pub fn slurm(dir: &Path, cpus: u32, mem_mb: u32, time_min: u32, no_submit: bool) -> Result<()> {
-    slurm_with(
-        dir,
-        SlurmResources {
-            cpus,
-            mem_mb,
-            time_min,
-        },
-        no_submit,
-        true,
-    )
-}
-
 /// What each job of a Slurm array asks for.
 #[derive(Clone, Copy, Debug)]
 pub struct SlurmResources {
@@ -534,8 +523,10 @@ impl SlurmResources {
     }
 }
 
-/// [`slurm`]; an existing `slurm.sh` is replaced only when `force`.
-pub fn slurm_with(dir: &Path, res: SlurmResources, no_submit: bool, force: bool) -> Result<()> {
+/// `dir/slurm.sh`: an `sbatch --array` script over the plan's jobs asking
+/// `res` each; submitted with `sbatch` when it is on `PATH` and `no_submit`
+/// is false. An existing `slurm.sh` is replaced only when `force`.
+pub fn slurm(dir: &Path, res: SlurmResources, no_submit: bool, force: bool) -> Result<()> {
     res.validate()?;
     let SlurmResources {
         cpus,
@@ -615,14 +606,9 @@ fn t975(df: usize) -> f64 {
 }
 
 /// The per-configuration aggregate of the results in `dir`; also writes
-/// `report.json` and `report.png`.
-pub fn report(dir: &Path) -> Result<serde_json::Value> {
-    report_with(dir, true)
-}
-
-/// [`report`]; an existing `report.json` or `report.png` is replaced only
-/// when `force`.
-pub fn report_with(dir: &Path, force: bool) -> Result<serde_json::Value> {
+/// `report.json` and `report.png`, replacing existing ones only when
+/// `force`.
+pub fn report(dir: &Path, force: bool) -> Result<serde_json::Value> {
     let jobs = load_plan(dir)?;
     run_dir::refuse_existing(
         "DIR",

@@ -33,6 +33,10 @@ pub struct TrialResult {
     pub eval_wall_s: f64,
 }
 
+/// The most evaluation episodes a trial runs (a sweep file's
+/// `eval_episodes`, Python's `train_eval`).
+pub const MAX_EVAL_EPISODES: u64 = 100_000;
+
 /// Train on the kinematic environment of `config` from `seed` and evaluate
 /// the kept agent on `eval_episodes` seeds of its own task against Eq. 1.
 pub fn train_and_evaluate(

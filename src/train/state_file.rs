@@ -271,11 +271,11 @@ pub fn load(
         ("replay.act", &act),
         ("replay.not_terminated", &not_terminated),
     ] {
-        if let Some(k) = values.iter().position(|v| !(0.0..=1.0).contains(v)) {
+        if let Some((k, v)) = crate::agent::first_outside_unit(values) {
             return Err(CheckpointError::Tensor {
                 path: path.into(),
                 tensor: name.into(),
-                found: format!("{} at element {k}", values[k]),
+                found: format!("{v} at element {k}"),
                 expected: "values in [0, 1], the range a run stores".into(),
             });
         }
