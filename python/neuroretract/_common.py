@@ -32,14 +32,19 @@ def check_kwargs(env, preset, config, x_desired):
             raise TypeError(f"config = {config!r}: expected a path to a TOML file or None")
         config = os.fspath(config)
     if x_desired is not None:
-        if isinstance(x_desired, bool) or not isinstance(x_desired, numbers.Real):
-            raise TypeError(f"x_desired = {x_desired!r}: expected a target displacement in metres (float)")
-        x_desired = float(x_desired)
-        if not (math.isfinite(x_desired) and x_desired > 0.0):
-            raise ValueError(
-                f"x_desired = {x_desired!r} m: must be a positive, finite target displacement in metres"
-            )
+        x_desired = x_desired_arg("x_desired", x_desired)
     return config, x_desired
+
+
+def x_desired_arg(name: str, value) -> float:
+    """``value`` as a target displacement in metres (positive, finite);
+    otherwise an error naming the argument."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise TypeError(f"{name} = {value!r}: expected a target displacement in metres (float)")
+    value = float(value)
+    if not (math.isfinite(value) and value > 0.0):
+        raise ValueError(f"{name} = {value!r} m: must be a positive, finite target displacement in metres")
+    return value
 
 
 def int_arg(name: str, value, lo: int = 0, hi: int = 2**64 - 1) -> int:

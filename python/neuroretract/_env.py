@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-import math
-import numbers
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
 from . import _core
-from ._common import PACKAGED_TABLE, action_space, check_kwargs, int_arg, observation_space
+from ._common import PACKAGED_TABLE, action_space, check_kwargs, int_arg, observation_space, x_desired_arg
 
 #: The registered ids, with the simulation and the default preset of each.
 ENVS = {
@@ -88,11 +86,7 @@ class RetractEnv(gym.Env):
                 raise ValueError(f"reset options {sorted(unknown)}: only 'x_desired' (m) is known")
             x_d = options.get("x_desired")
             if x_d is not None:
-                if isinstance(x_d, bool) or not isinstance(x_d, numbers.Real):
-                    raise TypeError(f"options['x_desired'] = {x_d!r}: expected a target displacement in metres")
-                x_d = float(x_d)
-                if not (math.isfinite(x_d) and x_d > 0.0):
-                    raise ValueError(f"options['x_desired'] = {x_d!r} m: must be a positive, finite target")
+                x_d = x_desired_arg("options['x_desired']", x_d)
         return self._core.reset(int(seed), x_d)
 
     def step(self, action):

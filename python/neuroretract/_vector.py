@@ -113,11 +113,10 @@ class RetractVectorEnv(VectorEnv):
             seeds = [seed + i for i in range(self.num_envs)]
         else:
             try:
-                seeds = [int_arg(f"seed[{i}]", s) for i, s in enumerate(seed)]
-            except TypeError as e:
-                if "seed[" in str(e):
-                    raise
+                items = list(seed)
+            except TypeError:
                 raise TypeError(f"seed = {seed!r}: expected an integer, a list of integers or None") from None
+            seeds = [int_arg(f"seed[{i}]", s) for i, s in enumerate(items)]
             if len(seeds) != self.num_envs:
                 raise ValueError(f"seed: {len(seeds)} seeds for {self.num_envs} environments")
         obs, info = self._core.reset(seeds)

@@ -133,8 +133,14 @@ fn train_eval<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     // Defaults: seed 0, 10 evaluation episodes.
     let seed = seed.map_or(Ok(0), |v| int_arg("seed", v, 0, u64::MAX))?;
-    let eval_episodes =
-        eval_episodes.map_or(Ok(10), |v| int_arg("eval_episodes", v, 1, 100_000))?;
+    let eval_episodes = eval_episodes.map_or(Ok(10), |v| {
+        int_arg(
+            "eval_episodes",
+            v,
+            1,
+            neuroretract::run::trial::MAX_EVAL_EPISODES,
+        )
+    })?;
     let preset = parse_preset(preset)?;
     let mut map = std::collections::BTreeMap::new();
     if let Some(d) = overrides {
