@@ -10,12 +10,13 @@
 //! ([`Yardsticks`], `bench/SUITE.json` in the repository): scoring one
 //! controller does not rerun them.
 //!
-//! The episode loops are the library's own: [`crate::control::rollout`] for
-//! the seed's and the clinical tasks, [`crate::surgery::run`] (and
-//! [`crate::surgery::run_env_controller`] for a learned policy) for the
-//! surgery tasks. Patients are spread over the machine's available
-//! parallelism, one environment per thread; the scores do not depend on the
-//! thread count.
+//! A controller of the environment's observation (Eq. 1, the constant
+//! laws, a learned policy, a policy in Python) runs on [`PatientEpisode`],
+//! which keeps the same books as [`crate::control::rollout`] and scores
+//! surgery as [`crate::surgery::run`] does; the surgery yardsticks, which
+//! read what the operating room shows, run on [`crate::surgery::run`].
+//! Patients are spread over the machine's available parallelism, one
+//! environment per thread; the scores do not depend on the thread count.
 
 pub mod scorecard;
 
@@ -25,8 +26,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::agent::{Ddpg, Policy};
 use crate::config::Config;
-use crate::control::{rollout, ClinicalGeometry, ConstantSpeed, Controller, Eq1};
-use crate::env::Env;
+use crate::control::{
+    ClinicalGeometry, ConstantAction, ConstantSpeed, Controller, EpisodeBooks, Eq1,
+};
+use crate::env::{Env, Obs};
 use crate::error::{Error, Result};
 use crate::run::EnvKind;
 use crate::surgery::rules::{tune_hold, tune_mpc, ConstantPosition, Mpc, ReactiveRule, RuleParams};
@@ -135,9 +138,16 @@ impl Suite {
     pub fn yardsticks(self) -> &'static [Yardstick] {
         use Yardstick::*;
         match self.family() {
-            Family::Seed => &[Eq1, Constant, Untrained],
-            Family::Clinical => &[Eq1, Constant, Pressure, Practice, Untrained],
-            Family::Surgery => &[Hold, Rule20Mmhg, PopulationRule, Mpc, Untrained],
+            Family::Seed => &[Eq1, Constant, ConstantAction, Untrained],
+            Family::Clinical => &[Eq1, Constant, ConstantAction, Pressure, Practice, Untrained],
+            Family::Surgery => &[
+                Hold,
+                ConstantAction,
+                Rule20Mmhg,
+                PopulationRule,
+                Mpc,
+                Untrained,
+            ],
         }
     }
 
@@ -194,6 +204,11 @@ pub enum Yardstick {
     Eq1,
     /// The best constant blade speed, tuned on the training patients.
     Constant,
+    /// The best constant action of the task's action space (what a policy
+    /// that outputs one number does), tuned on the training patients over
+    /// the actions `k / 32`: a fraction of the admissible speed on the
+    /// seed's tasks, a hold position on the clinical and surgery tasks.
+    ConstantAction,
     /// An untrained agent: the suite's preset's networks at their initial
     /// weights (training seed 0).
     Untrained,
@@ -223,6 +238,7 @@ impl Yardstick {
         match self {
             Yardstick::Eq1 => "eq1",
             Yardstick::Constant => "constant",
+            Yardstick::ConstantAction => "constant-action",
             Yardstick::Untrained => "untrained",
             Yardstick::Pressure => "pressure",
             Yardstick::Practice => "practice",
@@ -240,6 +256,9 @@ pub struct TunedParams {
     /// The best constant speed, m/s (the seed's and clinical tasks).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub constant_speed_m_s: Option<f64>,
+    /// The best constant normalised action, in `[0, 1]` (every suite).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub constant_action: Option<f64>,
     /// The best constant hold position, m (surgery).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub hold_m: Option<f64>,
@@ -462,6 +481,116 @@ pub enum Driven {
     Surgery(Box<dyn SurgeryController>),
 }
 
+/// One patient's episode stepped one control step at a time by a caller
+/// that chooses the blade speed itself (a policy in another language, a
+/// batch of patients stepped together): the same reset, books and score as
+/// [`score_patient`] with a controller of [`Obs`], which runs on it.
+#[derive(Clone, Debug)]
+pub struct PatientEpisode {
+    suite: Suite,
+    seed: u64,
+    x_d_m: f64,
+    obs: Obs,
+    books: EpisodeBooks,
+    /// A non-finite reading or reward occurred (surgery's `nan`).
+    non_finite: bool,
+}
+
+impl PatientEpisode {
+    /// Reset `env` (a `suite` environment) to patient `seed`: the seed's
+    /// and clinical tasks from `reset(seed)`, the surgery procedure aimed at
+    /// its deepest exposure as [`crate::surgery::run`] does.
+    pub fn begin(suite: Suite, env: &mut dyn Env, seed: u64) -> Self {
+        let obs = match suite.family() {
+            Family::Surgery => {
+                let x = env.task().target.nominal_m();
+                env.reset_to(x, seed)
+            }
+            Family::Seed | Family::Clinical => env.reset(seed),
+        };
+        Self {
+            suite,
+            seed,
+            x_d_m: obs.x_d_m,
+            books: EpisodeBooks::new(obs.x_m),
+            obs,
+            non_finite: false,
+        }
+    }
+
+    /// What the controller sees now.
+    pub fn obs(&self) -> &Obs {
+        &self.obs
+    }
+
+    /// The patient's episode seed.
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+
+    /// Control steps taken.
+    pub fn steps(&self) -> usize {
+        self.books.steps
+    }
+
+    /// The episode is over.
+    pub fn done(&self) -> bool {
+        self.books.done
+    }
+
+    /// One control step of `env` at blade speed `speed_m_s` (m/s) with the
+    /// tilt `tilt_rad` (rad; None keeps it). A step after the end is
+    /// ignored.
+    pub fn step(&mut self, env: &mut dyn Env, speed_m_s: f64, tilt_rad: Option<f64>) {
+        if self.books.done {
+            return;
+        }
+        let step = match tilt_rad {
+            Some(t) => env.step_tilted(speed_m_s, t),
+            None => env.step(speed_m_s),
+        };
+        let i = &step.info;
+        if !(i.pressure_pa.is_finite() && i.x_m.is_finite() && step.reward.is_finite()) {
+            self.non_finite = true;
+        }
+        self.books.absorb(&*env, self.x_d_m, &step);
+        self.obs = step.obs;
+    }
+
+    /// The patient's score (of the books so far: call it when
+    /// [`PatientEpisode::done`]).
+    pub fn score(&self) -> PatientScore {
+        let b = &self.books;
+        match (self.suite.family(), &b.clinical) {
+            (Family::Surgery, Some(c)) => {
+                let w = self.suite.harm_weight_s().unwrap_or(0.0);
+                let j = c.lost_time_s + w * c.infarct_criterion;
+                let nan = self.non_finite || !j.is_finite();
+                PatientScore {
+                    seed: self.seed,
+                    j,
+                    success: c.infarct_criterion == 0.0 && !nan,
+                    lost_s: Some(c.lost_time_s),
+                    infarct_criterion: Some(c.infarct_criterion),
+                    infarct_dose_model: Some(c.infarct_probability),
+                    breaches: b.limit_breaches,
+                    peak_pressure_pa: b.peak_pressure_pa,
+                }
+            }
+            _ => PatientScore {
+                seed: self.seed,
+                j: b.j,
+                success: b.success,
+                lost_s: b.clinical.map(|c| c.lost_time_s),
+                infarct_criterion: None,
+                infarct_dose_model: b.clinical.map(|c| c.infarct_probability),
+                breaches: b.limit_breaches,
+                peak_pressure_pa: b.peak_pressure_pa,
+            },
+        }
+    }
+}
+
 /// Run one patient of `suite` on `env` with `driven`.
 pub fn score_patient(
     suite: Suite,
@@ -469,13 +598,15 @@ pub fn score_patient(
     driven: &mut Driven,
     seed: u64,
 ) -> PatientScore {
-    match (suite.family(), driven) {
-        (Family::Surgery, d) => {
+    match driven {
+        Driven::Surgery(c) => {
+            assert_eq!(
+                suite.family(),
+                Family::Surgery,
+                "surgery controllers are built for surgery suites"
+            );
             let w = suite.harm_weight_s().unwrap_or(0.0);
-            let o = match d {
-                Driven::Env(c) => crate::surgery::run_env_controller(env, c.as_mut(), seed, w),
-                Driven::Surgery(c) => crate::surgery::run(env, c.as_mut(), seed, w),
-            };
+            let o = crate::surgery::run(env, c.as_mut(), seed, w);
             PatientScore {
                 seed,
                 j: o.j_s,
@@ -487,20 +618,16 @@ pub fn score_patient(
                 peak_pressure_pa: o.peak_pressure_pa,
             }
         }
-        (_, Driven::Env(c)) => {
-            let r = rollout(env, c.as_mut(), seed);
-            PatientScore {
-                seed,
-                j: r.j,
-                success: r.success,
-                lost_s: r.clinical.map(|c| c.lost_time_s),
-                infarct_criterion: None,
-                infarct_dose_model: r.clinical.map(|c| c.infarct_probability),
-                breaches: r.limit_breaches,
-                peak_pressure_pa: r.peak_pressure_pa,
+        Driven::Env(c) => {
+            let mut ep = PatientEpisode::begin(suite, env, seed);
+            c.reset();
+            while !ep.done() {
+                let v = c.act(ep.obs());
+                let tilt = c.tilt_rad(ep.obs());
+                ep.step(env, v, tilt);
             }
+            ep.score()
         }
-        (_, Driven::Surgery(_)) => unreachable!("surgery controllers are built for surgery suites"),
     }
 }
 
@@ -595,6 +722,12 @@ pub fn yardstick(
                 .ok_or_else(|| missing("constant_speed_m_s"))?,
             ts_s: task.ts_s,
         })),
+        Yardstick::ConstantAction => Driven::Env(Box::new(ConstantAction {
+            action: params
+                .constant_action
+                .ok_or_else(|| missing("constant_action"))?,
+            task,
+        })),
         Yardstick::Untrained => Driven::Env(Box::new(untrained_policy(suite, env)?)),
         Yardstick::Pressure | Yardstick::Practice => {
             let g = ClinicalGeometry::of(&task, area_m2).ok_or_else(|| missing("clinical task"))?;
@@ -679,7 +812,10 @@ pub fn tune(suite: Suite) -> Result<TunedParams> {
     let config = suite.config();
     config.validate()?;
     let train = suite.training();
-    let mut p = TunedParams::default();
+    let mut p = TunedParams {
+        constant_action: Some(tune_constant_action(suite, &train)?),
+        ..TunedParams::default()
+    };
     match suite.family() {
         Family::Seed | Family::Clinical => {
             // 40 speeds, geometric from v_max / 100 to v_max.
@@ -733,6 +869,33 @@ pub fn tune(suite: Suite) -> Result<TunedParams> {
     Ok(p)
 }
 
+/// The actions the best constant action is chosen from: `k / 32`, `k` in
+/// `0..=32` (each exactly `(u + 1) / 2` of a float `u` in `[-1, 1]`, the
+/// Python environments' action).
+pub fn constant_action_grid() -> Vec<f64> {
+    (0..=32).map(|k| f64::from(k) / 32.0).collect()
+}
+
+/// The best constant action of `suite` on the training patients `seeds`:
+/// the grid's action of least mean `J` (the first of equals).
+pub fn tune_constant_action(suite: Suite, seeds: &[u64]) -> Result<f64> {
+    let mut best = (f64::INFINITY, 0.0);
+    for a in constant_action_grid() {
+        let make = move |e: &dyn Env| -> Result<Driven> {
+            Ok(Driven::Env(Box::new(ConstantAction {
+                action: a,
+                task: e.task().clone(),
+            })))
+        };
+        let s = score(suite, EnvKind::Kinematic, seeds, &make)?;
+        let mean = s.iter().map(|s| s.j).sum::<f64>() / s.len() as f64;
+        if mean < best.0 {
+            best = (mean, a);
+        }
+    }
+    Ok(best.1)
+}
+
 /// Every yardstick of `suite` scored on `patients` held-out patients in
 /// `env` with `params`.
 pub fn score_yardsticks(
@@ -750,4 +913,85 @@ pub fn score_yardsticks(
             Ok((y, score(suite, env, &seeds, &make)?))
         })
         .collect()
+}
+
+/// The scorecard of `scored` (a controller's name and its scores on the
+/// first `patients` held-out patients; None for the yardsticks alone)
+/// beside every yardstick of `suite` on the same patients: their scores
+/// read from `file` (the suite's yardsticks file in `env`), or scored again
+/// with its parameters when `recompute`. An error says when the file holds
+/// fewer patients than asked.
+pub fn scorecard_with_yardsticks(
+    suite: Suite,
+    env: EnvKind,
+    file: &Yardsticks,
+    patients: usize,
+    scored: Option<(&str, &[PatientScore])>,
+    recompute: bool,
+) -> Result<Scorecard> {
+    let path = yardsticks_path(suite, env);
+    let yardsticks: Vec<(String, Vec<PatientScore>)> = if recompute {
+        score_yardsticks(suite, env, &file.params, patients)?
+            .into_iter()
+            .map(|(y, s)| (y.name().to_string(), s))
+            .collect()
+    } else {
+        let mut v = Vec::new();
+        for &y in suite.yardsticks() {
+            let cached = file.scores_of(y, &path)?;
+            if cached.len() < patients {
+                return Err(Error::invalid(
+                    "--patients",
+                    patients,
+                    format!(
+                        "{} holds {} patients' scores of `{}`; pass --recompute (in Python, \
+                         recompute=True) to score more",
+                        path.display(),
+                        cached.len(),
+                        y.name()
+                    ),
+                ));
+            }
+            v.push((y.name().to_string(), cached[..patients].to_vec()));
+        }
+        v
+    };
+    let others: Vec<(String, &[PatientScore])> = yardsticks
+        .iter()
+        .map(|(name, s)| (name.clone(), s.as_slice()))
+        .collect();
+    let mut controllers = Vec::new();
+    if let Some((name, s)) = scored {
+        if s.len() != patients {
+            return Err(Error::invalid(
+                "patients",
+                s.len(),
+                format!(
+                    "`{name}` was scored on {} patients, not {patients}",
+                    s.len()
+                ),
+            ));
+        }
+        controllers.push(scorecard::line(name, s, &others));
+    }
+    for (name, s) in &yardsticks {
+        controllers.push(scorecard::line(name, s, &others));
+    }
+    Ok(Scorecard {
+        suite,
+        env,
+        first_seed: HELD_OUT_FIRST_SEED,
+        patients,
+        harm_weight_s: suite.harm_weight_s(),
+        yardsticks_from: format!(
+            "{} ({}, commit {}{})",
+            path.strip_prefix(env!("CARGO_MANIFEST_DIR"))
+                .unwrap_or(&path)
+                .display(),
+            file.command,
+            file.commit,
+            if recompute { ", rescored now" } else { "" }
+        ),
+        controllers,
+    })
 }

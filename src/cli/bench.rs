@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use crate::bench::{
     score, score_yardsticks, scorecard, tune, yardstick, yardsticks_path, Driven, Suite, Yardstick,
-    Yardsticks, HELD_OUT_FIRST_SEED, MAX_PATIENTS, TRAINING_PATIENTS,
+    Yardsticks, MAX_PATIENTS, TRAINING_PATIENTS,
 };
 use crate::error::Error;
 use crate::run::EnvKind;
@@ -22,9 +22,9 @@ pub struct BenchArgs {
     #[arg(value_enum, required = true)]
     pub suite: Option<Suite>,
     /// Score this yardstick (run now, not read from the file). The seed's
-    /// tasks: eq1, constant, untrained; clinical: eq1, constant, pressure,
-    /// practice, untrained; surgery: hold, rule-20mmhg, population-rule,
-    /// mpc, untrained.
+    /// tasks: eq1, constant, constant-action, untrained; clinical: eq1,
+    /// constant, constant-action, pressure, practice, untrained; surgery:
+    /// hold, constant-action, rule-20mmhg, population-rule, mpc, untrained.
     #[arg(long, value_enum, conflicts_with = "agent")]
     pub controller: Option<Yardstick>,
     /// Score a trained agent (its run folder or `.safetensors` file).
@@ -174,35 +174,8 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     if let Some(page) = &args.page {
         crate::run::dir::refuse_existing("--page", [page.as_path()], args.force)?;
     }
-    let path = yardsticks_path(suite, args.env);
     let file = Yardsticks::load_for(suite, args.env)?;
     let seeds = suite.held_out(n);
-    let yardsticks: Vec<(String, Vec<crate::bench::PatientScore>)> = if args.recompute {
-        score_yardsticks(suite, args.env, &file.params, n)?
-            .into_iter()
-            .map(|(y, s)| (y.name().to_string(), s))
-            .collect()
-    } else {
-        let mut v = Vec::new();
-        for &y in suite.yardsticks() {
-            let cached = file.scores_of(y, &path)?;
-            if cached.len() < n {
-                return Err(Error::invalid(
-                    "--patients",
-                    n,
-                    format!(
-                        "{} holds {} patients' scores of `{}`; pass --recompute to score more",
-                        path.display(),
-                        cached.len(),
-                        y.name()
-                    ),
-                )
-                .into());
-            }
-            v.push((y.name().to_string(), cached[..n].to_vec()));
-        }
-        v
-    };
     let scored = match (&args.controller, &args.agent) {
         (Some(y), _) => {
             let make = |e: &dyn crate::env::Env| yardstick(suite, *y, &file.params, e);
@@ -225,34 +198,16 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         }
         (None, None) => None,
     };
-    let others: Vec<(String, &[crate::bench::PatientScore])> = yardsticks
-        .iter()
-        .map(|(name, s)| (name.clone(), s.as_slice()))
-        .collect();
-    let mut controllers = Vec::new();
-    if let Some((name, s)) = &scored {
-        controllers.push(scorecard::line(name, s, &others));
-    }
-    for (name, s) in &yardsticks {
-        controllers.push(scorecard::line(name, s, &others));
-    }
-    let card = crate::bench::Scorecard {
+    let card = crate::bench::scorecard_with_yardsticks(
         suite,
-        env: args.env,
-        first_seed: HELD_OUT_FIRST_SEED,
-        patients: n,
-        harm_weight_s: suite.harm_weight_s(),
-        yardsticks_from: format!(
-            "{} ({}, commit {}{})",
-            path.strip_prefix(env!("CARGO_MANIFEST_DIR"))
-                .unwrap_or(&path)
-                .display(),
-            file.command,
-            file.commit,
-            if args.recompute { ", rescored now" } else { "" }
-        ),
-        controllers,
-    };
+        args.env,
+        &file,
+        n,
+        scored
+            .as_ref()
+            .map(|(name, s)| (name.as_str(), s.as_slice())),
+        args.recompute,
+    )?;
     let json = serde_json::to_string_pretty(&card)?;
     if let Some(out) = &args.out {
         crate::run::dir::write_atomic(out, json.as_bytes())?;

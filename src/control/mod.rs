@@ -180,6 +180,26 @@ impl Controller for ConstantSpeed {
     }
 }
 
+/// A constant normalised action `a` in `[0, 1]` of the task's action space
+/// ([`crate::task::Task::speed_of_action`]): what a policy that outputs one
+/// number throughout does (the best constant action of a task is this
+/// controller with `a` tuned). On the seed's tasks it is a fraction of the
+/// admissible speed, on the clinical and surgery tasks a hold position; the
+/// blade's tilt is left as it is.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ConstantAction {
+    /// The normalised action, in `[0, 1]`.
+    pub action: f64,
+    /// The task whose action space `action` is in.
+    pub task: Task,
+}
+
+impl Controller for ConstantAction {
+    fn act(&mut self, obs: &Obs) -> f64 {
+        self.task.speed_of_action(self.action, obs.x_m, obs.x_d_m)
+    }
+}
+
 /// One recorded control step.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct StepRecord {
