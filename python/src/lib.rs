@@ -22,6 +22,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 /// The preset names, in the order the documentation lists them.
+mod bench;
 mod convert;
 mod fields;
 mod single;
@@ -174,6 +175,9 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<VecCore>()?;
     m.add_function(wrap_pyfunction!(policy_actions, m)?)?;
     m.add_function(wrap_pyfunction!(resolve_config, m)?)?;
+    m.add_function(wrap_pyfunction!(bench::bench_score, m)?)?;
+    m.add_function(wrap_pyfunction!(bench::bench_suites, m)?)?;
+    m.add_function(wrap_pyfunction!(bench::bench_yardsticks, m)?)?;
     m.add("PRESETS", neuroretract::task::Preset::names())?;
     let with_none = |names: Vec<&'static str>| [vec![""], names].concat();
     m.add(

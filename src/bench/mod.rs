@@ -877,9 +877,14 @@ pub fn constant_action_grid() -> Vec<f64> {
 }
 
 /// The best constant action of `suite` on the training patients `seeds`:
-/// the grid's action of least mean `J` (the first of equals).
+/// the grid's action of least mean `J` (the first of equals). On the seed's
+/// tasks, whose `J` does not count a target never reached (not moving at
+/// all costs less than any opening), only the actions that succeed on the
+/// most training patients compete.
 pub fn tune_constant_action(suite: Suite, seeds: &[u64]) -> Result<f64> {
-    let mut best = (f64::INFINITY, 0.0);
+    let successes_count = suite.family() == Family::Seed;
+    // (failures, mean J, action): the least wins.
+    let mut best = (usize::MAX, f64::INFINITY, 0.0);
     for a in constant_action_grid() {
         let make = move |e: &dyn Env| -> Result<Driven> {
             Ok(Driven::Env(Box::new(ConstantAction {
@@ -889,11 +894,16 @@ pub fn tune_constant_action(suite: Suite, seeds: &[u64]) -> Result<f64> {
         };
         let s = score(suite, EnvKind::Kinematic, seeds, &make)?;
         let mean = s.iter().map(|s| s.j).sum::<f64>() / s.len() as f64;
-        if mean < best.0 {
-            best = (mean, a);
+        let failures = if successes_count {
+            s.iter().filter(|s| !s.success).count()
+        } else {
+            0
+        };
+        if (failures, mean) < (best.0, best.1) {
+            best = (failures, mean, a);
         }
     }
-    Ok(best.1)
+    Ok(best.2)
 }
 
 /// Every yardstick of `suite` scored on `patients` held-out patients in
