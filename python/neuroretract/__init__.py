@@ -9,6 +9,9 @@ Importing the package registers four environments with Gymnasium::
 
     env = gym.make("neuroretract/Retract-v0")
 
+``neuroretract.bench.score(policy, suite="surgery-deep")`` scores a policy
+on a benchmark suite's held-out patients beside its yardsticks.
+
 See python/README.md for the spaces, the ``info`` keys and the checkpoint
 format.
 """
@@ -18,6 +21,7 @@ from ._env import RetractEnv, env_ids
 from ._vector import RetractVectorEnv, TERMINATIONS, INTERVENTIONS, FAULTS
 from ._agent import Agent, load_agent
 from ._register import register_envs
+from . import bench
 
 PRESETS = tuple(p.strip() for p in _core.PRESETS.split(","))
 
@@ -33,5 +37,6 @@ __all__ = [
     "TERMINATIONS",
     "INTERVENTIONS",
     "FAULTS",
+    "bench",
 ]
 __version__ = "0.1.0"

@@ -35,6 +35,12 @@ def yardsticks(suite: str) -> list[str]:
     return list(_core.bench_yardsticks(suite))
 
 
+def suite_config(suite: str) -> str:
+    """The configuration of ``suite``'s task as TOML: write it to a file and
+    pass ``config=`` to ``gym.make`` to train on the suite's task."""
+    return _core.bench_suite_config(suite)
+
+
 def _batch_policy(policy: Any) -> Callable:
     predict = getattr(policy, "predict", None)
     if callable(predict):
@@ -63,7 +69,10 @@ def score(
     ``suite`` (default 1000 in the kinematic model, 20 through the arm) and
     return the scorecard: the policy first, then every yardstick, each with
     its mean and p05/p50/p95 ``J`` (bootstrap 95% intervals), success, harm,
-    breaches, lost time and per-patient wins against every yardstick.
+    breaches, lost time and per-patient wins against every yardstick; and
+    under ``"patient_scores"`` the policy's score on each patient (its seed,
+    ``j``, ``success``, ``lost_s``, the infarct probabilities, ``breaches``
+    and ``peak_pressure_pa``).
 
     ``batch`` patients (default 1000) step together, one policy call per
     control step. Prints the scorecard's table unless ``verbose=False``.
@@ -72,12 +81,14 @@ def score(
     """
     if not isinstance(recompute, bool):
         raise TypeError(f"recompute = {recompute!r}: expected a bool")
-    text, table = _core.bench_score(
+    text, table, per_patient = _core.bench_score(
         suite, _batch_policy(policy), patients, env, batch, recompute, str(name)
     )
     if verbose:
         print(table, end="")
-    return json.loads(text)
+    card = json.loads(text)
+    card["patient_scores"] = json.loads(per_patient)
+    return card
 
 
-__all__ = ["SUITES", "score", "yardsticks"]
+__all__ = ["SUITES", "score", "suite_config", "yardsticks"]

@@ -34,11 +34,19 @@ pub(crate) fn bench_yardsticks(suite: &str) -> PyResult<Vec<&'static str>> {
     Ok(suite.yardsticks().iter().map(|y| y.name()).collect())
 }
 
+/// The configuration of `suite`'s task as TOML (what its environments and
+/// `--config` files resolve to).
+#[pyfunction]
+pub(crate) fn bench_suite_config(suite: &str) -> PyResult<String> {
+    let suite: Suite = suite.parse().map_err(py_err)?;
+    Ok(suite.config().to_toml())
+}
+
 /// Score `policy` (a callable on a batch of observations, `B x obs_dim`
 /// float32, returning `B` or `B x action_dim` actions in `[-1, 1]`) on the
 /// first `patients` held-out patients of `suite` in `env`, beside the
-/// suite's yardsticks. Returns the scorecard as JSON and as the table the
-/// command line prints.
+/// suite's yardsticks. Returns the scorecard as JSON, as the table the
+/// command line prints, and the policy's per-patient scores as JSON.
 #[pyfunction]
 #[pyo3(signature = (suite, policy, patients=None, env="kinematic", batch=None, recompute=false, name="policy"))]
 #[allow(clippy::too_many_arguments)]
@@ -51,7 +59,7 @@ pub(crate) fn bench_score(
     batch: Option<&Bound<'_, PyAny>>,
     recompute: bool,
     name: &str,
-) -> PyResult<(String, String)> {
+) -> PyResult<(String, String, String)> {
     let suite: Suite = suite.parse().map_err(py_err)?;
     let kind = if parse_env_kind(env)? {
         EnvKind::Arm
@@ -92,7 +100,9 @@ pub(crate) fn bench_score(
         .map_err(py_err)?;
     let json = serde_json::to_string_pretty(&card)
         .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
-    Ok((json, scorecard::table(&card)))
+    let per_patient = serde_json::to_string(&scores)
+        .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
+    Ok((json, scorecard::table(&card), per_patient))
 }
 
 /// One patient of a batch: its environment and its episode.

@@ -178,6 +178,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(bench::bench_score, m)?)?;
     m.add_function(wrap_pyfunction!(bench::bench_suites, m)?)?;
     m.add_function(wrap_pyfunction!(bench::bench_yardsticks, m)?)?;
+    m.add_function(wrap_pyfunction!(bench::bench_suite_config, m)?)?;
     m.add("PRESETS", neuroretract::task::Preset::names())?;
     let with_none = |names: Vec<&'static str>| [vec![""], names].concat();
     m.add(

@@ -5,8 +5,8 @@
 use crate::common;
 
 use neuroretract::bench::{
-    score, score_patient, scorecard, yardstick, yardsticks_path, PatientScore, Suite, Yardstick,
-    Yardsticks,
+    constant_action_grid, score, score_patient, scorecard, tune_constant_action, yardstick,
+    yardsticks_path, PatientEpisode, PatientScore, Suite, Yardstick, Yardsticks,
 };
 use neuroretract::run::EnvKind;
 
@@ -137,6 +137,7 @@ fn a_controller_scored_now_ties_its_cached_self_on_every_patient() {
         [
             "mpc (run now)",
             "hold",
+            "constant-action",
             "rule-20mmhg",
             "population-rule",
             "mpc",
@@ -285,5 +286,83 @@ fn a_damaged_yardsticks_file_is_refused_by_name() {
         .0;
         let err = result.expect_err(&what).to_string();
         assert!(err.contains("damaged.json"), "{what}: {err}");
+    }
+}
+
+#[test]
+fn a_patient_stepped_from_outside_scores_what_the_surgery_loop_scores() {
+    // PatientEpisode (the Python bench, every controller of the observation)
+    // against the surgery module's own loop for the same controller: the
+    // same reset, books and score on every patient.
+    use neuroretract::control::{ConstantAction, Controller};
+    let suite = Suite::SurgeryDeep;
+    let mut built = EnvKind::Kinematic.build(&suite.config(), None).unwrap();
+    let task = built.env_ref().task().clone();
+    let w = suite.harm_weight_s().unwrap();
+    let mut js = Vec::new();
+    for (k, seed) in suite.held_out(6).into_iter().enumerate() {
+        let action = [0.3, 0.46875, 0.5, 0.6, 0.75, 1.0][k];
+        let mut c = ConstantAction {
+            action,
+            task: task.clone(),
+        };
+        let o = neuroretract::surgery::run_env_controller(built.env(), &mut c, seed, w);
+        let mut ep = PatientEpisode::begin(suite, built.env(), seed);
+        c.reset();
+        while !ep.done() {
+            let v = c.act(ep.obs());
+            ep.step(built.env(), v, None);
+        }
+        assert_eq!(
+            ep.steps(),
+            task.horizon_steps,
+            "a procedure runs to its end"
+        );
+        let s = ep.score();
+        assert_eq!(s.seed, seed);
+        assert_eq!(s.j, o.j_s, "seed {seed}, action {action}");
+        assert_eq!(s.lost_s, Some(o.lost_s));
+        assert_eq!(s.infarct_criterion, Some(o.infarct_criterion));
+        assert_eq!(s.infarct_dose_model, Some(o.infarct_dose_model));
+        assert_eq!(s.breaches, u64::from(o.breaches));
+        assert_eq!(s.peak_pressure_pa, o.peak_pressure_pa);
+        assert_eq!(s.success, o.infarct_criterion == 0.0 && !o.nan);
+        // A step after the end changes nothing.
+        ep.step(built.env(), 1.0, None);
+        assert_eq!(ep.score(), s);
+        js.push(s.j);
+    }
+    // The six actions do not all cost the same (the test can tell them apart).
+    assert!(js.windows(2).any(|w| w[0] != w[1]), "{js:?}");
+}
+
+#[test]
+fn the_best_constant_action_is_the_grids_least_on_the_training_patients() {
+    // The goal suite's tuning, repeated (33 actions on 100 patients); the
+    // shipped action beats its grid neighbours on the training patients, and
+    // it reaches the target on every one of them.
+    let suite = Suite::Goal;
+    let file = Yardsticks::load_for(suite, EnvKind::Kinematic).unwrap();
+    let a = tune_constant_action(suite, &suite.training()).unwrap();
+    assert_eq!(file.params.constant_action, Some(a));
+    assert!(constant_action_grid().contains(&a));
+    let mean_of = |a: f64| {
+        let p = neuroretract::bench::TunedParams {
+            constant_action: Some(a),
+            ..Default::default()
+        };
+        let make =
+            |e: &dyn neuroretract::env::Env| yardstick(suite, Yardstick::ConstantAction, &p, e);
+        let s = score(suite, EnvKind::Kinematic, &suite.training(), &make).unwrap();
+        (
+            s.iter().map(|s| s.j).sum::<f64>() / s.len() as f64,
+            s.iter().all(|s| s.success),
+        )
+    };
+    let (j, all) = mean_of(a);
+    assert!(all, "the best constant action reaches every target");
+    for b in [a - 1.0 / 32.0, a + 1.0 / 32.0] {
+        let (jb, all_b) = mean_of(b);
+        assert!(!all_b || jb > j, "action {b}: mean J {jb} against {j}");
     }
 }
