@@ -8,7 +8,11 @@ Prints steps per second of:
      through gymnasium.make (target: >= 3x Pendulum-v1);
   3. the vector kinematic environment at N = 256 (target: >= 50x Pendulum-v1);
   4. the vector arm environment on 2 threads against one arm environment
-     (target: >= 1.7x), in alternating rounds (median ratio).
+     (target: >= 1.7x), in alternating rounds (median ratio);
+  5. neuroretract.bench.score of a Python policy (a numpy MLP, 64-64) on
+     1000 surgery patients (target: <= 60 s), and the command line's
+     `bench surgery --controller mpc` on the same 1000 (target: <= 30 s;
+     NEURORETRACT_BIN or target/release/neuroretract).
 Episodes end and reset as they come (the resets are in the figures). The
 machine's load average is printed: other work on the cores lowers the
 figures, the parallel ones most.
@@ -18,6 +22,8 @@ from __future__ import annotations
 
 import argparse
 import os
+import pathlib
+import subprocess
 import sys
 import time
 
@@ -85,6 +91,35 @@ def others_load(busy0, self0, wall0):
     return max(0.0, (busy1 - busy0) - mine) / (time.perf_counter() - wall0)
 
 
+def bench_speed():
+    """Item 5: a Python policy and a named yardstick on 1000 surgery patients."""
+    from neuroretract import bench
+
+    rng = np.random.default_rng(0)
+    dim = gym.make("neuroretract/Surgery-v0").observation_space.shape[0]
+    w1, w2, w3 = (rng.normal(0, 0.3, s) for s in ((dim, 64), (64, 64), (64, 1)))
+
+    def mlp(obs):
+        return np.tanh(np.tanh(np.tanh(obs @ w1) @ w2) @ w3)
+
+    t0 = time.perf_counter()
+    bench.score(mlp, suite="surgery", patients=1000, verbose=False)
+    t_py = time.perf_counter() - t0
+    print(f"bench.score, numpy MLP 64-64, 1000 surgery patients  {t_py:8.1f} s"
+          f"  (target <= 60 s)  {'ok' if t_py <= 60 else 'MISSED'}")
+    root = pathlib.Path(__file__).resolve().parents[1]
+    cli = os.environ.get("NEURORETRACT_BIN", str(root / "target" / "release" / "neuroretract"))
+    if not os.access(cli, os.X_OK):
+        print(f"bench --controller mpc: no command line at {cli} (cargo build --release)")
+        return
+    t0 = time.perf_counter()
+    subprocess.run([cli, "bench", "surgery", "--controller", "mpc", "--patients", "1000"],
+                   cwd=root, check=True, capture_output=True)
+    t_cli = time.perf_counter() - t0
+    print(f"neuroretract bench surgery --controller mpc, 1000     {t_cli:8.1f} s"
+          f"  (target <= 30 s)  {'ok' if t_cli <= 30 else 'MISSED'}")
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seconds", type=float, default=3.0, help="time per measurement, s")
@@ -130,6 +165,7 @@ def main():
         print(f"RetractArm vector, N={n}, 2 threads           {q * r_arm:12,.0f} steps/s"
               f"  {q:6.2f}x one arm env (target >= 1.7x)  {'ok' if q >= 1.7 else 'MISSED'}"
               f"  (rounds: {rs})")
+    bench_speed()
     print(f"load average after: {os.getloadavg()[0]:.2f}; other processes kept "
           f"{others_load(busy0, self0, wall0):.2f} cores busy on average during the run")
 
