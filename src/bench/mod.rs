@@ -47,6 +47,14 @@ pub const HELD_OUT_FIRST_SEED: u64 = 1_000_000;
 /// yardsticks are tuned.
 pub const TRAINING_PATIENTS: u64 = 100;
 
+/// The held-out patients the oracle is solved for by `bench tune` (a
+/// per-patient search of [`ORACLE_SEARCH`]: minutes per hundred patients).
+pub const ORACLE_PATIENTS: usize = 50;
+
+/// The oracle's search: (restarts, generations, population) of its
+/// cross-entropy method, as the surgery study ran it.
+pub const ORACLE_SEARCH: (usize, usize, usize) = (4, 30, 30);
+
 /// The most patients one bench run scores.
 pub const MAX_PATIENTS: usize = 100_000;
 
@@ -151,6 +159,22 @@ impl Suite {
         }
     }
 
+    /// The suite has an oracle (the surgery suites: a per-patient search
+    /// of the procedure, which is deterministic in its seed).
+    pub fn has_oracle(self) -> bool {
+        self.family() == Family::Surgery
+    }
+
+    /// Every yardstick `--controller` accepts on the suite: its
+    /// scorecard's, then the oracle where it has one.
+    pub fn yardstick_names(self) -> Vec<&'static str> {
+        let mut v: Vec<&'static str> = self.yardsticks().iter().map(|y| y.name()).collect();
+        if self.has_oracle() {
+            v.push(Yardstick::Oracle.name());
+        }
+        v
+    }
+
     /// The patients scored by default: 1000 in the kinematic model, 20
     /// through the arm (each arm episode is a physics simulation).
     pub fn default_patients(self, env: EnvKind) -> usize {
@@ -230,6 +254,13 @@ pub enum Yardstick {
     /// Surgery: the model-predictive estimator (stiffness from the force),
     /// its hold offset and perfusion margin tuned on the training patients.
     Mpc,
+    /// Surgery: the oracle, which knows the patient, the demand and the
+    /// blood pressure in advance: the best open-loop schedule of hold
+    /// positions its search finds on each patient ([`crate::surgery::oracle`],
+    /// [`ORACLE_SEARCH`]), warm-started from the hold, the MPC and the
+    /// population rule. A per-patient search, so scored on the first
+    /// [`ORACLE_PATIENTS`] held-out patients only.
+    Oracle,
 }
 
 impl Yardstick {
@@ -246,6 +277,7 @@ impl Yardstick {
             Yardstick::Rule20Mmhg => "rule-20mmhg",
             Yardstick::PopulationRule => "population-rule",
             Yardstick::Mpc => "mpc",
+            Yardstick::Oracle => "oracle",
         }
     }
 }
@@ -319,6 +351,10 @@ pub struct Yardsticks {
     /// Each yardstick's per-patient scores on the held-out patients from
     /// [`HELD_OUT_FIRST_SEED`], in the suite's order.
     pub scores: Vec<ScoreColumns>,
+    /// The oracle's per-patient scores on the first held-out patients
+    /// (surgery suites; [`ORACLE_PATIENTS`] by default).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub oracle: Option<ScoreColumns>,
 }
 
 /// One yardstick's per-patient scores, a column per field (the file stays
@@ -464,6 +500,16 @@ impl Yardsticks {
 
     /// The scores of `y` read from `path` (empty if the file has none).
     pub fn scores_of(&self, y: Yardstick, path: &Path) -> Result<Vec<PatientScore>> {
+        if y == Yardstick::Oracle {
+            return match &self.oracle {
+                Some(c) if c.yardstick == Yardstick::Oracle => c.patients(path),
+                Some(c) => Err(Error::config(
+                    path.display().to_string(),
+                    format!("`oracle` holds the scores of `{}`", c.yardstick.name()),
+                )),
+                None => Ok(Vec::new()),
+            };
+        }
         match self.scores.iter().find(|c| c.yardstick == y) {
             Some(c) => c.patients(path),
             None => Ok(Vec::new()),
@@ -479,6 +525,9 @@ pub enum Driven {
     Env(Box<dyn Controller>),
     /// A surgery controller.
     Surgery(Box<dyn SurgeryController>),
+    /// The oracle's search on each patient, warm-started from these
+    /// controllers' positions on it.
+    Oracle(Vec<Box<dyn SurgeryController>>),
 }
 
 /// One patient's episode stepped one control step at a time by a caller
@@ -618,6 +667,31 @@ pub fn score_patient(
                 peak_pressure_pa: o.peak_pressure_pa,
             }
         }
+        Driven::Oracle(warm) => {
+            assert_eq!(
+                suite.family(),
+                Family::Surgery,
+                "the oracle is built for surgery suites"
+            );
+            let w = suite.harm_weight_s().unwrap_or(0.0);
+            let mut warm: Vec<&mut dyn SurgeryController> = warm
+                .iter_mut()
+                .map(|c| &mut **c as &mut dyn SurgeryController)
+                .collect();
+            let (restarts, generations, population) = ORACLE_SEARCH;
+            let found =
+                crate::surgery::oracle(env, seed, w, &mut warm, restarts, generations, population);
+            // The schedule found, run once more for its full books (the
+            // procedure is deterministic in its seed: the same `J`).
+            let s = score_patient(
+                suite,
+                env,
+                &mut Driven::Surgery(Box::new(found.schedule)),
+                seed,
+            );
+            debug_assert_eq!(s.j, found.j_s, "seed {seed}: the oracle's schedule rerun");
+            s
+        }
         Driven::Env(c) => {
             let mut ep = PatientEpisode::begin(suite, env, seed);
             c.reset();
@@ -686,19 +760,14 @@ pub fn yardstick(
     params: &TunedParams,
     env: &dyn Env,
 ) -> Result<Driven> {
-    if !suite.yardsticks().contains(&y) {
+    if !(suite.yardsticks().contains(&y) || (y == Yardstick::Oracle && suite.has_oracle())) {
         return Err(Error::invalid(
             "--controller",
             y.name(),
             format!(
                 "not a yardstick of the `{}` suite (its yardsticks: {})",
                 suite.name(),
-                suite
-                    .yardsticks()
-                    .iter()
-                    .map(|y| y.name())
-                    .collect::<Vec<_>>()
-                    .join(", ")
+                suite.yardstick_names().join(", ")
             ),
         ));
     }
@@ -760,6 +829,25 @@ pub fn yardstick(
                 .mpc_rpp_margin_mmhg
                 .ok_or_else(|| missing("mpc_rpp_margin_mmhg"))?,
         ))),
+        Yardstick::Oracle => {
+            let hold = params.hold_m.ok_or_else(|| missing("hold_m"))?;
+            let rule = params
+                .population_rule
+                .ok_or_else(|| missing("population_rule"))?;
+            let (off, margin) = (
+                params
+                    .mpc_hold_offset_m
+                    .ok_or_else(|| missing("mpc_hold_offset_m"))?,
+                params
+                    .mpc_rpp_margin_mmhg
+                    .ok_or_else(|| missing("mpc_rpp_margin_mmhg"))?,
+            );
+            Driven::Oracle(vec![
+                Box::new(ConstantPosition(hold)),
+                Box::new(Mpc::new(env.core().nominal_tissue().clone(), off, margin)),
+                Box::new(ReactiveRule::new(rule)),
+            ])
+        }
     })
 }
 
@@ -966,11 +1054,24 @@ pub fn scorecard_with_yardsticks(
         }
         v
     };
+    // The oracle on the first of the patients it is solved for.
+    let mut oracle = file.scores_of(Yardstick::Oracle, &path)?;
+    if oracle
+        .first()
+        .is_some_and(|o| o.seed != HELD_OUT_FIRST_SEED)
+    {
+        return Err(Error::config(
+            path.display().to_string(),
+            "`oracle`: its first patient is not the first held-out one",
+        ));
+    }
+    oracle.truncate(patients);
     let others: Vec<(String, &[PatientScore])> = yardsticks
         .iter()
         .map(|(name, s)| (name.clone(), s.as_slice()))
+        .chain((!oracle.is_empty()).then(|| (Yardstick::Oracle.name().to_string(), &oracle[..])))
         .collect();
-    let mut controllers = Vec::new();
+    let mut lines: Vec<(String, &[PatientScore])> = Vec::new();
     if let Some((name, s)) = scored {
         if s.len() != patients {
             return Err(Error::invalid(
@@ -982,11 +1083,17 @@ pub fn scorecard_with_yardsticks(
                 ),
             ));
         }
-        controllers.push(scorecard::line(name, s, &others));
+        lines.push((name.to_string(), s));
     }
-    for (name, s) in &yardsticks {
-        controllers.push(scorecard::line(name, s, &others));
-    }
+    lines.extend(others.iter().cloned());
+    let controllers = lines
+        .iter()
+        .map(|(name, s)| {
+            let mut line = scorecard::line(name, s, &others);
+            line.oracle = scorecard::against_oracle(s, &oracle);
+            line
+        })
+        .collect();
     Ok(Scorecard {
         suite,
         env,

@@ -61,6 +61,52 @@ pub struct ControllerScore {
     pub breaches: u64,
     /// Per-patient wins against each yardstick.
     pub wins: Vec<Wins>,
+    /// `J` against the oracle's on the patients it is solved for (surgery).
+    pub oracle: Option<AgainstOracle>,
+}
+
+/// A controller's `J` against the oracle's, on the first patients, those
+/// the oracle is solved for.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct AgainstOracle {
+    /// Patients compared.
+    pub patients: usize,
+    /// The controller's median `J` over the oracle's median `J` on them.
+    pub p50_ratio: f64,
+    /// The median of the per-patient ratios `J / J_oracle`, over the
+    /// patients with `J_oracle > 0`.
+    pub median_ratio: f64,
+    /// Patients on which the controller's `J` is below the oracle's (the
+    /// oracle plans open loop, one hold per segment: a closed-loop
+    /// controller can beat it on a patient).
+    pub below_oracle: usize,
+}
+
+/// `scores` against the `oracle`'s on the patients both have (the first
+/// `oracle.len()`); None without an oracle.
+pub fn against_oracle(scores: &[PatientScore], oracle: &[PatientScore]) -> Option<AgainstOracle> {
+    let m = scores.len().min(oracle.len());
+    if m == 0 {
+        return None;
+    }
+    let (a, o) = (&scores[..m], &oracle[..m]);
+    let j = |v: &[PatientScore]| v.iter().map(|s| s.j).collect::<Vec<f64>>();
+    let ratios: Vec<f64> = a
+        .iter()
+        .zip(o)
+        .filter(|(_, o)| o.j > 0.0)
+        .map(|(a, o)| a.j / o.j)
+        .collect();
+    Some(AgainstOracle {
+        patients: m,
+        p50_ratio: percentile(&j(a), 0.5) / percentile(&j(o), 0.5),
+        median_ratio: percentile(&ratios, 0.5),
+        below_oracle: a
+            .iter()
+            .zip(o)
+            .filter(|(a, o)| a.j < o.j - 1e-9 * o.j.abs())
+            .count(),
+    })
 }
 
 /// A bench run's report.
@@ -170,6 +216,7 @@ pub fn line(
             .filter(|(other, _)| other != name)
             .map(|(other, s)| wins(scores, s, other))
             .collect(),
+        oracle: None,
     }
 }
 
@@ -227,6 +274,24 @@ pub fn table(card: &Scorecard) -> String {
             harm_cell(c),
             c.breaches
         ));
+    }
+    if let Some(m) = card
+        .controllers
+        .iter()
+        .find_map(|c| c.oracle.map(|o| o.patients))
+    {
+        out.push_str(&format!(
+            "\nagainst the oracle on the first {m} patients (median J / oracle's median J; \
+             median of J / J_oracle; patients below the oracle):\n"
+        ));
+        for c in &card.controllers {
+            if let Some(o) = c.oracle {
+                out.push_str(&format!(
+                    "  {:<26} {:>8.3} {:>8.3} {:>6}\n",
+                    c.name, o.p50_ratio, o.median_ratio, o.below_oracle
+                ));
+            }
+        }
     }
     if let Some(first) = card.controllers.first() {
         out.push_str(&format!(
@@ -286,6 +351,25 @@ pub fn page(card: &Scorecard, command: &str, commit: &str) -> String {
             harm_cell(c),
             c.breaches
         ));
+    }
+    if let Some(m) = card
+        .controllers
+        .iter()
+        .find_map(|c| c.oracle.map(|o| o.patients))
+    {
+        out.push_str(&format!(
+            "\nAgainst the oracle on the first {m} patients (it is solved for those):\n\n\
+             | controller | median J / oracle's median J | median of J / J_oracle | patients below the oracle |\n\
+             |---|---|---|---|\n"
+        ));
+        for c in &card.controllers {
+            if let Some(o) = c.oracle {
+                out.push_str(&format!(
+                    "| {} | {:.3} | {:.3} | {} |\n",
+                    c.name, o.p50_ratio, o.median_ratio, o.below_oracle
+                ));
+            }
+        }
     }
     if let Some(first) = card.controllers.first() {
         out.push_str(&format!(

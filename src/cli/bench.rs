@@ -24,7 +24,8 @@ pub struct BenchArgs {
     /// Score this yardstick (run now, not read from the file). The seed's
     /// tasks: eq1, constant, constant-action, untrained; clinical: eq1,
     /// constant, constant-action, pressure, practice, untrained; surgery:
-    /// hold, constant-action, rule-20mmhg, population-rule, mpc, untrained.
+    /// hold, constant-action, rule-20mmhg, population-rule, mpc, untrained,
+    /// and oracle (a per-patient search: about 20 s a patient on one core).
     #[arg(long, value_enum, conflicts_with = "agent")]
     pub controller: Option<Yardstick>,
     /// Score a trained agent (its run folder or `.safetensors` file).
@@ -71,6 +72,10 @@ pub enum BenchCommand {
         /// Held-out patients to score them on (default: the suite's).
         #[arg(long)]
         patients: Option<usize>,
+        /// Held-out patients to solve the oracle for (surgery suites, default
+        /// 50; a per-patient search, about 20 s each on one core; 0: none).
+        #[arg(long)]
+        oracle_patients: Option<usize>,
         /// Write over an existing yardsticks file.
         #[arg(long)]
         force: bool,
@@ -127,10 +132,28 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         suite,
         env,
         patients,
+        oracle_patients,
         force,
     }) = args.command
     {
         let n = patients_of(suite, env, patients)?;
+        let oracle_patients = oracle_patients.unwrap_or(if suite.has_oracle() {
+            crate::bench::ORACLE_PATIENTS.min(n)
+        } else {
+            0
+        });
+        if oracle_patients > n || (oracle_patients > 0 && !suite.has_oracle()) {
+            return Err(Error::invalid(
+                "--oracle-patients",
+                oracle_patients,
+                if suite.has_oracle() {
+                    format!("at most the {n} patients scored")
+                } else {
+                    format!("the `{}` suite has no oracle: pass 0", suite.name())
+                },
+            )
+            .into());
+        }
         let path = yardsticks_path(suite, env);
         crate::run::dir::refuse_existing("SUITE", [path.as_path()], force)?;
         eprintln!(
@@ -143,12 +166,23 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             .iter()
             .map(|(y, s)| crate::bench::ScoreColumns::of(*y, s))
             .collect();
+        let oracle = if oracle_patients > 0 {
+            eprintln!("solving the oracle for {oracle_patients} held-out patients");
+            let make = |e: &dyn crate::env::Env| yardstick(suite, Yardstick::Oracle, &params, e);
+            let s = score(suite, env, &suite.held_out(oracle_patients), &make)?;
+            Some(crate::bench::ScoreColumns::of(Yardstick::Oracle, &s))
+        } else {
+            None
+        };
         let mut command = format!("neuroretract bench tune {}", suite.name());
         if env != EnvKind::Kinematic {
             command.push_str(&format!(" --env {}", env.name()));
         }
         if patients.is_some() {
             command.push_str(&format!(" --patients {n}"));
+        }
+        if suite.has_oracle() && oracle_patients != crate::bench::ORACLE_PATIENTS {
+            command.push_str(&format!(" --oracle-patients {oracle_patients}"));
         }
         let file = Yardsticks {
             suite,
@@ -158,6 +192,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             params,
             env,
             scores,
+            oracle,
         };
         crate::run::dir::prepare_folder(path.parent().expect("a folder"))?;
         // Compact: the columns of 1000 patients stay a few tens of kB.
