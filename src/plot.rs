@@ -549,3 +549,137 @@ pub fn surgery_figure(path: &Path, title: &str, lines: &[TradeOffLine]) -> Resul
     root.present().map_err(|e| draw_error(path, e))?;
     Ok(())
 }
+
+/// One controller's row in [`distribution_figure`]: its name and its `J`
+/// on each patient.
+pub type Distribution = (String, Vec<f64>);
+
+/// The distribution of `J` per controller over the same patients (a bench
+/// scorecard): one row each, the 5-95% whisker, the 25-75% box, the median
+/// (a bar) and the mean (a dot), on a logarithmic axis when every `J` is
+/// positive.
+pub fn distribution_figure(
+    path: &Path,
+    title: &str,
+    x_desc: &str,
+    rows: &[Distribution],
+) -> Result<()> {
+    use crate::surgery::percentile;
+    register_font()?;
+    let n = rows.len().max(1);
+    let height = (160 + 60 * n).min(2400) as u32;
+    let root = BitMapBackend::new(path, (1100, height)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| draw_error(path, e))?;
+    let finite = || {
+        rows.iter()
+            .flat_map(|r| r.1.iter().copied())
+            .filter(|v| v.is_finite())
+    };
+    let lo = finite().fold(f64::INFINITY, f64::min);
+    let hi = finite().fold(f64::NEG_INFINITY, f64::max);
+    let (lo, hi) = if lo.is_finite() { (lo, hi) } else { (0.0, 1.0) };
+    let log = lo > 0.0;
+    // Per row: p05, p25, p50, p75, p95, mean.
+    let stats: Vec<[f64; 6]> = rows
+        .iter()
+        .map(|(_, v)| {
+            let f: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+            let mean = f.iter().sum::<f64>() / f.len().max(1) as f64;
+            [0.05, 0.25, 0.5, 0.75, 0.95]
+                .map(|q| percentile(&f, q))
+                .iter()
+                .copied()
+                .chain([mean])
+                .collect::<Vec<_>>()
+                .try_into()
+                .expect("six numbers")
+        })
+        .collect();
+    let names: Vec<String> = rows.iter().map(|r| r.0.clone()).collect();
+    let y_label = |y: &f64| {
+        let i = y.round();
+        if (y - i).abs() < 1e-6 && i >= 0.0 {
+            names.get(n - 1 - i as usize).cloned().unwrap_or_default()
+        } else {
+            String::new()
+        }
+    };
+    let palette = [
+        POLICY,
+        EQ1,
+        RGBColor(44, 160, 44),
+        RGBColor(214, 39, 40),
+        RGBColor(148, 103, 189),
+        RGBColor(140, 86, 75),
+        RGBColor(127, 127, 127),
+    ];
+    let y_range = -0.6..(n as f64 - 0.4);
+    macro_rules! draw {
+        ($chart:expr) => {{
+            let mut chart = $chart;
+            chart
+                .configure_mesh()
+                .x_desc(x_desc)
+                .y_labels(n)
+                .y_label_formatter(&y_label)
+                .label_style((FAMILY, 15))
+                .axis_desc_style((FAMILY, 17))
+                .light_line_style(RGBColor(235, 235, 235))
+                .draw()
+                .map_err(|e| draw_error(path, e))?;
+            for (k, s) in stats.iter().enumerate() {
+                if !s[2].is_finite() {
+                    continue;
+                }
+                let y = (n - 1 - k) as f64;
+                let c = palette[k % palette.len()];
+                chart
+                    .draw_series([
+                        PathElement::new(vec![(s[0], y), (s[4], y)], c.stroke_width(2)),
+                        PathElement::new(
+                            vec![(s[0], y - 0.15), (s[0], y + 0.15)],
+                            c.stroke_width(2),
+                        ),
+                        PathElement::new(
+                            vec![(s[4], y - 0.15), (s[4], y + 0.15)],
+                            c.stroke_width(2),
+                        ),
+                        PathElement::new(
+                            vec![(s[2], y - 0.3), (s[2], y + 0.3)],
+                            BLACK.stroke_width(3),
+                        ),
+                    ])
+                    .map_err(|e| draw_error(path, e))?;
+                chart
+                    .draw_series([Rectangle::new(
+                        [(s[1], y - 0.25), (s[3], y + 0.25)],
+                        c.mix(0.35).filled(),
+                    )])
+                    .map_err(|e| draw_error(path, e))?;
+                chart
+                    .draw_series([Circle::new((s[5], y), 6, c.filled())])
+                    .map_err(|e| draw_error(path, e))?;
+            }
+        }};
+    }
+    let mut builder = ChartBuilder::on(&root);
+    builder
+        .caption(title, (FAMILY, 22))
+        .margin(15)
+        .x_label_area_size(50)
+        .y_label_area_size(230);
+    if log {
+        let chart = builder
+            .build_cartesian_2d(((lo * 0.8)..(hi * 1.25)).log_scale(), y_range)
+            .map_err(|e| draw_error(path, e))?;
+        draw!(chart);
+    } else {
+        let pad = ((hi - lo) * 0.05).max(1e-9);
+        let chart = builder
+            .build_cartesian_2d((lo - pad)..(hi + pad), y_range)
+            .map_err(|e| draw_error(path, e))?;
+        draw!(chart);
+    }
+    root.present().map_err(|e| draw_error(path, e))?;
+    Ok(())
+}

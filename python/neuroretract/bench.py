@@ -63,6 +63,8 @@ def score(
     batch: int | None = None,
     recompute: bool = False,
     name: str = "policy",
+    png: str | None = None,
+    force: bool = False,
     verbose: bool = True,
 ) -> dict:
     """Score ``policy`` on the first ``patients`` held-out patients of
@@ -76,13 +78,17 @@ def score(
 
     ``batch`` patients (default 1000) step together, one policy call per
     control step. Prints the scorecard's table unless ``verbose=False``.
+    ``png`` draws the distribution of ``J`` per controller to that file
+    (an existing file only with ``force=True``).
     Raises ``ValueError`` naming the suite, the patient's seed and the step
     for an output of the wrong shape or a non-finite action.
     """
-    if not isinstance(recompute, bool):
-        raise TypeError(f"recompute = {recompute!r}: expected a bool")
+    for key, value in (("recompute", recompute), ("force", force)):
+        if not isinstance(value, bool):
+            raise TypeError(f"{key} = {value!r}: expected a bool")
     text, table, per_patient = _core.bench_score(
-        suite, _batch_policy(policy), patients, env, batch, recompute, str(name)
+        suite, _batch_policy(policy), patients, env, batch, recompute, str(name),
+        None if png is None else str(png), force,
     )
     if verbose:
         print(table, end="")

@@ -7,8 +7,8 @@
 //! line runs, so a policy scores here what the same controller scores there.
 
 use neuroretract::bench::{
-    scorecard, scorecard_with_yardsticks, PatientEpisode, PatientScore, Suite, Yardsticks,
-    MAX_PATIENTS,
+    scorecard, scorecard_and_distributions, scorecard_with_yardsticks, PatientEpisode,
+    PatientScore, Suite, Yardsticks, MAX_PATIENTS,
 };
 use neuroretract::run::{Built, EnvKind};
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods};
@@ -48,7 +48,7 @@ pub(crate) fn bench_suite_config(suite: &str) -> PyResult<String> {
 /// suite's yardsticks. Returns the scorecard as JSON, as the table the
 /// command line prints, and the policy's per-patient scores as JSON.
 #[pyfunction]
-#[pyo3(signature = (suite, policy, patients=None, env="kinematic", batch=None, recompute=false, name="policy"))]
+#[pyo3(signature = (suite, policy, patients=None, env="kinematic", batch=None, recompute=false, name="policy", png=None, force=false))]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn bench_score(
     py: Python<'_>,
@@ -59,6 +59,8 @@ pub(crate) fn bench_score(
     batch: Option<&Bound<'_, PyAny>>,
     recompute: bool,
     name: &str,
+    png: Option<std::path::PathBuf>,
+    force: bool,
 ) -> PyResult<(String, String, String)> {
     let suite: Suite = suite.parse().map_err(py_err)?;
     let kind = if parse_env_kind(env)? {
@@ -82,6 +84,9 @@ pub(crate) fn bench_score(
         None => DEFAULT_BATCH as usize,
     }
     .min(n);
+    if let Some(png) = &png {
+        neuroretract::run::dir::refuse_existing("png", [png.as_path()], force).map_err(py_err)?;
+    }
     // The yardsticks first: a missing or short file is refused before any work.
     let file = Yardsticks::load_for(suite, kind).map_err(py_err)?;
     if !recompute {
@@ -93,11 +98,18 @@ pub(crate) fn bench_score(
     for chunk in seeds.chunks(batch) {
         scores.extend(score_batch(py, suite, kind, &config, chunk, policy)?);
     }
-    let card = py
+    let (card, distributions) = py
         .detach(|| {
-            scorecard_with_yardsticks(suite, kind, &file, n, Some((name, &scores)), recompute)
+            scorecard_and_distributions(suite, kind, &file, n, Some((name, &scores)), recompute)
         })
         .map_err(py_err)?;
+    if let Some(png) = &png {
+        // Drawn beside, then moved over: never a half-written figure.
+        let tmp = png.with_extension("partial.png");
+        neuroretract::bench::figure(&card, &distributions, &tmp).map_err(py_err)?;
+        std::fs::rename(&tmp, png)
+            .map_err(|e| io_err(&png.display().to_string(), &e.to_string()))?;
+    }
     let json = serde_json::to_string_pretty(&card)
         .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
     let per_patient = serde_json::to_string(&scores)

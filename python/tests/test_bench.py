@@ -177,3 +177,19 @@ def test_bad_arguments_are_refused_before_any_step(kwargs, error, match):
 def test_a_policy_that_is_not_callable_is_refused():
     with pytest.raises(TypeError, match="neither callable nor has a predict"):
         bench.score(3.0, suite="goal", patients=2, verbose=False)
+
+
+def test_the_figure_is_written_and_an_existing_one_kept(tmp_path):
+    png = tmp_path / "card.png"
+    bench.score(lambda obs: np.zeros(len(obs)), suite="goal", patients=20, png=png,
+                verbose=False)
+    data = png.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["card.png"]
+    with pytest.raises(ValueError, match="card.png.*force"):
+        bench.score(lambda obs: np.ones(len(obs)), suite="goal", patients=20, png=png,
+                    verbose=False)
+    assert png.read_bytes() == data
+    bench.score(lambda obs: np.ones(len(obs)), suite="goal", patients=20, png=png, force=True,
+                verbose=False)
+    assert png.read_bytes() != data

@@ -1027,6 +1027,19 @@ pub fn scorecard_with_yardsticks(
     scored: Option<(&str, &[PatientScore])>,
     recompute: bool,
 ) -> Result<Scorecard> {
+    Ok(scorecard_and_distributions(suite, env, file, patients, scored, recompute)?.0)
+}
+
+/// [`scorecard_with_yardsticks`], with each line's `J` per patient (for
+/// [`crate::plot::distribution_figure`]).
+pub fn scorecard_and_distributions(
+    suite: Suite,
+    env: EnvKind,
+    file: &Yardsticks,
+    patients: usize,
+    scored: Option<(&str, &[PatientScore])>,
+    recompute: bool,
+) -> Result<(Scorecard, Vec<crate::plot::Distribution>)> {
     let path = yardsticks_path(suite, env);
     let yardsticks: Vec<(String, Vec<PatientScore>)> = if recompute {
         score_yardsticks(suite, env, &file.params, patients)?
@@ -1094,7 +1107,11 @@ pub fn scorecard_with_yardsticks(
             line
         })
         .collect();
-    Ok(Scorecard {
+    let distributions = lines
+        .iter()
+        .map(|(name, s)| (name.clone(), s.iter().map(|p| p.j).collect()))
+        .collect();
+    let card = Scorecard {
         suite,
         env,
         first_seed: HELD_OUT_FIRST_SEED,
@@ -1110,5 +1127,26 @@ pub fn scorecard_with_yardsticks(
             if recompute { ", rescored now" } else { "" }
         ),
         controllers,
-    })
+    };
+    Ok((card, distributions))
+}
+
+/// Draw the scorecard's distributions of `J` to `path` (PNG).
+pub fn figure(
+    card: &Scorecard,
+    distributions: &[crate::plot::Distribution],
+    path: &Path,
+) -> Result<()> {
+    let unit = if card.harm_weight_s.is_some() {
+        "J per patient, s (lost working time plus the harm weight per infarct)"
+    } else {
+        "J per patient (the seed's Eq. 3 cost)"
+    };
+    let title = format!(
+        "bench {} ({}): J on {} held-out patients (5-95%, 25-75%, median, mean)",
+        card.suite.name(),
+        card.env.name(),
+        card.patients
+    );
+    crate::plot::distribution_figure(path, &title, unit, distributions)
 }

@@ -51,7 +51,10 @@ pub struct BenchArgs {
     /// command and the commit) to this file.
     #[arg(long)]
     pub page: Option<PathBuf>,
-    /// Write over an existing `--out` or `--page` file.
+    /// Also draw the distribution of `J` per controller to this PNG file.
+    #[arg(long)]
+    pub png: Option<PathBuf>,
+    /// Write over an existing `--out`, `--page` or `--png` file.
     #[arg(long)]
     pub force: bool,
 }
@@ -209,6 +212,9 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     if let Some(page) = &args.page {
         crate::run::dir::refuse_existing("--page", [page.as_path()], args.force)?;
     }
+    if let Some(png) = &args.png {
+        crate::run::dir::refuse_existing("--png", [png.as_path()], args.force)?;
+    }
     let file = Yardsticks::load_for(suite, args.env)?;
     let seeds = suite.held_out(n);
     let scored = match (&args.controller, &args.agent) {
@@ -233,7 +239,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         }
         (None, None) => None,
     };
-    let card = crate::bench::scorecard_with_yardsticks(
+    let (card, distributions) = crate::bench::scorecard_and_distributions(
         suite,
         args.env,
         &file,
@@ -243,6 +249,15 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             .map(|(name, s)| (name.as_str(), s.as_slice())),
         args.recompute,
     )?;
+    if let Some(png) = &args.png {
+        // Drawn beside, then moved over: never a half-written figure.
+        let tmp = png.with_extension("partial.png");
+        crate::bench::figure(&card, &distributions, &tmp)?;
+        std::fs::rename(&tmp, png).map_err(|e| Error::Io {
+            path: png.display().to_string(),
+            message: e.to_string(),
+        })?;
+    }
     let json = serde_json::to_string_pretty(&card)?;
     if let Some(out) = &args.out {
         crate::run::dir::write_atomic(out, json.as_bytes())?;

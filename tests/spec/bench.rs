@@ -182,6 +182,14 @@ fn bad_bench_input_is_refused_by_name() {
             vec![out.as_str(), "--force"],
         ),
         (
+            vec!["bench", "seed", "--png", &out],
+            vec![out.as_str(), "--force"],
+        ),
+        (
+            vec!["bench", "tune", "seed", "--oracle-patients", "5"],
+            vec!["--oracle-patients", "no oracle"],
+        ),
+        (
             vec![
                 "bench",
                 "surgery-deep",
@@ -365,4 +373,44 @@ fn the_best_constant_action_is_the_grids_least_on_the_training_patients() {
         let (jb, all_b) = mean_of(b);
         assert!(!all_b || jb > j, "action {b}: mean J {jb} against {j}");
     }
+}
+
+#[test]
+fn the_scorecards_figure_is_a_png_written_whole() {
+    let dir = tempfile::tempdir().unwrap();
+    let png = dir.path().join("card.png");
+    let png_s = png.display().to_string();
+    let (code, _, err) = neuroretract(&["bench", "surgery", "--patients", "40", "--png", &png_s]);
+    assert_eq!(code, 0, "{err}");
+    let bytes = std::fs::read(&png).unwrap();
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "a PNG file");
+    assert!(
+        bytes.len() > 10_000,
+        "a drawn figure, {} bytes",
+        bytes.len()
+    );
+    let names: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    assert_eq!(names, ["card.png"], "no partial file is left");
+    // Again without --force: refused, the figure unchanged; with it, redrawn.
+    let (code, _, err) = neuroretract(&["bench", "surgery", "--patients", "40", "--png", &png_s]);
+    assert_eq!(code, 2, "{err}");
+    assert_eq!(std::fs::read(&png).unwrap(), bytes);
+    let (code, _, err) = neuroretract(&[
+        "bench",
+        "surgery",
+        "--patients",
+        "40",
+        "--png",
+        &png_s,
+        "--force",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(
+        std::fs::read(&png).unwrap(),
+        bytes,
+        "the same scores draw the same figure"
+    );
 }
