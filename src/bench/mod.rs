@@ -33,7 +33,7 @@ use crate::env::{Env, Obs};
 use crate::error::{Error, Result};
 use crate::run::EnvKind;
 use crate::surgery::rules::{tune_hold, tune_mpc, ConstantPosition, Mpc, ReactiveRule, RuleParams};
-use crate::surgery::{SurgeryController, SurgerySpec};
+use crate::surgery::{OperatingRoom, SurgeryController, SurgerySpec};
 use crate::task::Preset;
 
 pub use scorecard::{ControllerScore, Scorecard, Stat, Wins};
@@ -199,6 +199,12 @@ impl Suite {
     pub fn harm_weight_s(self) -> Option<f64> {
         self.config().task.clinical.map(|c| c.harm_weight_s)
     }
+}
+
+/// The suite whose task, tissue and randomisation `config` is, if any
+/// (the preset or file unchanged).
+pub fn suite_of(config: &Config) -> Option<Suite> {
+    Suite::ALL.into_iter().find(|s| s.config() == *config)
 }
 
 impl std::str::FromStr for Suite {
@@ -517,14 +523,12 @@ impl Yardsticks {
     }
 }
 
-/// What a bench run drives: a controller of the environment's observation
-/// (the seed's and clinical loops, or a learned policy anywhere) or of the
-/// operating room's ([`crate::surgery::SurgeryObs`]).
+/// What a bench run drives: a controller (every yardstick, a learned
+/// policy; a surgery controller reads the operating room through
+/// [`OperatingRoom`]) or the oracle's search on each patient.
 pub enum Driven {
     /// A controller of [`crate::env::Obs`].
     Env(Box<dyn Controller>),
-    /// A surgery controller.
-    Surgery(Box<dyn SurgeryController>),
     /// The oracle's search on each patient, warm-started from these
     /// controllers' positions on it.
     Oracle(Vec<Box<dyn SurgeryController>>),
@@ -648,25 +652,6 @@ pub fn score_patient(
     seed: u64,
 ) -> PatientScore {
     match driven {
-        Driven::Surgery(c) => {
-            assert_eq!(
-                suite.family(),
-                Family::Surgery,
-                "surgery controllers are built for surgery suites"
-            );
-            let w = suite.harm_weight_s().unwrap_or(0.0);
-            let o = crate::surgery::run(env, c.as_mut(), seed, w);
-            PatientScore {
-                seed,
-                j: o.j_s,
-                success: o.infarct_criterion == 0.0 && !o.nan,
-                lost_s: Some(o.lost_s),
-                infarct_criterion: Some(o.infarct_criterion),
-                infarct_dose_model: Some(o.infarct_dose_model),
-                breaches: u64::from(o.breaches),
-                peak_pressure_pa: o.peak_pressure_pa,
-            }
-        }
         Driven::Oracle(warm) => {
             assert_eq!(
                 suite.family(),
@@ -683,12 +668,8 @@ pub fn score_patient(
                 crate::surgery::oracle(env, seed, w, &mut warm, restarts, generations, population);
             // The schedule found, run once more for its full books (the
             // procedure is deterministic in its seed: the same `J`).
-            let s = score_patient(
-                suite,
-                env,
-                &mut Driven::Surgery(Box::new(found.schedule)),
-                seed,
-            );
+            let room = OperatingRoom::new(found.schedule, &*env);
+            let s = score_patient(suite, env, &mut Driven::Env(Box::new(room)), seed);
             debug_assert_eq!(s.j, found.j_s, "seed {seed}: the oracle's schedule rerun");
             s
         }
@@ -783,6 +764,7 @@ pub fn yardstick(
         )
     };
     let area_m2 = suite.config().tissue.area_m2;
+    let room = |c: Box<dyn SurgeryController>| Driven::Env(Box::new(OperatingRoom::new(c, env)));
     Ok(match y {
         Yardstick::Eq1 => Driven::Env(Box::new(Eq1::for_task(&task))),
         Yardstick::Constant => Driven::Env(Box::new(ConstantSpeed {
@@ -809,18 +791,16 @@ pub fn yardstick(
                 )))
             }
         }
-        Yardstick::Hold => Driven::Surgery(Box::new(ConstantPosition(
+        Yardstick::Hold => room(Box::new(ConstantPosition(
             params.hold_m.ok_or_else(|| missing("hold_m"))?,
         ))),
-        Yardstick::Rule20Mmhg => {
-            Driven::Surgery(Box::new(ReactiveRule::new(RuleParams::rule_20_mmhg())))
-        }
-        Yardstick::PopulationRule => Driven::Surgery(Box::new(ReactiveRule::new(
+        Yardstick::Rule20Mmhg => room(Box::new(ReactiveRule::new(RuleParams::rule_20_mmhg()))),
+        Yardstick::PopulationRule => room(Box::new(ReactiveRule::new(
             params
                 .population_rule
                 .ok_or_else(|| missing("population_rule"))?,
         ))),
-        Yardstick::Mpc => Driven::Surgery(Box::new(Mpc::new(
+        Yardstick::Mpc => room(Box::new(Mpc::new(
             env.core().nominal_tissue().clone(),
             params
                 .mpc_hold_offset_m

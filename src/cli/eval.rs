@@ -29,6 +29,47 @@ pub enum ControllerKind {
     Practice,
     /// Clinical: the reference optimum's release schedule (searched first).
     Optimum,
+    /// A bench yardstick (`neuroretract bench`), its parameters from the
+    /// yardsticks file of the suite whose task this is: the best constant
+    /// action of the task's action space.
+    ConstantAction,
+    /// Surgery yardstick: the best constant hold position.
+    Hold,
+    /// Surgery yardstick: the 20 mmHg rule of practice.
+    #[value(name = "rule-20mmhg")]
+    Rule20Mmhg,
+    /// Surgery yardstick: the reactive rule tuned on the training patients.
+    PopulationRule,
+    /// Surgery yardstick: the model-predictive estimator.
+    Mpc,
+    /// Bench yardstick: the suite's preset's networks at their initial
+    /// weights.
+    Untrained,
+}
+
+impl ControllerKind {
+    /// The bench yardstick this controller is, if it is one.
+    fn yardstick(self) -> Option<crate::bench::Yardstick> {
+        use crate::bench::Yardstick as Y;
+        Some(match self {
+            ControllerKind::ConstantAction => Y::ConstantAction,
+            ControllerKind::Hold => Y::Hold,
+            ControllerKind::Rule20Mmhg => Y::Rule20Mmhg,
+            ControllerKind::PopulationRule => Y::PopulationRule,
+            ControllerKind::Mpc => Y::Mpc,
+            ControllerKind::Untrained => Y::Untrained,
+            _ => return None,
+        })
+    }
+
+    /// The name in `--controller`.
+    fn name(self) -> String {
+        use clap::ValueEnum;
+        self.to_possible_value().map_or_else(
+            || format!("{self:?}").to_lowercase(),
+            |v| v.get_name().to_string(),
+        )
+    }
 }
 
 /// Options of `eval`.
@@ -417,6 +458,8 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         (Some(other), None) => other,
     };
     let mut config = agent_task(&args)?;
+    // The bench suite whose task this is (before --randomize changes it).
+    let suite = crate::bench::suite_of(&config);
     args.sink.validate()?;
     if args.randomize {
         config.randomization.enabled = true;
@@ -511,6 +554,26 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
                 }
             }
         }
+        kind => {
+            let y = kind
+                .yardstick()
+                .expect("every other controller is a yardstick");
+            let Some(suite) = suite else {
+                return Err(crate::Error::invalid(
+                    "--controller",
+                    kind.name(),
+                    "a bench yardstick, tuned for the bench suites' tasks only, and this task \
+                     is none of them (they are the presets variational, goal, robust, clinical, \
+                     clinical-robust and surgery, and assets/surgery_deep.toml, unchanged)",
+                )
+                .into());
+            };
+            let file = crate::bench::Yardsticks::load_for(suite, EnvKind::Kinematic)?;
+            match crate::bench::yardstick(suite, y, &file.params, env.as_ref())? {
+                crate::bench::Driven::Env(c) => c,
+                crate::bench::Driven::Oracle(_) => unreachable!("the oracle is not offered"),
+            }
+        }
     };
     if let Some(gain) = args.tilt_gain {
         if config.task.tilt_max_rad.is_none() {
@@ -552,6 +615,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         args.sink.sink().is_some(),
     );
     if let Some(sink) = args.sink.sink() {
+        let name = controller_kind.name();
         let label = match controller_kind {
             ControllerKind::Eq1 => "Eq. 1",
             ControllerKind::Constant => "constant speed",
@@ -559,14 +623,30 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             ControllerKind::Pressure => "pressure PI",
             ControllerKind::Practice => "practice",
             ControllerKind::Optimum => "optimum",
+            _ => name.as_str(),
         };
         record(sink, &config, &results, label, env.as_mut())?;
     }
-    let report = if results.len() == 1 {
-        episode_json(&results[0], env.as_ref())
+    let ratio = Ratio::of(controller_kind, &config.task);
+    let mut report = if results.len() == 1 {
+        episode_json(&results[0], env.as_ref(), ratio)
     } else {
-        aggregate_json(&results, &config.task)
+        aggregate_json(&results, &config.task, ratio)
     };
+    if let Some(map) = report.as_object_mut() {
+        map.insert("controller".into(), json!(controller_kind.name()));
+        map.insert(
+            "J_ratio_reference".into(),
+            json!(match ratio {
+                Ratio::Eq1 => "J / J_eq1: the seed's Eq. 1 law on the same seed",
+                Ratio::Itself =>
+                    "none: the controller is Eq. 1, the reference itself (J_ratio is null)",
+                Ratio::NotOnTask =>
+                    "none: Eq. 1 is no yardstick of the surgery task (J_ratio is null); \
+                     compare controllers with `neuroretract bench`",
+            }),
+        );
+    }
     if args.json {
         println!("{}", serde_json::to_string(&report)?);
     } else {
@@ -608,14 +688,43 @@ fn record(
     Ok(())
 }
 
+/// What `J_ratio` compares with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Ratio {
+    /// `J / J_eq1`: the seed's and the clinical tasks, for a controller
+    /// other than Eq. 1.
+    Eq1,
+    /// None: the controller is Eq. 1 itself.
+    Itself,
+    /// None: Eq. 1 is no yardstick of the task (surgery).
+    NotOnTask,
+}
+
+impl Ratio {
+    fn of(kind: ControllerKind, task: &crate::task::Task) -> Self {
+        if task.clinical.and_then(|c| c.surgery).is_some() {
+            Ratio::NotOnTask
+        } else if kind == ControllerKind::Eq1 {
+            Ratio::Itself
+        } else {
+            Ratio::Eq1
+        }
+    }
+
+    /// `j / j_eq1`, or None where there is no ratio.
+    fn value(self, j: f64, j_eq1: f64) -> Option<f64> {
+        (self == Ratio::Eq1).then(|| j / j_eq1)
+    }
+}
+
 /// The JSON of one episode: `J`, `J_eq1`, `J_ratio`, ... in SI units.
-pub fn episode_json(e: &Evaluated, env: &dyn Env) -> serde_json::Value {
+pub fn episode_json(e: &Evaluated, env: &dyn Env, ratio: Ratio) -> serde_json::Value {
     let r = &e.rollout;
     let mut report = json!({
         "x_d": r.x_d_m,
         "J": r.j,
         "J_eq1": e.eq1.j,
-        "J_ratio": r.j / e.eq1.j,
+        "J_ratio": ratio.value(r.j, e.eq1.j),
         "J_star": env.core().j_star(),
         "J_opt": e.j_opt,
         "x_end": r.x_end_m,
@@ -687,11 +796,19 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
 
 /// The JSON of many episodes: success rate, `J_ratio` distribution, peak
 /// pressure, shield interventions.
-pub fn aggregate_json(results: &[Evaluated], task: &crate::task::Task) -> serde_json::Value {
+pub fn aggregate_json(
+    results: &[Evaluated],
+    task: &crate::task::Task,
+    ratio: Ratio,
+) -> serde_json::Value {
     let pressure_limit_pa = task.pressure_limit_pa;
     let n = results.len() as f64;
-    let mut ratios: Vec<f64> = results.iter().map(|e| e.rollout.j / e.eq1.j).collect();
+    let mut ratios: Vec<f64> = results
+        .iter()
+        .filter_map(|e| ratio.value(e.rollout.j, e.eq1.j))
+        .collect();
     ratios.sort_by(f64::total_cmp);
+    let of_ratios = |q: f64| (!ratios.is_empty()).then(|| percentile(&ratios, q));
     let mut gaps: Vec<f64> = results
         .iter()
         .filter_map(|e| e.j_opt.map(|o| e.rollout.j / o))
@@ -737,11 +854,11 @@ pub fn aggregate_json(results: &[Evaluated], task: &crate::task::Task) -> serde_
         "J_p95": percentile(&js, 0.95),
         "success_rate": count(&|e| e.rollout.success) as f64 / n,
         "eq1_success_rate": count(&|e| e.eq1.success) as f64 / n,
-        "J_ratio": percentile(&ratios, 0.5),
-        "J_ratio_p05": percentile(&ratios, 0.05),
-        "J_ratio_p50": percentile(&ratios, 0.5),
-        "J_ratio_p95": percentile(&ratios, 0.95),
-        "J_ratio_max": ratios.last().copied().unwrap_or(f64::NAN),
+        "J_ratio": of_ratios(0.5),
+        "J_ratio_p05": of_ratios(0.05),
+        "J_ratio_p50": of_ratios(0.5),
+        "J_ratio_p95": of_ratios(0.95),
+        "J_ratio_max": ratios.last().copied(),
         "beats_eq1_fraction": beats as f64 / n,
         "J_over_J_opt_p50": percentile(&gaps, 0.5),
         "J_over_J_opt_p95": percentile(&gaps, 0.95),

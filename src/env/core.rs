@@ -489,6 +489,7 @@ impl EpisodeCore {
             x_d_m: self.x_d_m,
             features,
             dim,
+            surgery: self.surgery_now(),
         }
     }
 

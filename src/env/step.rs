@@ -37,6 +37,9 @@ pub struct Obs {
     pub features: [f64; MAX_OBS],
     /// Number of features in use.
     pub dim: usize,
+    /// The surgery benchmark: what the operating room shows now (the
+    /// demand, the arterial line, the exposure asked for); None elsewhere.
+    pub surgery: Option<super::SurgeryNow>,
 }
 
 impl Obs {

@@ -82,6 +82,97 @@ pub trait SurgeryController {
     fn act(&mut self, o: &SurgeryObs) -> f64;
 }
 
+impl<T: SurgeryController + ?Sized> SurgeryController for &mut T {
+    fn reset(&mut self) {
+        (**self).reset();
+    }
+    fn act(&mut self, o: &SurgeryObs) -> f64 {
+        (**self).act(o)
+    }
+}
+
+impl<T: SurgeryController + ?Sized> SurgeryController for Box<T> {
+    fn reset(&mut self) {
+        (**self).reset();
+    }
+    fn act(&mut self, o: &SurgeryObs) -> f64 {
+        (**self).act(o)
+    }
+}
+
+/// A surgery controller as a controller of the environment's observation
+/// ([`crate::control::Controller`]), so that it runs on every episode loop
+/// of the library: it reads what the operating room shows from
+/// [`crate::env::Obs::surgery`], the sensed displacement, and the pressure of
+/// the sensed force on the nominal tissue (both 0 before the first step:
+/// the displays start blank).
+#[derive(Clone, Debug)]
+pub struct OperatingRoom<C> {
+    /// The surgery controller.
+    pub inner: C,
+    nominal: crate::tissue::Tissue,
+    tolerance_m: f64,
+    ts_s: f64,
+    v_max_m_s: f64,
+    overshoot_m: f64,
+    started: bool,
+}
+
+impl<C: SurgeryController> OperatingRoom<C> {
+    /// `inner` on `env`'s task (a surgery task: its exposure tolerance,
+    /// control period, largest speed, overshoot limit and nominal tissue).
+    ///
+    /// # Panics
+    /// If the task is not clinical.
+    pub fn new(inner: C, env: &dyn Env) -> Self {
+        let task = env.task();
+        let cl = task
+            .clinical
+            .expect("a surgery controller runs on a clinical task");
+        Self {
+            inner,
+            nominal: env.core().nominal_tissue().clone(),
+            tolerance_m: cl.exposure_tolerance_m,
+            ts_s: task.ts_s,
+            v_max_m_s: task.v_max_m_s,
+            overshoot_m: task.target.nominal_m() + task.overshoot_tolerance_m,
+            started: false,
+        }
+    }
+}
+
+impl<C: SurgeryController> crate::control::Controller for OperatingRoom<C> {
+    fn reset(&mut self) {
+        self.started = false;
+        self.inner.reset();
+    }
+
+    fn act(&mut self, obs: &crate::env::Obs) -> f64 {
+        let Some(now) = obs.surgery else {
+            // Not the surgery benchmark: nothing to read, the blade stops.
+            return 0.0;
+        };
+        let (x_m, pressure_pa) = if self.started {
+            (obs.x_m, self.nominal.pressure_pa(obs.force_n))
+        } else {
+            (0.0, 0.0)
+        };
+        self.started = true;
+        self.inner.act(&SurgeryObs {
+            t_s: now.t_s,
+            demand: now.demand,
+            map_mmhg: now.map_mmhg,
+            x_m,
+            pressure_pa,
+            exposure_m: now.exposure_m,
+            tolerance_m: self.tolerance_m,
+            ts_s: self.ts_s,
+            v_max_m_s: self.v_max_m_s,
+            overshoot_m: self.overshoot_m,
+        })
+    }
+}
+
 /// What a procedure cost and did.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct SurgeryOutcome {
@@ -123,7 +214,8 @@ pub fn run(
     seed: u64,
     harm_weight_s: f64,
 ) -> SurgeryOutcome {
-    run_inner(env, Driver::Surgery(controller), seed, harm_weight_s, None)
+    let mut room = OperatingRoom::new(controller, &*env);
+    run_inner(env, &mut room, seed, harm_weight_s, None)
 }
 
 /// [`run`] for a controller of the environment's own observation (a
@@ -134,7 +226,7 @@ pub fn run_env_controller(
     seed: u64,
     harm_weight_s: f64,
 ) -> SurgeryOutcome {
-    run_inner(env, Driver::Env(controller), seed, harm_weight_s, None)
+    run_inner(env, controller, seed, harm_weight_s, None)
 }
 
 /// What the operating room shows now on `env` (a surgery task), with the
@@ -163,13 +255,6 @@ pub(crate) fn surgery_obs<E: Env + ?Sized>(env: &E, sensed_x_m: f64, sensed_pa: 
     }
 }
 
-/// What chooses the blade speed: a surgery controller (it reads
-/// [`SurgeryObs`]) or an environment controller (it reads [`crate::env::Obs`]).
-enum Driver<'a> {
-    Surgery(&'a mut dyn SurgeryController),
-    Env(&'a mut dyn crate::control::Controller),
-}
-
 /// [`run`], also returning the procedure as a [`crate::control::Rollout`]
 /// (every step, the books and the procedure) for the recorder: its
 /// `plots/surgery/*` series and the `surgery` tab.
@@ -181,9 +266,10 @@ pub fn run_recorded(
 ) -> (SurgeryOutcome, crate::control::Rollout) {
     let mut steps = Vec::with_capacity(env.task().horizon_steps);
     let mut books = crate::control::EpisodeBooks::new(0.0);
+    let mut room = OperatingRoom::new(controller, &*env);
     let out = run_inner(
         env,
-        Driver::Surgery(controller),
+        &mut room,
         seed,
         harm_weight_s,
         Some((&mut steps, &mut books)),
@@ -201,34 +287,23 @@ type Record<'a> = (
 
 fn run_inner(
     env: &mut dyn Env,
-    mut driver: Driver<'_>,
+    controller: &mut dyn crate::control::Controller,
     seed: u64,
     harm_weight_s: f64,
     mut record: Option<Record<'_>>,
 ) -> SurgeryOutcome {
     let task = env.task().clone();
-    let mut env_obs = env.reset_to(task.target.nominal_m(), seed);
-    match &mut driver {
-        Driver::Surgery(c) => c.reset(),
-        Driver::Env(c) => c.reset(),
-    }
+    let mut obs = env.reset_to(task.target.nominal_m(), seed);
+    controller.reset();
     let mut out = SurgeryOutcome::default();
-    let (mut sensed_x, mut sensed_p) = (0.0, 0.0);
     loop {
-        let now = env
-            .core()
-            .surgery_now()
+        let now = obs
+            .surgery
             .expect("the surgery environment has a procedure");
-        let obs = surgery_obs(&*env, sensed_x, sensed_p);
-        let v = match &mut driver {
-            Driver::Surgery(c) => c.act(&obs),
-            Driver::Env(c) => c.act(&env_obs),
-        };
+        let v = controller.act(&obs);
         let step = env.step(v);
-        env_obs = step.obs;
+        obs = step.obs;
         let i = &step.info;
-        sensed_x = i.sensed_x_m;
-        sensed_p = env.core().nominal_tissue().pressure_pa(i.sensed_force_n);
         out.peak_pressure_pa = out.peak_pressure_pa.max(i.peak_pressure_pa);
         out.breaches += i.limit_breaches;
         out.final_x_m = i.x_m;

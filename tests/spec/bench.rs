@@ -141,7 +141,8 @@ fn a_controller_scored_now_ties_its_cached_self_on_every_patient() {
             "rule-20mmhg",
             "population-rule",
             "mpc",
-            "untrained"
+            "untrained",
+            "oracle"
         ]
     );
 }
@@ -413,4 +414,132 @@ fn the_scorecards_figure_is_a_png_written_whole() {
         bytes,
         "the same scores draw the same figure"
     );
+}
+
+#[test]
+fn the_oracle_comparison_is_right() {
+    let oracle: Vec<PatientScore> = (0..4)
+        .map(|k| patient(k, [2.0, 4.0, 0.0, 8.0][k as usize]))
+        .collect();
+    let mine: Vec<PatientScore> = (0..6)
+        .map(|k| patient(k, [4.0, 4.0, 1.0, 4.0, 9.0, 9.0][k as usize]))
+        .collect();
+    let a = scorecard::against_oracle(&mine, &oracle).unwrap();
+    // The first 4 patients: medians (nearest rank) 4 against 4; per-patient
+    // ratios 2, 1 and 0.5 (the third patient's oracle J is 0: left out).
+    assert_eq!(a.patients, 4);
+    assert_eq!(a.p50_ratio, 1.0);
+    assert_eq!(a.median_ratio, 1.0);
+    assert_eq!(a.below_oracle, 1, "patient 3: 4 against the oracle's 8");
+    assert!(scorecard::against_oracle(&mine, &[]).is_none());
+}
+
+#[test]
+fn the_shipped_oracle_is_the_surgery_suites_and_no_controller_beats_it_by_much() {
+    for suite in [Suite::Surgery, Suite::SurgeryDeep] {
+        let path = yardsticks_path(suite, EnvKind::Kinematic);
+        let file = Yardsticks::load(&path).unwrap();
+        let oracle = file.scores_of(Yardstick::Oracle, &path).unwrap();
+        assert_eq!(
+            oracle.len(),
+            neuroretract::bench::ORACLE_PATIENTS,
+            "{suite:?}"
+        );
+        assert_eq!(oracle[0].seed, neuroretract::bench::HELD_OUT_FIRST_SEED);
+        // The oracle plans with the patient known: no yardstick is below it
+        // on more than a few patients (it plans open loop, one hold per
+        // segment, so a closed-loop controller may be on some).
+        for &y in suite.yardsticks() {
+            let s = file.scores_of(y, &path).unwrap();
+            let below = s.iter().zip(&oracle).filter(|(a, o)| a.j < o.j).count();
+            assert!(
+                below <= 2,
+                "{suite:?} {y:?}: below the oracle on {below} patients"
+            );
+        }
+    }
+    for suite in [Suite::Seed, Suite::Clinical] {
+        let file = Yardsticks::load_for(suite, EnvKind::Kinematic).unwrap();
+        assert!(file.oracle.is_none(), "{suite:?} has no oracle");
+    }
+}
+
+#[test]
+#[ignore = "acceptance tier: the oracle's search on two patients of each surgery suite (about 80 s)"]
+fn the_shipped_oracle_scores_what_it_says() {
+    for suite in [Suite::Surgery, Suite::SurgeryDeep] {
+        let path = yardsticks_path(suite, EnvKind::Kinematic);
+        let file = Yardsticks::load(&path).unwrap();
+        let cached = file.scores_of(Yardstick::Oracle, &path).unwrap();
+        let make =
+            |e: &dyn neuroretract::env::Env| yardstick(suite, Yardstick::Oracle, &file.params, e);
+        let now = score(suite, EnvKind::Kinematic, &suite.held_out(2), &make).unwrap();
+        assert_eq!(now, cached[..2], "{suite:?}");
+    }
+}
+
+#[test]
+fn eval_runs_the_bench_yardsticks_by_name_and_never_rates_eq1_against_itself() {
+    // `eval --controller mpc` on the surgery preset, on the first held-out
+    // patients: the bench's cached J, patient by patient in the mean.
+    let suite = Suite::Surgery;
+    let path = yardsticks_path(suite, EnvKind::Kinematic);
+    let file = Yardsticks::load(&path).unwrap();
+    let cached = file.scores_of(Yardstick::Mpc, &path).unwrap();
+    let (code, out, err) = neuroretract(&[
+        "eval",
+        "--preset",
+        "surgery",
+        "--controller",
+        "mpc",
+        "--episodes",
+        "8",
+        "--seed",
+        "1000000",
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let mean = cached[..8].iter().map(|s| s.j).sum::<f64>() / 8.0;
+    assert!(
+        (v["J_mean"].as_f64().unwrap() - mean).abs() < 1e-9,
+        "{} against {mean}",
+        v["J_mean"]
+    );
+    assert_eq!(v["controller"], "mpc");
+    assert!(
+        v["J_ratio"].is_null(),
+        "Eq. 1 is no yardstick of surgery: {v}"
+    );
+    // Eq. 1 by default: no ratio with itself; another controller: J / J_eq1.
+    for (args, ratio) in [
+        (vec!["eval", "--preset", "goal", "--json"], false),
+        (
+            vec![
+                "eval",
+                "--preset",
+                "goal",
+                "--controller",
+                "constant-action",
+                "--json",
+            ],
+            true,
+        ),
+    ] {
+        let (code, out, err) = neuroretract(&args);
+        assert_eq!(code, 0, "{err}");
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        assert_eq!(v["J_ratio"].is_f64(), ratio, "{args:?}: {}", v["J_ratio"]);
+        assert!(v["J_ratio_reference"].is_string());
+    }
+    assert_bad_input(&[
+        (
+            vec!["eval", "--preset", "paper", "--controller", "mpc"],
+            vec!["mpc", "bench suites"],
+        ),
+        (
+            vec!["bench", "seed", "--controller", "oracle"],
+            vec!["oracle", "seed"],
+        ),
+    ]);
 }

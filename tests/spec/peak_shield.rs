@@ -384,11 +384,11 @@ fn eval_reports_the_peak_shield_and_refuses_a_bad_cell_by_name() {
     let cell = v["peak_cell_pressure_Pa"].as_f64().unwrap();
     assert!(cell <= limit && cell > 0.8 * limit, "{cell} Pa");
     assert_eq!(v["success"], true);
-    assert!(
-        (v["J_ratio"].as_f64().unwrap() - 1.0).abs() < 1e-12,
-        "{}",
-        v["J_ratio"]
-    );
+    // The shield leaves Eq. 1 alone; Eq. 1 is the reference itself, so no
+    // ratio is reported.
+    assert_eq!(v["shield_interventions"], 0, "{v}");
+    assert!(v["J_ratio"].is_null(), "{}", v["J_ratio"]);
+    assert_eq!(v["J"], v["J_eq1"]);
     for (text, says) in [
         ("[task]\nshield_peak_cell_m = 0.0001\n", "0.0001"),
         ("[task]\nshield_peak_cell_m = \"big\"\n", "expects a float"),
