@@ -31,7 +31,9 @@ SUITES = tuple(_core.bench_suites())
 
 
 def yardsticks(suite: str) -> list[str]:
-    """The yardsticks ``suite`` is scored against, in the scorecard's order."""
+    """The yardsticks ``suite`` is scored against, in the scorecard's order
+    (the oracle last, on the surgery suites: it is solved for the first 50
+    held-out patients only)."""
     return list(_core.bench_yardsticks(suite))
 
 

@@ -27,11 +27,12 @@ pub(crate) fn bench_suites() -> Vec<&'static str> {
     Suite::ALL.iter().map(|s| s.name()).collect()
 }
 
-/// The yardsticks of `suite`, in the scorecard's order.
+/// The yardsticks of `suite`, in the scorecard's order (the oracle last,
+/// on the surgery suites).
 #[pyfunction]
 pub(crate) fn bench_yardsticks(suite: &str) -> PyResult<Vec<&'static str>> {
     let suite: Suite = suite.parse().map_err(py_err)?;
-    Ok(suite.yardsticks().iter().map(|y| y.name()).collect())
+    Ok(suite.yardstick_names())
 }
 
 /// The configuration of `suite`'s task as TOML (what its environments and

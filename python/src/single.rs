@@ -141,14 +141,23 @@ impl EnvState {
     /// F^2`, `Ts lambda_err e^2`, `Ts 2 lambda_v v^2` (true post-step `e`,
     /// `F` and the measured speed; their sum is `cost_j` to rounding).
     /// Clinical: lost working time (s), the harm (`harm_weight_s` times the
-    /// infarct probability's increment, s) and 0; their sum is `cost_j`.
+    /// increment of the infarct probability `cost_j` counts: the dose
+    /// model's, in surgery the human criterion's; s) and 0; their sum is
+    /// `cost_j`.
     pub(crate) fn cost_terms(&mut self, step: &Step) -> [f64; 3] {
         let i = &step.info;
         let task = self.sim.env_ref().task();
         match (task.clinical, self.sim.env_ref().core().clinical_outcome()) {
             (Some(spec), Some(c)) => {
-                let harm = spec.harm_weight_s * (c.infarct_probability - self.probability);
-                self.probability = c.infarct_probability;
+                // The harm `cost_j` counts: the dose model's probability on
+                // the clinical task, the human criterion's in surgery.
+                let p = if spec.surgery.is_some() {
+                    c.infarct_criterion
+                } else {
+                    c.infarct_probability
+                };
+                let harm = spec.harm_weight_s * (p - self.probability);
+                self.probability = p;
                 [i.cost_j - harm, harm, 0.0]
             }
             _ => {

@@ -111,6 +111,8 @@ def test_the_suites_configuration_is_the_deep_asset():
     asset = _core.resolve_config(config=str(REPO / "assets" / "surgery_deep.toml"),
                                  default_preset="surgery")
     assert asset == bench.suite_config("surgery-deep")
+    # And Surgery-v0 with no config is the `surgery` suite's task.
+    assert _core.resolve_config(preset="surgery") == bench.suite_config("surgery")
 
 
 @pytest.mark.parametrize(
@@ -193,3 +195,32 @@ def test_the_figure_is_written_and_an_existing_one_kept(tmp_path):
     bench.score(lambda obs: np.ones(len(obs)), suite="goal", patients=20, png=png, force=True,
                 verbose=False)
     assert png.read_bytes() != data
+
+
+def test_the_surgery_cost_terms_are_lost_time_and_the_criterions_harm():
+    # A patient the best constant action infarcts (by the criterion): over
+    # the procedure, cost_harm_s adds up to the harm weight once and
+    # cost_lost_time_s to the lost working time, and the episode's J is
+    # the bench's.
+    import gymnasium as gym
+
+    import neuroretract  # noqa: F401
+
+    file = yardstick_file("surgery-deep")
+    col = column(file, "constant-action")
+    k = col["infarct_criterion"].index(1.0)
+    seed = col["first_seed"] + k
+    u = 2.0 * file["params"]["constant_action"] - 1.0
+    env = gym.make("neuroretract/Surgery-v0", config=str(REPO / "assets" / "surgery_deep.toml"))
+    env.reset(seed=seed)
+    harm = lost = 0.0
+    while True:
+        *_, term, trunc, info = env.step(np.array([u], dtype=np.float32))
+        harm += info["cost_harm_s"]
+        lost += info["cost_lost_time_s"]
+        if term or trunc:
+            break
+    assert info["infarct_criterion"] == 1.0
+    assert harm == pytest.approx(3600.0, rel=1e-12)
+    assert lost == pytest.approx(info["lost_time_s"], rel=1e-9, abs=1e-9)
+    assert info["j"] == col["j"][k]

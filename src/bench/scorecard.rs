@@ -326,7 +326,12 @@ pub fn page(card: &Scorecard, command: &str, commit: &str) -> String {
         card.first_seed + card.patients as u64 - 1,
         card.env.name(),
         card.harm_weight_s.map_or(String::new(), |w| format!(
-            " `J` is the lost working time plus {w} s per infarct by the criterion."
+            " `J` is the lost working time plus {w} s per infarct {}.",
+            if card.suite.family() == super::Family::Surgery {
+                "by the human criterion (perfusion under 10 mmHg past the patient's 6-8 min)"
+            } else {
+                "times the dose model's infarct probability"
+            }
         )),
         card.yardsticks_from
     );

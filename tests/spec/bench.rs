@@ -543,3 +543,40 @@ fn eval_runs_the_bench_yardsticks_by_name_and_never_rates_eq1_against_itself() {
         ),
     ]);
 }
+
+#[test]
+fn the_shipped_results_pages_are_what_bench_pages_writes() {
+    // docs/results/bench*.md and their figures are generated from the
+    // yardsticks files, never typed: regenerated here, they are the same
+    // bytes (a stale page fails).
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("results");
+    let out_s = out.display().to_string();
+    let (code, _, err) = neuroretract(&["bench", "pages", "--out", &out_s]);
+    assert_eq!(code, 0, "{err}");
+    let docs = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/results");
+    let mut names: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    names.sort();
+    assert_eq!(names.len(), 1 + 2 * Suite::ALL.len(), "{names:?}");
+    for name in &names {
+        let fresh = std::fs::read(out.join(name)).unwrap();
+        let shipped = std::fs::read(docs.join(name)).unwrap_or_else(|e| {
+            panic!("docs/results/{name}: {e} (run `neuroretract bench pages --force`)")
+        });
+        assert!(
+            fresh == shipped,
+            "docs/results/{name} is stale: run `neuroretract bench pages --force`"
+        );
+    }
+    let index = std::fs::read_to_string(out.join("bench.md")).unwrap();
+    for s in Suite::ALL {
+        assert!(index.contains(&format!("`{}`", s.name())), "{}", s.name());
+    }
+    // Again without --force: refused, nothing changed.
+    let (code, _, err) = neuroretract(&["bench", "pages", "--out", &out_s]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("--force"), "{err}");
+}
