@@ -351,8 +351,8 @@ fn bounds(n_releases: usize, horizon_s: f64, tolerance_mm: f64) -> Vec<(f64, f64
 /// from the best schedule with one release fewer plus one mid-hold release,
 /// the others at random. Each number of releases is the best schedule that
 /// performs exactly that many. Deterministic for a `seed`.
-pub fn clinical_optimum(
-    env: &mut dyn Env,
+pub fn clinical_optimum<E: Env + Clone + Send>(
+    env: &mut E,
     area_m2: f64,
     max_releases: usize,
     restarts: usize,
@@ -362,14 +362,13 @@ pub fn clinical_optimum(
     let g = ClinicalGeometry::of(&task, area_m2)?;
     let horizon_s = task.horizon_steps as f64 * task.ts_s;
     let tol_mm = task.clinical.map_or(0.5, |c| c.exposure_tolerance_m * 1e3);
-    let mut evaluations = 0;
+    let evaluations = std::cell::Cell::new(0usize);
     let hold_s = task.clinical.map_or(0.0, |c| c.hold_s);
     // A schedule is scored with the releases it performs: one of `n`
     // releases that performs fewer (a release set after the working time
     // ends never happens) is ranked behind every schedule that performs
     // them, so the search for `n` releases finds the best with `n`.
-    let mut run = |v: &[f64], env: &mut dyn Env| -> f64 {
-        evaluations += 1;
+    let score_of = |v: &[f64], env: &mut E| -> f64 {
         let p = ScheduleParams::from_vec(v);
         let r = rollout(env, &mut p.controller(g), 0);
         let performed = r.clinical.as_ref().map_or(0, |c| c.releases);
@@ -380,6 +379,17 @@ pub fn clinical_optimum(
                 1e6
             }
     };
+    let run = |v: &[f64], env: &mut E| -> f64 {
+        evaluations.set(evaluations.get() + 1);
+        score_of(v, env)
+    };
+    // A generation's schedules are scored on the machine's cores, each on
+    // its own copy of the environment (every rollout starts from the same
+    // reset: the scores do not depend on which copy ran it).
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .min(4);
+    let mut copies: Vec<E> = (1..threads).map(|_| env.clone()).collect();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut best: Option<(f64, Vec<f64>)> = None;
     let mut best_prev: Option<Vec<f64>> = None;
@@ -411,20 +421,39 @@ pub fn clinical_optimum(
             let mut std: Vec<f64> = b.iter().map(|(lo, hi)| 0.3 * (hi - lo)).collect();
             let mut best_r = (run(&mean, env), mean.clone());
             for _ in 0..30 {
-                let mut pop: Vec<(f64, Vec<f64>)> = (0..24)
+                let draws: Vec<Vec<f64>> = (0..24)
                     .map(|_| {
-                        let v: Vec<f64> = mean
-                            .iter()
+                        mean.iter()
                             .zip(&std)
                             .zip(&b)
                             .map(|((m, s), (lo, hi))| {
                                 let u: f64 = rng.random::<f64>() + rng.random::<f64>() - 1.0;
                                 (m + 1.7 * s * u).clamp(*lo, *hi)
                             })
-                            .collect();
-                        (run(&v, env), v)
+                            .collect()
                     })
                     .collect();
+                let per = draws.len().div_ceil(copies.len() + 1);
+                let scores: Vec<f64> = std::thread::scope(|sc| {
+                    let mut chunks = draws.chunks(per);
+                    let first = chunks.next().unwrap_or(&[]);
+                    let handles: Vec<_> = chunks
+                        .zip(copies.iter_mut())
+                        .map(|(chunk, e)| {
+                            let score_of = &score_of;
+                            sc.spawn(move || {
+                                chunk.iter().map(|v| score_of(v, e)).collect::<Vec<f64>>()
+                            })
+                        })
+                        .collect();
+                    let mut out: Vec<f64> = first.iter().map(|v| score_of(v, &mut *env)).collect();
+                    for h in handles {
+                        out.extend(h.join().expect("a schedule scored"));
+                    }
+                    out
+                });
+                evaluations.set(evaluations.get() + draws.len());
+                let mut pop: Vec<(f64, Vec<f64>)> = scores.into_iter().zip(draws).collect();
                 pop.sort_by(|a, c| a.0.total_cmp(&c.0));
                 if pop[0].0 < best_r.0 {
                     best_r = pop[0].clone();
@@ -437,7 +466,15 @@ pub fn clinical_optimum(
                     std[k] = var.sqrt().max(1e-3 * (b[k].1 - b[k].0));
                 }
             }
-            let refined = refine(best_r, &b, |v| run(v, env));
+            let refined = match copies.first_mut() {
+                // Both moves of a coordinate scored at once; the second
+                // rescored from the first's point when the first is kept,
+                // so the search is the serial one.
+                Some(helper) => {
+                    refine_pairs(best_r, &b, [&mut *env, helper], &score_of, &evaluations)
+                }
+                None => refine(best_r, &b, |v| run(v, env)),
+            };
             j_restarts.push(refined.0);
             if best_n.as_ref().is_none_or(|(j, _)| refined.0 < *j) {
                 best_n = Some(refined);
@@ -456,7 +493,7 @@ pub fn clinical_optimum(
         best: ScheduleParams::from_vec(&v),
         j_by_releases,
         j_restarts,
-        evaluations,
+        evaluations: evaluations.get(),
     })
 }
 
@@ -480,6 +517,56 @@ fn refine(
                     (j, v) = (jw, w);
                     improved = true;
                 }
+            }
+        }
+        if !improved {
+            step.iter_mut().for_each(|s| *s *= 0.5);
+        }
+    }
+    (j, v)
+}
+
+/// [`refine`] with both moves of each coordinate scored together, on `env`
+/// and on `helper`: when the minus move is kept, the plus move is scored
+/// again from the new point (the serial search's next step), so the result
+/// and the count of `evaluations` are [`refine`]'s.
+fn refine_pairs<E: Send>(
+    (mut j, mut v): (f64, Vec<f64>),
+    bounds: &[(f64, f64)],
+    [env, helper]: [&mut E; 2],
+    score_of: &(impl Fn(&[f64], &mut E) -> f64 + Sync),
+    evaluations: &std::cell::Cell<usize>,
+) -> (f64, Vec<f64>) {
+    let mut step: Vec<f64> = bounds.iter().map(|(lo, hi)| 0.05 * (hi - lo)).collect();
+    let moved = |v: &[f64], k: usize, dir: f64, step: f64| {
+        let mut w = v.to_vec();
+        w[k] = (w[k] + dir * step).clamp(bounds[k].0, bounds[k].1);
+        w
+    };
+    for _ in 0..20 {
+        let mut improved = false;
+        for k in 0..v.len() {
+            let (minus, plus) = (moved(&v, k, -1.0, step[k]), moved(&v, k, 1.0, step[k]));
+            let (j_minus, j_plus) = std::thread::scope(|sc| {
+                let h = sc.spawn(|| score_of(&plus, &mut *helper));
+                (
+                    score_of(&minus, &mut *env),
+                    h.join().expect("a schedule scored"),
+                )
+            });
+            // The serial search's count: two moves per coordinate.
+            evaluations.set(evaluations.get() + 2);
+            if j_minus < j {
+                (j, v) = (j_minus, minus);
+                improved = true;
+                let plus = moved(&v, k, 1.0, step[k]);
+                let j_plus = score_of(&plus, &mut *env);
+                if j_plus < j {
+                    (j, v) = (j_plus, plus);
+                }
+            } else if j_plus < j {
+                (j, v) = (j_plus, plus);
+                improved = true;
             }
         }
         if !improved {
