@@ -530,6 +530,8 @@ fn refine(
 /// and on `helper`: when the minus move is kept, the plus move is scored
 /// again from the new point (the serial search's next step), so the result
 /// and the count of `evaluations` are [`refine`]'s.
+// `k` indexes the point being moved as well as its step.
+#[allow(clippy::needless_range_loop)]
 fn refine_pairs<E: Send>(
     (mut j, mut v): (f64, Vec<f64>),
     bounds: &[(f64, f64)],
