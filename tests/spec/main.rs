@@ -27,6 +27,7 @@ mod common;
 mod config_fuzz;
 mod control;
 mod crash;
+mod docs_paths;
 mod eval_agent;
 mod ischaemia;
 mod n_step;
