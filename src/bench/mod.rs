@@ -1130,3 +1130,35 @@ pub fn figure(
     );
     crate::plot::distribution_figure(path, &title, unit, distributions)
 }
+
+/// The commit of the working tree (`git rev-parse --short HEAD`, with
+/// `-dirty` when a tracked file outside `bench/` differs: the yardsticks
+/// files being rewritten do not count), or "unknown" outside a checkout.
+pub fn commit() -> String {
+    let git = |args: &[&str]| {
+        std::process::Command::new("git")
+            .args(args)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .ok()
+            .filter(|o| o.status.success())
+            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+    };
+    let Some(hash) = git(&["rev-parse", "--short", "HEAD"]) else {
+        return "unknown".into();
+    };
+    let dirty = git(&[
+        "status",
+        "--porcelain",
+        "--untracked-files=no",
+        "--",
+        ".",
+        ":(exclude)bench",
+    ])
+    .is_some_and(|s| !s.is_empty());
+    if dirty {
+        format!("{hash}-dirty")
+    } else {
+        hash
+    }
+}

@@ -108,38 +108,6 @@ fn patients_of(suite: Suite, env: EnvKind, n: Option<usize>) -> crate::Result<us
     Ok(n)
 }
 
-/// The commit of the working tree (`git rev-parse --short HEAD`, with
-/// `-dirty` when a tracked file outside `bench/` differs: the yardsticks
-/// files being rewritten do not count), or "unknown" outside a checkout.
-fn commit() -> String {
-    let git = |args: &[&str]| {
-        std::process::Command::new("git")
-            .args(args)
-            .current_dir(env!("CARGO_MANIFEST_DIR"))
-            .output()
-            .ok()
-            .filter(|o| o.status.success())
-            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
-    };
-    let Some(hash) = git(&["rev-parse", "--short", "HEAD"]) else {
-        return "unknown".into();
-    };
-    let dirty = git(&[
-        "status",
-        "--porcelain",
-        "--untracked-files=no",
-        "--",
-        ".",
-        ":(exclude)bench",
-    ])
-    .is_some_and(|s| !s.is_empty());
-    if dirty {
-        format!("{hash}-dirty")
-    } else {
-        hash
-    }
-}
-
 /// `bench pages`: every suite's page and figure, then the index.
 fn pages(out: &std::path::Path, force: bool) -> anyhow::Result<()> {
     let stem = |s: Suite| format!("bench_{}", s.name().replace('-', "_"));
@@ -293,7 +261,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         let file = Yardsticks {
             suite,
             command,
-            commit: commit(),
+            commit: crate::bench::commit(),
             training_patients: TRAINING_PATIENTS,
             params,
             env,
@@ -374,7 +342,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             command.push(' ');
             command.push_str(&a);
         }
-        let text = scorecard::page(&card, &command, &commit());
+        let text = scorecard::page(&card, &command, &crate::bench::commit());
         crate::run::dir::write_atomic(page, text.as_bytes())?;
     }
     if args.json {

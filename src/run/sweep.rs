@@ -27,6 +27,19 @@
 //! [grid]                             # optional: dotted config keys -> values
 //! "train.agent.tau" = [0.005, 0.01]
 //! ```
+//!
+//! Or a bench run split into jobs of consecutive held-out patients (the
+//! oracle's per-patient searches, a suite through the arm), whose report is
+//! the one scorecard of all of them (`crate::bench`):
+//!
+//! ```toml
+//! [bench]
+//! suite = "surgery-deep"
+//! controller = "oracle"    # a yardstick's name, or agent = "RUN_DIR"
+//! patients = 1000          # optional, the suite's default
+//! shards = 20              # optional, default 10
+//! env = "kinematic"        # optional
+//! ```
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -57,6 +70,40 @@ pub struct Job {
     pub overrides: BTreeMap<String, toml::Value>,
     /// Evaluation episodes of the trained agent.
     pub eval_episodes: u64,
+    /// A bench job: its shard of the patients (no training).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bench: Option<BenchShard>,
+}
+
+/// A bench job's patients and controller.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BenchShard {
+    /// The suite.
+    pub suite: crate::bench::Suite,
+    /// The environment.
+    pub env: crate::run::EnvKind,
+    /// The yardstick scored, or None for the agent.
+    pub controller: Option<crate::bench::Yardstick>,
+    /// The agent's run folder (absolute), when no yardstick.
+    pub agent: Option<PathBuf>,
+    /// The shard's first held-out patient (0 is the first held-out seed).
+    pub first_patient: usize,
+    /// The shard's patients.
+    pub patients: usize,
+    /// The whole run's patients.
+    pub total_patients: usize,
+}
+
+impl BenchShard {
+    /// The controller's name on the scorecard (as `bench` names it).
+    pub fn name(&self) -> String {
+        match (&self.controller, &self.agent) {
+            // As `bench --controller` names it: run now, beside its cached self.
+            (Some(y), _) => format!("{} (run now)", y.name()),
+            (None, Some(a)) => format!("agent {}", a.display()),
+            (None, None) => "?".into(),
+        }
+    }
 }
 
 /// The plan file, `DIR/plan.json`.
@@ -117,12 +164,41 @@ pub fn plan_at_most(file: &Path, out: &Path, force: bool, max_jobs: usize) -> Re
         .parse()
         .map_err(|e: toml::de::Error| Error::config(source.clone(), e.message().to_string()))?;
     for k in table.keys() {
-        if !["preset", "seeds", "grid", "eval_episodes"].contains(&k.as_str()) {
+        if !["preset", "seeds", "grid", "eval_episodes", "bench"].contains(&k.as_str()) {
             return Err(Error::config(
                 source.clone(),
-                format!("unknown key `{k}` (expected preset, seeds, eval_episodes, [grid])"),
+                format!(
+                    "unknown key `{k}` (expected preset, seeds, eval_episodes, [grid]; or \
+                     [bench])"
+                ),
             ));
         }
+    }
+    if let Some(b) = table.get("bench") {
+        if let Some(k) = table.keys().find(|k| *k != "bench") {
+            return Err(Error::config(
+                source.clone(),
+                format!("`{k}` is a training sweep's key: a [bench] sweep has only [bench]"),
+            ));
+        }
+        let jobs = plan_bench(b, &source, max_jobs)?;
+        let texts: Vec<String> = jobs
+            .iter()
+            .map(|j| {
+                let b = j.bench.as_ref().expect("a bench job");
+                format!(
+                    "{}\n# sweep job {}: bench {} on {}, held-out patients {}..{}\n",
+                    b.suite.config().to_toml(),
+                    j.index,
+                    b.name(),
+                    b.suite.name(),
+                    b.first_patient,
+                    b.first_patient + b.patients
+                )
+            })
+            .collect();
+        write_plan(out, force, &jobs, &texts, &text)?;
+        return Ok(jobs);
     }
     let presets = presets_of(
         table.get("preset").ok_or_else(|| {
@@ -255,6 +331,7 @@ pub fn plan_at_most(file: &Path, out: &Path, force: bool, max_jobs: usize) -> Re
                     seed,
                     overrides: overrides.clone(),
                     eval_episodes,
+                    bench: None,
                 });
             }
         }
@@ -263,8 +340,17 @@ pub fn plan_at_most(file: &Path, out: &Path, force: bool, max_jobs: usize) -> Re
     let mut resolved = Vec::new();
     for job in &jobs {
         let (config, train_cfg) = job_config(job, &format!("{source} (job {})", job.index))?;
-        resolved.push(run_dir::config_toml(&config, &train_cfg));
+        let mut text = run_dir::config_toml(&config, &train_cfg);
+        text.push_str(&format!("\n# sweep job {}: seed {}\n", job.index, job.seed));
+        resolved.push(text);
     }
+    write_plan(out, force, &jobs, &resolved, &text)?;
+    Ok(jobs)
+}
+
+/// Write the plan of `jobs` to `out`: `jobs/I.toml` (`texts[I]`),
+/// `plan.json` and the sweep file's `text` as `sweep.toml`.
+fn write_plan(out: &Path, force: bool, jobs: &[Job], texts: &[String], text: &str) -> Result<()> {
     if out.join("plan.json").exists() && !force {
         return Err(Error::invalid(
             "--out",
@@ -283,17 +369,182 @@ pub fn plan_at_most(file: &Path, out: &Path, force: bool, max_jobs: usize) -> Re
     for sub in ["jobs", "results", "runs"] {
         run_dir::prepare_folder(&out.join(sub))?;
     }
-    for (job, text) in jobs.iter().zip(&resolved) {
-        let mut text = text.clone();
-        text.push_str(&format!("\n# sweep job {}: seed {}\n", job.index, job.seed));
+    for (job, text) in jobs.iter().zip(texts) {
         run_dir::write_atomic(
             &out.join("jobs").join(format!("{}.toml", job.index)),
             text.as_bytes(),
         )?;
     }
-    run_dir::write_json(&out.join("plan.json"), &Plan { jobs: jobs.clone() })?;
+    run_dir::write_json(
+        &out.join("plan.json"),
+        &Plan {
+            jobs: jobs.to_vec(),
+        },
+    )?;
     run_dir::write_atomic(&out.join("sweep.toml"), text.as_bytes())?;
-    Ok(jobs)
+    Ok(())
+}
+
+/// The jobs of a `[bench]` sweep table, every field checked (the suite, the
+/// controller against the suite and its yardsticks file, the agent against
+/// the suite's task) before anything is written.
+fn plan_bench(b: &toml::Value, source: &str, max_jobs: usize) -> Result<Vec<Job>> {
+    use crate::bench::{Suite, Yardstick, Yardsticks, MAX_PATIENTS};
+    let t = b
+        .as_table()
+        .ok_or_else(|| Error::config(source, "`bench` must be a table"))?;
+    for k in t.keys() {
+        if !["suite", "controller", "agent", "patients", "shards", "env"].contains(&k.as_str()) {
+            return Err(Error::config(
+                source,
+                format!(
+                    "unknown key `bench.{k}` (expected suite, controller or agent, patients, \
+                     shards, env)"
+                ),
+            ));
+        }
+    }
+    let string = |k: &str| -> Result<Option<&str>> {
+        match t.get(k) {
+            None => Ok(None),
+            Some(v) => v.as_str().map(Some).ok_or_else(|| {
+                Error::config(source, format!("`bench.{k}` must be a string, found {v}"))
+            }),
+        }
+    };
+    let int = |k: &str, lo: i64, hi: i64| -> Result<Option<usize>> {
+        match t.get(k) {
+            None => Ok(None),
+            Some(v) => v
+                .as_integer()
+                .filter(|i| (lo..=hi).contains(i))
+                .map(|i| Some(i as usize))
+                .ok_or_else(|| {
+                    Error::config(
+                        source,
+                        format!("`bench.{k}` must be an integer from {lo} to {hi}, found {v}"),
+                    )
+                }),
+        }
+    };
+    let suite: Suite = string("suite")?
+        .ok_or_else(|| Error::config(source, "`bench.suite` is missing"))?
+        .parse()
+        .map_err(|e: Error| Error::config(source, format!("`bench.suite`: {e}")))?;
+    let env = match string("env")? {
+        None | Some("kinematic") => crate::run::EnvKind::Kinematic,
+        Some("arm") => crate::run::EnvKind::Arm,
+        Some(other) => {
+            return Err(Error::config(
+                source,
+                format!("`bench.env` = {other:?}: expected \"kinematic\" or \"arm\""),
+            ))
+        }
+    };
+    let (controller, agent) = match (string("controller")?, string("agent")?) {
+        (Some(c), None) => {
+            let y = <Yardstick as clap::ValueEnum>::from_str(c, false).map_err(|_| {
+                Error::config(
+                    source,
+                    format!(
+                        "`bench.controller` = {c:?}: not a yardstick of `{}` (its yardsticks: \
+                         {})",
+                        suite.name(),
+                        suite.yardstick_names().join(", ")
+                    ),
+                )
+            })?;
+            if !suite.yardstick_names().contains(&y.name()) {
+                return Err(Error::config(
+                    source,
+                    format!(
+                        "`bench.controller` = {c:?}: not a yardstick of `{}` (its yardsticks: \
+                         {})",
+                        suite.name(),
+                        suite.yardstick_names().join(", ")
+                    ),
+                ));
+            }
+            Yardsticks::load_for(suite, env)?;
+            (Some(y), None)
+        }
+        (None, Some(a)) => {
+            let path = std::fs::canonicalize(a).map_err(|e| Error::Io {
+                path: a.to_string(),
+                message: format!("`bench.agent`: {e}"),
+            })?;
+            let probe = env.build(&suite.config(), None)?;
+            crate::bench::agent_policy(&path, probe.env_ref())?;
+            Yardsticks::load_for(suite, env)?;
+            (None, Some(path))
+        }
+        _ => {
+            return Err(Error::config(
+                source,
+                "`bench` needs exactly one of `controller` (a yardstick's name) and `agent` \
+                 (a run folder)",
+            ))
+        }
+    };
+    let patients = int("patients", 1, MAX_PATIENTS as i64)?.unwrap_or(suite.default_patients(env));
+    let shards = int("shards", 1, patients as i64)?.unwrap_or(10.min(patients));
+    if shards > max_jobs {
+        return Err(Error::invalid(
+            "--max-jobs",
+            max_jobs,
+            format!("{source} plans {shards} jobs; pass a larger --max-jobs to plan them"),
+        ));
+    }
+    let name = match (&controller, &agent) {
+        (Some(y), _) => y.name().to_string(),
+        (_, Some(a)) => format!("agent {}", a.display()),
+        _ => unreachable!(),
+    };
+    Ok((0..shards)
+        .map(|k| {
+            let (first, end) = (k * patients / shards, (k + 1) * patients / shards);
+            Job {
+                index: k,
+                config_id: format!("bench {} {name}", suite.name()),
+                preset: suite.preset().name().to_string(),
+                seed: 0,
+                overrides: BTreeMap::new(),
+                eval_episodes: 0,
+                bench: Some(BenchShard {
+                    suite,
+                    env,
+                    controller,
+                    agent: agent.clone(),
+                    first_patient: first,
+                    patients: end - first,
+                    total_patients: patients,
+                }),
+            }
+        })
+        .collect())
+}
+
+/// Score a bench job's shard: its per-patient scores, in the seeds' order.
+fn bench_shard(b: &BenchShard) -> Result<serde_json::Map<String, serde_json::Value>> {
+    use crate::bench::{agent_policy, score, yardstick, Driven, Yardsticks};
+    let file = Yardsticks::load_for(b.suite, b.env)?;
+    let seeds: Vec<u64> =
+        b.suite.held_out(b.first_patient + b.patients)[b.first_patient..].to_vec();
+    let make = |e: &dyn crate::env::Env| -> Result<Driven> {
+        match (&b.controller, &b.agent) {
+            (Some(y), _) => yardstick(b.suite, *y, &file.params, e),
+            (None, Some(a)) => Ok(Driven::Env(Box::new(agent_policy(a, e)?))),
+            (None, None) => Err(Error::invalid("bench", "?", "no controller")),
+        }
+    };
+    let scores = score(b.suite, b.env, &seeds, &make)?;
+    let mut m = serde_json::Map::new();
+    m.insert("patients".into(), json!(scores.len()));
+    m.insert(
+        "scores".into(),
+        serde_json::to_value(&scores).map_err(|e| Error::invalid("scores", "?", e.to_string()))?,
+    );
+    Ok(m)
 }
 
 fn load_plan(dir: &Path) -> Result<Vec<Job>> {
@@ -343,7 +594,10 @@ pub fn run_job(dir: &Path, index: usize, force: bool) -> Result<String> {
         }
     }
     let start = Instant::now();
-    let outcome = train_and_evaluate(dir, &job);
+    let outcome = match &job.bench {
+        Some(b) => bench_shard(b),
+        None => train_and_evaluate(dir, &job),
+    };
     let base = json!({
         "index": job.index,
         "config_id": job.config_id,
@@ -610,6 +864,9 @@ fn t975(df: usize) -> f64 {
 /// `force`.
 pub fn report(dir: &Path, force: bool) -> Result<serde_json::Value> {
     let jobs = load_plan(dir)?;
+    if let Some(Some(b)) = jobs.first().map(|j| j.bench.clone()) {
+        return bench_report(dir, &jobs, &b, force);
+    }
     run_dir::refuse_existing(
         "DIR",
         [
@@ -682,8 +939,92 @@ pub fn report(dir: &Path, force: bool) -> Result<serde_json::Value> {
     Ok(report)
 }
 
+/// A bench sweep's report: every shard's scores, in order, as one
+/// scorecard beside the suite's yardsticks (`report.json`, the table,
+/// `report.md` and `report.png`). Refused while a shard has no `ok`
+/// result, naming them.
+fn bench_report(
+    dir: &Path,
+    jobs: &[Job],
+    b: &BenchShard,
+    force: bool,
+) -> Result<serde_json::Value> {
+    let files = ["report.json", "report.png", "report.md"].map(|f| dir.join(f));
+    run_dir::refuse_existing("DIR", files.iter().map(|p| p.as_path()), force)?;
+    let mut scores: Vec<crate::bench::PatientScore> = Vec::with_capacity(b.total_patients);
+    let mut missing = Vec::new();
+    for job in jobs {
+        match ok_result(dir, job.index) {
+            Some(line) => {
+                let v: serde_json::Value = serde_json::from_str(&line).map_err(|e| {
+                    Error::config(
+                        result_path(dir, job.index).display().to_string(),
+                        e.to_string(),
+                    )
+                })?;
+                let part: Vec<crate::bench::PatientScore> =
+                    serde_json::from_value(v["scores"].clone()).map_err(|e| {
+                        Error::config(
+                            result_path(dir, job.index).display().to_string(),
+                            format!("`scores`: {e}"),
+                        )
+                    })?;
+                scores.extend(part);
+            }
+            None => missing.push(job.index.to_string()),
+        }
+    }
+    if !missing.is_empty() {
+        return Err(Error::invalid(
+            "DIR",
+            dir.display(),
+            format!(
+                "jobs {} have no ok result: run them first (`sweep run DIR --workers N` or \
+                 `sweep slurm DIR`)",
+                missing.join(", ")
+            ),
+        ));
+    }
+    let expected = crate::bench::HELD_OUT_FIRST_SEED..;
+    if scores.len() != b.total_patients
+        || scores.iter().zip(expected).any(|(s, seed)| s.seed != seed)
+    {
+        return Err(Error::config(
+            dir.join("results").display().to_string(),
+            format!(
+                "the shards hold {} patients' scores, not the {} consecutive held-out ones planned",
+                scores.len(),
+                b.total_patients
+            ),
+        ));
+    }
+    let file = crate::bench::Yardsticks::load_for(b.suite, b.env)?;
+    let name = b.name();
+    let (card, dist) = crate::bench::scorecard_and_distributions(
+        b.suite,
+        b.env,
+        &file,
+        b.total_patients,
+        Some((&name, &scores)),
+        false,
+    )?;
+    let table = crate::bench::scorecard::table(&card);
+    let page = crate::bench::scorecard::page(
+        &card,
+        &format!("neuroretract sweep report {}", dir.display()),
+        &crate::bench::commit(),
+    );
+    run_dir::write_json(&files[0], &card)?;
+    crate::bench::figure(&card, &dist, &files[1])?;
+    run_dir::write_atomic(&files[2], page.as_bytes())?;
+    Ok(json!({ "bench": card, "table": table, "jobs": jobs.len() }))
+}
+
 /// The report as a text table.
 pub fn report_table(report: &serde_json::Value) -> String {
+    if let Some(t) = report["table"].as_str() {
+        return t.to_string();
+    }
     let mut s = format!(
         "{:<44} {:>5} {:>7} {:>10} {:>22} {:>8} {:>9}\n",
         "configuration", "runs", "failed", "J/J_eq1", "95% interval", "success", "wall (s)"

@@ -255,3 +255,96 @@ fn bad_sweep_files_exit_2_naming_file_and_key() {
         );
     }
 }
+
+#[test]
+fn a_bench_split_into_jobs_merges_into_the_scorecard_bench_prints() {
+    // The surgery suite's MPC on 40 held-out patients in 4 jobs over 2
+    // workers: the report's scorecard is `bench --controller mpc`'s on the
+    // same 40, line for line.
+    let dir = tempfile::tempdir().unwrap();
+    let file = write_file(
+        dir.path(),
+        "bench.toml",
+        "[bench]\nsuite = \"surgery\"\ncontroller = \"mpc\"\npatients = 40\nshards = 4\n",
+    );
+    let out = dir.path().join("sweep");
+    let out_s = out.display().to_string();
+    let (code, _, err) = neuroretract(&["sweep", "plan", &file, "--out", &out_s]);
+    assert_eq!(code, 0, "{err}");
+    let jobs = read_json(&out.join("plan.json"))["jobs"]
+        .as_array()
+        .unwrap()
+        .clone();
+    assert_eq!(jobs.len(), 4);
+    assert_eq!(jobs[1]["bench"]["first_patient"], 10);
+    // The report refuses while shards are missing, naming them.
+    let (code, _, err) = neuroretract(&["sweep", "report", &out_s]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("jobs 0, 1, 2, 3"), "{err}");
+    let (code, _, err) = neuroretract(&["sweep", "run", &out_s, "--workers", "2"]);
+    assert_eq!(code, 0, "{err}");
+    let (code, report, err) = neuroretract(&["sweep", "report", &out_s, "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let report: serde_json::Value = serde_json::from_str(report.trim()).unwrap();
+    let (code, direct, err) = neuroretract(&[
+        "bench",
+        "surgery",
+        "--controller",
+        "mpc",
+        "--patients",
+        "40",
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let direct: serde_json::Value = serde_json::from_str(&direct).unwrap();
+    let (a, b) = (&report["bench"]["controllers"], &direct["controllers"]);
+    assert_eq!(a[0]["name"], "mpc (run now)");
+    assert_eq!(a[0], b[0], "the whole line");
+    for key in [
+        "j_mean",
+        "j_p05",
+        "j_p50",
+        "j_p95",
+        "success_rate",
+        "breaches",
+        "wins",
+    ] {
+        assert_eq!(a[0][key], b[0][key], "{key}");
+    }
+    assert_eq!(a.as_array().unwrap().len(), b.as_array().unwrap().len());
+    for f in ["report.json", "report.md", "report.png"] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+    // Bad [bench] tables are refused by name before anything is written.
+    for (text, says) in [
+        (
+            "[bench]\nsuite = \"surgery\"\ncontroller = \"eq1\"\n",
+            "not a yardstick of `surgery`",
+        ),
+        (
+            "[bench]\nsuite = \"nope\"\ncontroller = \"mpc\"\n",
+            "bench.suite",
+        ),
+        ("[bench]\nsuite = \"seed\"\n", "exactly one of"),
+        (
+            "[bench]\nsuite = \"seed\"\ncontroller = \"eq1\"\nshards = 0\n",
+            "bench.shards",
+        ),
+        (
+            "[bench]\nsuite = \"seed\"\ncontroller = \"eq1\"\nwhen = 1\n",
+            "bench.when",
+        ),
+        (
+            "preset = \"goal\"\n[bench]\nsuite = \"seed\"\ncontroller = \"eq1\"\n",
+            "`preset`",
+        ),
+    ] {
+        let bad = write_file(dir.path(), "bad.toml", text);
+        let fresh = dir.path().join("fresh");
+        let (code, _, err) =
+            neuroretract(&["sweep", "plan", &bad, "--out", fresh.to_str().unwrap()]);
+        assert_eq!(code, 2, "{text}: {err}");
+        assert!(err.contains(says), "{text}: {err}");
+        assert!(!fresh.exists(), "{text}: nothing written");
+    }
+}
