@@ -126,6 +126,10 @@ pub struct EvalArgs {
     /// Write over an existing `--record` file and its figures.
     #[arg(long)]
     pub force: bool,
+    /// Clinical tasks: skip the reference optimum's search (a few seconds;
+    /// `J_opt` is then null).
+    #[arg(long)]
+    pub no_optimum: bool,
 }
 
 /// One evaluated episode beside the Eq. 1 law on the same environment.
@@ -599,11 +603,12 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         ));
     }
     // The clinical optimum applies to the nominal tissue (not to drawn patients).
-    let clinical_j_opt = if config.task.clinical.is_some() && !config.randomization.enabled {
-        Some(clinical_reference(&config)?.j_opt)
-    } else {
-        None
-    };
+    let clinical_j_opt =
+        if config.task.clinical.is_some() && !config.randomization.enabled && !args.no_optimum {
+            Some(clinical_reference(&config)?.j_opt)
+        } else {
+            None
+        };
     let results = evaluate(
         env.as_mut(),
         controller.as_mut(),

@@ -532,6 +532,22 @@ fn eval_runs_the_bench_yardsticks_by_name_and_never_rates_eq1_against_itself() {
         assert_eq!(v["J_ratio"].is_f64(), ratio, "{args:?}: {}", v["J_ratio"]);
         assert!(v["J_ratio_reference"].is_string());
     }
+    // The clinical reference optimum can be skipped: J_opt is then null.
+    let (code, out, err) = neuroretract(&[
+        "eval",
+        "--preset",
+        "clinical",
+        "--controller",
+        "constant-action",
+        "--no-optimum",
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert!(
+        v["J_opt"].is_null() && v["J"].as_f64().unwrap() > 0.0,
+        "{v}"
+    );
     assert_bad_input(&[
         (
             vec!["eval", "--preset", "paper", "--controller", "mpc"],

@@ -308,7 +308,15 @@ fn eval_evens_the_tilt_from_the_command_line_and_refuses_it_without_the_control(
     .unwrap();
     let run = |extra: &[&str]| {
         let out = common::bin()
-            .args(["eval", "--controller", "pressure", "--json", "--config"])
+            // The clinical reference optimum is not what this test reads.
+            .args([
+                "eval",
+                "--controller",
+                "pressure",
+                "--json",
+                "--no-optimum",
+                "--config",
+            ])
             .arg(&cfg)
             .args(extra)
             .output()
