@@ -765,6 +765,18 @@ pub fn yardstick(
     };
     let area_m2 = suite.config().tissue.area_m2;
     let room = |c: Box<dyn SurgeryController>| Driven::Env(Box::new(OperatingRoom::new(c, env)));
+    // The MPC with its tuned hold offset and perfusion margin.
+    let mpc = || -> Result<Mpc> {
+        Ok(Mpc::new(
+            env.core().nominal_tissue().clone(),
+            params
+                .mpc_hold_offset_m
+                .ok_or_else(|| missing("mpc_hold_offset_m"))?,
+            params
+                .mpc_rpp_margin_mmhg
+                .ok_or_else(|| missing("mpc_rpp_margin_mmhg"))?,
+        ))
+    };
     Ok(match y {
         Yardstick::Eq1 => Driven::Env(Box::new(Eq1::for_task(&task))),
         Yardstick::Constant => Driven::Env(Box::new(ConstantSpeed {
@@ -800,31 +812,15 @@ pub fn yardstick(
                 .population_rule
                 .ok_or_else(|| missing("population_rule"))?,
         ))),
-        Yardstick::Mpc => room(Box::new(Mpc::new(
-            env.core().nominal_tissue().clone(),
-            params
-                .mpc_hold_offset_m
-                .ok_or_else(|| missing("mpc_hold_offset_m"))?,
-            params
-                .mpc_rpp_margin_mmhg
-                .ok_or_else(|| missing("mpc_rpp_margin_mmhg"))?,
-        ))),
+        Yardstick::Mpc => room(Box::new(mpc()?)),
         Yardstick::Oracle => {
             let hold = params.hold_m.ok_or_else(|| missing("hold_m"))?;
             let rule = params
                 .population_rule
                 .ok_or_else(|| missing("population_rule"))?;
-            let (off, margin) = (
-                params
-                    .mpc_hold_offset_m
-                    .ok_or_else(|| missing("mpc_hold_offset_m"))?,
-                params
-                    .mpc_rpp_margin_mmhg
-                    .ok_or_else(|| missing("mpc_rpp_margin_mmhg"))?,
-            );
             Driven::Oracle(vec![
                 Box::new(ConstantPosition(hold)),
-                Box::new(Mpc::new(env.core().nominal_tissue().clone(), off, margin)),
+                Box::new(mpc()?),
                 Box::new(ReactiveRule::new(rule)),
             ])
         }

@@ -443,28 +443,20 @@ fn plan_bench(b: &toml::Value, source: &str, max_jobs: usize) -> Result<Vec<Job>
     };
     let (controller, agent) = match (string("controller")?, string("agent")?) {
         (Some(c), None) => {
-            let y = <Yardstick as clap::ValueEnum>::from_str(c, false).map_err(|_| {
-                Error::config(
-                    source,
-                    format!(
-                        "`bench.controller` = {c:?}: not a yardstick of `{}` (its yardsticks: \
-                         {})",
-                        suite.name(),
-                        suite.yardstick_names().join(", ")
-                    ),
-                )
-            })?;
-            if !suite.yardstick_names().contains(&y.name()) {
-                return Err(Error::config(
-                    source,
-                    format!(
-                        "`bench.controller` = {c:?}: not a yardstick of `{}` (its yardsticks: \
-                         {})",
-                        suite.name(),
-                        suite.yardstick_names().join(", ")
-                    ),
-                ));
-            }
+            let y = <Yardstick as clap::ValueEnum>::from_str(c, false)
+                .ok()
+                .filter(|y| suite.yardstick_names().contains(&y.name()))
+                .ok_or_else(|| {
+                    Error::config(
+                        source,
+                        format!(
+                            "`bench.controller` = {c:?}: not a yardstick of `{}` (its \
+                             yardsticks: {})",
+                            suite.name(),
+                            suite.yardstick_names().join(", ")
+                        ),
+                    )
+                })?;
             Yardsticks::load_for(suite, env)?;
             (Some(y), None)
         }
