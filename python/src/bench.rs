@@ -7,8 +7,8 @@
 //! line runs, so a policy scores here what the same controller scores there.
 
 use neuroretract::bench::{
-    scorecard, scorecard_and_distributions, scorecard_with_yardsticks, PatientEpisode,
-    PatientScore, Suite, Yardsticks, MAX_PATIENTS,
+    cached_yardsticks, scorecard, scorecard_and_distributions, PatientEpisode, PatientScore, Suite,
+    Yardsticks, MAX_PATIENTS,
 };
 use neuroretract::run::{Built, EnvKind};
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods};
@@ -91,7 +91,7 @@ pub(crate) fn bench_score(
     // The yardsticks first: a missing or short file is refused before any work.
     let file = Yardsticks::load_for(suite, kind).map_err(py_err)?;
     if !recompute {
-        scorecard_with_yardsticks(suite, kind, &file, n, None, false).map_err(py_err)?;
+        cached_yardsticks(suite, kind, &file, n).map_err(py_err)?;
     }
     let config = suite.config();
     let seeds = suite.held_out(n);
@@ -105,11 +105,7 @@ pub(crate) fn bench_score(
         })
         .map_err(py_err)?;
     if let Some(png) = &png {
-        // Drawn beside, then moved over: never a half-written figure.
-        let tmp = png.with_extension("partial.png");
-        neuroretract::bench::figure(&card, &distributions, &tmp).map_err(py_err)?;
-        std::fs::rename(&tmp, png)
-            .map_err(|e| io_err(&png.display().to_string(), &e.to_string()))?;
+        neuroretract::bench::figure(&card, &distributions, png).map_err(py_err)?;
     }
     let json = serde_json::to_string_pretty(&card)
         .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;

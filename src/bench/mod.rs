@@ -1023,25 +1023,7 @@ pub fn scorecard_and_distributions(
             .map(|(y, s)| (y.name().to_string(), s))
             .collect()
     } else {
-        let mut v = Vec::new();
-        for &y in suite.yardsticks() {
-            let cached = file.scores_of(y, &path)?;
-            if cached.len() < patients {
-                return Err(Error::invalid(
-                    "--patients",
-                    patients,
-                    format!(
-                        "{} holds {} patients' scores of `{}`; pass --recompute (in Python, \
-                         recompute=True) to score more",
-                        path.display(),
-                        cached.len(),
-                        y.name()
-                    ),
-                ));
-            }
-            v.push((y.name().to_string(), cached[..patients].to_vec()));
-        }
-        v
+        cached_yardsticks(suite, env, file, patients)?
     };
     // The oracle on the first of the patients it is solved for.
     let mut oracle = file.scores_of(Yardstick::Oracle, &path)?;
@@ -1107,7 +1089,39 @@ pub fn scorecard_and_distributions(
     Ok((card, distributions))
 }
 
-/// Draw the scorecard's distributions of `J` to `path` (PNG).
+/// Every yardstick's cached scores on the first `patients` held-out
+/// patients, read from `file` (the suite's yardsticks file in `env`); an
+/// error says when the file holds fewer.
+pub fn cached_yardsticks(
+    suite: Suite,
+    env: EnvKind,
+    file: &Yardsticks,
+    patients: usize,
+) -> Result<Vec<(String, Vec<PatientScore>)>> {
+    let path = yardsticks_path(suite, env);
+    let mut v = Vec::new();
+    for &y in suite.yardsticks() {
+        let cached = file.scores_of(y, &path)?;
+        if cached.len() < patients {
+            return Err(Error::invalid(
+                "--patients",
+                patients,
+                format!(
+                    "{} holds {} patients' scores of `{}`; pass --recompute (in Python, \
+                     recompute=True) to score more",
+                    path.display(),
+                    cached.len(),
+                    y.name()
+                ),
+            ));
+        }
+        v.push((y.name().to_string(), cached[..patients].to_vec()));
+    }
+    Ok(v)
+}
+
+/// Draw the scorecard's distributions of `J` to `path` (PNG), drawn
+/// beside it and then moved over it: never a half-written figure.
 pub fn figure(
     card: &Scorecard,
     distributions: &[crate::plot::Distribution],
@@ -1124,7 +1138,13 @@ pub fn figure(
         card.env.name(),
         card.patients
     );
-    crate::plot::distribution_figure(path, &title, unit, distributions)
+    // Drawn beside, then moved over: never a half-written figure.
+    let tmp = path.with_extension("partial.png");
+    crate::plot::distribution_figure(&tmp, &title, unit, distributions)?;
+    std::fs::rename(&tmp, path).map_err(|e| Error::Io {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    })
 }
 
 /// The commit of the working tree (`git rev-parse --short HEAD`, with

@@ -152,12 +152,7 @@ fn pages(out: &std::path::Path, force: bool) -> anyhow::Result<()> {
             stem(*s)
         ));
         crate::run::dir::write_atomic(&md, text.as_bytes())?;
-        let tmp = png.with_extension("partial.png");
-        crate::bench::figure(card, dist, &tmp)?;
-        std::fs::rename(&tmp, &png).map_err(|e| Error::Io {
-            path: png.display().to_string(),
-            message: e.to_string(),
-        })?;
+        crate::bench::figure(card, dist, &png)?;
         let mut ranked: Vec<&crate::bench::ControllerScore> = card
             .controllers
             .iter()
@@ -321,13 +316,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         args.recompute,
     )?;
     if let Some(png) = &args.png {
-        // Drawn beside, then moved over: never a half-written figure.
-        let tmp = png.with_extension("partial.png");
-        crate::bench::figure(&card, &distributions, &tmp)?;
-        std::fs::rename(&tmp, png).map_err(|e| Error::Io {
-            path: png.display().to_string(),
-            message: e.to_string(),
-        })?;
+        crate::bench::figure(&card, &distributions, png)?;
     }
     let json = serde_json::to_string_pretty(&card)?;
     if let Some(out) = &args.out {
