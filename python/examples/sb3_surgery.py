@@ -6,7 +6,7 @@ controller.
 
     pip install ./python "stable-baselines3>=2.4" torch
     python python/examples/sb3_surgery.py [--deep] [--steps 108000] [--seed 0] [--patients 1000]
-        [--png td3.png]
+        [--png td3.png] [--page td3.md] [--out td3.json]
 
 Not run in CI (torch is too large). Each training episode is a new patient
 (an unseeded reset draws one). TD3 sees the float32 features of the
@@ -38,7 +38,14 @@ def main():
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--patients", type=int, default=1000, help="held-out patients scored")
     p.add_argument("--png", help="draw the distribution of J per controller to this file")
+    p.add_argument("--page", help="write the scorecard as a results page (Markdown) to this file")
+    p.add_argument("--out", help="write the scorecard as JSON to this file")
     args = p.parse_args()
+
+    # Refuse existing outputs before training, not after it.
+    for path in (args.png, args.page, args.out):
+        if path is not None and pathlib.Path(path).exists():
+            p.error(f"{path} exists; remove it first")
 
     from stable_baselines3 import TD3
     from stable_baselines3.common.noise import NormalActionNoise
@@ -65,7 +72,8 @@ def main():
 
     suite = "surgery-deep" if args.deep else "surgery"
     print(f"TD3 (SB3, nets 64-64), {args.steps} steps in {wall:.0f} s, scored on {suite}:")
-    bench.score(model, suite=suite, patients=args.patients, name="TD3 (SB3)", png=args.png)
+    bench.score(model, suite=suite, patients=args.patients, name="TD3 (SB3)", png=args.png,
+                out=args.out, page=args.page)
 
 
 if __name__ == "__main__":

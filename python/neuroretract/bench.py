@@ -22,6 +22,7 @@ again). The scorecard is the command line's JSON report as a dict.
 from __future__ import annotations
 
 import json
+import sys
 from typing import Any, Callable
 
 from . import _core
@@ -41,6 +42,11 @@ def suite_config(suite: str) -> str:
     """The configuration of ``suite``'s task as TOML: write it to a file and
     pass ``config=`` to ``gym.make`` to train on the suite's task."""
     return _core.bench_suite_config(suite)
+
+
+def _command_line() -> str:
+    """This process's command line, as a results page names it."""
+    return " ".join(["python", *sys.argv]) if sys.argv and sys.argv[0] else "python"
 
 
 def _batch_policy(policy: Any) -> Callable:
@@ -68,6 +74,9 @@ def score(
     png: str | None = None,
     force: bool = False,
     verbose: bool = True,
+    out: str | None = None,
+    page: str | None = None,
+    command: str | None = None,
 ) -> dict:
     """Score ``policy`` on the first ``patients`` held-out patients of
     ``suite`` (default 1000 in the kinematic model, 20 through the arm) and
@@ -81,7 +90,11 @@ def score(
     ``batch`` patients (default 1000) step together, one policy call per
     control step. Prints the scorecard's table unless ``verbose=False``.
     ``png`` draws the distribution of ``J`` per controller to that file
-    (an existing file only with ``force=True``).
+    (an existing file only with ``force=True``). ``out`` writes the
+    scorecard as JSON (the command line's ``--out``) and ``page`` as a
+    results page in Markdown (``--page``) naming ``command`` (default: this
+    process's command line) and the commit; an existing file is kept unless
+    ``force=True``, and every output is checked before any patient runs.
     Raises ``ValueError`` naming the suite, the patient's seed and the step
     for an output of the wrong shape or a non-finite action.
     """
@@ -91,6 +104,8 @@ def score(
     text, table, per_patient = _core.bench_score(
         suite, _batch_policy(policy), patients, env, batch, recompute, str(name),
         None if png is None else str(png), force,
+        None if out is None else str(out), None if page is None else str(page),
+        command if command is not None else _command_line(),
     )
     if verbose:
         print(table, end="")

@@ -49,7 +49,7 @@ pub(crate) fn bench_suite_config(suite: &str) -> PyResult<String> {
 /// suite's yardsticks. Returns the scorecard as JSON, as the table the
 /// command line prints, and the policy's per-patient scores as JSON.
 #[pyfunction]
-#[pyo3(signature = (suite, policy, patients=None, env="kinematic", batch=None, recompute=false, name="policy", png=None, force=false))]
+#[pyo3(signature = (suite, policy, patients=None, env="kinematic", batch=None, recompute=false, name="policy", png=None, force=false, out=None, page=None, command=None))]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn bench_score(
     py: Python<'_>,
@@ -62,6 +62,9 @@ pub(crate) fn bench_score(
     name: &str,
     png: Option<std::path::PathBuf>,
     force: bool,
+    out: Option<std::path::PathBuf>,
+    page: Option<std::path::PathBuf>,
+    command: Option<String>,
 ) -> PyResult<(String, String, String)> {
     let suite: Suite = suite.parse().map_err(py_err)?;
     let kind = if parse_env_kind(env)? {
@@ -85,8 +88,12 @@ pub(crate) fn bench_score(
         None => DEFAULT_BATCH as usize,
     }
     .min(n);
-    if let Some(png) = &png {
-        neuroretract::run::dir::refuse_existing("png", [png.as_path()], force).map_err(py_err)?;
+    // Every output is checked before any work, so nothing is written half.
+    for (arg, path) in [("png", &png), ("out", &out), ("page", &page)] {
+        if let Some(path) = path {
+            neuroretract::run::dir::refuse_existing(arg, [path.as_path()], force)
+                .map_err(py_err)?;
+        }
     }
     // The yardsticks first: a missing or short file is refused before any work.
     let file = Yardsticks::load_for(suite, kind).map_err(py_err)?;
@@ -111,6 +118,14 @@ pub(crate) fn bench_score(
         .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
     let per_patient = serde_json::to_string(&scores)
         .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
+    if let Some(out) = &out {
+        neuroretract::run::dir::write_atomic(out, json.as_bytes()).map_err(py_err)?;
+    }
+    if let Some(page) = &page {
+        let command = command.as_deref().unwrap_or("neuroretract.bench.score");
+        let text = scorecard::page(&card, command, &neuroretract::bench::commit());
+        neuroretract::run::dir::write_atomic(page, text.as_bytes()).map_err(py_err)?;
+    }
     Ok((json, scorecard::table(&card), per_patient))
 }
 
