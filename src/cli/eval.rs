@@ -234,6 +234,10 @@ fn write_mcap(
         ("ts_s", evaluation.config.task.ts_s.to_string()),
         ("namespace", DEFAULT_NAMESPACE.to_string()),
         ("eq1_namespace", comparison.clone()),
+        // What `replay` needs to rebuild the shield and read the pose.
+        ("config", evaluation.config.to_toml()),
+        ("retraction_origin_m", join_xyz(layout.origin_m)),
+        ("retraction_axis", join_xyz(layout.axis)),
     ]
     .into_iter()
     .map(|(k, v)| (k.to_string(), v))
@@ -245,4 +249,9 @@ fn write_mcap(
         &layout,
         &metadata,
     )
+}
+
+/// `x,y,z` with every digit (Rust's shortest round-trip form).
+fn join_xyz(v: [f64; 3]) -> String {
+    v.map(|c| c.to_string()).join(",")
 }

@@ -6,6 +6,7 @@
 pub(crate) mod bench;
 pub(crate) mod eval;
 pub(crate) mod optimum;
+pub(crate) mod replay;
 pub(crate) mod sweep;
 pub(crate) mod tissue;
 pub(crate) mod train;
@@ -54,6 +55,10 @@ pub(crate) enum Command {
     /// Score a controller on a suite's held-out patients beside its
     /// yardsticks (`bench SUITE`); tune the yardsticks (`bench tune SUITE`).
     Bench(bench::BenchArgs),
+    /// Replay a recorded MCAP stream (measured force and pose, commanded
+    /// velocity) through the task's safety shield: what it would have
+    /// commanded, and when it would have stepped in.
+    Replay(replay::ReplayArgs),
 }
 
 /// Options every task-running subcommand shares.
@@ -129,6 +134,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Train(args) => train::run(args),
         Command::Sweep(args) => sweep::run(args),
         Command::Bench(args) => bench::run(args),
+        Command::Replay(args) => replay::run(args),
     }
 }
 

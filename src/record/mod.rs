@@ -36,6 +36,8 @@ mod arm;
 mod layout;
 #[cfg(feature = "rerun")]
 mod mcap;
+#[cfg(feature = "rerun")]
+mod mcap_read;
 mod options;
 pub mod plot;
 #[cfg(feature = "rerun")]
@@ -49,6 +51,8 @@ pub use self::mcap::{
     check_mcap_target, encode_mcap, lay_end_to_end, topic as mcap_topic, write_mcap, CdrWriter,
     JointSpec, McapEpisode, McapLayout, Stamp, DEFAULT_NAMESPACE, WORLD_FRAME,
 };
+#[cfg(feature = "rerun")]
+pub use self::mcap_read::{read_crtk_stream, CrtkStream, Sample};
 pub use arm::{arm_frame, arm_scene, filmed_rollout, FRAMING_ARM_REACH_M};
 pub use layout::{
     entity, timeline, Eye3D, Frame, LinkPose, LinkVisual, Pose, Scene, Shape, TrainingPoint,

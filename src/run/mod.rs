@@ -7,6 +7,8 @@
 //! - [`dir`]: the run folder and its files;
 //! - `main_job`: the main job (with the `rerun` feature: it records);
 //! - [`eval`]: episodes of a controller beside Eq. 1, and their typed report;
+//! - `replay` (with the `rerun` feature): the safety shield as a runtime
+//!   filter on a recorded MCAP stream;
 //! - [`trial`]: one trial (train in-process, evaluate against Eq. 1);
 //! - [`sweep`]: the sweep engine (plan, job, workers, Slurm, report).
 
@@ -14,6 +16,8 @@ pub mod dir;
 pub mod eval;
 #[cfg(feature = "rerun")]
 pub mod main_job;
+#[cfg(feature = "rerun")]
+pub mod replay;
 pub mod resolve;
 pub mod sweep;
 pub mod trial;

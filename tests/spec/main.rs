@@ -40,6 +40,7 @@ mod pool;
 mod pressure_map;
 mod record_episode;
 mod record_view;
+mod replay;
 mod safety;
 mod shield;
 mod surgery;
