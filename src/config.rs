@@ -480,18 +480,22 @@ impl Config {
 /// Float keys a preset may leave unset (an `Option` that is None is not
 /// written), which a config may still set.
 const OPTIONAL_FLOAT_KEYS: &[&str] = &[
-    "task.shield_peak_cell_m",
+    "task.shield.peak_cell_m",
     "task.clinical.harm_cell_m",
-    "task.tilt_max_rad",
-    "task.surface_incline_rad",
+    "task.tilt.surface_incline_rad",
 ];
 
 /// `[lo, hi]` float ranges a preset may leave unset, which a config may
 /// still set.
 const OPTIONAL_RANGE_KEYS: &[&str] = &[
-    "task.surface_incline_range_rad",
+    "task.tilt.surface_incline_range_rad",
     "randomization.mean_arterial_mmhg",
 ];
+
+/// Tables every preset leaves unset (an optional feature that is off is not
+/// written), which a config may still give: the user's table is taken
+/// whole, and reading it checks its keys and types, naming the path.
+const OPTIONAL_TABLE_KEYS: &[&str] = &["task.shield", "task.tilt"];
 
 /// Keys that were renamed, old dotted path to new: a file that uses an old
 /// key is refused by a message that names the new one (never read
@@ -513,6 +517,13 @@ pub const RENAMED_KEYS: &[(&str, &str)] = &[
     (
         "task.clinical.surgery.relaxation_slowdown_per_release",
         "task.clinical.surgery.relaxation_slowdown_per_reretraction",
+    ),
+    ("task.shield_peak_cell_m", "task.shield.peak_cell_m"),
+    ("task.tilt_max_rad", "task.tilt.max_rad"),
+    ("task.surface_incline_rad", "task.tilt.surface_incline_rad"),
+    (
+        "task.surface_incline_range_rad",
+        "task.tilt.surface_incline_range_rad",
     ),
 ];
 
@@ -559,6 +570,16 @@ fn merge(
                 ));
             };
             base.insert(key.clone(), toml::Value::Float(v));
+            continue;
+        }
+        if !base.contains_key(key) && OPTIONAL_TABLE_KEYS.contains(&path.as_str()) {
+            let toml::Value::Table(table) = value else {
+                return Err(format!(
+                    "`{path}` expects a table, found {} `{value}`",
+                    value.type_str()
+                ));
+            };
+            base.insert(key.clone(), toml::Value::Table(table.clone()));
             continue;
         }
         if !base.contains_key(key) && OPTIONAL_RANGE_KEYS.contains(&path.as_str()) {

@@ -16,7 +16,7 @@ use neuroretract::control::{
     rollout, ClinicalGeometry, Controller, Eq1, PressureRegulator, Rollout, TiltEvener,
 };
 use neuroretract::env::KinematicEnv;
-use neuroretract::task::Preset;
+use neuroretract::task::{Preset, TiltSpec};
 use neuroretract::tissue::pa_to_mmhg;
 
 /// The largest tilt the control may command, rad (5 deg).
@@ -96,8 +96,10 @@ pub fn main() -> anyhow::Result<()> {
     if let Some(c) = &mut config.task.clinical {
         c.harm_cell_m = Some(harm_cell_mm * 1e-3);
     }
-    config.task.tilt_max_rad = Some(TILT_MAX_RAD);
-    config.task.surface_incline_rad = Some(incline);
+    config.task.tilt = Some(TiltSpec {
+        surface_incline_rad: Some(incline),
+        ..TiltSpec::new(TILT_MAX_RAD)
+    });
     config.validate()?;
     let t0 = std::time::Instant::now();
     let mut env = KinematicEnv::new(config.task.clone(), config.tissue.build()?);
@@ -165,7 +167,7 @@ pub fn main() -> anyhow::Result<()> {
     // (turning to -3 deg from 0.5 s, in the fold) is tracked by the
     // orientation loop.
     let mut arm_cfg = Config::preset(Preset::Variational);
-    arm_cfg.task.tilt_max_rad = Some(TILT_MAX_RAD);
+    arm_cfg.task.tilt = Some(TiltSpec::new(TILT_MAX_RAD));
     arm_cfg.validate()?;
     let mut arm = neuroretract::env::build::arm(&arm_cfg, None)?;
     println!("\nthrough the arm: Eq. 1 on `variational` (10 mm, 4 s), a square fold");
@@ -230,8 +232,10 @@ fn drawn_inclines(harm_cell_mm: f64) -> anyhow::Result<()> {
     if let Some(cl) = &mut c.task.clinical {
         cl.harm_cell_m = Some(harm_cell_mm * 1e-3);
     }
-    c.task.tilt_max_rad = Some(TILT_MAX_RAD);
-    c.task.surface_incline_range_rad = Some([-max_incline, max_incline]);
+    c.task.tilt = Some(TiltSpec {
+        surface_incline_range_rad: Some([-max_incline, max_incline]),
+        ..TiltSpec::new(TILT_MAX_RAD)
+    });
     c.validate()?;
     let mut env = KinematicEnv::new(c.task.clone(), c.tissue.build()?)
         .with_randomization(c.randomization.clone());

@@ -41,7 +41,7 @@ use neuroretract::control::{
     TiltEvener,
 };
 use neuroretract::env::{Env, KinematicEnv, Obs};
-use neuroretract::task::{Preset, Task};
+use neuroretract::task::{Preset, Task, TiltSpec};
 use neuroretract::tissue::PA_PER_MMHG;
 use neuroretract::train::{train, Quiet, TrainConfig, TrainState};
 
@@ -128,9 +128,11 @@ pub fn main() -> anyhow::Result<()> {
     if let Some(c) = &mut config.task.clinical {
         c.harm_cell_m = Some(4e-3);
     }
-    config.task.tilt_max_rad = Some(TILT_MAX_RAD);
     let max_incline = 4f64.to_radians();
-    config.task.surface_incline_range_rad = Some([-max_incline, max_incline]);
+    config.task.tilt = Some(TiltSpec {
+        surface_incline_range_rad: Some([-max_incline, max_incline]),
+        ..TiltSpec::new(TILT_MAX_RAD)
+    });
     config.validate()?;
     let task = config.task.clone();
     let mut env = KinematicEnv::new(task.clone(), config.tissue.build()?);
@@ -380,9 +382,7 @@ pub fn main() -> anyhow::Result<()> {
     // The reference optimum with releases, on the fold the oracle tilt
     // sees (no incline): one search serves every patient.
     let mut flat = task.clone();
-    flat.surface_incline_range_rad = None;
-    flat.surface_incline_rad = None;
-    flat.tilt_max_rad = None;
+    flat.tilt = None;
     let mut flat_env = KinematicEnv::new(flat, config.tissue.build()?);
     let opt = clinical_optimum(&mut flat_env, config.tissue.area_m2, 3, 4, 0)
         .ok_or_else(|| anyhow::anyhow!("the clinical task has an optimum"))?;

@@ -64,5 +64,5 @@ def observation_space(dim: int) -> spaces.Box:
 
 def action_space(dim: int = 1) -> spaces.Box:
     """The speed in [-1, 1]; with the task's tilt control
-    (``task.tilt_max_rad``) also the blade's tilt over its range."""
+    (``task.tilt.max_rad``) also the blade's tilt over its range."""
     return spaces.Box(-1.0, 1.0, shape=(dim,), dtype=np.float32)

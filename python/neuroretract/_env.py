@@ -91,7 +91,7 @@ class RetractEnv(gym.Env):
 
     def step(self, action):
         """Apply action ``u`` in [-1, 1] (shape (1,)) for one control period;
-        with the task's tilt control (``task.tilt_max_rad``) the action is
+        with the task's tilt control (``task.tilt.max_rad``) the action is
         ``(u, w)`` (shape (2,)), ``w`` the blade's tilt over its range."""
         return self._core.step(action)
 

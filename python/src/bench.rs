@@ -149,7 +149,7 @@ fn score_batch(
         .map_err(py_err)?;
     let task = patients[0].sim.env_ref().task().clone();
     let dim = patients[0].sim.env_ref().obs_dim();
-    let a_dim = if task.tilt_max_rad.is_some() { 2 } else { 1 };
+    let a_dim = if task.tilt_max_rad().is_some() { 2 } else { 1 };
     let b = patients.len();
     let asarray = py.import("numpy")?.getattr("asarray")?;
     let kwargs = PyDict::new(py);
@@ -211,7 +211,7 @@ fn score_batch(
             let obs = p.episode.obs();
             let v = task.speed_of_action(normalised(row[0]), obs.x_m, obs.x_d_m);
             let tilt = task
-                .tilt_max_rad
+                .tilt_max_rad()
                 .filter(|_| a_dim == 2)
                 .map(|max| row[1].clamp(-1.0, 1.0) * max);
             p.command = (v, tilt);

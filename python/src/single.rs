@@ -95,7 +95,7 @@ impl EnvState {
 
     /// Actions per step: 2 (speed, tilt) with the task's tilt control, else 1.
     pub(crate) fn action_dim(&self) -> usize {
-        if self.task().tilt_max_rad.is_some() {
+        if self.task().tilt_max_rad().is_some() {
             2
         } else {
             1
@@ -115,7 +115,7 @@ impl EnvState {
             u
         };
         let v = self.speed_of(u);
-        let step = match (w, self.task().tilt_max_rad) {
+        let step = match (w, self.task().tilt_max_rad()) {
             (Some(w), Some(max)) => {
                 // NaN (a fault, above) holds the present tilt.
                 let tilt = if w.is_nan() {
@@ -282,7 +282,7 @@ pub(crate) fn action_pair(action: &Bound<'_, PyAny>) -> PyResult<(f64, f64)> {
         Some(v) if v.len() == 2 => Ok((v[0], v[1])),
         _ => Err(PyValueError::new_err(format!(
             "action = {}: expected two numbers in [-1, 1] (shape (2,)): the speed and, with \
-             the task's tilt control (task.tilt_max_rad), the blade's tilt over its range",
+             the task's tilt control (task.tilt.max_rad), the blade's tilt over its range",
             action_repr(action)
         ))),
     }
@@ -420,7 +420,7 @@ impl Core {
         bool,
         Bound<'py, PyDict>,
     )> {
-        let (u, w) = if self.config.task.tilt_max_rad.is_some() {
+        let (u, w) = if self.config.task.tilt_max_rad().is_some() {
             let (u, w) = action_pair(action)?;
             (u, Some(w))
         } else {

@@ -104,7 +104,7 @@ def test_step_after_the_end():
 
 def _tilt_config(tmp_path):
     cfg = tmp_path / "tilt.toml"
-    cfg.write_text('preset = "clinical"\n[task]\ntilt_max_rad = 0.0873\n')
+    cfg.write_text('preset = "clinical"\n[task.tilt]\nmax_rad = 0.0873\n')
     return cfg
 
 

@@ -1,4 +1,4 @@
-"""The blade's tilt as a second action (`task.tilt_max_rad`): a 2-D action
+"""The blade's tilt as a second action (`task.tilt.max_rad`): a 2-D action
 space, the tilt reaching the map (the observation's end-row imbalance), the
 vector environment equal to the single ones, and a wrong shape refused."""
 
@@ -16,7 +16,7 @@ def tilt_config(tmp_path):
     cfg = tmp_path / "tilt.toml"
     cfg.write_text(
         'preset = "clinical"\n'
-        f"[task]\ntilt_max_rad = {TILT_MAX}\nsurface_incline_rad = {INCLINE}\n"
+        f"[task.tilt]\nmax_rad = {TILT_MAX}\nsurface_incline_rad = {INCLINE}\n"
     )
     return cfg
 
@@ -86,7 +86,7 @@ def test_an_agent_of_two_actions_acts_in_python_as_in_the_cli(cli, tmp_path):
     cfg = tmp_path / "tilt_variational.toml"
     cfg.write_text(
         'preset = "variational"\n'
-        f"[task]\ntilt_max_rad = {TILT_MAX}\nsurface_incline_rad = {INCLINE}\n"
+        f"[task.tilt]\nmax_rad = {TILT_MAX}\nsurface_incline_rad = {INCLINE}\n"
     )
     run = tmp_path / "run"
     subprocess.run(

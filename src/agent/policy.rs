@@ -57,8 +57,8 @@ impl Policy {
         let m = actor.act_dim();
         if m > task.action_dim() {
             return Err(crate::Error::invalid(
-                "task.tilt_max_rad",
-                format!("{:?}", task.tilt_max_rad),
+                "task.tilt.max_rad",
+                format!("{:?}", task.tilt_max_rad()),
                 format!(
                     "the agent sets {m} actions (the speed and the tilt); \
                      its task needs the tilt control"

@@ -51,7 +51,7 @@ pub struct EvalArgs {
     pub json: bool,
     /// Even out the blade's tilt with `control::TiltEvener` at this gain
     /// (rad/s per unit end-row imbalance) around the controller; needs a
-    /// task with the tilt control (`[task] tilt_max_rad`).
+    /// task with the tilt control (`[task.tilt] max_rad`).
     #[arg(long)]
     pub tilt_gain: Option<f64>,
     /// Where to record the episodes (none by default): episode `2k` is the

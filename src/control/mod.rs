@@ -78,14 +78,14 @@ impl<C: Controller> TiltEvener<C> {
             gain_rad_s,
             ts_s: task.ts_s,
             start_rad: 0.0,
-            max_rad: task.tilt_max_rad.unwrap_or(0.0),
+            max_rad: task.tilt_max_rad().unwrap_or(0.0),
             tilt_rad: 0.0,
         }
     }
 
     /// `inner` with the blade held at `tilt_rad` throughout, on `task`.
     pub fn holding(inner: C, tilt_rad: f64, task: &crate::task::Task) -> Self {
-        let max_rad = task.tilt_max_rad.unwrap_or(0.0);
+        let max_rad = task.tilt_max_rad().unwrap_or(0.0);
         Self {
             inner,
             gain_rad_s: 0.0,

@@ -139,11 +139,15 @@ impl ArmEnv {
         model: ArmModel,
         mut params: ArmParams,
     ) -> Result<Self, ArmError> {
-        let inclined = match (task.surface_incline_rad, task.surface_incline_range_rad) {
-            (Some(i), _) if i != 0.0 => Some(("task.surface_incline_rad", i.to_string())),
-            (_, Some([lo, hi])) if lo != 0.0 || hi != 0.0 => {
-                Some(("task.surface_incline_range_rad", format!("[{lo}, {hi}]")))
-            }
+        let (incline, incline_range) = task.tilt.map_or((None, None), |t| {
+            (t.surface_incline_rad, t.surface_incline_range_rad)
+        });
+        let inclined = match (incline, incline_range) {
+            (Some(i), _) if i != 0.0 => Some(("task.tilt.surface_incline_rad", i.to_string())),
+            (_, Some([lo, hi])) if lo != 0.0 || hi != 0.0 => Some((
+                "task.tilt.surface_incline_range_rad",
+                format!("[{lo}, {hi}]"),
+            )),
             _ => None,
         };
         if let Some((name, value)) = inclined {
@@ -216,9 +220,9 @@ impl ArmEnv {
     /// reset: the arm's orientation loop tracks it. Refused while the shield certifies the
     /// contact map's peak cell, whose ratio bound is a flat blade's.
     pub fn set_blade_tilt_rad(&mut self, along_rad: f64, across_rad: f64) -> crate::Result<()> {
-        if let Some(cell_m) = self.core.task().shield_peak_cell_m {
+        if let Some(cell_m) = self.core.task().shield.peak_cell_m {
             return Err(crate::Error::invalid(
-                "task.shield_peak_cell_m",
+                "task.shield.peak_cell_m",
                 cell_m,
                 "the peak-cell certificate is for a flat blade: a tilted blade needs the mean's shield",
             ));
@@ -375,7 +379,7 @@ impl Env for ArmEnv {
         self.last = s;
         // The record's last substep is the step's end point: it covers it.
         let substeps = Some((record.peak_pressure_pa, record.breaches));
-        if self.core.task().tilt_max_rad.is_some() {
+        if self.core.task().tilt_max_rad().is_some() {
             // The map reads the blade as the arm holds it.
             self.core.set_tilt_rad(self.world.blade_tilt_rad().0);
         }
@@ -384,7 +388,7 @@ impl Env for ArmEnv {
     }
 
     fn step_tilted(&mut self, action_m_s: f64, tilt_rad: f64) -> Step {
-        if self.core.task().tilt_max_rad.is_some() {
+        if self.core.task().tilt_max_rad().is_some() {
             // The orientation loop tracks the commanded tilt (NaN: the one
             // it holds).
             let held = self.world.held_tilt_rad().0;

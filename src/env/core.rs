@@ -39,7 +39,7 @@ fn peak_ratio(
     tissues: &[&Tissue],
     randomization: Option<&Randomization>,
 ) -> PeakRatio {
-    let Some(cell_m) = task.shield_peak_cell_m else {
+    let Some(cell_m) = task.shield.peak_cell_m else {
         return PeakRatio::unit();
     };
     let map = crate::pressure_map::MapConfig {
@@ -245,7 +245,7 @@ impl EpisodeCore {
     /// when the tissue is new: about 1 s at 2 mm cells), on the worst
     /// region's cells when the task scores it, else 2 mm ones.
     fn set_tilt_tissue(&mut self, tissue: &Tissue) {
-        let Some(tilt_max) = self.task.tilt_max_rad else {
+        let Some(tilt_max) = self.task.tilt_max_rad() else {
             return;
         };
         if self.tilt.as_ref().is_some_and(|t| t.tissue == *tissue) {
@@ -305,7 +305,7 @@ impl EpisodeCore {
     /// A tilt command held to the task's range, rad (0 without the tilt
     /// control; NaN holds the present tilt).
     pub fn clamp_tilt_rad(&self, tilt_rad: f64) -> f64 {
-        match self.task.tilt_max_rad {
+        match self.task.tilt_max_rad() {
             None => 0.0,
             Some(_) if tilt_rad.is_nan() => self.tilt_rad,
             Some(m) => tilt_rad.clamp(-m, m),
@@ -474,7 +474,7 @@ impl EpisodeCore {
         } else {
             2
         };
-        let dim = match (self.task.tilt_max_rad, &self.tilt) {
+        let dim = match (self.task.tilt_max_rad(), &self.tilt) {
             (Some(max), Some(t)) => {
                 // The tilt, and what sensors along the blade's two ends
                 // read of the map (the truth's map at the sensed depth).

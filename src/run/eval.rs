@@ -319,11 +319,11 @@ fn build_controller(
         }
     };
     if let Some(gain) = request.tilt_gain {
-        if config.task.tilt_max_rad.is_none() {
+        if config.task.tilt_max_rad().is_none() {
             return Err(Error::invalid(
                 "--tilt-gain",
                 gain,
-                "needs a task with the tilt control ([task] tilt_max_rad in --config)",
+                "needs a task with the tilt control ([task.tilt] max_rad in --config)",
             ));
         }
         if !(gain.is_finite() && gain >= 0.0) {
@@ -446,16 +446,17 @@ pub struct RegionHarms {
 fn map_config(task: &crate::task::Task) -> crate::pressure_map::MapConfig {
     let default = crate::pressure_map::MapConfig::default();
     let cell_m = task
-        .shield_peak_cell_m
+        .shield
+        .peak_cell_m
         .or(task.clinical.and_then(|c| c.harm_cell_m))
         .unwrap_or(default.cell_m);
     crate::pressure_map::MapConfig { cell_m, ..default }
 }
 
 /// What the shield certifies: `mean` (the blade's mean pressure) or
-/// `peak_cell` (the contact map's, `task.shield_peak_cell_m`).
+/// `peak_cell` (the contact map's, `task.shield.peak_cell_m`).
 fn shield_certifies(task: &crate::task::Task) -> &'static str {
-    if task.shield_peak_cell_m.is_some() {
+    if task.shield.peak_cell_m.is_some() {
         "peak_cell"
     } else {
         "mean"

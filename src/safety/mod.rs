@@ -49,7 +49,7 @@
 //! (tests), not a theorem, because the fold's inertia and the contact's
 //! compliance add to the tissue law.
 //!
-//! With `task.shield_peak_cell_m` set, the limit applies to the contact
+//! With `task.shield.peak_cell_m` set, the limit applies to the contact
 //! map's peak cell instead of the blade's mean ([`PeakRatio`]): the bounds
 //! above are multiplied by a bound on the peak-to-mean ratio over the depths
 //! the step may cross (the elastic one by the ratio at each depth), and the

@@ -14,13 +14,17 @@ mod action;
 mod clinical;
 mod cost;
 mod reward;
+mod shield;
 mod surgery;
+mod tilt;
 
 pub use action::ActionScaling;
 pub use clinical::ClinicalSpec;
 pub use cost::{CostToGo, CostWeights};
 pub use reward::{PaperReward, RewardMode, VariationalReward};
+pub use shield::ShieldSpec;
 pub use surgery::{Hypotension, Procedure, SurgerySpec, MAX_DURATION_S, MAX_PHASES};
+pub use tilt::{TiltSpec, MAX_TILT_RAD};
 
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -149,41 +153,16 @@ pub struct Task {
     /// ischaemia, and the cost that scores them. None on the seed's tasks.
     #[serde(default)]
     pub clinical: Option<ClinicalSpec>,
-    /// The shield certifies the contact map's peak cell, on cells of this
-    /// edge (m; the map's other settings its defaults,
-    /// [`crate::pressure_map::MapConfig`]), instead of the blade's mean
-    /// pressure ([`crate::safety::PeakRatio`]). In [0.5, 10] mm. None
-    /// (default): the mean.
+    /// What the shield certifies (`[task.shield]`). Default: the blade's
+    /// mean pressure.
+    #[serde(default, skip_serializing_if = "ShieldSpec::is_default")]
+    pub shield: ShieldSpec,
+    /// The blade's tilt as a second control, and the fold's incline
+    /// (`[task.tilt]`). None (default): the blade is held square and the
+    /// action is its speed alone.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub shield_peak_cell_m: Option<f64>,
-    /// The blade's tilt about its width as a second control, up to this
-    /// size (rad, at most 10 deg; positive presses the tip deeper): the
-    /// environments' [`crate::env::Env::step_tilted`], the observation's
-    /// two more features (the tilt over this, the end rows' imbalance
-    /// `(tip - heel) / (tip + heel)`) and the contact map at the blade's
-    /// tilt relative to the fold's surface. None (default): the blade is
-    /// held square and the action is its speed alone.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub tilt_max_rad: Option<f64>,
-    /// The fold's surface inclined about the blade's width against the
-    /// blade held square, rad (positive: the surface meets the tip first,
-    /// so a square blade presses as one tilted by it on a square fold
-    /// would, and a blade tilted by minus it presses evenly); hidden from
-    /// the controller, which reads the end rows' imbalance. Needs `tilt_max_rad`; at most
-    /// 10 deg. None (default): 0. A modelling choice: Rosenorn 1987 found
-    /// the tip above the centre, with no ratio or cause published.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub surface_incline_rad: Option<f64>,
-    /// The fold's incline drawn per episode, uniform in `[lo, hi]` (rad;
-    /// from the episode seed, on its own random stream), instead of the
-    /// fixed `surface_incline_rad`: a patient whose tilt must be read.
-    /// Needs `tilt_max_rad`; each end at most 10 deg in size.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub surface_incline_range_rad: Option<[f64; 2]>,
+    pub tilt: Option<TiltSpec>,
 }
-
-/// The largest blade tilt and surface incline a task may set, rad (10 deg).
-pub const MAX_TILT_RAD: f64 = 0.174_532_925_199_432_95;
 
 /// The named tasks other code relies on.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -281,10 +260,8 @@ impl Default for Task {
             releases_allowed: false,
             position_resolution_m: 0.0,
             clinical: None,
-            shield_peak_cell_m: None,
-            tilt_max_rad: None,
-            surface_incline_rad: None,
-            surface_incline_range_rad: None,
+            shield: ShieldSpec::default(),
+            tilt: None,
         }
     }
 }
@@ -384,46 +361,42 @@ impl Task {
         } else {
             2
         };
-        base + if self.tilt_max_rad.is_some() { 2 } else { 0 }
+        base + if self.tilt.is_some() { 2 } else { 0 }
+    }
+
+    /// The largest blade tilt, rad, with the tilt control
+    /// ([`TiltSpec::max_rad`]); None without it.
+    pub fn tilt_max_rad(&self) -> Option<f64> {
+        self.tilt.map(|t| t.max_rad)
     }
 
     /// The fold surface's fixed incline, rad (0 unless set; see
-    /// `surface_incline_range_rad` for a drawn one).
+    /// [`TiltSpec::surface_incline_range_rad`] for a drawn one).
     pub fn incline_rad(&self) -> f64 {
-        self.surface_incline_rad.unwrap_or(0.0)
+        self.tilt.map_or(0.0, |t| t.incline_rad())
     }
 
     /// The largest incline an episode can have, rad (in size).
     pub fn max_incline_rad(&self) -> f64 {
-        self.surface_incline_range_rad
-            .map_or(self.incline_rad().abs(), |[lo, hi]| lo.abs().max(hi.abs()))
+        self.tilt.map_or(0.0, |t| t.max_incline_rad())
     }
 
     /// The episode's incline, rad: the fixed one, or the draw of episode
-    /// `seed` from `surface_incline_range_rad`.
+    /// `seed` from [`TiltSpec::surface_incline_range_rad`].
     pub fn incline_for_seed(&self, seed: u64) -> f64 {
-        match self.surface_incline_range_rad {
-            None => self.incline_rad(),
-            Some([lo, hi]) => {
-                use rand::{Rng, SeedableRng};
-                let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x7117_0000_7117);
-                lo + (hi - lo) * rng.random::<f64>()
-            }
-        }
+        self.tilt.map_or(0.0, |t| t.incline_for_seed(seed))
     }
 
     /// Actions a learner sets per step: 2 (the speed, then the tilt) with
     /// the tilt control, else 1.
     pub fn action_dim(&self) -> usize {
-        1 + usize::from(self.tilt_max_rad.is_some())
+        1 + usize::from(self.tilt.is_some())
     }
 
     /// The blade tilt, rad, of a learner's normalised action `a` in `[0,
-    /// 1]`: `(2 a - 1) tilt_max_rad`, so the middle holds the blade square
-    /// (0 without the tilt control).
+    /// 1]` ([`TiltSpec::tilt_of_action`]; 0 without the tilt control).
     pub fn tilt_of_action(&self, a: f64) -> f64 {
-        self.tilt_max_rad
-            .map_or(0.0, |m| (2.0 * a.clamp(0.0, 1.0) - 1.0) * m)
+        self.tilt.map_or(0.0, |t| t.tilt_of_action(a))
     }
 
     /// The blade speed, m/s, of a learner's normalised action `a` at the
@@ -466,73 +439,18 @@ impl Task {
         positive("task.success_tolerance_m", self.success_tolerance_m)?;
         positive("task.pressure_limit_pa", self.pressure_limit_pa)?;
         positive("task.deformation_limit_m", self.deformation_limit_m)?;
-        if let Some(c) = self.shield_peak_cell_m {
-            if !(0.5e-3..=10e-3).contains(&c) {
-                return Err(Error::Invalid {
-                    field: "task.shield_peak_cell_m".into(),
-                    value: c.to_string(),
-                    reason: "must be in [0.0005, 0.01] m (the map's cell edge)".into(),
-                });
-            }
-        }
-        if let Some(t) = self.tilt_max_rad {
-            if !(t > 0.0 && t <= MAX_TILT_RAD) {
-                return Err(Error::Invalid {
-                    field: "task.tilt_max_rad".into(),
-                    value: t.to_string(),
-                    reason: format!("must be in (0, {MAX_TILT_RAD}] rad (10 deg)"),
-                });
-            }
-            if let Some(c) = self.shield_peak_cell_m {
-                return Err(Error::Invalid {
-                    field: "task.tilt_max_rad".into(),
-                    value: t.to_string(),
-                    reason: format!(
-                        "the peak-cell shield (task.shield_peak_cell_m = {c}) is certified for \
+        self.shield.validate()?;
+        if let Some(tilt) = &self.tilt {
+            tilt.validate()?;
+            if let Some(c) = self.shield.peak_cell_m {
+                return Err(Error::invalid(
+                    "task.tilt.max_rad",
+                    tilt.max_rad,
+                    format!(
+                        "the peak-cell shield (task.shield.peak_cell_m = {c}) is certified for \
                          a square blade: a tilted blade needs the mean's shield"
                     ),
-                });
-            }
-        }
-        if let Some(i) = self.surface_incline_rad {
-            if !(i.is_finite() && i.abs() <= MAX_TILT_RAD) {
-                return Err(Error::Invalid {
-                    field: "task.surface_incline_rad".into(),
-                    value: i.to_string(),
-                    reason: format!("must be at most {MAX_TILT_RAD} rad (10 deg) in size"),
-                });
-            }
-            if self.tilt_max_rad.is_none() {
-                return Err(Error::Invalid {
-                    field: "task.surface_incline_rad".into(),
-                    value: i.to_string(),
-                    reason: "needs task.tilt_max_rad: the inclined fold's map is the tilt table's"
-                        .into(),
-                });
-            }
-        }
-        if let Some([lo, hi]) = self.surface_incline_range_rad {
-            let value = format!("[{lo}, {hi}]");
-            let bad = |reason: String| {
-                Err(Error::Invalid {
-                    field: "task.surface_incline_range_rad".into(),
-                    value: value.clone(),
-                    reason,
-                })
-            };
-            if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
-                return bad("must be finite with lo <= hi".into());
-            }
-            if lo.abs().max(hi.abs()) > MAX_TILT_RAD {
-                return bad(format!(
-                    "each end at most {MAX_TILT_RAD} rad (10 deg) in size"
                 ));
-            }
-            if self.tilt_max_rad.is_none() {
-                return bad("needs task.tilt_max_rad".into());
-            }
-            if self.surface_incline_rad.is_some() {
-                return bad("set either it or task.surface_incline_rad, not both".into());
             }
         }
         positive("task.weights.lambda_v", self.weights.lambda_v)?;

@@ -214,7 +214,7 @@ fn every_numeric_option_out_of_range_is_refused_by_name() {
     let tilt = write_file(
         d,
         "tilt.toml",
-        "preset = \"variational\"\n[task]\ntilt_max_rad = 0.1\n",
+        "preset = \"variational\"\n[task.tilt]\nmax_rad = 0.1\n",
     );
     let sweep_file = write_file(d, "sweep.toml", "preset = \"variational\"\nseeds = [0]\n");
     let sweep = d.join("sweep").display().to_string();
@@ -309,7 +309,7 @@ fn an_option_that_does_not_apply_is_refused_by_name() {
         ),
         (
             s(&["eval", "--tilt-gain", "1"]),
-            s(&["--tilt-gain", "tilt_max_rad"]),
+            s(&["--tilt-gain", "task.tilt"]),
         ),
         (
             s(&["train", "--urdf", urdf, "--out", "/nonexistent/x"]),
@@ -469,18 +469,43 @@ fn a_renamed_key_is_refused_by_a_message_that_names_the_new_one() {
             new.split('.')
                 .try_fold(toml::Value::Table(table), |v, k| v.get(k).cloned())
         };
-        let value = preset_value(Preset::Surgery)
-            .or_else(|| preset_value(Preset::ClinicalRobust))
-            .unwrap_or_else(|| panic!("{new} in a preset"));
+        // An optional feature's key no preset sets (`[task.tilt]`,
+        // `[task.shield]`): a value in its range, with the feature's
+        // required key beside it.
+        let (value, beside) = match *new {
+            "task.tilt.max_rad" => (toml::Value::Float(0.05), ""),
+            "task.tilt.surface_incline_rad" => (toml::Value::Float(0.02), "max_rad = 0.05\n"),
+            "task.tilt.surface_incline_range_rad" => (
+                toml::Value::Array(vec![toml::Value::Float(-0.02), toml::Value::Float(0.03)]),
+                "max_rad = 0.05\n",
+            ),
+            "task.shield.peak_cell_m" => (toml::Value::Float(0.002), ""),
+            _ => (
+                preset_value(Preset::Surgery)
+                    .or_else(|| preset_value(Preset::ClinicalRobust))
+                    .unwrap_or_else(|| panic!("{new} in a preset")),
+                "",
+            ),
+        };
         let value = &value.to_string();
         // The library: the old key is refused, naming both.
         let err = Config::parse(&dotted_toml(old, value), "renamed.toml", Preset::Surgery)
             .expect_err(old)
             .to_string();
         assert!(err.contains(old) && err.contains(new), "{old}: {err}");
-        // The new key is read.
-        Config::parse(&dotted_toml(new, value), "renamed.toml", Preset::Surgery)
-            .unwrap_or_else(|e| panic!("{new} = {value}: {e}"));
+        // The new key is read, and holds the value.
+        let read = Config::parse(
+            &format!("{}{beside}", dotted_toml(new, value)),
+            "renamed.toml",
+            Preset::Surgery,
+        )
+        .unwrap_or_else(|e| panic!("{new} = {value}: {e}"));
+        let table = toml::Table::try_from(read).unwrap();
+        let got = new
+            .split('.')
+            .try_fold(toml::Value::Table(table), |v, k| v.get(k).cloned())
+            .unwrap_or_else(|| panic!("{new} read back"));
+        assert_eq!(&got.to_string(), value, "{new}");
         // The command line: exit 2, the file, the old key and the new.
         let file = write_file(dir.path(), "renamed.toml", &dotted_toml(old, value));
         assert_bad_input(&[(

@@ -1,4 +1,4 @@
-//! The shield on the contact map's peak cell (`task.shield_peak_cell_m`):
+//! The shield on the contact map's peak cell (`task.shield.peak_cell_m`):
 //! the bound on the peak-to-mean ratio holds between its depths and over
 //! the tissues it covers, and adversaries through the kinematic model and
 //! the arm keep the true peak cell (each step's pressure times the actual
@@ -95,7 +95,7 @@ fn judge(kind: &str, ratio: f64, label: String, tolerance: f64, floor: f64) {
 
 fn peak_config(preset: Preset) -> Config {
     let mut c = Config::preset(preset);
-    c.task.shield_peak_cell_m = Some(CELL_M);
+    c.task.shield.peak_cell_m = Some(CELL_M);
     c
 }
 
@@ -240,7 +240,7 @@ fn the_peak_shield_costs_the_clinical_exposure() {
         let mut config = Config::preset(Preset::Clinical);
         config.task.horizon_steps = 300;
         if peak {
-            config.task.shield_peak_cell_m = Some(CELL_M);
+            config.task.shield.peak_cell_m = Some(CELL_M);
         }
         let mut env = EnvKind::Kinematic.build(&config, None).unwrap().boxed();
         let r = play(env.as_mut(), vec![config.task.v_max_m_s; 300], 0);
@@ -352,9 +352,9 @@ fn arm_peak_cell_adversaries(cases: &[(Preset, usize, u64)], bursts_per_case: u6
 fn a_bad_peak_cell_size_is_refused_by_name() {
     let mut config = Config::preset(Preset::Clinical);
     for bad in [0.0, -1e-3, 1e-4, 0.02, f64::NAN] {
-        config.task.shield_peak_cell_m = Some(bad);
+        config.task.shield.peak_cell_m = Some(bad);
         let e = config.task.validate().unwrap_err().to_string();
-        assert!(e.contains("task.shield_peak_cell_m"), "{e}");
+        assert!(e.contains("task.shield.peak_cell_m"), "{e}");
     }
 }
 
@@ -364,7 +364,7 @@ fn eval_reports_the_peak_shield_and_refuses_a_bad_cell_by_name() {
     let good = write_file(
         dir.path(),
         "peak.toml",
-        "[task]\nshield_peak_cell_m = 0.002\n",
+        "[task.shield]\npeak_cell_m = 0.002\n",
     );
     // The seed's task: Eq. 1 opens 10 mm with the peak cell under the limit
     // (about 18.6 mmHg at 2 mm cells), so the shield leaves it alone.
@@ -390,14 +390,14 @@ fn eval_reports_the_peak_shield_and_refuses_a_bad_cell_by_name() {
     assert!(v["J_ratio"].is_null(), "{}", v["J_ratio"]);
     assert_eq!(v["J"], v["J_eq1"]);
     for (text, says) in [
-        ("[task]\nshield_peak_cell_m = 0.0001\n", "0.0001"),
-        ("[task]\nshield_peak_cell_m = \"big\"\n", "expects a float"),
+        ("[task.shield]\npeak_cell_m = 0.0001\n", "0.0001"),
+        ("[task.shield]\npeak_cell_m = \"big\"\n", "expected f64"),
     ] {
         let bad = write_file(dir.path(), "bad.toml", text);
         let (code, _, err) = neuroretract(&["eval", "--preset", "clinical", "--config", &bad]);
         assert_eq!(code, 2, "{err}");
         assert!(
-            err.contains("task.shield_peak_cell_m") && err.contains(says),
+            err.contains("task.shield.peak_cell_m") && err.contains(says),
             "{err}"
         );
     }

@@ -611,7 +611,7 @@ fn the_arm_holds_a_commanded_tilt_and_its_pose_sets_the_map() {
 
     // The peak-cell shield's bound is a flat blade's: a tilt is refused.
     let mut peak = config.clone();
-    peak.task.shield_peak_cell_m = Some(2e-3);
+    peak.task.shield.peak_cell_m = Some(2e-3);
     let mut env = neuroretract::env::EnvKind::Arm
         .build(&peak, None)
         .unwrap()
@@ -621,7 +621,7 @@ fn the_arm_holds_a_commanded_tilt_and_its_pose_sets_the_map() {
         .unwrap()
         .set_blade_tilt_rad(tilt, 0.0)
         .unwrap_err();
-    assert!(e.to_string().contains("task.shield_peak_cell_m"), "{e}");
+    assert!(e.to_string().contains("task.shield.peak_cell_m"), "{e}");
 }
 
 /// The region's pressure by `table` (its peak cell), for

@@ -1,4 +1,4 @@
-//! The blade's tilt as a control (`[task] tilt_max_rad`): the tilt table
+//! The blade's tilt as a control (`[task.tilt] max_rad`): the tilt table
 //! against direct solves, the tilt evener against the square blade and the
 //! oracle on an inclined fold, the tilt through the arm, and bad settings
 //! refused by name.
@@ -10,7 +10,7 @@ use neuroretract::control::{
 };
 use neuroretract::env::{Env, KinematicEnv, Obs};
 use neuroretract::pressure_map::{solve, BladePose, MapConfig, TiltTable};
-use neuroretract::task::Preset;
+use neuroretract::task::{Preset, TiltSpec};
 
 /// 5 deg, the range the example and these tests give the control.
 const TILT_MAX_RAD: f64 = 0.087_266_462_599_716_48;
@@ -81,8 +81,10 @@ fn inclined_clinical(incline_rad: f64) -> Config {
     if let Some(cl) = &mut c.task.clinical {
         cl.harm_cell_m = Some(0.004);
     }
-    c.task.tilt_max_rad = Some(TILT_MAX_RAD);
-    c.task.surface_incline_rad = Some(incline_rad);
+    c.task.tilt = Some(TiltSpec {
+        surface_incline_rad: Some(incline_rad),
+        ..TiltSpec::new(TILT_MAX_RAD)
+    });
     c.validate().expect("a valid task");
     c
 }
@@ -175,7 +177,7 @@ impl Controller for TurnFrom {
 #[test]
 fn through_the_arm_the_tilt_is_tracked_and_the_map_follows_the_pose() {
     let mut c = Config::preset(Preset::Variational);
-    c.task.tilt_max_rad = Some(TILT_MAX_RAD);
+    c.task.tilt = Some(TiltSpec::new(TILT_MAX_RAD));
     c.validate().unwrap();
     let mut arm = neuroretract::env::build::arm(&c, None).expect("arm env");
     let square = rollout(&mut arm, &mut Eq1::for_task(&c.task), 0);
@@ -218,46 +220,53 @@ fn through_the_arm_the_tilt_is_tracked_and_the_map_follows_the_pose() {
 #[test]
 fn bad_tilt_settings_are_refused_by_name() {
     for (text, field) in [
-        ("[task]\ntilt_max_rad = 0.2\n", "task.tilt_max_rad"),
-        ("[task]\ntilt_max_rad = -0.01\n", "task.tilt_max_rad"),
-        ("[task]\ntilt_max_rad = nan\n", "task.tilt_max_rad"),
+        ("[task.tilt]\nmax_rad = 0.2\n", "task.tilt.max_rad"),
+        ("[task.tilt]\nmax_rad = -0.01\n", "task.tilt.max_rad"),
+        ("[task.tilt]\nmax_rad = nan\n", "task.tilt.max_rad"),
         (
-            "[task]\ntilt_max_rad = 0.05\nshield_peak_cell_m = 0.002\n",
-            "task.tilt_max_rad",
+            "[task.tilt]\nmax_rad = 0.05\n[task.shield]\npeak_cell_m = 0.002\n",
+            "task.tilt.max_rad",
         ),
         (
-            "[task]\nsurface_incline_rad = 0.05\n",
-            "task.surface_incline_rad",
+            "[task.tilt]\nsurface_incline_rad = 0.05\n",
+            "`task.tilt`: missing field `max_rad`",
         ),
         (
-            "[task]\ntilt_max_rad = 0.05\nsurface_incline_rad = 0.3\n",
-            "task.surface_incline_rad",
+            "[task.tilt]\nmax_rad = 0.05\nsurface_incline_rad = 0.3\n",
+            "task.tilt.surface_incline_rad",
         ),
-        ("[task]\ntilt_max_rad = \"x\"\n", "task.tilt_max_rad"),
+        ("[task.tilt]\nmax_rad = \"x\"\n", "task.tilt.max_rad"),
         (
-            "[task]\nsurface_incline_range_rad = [-0.05, 0.05]\n",
-            "task.surface_incline_range_rad",
-        ),
-        (
-            "[task]\ntilt_max_rad = 0.05\nsurface_incline_range_rad = [0.05, -0.05]\n",
-            "task.surface_incline_range_rad",
+            "[task.tilt]\nsurface_incline_range_rad = [-0.05, 0.05]\n",
+            "`task.tilt`: missing field `max_rad`",
         ),
         (
-            "[task]\ntilt_max_rad = 0.05\nsurface_incline_range_rad = [-0.3, 0.05]\n",
-            "task.surface_incline_range_rad",
+            "[task.tilt]\nmax_rad = 0.05\nsurface_incline_range_rad = [0.05, -0.05]\n",
+            "task.tilt.surface_incline_range_rad",
         ),
         (
-            "[task]\ntilt_max_rad = 0.05\nsurface_incline_rad = 0.01\nsurface_incline_range_rad = [0.0, 0.05]\n",
-            "task.surface_incline_range_rad",
+            "[task.tilt]\nmax_rad = 0.05\nsurface_incline_range_rad = [-0.3, 0.05]\n",
+            "task.tilt.surface_incline_range_rad",
         ),
         (
-            "[task]\ntilt_max_rad = 0.05\nsurface_incline_range_rad = 0.05\n",
-            "task.surface_incline_range_rad",
+            "[task.tilt]\nmax_rad = 0.05\nsurface_incline_rad = 0.01\nsurface_incline_range_rad = [0.0, 0.05]\n",
+            "task.tilt.surface_incline_range_rad",
         ),
         (
-            "[task]\ntilt_max_rad = 0.05\nsurface_incline_range_rad = [0.01, \"x\"]\n",
-            "task.surface_incline_range_rad",
+            "[task.tilt]\nmax_rad = 0.05\nsurface_incline_range_rad = 0.05\n",
+            "task.tilt.surface_incline_range_rad",
         ),
+        (
+            "[task.tilt]\nmax_rad = 0.05\nsurface_incline_range_rad = [0.01, \"x\"]\n",
+            "task.tilt.surface_incline_range_rad",
+        ),
+        // The feature's table is checked whole: a missing, unknown or
+        // misplaced key is named.
+        (
+            "[task.tilt]\nmax_rad = 0.05\nincline_rad = 0.01\n",
+            "task.tilt.incline_rad",
+        ),
+        ("[task]\ntilt = 0.05\n", "`task.tilt` expects a table"),
     ] {
         let e = Config::parse(text, "tilt.toml", Preset::Variational)
             .expect_err(text)
@@ -265,12 +274,12 @@ fn bad_tilt_settings_are_refused_by_name() {
         assert!(e.contains(field), "{text}: {e}");
     }
     let c = Config::parse(
-        "[task]\ntilt_max_rad = 0.05\nsurface_incline_rad = 0.02\n",
+        "[task.tilt]\nmax_rad = 0.05\nsurface_incline_rad = 0.02\n",
         "tilt.toml",
         Preset::Variational,
     )
     .expect("a valid tilt");
-    assert_eq!(c.task.tilt_max_rad, Some(0.05));
+    assert_eq!(c.task.tilt_max_rad(), Some(0.05));
     // Written and read back.
     let again = Config::parse(&c.to_toml(), "again.toml", Preset::Variational).unwrap();
     assert_eq!(again, c);
@@ -279,21 +288,24 @@ fn bad_tilt_settings_are_refused_by_name() {
         .err()
         .expect("refused")
         .to_string();
-    assert!(e.contains("task.surface_incline_rad"), "{e}");
+    assert!(e.contains("task.tilt.surface_incline_rad"), "{e}");
     let drawn = Config::parse(
-        "[task]\ntilt_max_rad = 0.05\nsurface_incline_range_rad = [-0.02, 0.03]\n",
+        "[task.tilt]\nmax_rad = 0.05\nsurface_incline_range_rad = [-0.02, 0.03]\n",
         "tilt.toml",
         Preset::Variational,
     )
     .expect("a valid range");
-    assert_eq!(drawn.task.surface_incline_range_rad, Some([-0.02, 0.03]));
+    assert_eq!(
+        drawn.task.tilt.and_then(|t| t.surface_incline_range_rad),
+        Some([-0.02, 0.03])
+    );
     let again = Config::parse(&drawn.to_toml(), "again.toml", Preset::Variational).unwrap();
     assert_eq!(again, drawn);
     let e = neuroretract::env::build::arm(&drawn, None)
         .err()
         .expect("refused")
         .to_string();
-    assert!(e.contains("task.surface_incline_range_rad"), "{e}");
+    assert!(e.contains("task.tilt.surface_incline_range_rad"), "{e}");
 }
 
 #[test]
@@ -302,7 +314,7 @@ fn eval_evens_the_tilt_from_the_command_line_and_refuses_it_without_the_control(
     let cfg = dir.path().join("tilt.toml");
     std::fs::write(
         &cfg,
-        "preset = \"clinical\"\n[task]\ntilt_max_rad = 0.0873\nsurface_incline_rad = 0.0524\n\
+        "preset = \"clinical\"\n[task.tilt]\nmax_rad = 0.0873\nsurface_incline_rad = 0.0524\n\
          [task.clinical]\nharm_cell_m = 0.004\n",
     )
     .unwrap();
@@ -350,15 +362,14 @@ fn eval_evens_the_tilt_from_the_command_line_and_refuses_it_without_the_control(
 /// sensor noise drawn per episode) with the tilt control, harm on the worst
 /// 4 mm cell and the fold's incline set by `incline`; each patient's own
 /// tilt table is solved at its reset.
-fn robust_tilted(
-    incline: impl FnOnce(&mut neuroretract::task::Task),
-) -> (Config, KinematicEnv, ClinicalGeometry) {
+fn robust_tilted(incline: impl FnOnce(&mut TiltSpec)) -> (Config, KinematicEnv, ClinicalGeometry) {
     let mut c = Config::preset(Preset::ClinicalRobust);
     if let Some(cl) = &mut c.task.clinical {
         cl.harm_cell_m = Some(0.004);
     }
-    c.task.tilt_max_rad = Some(TILT_MAX_RAD);
-    incline(&mut c.task);
+    let mut tilt = TiltSpec::new(TILT_MAX_RAD);
+    incline(&mut tilt);
+    c.task.tilt = Some(tilt);
     c.validate().unwrap();
     let env = KinematicEnv::new(c.task.clone(), c.tissue.build().unwrap())
         .with_randomization(c.randomization.clone());
@@ -395,7 +406,7 @@ fn over_drawn_patients_the_evener_reads_each_map() {
 
 #[test]
 fn with_an_incline_drawn_per_patient_the_evener_is_the_oracle_and_no_constant_tilt_beats_it() {
-    // `task.surface_incline_range_rad`: each patient's fold inclines by a
+    // `task.tilt.surface_incline_range_rad`: each patient's fold inclines by a
     // hidden draw in [-4, 4] deg. The evener reads each. The best constant
     // tilt is chosen here on the same patients it is scored on (an upper
     // bound on what tuning can give it). Measured on these 8: evener 193.3

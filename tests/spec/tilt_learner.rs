@@ -12,7 +12,7 @@ use neuroretract::agent::{checkpoint, Policy};
 use neuroretract::config::Config;
 use neuroretract::control::{rollout, Controller, TiltEvener};
 use neuroretract::env::{Env, KinematicEnv, Obs};
-use neuroretract::task::{Preset, Task};
+use neuroretract::task::{Preset, Task, TiltSpec};
 use neuroretract::train::{train, Quiet, TrainConfig};
 
 const TILT_MAX_RAD: f64 = 0.087_266_462_599_716_48;
@@ -23,8 +23,10 @@ fn task() -> Config {
     if let Some(cl) = &mut c.task.clinical {
         cl.harm_cell_m = Some(4e-3);
     }
-    c.task.tilt_max_rad = Some(TILT_MAX_RAD);
-    c.task.surface_incline_rad = Some(INCLINE_DEG.to_radians());
+    c.task.tilt = Some(TiltSpec {
+        surface_incline_rad: Some(INCLINE_DEG.to_radians()),
+        ..TiltSpec::new(TILT_MAX_RAD)
+    });
     c.validate().unwrap();
     c
 }
@@ -107,12 +109,11 @@ fn an_agent_of_two_actions_is_refused_where_there_is_no_tilt() {
     // Its task takes it; the same features without the tilt control do not.
     assert!(Policy::with_history(actor.clone(), &c.task, Default::default()).is_ok());
     let mut other = c.task.clone();
-    other.tilt_max_rad = None;
-    other.surface_incline_rad = None;
+    other.tilt = None;
     let err = Policy::with_history(actor, &other, Default::default())
         .expect_err("refused")
         .to_string();
-    assert!(err.contains("task.tilt_max_rad"), "{err}");
+    assert!(err.contains("task.tilt.max_rad"), "{err}");
     // A one-action agent's file does not load into a two-action agent.
     let one = neuroretract::agent::Ddpg::new(
         env.obs_dim(),

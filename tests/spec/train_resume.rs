@@ -250,8 +250,10 @@ fn an_agent_that_also_sets_the_tilt_resumes_bit_identical() {
     // the fold's incline drawn per episode.
     let make = || {
         let mut c = neuroretract::config::Config::preset(Preset::Variational);
-        c.task.tilt_max_rad = Some(5f64.to_radians());
-        c.task.surface_incline_range_rad = Some([-4f64.to_radians(), 4f64.to_radians()]);
+        c.task.tilt = Some(neuroretract::task::TiltSpec {
+            surface_incline_range_rad: Some([-4f64.to_radians(), 4f64.to_radians()]),
+            ..neuroretract::task::TiltSpec::new(5f64.to_radians())
+        });
         c.validate().unwrap();
         KinematicEnv::new(c.task.clone(), c.tissue.build().unwrap())
     };
