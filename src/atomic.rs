@@ -27,7 +27,7 @@ fn temporary_name(name: &str) -> String {
 
 /// Removes the temporary files that writes of `path` killed before their
 /// rename left in its folder (any process's).
-pub fn remove_stale_temporaries(path: &Path) {
+pub(crate) fn remove_stale_temporaries(path: &Path) {
     let (Some(dir), Some(name)) = (path.parent(), path.file_name()) else {
         return;
     };

@@ -124,7 +124,7 @@ pub fn save(agent: &Ddpg, path: &Path) -> Result<(), CheckpointError> {
 /// [`save`], with the run's resolved configuration (its `config.toml`
 /// text) under the metadata key `config`, so the file alone says which task
 /// and settings it was trained with ([`read_config`]).
-pub fn save_with_config(
+pub(crate) fn save_with_config(
     agent: &Ddpg,
     config_toml: Option<&str>,
     path: &Path,

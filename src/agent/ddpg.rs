@@ -312,7 +312,7 @@ impl Ddpg {
 
     /// Every greedy normalised action in `[0, 1]` for one observation, in
     /// order (the speed, then the tilt).
-    pub fn act_all(&mut self, features: &[f64]) -> &[f64] {
+    pub(crate) fn act_all(&mut self, features: &[f64]) -> &[f64] {
         self.act_input.copy_from_slice(features);
         self.actor.forward(&self.act_input, &mut self.act_cache);
         self.act_cache.action().as_slice()

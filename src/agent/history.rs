@@ -132,7 +132,7 @@ impl History {
 
     /// Remember the step just taken: its observation's `features` and the
     /// normalised actions `a` chosen there, `act_dim` of them.
-    pub fn push_actions(&mut self, features: &[f64], a: &[f64]) {
+    pub(crate) fn push_actions(&mut self, features: &[f64], a: &[f64]) {
         let span = self.config.span();
         if span == 0 {
             return;

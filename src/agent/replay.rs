@@ -111,7 +111,7 @@ impl ReplayBuffer {
     }
 
     /// Maximum transitions stored.
-    pub fn capacity(&self) -> usize {
+    pub(crate) fn capacity(&self) -> usize {
         self.capacity
     }
 
@@ -126,7 +126,7 @@ impl ReplayBuffer {
     }
 
     /// Ring position of the next write.
-    pub fn next_index(&self) -> usize {
+    pub(crate) fn next_index(&self) -> usize {
         self.next
     }
 
@@ -149,7 +149,7 @@ impl ReplayBuffer {
 
     /// The buffer [`ReplayBuffer::parts`] describes, or why the parts do not
     /// fit together (lengths, ring position, capacity).
-    pub fn from_parts(
+    pub(crate) fn from_parts(
         capacity: usize,
         obs_dim: usize,
         act_dim: usize,
@@ -227,7 +227,7 @@ impl ReplayBuffer {
     /// `bootstrap` ([`Batch::not_terminated`]): an `n`-step return
     /// `reward` from `obs` to `next_obs` `n` steps later stores
     /// `gamma^(n-1)`, or 0 if the episode terminated in between.
-    pub fn push_n_step(
+    pub(crate) fn push_n_step(
         &mut self,
         obs: &[f64],
         action: &[f64],

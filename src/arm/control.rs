@@ -65,7 +65,7 @@ pub struct RetractionLine {
 
 impl RetractionLine {
     /// Blade displacement along the axis, m.
-    pub fn displacement_m(&self, blade_point: &Point3<f64>) -> f64 {
+    pub(crate) fn displacement_m(&self, blade_point: &Point3<f64>) -> f64 {
         self.axis.dot(&(blade_point - self.origin))
     }
 

@@ -84,7 +84,7 @@ impl ArmWorld {
     /// stops. Below a tenth of the stop pressure the force is taken as that
     /// tenth: there the blade may run on with the fold for longer, at
     /// pressures far from the limit (`tests/spec/shield.rs` measures the worst).
-    pub fn guarded_braking_bound_m_s2(&self, pressure_pa: f64, guard: &SubstepGuard) -> f64 {
+    pub(crate) fn guarded_braking_bound_m_s2(&self, pressure_pa: f64, guard: &SubstepGuard) -> f64 {
         let m = self.params.fold.mass_kg;
         let gentle = Self::GUARD_GENTLE_FROM * guard.stop_pressure_pa;
         Self::guard_deceleration(pressure_pa, guard, m)
@@ -94,7 +94,11 @@ impl ArmWorld {
     /// Distance (m) a guarded blade moving at its current feed-forward speed
     /// travels before it stops, braking from contact pressure `pressure_pa`
     /// (Pa) at [`ArmWorld::guarded_braking_bound_m_s2`].
-    pub fn guarded_stopping_distance_m(&self, pressure_pa: f64, guard: &SubstepGuard) -> f64 {
+    pub(crate) fn guarded_stopping_distance_m(
+        &self,
+        pressure_pa: f64,
+        guard: &SubstepGuard,
+    ) -> f64 {
         let v = self.v_guarded_m_s.max(0.0);
         let decel = self.guarded_braking_bound_m_s2(pressure_pa, guard);
         if v == 0.0 {
@@ -120,7 +124,7 @@ impl ArmWorld {
     /// closing speed, relative to the fold's own velocity, of an impact of
     /// 5% of the limit at most. Returns the sensing and the step's true
     /// contact-pressure record over its substeps.
-    pub fn step_guarded(
+    pub(crate) fn step_guarded(
         &mut self,
         v_m_s: f64,
         tissue: &mut dyn TissueLoad,

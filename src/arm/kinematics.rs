@@ -52,7 +52,7 @@ pub struct Segment {
 
 impl Segment {
     /// Whether this joint has a degree of freedom.
-    pub fn is_actuated(&self) -> bool {
+    pub(crate) fn is_actuated(&self) -> bool {
         !matches!(self.motion, JointMotion::Fixed)
     }
 }
@@ -91,7 +91,7 @@ impl Chain {
     }
 
     /// The actuated joints, in chain order.
-    pub fn actuated(&self) -> impl Iterator<Item = &Segment> {
+    pub(crate) fn actuated(&self) -> impl Iterator<Item = &Segment> {
         self.segments.iter().filter(|s| s.is_actuated())
     }
 
@@ -156,7 +156,7 @@ impl Chain {
 }
 
 /// Rotation vector (axis times angle, rad) taking `from` to `to`, both world frames.
-pub fn rotation_error(to: &UnitQuaternion<f64>, from: &UnitQuaternion<f64>) -> Vector3<f64> {
+pub(crate) fn rotation_error(to: &UnitQuaternion<f64>, from: &UnitQuaternion<f64>) -> Vector3<f64> {
     (to * from.inverse()).scaled_axis()
 }
 
@@ -166,7 +166,11 @@ pub fn rotation_error(to: &UnitQuaternion<f64>, from: &UnitQuaternion<f64>) -> V
 /// `twist` is `[v (m/s); w (rad/s)]` at the tool point. The damping (in the
 /// Jacobian's mixed units, effectively metres) only matters near singularities,
 /// where it trades tracking accuracy for bounded joint rates.
-pub fn dls_rates(jacobian: &DMatrix<f64>, twist: &Vector6<f64>, damping: f64) -> DVector<f64> {
+pub(crate) fn dls_rates(
+    jacobian: &DMatrix<f64>,
+    twist: &Vector6<f64>,
+    damping: f64,
+) -> DVector<f64> {
     let jjt = jacobian * jacobian.transpose() + DMatrix::identity(6, 6) * (damping * damping);
     let y = match jjt.clone().cholesky() {
         Some(c) => c.solve(&DVector::from_column_slice(twist.as_slice())),
@@ -206,7 +210,7 @@ impl Default for IkSettings {
 
 /// Joint values placing the tool point at `target_point` with the tool link at
 /// orientation `target_rotation`, starting from `seed`, within joint limits.
-pub fn solve_ik(
+pub(crate) fn solve_ik(
     chain: &Chain,
     target_point: &Point3<f64>,
     target_rotation: &UnitQuaternion<f64>,
@@ -252,7 +256,7 @@ pub fn solve_ik(
 }
 
 /// Rotation whose columns are the given orthonormal frame axes.
-pub fn rotation_from_axes(
+pub(crate) fn rotation_from_axes(
     x: Vector3<f64>,
     y: Vector3<f64>,
     z: Vector3<f64>,

@@ -83,7 +83,7 @@ impl ArmModel {
     }
 
     /// Mass of a link, kg (0 for an unknown name).
-    pub fn link_mass_kg(&self, link: &str) -> f64 {
+    pub(crate) fn link_mass_kg(&self, link: &str) -> f64 {
         self.robot
             .links
             .iter()

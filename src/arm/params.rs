@@ -52,7 +52,7 @@ impl Default for FoldParams {
 impl FoldParams {
     /// The fold's viscous damping at tangent stiffness `k_n_per_m` (N/m),
     /// N s/m: `loss_tangent * sqrt(k m)` plus the constant term.
-    pub fn damping_n_s_m_at(&self, k_n_per_m: f64) -> f64 {
+    pub(crate) fn damping_n_s_m_at(&self, k_n_per_m: f64) -> f64 {
         self.loss_tangent * (k_n_per_m.max(0.0) * self.mass_kg).sqrt() + self.damping_n_s_m
     }
 }

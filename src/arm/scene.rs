@@ -294,7 +294,7 @@ impl ArmWorld {
     }
 
     /// World pose of the skull anchor (the fold's rest pose).
-    pub fn skull_pose(&self) -> Isometry3<f64> {
+    pub(crate) fn skull_pose(&self) -> Isometry3<f64> {
         self.physics
             .bodies
             .get(self.skull_body)

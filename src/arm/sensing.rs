@@ -45,7 +45,7 @@ impl ArmWorld {
 
     /// The fold's viscous damping at tangent stiffness `k_n_per_m` (N/m),
     /// N s/m: `loss_tangent * sqrt(k m)` plus the constant term.
-    pub fn fold_damping_n_s_m(&self, k_n_per_m: f64) -> f64 {
+    pub(crate) fn fold_damping_n_s_m(&self, k_n_per_m: f64) -> f64 {
         self.params.fold.damping_n_s_m_at(k_n_per_m)
     }
 
@@ -60,7 +60,7 @@ impl ArmWorld {
     }
 
     /// The fold's displacement (m) and velocity (m/s) along the retraction axis.
-    pub fn fold_state(&self) -> (f64, f64) {
+    pub(crate) fn fold_state(&self) -> (f64, f64) {
         let axis = self.line.axis.into_inner();
         self.physics
             .bodies

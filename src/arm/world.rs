@@ -424,7 +424,7 @@ impl ArmWorld {
     }
 
     /// Forward kinematics at the measured joints.
-    pub fn chain_state(&self) -> ChainState {
+    pub(crate) fn chain_state(&self) -> ChainState {
         self.model.chain.evaluate(&self.joint_state().0)
     }
 

@@ -348,7 +348,7 @@ impl EpisodeTally {
     /// The episode these books kept, aimed at `x_d_m` (m), as a
     /// [`Rollout`] with its `steps` and the surgery benchmark's
     /// `procedure` (if any).
-    pub fn into_rollout(
+    pub(crate) fn into_rollout(
         self,
         x_d_m: f64,
         steps: Vec<StepRecord>,

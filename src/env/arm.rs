@@ -132,7 +132,7 @@ impl ArmEnv {
     /// widened to the arm's position resolution and its stopping rebound
     /// ([`ArmParams::closing_tolerance_m`]), and its negative-position check
     /// to the position resolution.
-    pub fn with_nominal(
+    pub(crate) fn with_nominal(
         mut task: Task,
         tissue: Tissue,
         nominal: Tissue,

@@ -180,7 +180,7 @@ impl EpisodeCore {
     }
 
     /// Widen the shield's envelope to an actual tissue besides the nominal one.
-    pub fn cover_tissue(&mut self, tissue: &Tissue) {
+    pub(crate) fn cover_tissue(&mut self, tissue: &Tissue) {
         if *tissue != self.nominal && !self.covered.contains(tissue) {
             self.covered.push(tissue.clone());
             self.rebuild_shield(true);
@@ -188,13 +188,13 @@ impl EpisodeCore {
     }
 
     /// Widen the shield's envelope to a randomisation range and its sensors.
-    pub fn cover_randomization(&mut self, randomization: &Randomization) {
+    pub(crate) fn cover_randomization(&mut self, randomization: &Randomization) {
         self.covered_randomization = Some(randomization.clone());
         self.rebuild_shield(true);
     }
 
     /// Widen the shield's sensor bound (the arm's own sensors).
-    pub fn cover_noise(&mut self, noise: NoiseBound) {
+    pub(crate) fn cover_noise(&mut self, noise: NoiseBound) {
         self.covered_noise = self.covered_noise.max(noise);
         self.rebuild_shield(false);
     }
@@ -203,7 +203,7 @@ impl EpisodeCore {
     /// harm: its contact map is solved when the task scores that harm and
     /// the tissue is new (about 0.2 s at 2 mm cells). Environments call it
     /// at every reset.
-    pub fn set_harm_tissue(&mut self, tissue: &Tissue) {
+    pub(crate) fn set_harm_tissue(&mut self, tissue: &Tissue) {
         self.set_tilt_tissue(tissue);
         let Some(cell_m) = self.task.clinical.and_then(|c| c.harm_cell_m) else {
             return;
@@ -286,7 +286,7 @@ impl EpisodeCore {
 
     /// The blade's tilt relative to the fold's surface, rad (positive: the
     /// tip pressed deeper).
-    pub fn relative_tilt_rad(&self) -> f64 {
+    pub(crate) fn relative_tilt_rad(&self) -> f64 {
         self.tilt_rad + self.incline_rad
     }
 
@@ -298,13 +298,13 @@ impl EpisodeCore {
     /// The blade's tilt for the step being closed, rad: the command in the
     /// kinematic model, the pose in the arm. Environments call it before
     /// [`EpisodeCore::finish_step`].
-    pub fn set_tilt_rad(&mut self, tilt_rad: f64) {
+    pub(crate) fn set_tilt_rad(&mut self, tilt_rad: f64) {
         self.tilt_rad = tilt_rad;
     }
 
     /// A tilt command held to the task's range, rad (0 without the tilt
     /// control; NaN holds the present tilt).
-    pub fn clamp_tilt_rad(&self, tilt_rad: f64) -> f64 {
+    pub(crate) fn clamp_tilt_rad(&self, tilt_rad: f64) -> f64 {
         match self.task.tilt_max_rad() {
             None => 0.0,
             Some(_) if tilt_rad.is_nan() => self.tilt_rad,
@@ -372,7 +372,7 @@ impl EpisodeCore {
     /// What the operating room shows now on the surgery benchmark: whether
     /// the surgeon needs the exposure, the mean arterial pressure (mmHg) and
     /// the exposure needed (m), with the time (s).
-    pub fn surgery_now(&self) -> Option<SurgeryNow> {
+    pub(crate) fn surgery_now(&self) -> Option<SurgeryNow> {
         let b = self.clinical.as_ref()?;
         let s = b.surgery.as_ref()?;
         let (demand, mean_arterial_mmhg, exposure_m) = s.now(b.time_s);
@@ -506,7 +506,7 @@ impl EpisodeCore {
     /// past the commanded advance and stops at `decel_m_s2`
     /// ([`Shield::filter_with_carry`]).
     #[inline]
-    pub fn command_with_carry(
+    pub(crate) fn command_with_carry(
         &mut self,
         action_m_s: f64,
         carry_m: f64,
@@ -528,7 +528,7 @@ impl EpisodeCore {
     /// true peak pressure and breaches when the environment resolves the
     /// step finer than its end point (the arm's substeps); `None` takes the
     /// end point.
-    pub fn finish_step(
+    pub(crate) fn finish_step(
         &mut self,
         truth: Measurement,
         sensed: Measurement,

@@ -117,7 +117,7 @@ impl Error {
     /// overrides' name): a range error ([`Error::Invalid`]) becomes an
     /// [`Error::Config`] naming the source, the field and the value; other
     /// errors already say where they are.
-    pub fn in_source(self, source: &str) -> Self {
+    pub(crate) fn in_source(self, source: &str) -> Self {
         match self {
             Error::Invalid {
                 field,

@@ -26,7 +26,7 @@ pub struct BladePose {
 impl BladePose {
     /// The blade body's pose in the fold's surface frame (the box's centre
     /// half a thickness behind its face).
-    pub fn isometry(&self, cfg: &MapConfig) -> Isometry3<f64> {
+    pub(crate) fn isometry(&self, cfg: &MapConfig) -> Isometry3<f64> {
         // Tilting about the face's centre: +tilt_along moves +z into +y.
         let rot = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -self.tilt_along_rad)
             * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), self.tilt_across_rad);

@@ -50,7 +50,7 @@ impl PressureMap {
 
     /// The cell of the largest pressure, folded by the blade's two mirror
     /// symmetries to the quarter nearest cell `(0, 0)`; None off contact.
-    pub fn peak_cell_folded(&self) -> Option<(usize, usize)> {
+    pub(crate) fn peak_cell_folded(&self) -> Option<(usize, usize)> {
         let peak = self.peak_pa();
         if peak <= 0.0 {
             return None;

@@ -69,7 +69,7 @@ impl RatioTable {
 
     /// The depths of [`RatioTable::from_contact`], m: 1 um, then `n` evenly
     /// up to `max_depth_m`.
-    pub fn contact_depths(max_depth_m: f64, n: usize) -> Vec<f64> {
+    pub(crate) fn contact_depths(max_depth_m: f64, n: usize) -> Vec<f64> {
         let max = max_depth_m.max(1e-5);
         let n = n.max(1);
         let mut depths = vec![1e-6];

@@ -115,7 +115,7 @@ impl Pose {
     };
 
     /// A pure translation, m.
-    pub fn from_translation_m(translation_m: [f32; 3]) -> Self {
+    pub(crate) fn from_translation_m(translation_m: [f32; 3]) -> Self {
         Self {
             translation_m,
             rotation_xyzw: [0.0, 0.0, 0.0, 1.0],
@@ -174,7 +174,7 @@ impl Eye3D {
     /// the blade), as close as keeps every point of `keep_in_view` within
     /// [`FRAMING_HALF_ANGLE_RAD`] of the view's centre; no closer than
     /// `min_distance_m`.
-    pub fn framing(
+    pub(crate) fn framing(
         target: [f64; 3],
         axis: [f64; 3],
         keep_in_view: &[[f64; 3]],
@@ -295,7 +295,7 @@ impl Scene {
     }
 
     /// A fold 10 x 50 x 30 mm whose near face is the contact plane `x = 0`.
-    pub fn default_fold() -> Vec<(Shape, Pose)> {
+    pub(crate) fn default_fold() -> Vec<(Shape, Pose)> {
         vec![(
             Shape::Box {
                 half_extents_m: [0.005, 0.025, 0.015],
@@ -305,7 +305,7 @@ impl Scene {
     }
 
     /// A skull plate 8 mm thick, 30 mm beyond the contact plane.
-    pub fn default_skull() -> Vec<(Shape, Pose)> {
+    pub(crate) fn default_skull() -> Vec<(Shape, Pose)> {
         vec![(
             Shape::Box {
                 half_extents_m: [0.004, 0.035, 0.025],

@@ -116,7 +116,7 @@ pub fn refuse_existing_recording(recording: &Path, force: bool) -> Result<()> {
 }
 
 /// Create a folder (and its parents) for results; an error names it.
-pub fn prepare_folder(dir: &Path) -> Result<()> {
+pub(crate) fn prepare_folder(dir: &Path) -> Result<()> {
     fs::create_dir_all(dir).map_err(|e| Error::Io {
         path: dir.display().to_string(),
         message: format!("cannot create the folder: {e}"),
@@ -126,12 +126,12 @@ pub fn prepare_folder(dir: &Path) -> Result<()> {
 pub use crate::atomic::write_atomic_io;
 
 /// [`write_atomic_io`], its failure an [`Error::Write`] naming the file.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     write_atomic_io(path, bytes).map_err(|e| write_error(path, e))
 }
 
 /// `value` as pretty JSON at `path`, atomically.
-pub fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
+pub(crate) fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
     let text = serde_json::to_string_pretty(value).map_err(|e| write_error(path, e))?;
     write_atomic(path, text.as_bytes())
 }
@@ -143,7 +143,7 @@ pub fn save_agent(agent: &Ddpg, path: &Path) -> Result<()> {
 
 /// [`save_agent`] with the run's resolved configuration in the checkpoint's
 /// metadata (key `config`, the text of its `config.toml`).
-pub fn save_agent_with_config(
+pub(crate) fn save_agent_with_config(
     agent: &Ddpg,
     config: &Config,
     train_cfg: &TrainConfig,
@@ -173,7 +173,11 @@ pub fn config_toml(config: &Config, train_cfg: &TrainConfig) -> String {
 }
 
 /// Write `dir/config.toml`; its path.
-pub fn write_config(dir: &Path, config: &Config, train_cfg: &TrainConfig) -> Result<PathBuf> {
+pub(crate) fn write_config(
+    dir: &Path,
+    config: &Config,
+    train_cfg: &TrainConfig,
+) -> Result<PathBuf> {
     let path = dir.join("config.toml");
     write_atomic(&path, config_toml(config, train_cfg).as_bytes())?;
     Ok(path)

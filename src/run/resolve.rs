@@ -180,7 +180,7 @@ impl Request {
 
 /// Patch `base` with `user` key by key (unknown keys surface when the result
 /// is deserialised with `deny_unknown_fields`; an integer patches a float).
-pub fn overlay(base: &mut toml::Table, user: &toml::Table) {
+pub(crate) fn overlay(base: &mut toml::Table, user: &toml::Table) {
     for (k, v) in user {
         match (base.get_mut(k), v) {
             (Some(toml::Value::Table(b)), toml::Value::Table(u)) => overlay(b, u),
@@ -211,7 +211,7 @@ pub fn train_config_with(preset: Preset, user: &toml::Table, source: &str) -> Re
 }
 
 /// Set a dotted key (`a.b.c`) in a nested table.
-pub fn set_dotted(table: &mut toml::Table, key: &str, value: toml::Value) {
+pub(crate) fn set_dotted(table: &mut toml::Table, key: &str, value: toml::Value) {
     let mut parts = key.split('.').peekable();
     let mut t = table;
     while let Some(p) = parts.next() {

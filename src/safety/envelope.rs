@@ -251,12 +251,12 @@ impl SafetyEnvelope {
     }
 
     /// Largest displacement the table covers, m.
-    pub fn x_top_m(&self) -> f64 {
+    pub(crate) fn x_top_m(&self) -> f64 {
         self.h_m * CELLS as f64
     }
 
     /// The sensor bound: displacement (m) and pressure (Pa).
-    pub fn noise_x_m(&self) -> f64 {
+    pub(crate) fn noise_x_m(&self) -> f64 {
         self.noise.x_m
     }
 
@@ -271,7 +271,7 @@ impl SafetyEnvelope {
 
     /// Upper bound on the instantaneous pressure stiffness over
     /// `[x_lo, x_hi]`, Pa/m (infinite past the table).
-    pub fn stiffness_bound_pa_per_m(&self, x_lo_m: f64, x_hi_m: f64) -> f64 {
+    pub(crate) fn stiffness_bound_pa_per_m(&self, x_lo_m: f64, x_hi_m: f64) -> f64 {
         if x_hi_m.is_nan() || x_hi_m > self.x_top_m() {
             return f64::INFINITY;
         }

@@ -68,7 +68,7 @@ pub struct NoiseBound {
 impl NoiseBound {
     /// The bound of Gaussian sensors with these standard deviations,
     /// truncated at [`NOISE_BOUND_SIGMAS`].
-    pub fn of_std(position_std_m: f64, force_std_n: f64) -> Self {
+    pub(crate) fn of_std(position_std_m: f64, force_std_n: f64) -> Self {
         Self {
             x_m: NOISE_BOUND_SIGMAS * position_std_m,
             force_n: NOISE_BOUND_SIGMAS * force_std_n,

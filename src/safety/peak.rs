@@ -48,7 +48,7 @@ impl PeakRatio {
 
     /// The bound over `tissues` on maps of `map` (its cells, blade and
     /// margins), tabulated up to `max_depth_m` (m).
-    pub fn of_tissues(
+    pub(crate) fn of_tissues(
         tissues: &[Tissue],
         map: &crate::pressure_map::MapConfig,
         max_depth_m: f64,
@@ -77,7 +77,7 @@ impl PeakRatio {
     /// `randomization` allow: each given tissue, and with an enabled
     /// randomisation the corners of its `alpha` and `L0` ranges on the first
     /// tissue's law (and the literature sets at both ends of `L0`).
-    pub fn covered_tissues(
+    pub(crate) fn covered_tissues(
         tissues: &[&Tissue],
         randomization: Option<&Randomization>,
     ) -> Vec<Tissue> {

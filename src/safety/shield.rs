@@ -132,7 +132,7 @@ impl Shield {
 
     /// The certified bound on the blade's mean pressure after a step at
     /// speed `v_m_s` for `ts_s` from the last measured state, Pa.
-    pub fn pressure_bound_pa(&self, v_m_s: f64, ts_s: f64) -> f64 {
+    pub(crate) fn pressure_bound_pa(&self, v_m_s: f64, ts_s: f64) -> f64 {
         let e = &self.envelope;
         let nx = e.noise.x_m;
         let dx = self.step_dx_m(v_m_s, ts_s);
@@ -151,7 +151,7 @@ impl Shield {
     /// peak cell anywhere the blade may be during the step. The incremental
     /// bound is then times the ratio's bound over the step's depths, and the
     /// elastic one the largest of the ratio times `P_e,max` over them.
-    pub fn limited_bound_pa(&self, v_m_s: f64, ts_s: f64) -> f64 {
+    pub(crate) fn limited_bound_pa(&self, v_m_s: f64, ts_s: f64) -> f64 {
         if self.peak.is_unit() {
             return self.pressure_bound_pa(v_m_s, ts_s);
         }
@@ -174,14 +174,14 @@ impl Shield {
 
     /// The sensed pressure the limit applies to, Pa: the blade's mean, or
     /// the peak cell's by the ratio's bound at the sensed depth.
-    pub fn sensed_limited_pa(&self) -> f64 {
+    pub(crate) fn sensed_limited_pa(&self) -> f64 {
         self.pressure_pa * self.peak.sup(self.x_m, self.x_m)
     }
 
     /// The blade's mean pressure that puts the limited pressure at `limit_pa`
     /// (Pa) for a blade anywhere in `[lo_m, hi_m]` (m): `limit_pa` itself
     /// when the mean is certified.
-    pub fn mean_limit_pa(&self, limit_pa: f64, lo_m: f64, hi_m: f64) -> f64 {
+    pub(crate) fn mean_limit_pa(&self, limit_pa: f64, lo_m: f64, hi_m: f64) -> f64 {
         limit_pa / self.peak.sup(lo_m, hi_m)
     }
 
@@ -191,7 +191,7 @@ impl Shield {
     }
 
     /// The same shield certifying the contact map's peak cell by `peak`.
-    pub fn with_peak_ratio(mut self, peak: PeakRatio) -> Self {
+    pub(crate) fn with_peak_ratio(mut self, peak: PeakRatio) -> Self {
         self.peak = peak;
         self
     }
@@ -206,7 +206,7 @@ impl Shield {
     /// `v^2 / (2 decel)` to stop from the speed allowed (the arm's blade is
     /// already moving and decelerates at `decel_m_s2`); 0 and infinity in
     /// the kinematic model.
-    pub fn filter_with_carry(
+    pub(crate) fn filter_with_carry(
         &mut self,
         task: &Task,
         command_m_s: f64,

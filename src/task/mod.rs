@@ -13,6 +13,7 @@
 mod action;
 mod clinical;
 mod cost;
+mod preset;
 mod reward;
 mod shield;
 mod surgery;
@@ -21,6 +22,7 @@ mod tilt;
 pub use action::ActionScaling;
 pub use clinical::ClinicalSpec;
 pub use cost::{CostToGo, CostWeights};
+pub use preset::Preset;
 pub use reward::{PaperReward, RewardMode, VariationalReward};
 pub use shield::ShieldSpec;
 pub use surgery::{Hypotension, Procedure, SurgerySpec, MAX_DURATION_S, MAX_PHASES};
@@ -164,82 +166,6 @@ pub struct Task {
     pub tilt: Option<TiltSpec>,
 }
 
-/// The named tasks other code relies on.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "snake_case")]
-pub enum Preset {
-    /// The seed's setup: Eq. 6, Algorithm 1 constants.
-    Paper,
-    /// The predecessor's cost, `x_d` = 10 mm (default).
-    Variational,
-    /// As `variational`, `x_d` drawn from [5, 15] mm, given to the policy.
-    Goal,
-    /// As `goal`, on a randomised tissue and noisy sensors every episode.
-    Robust,
-    /// The clinical task: compressed, minutes-relaxing tissue, a 15-min
-    /// hold, releases, ischaemia ([`ClinicalSpec`]).
-    Clinical,
-    /// As `clinical`, with stiffness, relaxation times, mean arterial
-    /// pressure and sensor noise drawn per episode.
-    #[serde(rename = "clinical-robust", alias = "clinical_robust")]
-    ClinicalRobust,
-    /// The surgery benchmark: a 60-min procedure with demand phases, a
-    /// moving blood pressure the controller reads, a hidden patient
-    /// (`clinical-robust`'s draws) and the human criterion of harm
-    /// ([`SurgerySpec`]).
-    Surgery,
-}
-
-impl std::str::FromStr for Preset {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        match s {
-            "paper" => Ok(Preset::Paper),
-            "variational" => Ok(Preset::Variational),
-            "goal" => Ok(Preset::Goal),
-            "robust" => Ok(Preset::Robust),
-            "clinical" => Ok(Preset::Clinical),
-            "clinical-robust" | "clinical_robust" => Ok(Preset::ClinicalRobust),
-            "surgery" => Ok(Preset::Surgery),
-            _ => Err(Error::UnknownPreset {
-                name: s.into(),
-                expected: Preset::names(),
-            }),
-        }
-    }
-}
-
-impl Preset {
-    /// Every preset, in the order the help lists them.
-    pub const ALL: [Preset; 7] = [
-        Preset::Paper,
-        Preset::Variational,
-        Preset::Goal,
-        Preset::Robust,
-        Preset::Clinical,
-        Preset::ClinicalRobust,
-        Preset::Surgery,
-    ];
-
-    /// Every preset's name, comma-separated (for messages).
-    pub fn names() -> String {
-        Self::ALL.map(Preset::name).join(", ")
-    }
-
-    /// The preset's name as on the command line.
-    pub fn name(self) -> &'static str {
-        match self {
-            Preset::Paper => "paper",
-            Preset::Variational => "variational",
-            Preset::Goal => "goal",
-            Preset::Robust => "robust",
-            Preset::Clinical => "clinical",
-            Preset::ClinicalRobust => "clinical-robust",
-            Preset::Surgery => "surgery",
-        }
-    }
-}
-
 impl Default for Task {
     /// The `variational` task.
     fn default() -> Self {
@@ -344,7 +270,7 @@ impl Task {
     /// The working time the clinical rewards divide their cost by, s (the
     /// hold, or on the surgery benchmark the procedure); 1 on the other
     /// tasks.
-    pub fn clinical_reward_scale_s(&self) -> f64 {
+    pub(crate) fn clinical_reward_scale_s(&self) -> f64 {
         self.clinical.map_or(1.0, |c| c.hold_s)
     }
 
@@ -377,7 +303,7 @@ impl Task {
     }
 
     /// The largest incline an episode can have, rad (in size).
-    pub fn max_incline_rad(&self) -> f64 {
+    pub(crate) fn max_incline_rad(&self) -> f64 {
         self.tilt.map_or(0.0, |t| t.max_incline_rad())
     }
 
@@ -617,7 +543,7 @@ impl Task {
     }
 
     /// Draw an episode's target, m.
-    pub fn draw_target<R: Rng>(&self, rng: &mut R) -> f64 {
+    pub(crate) fn draw_target<R: Rng>(&self, rng: &mut R) -> f64 {
         match self.target {
             Target::Fixed { x_d_m } => x_d_m,
             Target::Uniform { min_m, max_m } => min_m + (max_m - min_m) * rng.random::<f64>(),
@@ -626,7 +552,7 @@ impl Task {
 
     /// The target of the episode seeded `seed`, m: the draw every
     /// environment's `reset(seed)` makes.
-    pub fn target_for_seed(&self, seed: u64) -> f64 {
+    pub(crate) fn target_for_seed(&self, seed: u64) -> f64 {
         let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(seed);
         self.draw_target(&mut rng)
     }
@@ -646,7 +572,13 @@ impl Task {
 
     /// The step's contribution to `J`: `Ts (g(x') + 2 lambda_v v^2)`.
     #[inline]
-    pub fn step_cost(&self, x_d_m: f64, x_next_m: f64, force_next_n: f64, v_m_s: f64) -> f64 {
+    pub(crate) fn step_cost(
+        &self,
+        x_d_m: f64,
+        x_next_m: f64,
+        force_next_n: f64,
+        v_m_s: f64,
+    ) -> f64 {
         self.ts_s
             * (self.weights.g(x_d_m - x_next_m, force_next_n)
                 + 2.0 * self.weights.lambda_v * v_m_s * v_m_s)

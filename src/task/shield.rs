@@ -22,7 +22,7 @@ pub struct ShieldSpec {
 impl ShieldSpec {
     /// Whether these are the default settings (a task then writes no
     /// `[task.shield]` table).
-    pub fn is_default(&self) -> bool {
+    pub(crate) fn is_default(&self) -> bool {
         *self == Self::default()
     }
 

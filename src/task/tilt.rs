@@ -56,7 +56,7 @@ impl TiltSpec {
     }
 
     /// The largest incline an episode can have, rad (in size).
-    pub fn max_incline_rad(&self) -> f64 {
+    pub(crate) fn max_incline_rad(&self) -> f64 {
         self.surface_incline_range_rad
             .map_or(self.incline_rad().abs(), |[lo, hi]| lo.abs().max(hi.abs()))
     }

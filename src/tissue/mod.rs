@@ -116,7 +116,7 @@ impl Tissue {
     /// Instantaneous tangent stiffness `dF/dx` at displacement `x_m` (m,
     /// clamped at 0), N/m, by a central difference of the elastic force
     /// over 1 um (a one-sided one at the undeformed state).
-    pub fn elastic_stiffness_n_per_m(&self, x_m: f64) -> f64 {
+    pub(crate) fn elastic_stiffness_n_per_m(&self, x_m: f64) -> f64 {
         const H_M: f64 = 1e-6;
         let x = x_m.max(0.0);
         let lo = (x - H_M).max(0.0);

@@ -83,7 +83,7 @@ pub struct SensorNoise {
 
 impl SensorNoise {
     /// A noisy reading of `(x, F)`.
-    pub fn sense<R: Rng>(&self, rng: &mut R, x_m: f64, force_n: f64) -> (f64, f64) {
+    pub(crate) fn sense<R: Rng>(&self, rng: &mut R, x_m: f64, force_n: f64) -> (f64, f64) {
         let draw = |rng: &mut R, std: f64| truncated_normal(rng, std);
         let dx = draw(rng, self.position_std_m);
         let df = draw(rng, self.force_std_n);
@@ -163,7 +163,7 @@ impl Randomization {
     }
 
     /// Draw the patient's mean arterial pressure, mmHg, when configured.
-    pub fn draw_mean_arterial_mmhg<R: Rng>(&self, rng: &mut R) -> Option<f64> {
+    pub(crate) fn draw_mean_arterial_mmhg<R: Rng>(&self, rng: &mut R) -> Option<f64> {
         self.mean_arterial_mmhg.map(|r| uniform(rng, r))
     }
 

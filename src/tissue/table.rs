@@ -101,7 +101,7 @@ impl ForceTable {
 
     /// Normalised force at stretch `l`, linearly interpolated, held constant
     /// beyond the table's ends.
-    pub fn force_norm_at(&self, stretch: f64) -> f64 {
+    pub(crate) fn force_norm_at(&self, stretch: f64) -> f64 {
         let s = &self.stretch;
         let n = s.len();
         if stretch <= s[0] {

@@ -114,7 +114,7 @@ impl QlvState {
     /// long-time fraction `g_inf` stays, and the force never exceeds the
     /// elastic one for a non-negative elastic history (each internal force
     /// `h_k` relaxes toward at most `g_k F_e`, whatever its rate).
-    pub fn advance_slowed(
+    pub(crate) fn advance_slowed(
         &mut self,
         prony: &Prony,
         elastic_n: f64,

@@ -121,7 +121,7 @@ impl Default for PerfusionPenalty {
 
 impl PerfusionPenalty {
     /// Whether the penalty is off (weight 0).
-    pub fn is_off(&self) -> bool {
+    pub(crate) fn is_off(&self) -> bool {
         self.weight_s_per_s == 0.0
     }
 

@@ -143,7 +143,7 @@ fn presets_of(v: &toml::Value, source: &str) -> Result<Vec<Preset>> {
 }
 
 /// The resolved task and training settings of a job, validated.
-pub fn job_config(job: &Job, source: &str) -> Result<(Config, TrainConfig)> {
+pub(crate) fn job_config(job: &Job, source: &str) -> Result<(Config, TrainConfig)> {
     let preset: Preset = job.preset.parse()?;
     crate::run::resolve::resolve_overrides(preset, &job.overrides, source)
 }
@@ -159,7 +159,12 @@ pub const DEFAULT_MAX_JOBS: usize = 10_000;
 /// [`plan`], refusing a sweep of more than `max_jobs` jobs: the count is the
 /// product of the presets, the grid's axes and the seeds, taken before
 /// anything is built.
-pub fn plan_at_most(file: &Path, out: &Path, force: bool, max_jobs: usize) -> Result<Vec<Job>> {
+pub(crate) fn plan_at_most(
+    file: &Path,
+    out: &Path,
+    force: bool,
+    max_jobs: usize,
+) -> Result<Vec<Job>> {
     let source = file.display().to_string();
     let text = std::fs::read_to_string(file).map_err(|e| Error::Io {
         path: source.clone(),
