@@ -4,7 +4,8 @@
 
 use serde::Serialize;
 
-use super::{map_config, shield_certifies, ControllerKind, EvaluatedEpisode, RegionHarms};
+use super::episodes::{map_config, shield_certifies};
+use super::{ControllerKind, EvaluatedEpisode, RegionHarms};
 use crate::env::Env;
 /// What `J_ratio` compares with.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
