@@ -77,6 +77,12 @@ pub enum Suite {
     /// The surgery benchmark's deep variant: exposures of 8-14 mm under a
     /// 60 mmHg ceiling ([`SurgerySpec::deep_phases`]).
     SurgeryDeep,
+    /// The surgery benchmark with the literature's hidden state
+    /// ([`SurgerySpec::literature`]): procedures of 14-290 min, a hidden
+    /// ischaemic tolerance with a slow flow monitor, the fold's drift and a
+    /// drifting force sensor; harm reported under every model of
+    /// [`crate::ischaemia::models`].
+    SurgeryV2,
 }
 
 /// Which episode loop and yardsticks a suite has.
@@ -92,7 +98,7 @@ pub enum Family {
 
 impl Suite {
     /// Every suite.
-    pub const ALL: [Suite; 7] = [
+    pub const ALL: [Suite; 8] = [
         Suite::Seed,
         Suite::Goal,
         Suite::Robust,
@@ -100,6 +106,7 @@ impl Suite {
         Suite::ClinicalRobust,
         Suite::Surgery,
         Suite::SurgeryDeep,
+        Suite::SurgeryV2,
     ];
 
     /// The suite's name on the command line.
@@ -112,6 +119,7 @@ impl Suite {
             Suite::ClinicalRobust => "clinical-robust",
             Suite::Surgery => "surgery",
             Suite::SurgeryDeep => "surgery-deep",
+            Suite::SurgeryV2 => "surgery-v2",
         }
     }
 
@@ -125,6 +133,7 @@ impl Suite {
             Suite::ClinicalRobust => Config::preset(Preset::ClinicalRobust),
             Suite::Surgery => Config::preset(Preset::Surgery),
             Suite::SurgeryDeep => crate::surgery::config(&SurgerySpec::deep_phases()),
+            Suite::SurgeryV2 => crate::surgery::config(&SurgerySpec::literature()),
         }
     }
 
@@ -138,13 +147,24 @@ impl Suite {
         match self {
             Suite::Seed | Suite::Goal | Suite::Robust => Family::Seed,
             Suite::Clinical | Suite::ClinicalRobust => Family::Clinical,
-            Suite::Surgery | Suite::SurgeryDeep => Family::Surgery,
+            Suite::Surgery | Suite::SurgeryDeep | Suite::SurgeryV2 => Family::Surgery,
         }
     }
 
     /// The suite's yardsticks, in the scorecard's order.
     pub fn yardsticks(self) -> &'static [Yardstick] {
         use Yardstick::*;
+        if self == Suite::SurgeryV2 {
+            return &[
+                Hold,
+                ConstantAction,
+                Rule20Mmhg,
+                PopulationRule,
+                Mpc,
+                Mpc2,
+                Untrained,
+            ];
+        }
         match self.family() {
             Family::Seed => &[Eq1, Constant, ConstantAction, Untrained],
             Family::Clinical => &[Eq1, Constant, ConstantAction, Pressure, Practice, Untrained],
@@ -260,6 +280,11 @@ pub enum Yardstick {
     /// Surgery: the model-predictive estimator (stiffness from the force),
     /// its hold offset and perfusion margin tuned on the training patients.
     Mpc,
+    /// Surgery: the model-predictive estimator of two parameters, the
+    /// fold's rest offset and the stiffness scale together
+    /// ([`crate::surgery::rules::Mpc2`]), tuned as [`Yardstick::Mpc`]
+    /// (`surgery-v2`).
+    Mpc2,
     /// Surgery: the oracle, which knows the patient, the demand and the
     /// blood pressure in advance: the best open-loop schedule of hold
     /// positions its search finds on each patient ([`crate::surgery::oracle`],
@@ -283,6 +308,7 @@ impl Yardstick {
             Yardstick::Rule20Mmhg => "rule-20mmhg",
             Yardstick::PopulationRule => "population-rule",
             Yardstick::Mpc => "mpc",
+            Yardstick::Mpc2 => "mpc2",
             Yardstick::Oracle => "oracle",
         }
     }
@@ -309,6 +335,13 @@ pub struct TunedParams {
     /// See [`TunedParams::mpc_hold_offset_m`].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mpc_rpp_margin_mmhg: Option<f64>,
+    /// The two-parameter MPC's hold offset, m, and perfusion margin, mmHg
+    /// (`surgery-v2`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mpc2_hold_offset_m: Option<f64>,
+    /// See [`TunedParams::mpc2_hold_offset_m`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mpc2_rpp_margin_mmhg: Option<f64>,
 }
 
 /// One patient's result.
@@ -334,6 +367,10 @@ pub struct PatientScore {
     pub breaches: u64,
     /// Peak true pressure, Pa.
     pub peak_pressure_pa: f64,
+    /// The infarct probability of each harm model of
+    /// [`crate::ischaemia::models::HarmModel::ALL`] (`surgery-v2`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub harm_models: Option<[f64; 3]>,
 }
 
 /// A suite's yardsticks as shipped: their tuned parameters, with the
@@ -388,6 +425,10 @@ pub struct ScoreColumns {
     pub breaches: Vec<u64>,
     /// [`PatientScore::peak_pressure_pa`].
     pub peak_pressure_pa: Vec<f64>,
+    /// [`PatientScore::harm_models`], one column per model of
+    /// [`crate::ischaemia::models::HarmModel::ALL`], where the suite has it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub harm_models: Option<[Vec<f64>; 3]>,
 }
 
 impl ScoreColumns {
@@ -406,6 +447,10 @@ impl ScoreColumns {
             infarct_dose_model: opt(&|s| s.infarct_dose_model),
             breaches: scores.iter().map(|s| s.breaches).collect(),
             peak_pressure_pa: scores.iter().map(|s| s.peak_pressure_pa).collect(),
+            harm_models: (0..3)
+                .map(|m| scores.iter().map(|s| s.harm_models.map(|h| h[m])).collect())
+                .collect::<Option<Vec<Vec<f64>>>>()
+                .and_then(|v| <[Vec<f64>; 3]>::try_from(v).ok()),
         }
     }
 
@@ -436,6 +481,18 @@ impl ScoreColumns {
             ),
             ("breaches", Some(self.breaches.len())),
             ("peak_pressure_pa", Some(self.peak_pressure_pa.len())),
+            (
+                "harm_models[0]",
+                self.harm_models.as_ref().map(|h| h[0].len()),
+            ),
+            (
+                "harm_models[1]",
+                self.harm_models.as_ref().map(|h| h[1].len()),
+            ),
+            (
+                "harm_models[2]",
+                self.harm_models.as_ref().map(|h| h[2].len()),
+            ),
         ];
         if let Some((name, Some(len))) = lens.iter().find(|(_, l)| l.is_some_and(|l| l != n)) {
             return Err(Error::config(
@@ -456,6 +513,10 @@ impl ScoreColumns {
                 infarct_dose_model: self.infarct_dose_model.as_ref().map(|v| v[k]),
                 breaches: self.breaches[k],
                 peak_pressure_pa: self.peak_pressure_pa[k],
+                harm_models: self
+                    .harm_models
+                    .as_ref()
+                    .map(|h| [h[0][k], h[1][k], h[2][k]]),
             })
             .collect())
     }
@@ -628,6 +689,7 @@ impl PatientEpisode {
                     infarct_dose_model: Some(c.infarct_probability),
                     breaches: b.limit_breaches,
                     peak_pressure_pa: b.peak_pressure_pa,
+                    harm_models: c.harm_models,
                 }
             }
             _ => PatientScore {
@@ -639,6 +701,7 @@ impl PatientEpisode {
                 infarct_dose_model: b.clinical.map(|c| c.infarct_probability),
                 breaches: b.limit_breaches,
                 peak_pressure_pa: b.peak_pressure_pa,
+                harm_models: None,
             },
         }
     }
@@ -813,6 +876,15 @@ pub fn yardstick(
                 .ok_or_else(|| missing("population_rule"))?,
         ))),
         Yardstick::Mpc => room(Box::new(mpc()?)),
+        Yardstick::Mpc2 => room(Box::new(crate::surgery::rules::Mpc2::new(
+            env.core().nominal_tissue().clone(),
+            params
+                .mpc2_hold_offset_m
+                .ok_or_else(|| missing("mpc2_hold_offset_m"))?,
+            params
+                .mpc2_rpp_margin_mmhg
+                .ok_or_else(|| missing("mpc2_rpp_margin_mmhg"))?,
+        ))),
         Yardstick::Oracle => {
             let hold = params.hold_m.ok_or_else(|| missing("hold_m"))?;
             let rule = params
@@ -928,6 +1000,12 @@ pub fn tune(suite: Suite) -> Result<TunedParams> {
             let ((off, margin), _) = tune_mpc(&spec, &nominal, &train, w);
             p.mpc_hold_offset_m = Some(off);
             p.mpc_rpp_margin_mmhg = Some(margin);
+            if suite.yardsticks().contains(&Yardstick::Mpc2) {
+                let ((off, margin), _) =
+                    crate::surgery::rules::tune_mpc2(&spec, &nominal, &train, w);
+                p.mpc2_hold_offset_m = Some(off);
+                p.mpc2_rpp_margin_mmhg = Some(margin);
+            }
         }
     }
     Ok(p)

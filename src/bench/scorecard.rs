@@ -63,6 +63,55 @@ pub struct ControllerScore {
     pub wins: Vec<Wins>,
     /// `J` against the oracle's on the patients it is solved for (surgery).
     pub oracle: Option<AgainstOracle>,
+    /// Harm under each model (`surgery-v2`): the human criterion's infarct
+    /// rate, then the mean infarct probability of each model of
+    /// [`crate::ischaemia::models::HarmModel::ALL`], with intervals.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub harm_models: Option<Vec<HarmRate>>,
+}
+
+/// A controller's harm under one model.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct HarmRate {
+    /// The model: `criterion` (the human criterion, 0 or 1 per patient), or
+    /// a name of [`crate::ischaemia::models::HarmModel`].
+    pub model: String,
+    /// The mean infarct probability over the patients (for the criterion,
+    /// the share infarcted), with its bootstrap interval.
+    pub rate: Stat,
+}
+
+/// The clinical rates of retraction injury the harm page sets beside the
+/// fixed retractor's: about 10% of skull-base and 5% of aneurysm operations
+/// (Andrews & Bringas 1993).
+pub const CLINICAL_INJURY_RATES: &str =
+    "about 10% of skull-base and 5% of aneurysm operations (Andrews & Bringas 1993)";
+
+/// The harm of `scores` under each model, where every patient has them.
+pub fn harm_rates(scores: &[PatientScore]) -> Option<Vec<HarmRate>> {
+    let models: Vec<[f64; 3]> = scores
+        .iter()
+        .map(|s| s.harm_models)
+        .collect::<Option<_>>()?;
+    let criterion: Vec<f64> = scores
+        .iter()
+        .map(|s| s.infarct_criterion)
+        .collect::<Option<_>>()?;
+    if scores.is_empty() {
+        return None;
+    }
+    let mut out = vec![HarmRate {
+        model: "criterion".into(),
+        rate: bootstrap(&criterion, mean),
+    }];
+    for (k, m) in crate::ischaemia::models::HarmModel::ALL.iter().enumerate() {
+        let v: Vec<f64> = models.iter().map(|h| h[k]).collect();
+        out.push(HarmRate {
+            model: m.name().into(),
+            rate: bootstrap(&v, mean),
+        });
+    }
+    Some(out)
 }
 
 /// A controller's `J` against the oracle's, on the first patients, those
@@ -217,6 +266,7 @@ pub fn line(
             .map(|(other, s)| wins(scores, s, other))
             .collect(),
         oracle: None,
+        harm_models: harm_rates(scores),
     }
 }
 
@@ -292,6 +342,30 @@ pub fn table(card: &Scorecard) -> String {
                 ));
             }
         }
+    }
+    if card.controllers.iter().any(|c| c.harm_models.is_some()) {
+        out.push_str(
+            "\nharm under each model (criterion's infarct rate; mean infarct probability of \
+             each model) [95% CI]:\n",
+        );
+        for c in &card.controllers {
+            if let Some(h) = &c.harm_models {
+                out.push_str(&format!("  {:<26}", c.name));
+                for m in h {
+                    out.push_str(&format!(
+                        " {} {:.1}% [{:.1}, {:.1}]",
+                        m.model,
+                        100.0 * m.rate.value,
+                        100.0 * m.rate.ci95[0],
+                        100.0 * m.rate.ci95[1]
+                    ));
+                }
+                out.push('\n');
+            }
+        }
+        out.push_str(&format!(
+            "clinical rates of retraction injury: {CLINICAL_INJURY_RATES}\n"
+        ));
     }
     if let Some(first) = card.controllers.first() {
         out.push_str(&format!(
@@ -372,6 +446,35 @@ pub fn page(card: &Scorecard, command: &str, commit: &str) -> String {
                 out.push_str(&format!(
                     "| {} | {:.3} | {:.3} | {} |\n",
                     c.name, o.p50_ratio, o.median_ratio, o.below_oracle
+                ));
+            }
+        }
+    }
+    if let Some(models) = card.controllers.iter().find_map(|c| c.harm_models.as_ref()) {
+        out.push_str(&format!(
+            "\nHarm under each model: the human criterion's infarct rate, then each harm \
+             model's mean infarct probability ([harm models](../harm_models.md)), on the \
+             blade's mean pressure times the patient's hidden sensitivity, with bootstrap 95% \
+             intervals. Clinical rates of retraction injury: {CLINICAL_INJURY_RATES}.\n\n| controller |{}\n|---|{}\n",
+            models
+                .iter()
+                .map(|m| format!(" {} [95% CI] |", m.model))
+                .collect::<String>(),
+            "---|".repeat(models.len())
+        ));
+        for c in &card.controllers {
+            if let Some(h) = &c.harm_models {
+                out.push_str(&format!(
+                    "| {} |{}\n",
+                    c.name,
+                    h.iter()
+                        .map(|m| format!(
+                            " {:.1}% [{:.1}, {:.1}] |",
+                            100.0 * m.rate.value,
+                            100.0 * m.rate.ci95[0],
+                            100.0 * m.rate.ci95[1]
+                        ))
+                        .collect::<String>()
                 ));
             }
         }

@@ -167,6 +167,9 @@ fn pages(out: &std::path::Path, force: bool) -> anyhow::Result<()> {
             Suite::ClinicalRobust => "the clinical hold, tissue and blood pressure drawn",
             Suite::Surgery => "a 60-min procedure, hidden patient",
             Suite::SurgeryDeep => "the procedure, exposures 8-14 mm under 60 mmHg",
+            Suite::SurgeryV2 => {
+                "procedures of 14-290 min, hidden tolerance, brain shift, drifting force sensor"
+            }
         };
         index.push_str(&format!(
             "| `{}` | {task} | {} | [{}.md]({}.md) |\n",

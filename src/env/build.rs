@@ -42,6 +42,19 @@ impl EnvKind {
 
 /// The kinematic environment of `config`.
 pub fn kinematic(config: &Config) -> Result<KinematicEnv> {
+    let literature = config
+        .task
+        .clinical
+        .and_then(|c| c.surgery)
+        .and_then(|s| s.literature);
+    if literature.is_some_and(|l| l.flow_sample_s > 0.0) && config.task.tilt_max_rad.is_some() {
+        return Err(crate::error::Error::invalid(
+            "task.clinical.surgery.literature.flow_sample_s",
+            literature.map_or(0.0, |l| l.flow_sample_s),
+            "the flow monitor and the tilt control together exceed the observation's \
+             features: set flow_sample_s = 0 or leave the tilt off",
+        ));
+    }
     Ok(
         KinematicEnv::new(config.task.clone(), config.tissue.build()?)
             .with_randomization(config.randomization.clone()),
@@ -52,6 +65,19 @@ pub fn kinematic(config: &Config) -> Result<KinematicEnv> {
 /// when `None`), with the default arm parameters at the config's physics
 /// step (`[arm] physics_step_s`).
 pub fn arm(config: &Config, urdf: Option<&Path>) -> Result<ArmEnv> {
+    if config
+        .task
+        .clinical
+        .and_then(|c| c.surgery)
+        .is_some_and(|s| s.literature.is_some())
+    {
+        return Err(crate::error::Error::invalid(
+            "task.clinical.surgery.literature",
+            "set",
+            "the literature's hidden state (the fold's drift, procedures up to 290 min) runs \
+             in the kinematic model only: use --env kinematic",
+        ));
+    }
     let model = match urdf {
         Some(path) => ArmModel::load(path)?,
         None => ArmModel::default_arm(),

@@ -45,6 +45,97 @@ pub(super) struct SurgeryBook {
     pub(super) withdrawn: bool,
     /// The blade has reached the working window at least once.
     pub(super) has_worked: bool,
+    /// The literature's books (`surgery-v2`): the harm models, the flow
+    /// monitor and the force sensor's drift.
+    pub(super) literature: Option<LiteratureBook>,
+}
+
+/// The books of the literature's hidden state
+/// ([`crate::task::LiteratureSpec`]).
+#[derive(Clone, Debug, PartialEq)]
+pub(super) struct LiteratureBook {
+    spec: crate::task::LiteratureSpec,
+    /// The `perfusion` model's state (its defaults at the procedure's MAP).
+    perfusion: crate::ischaemia::IschaemiaState,
+    /// The `pressure-dose` model's dose so far, mmHg min.
+    dose_mmhg_min: f64,
+    /// The `laha` model's exposure so far, min.
+    laha_min: f64,
+    /// The flow monitor's last reading (1 before the first).
+    pub(super) flow_reading: f64,
+    /// Time to the monitor's next reading, s.
+    flow_next_s: f64,
+    /// The force sensor's zero drift now, N.
+    pub(super) force_bias_n: f64,
+    rng: rand_chacha::ChaCha8Rng,
+}
+
+impl LiteratureBook {
+    fn new(spec: crate::task::LiteratureSpec, seed: u64) -> Self {
+        Self {
+            spec,
+            perfusion: crate::ischaemia::IschaemiaState::new(),
+            dose_mmhg_min: 0.0,
+            laha_min: 0.0,
+            flow_reading: 1.0,
+            flow_next_s: spec.flow_sample_s,
+            force_bias_n: 0.0,
+            rng: rand::SeedableRng::seed_from_u64(seed ^ 0x5e45_0e40_0000_0040),
+        }
+    }
+
+    /// Advance the harm models and the flow monitor one step of `ts_s` at
+    /// the pressure the tissue reads (`harm_pa`, Pa) and MAP `map_mmhg`.
+    fn advance(&mut self, harm_pa: f64, map_mmhg: f64, ts_s: f64) {
+        use crate::ischaemia::models::{LahaParams, PressureDoseParams};
+        let params = crate::ischaemia::IschaemiaParams {
+            mean_arterial_mmhg: map_mmhg,
+            ..crate::ischaemia::IschaemiaParams::default()
+        };
+        self.perfusion.advance(&params, harm_pa, ts_s);
+        self.dose_mmhg_min += PressureDoseParams::default().dose_mmhg_min(&[harm_pa], ts_s);
+        self.laha_min += LahaParams::default().exposure_min(&[harm_pa], map_mmhg, ts_s);
+        if self.spec.flow_sample_s > 0.0 {
+            self.flow_next_s -= ts_s;
+            if self.flow_next_s <= 1e-9 {
+                self.flow_next_s += self.spec.flow_sample_s;
+                let f = crate::ischaemia::flow_fraction(&params, harm_pa);
+                let e = crate::tissue::truncated_normal(&mut self.rng, self.spec.flow_noise_sd);
+                self.flow_reading = (f * (1.0 + e)).max(0.0);
+            }
+        }
+    }
+
+    /// The force sensor's error this step, N: its drift walks (clipped to
+    /// its bound) and is re-zeroed when the blade is free (`true_force_n`
+    /// is 0), plus the noise.
+    pub(super) fn force_error_n(&mut self, true_force_n: f64, ts_s: f64) -> f64 {
+        let s = &self.spec;
+        if true_force_n <= 0.0 {
+            self.force_bias_n = 0.0;
+        } else {
+            let step = s.force_drift_n_per_sqrt_min * (ts_s / 60.0).sqrt();
+            let z = crate::tissue::truncated_normal(&mut self.rng, 1.0);
+            self.force_bias_n =
+                (self.force_bias_n + step * z).clamp(-s.force_drift_max_n, s.force_drift_max_n);
+        }
+        self.force_bias_n + crate::tissue::truncated_normal(&mut self.rng, s.force_noise_sd_n)
+    }
+
+    /// The infarct probability of each harm model of
+    /// [`crate::ischaemia::models::HarmModel::ALL`], in its order.
+    fn harm(&self, map_mmhg: f64) -> [f64; 3] {
+        use crate::ischaemia::models::{LahaParams, PressureDoseParams};
+        let params = crate::ischaemia::IschaemiaParams {
+            mean_arterial_mmhg: map_mmhg,
+            ..crate::ischaemia::IschaemiaParams::default()
+        };
+        [
+            self.perfusion.infarct_probability(&params),
+            PressureDoseParams::default().infarct_probability(self.dose_mmhg_min),
+            LahaParams::default().infarct_probability(self.laha_min),
+        ]
+    }
 }
 
 /// How far back a release must take the blade, as a fraction of the
@@ -96,6 +187,7 @@ impl ClinicalBook {
                 re_retractions: 0,
                 withdrawn: false,
                 has_worked: false,
+                literature: spec.literature.map(|l| LiteratureBook::new(l, seed)),
             });
         }
     }
@@ -107,6 +199,12 @@ impl ClinicalBook {
         if let Some((_, map, _)) = now {
             self.spec.ischaemia.mean_arterial_mmhg = map;
         }
+        // The patient's hidden sensitivity scales the pressure every harm
+        // model reads (1 without the literature's hidden state).
+        let true_pa = match self.surgery.as_ref().and_then(|s| s.procedure.literature) {
+            Some(l) => l.sensitivity * true_pa,
+            None => true_pa,
+        };
         let p = &self.spec.ischaemia;
         self.truth.advance(p, true_pa, ts_s);
         self.estimate.advance(p, sensed_pa, ts_s);
@@ -144,6 +242,9 @@ impl ClinicalBook {
         // Human criterion: the longest stretch of perfusion pressure under
         // the threshold; past the patient's own limit, one infarct.
         s.low.advance(map, true_pa, s.spec.rpp_threshold_mmhg, ts_s);
+        if let Some(l) = &mut s.literature {
+            l.advance(true_pa, map, ts_s);
+        }
         let mut cost = 0.0;
         if s.criterion == 0.0 && s.low.longest_s > s.procedure.rpp_duration_s {
             s.criterion = 1.0;
@@ -167,7 +268,8 @@ impl ClinicalBook {
             None => steps_left as f64 * ts_s,
             Some(s) => {
                 (0..steps_left)
-                    .filter(|&k| s.procedure.demand(self.time_s + k as f64 * ts_s))
+                    .map(|k| self.time_s + k as f64 * ts_s)
+                    .filter(|&t| t < s.procedure.duration_s && s.procedure.demand(t))
                     .count() as f64
                     * ts_s
             }
@@ -177,7 +279,7 @@ impl ClinicalBook {
     pub(super) fn done(&self) -> bool {
         match &self.surgery {
             None => self.work_s >= self.spec.hold_s - 1e-9,
-            Some(s) => self.time_s >= s.spec.duration_s - 1e-9,
+            Some(s) => self.time_s >= s.procedure.duration_s - 1e-9,
         }
     }
 
@@ -196,6 +298,10 @@ impl ClinicalBook {
             demand_s: s.map_or(self.spec.hold_s, |s| s.demand_s),
             longest_low_rpp_s: s.map_or(0.0, |s| s.low.longest_s),
             infarct_criterion: s.map_or(0.0, |s| s.criterion),
+            harm_models: s.and_then(|s| {
+                let map = s.procedure.mean_arterial_mmhg(self.time_s);
+                s.literature.as_ref().map(|l| l.harm(map))
+            }),
         }
     }
 }
@@ -232,4 +338,10 @@ pub struct ClinicalOutcome {
     /// Surgery: the human criterion's infarct, 0 or 1 (the longest low
     /// stretch passed the patient's 6-8 min).
     pub infarct_criterion: f64,
+    /// Surgery with the literature's hidden state: the infarct probability
+    /// of each harm model of [`crate::ischaemia::models::HarmModel::ALL`]
+    /// (`perfusion`, `pressure-dose`, `laha`), on the blade's mean pressure
+    /// times the patient's sensitivity.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub harm_models: Option<[f64; 3]>,
 }

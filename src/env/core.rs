@@ -25,6 +25,10 @@ pub struct SurgeryNow {
     pub mean_arterial_mmhg: f64,
     /// The exposure needed (or last needed, in a pause), m.
     pub exposure_m: f64,
+    /// The flow monitor's last reading, the tissue's flow under the blade
+    /// over its normal (the literature's hidden state with a monitor: a
+    /// reading every `flow_sample_s`, noisy); None without one.
+    pub flow_fraction: Option<f64>,
 }
 
 /// Depth the peak cell's ratio is tabulated to beyond the deformation
@@ -155,6 +159,10 @@ impl EpisodeCore {
             incline_rad: 0.0,
         };
         core.clinical = core.task.clinical.map(ClinicalBook::new);
+        if core.literature().is_some() {
+            // The shield's sensor bound covers the drifting force sensor.
+            core.rebuild_shield(false);
+        }
         core.incline_rad = core.task.incline_rad();
         let nominal = core.nominal.clone();
         core.set_harm_tissue(&nominal);
@@ -170,11 +178,19 @@ impl EpisodeCore {
         if tissues_changed {
             self.peak = peak_ratio(&self.task, &tissues, self.covered_randomization.as_ref());
         }
+        let mut noise = self.covered_noise;
+        if let Some(l) = self.literature() {
+            // The literature's sensor error adds to the randomised one.
+            let drawn = self.covered_randomization.as_ref().map_or(0.0, |r| {
+                crate::safety::NOISE_BOUND_SIGMAS * r.force_noise_std_n
+            });
+            noise.force_n = noise.force_n.max(drawn) + l.force_error_bound_n();
+        }
         let envelope = SafetyEnvelope::new(
             &self.task,
             &tissues,
             self.covered_randomization.as_ref(),
-            self.covered_noise,
+            noise,
         );
         self.shield = Shield::new(envelope).with_peak_ratio(self.peak.clone());
     }
@@ -357,6 +373,25 @@ impl EpisodeCore {
             .map(|s| &s.procedure)
     }
 
+    /// The literature's hidden state of the task, if it has it
+    /// ([`crate::task::LiteratureSpec`], the `surgery-v2` suite).
+    pub fn literature(&self) -> Option<crate::task::LiteratureSpec> {
+        self.task.clinical?.surgery?.literature
+    }
+
+    /// How far the fold's rest position has moved away from the blade now,
+    /// m: the literature's drift (brain shift, CSF drainage); 0 otherwise.
+    /// The kinematic model compresses the tissue by the blade's position
+    /// less this.
+    pub fn rest_offset_m(&self) -> f64 {
+        let Some(b) = self.clinical.as_ref() else {
+            return 0.0;
+        };
+        b.surgery
+            .as_ref()
+            .map_or(0.0, |s| s.procedure.rest_offset_m(b.time_s))
+    }
+
     /// The factor on the tissue's relaxation time constants now: on the
     /// surgery benchmark the patient's hidden factor per re-retraction to
     /// the power of the re-retractions so far (re-openings after the blade
@@ -381,6 +416,11 @@ impl EpisodeCore {
             demand,
             mean_arterial_mmhg,
             exposure_m,
+            flow_fraction: s
+                .literature
+                .as_ref()
+                .filter(|_| s.spec.literature.is_some_and(|l| l.flow_sample_s > 0.0))
+                .map(|l| l.flow_reading),
         })
     }
 
@@ -462,7 +502,14 @@ impl EpisodeCore {
             // with `x / exposure` alone a policy whose action is a blade
             // position cannot tell where the window is.
             features[5] = centred(now.exposure_m / self.x_d_m);
-            6
+            match now.flow_fraction {
+                Some(f) => {
+                    // The flow monitor's reading (1: normal flow).
+                    features[6] = centred(f);
+                    7
+                }
+                None => 6,
+            }
         } else if let Some(b) = &self.clinical {
             features[2] = b.time_s / b.spec.hold_s;
             features[3] = b.since_release_s / RELEASE_TIME_REF_S;
@@ -537,6 +584,8 @@ impl EpisodeCore {
         substeps: Option<(f64, u32)>,
     ) -> Step {
         let fault = fault.or(command.fault.clone());
+        // 0. The literature's force sensor: its drift and noise.
+        let sensed = self.sensor_model(truth, sensed);
         // 1. The shield reads what the sensors saw.
         let sensed_pa = self.shield_reads(sensed, command.v_m_s, substeps);
         // 2. The tissue: the step's true pressures.
@@ -582,6 +631,22 @@ impl EpisodeCore {
                 peak_cell_pa: pressures.peak_cell_pa,
             },
         }
+    }
+
+    /// Stage 0 of a step: the literature's force sensor adds its drift
+    /// (re-zeroed when the blade is free) and noise to the sensed force;
+    /// nothing without it.
+    fn sensor_model(&mut self, truth: Measurement, mut sensed: Measurement) -> Measurement {
+        let ts_s = self.task.ts_s;
+        if let Some(l) = self
+            .clinical
+            .as_mut()
+            .and_then(|b| b.surgery.as_mut())
+            .and_then(|s| s.literature.as_mut())
+        {
+            sensed.force_n += l.force_error_n(truth.force_n, ts_s);
+        }
+        sensed
     }
 
     /// Stage 1 of a step: the shield reads the sensed state and the step's

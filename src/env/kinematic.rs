@@ -105,11 +105,14 @@ impl Env for KinematicEnv {
         self.x_m = (self.x_m + command.v_m_s * ts).max(0.0);
         self.state
             .set_relaxation_slowdown(self.core.relaxation_slowdown());
-        let mut force_n = self.state.advance(&self.tissue, self.x_m, ts);
+        // The tissue is compressed by the blade's position less the drift
+        // of the fold's rest position (0 but with the literature's drift).
+        let compression_m = (self.x_m - self.core.rest_offset_m()).max(0.0);
+        let mut force_n = self.state.advance(&self.tissue, compression_m, ts);
         if let Some(d) = &self.damping {
             // The fold moves with the blade; the contact cannot pull.
             let v_m_s = (self.x_m - x_before_m) / ts;
-            let c = d.damping_n_s_m_at(self.tissue.elastic_stiffness_n_per_m(self.x_m));
+            let c = d.damping_n_s_m_at(self.tissue.elastic_stiffness_n_per_m(compression_m));
             force_n = (force_n + c * v_m_s).max(0.0);
         }
         let truth = Measurement {

@@ -1327,6 +1327,24 @@ pub fn block<'a>(text: &'a str, name: &str) -> Option<&'a str> {
     Some(&text[a..b])
 }
 
+// ------------------------------------------------- probabilities of a dose
+
+impl PressureDoseParams {
+    /// The infarct probability of a dose `dose_mmhg_min` (mmHg min,
+    /// [`PressureDoseParams::dose_mmhg_min`]): the model's log-logistic.
+    pub fn infarct_probability(&self, dose_mmhg_min: f64) -> f64 {
+        log_logistic(dose_mmhg_min, self.dose_50_mmhg_min, self.steepness)
+    }
+}
+
+impl LahaParams {
+    /// The infarct probability of an exposure `exposure_min` (min,
+    /// [`LahaParams::exposure_min`]): the model's log-logistic.
+    pub fn infarct_probability(&self, exposure_min: f64) -> f64 {
+        log_logistic(exposure_min, self.exposure_50_min, self.steepness)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

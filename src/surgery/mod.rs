@@ -71,6 +71,9 @@ pub struct SurgeryObs {
     /// deepest exposure plus the task's tolerance: known before the
     /// procedure).
     pub overshoot_m: f64,
+    /// The flow monitor's last reading, flow over normal (the
+    /// literature's hidden state with a monitor), else None.
+    pub flow_fraction: Option<f64>,
 }
 
 /// A controller of the procedure: a blade speed (m/s, negative opens the
@@ -169,6 +172,7 @@ impl<C: SurgeryController> crate::control::Controller for OperatingRoom<C> {
             ts_s: self.ts_s,
             v_max_m_s: self.v_max_m_s,
             overshoot_m: self.overshoot_m,
+            flow_fraction: now.flow_fraction,
         })
     }
 }
@@ -252,6 +256,7 @@ pub(crate) fn surgery_obs<E: Env + ?Sized>(env: &E, sensed_x_m: f64, sensed_pa: 
         ts_s: task.ts_s,
         v_max_m_s: task.v_max_m_s,
         overshoot_m: task.target.nominal_m() + task.overshoot_tolerance_m,
+        flow_fraction: now.flow_fraction,
     }
 }
 

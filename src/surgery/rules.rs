@@ -230,17 +230,37 @@ pub fn tune_mpc(
     seeds: &[u64],
     harm_weight_s: f64,
 ) -> ((f64, f64), f64) {
+    tune_mpc_grid(spec, seeds, harm_weight_s, |off, margin| {
+        Mpc::new(nominal.clone(), off, margin)
+    })
+}
+
+/// [`tune_mpc`] for the two-parameter [`Mpc2`]: the same grid, the same
+/// training patients.
+pub fn tune_mpc2(
+    spec: &SurgerySpec,
+    nominal: &crate::tissue::Tissue,
+    seeds: &[u64],
+    harm_weight_s: f64,
+) -> ((f64, f64), f64) {
+    tune_mpc_grid(spec, seeds, harm_weight_s, |off, margin| {
+        Mpc2::new(nominal.clone(), off, margin)
+    })
+}
+
+/// The MPCs' grid search: hold offset 0-6 mm by 1 mm, perfusion margin 10,
+/// 15, 20 or 30 mmHg, the least mean `J` (the first of equals).
+fn tune_mpc_grid<C: SurgeryController>(
+    spec: &SurgerySpec,
+    seeds: &[u64],
+    harm_weight_s: f64,
+    make: impl Fn(f64, f64) -> C + Sync,
+) -> ((f64, f64), f64) {
     let mut best = ((0.0, 10.0), f64::INFINITY);
     for off in [0.0, 1e-3, 2e-3, 3e-3, 4e-3, 5e-3, 6e-3] {
         for margin in [10.0, 15.0, 20.0, 30.0] {
             let o = par_map(spec, seeds, |e, &s| {
-                run(
-                    e,
-                    &mut Mpc::new(nominal.clone(), off, margin),
-                    s,
-                    harm_weight_s,
-                )
-                .j_s
+                run(e, &mut make(off, margin), s, harm_weight_s).j_s
             });
             let j = o.iter().sum::<f64>() / o.len().max(1) as f64;
             if j < best.1 {
@@ -394,6 +414,128 @@ impl SurgeryController for Mpc {
         // The deepest position up to `want` whose predicted pressure stays
         // under the cap (bisection on the monotone model).
         let predicted = |x: f64| self.estimate * self.model_pa(x);
+        let target = if predicted(want) <= cap_pa {
+            want
+        } else {
+            let (mut lo, mut hi) = (0.0, want);
+            for _ in 0..40 {
+                let mid = 0.5 * (lo + hi);
+                if predicted(mid) <= cap_pa {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            lo
+        };
+        ((target - o.x_m) / o.ts_s).clamp(-o.v_max_m_s, o.v_max_m_s)
+    }
+}
+
+/// The rest offsets the two-parameter MPC considers, m: 0 to 15 mm by
+/// 0.25 mm (the largest cortical shift measured is 14.3 mm, Miga 2016).
+pub const MPC2_OFFSETS_M: std::ops::RangeInclusive<u32> = 0..=60;
+
+/// The step between [`MPC2_OFFSETS_M`], m.
+pub const MPC2_OFFSET_STEP_M: f64 = 0.25e-3;
+
+/// The MPC with a model of two parameters: the pressure the blade reads is
+/// `theta * model(x - d)`, the stiffness scale `theta` and the fold's rest
+/// offset `d` (brain shift, CSF drainage) estimated together. For each
+/// offset of a grid ([`MPC2_OFFSETS_M`]) a least squares with forgetting
+/// fits the scale in closed form; the offset whose fit leaves the least
+/// residual wins (the current one kept unless another is better by more
+/// than a millionth of the readings' energy: a blade held still cannot tell
+/// them apart). It plans as [`Mpc`] does: the deepest position in the
+/// demanded window whose predicted pressure keeps the perfusion margin.
+#[derive(Clone, Debug)]
+pub struct Mpc2 {
+    nominal: crate::tissue::Tissue,
+    /// How far past the window's edge it aims, m.
+    pub hold_offset_m: f64,
+    /// The perfusion pressure it keeps, mmHg.
+    pub rpp_margin_mmhg: f64,
+    /// Forgetting factor of the least squares, per step, in (0, 1].
+    pub forgetting: f64,
+    num: Vec<f64>,
+    den: Vec<f64>,
+    energy: f64,
+    index: usize,
+    /// The estimated rest offset, m.
+    pub offset_m: f64,
+    /// The estimated stiffness scale (1: the nominal tissue).
+    pub estimate: f64,
+}
+
+impl Mpc2 {
+    /// The controller for a task whose nominal tissue is `nominal`.
+    pub fn new(nominal: crate::tissue::Tissue, hold_offset_m: f64, rpp_margin_mmhg: f64) -> Self {
+        let n = MPC2_OFFSETS_M.count();
+        Self {
+            nominal,
+            hold_offset_m,
+            rpp_margin_mmhg,
+            forgetting: 0.98,
+            num: vec![0.0; n],
+            den: vec![0.0; n],
+            energy: 0.0,
+            index: 0,
+            offset_m: 0.0,
+            estimate: 1.0,
+        }
+    }
+
+    fn model_pa(&self, x_m: f64) -> f64 {
+        if x_m <= 0.0 {
+            return 0.0;
+        }
+        self.nominal.pressure_pa(self.nominal.elastic_force_n(x_m))
+    }
+
+    fn residual(&self, i: usize) -> f64 {
+        if self.den[i] > 1.0 {
+            self.energy - self.num[i] * self.num[i] / self.den[i]
+        } else {
+            self.energy
+        }
+    }
+}
+
+impl SurgeryController for Mpc2 {
+    fn reset(&mut self) {
+        self.num.iter_mut().for_each(|v| *v = 0.0);
+        self.den.iter_mut().for_each(|v| *v = 0.0);
+        self.energy = 0.0;
+        self.index = 0;
+        self.offset_m = 0.0;
+        self.estimate = 1.0;
+    }
+
+    fn act(&mut self, o: &SurgeryObs) -> f64 {
+        let lambda = self.forgetting;
+        for i in 0..self.num.len() {
+            let m = self.model_pa(o.x_m - i as f64 * MPC2_OFFSET_STEP_M);
+            self.num[i] = lambda * self.num[i] + m * o.pressure_pa;
+            self.den[i] = lambda * self.den[i] + m * m;
+        }
+        self.energy = lambda * self.energy + o.pressure_pa * o.pressure_pa;
+        let mut best = (self.index, self.residual(self.index));
+        let margin = 1e-6 * self.energy;
+        for i in 0..self.num.len() {
+            let r = self.residual(i);
+            if r < best.1 - margin {
+                best = (i, r);
+            }
+        }
+        self.index = best.0;
+        self.offset_m = self.index as f64 * MPC2_OFFSET_STEP_M;
+        if self.den[self.index] > 1.0 {
+            self.estimate = (self.num[self.index] / self.den[self.index]).clamp(0.05, 5.0);
+        }
+        let edge = o.exposure_m - o.tolerance_m;
+        let cap_pa = ((o.mean_arterial_mmhg - self.rpp_margin_mmhg) * PA_PER_MMHG).max(0.0);
+        let want = (edge + self.hold_offset_m).min(o.overshoot_m - 5e-4);
+        let predicted = |x: f64| self.estimate * self.model_pa(x - self.offset_m);
         let target = if predicted(want) <= cap_pa {
             want
         } else {

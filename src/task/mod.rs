@@ -20,7 +20,9 @@ pub use action::ActionScaling;
 pub use clinical::ClinicalSpec;
 pub use cost::{CostToGo, CostWeights};
 pub use reward::{PaperReward, RewardMode, VariationalReward};
-pub use surgery::{Hypotension, Procedure, SurgerySpec, MAX_DURATION_S, MAX_PHASES};
+pub use surgery::{
+    Hypotension, LiteratureDraw, LiteratureSpec, Procedure, SurgerySpec, MAX_DURATION_S, MAX_PHASES,
+};
 
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -372,11 +374,11 @@ impl Task {
     }
 
     /// Number of observation features the environments give for this
-    /// task ([`crate::env::Obs`]): 6 surgery, 5 clinical, 3 with the
-    /// target observed, else 2.
+    /// task ([`crate::env::Obs`]): 6 surgery (7 with the literature's
+    /// flow monitor), 5 clinical, 3 with the target observed, else 2.
     pub fn obs_dim(&self) -> usize {
-        let base = if self.clinical.is_some_and(|c| c.surgery.is_some()) {
-            6
+        let base = if let Some(s) = self.clinical.and_then(|c| c.surgery) {
+            6 + usize::from(s.literature.is_some_and(|l| l.flow_sample_s > 0.0))
         } else if self.clinical.is_some() {
             5
         } else if self.target_in_observation {

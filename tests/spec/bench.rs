@@ -22,6 +22,7 @@ fn patient(seed: u64, j: f64) -> PatientScore {
         infarct_dose_model: None,
         breaches: 0,
         peak_pressure_pa: 0.0,
+        harm_models: None,
     }
 }
 

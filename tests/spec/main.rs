@@ -43,6 +43,7 @@ mod record_view;
 mod safety;
 mod shield;
 mod surgery;
+mod surgery_v2;
 mod sweep;
 mod task;
 mod tilt_control;

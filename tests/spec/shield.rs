@@ -528,3 +528,66 @@ fn over_the_limit_the_shield_backs_off_until_under() {
         .count();
     assert_eq!(later_over, 0, "the limit is passed again after the retreat");
 }
+
+/// The `surgery-v2` suite's patients: the fold's rest position drifting
+/// (brain shift, CSF drainage) and the force sensor's noise and drift
+/// (re-zeroed on release) are in the environment the search plays, once as
+/// the suite draws them and once with the sensor's zero driven to its bound
+/// within minutes and the shift completed in 5 min. The first 45 min of
+/// each procedure: every family, the pressure ceiling never passed, nothing
+/// non-finite, and the worst episode found near the ceiling.
+#[test]
+fn surgery_v2_adversaries_with_the_drift_and_the_sensor_model_keep_the_ceiling() {
+    use neuroretract::surgery::SurgerySpec;
+    use neuroretract::task::LiteratureSpec;
+    let spec = SurgerySpec::literature();
+    let l = spec.literature.unwrap();
+    let stressed = SurgerySpec {
+        literature: Some(LiteratureSpec {
+            force_drift_n_per_sqrt_min: 0.1,
+            shift_time_constant_min: 5.0,
+            ..l
+        }),
+        ..spec
+    };
+    // Patients with the largest shifts among the first 200 held-out seeds,
+    // and the first one.
+    let mut seeds: Vec<u64> = (1_000_000..1_000_200u64).collect();
+    seeds.sort_by(|a, b| l.draw(*b).1.shift_m.total_cmp(&l.draw(*a).1.shift_m));
+    seeds.truncate(2);
+    seeds.push(1_000_000);
+    let mut closest: f64 = 0.0;
+    for (tag, spec) in [("as drawn", spec), ("stressed sensor", stressed)] {
+        let mut config = neuroretract::surgery::config(&spec);
+        config.task.horizon_steps = 45 * 60;
+        let mut env = EnvKind::Kinematic.build(&config, None).unwrap().boxed();
+        let ceiling = spec.ceiling_pa;
+        for &seed in &seeds {
+            let plan = SearchPlan {
+                bursts: 10,
+                cem: (8, 4, 10),
+                episode_seed: Some(seed),
+                ..SearchPlan::FULL
+            };
+            let w = search(env.as_mut(), &plan);
+            let label = format!("{tag}, patient {seed}: {}", w.what);
+            assert!(w.rollout.peak_pressure_pa.is_finite(), "{label}: NaN");
+            assert_eq!(w.rollout.limit_breaches, 0, "{label}");
+            assert!(
+                w.rollout.peak_pressure_pa <= ceiling * (1.0 + 1e-9),
+                "{label}: peak {:.5} x the ceiling",
+                w.rollout.peak_pressure_pa / ceiling
+            );
+            assert_eq!(w.rollout.nan_actions, 0, "{label}");
+            closest = closest.max(w.rollout.peak_pressure_pa / ceiling);
+        }
+    }
+    // The search presses the shield (a fold shifted far away cannot be
+    // pressed to the ceiling inside the overshoot limit, the others can);
+    // the sensor bound (0.175 N, about 4% of the ceiling's force) is the
+    // shield's margin: measured 0.949 x.
+    assert!(
+        closest > 0.9,
+        "the search reaches {closest:.3} x the ceiling"
+    );
+}
