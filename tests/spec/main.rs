@@ -44,6 +44,7 @@ mod replay;
 mod safety;
 mod shield;
 mod surgery;
+mod surgery_v2;
 mod sweep;
 mod task;
 mod tilt_control;
