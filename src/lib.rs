@@ -45,6 +45,8 @@ pub mod bench;
 pub mod cli;
 pub mod config;
 pub mod control;
+#[cfg(feature = "crtk")]
+pub mod crtk;
 pub mod env;
 pub mod error;
 pub mod ischaemia;

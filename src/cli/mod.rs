@@ -4,6 +4,8 @@
 //! [`reference_markdown`]).
 
 pub(crate) mod bench;
+#[cfg(feature = "crtk")]
+pub(crate) mod crtk;
 pub(crate) mod eval;
 pub(crate) mod optimum;
 pub(crate) mod sweep;
@@ -54,6 +56,11 @@ pub(crate) enum Command {
     /// Score a controller on a suite's held-out patients beside its
     /// yardsticks (`bench SUITE`); tune the yardsticks (`bench tune SUITE`).
     Bench(bench::BenchArgs),
+    /// The co-simulation as a CRTK device over ROS 2, and any controller
+    /// with the shield in front of it as a CRTK client (the `crtk`
+    /// feature; docs/crtk.md).
+    #[cfg(feature = "crtk")]
+    Crtk(crtk::CrtkArgs),
 }
 
 /// Options every task-running subcommand shares.
@@ -129,6 +136,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Train(args) => train::run(args),
         Command::Sweep(args) => sweep::run(args),
         Command::Bench(args) => bench::run(args),
+        #[cfg(feature = "crtk")]
+        Command::Crtk(args) => crtk::run(args),
     }
 }
 
@@ -136,7 +145,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
 /// and of every subcommand (what `--help` prints), each under a
 /// `### \`neuroretract ...\`` heading, depth first in the order of `--help`.
 /// `docs/cli.md` holds it between `<!-- cli-reference -->` markers, checked
-/// by a test.
+/// by a test. Hidden commands (`crtk`, behind its feature) are left out.
 pub fn reference_markdown() -> String {
     use clap::CommandFactory;
     fn walk(cmd: &mut clap::Command, path: &str, out: &mut String) {
@@ -147,7 +156,7 @@ pub fn reference_markdown() -> String {
         ));
         let names: Vec<String> = cmd
             .get_subcommands()
-            .filter(|s| s.get_name() != "help")
+            .filter(|s| s.get_name() != "help" && !s.is_hide_set())
             .map(|s| s.get_name().to_string())
             .collect();
         for name in names {
@@ -155,7 +164,13 @@ pub fn reference_markdown() -> String {
             walk(sub, &format!("{path} {name}"), out);
         }
     }
+    // The same with and without the `crtk` feature: its commands are
+    // documented in docs/crtk.md.
     let mut cmd = Cli::command();
+    #[cfg(feature = "crtk")]
+    {
+        cmd = cmd.mut_subcommand("crtk", |c| c.hide(true));
+    }
     cmd.build();
     let mut out = String::new();
     walk(&mut cmd, "neuroretract", &mut out);

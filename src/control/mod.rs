@@ -429,19 +429,47 @@ pub fn rollout<E: Env + ?Sized, C: Controller + ?Sized>(
     controller: &mut C,
     seed: u64,
 ) -> Rollout {
+    let driven = rollout_driven(env, seed, |_, obs, last| {
+        if last.is_none() {
+            controller.reset();
+        }
+        Ok::<_, std::convert::Infallible>((controller.act(obs), controller.tilt_rad(obs)))
+    });
+    match driven {
+        Ok((r, _)) => r,
+        Err(never) => match never {},
+    }
+}
+
+/// The one episode loop: one episode of `env` from `reset(seed)`, each
+/// step's command (m/s) and tilt (rad, or None) from `drive`, which sees
+/// the environment, the observation and the step that led to it (None at
+/// the first call, right after the environment's reset: where a
+/// controller resets). Returns the episode and its last step. An error of
+/// `drive` ends the episode early and is returned (a command that never
+/// came).
+pub fn rollout_driven<E, F, X>(
+    env: &mut E,
+    seed: u64,
+    mut drive: F,
+) -> Result<(Rollout, crate::env::Step), X>
+where
+    E: Env + ?Sized,
+    F: FnMut(&mut E, &Obs, Option<&crate::env::Step>) -> Result<(f64, Option<f64>), X>,
+{
     let mut obs = env.reset(seed);
-    controller.reset();
     let task = env.task().clone();
     let x_d_m = obs.x_d_m;
     let mut books = EpisodeTally::new(obs.x_m);
     let mut steps = Vec::with_capacity(task.horizon_steps);
+    let mut last: Option<crate::env::Step> = None;
     loop {
         let v_eq1 = task
             .weights
             .eq1_speed_m_s(obs.x_d_m - obs.x_m, obs.force_n)
             .min(task.v_max_m_s);
-        let action = controller.act(&obs);
-        let step = match controller.tilt_rad(&obs) {
+        let (action, tilt) = drive(env, &obs, last.as_ref())?;
+        let step = match tilt {
             Some(tilt) => env.step_tilted(action, tilt),
             None => env.step(action),
         };
@@ -451,7 +479,8 @@ pub fn rollout<E: Env + ?Sized, C: Controller + ?Sized>(
         obs = step.obs;
         if books.done {
             let procedure = env.core().procedure().cloned();
-            return books.into_rollout(x_d_m, steps, procedure);
+            return Ok((books.into_rollout(x_d_m, steps, procedure), step));
         }
+        last = Some(step);
     }
 }

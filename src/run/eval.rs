@@ -221,7 +221,7 @@ impl Request {
 /// The controller of `request` on `config`'s task in `env`. `suite` is the
 /// bench suite whose task this is (before any randomisation was switched
 /// on), for the yardsticks.
-fn build_controller(
+pub fn build_controller(
     request: &Request,
     config: &Config,
     suite: Option<crate::bench::Suite>,

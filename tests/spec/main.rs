@@ -27,6 +27,8 @@ mod common;
 mod config_fuzz;
 mod control;
 mod crash;
+#[cfg(feature = "crtk")]
+mod crtk;
 mod docs_paths;
 mod eval_agent;
 mod ischaemia;

@@ -1,0 +1,353 @@
+//! The CRTK interface over ROS 2 (the `crtk` feature): `crtk client`
+//! against `crtk device`, two processes talking DDS.
+//!
+//! Every DDS participant runs inside a network namespace each test makes
+//! (`unshare -rn`, only `lo` up, multicast routed to it): no traffic leaves
+//! the machine. Each run is bounded by `timeout` and by the commands' own
+//! `--timeout-s`.
+
+use std::process::Command;
+
+use neuroretract::config::Config;
+use neuroretract::crtk::guarded_rollout;
+use neuroretract::env::{Env, EnvKind};
+use neuroretract::run::eval::{build_controller, ControllerKind, Request};
+use neuroretract::task::Preset;
+use serde_json::Value;
+
+/// The longest any one scenario may take, s (`timeout` kills it after).
+const SCENARIO_LIMIT_S: u32 = 240;
+
+/// The `neuroretract` binary.
+fn bin() -> String {
+    env!("CARGO_BIN_EXE_neuroretract").to_string()
+}
+
+/// What a scenario left: each process's exit code, stdout and stderr, by
+/// the name it was given.
+struct Scenario {
+    dir: tempfile::TempDir,
+}
+
+impl Scenario {
+    fn code(&self, name: &str) -> i32 {
+        std::fs::read_to_string(self.dir.path().join(format!("{name}.code")))
+            .ok()
+            .and_then(|s| s.trim().parse().ok())
+            .unwrap_or(-1)
+    }
+
+    fn err(&self, name: &str) -> String {
+        std::fs::read_to_string(self.dir.path().join(format!("{name}.err"))).unwrap_or_default()
+    }
+
+    /// The process's report (its stdout's one JSON line).
+    fn report(&self, name: &str) -> Value {
+        let out = std::fs::read_to_string(self.dir.path().join(format!("{name}.out")))
+            .unwrap_or_default();
+        serde_json::from_str(out.trim()).unwrap_or_else(|e| {
+            panic!(
+                "{name}: no JSON report ({e}): stdout `{out}`, stderr `{}`",
+                self.err(name)
+            )
+        })
+    }
+}
+
+/// Run `script` (sh, with `$NR` the binary, `$PROBE` this test binary, the
+/// working folder the scenario's) inside a new network namespace with
+/// only the loopback up. A process started with `run NAME CMD...` leaves
+/// `NAME.out`, `NAME.err` and `NAME.code`.
+fn in_netns(script: &str) -> Scenario {
+    let dir = tempfile::tempdir().unwrap();
+    let prelude = "set -u; ip link set lo up && ip link set lo multicast on && \
+                   ip route add 224.0.0.0/4 dev lo || exit 97; \
+                   run() { n=$1; shift; \"$@\" > $n.out 2> $n.err; echo $? > $n.code; }; ";
+    let status = Command::new("timeout")
+        .arg(SCENARIO_LIMIT_S.to_string())
+        .args(["unshare", "-rn", "sh", "-c"])
+        .arg(format!("{prelude}{script}"))
+        .current_dir(dir.path())
+        .env("NR", bin())
+        .env("PROBE", std::env::current_exe().unwrap())
+        .env("NR_ROOT", env!("CARGO_MANIFEST_DIR"))
+        .status()
+        .expect("timeout and unshare run");
+    assert_ne!(
+        status.code(),
+        Some(97),
+        "the network namespace could not be set up"
+    );
+    assert_ne!(
+        status.code(),
+        Some(124),
+        "the scenario ran past {SCENARIO_LIMIT_S} s"
+    );
+    Scenario { dir }
+}
+
+/// The in-process episode of `controller` with the client's shield in
+/// front of it (what the client runs), and without it.
+fn in_process(preset: Preset, controller: ControllerKind, seed: u64) -> (f64, f64) {
+    let config = Config::preset(preset);
+    let request = Request {
+        controller,
+        env: EnvKind::Kinematic,
+        speed_m_s: None,
+        agent: None,
+        urdf: None,
+        seed,
+        episodes: 1,
+        randomize: false,
+        dp_gap: false,
+        tilt_gain: None,
+        clinical_optimum: false,
+        film: false,
+    };
+    let suite = neuroretract::bench::suite_of(&config);
+    let mut env = EnvKind::Kinematic.build(&config, None).unwrap().boxed();
+    let mut c = build_controller(&request, &config, suite, env.as_ref()).unwrap();
+    let guarded = guarded_rollout(env.as_mut(), c.as_mut(), seed).j;
+    let bare = neuroretract::control::rollout(env.as_mut(), &mut c, seed).j;
+    (guarded, bare)
+}
+
+fn j_of(device: &Value) -> f64 {
+    device["episodes"][0]["J"]
+        .as_f64()
+        .unwrap_or_else(|| panic!("no J in {device}"))
+}
+
+#[test]
+fn a_lock_stepped_eq1_episode_over_dds_is_the_in_process_one_to_the_bit() {
+    let s = in_netns(
+        "run device $NR crtk device --ns retractor --timeout-s 20 & \
+         run client $NR crtk client --ns retractor --controller eq1 --timeout-s 20; wait",
+    );
+    assert_eq!(s.code("device"), 0, "device: {}", s.err("device"));
+    assert_eq!(s.code("client"), 0, "client: {}", s.err("client"));
+    let device = s.report("device");
+    let client = s.report("client");
+    let (guarded, bare) = in_process(Preset::Variational, ControllerKind::Eq1, 0);
+    let j = j_of(&device);
+    assert_eq!(
+        j.to_bits(),
+        guarded.to_bits(),
+        "J over DDS {j}, in process {guarded}"
+    );
+    // Eq. 1 never asks for more than the shield allows on this task: the
+    // client's shield changes nothing, and the bare episode is the same.
+    assert_eq!(j.to_bits(), bare.to_bits(), "J over DDS {j}, bare {bare}");
+    let steps = device["episodes"][0]["steps"].as_u64().unwrap();
+    assert_eq!(client["episodes"][0]["commands"].as_u64(), Some(steps));
+    assert_eq!(client["episodes"][0]["ended"], true);
+    assert_eq!(client["device_state"], "DISABLED");
+}
+
+#[test]
+fn a_lock_stepped_mpc_surgery_patient_over_dds_is_the_in_process_one_to_the_bit() {
+    let seed = 1_000_000_u64;
+    let s = in_netns(&format!(
+        "run device $NR crtk device --ns or1 --preset surgery --seed {seed} --timeout-s 30 & \
+         run client $NR crtk client --ns or1 --preset surgery --seed {seed} --controller mpc \
+         --timeout-s 30; wait"
+    ));
+    assert_eq!(s.code("device"), 0, "device: {}", s.err("device"));
+    assert_eq!(s.code("client"), 0, "client: {}", s.err("client"));
+    let (guarded, _) = in_process(Preset::Surgery, ControllerKind::Mpc, seed);
+    let j = j_of(&s.report("device"));
+    assert_eq!(
+        j.to_bits(),
+        guarded.to_bits(),
+        "J over DDS {j}, in process {guarded}"
+    );
+}
+
+#[test]
+fn the_clients_shield_holds_the_pressure_limit_against_a_hostile_controller() {
+    // Full speed towards a target past the pressure limit: without a
+    // shield the blade crosses the limit.
+    let s = in_netns(
+        "run device $NR crtk device --ns hostile --x-desired 0.018 --timeout-s 20 & \
+         run client $NR crtk client --ns hostile --x-desired 0.018 --controller constant \
+         --timeout-s 20; wait",
+    );
+    assert_eq!(s.code("device"), 0, "device: {}", s.err("device"));
+    assert_eq!(s.code("client"), 0, "client: {}", s.err("client"));
+    let device = s.report("device");
+    let client = s.report("client");
+    let e = &device["episodes"][0];
+    let peak = e["peak_pressure_pa"].as_f64().unwrap();
+    let limit = e["pressure_limit_pa"].as_f64().unwrap();
+    assert!(
+        peak <= limit * (1.0 + 1e-9),
+        "peak {peak} Pa over the limit {limit} Pa"
+    );
+    assert!(
+        peak > 0.9 * limit,
+        "peak {peak} Pa: the controller never pressed"
+    );
+    assert_eq!(e["limit_breaches"].as_u64(), Some(0));
+    // The client's shield did the work: the device's own had nothing to do.
+    let by_client = client["episodes"][0]["interventions"].as_u64().unwrap();
+    assert!(by_client > 0, "the client's shield never acted: {client}");
+    assert_eq!(e["interventions"].as_u64(), Some(0), "{device}");
+}
+
+#[test]
+fn the_watchdog_stops_the_blade_within_one_control_period_of_silence() {
+    // Free-running at 50 Hz; the client is killed after 1.5 s of a 4 s
+    // episode. The device then stops the blade and ends after 2 s.
+    let s = in_netns(
+        "run device $NR crtk device --ns wd --clock free --timeout-s 2 & \
+         $NR crtk client --ns wd --timeout-s 20 > client.out 2> client.err & c=$!; \
+         sleep 1.5; kill -9 $c; wait",
+    );
+    assert_eq!(s.code("device"), 1, "device: {}", s.err("device"));
+    let device = s.report("device");
+    let ts = device["ts_s"].as_f64().unwrap();
+    assert_eq!(ts, 0.02);
+    let stops = device["silence_to_stop_s"].as_array().unwrap();
+    assert_eq!(stops.len(), 1, "{device}");
+    let late = device["max_lateness_s"].as_f64().unwrap();
+    let to_stop = stops[0].as_f64().unwrap();
+    assert!(
+        to_stop <= ts + late,
+        "stopped {to_stop} s after the hold ran out (period {ts} s, lateness {late} s)"
+    );
+    let oldest = device["oldest_command_obeyed_s"].as_f64().unwrap();
+    assert!(
+        oldest <= ts + late,
+        "obeyed a command {oldest} s old (period {ts} s, lateness {late} s)"
+    );
+    assert!(device["watchdog_stops"].as_u64().unwrap() > 0);
+    assert!(device["stopped"].as_str().unwrap().contains("no servo_cv"));
+}
+
+#[test]
+fn a_wrong_namespace_a_silent_device_and_a_bad_ns_are_clear_errors() {
+    let s = in_netns(
+        "run device $NR crtk device --ns here --timeout-s 2 & \
+         run client $NR crtk client --ns there --timeout-s 2; \
+         run bad $NR crtk client --ns 9lives --timeout-s 2; wait",
+    );
+    assert_eq!(s.code("client"), 1);
+    assert!(
+        s.err("client").contains("no device answered on /there"),
+        "{}",
+        s.err("client")
+    );
+    assert_eq!(s.code("device"), 1);
+    let device = s.report("device");
+    assert!(device["stopped"].as_str().unwrap().contains("no servo_cv"));
+    assert_eq!(s.code("bad"), 2, "{}", s.err("bad"));
+    assert!(s.err("bad").contains("--ns"), "{}", s.err("bad"));
+}
+
+#[test]
+fn a_device_that_vanishes_stops_the_client_with_a_clear_error() {
+    let s = in_netns(
+        "$NR crtk device --ns gone --clock free --timeout-s 5 > device.out 2> device.err & d=$!; \
+         run client $NR crtk client --ns gone --timeout-s 1 & sleep 1.5; kill -9 $d; wait",
+    );
+    assert_eq!(s.code("client"), 1, "{}", s.err("client"));
+    assert!(
+        s.err("client").contains("the device fell silent"),
+        "{}",
+        s.err("client")
+    );
+    assert!(!s.err("client").contains("panicked"));
+}
+
+#[test]
+fn malformed_nan_and_wrong_frame_commands_are_safe_stops() {
+    let s = in_netns(
+        "run device $NR crtk device --ns bad --timeout-s 3 & \
+         NEURORETRACT_CRTK_PROBE=garbage run probe $PROBE crtk::probe --exact --ignored \
+         --nocapture; wait",
+    );
+    let device = s.report("device");
+    assert_eq!(s.code("probe"), 0, "probe: {}", s.err("probe"));
+    assert!(!s.err("device").contains("panicked"), "{}", s.err("device"));
+    // The probe sent a sample that is no TwistStamped, then answered the
+    // states with a NaN, then in another frame, then fell silent.
+    assert!(
+        device["malformed_messages"].as_u64().unwrap() > 0,
+        "{device}"
+    );
+    assert!(device["refused_commands"].as_u64().unwrap() > 0, "{device}");
+    assert!(
+        device["stopped"]
+            .as_str()
+            .unwrap_or("")
+            .contains("no servo_cv")
+            || device["episodes"][0]["nan_actions"].as_u64().unwrap_or(0) > 0,
+        "{device}"
+    );
+    assert!(
+        s.err("device").contains("not `world`"),
+        "{}",
+        s.err("device")
+    );
+}
+
+/// Not a test: the probe the bad-input test runs inside its namespace
+/// (`NEURORETRACT_CRTK_PROBE=garbage`), a client that misbehaves.
+#[test]
+#[ignore = "run by malformed_nan_and_wrong_frame_commands_are_safe_stops"]
+fn probe() {
+    if std::env::var("NEURORETRACT_CRTK_PROBE").as_deref() != Ok("garbage") {
+        return;
+    }
+    probe_garbage();
+}
+
+fn probe_garbage() {
+    use neuroretract::crtk::msg::{self, observation, types};
+    use neuroretract::crtk::{topic, twist_along, Network, Participant};
+    use std::time::{Duration, Instant};
+
+    /// A sample on `servo_cv` that is no TwistStamped (too short).
+    #[derive(serde::Serialize)]
+    struct Garbage {
+        byte: u8,
+    }
+    impl ros2_client::Message for Garbage {}
+
+    let mut part = Participant::new(&Network::default(), "bad", "probe").unwrap();
+    let obs = part
+        .subscription::<msg::Float64MultiArray>(topic::OBSERVATION, types::FLOAT64_MULTI_ARRAY)
+        .unwrap();
+    let servo = part
+        .publisher::<msg::TwistStamped>(topic::SERVO_CV, types::TWIST_STAMPED)
+        .unwrap();
+    let garbage = part
+        .publisher::<Garbage>(topic::SERVO_CV, types::TWIST_STAMPED)
+        .unwrap();
+    let start = Instant::now();
+    let mut answered = 0;
+    let mut last = None;
+    while start.elapsed() < Duration::from_secs(6) && answered < 6 {
+        if start.elapsed() < Duration::from_secs(2) {
+            garbage.publish(Garbage { byte: 7 }).unwrap();
+        }
+        while let Ok(Some((m, _))) = obs.take() {
+            let Ok(o) = observation::decode(&m.data) else {
+                continue;
+            };
+            if last == Some(o.stamp) || start.elapsed() < Duration::from_secs(2) {
+                continue;
+            }
+            last = Some(o.stamp);
+            // In another frame first, then a NaN.
+            let mut cmd = twist_along(o.stamp, [1.0, 0.0, 0.0], 1e-3);
+            cmd.header.frame_id = "base_link".into();
+            if answered >= 3 {
+                cmd = twist_along(o.stamp, [1.0, 0.0, 0.0], f64::NAN);
+            }
+            servo.publish(cmd).unwrap();
+            answered += 1;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
