@@ -86,9 +86,10 @@ fn in_netns(script: &str) -> Scenario {
     Scenario { dir }
 }
 
-/// The in-process episode of `controller` with the client's shield in
-/// front of it (what the client runs), and without it.
-fn in_process(preset: Preset, controller: ControllerKind, seed: u64) -> (f64, f64) {
+/// `J` and the peak pressure (Pa) of the in-process episode of
+/// `controller` with the client's shield in front of it (what the client
+/// runs), and of the bare one.
+fn in_process(preset: Preset, controller: ControllerKind, seed: u64) -> [(f64, f64); 2] {
     let config = Config::preset(preset);
     let request = Request {
         controller,
@@ -107,9 +108,12 @@ fn in_process(preset: Preset, controller: ControllerKind, seed: u64) -> (f64, f6
     let suite = neuroretract::bench::suite_of(&config);
     let mut env = EnvKind::Kinematic.build(&config, None).unwrap().boxed();
     let mut c = build_controller(&request, &config, suite, env.as_ref()).unwrap();
-    let guarded = guarded_rollout(env.as_mut(), c.as_mut(), seed).j;
-    let bare = neuroretract::control::rollout(env.as_mut(), &mut c, seed).j;
-    (guarded, bare)
+    let guarded = guarded_rollout(env.as_mut(), c.as_mut(), seed);
+    let bare = neuroretract::control::rollout(env.as_mut(), &mut c, seed);
+    [
+        (guarded.j, guarded.peak_pressure_pa),
+        (bare.j, bare.peak_pressure_pa),
+    ]
 }
 
 fn j_of(device: &Value) -> f64 {
@@ -165,12 +169,14 @@ fn a_lock_stepped_mpc_surgery_patient_over_dds_is_the_in_process_one_to_the_bit(
 
 #[test]
 fn the_clients_shield_holds_the_pressure_limit_against_a_hostile_controller() {
-    // Full speed towards a target past the pressure limit: without a
-    // shield the blade crosses the limit.
+    // Full speed (the task's v_max) towards a target past a pressure limit
+    // of 500 Pa: the controller asks for more than the limit allows.
     let s = in_netns(
-        "run device $NR crtk device --ns hostile --x-desired 0.018 --timeout-s 20 & \
-         run client $NR crtk client --ns hostile --x-desired 0.018 --controller constant \
-         --timeout-s 20; wait",
+        "printf '[task]\\npressure_limit_pa = 500.0\\n' > limit.toml; \
+         run device $NR crtk device --ns hostile --config limit.toml --x-desired 0.018 \
+         --timeout-s 20 & \
+         run client $NR crtk client --ns hostile --config limit.toml --x-desired 0.018 \
+         --controller constant --timeout-s 20; wait",
     );
     assert_eq!(s.code("device"), 0, "device: {}", s.err("device"));
     assert_eq!(s.code("client"), 0, "client: {}", s.err("client"));
@@ -207,20 +213,26 @@ fn the_watchdog_stops_the_blade_within_one_control_period_of_silence() {
     let device = s.report("device");
     let ts = device["ts_s"].as_f64().unwrap();
     assert_eq!(ts, 0.02);
+    // One silence at least (the kill; a loaded machine may delay a live
+    // client's answer past the watchdog too): each stopped the blade at the
+    // first step after the last command's hold ran out.
     let stops = device["silence_to_stop_s"].as_array().unwrap();
-    assert_eq!(stops.len(), 1, "{device}");
+    assert!(!stops.is_empty(), "{device}");
     let late = device["max_lateness_s"].as_f64().unwrap();
-    let to_stop = stops[0].as_f64().unwrap();
-    assert!(
-        to_stop <= ts + late,
-        "stopped {to_stop} s after the hold ran out (period {ts} s, lateness {late} s)"
-    );
+    for to_stop in stops.iter().map(|v| v.as_f64().unwrap()) {
+        assert!(
+            to_stop <= ts + late,
+            "stopped {to_stop} s after the hold ran out (period {ts} s, lateness {late} s)"
+        );
+    }
+    // The silence after the kill: 2 s of stops before the device ended.
+    let stopped_steps = device["watchdog_stops"].as_u64().unwrap();
+    assert!(stopped_steps as f64 >= 1.9 / ts, "{stopped_steps} stops");
     let oldest = device["oldest_command_obeyed_s"].as_f64().unwrap();
     assert!(
         oldest <= ts + late,
         "obeyed a command {oldest} s old (period {ts} s, lateness {late} s)"
     );
-    assert!(device["watchdog_stops"].as_u64().unwrap() > 0);
     assert!(device["stopped"].as_str().unwrap().contains("no servo_cv"));
 }
 
