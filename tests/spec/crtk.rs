@@ -237,6 +237,64 @@ fn the_watchdog_stops_the_blade_within_one_control_period_of_silence() {
 }
 
 #[test]
+fn measured_cf_decodes_in_cyclone_dds_as_the_episode_has_it() {
+    // Eclipse Cyclone DDS (Python `cyclonedds`, CI installs it) reads the
+    // device's measured_cf while the client drives an Eq. 1 episode.
+    let s = in_netns(
+        "run cyclone python3 $NR_ROOT/scripts/crtk_cyclonedds.py cyclone 30 4.0 & sleep 1.5; \
+         run device $NR crtk device --ns cyclone --timeout-s 20 & sleep 0.5; \
+         run client $NR crtk client --ns cyclone --timeout-s 20; wait",
+    );
+    assert_eq!(s.code("device"), 0, "device: {}", s.err("device"));
+    assert_eq!(s.code("cyclone"), 0, "cyclonedds: {}", s.err("cyclone"));
+    let out = std::fs::read_to_string(s.dir.path().join("cyclone.out")).unwrap();
+    let mut by_step = std::collections::BTreeMap::new();
+    for line in out.lines() {
+        let m: Value = serde_json::from_str(line).unwrap();
+        let ns = m["sec"].as_i64().unwrap() * 1_000_000_000 + m["nanosec"].as_i64().unwrap();
+        assert_eq!(ns % 20_000_000, 0, "a stamp off the 20 ms grid: {line}");
+        assert_eq!(m["frame_id"], "world");
+        let f: Vec<f64> = m["force"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        assert_eq!(&f[1..], &[0.0, 0.0], "{line}");
+        by_step.insert((ns / 20_000_000) as usize, f[0]);
+    }
+    // Most states of the episode (a reliable writer keeping the last 64
+    // samples may drop some for a slow reader), its last among them, each
+    // force the in-process episode's to the bit.
+    let config = Config::preset(Preset::Variational);
+    let mut env = EnvKind::Kinematic.build(&config, None).unwrap().boxed();
+    let r = neuroretract::control::rollout(
+        env.as_mut(),
+        &mut neuroretract::control::Eq1::for_task(&config.task),
+        0,
+    );
+    assert!(
+        by_step.len() > r.steps.len() / 2,
+        "states read: {}",
+        by_step.len()
+    );
+    assert!(
+        by_step.contains_key(&r.steps.len()),
+        "the last state was not read"
+    );
+    for (k, step) in r.steps.iter().enumerate() {
+        if let Some(f) = by_step.get(&(k + 1)) {
+            assert_eq!(
+                f.to_bits(),
+                step.force_n.to_bits(),
+                "step {k}: {f} N, {} N",
+                step.force_n
+            );
+        }
+    }
+}
+
+#[test]
 fn a_wrong_namespace_a_silent_device_and_a_bad_ns_are_clear_errors() {
     let s = in_netns(
         "run device $NR crtk device --ns here --timeout-s 2 & \
