@@ -16,7 +16,8 @@
 //! suites), [`config`] and [`run`] (configurations, runs, sweeps),
 //! [`record`] (rerun recordings, and figures in `record::plot`), [`pool`],
 //! [`atomic`] and [`error`]; with the `rerun` feature also `cli` and
-//! `run::main_job` (the main job).
+//! `run::main_job` (the main job); with the `crtk` feature also `crtk` (the
+//! CRTK device and client over ROS 2).
 //!
 //! The book, in `docs/` of the repository (`mdbook build docs`), is the
 //! user's reference. Eq. 1 against the optimum on the seed's task:
