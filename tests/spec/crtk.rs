@@ -382,7 +382,6 @@ fn probe_garbage() {
     struct Garbage {
         byte: u8,
     }
-    impl ros2_client::Message for Garbage {}
 
     let mut part = Participant::new(&Network::default(), "bad", "probe").unwrap();
     let obs = part
@@ -391,7 +390,9 @@ fn probe_garbage() {
     let servo = part
         .publisher::<msg::TwistStamped>(topic::SERVO_CV, types::TWIST_STAMPED)
         .unwrap();
-    let garbage = part
+    // From a participant of its own (one topic, one type per participant).
+    let mut other = Participant::new(&Network::default(), "bad", "probe_garbage").unwrap();
+    let garbage = other
         .publisher::<Garbage>(topic::SERVO_CV, types::TWIST_STAMPED)
         .unwrap();
     let start = Instant::now();
