@@ -10,7 +10,7 @@ use std::process::Command;
 
 use neuroretract::config::Config;
 use neuroretract::crtk::guarded_rollout;
-use neuroretract::env::{Env, EnvKind};
+use neuroretract::env::EnvKind;
 use neuroretract::run::eval::{build_controller, ControllerKind, Request};
 use neuroretract::task::Preset;
 use serde_json::Value;
@@ -132,7 +132,7 @@ fn a_lock_stepped_eq1_episode_over_dds_is_the_in_process_one_to_the_bit() {
     assert_eq!(s.code("client"), 0, "client: {}", s.err("client"));
     let device = s.report("device");
     let client = s.report("client");
-    let (guarded, bare) = in_process(Preset::Variational, ControllerKind::Eq1, 0);
+    let [(guarded, _), (bare, _)] = in_process(Preset::Variational, ControllerKind::Eq1, 0);
     let j = j_of(&device);
     assert_eq!(
         j.to_bits(),
@@ -158,13 +158,31 @@ fn a_lock_stepped_mpc_surgery_patient_over_dds_is_the_in_process_one_to_the_bit(
     ));
     assert_eq!(s.code("device"), 0, "device: {}", s.err("device"));
     assert_eq!(s.code("client"), 0, "client: {}", s.err("client"));
-    let (guarded, _) = in_process(Preset::Surgery, ControllerKind::Mpc, seed);
-    let j = j_of(&s.report("device"));
+    let [(guarded, guarded_peak), (bare, bare_peak)] =
+        in_process(Preset::Surgery, ControllerKind::Mpc, seed);
+    let device = s.report("device");
+    let j = j_of(&device);
     assert_eq!(
         j.to_bits(),
         guarded.to_bits(),
         "J over DDS {j}, in process {guarded}"
     );
+    // J (the lost time, s) is coarse; the episode's peak pressure is not.
+    let peak = device["episodes"][0]["peak_pressure_pa"].as_f64().unwrap();
+    assert_eq!(
+        peak.to_bits(),
+        guarded_peak.to_bits(),
+        "{peak} Pa against {guarded_peak} Pa"
+    );
+    // The client's shield steps in where the environment's would have: the
+    // bare in-process episode is the same.
+    assert_eq!(
+        (j.to_bits(), peak.to_bits()),
+        (bare.to_bits(), bare_peak.to_bits())
+    );
+    let client = s.report("client");
+    assert!(client["episodes"][0]["interventions"].as_u64().unwrap() > 0);
+    assert_eq!(device["episodes"][0]["interventions"].as_u64(), Some(0));
 }
 
 #[test]
@@ -378,7 +396,7 @@ fn probe_garbage() {
     use std::time::{Duration, Instant};
 
     /// A sample on `servo_cv` that is no TwistStamped (too short).
-    #[derive(serde::Serialize)]
+    #[derive(Debug, serde::Serialize)]
     struct Garbage {
         byte: u8,
     }
