@@ -203,10 +203,11 @@ impl Participant {
 
 /// Take every sample `sub` holds; malformed ones are counted in `bad` and
 /// the first's reason kept in `why` (never a panic).
-pub fn drain<M: 'static>(sub: &Subscription<M>, bad: &mut usize, why: &mut Option<String>) -> Vec<M>
-where
-    M: DeserializeOwned,
-{
+pub fn drain<M: DeserializeOwned + 'static>(
+    sub: &Subscription<M>,
+    bad: &mut usize,
+    why: &mut Option<String>,
+) -> Vec<M> {
     let mut out = Vec::new();
     // Bounded: a flood cannot hold a step forever.
     for _ in 0..4096 {
