@@ -126,7 +126,7 @@ pub(crate) fn prepare_folder(dir: &Path) -> Result<()> {
 pub use crate::atomic::write_atomic_io;
 
 /// [`write_atomic_io`], its failure an [`Error::Write`] naming the file.
-pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     write_atomic_io(path, bytes).map_err(|e| write_error(path, e))
 }
 
