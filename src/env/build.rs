@@ -47,7 +47,7 @@ pub fn kinematic(config: &Config) -> Result<KinematicEnv> {
         .clinical
         .and_then(|c| c.surgery)
         .and_then(|s| s.literature);
-    if literature.is_some_and(|l| l.flow_sample_s > 0.0) && config.task.tilt_max_rad.is_some() {
+    if literature.is_some_and(|l| l.flow_sample_s > 0.0) && config.task.tilt_max_rad().is_some() {
         return Err(crate::error::Error::invalid(
             "task.clinical.surgery.literature.flow_sample_s",
             literature.map_or(0.0, |l| l.flow_sample_s),
