@@ -133,7 +133,7 @@ impl ReplayBuffer {
     /// The stored rows `0..len` of each array `(obs, act, reward, next_obs,
     /// not_terminated)`, observations `len x obs_dim` and actions `len x
     /// act_dim` row major: with the
-    /// length and ring position, everything [`ReplayBuffer::from_parts`]
+    /// length and ring position, everything `ReplayBuffer::from_parts`
     /// needs to rebuild this buffer exactly (rows past `len` were never
     /// written).
     pub fn parts(&self) -> [&[f64]; 5] {
@@ -263,7 +263,7 @@ impl ReplayBuffer {
 /// `n`-step returns for a replay buffer: the last `n` transitions of an
 /// episode wait for their rewards, then enter the buffer as `(s_t, a_t,
 /// r_t + gamma r_(t+1) + ... + gamma^(n-1) r_(t+n-1), s_(t+n))` with the
-/// bootstrap weight `gamma^(n-1)` ([`ReplayBuffer::push_n_step`]); at the
+/// bootstrap weight `gamma^(n-1)` (`ReplayBuffer::push_n_step`); at the
 /// episode's end the rest enter with the returns they have. Empty after
 /// every [`NStepReturns::flush`], so a checkpoint between episodes need not
 /// carry it.

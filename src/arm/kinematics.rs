@@ -193,7 +193,7 @@ pub struct IkSettings {
     pub tolerance_m: f64,
     /// Orientation tolerance, rad.
     pub tolerance_rad: f64,
-    /// Damping of the least-squares step (see [`dls_rates`]).
+    /// Damping of the least-squares step (see `dls_rates`).
     pub damping: f64,
 }
 

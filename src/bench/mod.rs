@@ -1085,7 +1085,7 @@ pub fn scorecard_with_yardsticks(
 }
 
 /// [`scorecard_with_yardsticks`], with each line's `J` per patient (for
-/// [`crate::record::plot::distribution_figure`]).
+/// `crate::record::plot::distribution_figure`).
 pub fn scorecard_and_distributions(
     suite: Suite,
     env: EnvKind,

@@ -365,7 +365,7 @@ impl EpisodeCore {
 
     /// The surgery benchmark's procedure this episode (hidden from the
     /// controller's observation but for what it shows now: see
-    /// [`EpisodeCore::surgery_now`]).
+    /// `EpisodeCore::surgery_now`).
     pub fn procedure(&self) -> Option<&crate::task::Procedure> {
         self.clinical
             .as_ref()

@@ -34,7 +34,7 @@ impl KinematicEnv {
 
     /// The arm fold's viscous damping force joins the tissue's: the force
     /// on the blade gains `c(x) v`, `c` the fold's damping at the tissue's
-    /// elastic tangent stiffness there ([`FoldParams::damping_n_s_m_at`],
+    /// elastic tangent stiffness there (`FoldParams::damping_n_s_m_at`,
     /// `docs/fold_damping.md`) and `v` the step's speed, as the arm's fold
     /// joint carries it. Off in the seed's model (Eq. 2 has none).
     pub fn with_fold_damping(mut self, fold: FoldParams) -> Self {

@@ -169,7 +169,7 @@ pub struct TiltTable {
 }
 
 impl TiltTable {
-    /// The table of `tissue` at [`RatioTable::contact_depths`]`(max_depth_m,
+    /// The table of `tissue` at `RatioTable::contact_depths``(max_depth_m,
     /// n_depths)` and `n_tilts` relative tilts evenly from 0 to
     /// `max_tilt_rad` (rad).
     pub fn new(

@@ -162,7 +162,7 @@ pub struct Eye3D {
     pub look_target_m: [f32; 3],
 }
 
-/// Half of the view angle [`Eye3D::framing`] fits the scene in, rad: below
+/// Half of the view angle `Eye3D::framing` fits the scene in, rad: below
 /// half the viewer's vertical field of view, so what must show stays clear
 /// of the edges at any window shape near square.
 pub const FRAMING_HALF_ANGLE_RAD: f64 = 0.45;

@@ -408,28 +408,40 @@ impl SurgeryController for Mpc {
         if self.den > 1.0 {
             self.estimate = (self.num / self.den).clamp(0.05, 5.0);
         }
-        let edge = o.exposure_m - o.tolerance_m;
-        let cap_pa = ((o.mean_arterial_mmhg - self.rpp_margin_mmhg) * PA_PER_MMHG).max(0.0);
-        let want = (edge + self.hold_offset_m).min(o.overshoot_m - 5e-4);
-        // The deepest position up to `want` whose predicted pressure stays
-        // under the cap (bisection on the monotone model).
-        let predicted = |x: f64| self.estimate * self.model_pa(x);
-        let target = if predicted(want) <= cap_pa {
-            want
-        } else {
-            let (mut lo, mut hi) = (0.0, want);
-            for _ in 0..40 {
-                let mid = 0.5 * (lo + hi);
-                if predicted(mid) <= cap_pa {
-                    lo = mid;
-                } else {
-                    hi = mid;
-                }
-            }
-            lo
-        };
-        ((target - o.x_m) / o.ts_s).clamp(-o.v_max_m_s, o.v_max_m_s)
+        plan_speed_m_s(o, self.rpp_margin_mmhg, self.hold_offset_m, |x| {
+            self.estimate * self.model_pa(x)
+        })
     }
+}
+
+/// The MPCs' plan: the speed (m/s) to the deepest position up to the
+/// exposure's edge plus `hold_offset_m` (short of the overshoot stop) whose
+/// `predicted` pressure (Pa) stays under the mean arterial pressure less
+/// `rpp_margin_mmhg` (bisection on the monotone model), in one step.
+fn plan_speed_m_s(
+    o: &SurgeryObs,
+    rpp_margin_mmhg: f64,
+    hold_offset_m: f64,
+    predicted: impl Fn(f64) -> f64,
+) -> f64 {
+    let edge = o.exposure_m - o.tolerance_m;
+    let cap_pa = ((o.mean_arterial_mmhg - rpp_margin_mmhg) * PA_PER_MMHG).max(0.0);
+    let want = (edge + hold_offset_m).min(o.overshoot_m - 5e-4);
+    let target = if predicted(want) <= cap_pa {
+        want
+    } else {
+        let (mut lo, mut hi) = (0.0, want);
+        for _ in 0..40 {
+            let mid = 0.5 * (lo + hi);
+            if predicted(mid) <= cap_pa {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        lo
+    };
+    ((target - o.x_m) / o.ts_s).clamp(-o.v_max_m_s, o.v_max_m_s)
 }
 
 /// The rest offsets the two-parameter MPC considers, m: 0 to 15 mm by
@@ -532,24 +544,8 @@ impl SurgeryController for Mpc2 {
         if self.den[self.index] > 1.0 {
             self.estimate = (self.num[self.index] / self.den[self.index]).clamp(0.05, 5.0);
         }
-        let edge = o.exposure_m - o.tolerance_m;
-        let cap_pa = ((o.mean_arterial_mmhg - self.rpp_margin_mmhg) * PA_PER_MMHG).max(0.0);
-        let want = (edge + self.hold_offset_m).min(o.overshoot_m - 5e-4);
-        let predicted = |x: f64| self.estimate * self.model_pa(x - self.offset_m);
-        let target = if predicted(want) <= cap_pa {
-            want
-        } else {
-            let (mut lo, mut hi) = (0.0, want);
-            for _ in 0..40 {
-                let mid = 0.5 * (lo + hi);
-                if predicted(mid) <= cap_pa {
-                    lo = mid;
-                } else {
-                    hi = mid;
-                }
-            }
-            lo
-        };
-        ((target - o.x_m) / o.ts_s).clamp(-o.v_max_m_s, o.v_max_m_s)
+        plan_speed_m_s(o, self.rpp_margin_mmhg, self.hold_offset_m, |x| {
+            self.estimate * self.model_pa(x - self.offset_m)
+        })
     }
 }

@@ -10,7 +10,7 @@
 use serde::{Deserialize, Serialize};
 
 /// The largest factor on the relaxation time constants
-/// ([`QlvState::advance_slowed`]): a million times slower is relaxation
+/// (`QlvState::advance_slowed`): a million times slower is relaxation
 /// frozen over any procedure, and keeps the update finite.
 pub const MAX_RELAXATION_SLOWDOWN: f64 = 1e6;
 

@@ -175,7 +175,7 @@ pub fn surgery_figure(path: &Path, title: &str, lines: &[TradeOffLine]) -> Resul
     Ok(())
 }
 
-/// One controller's row in [`distribution_figure`]: its name and its `J`
+/// One controller's row in `distribution_figure`: its name and its `J`
 /// on each patient.
 pub type Distribution = (String, Vec<f64>);
 
