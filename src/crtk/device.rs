@@ -350,10 +350,10 @@ pub fn run_device(config: &Config, options: &DeviceOptions) -> Result<DeviceRepo
             "must be a positive number of seconds",
         ));
     }
-    if config.task.tilt_max_rad.is_some() {
+    if config.task.tilt_max_rad().is_some() {
         return Err(Error::invalid(
             "task.tilt_max_rad",
-            config.task.tilt_max_rad.unwrap_or(0.0),
+            config.task.tilt_max_rad().unwrap_or(0.0),
             "the CRTK device drives the blade's speed only (servo_cv along the retraction \
              axis); a task with the tilt control is not offered",
         ));

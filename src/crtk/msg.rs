@@ -283,12 +283,15 @@ pub mod observation {
     pub const STAMP_SEC: usize = SURGERY + 7;
     /// The state's stamp: nanoseconds past them.
     pub const STAMP_NANOSEC: usize = SURGERY + 8;
+    /// The surgery's flow monitor reading (fraction of baseline flow); NaN
+    /// when the task has none or the state is not a surgery's.
+    pub const FLOW_FRACTION: usize = SURGERY + 9;
     /// The length.
-    pub const LEN: usize = SURGERY + 9;
+    pub const LEN: usize = SURGERY + 10;
     /// The labels, in order, for the layout's one dimension.
     pub const LABEL: &str = "episode,step,x_m,force_n,x_d_m,dim,features[8],surgery,t_s,demand,\
                              mean_arterial_mmhg,exposure_m,done,command_stamp_s,stamp_sec,\
-                             stamp_nanosec";
+                             stamp_nanosec,flow_fraction";
 
     /// A state as the `observation` topic carries it.
     #[derive(Clone, Debug, PartialEq)]
@@ -322,8 +325,10 @@ pub mod observation {
         d[X_D_M] = obs.x_d_m;
         d[DIM] = obs.dim as f64;
         d[FEATURES..FEATURES + MAX_OBS].copy_from_slice(&obs.features);
+        d[FLOW_FRACTION] = f64::NAN;
         if let Some(s) = obs.surgery {
             d[SURGERY] = 1.0;
+            d[FLOW_FRACTION] = s.flow_fraction.unwrap_or(f64::NAN);
             d[T_S] = s.t_s;
             d[DEMAND] = f64::from(u8::from(s.demand));
             d[MEAN_ARTERIAL_MMHG] = s.mean_arterial_mmhg;
@@ -360,6 +365,7 @@ pub mod observation {
             demand: d[DEMAND] == 1.0,
             mean_arterial_mmhg: d[MEAN_ARTERIAL_MMHG],
             exposure_m: d[EXPOSURE_M],
+            flow_fraction: (!d[FLOW_FRACTION].is_nan()).then_some(d[FLOW_FRACTION]),
         });
         let obs = Obs {
             x_m: d[X_M],
@@ -413,6 +419,7 @@ mod tests {
                 demand: true,
                 mean_arterial_mmhg: 85.5,
                 exposure_m: 7e-3,
+                flow_fraction: Some(0.8),
             }),
         };
         let stamp = Time {
