@@ -352,7 +352,7 @@ pub fn run_device(config: &Config, options: &DeviceOptions) -> Result<DeviceRepo
     }
     if config.task.tilt_max_rad().is_some() {
         return Err(Error::invalid(
-            "task.tilt_max_rad",
+            "task.tilt.max_rad",
             config.task.tilt_max_rad().unwrap_or(0.0),
             "the CRTK device drives the blade's speed only (servo_cv along the retraction \
              axis); a task with the tilt control is not offered",
