@@ -4,7 +4,7 @@
 //! wall time, with its distribution.
 //!
 //! ```text
-//! cargo run --release --features crtk --example crtk_round_trip [EPISODES]
+//! cargo run --release --example crtk_round_trip [EPISODES]
 //! ```
 //!
 //! It runs itself inside a network namespace of its own (`unshare -rn`,

@@ -75,13 +75,13 @@ pub enum Suite {
     /// The surgery benchmark: a 60-min procedure (the `surgery` preset).
     Surgery,
     /// The surgery benchmark's deep variant: exposures of 8-14 mm under a
-    /// 60 mmHg ceiling ([`SurgerySpec::deep_phases`]).
+    /// 60 mmHg ceiling (`SurgerySpec::deep_phases`).
     SurgeryDeep,
     /// The surgery benchmark with the literature's hidden state
-    /// ([`SurgerySpec::literature`]): procedures of 14-290 min, a hidden
+    /// (`SurgerySpec::literature`): procedures of 14-290 min, a hidden
     /// ischaemic tolerance with a slow flow monitor, the fold's drift and a
     /// drifting force sensor; harm reported under every model of
-    /// [`crate::ischaemia::models`].
+    /// `ischaemia::models`.
     SurgeryV2,
 }
 
@@ -282,15 +282,14 @@ pub enum Yardstick {
     Mpc,
     /// Surgery: the model-predictive estimator of two parameters, the
     /// fold's rest offset and the stiffness scale together
-    /// ([`crate::surgery::rules::Mpc2`]), tuned as [`Yardstick::Mpc`]
-    /// (`surgery-v2`).
+    /// (`surgery::rules::Mpc2`), tuned as `mpc` is (`surgery-v2`).
     Mpc2,
     /// Surgery: the oracle, which knows the patient, the demand and the
     /// blood pressure in advance: the best open-loop schedule of hold
-    /// positions its search finds on each patient ([`crate::surgery::oracle`],
-    /// [`ORACLE_SEARCH`]), warm-started from the hold, the MPC and the
-    /// population rule. A per-patient search, so scored on the first
-    /// [`ORACLE_PATIENTS`] held-out patients only.
+    /// positions its cross-entropy search (4 restarts of 30 generations of
+    /// 30) finds on each patient, warm-started from the hold, the MPC and
+    /// the population rule. A per-patient search, so scored on the first 50
+    /// held-out patients only.
     Oracle,
 }
 

@@ -18,7 +18,7 @@ pub enum Preset {
     /// As `goal`, on a randomised tissue and noisy sensors every episode.
     Robust,
     /// The clinical task: compressed, minutes-relaxing tissue, a 15-min
-    /// hold, releases, ischaemia ([`ClinicalSpec`](super::ClinicalSpec)).
+    /// hold, releases, ischaemia (`task::ClinicalSpec`).
     Clinical,
     /// As `clinical`, with stiffness, relaxation times, mean arterial
     /// pressure and sensor noise drawn per episode.
@@ -27,7 +27,7 @@ pub enum Preset {
     /// The surgery benchmark: a 60-min procedure with demand phases, a
     /// moving blood pressure the controller reads, a hidden patient
     /// (`clinical-robust`'s draws) and the human criterion of harm
-    /// ([`SurgerySpec`](super::SurgerySpec)).
+    /// (`task::SurgerySpec`).
     Surgery,
 }
 

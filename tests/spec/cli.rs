@@ -373,6 +373,28 @@ fn the_cli_reference_in_the_docs_is_the_binarys_help() {
     let i = page.find(start).expect("the reference's start marker") + start.len();
     let j = page.find(end).expect("the reference's end marker");
     let generated = neuroretract::cli::reference_markdown();
+    // Help text comes from doc comments: a rustdoc link there reads as
+    // noise in a terminal and as a dead link in the book.
+    let rustdoc_links: Vec<&str> = generated
+        .lines()
+        .filter(|l| l.contains("[`") || l.contains("](super::") || l.contains("](crate::"))
+        .collect();
+    assert!(
+        rustdoc_links.is_empty(),
+        "rustdoc link syntax in the binary's help: {rustdoc_links:#?}"
+    );
+    // The oracle's help names its search and its patients in words.
+    let (r, g, n) = neuroretract::bench::ORACLE_SEARCH;
+    let oracle = format!("{r} restarts of {g} generations of {n}");
+    assert!(
+        generated.contains(&oracle),
+        "the oracle's help names {oracle}"
+    );
+    let patients = format!("first {} held-out", neuroretract::bench::ORACLE_PATIENTS);
+    assert!(
+        generated.contains(&patients),
+        "the oracle's help names {patients}"
+    );
     if std::env::var_os("NEURORETRACT_WRITE_DOCS").is_some() {
         let page = format!("{}{generated}{}", &page[..i], &page[j..]);
         neuroretract::atomic::write_atomic_io(&path, page.as_bytes()).unwrap();

@@ -255,9 +255,10 @@ fn the_watchdog_stops_the_blade_within_one_control_period_of_silence() {
 }
 
 #[test]
+#[ignore = "interop: needs Python's cyclonedds==11.0.1; CI installs it and runs this test"]
 fn measured_cf_decodes_in_cyclone_dds_as_the_episode_has_it() {
-    // Eclipse Cyclone DDS (Python `cyclonedds`, CI installs it) reads the
-    // device's measured_cf while the client drives an Eq. 1 episode.
+    // Eclipse Cyclone DDS (Python `cyclonedds`) reads the device's
+    // measured_cf while the client drives an Eq. 1 episode.
     let s = in_netns(
         "run cyclone python3 $NR_ROOT/scripts/crtk_cyclonedds.py cyclone 30 4.0 & sleep 1.5; \
          run device $NR crtk device --ns cyclone --timeout-s 20 & sleep 0.5; \
