@@ -22,6 +22,7 @@ mod record_overhead;
 mod surgery_arm;
 mod surgery_learner;
 mod surgery_need;
+mod surgery_v2_tuning;
 mod sweep_bench;
 mod tilt_control;
 mod tilt_learner;
@@ -55,6 +56,11 @@ const EXPERIMENTS: &[Experiment] = &[
         name: "surgery_need",
         about: "does the surgery task need a learner? the yardsticks on held-out patients",
         run: surgery_need::main,
+    },
+    Experiment {
+        name: "surgery_v2_tuning",
+        about: "surgery-v2's yardsticks on their training and held-out patients; the population rule retuned on more",
+        run: surgery_v2_tuning::main,
     },
     Experiment {
         name: "surgery_learner",

@@ -44,8 +44,16 @@ pub use scorecard::{ControllerScore, Scorecard, Stat, Wins};
 pub const HELD_OUT_FIRST_SEED: u64 = 1_000_000;
 
 /// The training patients, episode seeds `0..TRAINING_PATIENTS`, on which the
-/// yardsticks are tuned.
+/// yardsticks are tuned (every suite but `surgery-v2`).
 pub const TRAINING_PATIENTS: u64 = 100;
+
+/// `surgery-v2`'s training patients: its hidden tolerance (a sensitivity
+/// spread 7.5) makes an infarct a rare event of the few most sensitive
+/// patients, which 100 training patients may not hold at all. Tuned on
+/// 100, the population rule had no infarct there and 3.4% on the held-out
+/// patients; tuned by the same search on 400, 0.2%, as the hold
+/// (`cargo run --release -p experiments -- surgery_v2_tuning --retune 400`).
+pub const SURGERY_V2_TRAINING_PATIENTS: u64 = 400;
 
 /// The held-out patients the oracle is solved for by `bench tune` (a
 /// per-patient search of [`ORACLE_SEARCH`]: minutes per hundred patients).
@@ -211,7 +219,17 @@ impl Suite {
 
     /// The training patients' episode seeds.
     pub fn training(self) -> Vec<u64> {
-        (0..TRAINING_PATIENTS).collect()
+        (0..self.training_patients()).collect()
+    }
+
+    /// How many training patients the suite's yardsticks are tuned on
+    /// (episode seeds `0..n`): [`TRAINING_PATIENTS`], or
+    /// [`SURGERY_V2_TRAINING_PATIENTS`] on `surgery-v2`.
+    pub fn training_patients(self) -> u64 {
+        match self {
+            Suite::SurgeryV2 => SURGERY_V2_TRAINING_PATIENTS,
+            _ => TRAINING_PATIENTS,
+        }
     }
 
     /// The lost time a certain infarct costs in the suite's score, s (the
