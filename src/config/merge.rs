@@ -20,7 +20,11 @@ const OPTIONAL_RANGE_KEYS: &[&str] = &[
 /// Tables every preset leaves unset (an optional feature that is off is not
 /// written), which a config may still give: the user's table is taken
 /// whole, and reading it checks its keys and types, naming the path.
-const OPTIONAL_TABLE_KEYS: &[&str] = &["task.shield", "task.tilt"];
+const OPTIONAL_TABLE_KEYS: &[&str] = &[
+    "task.shield",
+    "task.tilt",
+    "task.clinical.surgery.literature",
+];
 
 /// Keys that were renamed, old dotted path to new: a file that uses an old
 /// key is refused by a message that names the new one (never read

@@ -14,6 +14,7 @@ use crate::tissue::{
 };
 
 mod merge;
+pub mod reference;
 
 use merge::merge;
 pub use merge::RENAMED_KEYS;
@@ -139,14 +140,27 @@ impl TissueConfig {
                 TissueLaw::Ogden(ogden)
             }
             LawKind::Table => {
-                TissueLaw::Table(ForceTable::load(&self.table_csv, self.table_p_max_pa)?)
+                // A file that cannot be read is named with its key.
+                let table = ForceTable::load(&self.table_csv, self.table_p_max_pa).map_err(
+                    |e| match e {
+                        Error::Io { path, message } => {
+                            Error::invalid("tissue.table_csv", path, message)
+                        }
+                        e => e,
+                    },
+                )?;
+                TissueLaw::Table(table)
             }
         };
         let viscoelastic = if self.viscoelastic {
             let p = &self.prony;
             if p.g.len() != p.tau_s.len() || p.g.is_empty() {
                 return Err(Error::invalid(
-                    "tissue.prony",
+                    if p.g.is_empty() {
+                        "tissue.prony.g"
+                    } else {
+                        "tissue.prony.tau_s"
+                    },
                     format!("{} g, {} tau_s", p.g.len(), p.tau_s.len()),
                     "needs as many g as tau_s, at least one",
                 ));

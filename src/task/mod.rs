@@ -405,17 +405,24 @@ impl Task {
                 ),
             });
         }
-        let (lo, hi, field) = match self.target {
-            Target::Fixed { x_d_m } => (x_d_m, x_d_m, "task.target.fixed.x_d_m"),
-            Target::Uniform { min_m, max_m } => (min_m, max_m, "task.target.uniform"),
+        let (hi, field) = match self.target {
+            Target::Fixed { x_d_m } => {
+                positive("task.target.fixed.x_d_m", x_d_m)?;
+                (x_d_m, "task.target.fixed.x_d_m")
+            }
+            Target::Uniform { min_m, max_m } => {
+                positive("task.target.uniform.min_m", min_m)?;
+                positive("task.target.uniform.max_m", max_m)?;
+                if min_m > max_m {
+                    return Err(Error::invalid(
+                        "task.target.uniform.max_m",
+                        max_m,
+                        format!("must be at least task.target.uniform.min_m ({min_m} m)"),
+                    ));
+                }
+                (max_m, "task.target.uniform.max_m")
+            }
         };
-        if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && lo <= hi) {
-            return Err(Error::Invalid {
-                field: field.into(),
-                value: format!("{lo}..{hi}"),
-                reason: "target must be positive (and min <= max)".into(),
-            });
-        }
         if hi + self.overshoot_tolerance_m > self.deformation_limit_m {
             return Err(Error::Invalid {
                 field: field.into(),
@@ -515,7 +522,19 @@ impl Task {
         }
         match self.reward {
             RewardMode::Clinical => {}
-            RewardMode::Paper(p) => positive("task.reward.paper.length_unit_m", p.length_unit_m)?,
+            RewardMode::Paper(p) => {
+                positive("task.reward.paper.length_unit_m", p.length_unit_m)?;
+                for (field, v) in [
+                    ("task.reward.paper.l1", p.l1),
+                    ("task.reward.paper.l2", p.l2),
+                    ("task.reward.paper.l3", p.l3),
+                    ("task.reward.paper.penalty", p.penalty),
+                ] {
+                    if !v.is_finite() {
+                        return Err(Error::invalid(field, v, "must be finite"));
+                    }
+                }
+            }
             RewardMode::Variational(v) => {
                 if !(v.end_weight.is_finite() && v.end_weight >= 0.0) {
                     return Err(Error::Invalid {

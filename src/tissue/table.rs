@@ -86,7 +86,7 @@ impl ForceTable {
         }
         if !(p_max_pa.is_finite() && p_max_pa > 0.0) {
             return Err(Error::Invalid {
-                field: "tissue.p_max_pa".into(),
+                field: "tissue.table_p_max_pa".into(),
                 value: p_max_pa.to_string(),
                 reason: "must be a positive pressure in Pa".into(),
             });

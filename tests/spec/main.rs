@@ -25,6 +25,7 @@ mod cli;
 mod clinical;
 mod common;
 mod config_fuzz;
+mod config_reference;
 mod control;
 mod crash;
 #[cfg(feature = "crtk")]
