@@ -352,12 +352,12 @@ pub const KEYS: &[Key] = &[
     key("task.releases_allowed", "-", Range::Bool, "The controller may move the blade back (release) at up to `v_max`."),
     key("task.position_resolution_m", "m", num(NON_NEGATIVE), "Sensing resolution: a sensed position above minus this is not \"negative\"."),
     key("task.shield.peak_cell_m", "m", num(CELL_EDGE_M), "The shield certifies the contact map's peak cell of this edge instead of the mean pressure (optional; off: the mean).")
-        .also("not with [task.tilt]"),
+        .also("not with [task.tilt]; the arm refuses a tilted blade under it"),
     key("task.tilt.max_rad", "rad", num(TILT), "The blade's tilt about its width as a second control, up to this size (optional table; off: a square blade)."),
     key("task.tilt.surface_incline_rad", "rad", num(INCLINE_RAD), "The fold surface's fixed incline against the square blade, hidden from the controller (optional; off: 0).")
-        .also("not with task.tilt.surface_incline_range_rad"),
+        .also("not with task.tilt.surface_incline_range_rad; non-zero: the kinematic environment only"),
     key("task.tilt.surface_incline_range_rad", "rad", pair(INCLINE_RAD, true), "The fold's incline drawn uniform per episode (optional).")
-        .also("not with task.tilt.surface_incline_rad"),
+        .also("not with task.tilt.surface_incline_rad; non-zero: the kinematic environment only"),
     // [task.clinical]
     key("task.clinical.exposure_m", "m", num(POSITIVE), "Working exposure: the surgeon works while the blade is at least `exposure_m - exposure_tolerance_m` open."),
     key("task.clinical.exposure_tolerance_m", "m", num(POSITIVE), "How far under the exposure still counts as working."),
@@ -395,12 +395,13 @@ pub const KEYS: &[Key] = &[
     key("task.clinical.surgery.relaxation_slowdown_per_reretraction", "1", pair(AT_LEAST_ONE, true),
         "Factor on the relaxation time constants per re-retraction, drawn per patient, hidden (direction: Hongo 1987; size: modelling choice)."),
     // [task.clinical.surgery.literature]
-    key("task.clinical.surgery.literature.duration_median_min", "min", num(POSITIVE), "Median length of the retraction, log-normal (Krayenbuhl 2011; optional table, the surgery-v2 suite's)."),
+    key("task.clinical.surgery.literature.duration_median_min", "min", num(POSITIVE), "Median length of the retraction, log-normal (Krayenbuhl 2011; optional table, the surgery-v2 suite's; the kinematic environment only)."),
     key("task.clinical.surgery.literature.duration_log_sd", "1", num(NON_NEGATIVE), "Standard deviation of the length's logarithm (modelling choice)."),
     key("task.clinical.surgery.literature.duration_range_min", "min", pair(POSITIVE, true), "The drawn lengths are clipped to this range (Krayenbuhl 2011).")
         .also("max x 60 at most task.clinical.surgery.duration_s"),
     key("task.clinical.surgery.literature.tolerance_spread", "1", num(AT_LEAST_ONE), "Ratio of the most to the least sensitive patient's pressure sensitivity (Rosenorn & Diemer 1982)."),
-    key("task.clinical.surgery.literature.flow_sample_s", "s", num(NON_NEGATIVE), "The flow monitor's sampling period; 0 turns it off (modelling choice)."),
+    key("task.clinical.surgery.literature.flow_sample_s", "s", num(NON_NEGATIVE), "The flow monitor's sampling period; 0 turns it off (modelling choice).")
+        .also("above 0 not with [task.tilt] (refused when the environment is built)"),
     key("task.clinical.surgery.literature.flow_noise_sd", "1", num(NON_NEGATIVE), "The flow reading's relative noise, standard deviation (modelling choice)."),
     key("task.clinical.surgery.literature.shift_mm", "mm",
         Range::Pair { first: FINITE, second: NON_NEGATIVE, ordered: false },
