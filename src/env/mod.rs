@@ -9,17 +9,17 @@ mod clinical;
 mod core;
 mod draws;
 mod kinematic;
+mod maps;
 mod step;
 mod wrapper;
 
 pub use arm::{ArmEnv, ArmEpisodeStats, FoldTissue};
 pub use build::{BuiltEnv, EnvKind};
 pub use clinical::{ClinicalOutcome, RE_RETRACTION_DEPTH_FRACTION};
-pub use core::{
-    EpisodeCore, HarmMaps, SurgeryNow, MEAN_ARTERIAL_HALF_RANGE_MMHG, MEAN_ARTERIAL_REF_MMHG,
-};
+pub use core::{EpisodeCore, SurgeryNow, MEAN_ARTERIAL_HALF_RANGE_MMHG, MEAN_ARTERIAL_REF_MMHG};
 pub(crate) use draws::EpisodeDraws;
 pub use kinematic::KinematicEnv;
+pub use maps::{HarmMaps, TiltMaps};
 pub use step::{centred, Command, Fault, Measurement, Obs, Step, StepInfo};
 pub use wrapper::{FixedTarget, Wrapper};
 
