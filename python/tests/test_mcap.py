@@ -1,7 +1,8 @@
 """`neuroretract eval --mcap` files read back with the MCAP tools of the ROS 2
 world (the `mcap` and `mcap-ros2-support` packages): every CRTK topic has one
 message per control step, the ROS 2 types, and the values of the `--json`
-report; the arm's links and joints are on /tf and measured_js."""
+report (the truth on `truth/*`, the sensors' readings on `measured_*`); the
+arm's links and joints are on /tf and measured_js."""
 
 from __future__ import annotations
 
@@ -9,7 +10,6 @@ import math
 import struct
 from collections import defaultdict
 
-import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
@@ -22,10 +22,12 @@ STEP_TOPICS = {
     "measured_cp": "geometry_msgs/msg/PoseStamped",
     "measured_cv": "geometry_msgs/msg/TwistStamped",
     "servo_cv": "geometry_msgs/msg/TwistStamped",
-    "x_m": "std_msgs/msg/Float64",
+    "truth/x_m": "std_msgs/msg/Float64",
+    "truth/force_n": "std_msgs/msg/Float64",
+    "truth/v_m_s": "std_msgs/msg/Float64",
+    "truth/pressure_pa": "std_msgs/msg/Float64",
+    "truth/peak_pressure_pa": "std_msgs/msg/Float64",
     "target_m": "std_msgs/msg/Float64",
-    "pressure_pa": "std_msgs/msg/Float64",
-    "peak_pressure_pa": "std_msgs/msg/Float64",
     "eq1_speed_m_s": "std_msgs/msg/Float64",
     "reward": "std_msgs/msg/Float64",
 }
@@ -74,11 +76,11 @@ def check_steps(by_topic, types, ns, report, ts_s):
         assert m.ros_msg.header.frame_id == "world"
         assert stamp_ns(m) == m.log_time_ns == m.publish_time_ns
         assert abs(stamp_ns(m) - (k + 1) * ts_s * 1e9) <= 2, k
-    forces = [math.hypot(*(getattr(m.ros_msg.wrench.force, a) for a in "xyz")) for m in cf]
-    assert max(forces) == pytest.approx(report["peak_force_N"], rel=1e-12)
-    assert by_topic[f"{ns}/x_m"][-1].ros_msg.data == report["x_end"]
+    # The report is the truth's.
+    assert max(m.ros_msg.data for m in by_topic[f"{ns}/truth/force_n"]) == report["peak_force_N"]
+    assert by_topic[f"{ns}/truth/x_m"][-1].ros_msg.data == report["x_end"]
     assert {m.ros_msg.data for m in by_topic[f"{ns}/target_m"]} == {report["x_d"]}
-    peak = max(m.ros_msg.data for m in by_topic[f"{ns}/peak_pressure_pa"])
+    peak = max(m.ros_msg.data for m in by_topic[f"{ns}/truth/peak_pressure_pa"])
     assert peak == report["peak_pressure_Pa"]
 
 
@@ -99,13 +101,32 @@ def test_a_kinematic_eq1_episode_reads_back_with_the_reports_values(cli, tmp_pat
         assert a.ros_msg.pose.orientation.w == 1.0
     # The kinematic model has no links or joints.
     assert "/tf" not in types and f"{NS}/measured_js" not in types
-    # Along +X exactly: the force's x is the report's peak to the last bit.
+    # Along +X exactly; the seed's task has exact sensors, so the force
+    # sensed is the truth to the last bit.
     cf = by_topic[f"{NS}/measured_cf"]
     assert max(m.ros_msg.wrench.force.x for m in cf) == report["peak_force_N"]
+    truth = by_topic[f"{NS}/truth/force_n"]
+    assert [m.ros_msg.wrench.force.x for m in cf] == [m.ros_msg.data for m in truth]
     episodes = [meta["episode_0"][0], meta["episode_1"][0]]
     assert [e["namespace"] for e in episodes] == [NS, EQ1]
     assert float(episodes[0]["j"]) == report["J"]
     assert float(episodes[1]["j"]) == report["J_eq1"]
+
+
+def test_on_a_noisy_task_measured_cf_is_the_sensors_reading_not_the_truth(cli, tmp_path):
+    """`robust` reads the force through a noisy sensor: `measured_cf` holds
+    the readings, `truth/force_n` the contact force, and they differ by the
+    sensor's noise (a few percent of the peak at most)."""
+    path = tmp_path / "robust.mcap"
+    report = run_cli(cli, "eval", "--preset", "robust", "--json", "--mcap", str(path))
+    by_topic, types, meta = read(path)
+    check_steps(by_topic, types, NS, report, float(meta["neuroretract"][0]["ts_s"]))
+    sensed = [m.ros_msg.wrench.force.x for m in by_topic[f"{NS}/measured_cf"]]
+    truth = [m.ros_msg.data for m in by_topic[f"{NS}/truth/force_n"]]
+    differ = sum(a != b for a, b in zip(sensed, truth))
+    assert differ > len(truth) // 2, (differ, len(truth))
+    worst = max(abs(a - b) for a, b in zip(sensed, truth))
+    assert 0.0 < worst < 0.1 * report["peak_force_N"], worst
 
 
 def test_a_one_episode_arm_evaluation_has_links_on_tf_and_urdf_joints(cli, tmp_path):

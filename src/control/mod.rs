@@ -209,6 +209,16 @@ pub struct StepRecord {
     pub x_m: f64,
     /// Force after the step, N.
     pub force_n: f64,
+    /// Displacement the sensors read after the step, m (what the
+    /// controller and the shield were given; the truth without sensor
+    /// noise).
+    pub sensed_x_m: f64,
+    /// Force the sensors read after the step, N (with the task's noise and
+    /// drift, if any).
+    pub sensed_force_n: f64,
+    /// The sensed displacement's change over the step over the control
+    /// period, m/s.
+    pub sensed_v_m_s: f64,
     /// Pressure after the step, Pa.
     pub pressure_pa: f64,
     /// Largest true pressure during the step, Pa (the arm's substeps).
@@ -233,6 +243,11 @@ pub struct StepRecord {
     /// observation after the step (tilt control only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub end_imbalance: Option<f64>,
+    /// On the surgery benchmark: what the operating room showed when the
+    /// command was chosen (demand, blood pressure, exposure, flow); not
+    /// serialised.
+    #[serde(skip)]
+    pub room: Option<crate::env::SurgeryNow>,
 }
 
 fn is_zero(x: &f64) -> bool {
@@ -240,14 +255,18 @@ fn is_zero(x: &f64) -> bool {
 }
 
 impl StepRecord {
-    /// The record of `step`, which ended at `t_s` (s), with the Eq. 1 law's
-    /// speed `v_eq1_m_s` (m/s) at the state the command was chosen in.
-    pub fn of(t_s: f64, step: &crate::env::Step, v_eq1_m_s: f64) -> Self {
+    /// The record of `step`, which ended at `t_s` (s), its command chosen
+    /// on the observation `before` with the Eq. 1 law's speed `v_eq1_m_s`
+    /// (m/s) at that state; `ts_s` is the control period, s.
+    pub fn of(t_s: f64, step: &crate::env::Step, v_eq1_m_s: f64, before: &Obs, ts_s: f64) -> Self {
         let i = &step.info;
         Self {
             t_s,
             x_m: i.x_m,
             force_n: i.force_n,
+            sensed_x_m: i.sensed_x_m,
+            sensed_force_n: i.sensed_force_n,
+            sensed_v_m_s: (i.sensed_x_m - before.x_m) / ts_s,
             pressure_pa: i.pressure_pa,
             peak_pressure_pa: i.peak_pressure_pa,
             v_cmd_m_s: i.v_cmd_m_s,
@@ -259,6 +278,7 @@ impl StepRecord {
             end_imbalance: i
                 .peak_cell_pa
                 .map(|_| step.obs.features[step.obs.dim.saturating_sub(1)]),
+            room: before.surgery,
         }
     }
 }
@@ -475,7 +495,7 @@ where
         };
         books.add_step(env, x_d_m, &step);
         let t_s = steps.len() as f64 * task.ts_s + task.ts_s;
-        steps.push(StepRecord::of(t_s, &step, v_eq1));
+        steps.push(StepRecord::of(t_s, &step, v_eq1, &obs, task.ts_s));
         obs = step.obs;
         if books.done {
             let procedure = env.core().procedure().cloned();

@@ -48,15 +48,18 @@ pub const DEFAULT_NAMESPACE: &str = "/neuroretract";
 /// The topics of an episode, relative to its namespace (`/tf` is global).
 pub mod topic {
     /// `geometry_msgs/msg/WrenchStamped`, frame `world`: the contact force
-    /// of the step record (N) as the force the blade exerts on the fold,
-    /// along the retraction axis; no torque.
+    /// the force sensor read after the step (N, with the task's noise and
+    /// drift: what the controller and the shield were given) as the force
+    /// the blade exerts on the fold, along the retraction axis; no torque.
     pub const MEASURED_CF: &str = "measured_cf";
     /// `geometry_msgs/msg/PoseStamped`, frame `world`: the blade's face
-    /// centre on the retraction line (its origin plus the displacement
-    /// along its axis, m) and the orientation the blade is held at.
+    /// centre on the retraction line as the sensors read it (its origin
+    /// plus the sensed displacement along its axis, m) and the orientation
+    /// the blade is held at.
     pub const MEASURED_CP: &str = "measured_cp";
-    /// `geometry_msgs/msg/TwistStamped`, frame `world`: the blade's
-    /// measured speed over the step along the axis, m/s.
+    /// `geometry_msgs/msg/TwistStamped`, frame `world`: the sensed
+    /// displacement's change over the step over the control period, along
+    /// the axis, m/s.
     pub const MEASURED_CV: &str = "measured_cv";
     /// `geometry_msgs/msg/TwistStamped`, frame `world`: the commanded
     /// speed after the safety shield (and the clamp to `[0, v_max]`) along
@@ -64,20 +67,40 @@ pub mod topic {
     pub const SERVO_CV: &str = "servo_cv";
     /// `sensor_msgs/msg/JointState` (arm episodes with frames): the URDF's
     /// actuated joints, chain order, rad or m, derived from the recorded
-    /// link poses (single precision, so good to about 1e-6 rad); no
+    /// (true) link poses (single precision, so good to about 1e-6 rad); no
     /// velocities or efforts.
     pub const MEASURED_JS: &str = "measured_js";
-    /// `tf2_msgs/msg/TFMessage` (episodes with frames): every link's pose
-    /// in `world`, child frame the URDF link name.
+    /// `tf2_msgs/msg/TFMessage` (episodes with frames): every link's true
+    /// pose in `world`, child frame the URDF link name.
     pub const TF: &str = "/tf";
-    /// `std_msgs/msg/Float64`: the blade's displacement along the axis, m.
-    pub const X_M: &str = "x_m";
+    /// `std_msgs/msg/Float64`: the blade's true displacement along the
+    /// axis after the step, m (no sensor).
+    pub const TRUE_X_M: &str = "truth/x_m";
+    /// `std_msgs/msg/Float64`: the true contact force after the step, N.
+    pub const TRUE_FORCE_N: &str = "truth/force_n";
+    /// `std_msgs/msg/Float64`: the blade's true speed over the step, m/s.
+    pub const TRUE_V_M_S: &str = "truth/v_m_s";
+    /// `std_msgs/msg/Float64`: the true contact pressure after the step, Pa.
+    pub const TRUE_PRESSURE_PA: &str = "truth/pressure_pa";
+    /// `std_msgs/msg/Float64`: the step's largest true contact pressure, Pa.
+    pub const TRUE_PEAK_PRESSURE_PA: &str = "truth/peak_pressure_pa";
+    /// `std_msgs/msg/Bool` (surgery benchmark): the surgeon needed the
+    /// exposure when the step's command was chosen; stamped as that
+    /// command's `servo_cv`.
+    pub const ROOM_DEMAND: &str = "room/demand";
+    /// `std_msgs/msg/Float64` (surgery benchmark): the mean arterial
+    /// pressure the room showed when the step's command was chosen, mmHg.
+    pub const ROOM_MEAN_ARTERIAL_MMHG: &str = "room/mean_arterial_mmhg";
+    /// `std_msgs/msg/Float64` (surgery benchmark): the exposure the surgeon
+    /// needed (or last needed, in a pause) when the step's command was
+    /// chosen, m.
+    pub const ROOM_EXPOSURE_M: &str = "room/exposure_m";
+    /// `std_msgs/msg/Float64` (surgery benchmark with a flow monitor): the
+    /// monitor's last reading when the step's command was chosen, flow over
+    /// normal.
+    pub const ROOM_FLOW_FRACTION: &str = "room/flow_fraction";
     /// `std_msgs/msg/Float64`: the episode's target displacement, m.
     pub const TARGET_M: &str = "target_m";
-    /// `std_msgs/msg/Float64`: the contact pressure after the step, Pa.
-    pub const PRESSURE_PA: &str = "pressure_pa";
-    /// `std_msgs/msg/Float64`: the step's largest true contact pressure, Pa.
-    pub const PEAK_PRESSURE_PA: &str = "peak_pressure_pa";
     /// `std_msgs/msg/Float64`: the Eq. 1 law's speed at the state the
     /// command was chosen in, m/s.
     pub const EQ1_SPEED_M_S: &str = "eq1_speed_m_s";
@@ -365,6 +388,11 @@ mod msg {
         definition: "float64 data\n",
         deps: &[],
     };
+    pub const BOOL: Type = Type {
+        name: "std_msgs/msg/Bool",
+        definition: "bool data\n",
+        deps: &[],
+    };
 
     impl Type {
         /// The schema's text: the definition, then each dependency after a
@@ -420,6 +448,11 @@ impl CdrWriter {
     pub fn u32(&mut self, v: u32) {
         self.align(4);
         self.buf.extend_from_slice(&v.to_le_bytes());
+    }
+
+    /// A `bool`: one byte, 0 or 1.
+    pub fn bool(&mut self, v: bool) {
+        self.buf.push(u8::from(v));
     }
 
     /// A `float64`.
@@ -552,11 +585,11 @@ fn add_episode(m: &mut Messages, e: &McapEpisode<'_>, layout: &McapLayout) -> Re
             t(topic::MEASURED_CF),
             &msg::WRENCH_STAMPED,
             stamp,
-            along_message(stamp, layout.along_axis(s.force_n)),
+            along_message(stamp, layout.along_axis(s.sensed_force_n)),
         );
         let mut c = CdrWriter::new();
         c.header(stamp, WORLD_FRAME);
-        let d = layout.along_axis(s.x_m);
+        let d = layout.along_axis(s.sensed_x_m);
         c.xyz([0, 1, 2].map(|i| layout.origin_m[i] + d[i]));
         layout.rotation_xyzw.into_iter().for_each(|q| c.f64(q));
         m.push(t(topic::MEASURED_CP), &msg::POSE_STAMPED, stamp, c.finish());
@@ -564,7 +597,7 @@ fn add_episode(m: &mut Messages, e: &McapEpisode<'_>, layout: &McapLayout) -> Re
             t(topic::MEASURED_CV),
             &msg::TWIST_STAMPED,
             stamp,
-            along_message(stamp, layout.along_axis(s.v_m_s)),
+            along_message(stamp, layout.along_axis(s.sensed_v_m_s)),
         );
         m.push(
             t(topic::SERVO_CV),
@@ -573,14 +606,31 @@ fn add_episode(m: &mut Messages, e: &McapEpisode<'_>, layout: &McapLayout) -> Re
             along_message(stamp, layout.along_axis(s.v_cmd_m_s)),
         );
         for (name, v) in [
-            (topic::X_M, s.x_m),
+            (topic::TRUE_X_M, s.x_m),
+            (topic::TRUE_FORCE_N, s.force_n),
+            (topic::TRUE_V_M_S, s.v_m_s),
+            (topic::TRUE_PRESSURE_PA, s.pressure_pa),
+            (topic::TRUE_PEAK_PRESSURE_PA, s.peak_pressure_pa),
             (topic::TARGET_M, r.x_d_m),
-            (topic::PRESSURE_PA, s.pressure_pa),
-            (topic::PEAK_PRESSURE_PA, s.peak_pressure_pa),
             (topic::EQ1_SPEED_M_S, s.v_eq1_m_s),
             (topic::REWARD, s.reward),
         ] {
             m.push(t(name), &msg::FLOAT64, stamp, float64_message(v));
+        }
+        if let Some(room) = &s.room {
+            let mut c = CdrWriter::new();
+            c.bool(room.demand);
+            m.push(t(topic::ROOM_DEMAND), &msg::BOOL, stamp, c.finish());
+            let mut scalars = vec![
+                (topic::ROOM_MEAN_ARTERIAL_MMHG, room.mean_arterial_mmhg),
+                (topic::ROOM_EXPOSURE_M, room.exposure_m),
+            ];
+            if let Some(f) = room.flow_fraction {
+                scalars.push((topic::ROOM_FLOW_FRACTION, f));
+            }
+            for (name, v) in scalars {
+                m.push(t(name), &msg::FLOAT64, stamp, float64_message(v));
+            }
         }
     }
     for f in e.frames.unwrap_or_default() {

@@ -21,10 +21,11 @@
 //! is none, as a simulated episode starts.
 //!
 //! The shield is the kinematic model's for the task (built and reset as
-//! `eval` builds it, on the episode's seed when the file names it), so the
+//! `eval` builds it, on the episode's seed when the file names it), and
+//! `measured_cf` and `measured_cp` carry what the sensors read, so the
 //! replay of a kinematic episode written by `eval --mcap` reproduces its
-//! commands to the bit; the arm's shield adds the arm's carry and sensor
-//! bounds, which a replay does not know.
+//! commands to the bit, sensor noise and drift included; the arm's shield
+//! adds the arm's carry and sensor bounds, which a replay does not know.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;

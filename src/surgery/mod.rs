@@ -307,6 +307,7 @@ fn run_inner(
             .expect("the surgery environment has a procedure");
         let v = controller.act(&obs);
         let step = env.step(v);
+        let before = obs;
         obs = step.obs;
         let i = &step.info;
         out.peak_pressure_pa = out.peak_pressure_pa.max(i.peak_pressure_pa);
@@ -320,7 +321,9 @@ fn run_inner(
             books.add_step(&*env, task.target.nominal_m(), &step);
             // Eq. 1 has no part in the procedure: drawn as 0.
             let t_s = now.t_s + task.ts_s;
-            steps.push(crate::control::StepRecord::of(t_s, &step, 0.0));
+            steps.push(crate::control::StepRecord::of(
+                t_s, &step, 0.0, &before, task.ts_s,
+            ));
         }
         if step.done() {
             break;

@@ -121,15 +121,17 @@ fn eq1_kinematic() -> Rollout {
     rollout(&mut env, &mut Eq1::for_task(&config.task), 0)
 }
 
-const STEP_TOPICS: [(&str, &str); 10] = [
+const STEP_TOPICS: [(&str, &str); 12] = [
     ("measured_cf", "geometry_msgs/msg/WrenchStamped"),
     ("measured_cp", "geometry_msgs/msg/PoseStamped"),
     ("measured_cv", "geometry_msgs/msg/TwistStamped"),
     ("servo_cv", "geometry_msgs/msg/TwistStamped"),
-    ("x_m", "std_msgs/msg/Float64"),
+    ("truth/x_m", "std_msgs/msg/Float64"),
+    ("truth/force_n", "std_msgs/msg/Float64"),
+    ("truth/v_m_s", "std_msgs/msg/Float64"),
+    ("truth/pressure_pa", "std_msgs/msg/Float64"),
+    ("truth/peak_pressure_pa", "std_msgs/msg/Float64"),
     ("target_m", "std_msgs/msg/Float64"),
-    ("pressure_pa", "std_msgs/msg/Float64"),
-    ("peak_pressure_pa", "std_msgs/msg/Float64"),
     ("eq1_speed_m_s", "std_msgs/msg/Float64"),
     ("reward", "std_msgs/msg/Float64"),
 ];
@@ -155,13 +157,14 @@ fn assert_episode(topics: &Topics, ns: &str, r: &Rollout, start_s: f64) {
             c.done();
         }
     };
-    along("measured_cf", |s| s.force_n);
-    along("measured_cv", |s| s.v_m_s);
+    // The CRTK topics carry what the sensors read.
+    along("measured_cf", |s| s.sensed_force_n);
+    along("measured_cv", |s| s.sensed_v_m_s);
     along("servo_cv", |s| s.v_cmd_m_s);
     for ((_, data), s) in topics[&format!("{ns}/measured_cp")].iter().zip(&r.steps) {
         let mut c = Cdr::new(data);
         assert_eq!(c.header(), (stamp(start_s + s.t_s), "world".into()));
-        assert_eq!(c.xyz(), [s.x_m, 0.0, 0.0]);
+        assert_eq!(c.xyz(), [s.sensed_x_m, 0.0, 0.0]);
         assert_eq!([c.f64(), c.f64(), c.f64(), c.f64()], [0.0, 0.0, 0.0, 1.0]);
         c.done();
     }
@@ -172,10 +175,13 @@ fn assert_episode(topics: &Topics, ns: &str, r: &Rollout, start_s: f64) {
             c.done();
         }
     };
-    scalar("x_m", &|s| s.x_m);
+    // The truth on its own topics.
+    scalar("truth/x_m", &|s| s.x_m);
+    scalar("truth/force_n", &|s| s.force_n);
+    scalar("truth/v_m_s", &|s| s.v_m_s);
+    scalar("truth/pressure_pa", &|s| s.pressure_pa);
+    scalar("truth/peak_pressure_pa", &|s| s.peak_pressure_pa);
     scalar("target_m", &|_| r.x_d_m);
-    scalar("pressure_pa", &|s| s.pressure_pa);
-    scalar("peak_pressure_pa", &|s| s.peak_pressure_pa);
     scalar("eq1_speed_m_s", &|s| s.v_eq1_m_s);
     scalar("reward", &|s| s.reward);
 }
@@ -200,7 +206,10 @@ fn a_kinematic_episode_reads_back_one_cdr_message_per_step_with_its_exact_values
     // The summary's statistics agree, and the schemas carry their
     // dependencies as rosbag2 writes them.
     let stats = summary.stats.unwrap();
-    assert_eq!(stats.message_count, 10 * r.steps.len() as u64);
+    assert_eq!(
+        stats.message_count,
+        STEP_TOPICS.len() as u64 * r.steps.len() as u64
+    );
     let wrench = summary
         .schemas
         .values()
@@ -261,7 +270,7 @@ fn episodes_side_by_side_share_a_start_and_pairs_follow_end_to_end() {
         let second = m[n..].to_vec();
         (m[..n].to_vec(), second)
     };
-    let (first, second) = split("/nr/x_m");
+    let (first, second) = split("/nr/truth/x_m");
     for (((t0, d0), (t1, d1)), s) in first.iter().zip(&second).zip(&a.steps) {
         assert_eq!(d0, d1);
         assert_eq!(*t0, Stamp::of_s(s.t_s).unwrap().ns);
@@ -335,7 +344,7 @@ fn an_arm_episode_carries_its_links_on_tf_and_its_urdf_joints_on_measured_js() {
     c.header();
     let p = c.xyz();
     let s = r.steps.last().unwrap();
-    let expected = line.origin.coords + line.axis.into_inner() * s.x_m;
+    let expected = line.origin.coords + line.axis.into_inner() * s.sensed_x_m;
     assert_eq!(p, [expected.x, expected.y, expected.z]);
 }
 
@@ -354,12 +363,8 @@ fn eval_mcap_writes_the_controller_and_eq1_episodes_against_the_report() {
     assert_eq!(steps, r.steps.len());
     assert_episode(&topics, "/neuroretract", &r, 0.0);
     assert_episode(&topics, "/neuroretract/eq1", &r, 0.0);
-    let force = |data: &Vec<u8>| {
-        let mut c = Cdr::new(data);
-        c.header();
-        c.f64()
-    };
-    let peak = topics["/neuroretract/measured_cf"]
+    let force = |data: &Vec<u8>| Cdr::new(data).f64();
+    let peak = topics["/neuroretract/truth/force_n"]
         .iter()
         .map(|(_, d)| force(d))
         .fold(0.0, f64::max);
@@ -374,6 +379,45 @@ fn eval_mcap_writes_the_controller_and_eq1_episodes_against_the_report() {
     )]);
     let (code, _, err) = neuroretract(&["eval", "--mcap", &p, "--force"]);
     assert_eq!(code, 0, "{err}");
+}
+
+#[test]
+fn on_a_noisy_task_measured_topics_carry_the_sensors_and_truth_topics_the_truth() {
+    // `robust` reads the blade through noisy sensors: the CRTK topics carry
+    // the readings the controller and the shield were given, the truth
+    // goes to `truth/*`, and the two differ.
+    let config = Config::preset(Preset::Robust);
+    let mut env = neuroretract::env::build::kinematic(&config).unwrap();
+    let r = rollout(&mut env, &mut Eq1::for_task(&config.task), 0);
+    let differ_f = r
+        .steps
+        .iter()
+        .filter(|s| s.sensed_force_n != s.force_n)
+        .count();
+    let differ_x = r.steps.iter().filter(|s| s.sensed_x_m != s.x_m).count();
+    assert!(
+        differ_f * 2 > r.steps.len(),
+        "{differ_f} of {}",
+        r.steps.len()
+    );
+    assert!(
+        differ_x * 2 > r.steps.len(),
+        "{differ_x} of {}",
+        r.steps.len()
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("robust.mcap");
+    let episodes = [McapEpisode::new(DEFAULT_NAMESPACE, &r, None)];
+    write_mcap(
+        &path,
+        false,
+        &episodes,
+        &McapLayout::kinematic(),
+        &BTreeMap::new(),
+    )
+    .unwrap();
+    let (topics, _, _) = read_mcap(&path);
+    assert_episode(&topics, "/neuroretract", &r, 0.0);
 }
 
 #[test]

@@ -11,7 +11,7 @@ use std::path::Path;
 use crate::common::{assert_bad_input, neuroretract};
 use neuroretract::config::Config;
 use neuroretract::control::{rollout, Controller, Rollout};
-use neuroretract::env::{KinematicEnv, Obs};
+use neuroretract::env::Obs;
 use neuroretract::record::{write_mcap, McapEpisode, McapLayout, DEFAULT_NAMESPACE};
 use neuroretract::run::replay::{replay, ReplayReport, Request};
 use neuroretract::task::Preset;
@@ -27,7 +27,8 @@ impl Controller for Hostile {
 
 fn hostile_episode(preset: Preset, seed: u64) -> (Config, Rollout) {
     let config = Config::preset(preset);
-    let mut env = KinematicEnv::new(config.task.clone(), config.tissue.build().unwrap());
+    // As `eval` builds it: the sensors' noise and drift of the preset.
+    let mut env = neuroretract::env::build::kinematic(&config).unwrap();
     let v = 3.0 * config.task.v_max_m_s;
     (config.clone(), rollout(&mut env, &mut Hostile(v), seed))
 }
@@ -51,6 +52,8 @@ fn a_shielded_eval_episode_replays_with_no_change_to_the_last_bit() {
         ("variational", "eq1"),
         ("goal", "constant"),
         ("clinical", "constant"),
+        // Sensor noise and drift: every command still replays to the bit.
+        ("surgery", "mpc"),
     ] {
         let path = dir.path().join(format!("{preset}.mcap"));
         let p = path.display().to_string();
@@ -69,6 +72,16 @@ fn a_shielded_eval_episode_replays_with_no_change_to_the_last_bit() {
         assert_eq!(code, 0, "{err}");
         assert!(out.contains("J_mean"), "{out}");
         let r = replayed(&path);
+        for e in &r.episodes {
+            for (k, s) in e.trace.iter().enumerate() {
+                assert_eq!(
+                    s.filtered_m_s.to_bits(),
+                    s.recorded_m_s.to_bits(),
+                    "{preset} episode {} step {k}",
+                    e.index
+                );
+            }
+        }
         assert_eq!(r.task_from, "file config", "{preset}");
         assert_eq!(r.episodes.len(), 2, "{preset}");
         assert_eq!(r.interventions, 0, "{preset}: {:?}", r.episodes);
@@ -91,6 +104,11 @@ fn a_hostile_controllers_raw_commands_get_the_in_loop_shields_commands_exactly()
         (Preset::Variational, 0),
         (Preset::Goal, 3),
         (Preset::Clinical, 0),
+        // Noisy and drifting sensors: the replay sees what the loop's
+        // shield saw (`measured_*` carry the sensed values).
+        (Preset::Robust, 1),
+        (Preset::ClinicalRobust, 0),
+        (Preset::Surgery, 0),
     ] {
         let (config, shielded) = hostile_episode(preset, seed);
         assert!(
@@ -139,7 +157,10 @@ fn over_the_limit_the_replayed_shield_never_advances() {
     let mut checked = 0;
     for scale in [1.5, 2.0, 4.0, 10.0] {
         let mut stiff = shielded.clone();
-        stiff.steps.iter_mut().for_each(|s| s.force_n *= scale);
+        stiff
+            .steps
+            .iter_mut()
+            .for_each(|s| s.sensed_force_n *= scale);
         let path = dir.path().join(format!("stiff{scale}.mcap"));
         write(&path, &stiff, Preset::Clinical);
         let r = replayed(&path);
