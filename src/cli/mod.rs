@@ -59,7 +59,9 @@ pub(crate) enum Command {
     Bench(bench::BenchArgs),
     /// Replay a recorded MCAP stream (measured force and pose, commanded
     /// velocity) through the task's safety shield: what it would have
-    /// commanded, and when it would have stepped in.
+    /// commanded, and when it would have stepped in; on a surgery log, also
+    /// what the MPC yardstick would have commanded and its stiffness
+    /// estimate.
     Replay(replay::ReplayArgs),
     /// The co-simulation as a CRTK device over ROS 2, and any controller
     /// with the shield in front of it as a CRTK client (the `crtk`

@@ -1,5 +1,6 @@
 //! `neuroretract replay FILE.mcap`: the safety shield as a runtime filter on
-//! a recorded stream (`crate::run::replay`).
+//! a recorded stream, and on a surgery log the MPC yardstick beside it
+//! (`crate::run::replay`).
 
 use std::path::PathBuf;
 
@@ -18,7 +19,8 @@ pub struct ReplayArgs {
     /// file's metadata names).
     #[command(flatten)]
     pub task: super::TaskArgs,
-    /// Print every step (recorded and filtered command, measurement).
+    /// Print every step (recorded and filtered command, measurement, and the
+    /// MPC yardstick's command and stiffness estimate when it runs).
     #[arg(long)]
     pub trace: bool,
     /// Print the report as JSON.
@@ -57,9 +59,24 @@ fn print_table(r: &ReplayReport) {
             e.steps_over_limit,
             e.stale_steps
         );
-        for s in &e.trace {
+        if let Some(m) = &e.mpc {
             println!(
-                "    t {:>10.3} s  recorded {:>11.4e}  filtered {:>11.4e}  x {:.6} m  p {:.1} Pa  {}",
+                "        MPC: {} of {} commands as recorded to the bit, largest difference \
+                 {:.3e} m/s, {} changed by its shield, final stiffness scale {:.4}",
+                m.same_as_recorded,
+                e.steps,
+                m.largest_difference_m_s,
+                m.shield_changed,
+                m.final_stiffness_scale
+            );
+        }
+        for s in &e.trace {
+            let mpc = match (s.mpc_filtered_m_s, s.mpc_stiffness_scale) {
+                (Some(v), Some(k)) => format!("  mpc {v:>11.4e} (scale {k:.4})"),
+                _ => String::new(),
+            };
+            println!(
+                "    t {:>10.3} s  recorded {:>11.4e}  filtered {:>11.4e}  x {:.6} m  p {:.1} Pa{mpc}  {}",
                 s.t_s,
                 s.recorded_m_s,
                 s.filtered_m_s,
@@ -73,6 +90,11 @@ fn print_table(r: &ReplayReport) {
         "{} steps, {} the shield would have changed",
         r.steps, r.interventions
     );
+    match (&r.mpc_yardsticks, &r.mpc_absent) {
+        (Some(file), _) => println!("MPC yardstick: surgery::rules::Mpc tuned in {file}"),
+        (None, Some(why)) => println!("MPC yardstick: not run ({why})"),
+        _ => {}
+    }
 }
 
 /// Run `replay`.

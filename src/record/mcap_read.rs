@@ -1,7 +1,8 @@
 //! Reading a CRTK stream back from an MCAP file: the measured force
 //! (`measured_cf`), the measured pose (`measured_cp`) and the commanded
-//! velocity (`servo_cv`) of one namespace, decoded from CDR, with the
-//! file's metadata records. The reader takes any file with those ROS 2
+//! velocity (`servo_cv`) of one namespace, and the operating room's
+//! signals (`room/*`) when it has them, decoded from CDR, with the file's
+//! metadata records. The reader takes any file with those ROS 2
 //! messages (written here, by `ros2 bag record` with the MCAP storage, or
 //! by a robot's own logger); every malformed byte is an error naming the
 //! file, the topic and the message, never a panic.
@@ -26,6 +27,31 @@ pub struct Sample {
     pub value: [f64; 3],
 }
 
+/// A scalar message of the stream (`std_msgs/msg/Float64`, or
+/// `std_msgs/msg/Bool` as 0 or 1): its log time, ns, and its value.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Scalar {
+    /// The record's log time, ns.
+    pub log_ns: u64,
+    /// The value.
+    pub value: f64,
+}
+
+/// The operating room's signals of a surgery episode (`room/*`, see
+/// `record::mcap_topic`), each in log-time order; empty when the file has
+/// none.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RoomStream {
+    /// `room/demand`: 1 while the surgeon needs the exposure, else 0.
+    pub demand: Vec<Scalar>,
+    /// `room/mean_arterial_mmhg`: the arterial line's mean pressure, mmHg.
+    pub mean_arterial_mmhg: Vec<Scalar>,
+    /// `room/exposure_m`: the exposure needed (or last needed), m.
+    pub exposure_m: Vec<Scalar>,
+    /// `room/flow_fraction`: the flow monitor's reading, flow over normal.
+    pub flow_fraction: Vec<Scalar>,
+}
+
 /// One namespace's CRTK stream, each topic in stamp order (ties keep the
 /// file's order).
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -37,6 +63,8 @@ pub struct CrtkStream {
     /// `servo_cv` (`geometry_msgs/msg/TwistStamped`): the linear
     /// velocity commanded, m/s.
     pub servo_cv: Vec<Sample>,
+    /// The operating room's signals, if recorded.
+    pub room: RoomStream,
     /// The file's metadata records by name (`neuroretract`, `episode_0`,
     /// ...), each a map of strings.
     pub metadata: BTreeMap<String, BTreeMap<String, String>>,
@@ -129,14 +157,49 @@ fn decode_sample(data: &[u8]) -> std::result::Result<Sample, String> {
     })
 }
 
+/// Decode a `std_msgs/msg/Float64` (`bool: false`) or a
+/// `std_msgs/msg/Bool` (`bool: true`, as 0 or 1).
+fn decode_scalar(data: &[u8], bool: bool) -> std::result::Result<f64, String> {
+    let mut c = Cdr::new(data)?;
+    if bool {
+        match c.take(1, 1)? {
+            [0] => Ok(0.0),
+            [1] => Ok(1.0),
+            b => Err(format!("a bool of byte {}, not 0 or 1", b[0])),
+        }
+    } else {
+        c.f64()
+    }
+}
+
 /// The ROS 2 type each topic must carry.
 fn expected_schema(name: &str) -> Option<&'static str> {
     match name {
         topic::MEASURED_CF => Some("geometry_msgs/msg/WrenchStamped"),
         topic::MEASURED_CP => Some("geometry_msgs/msg/PoseStamped"),
         topic::SERVO_CV => Some("geometry_msgs/msg/TwistStamped"),
+        topic::ROOM_DEMAND => Some("std_msgs/msg/Bool"),
+        topic::ROOM_MEAN_ARTERIAL_MMHG | topic::ROOM_EXPOSURE_M | topic::ROOM_FLOW_FRACTION => {
+            Some("std_msgs/msg/Float64")
+        }
         _ => None,
     }
+}
+
+/// The key a topic's messages are counted under (each topic its own).
+fn name_key(name: &str) -> &'static str {
+    [
+        topic::MEASURED_CF,
+        topic::MEASURED_CP,
+        topic::SERVO_CV,
+        topic::ROOM_DEMAND,
+        topic::ROOM_MEAN_ARTERIAL_MMHG,
+        topic::ROOM_EXPOSURE_M,
+        topic::ROOM_FLOW_FRACTION,
+    ]
+    .into_iter()
+    .find(|t| *t == name)
+    .unwrap_or("other")
 }
 
 /// The longest record (or chunk) the reader takes, bytes: it allocates
@@ -243,7 +306,7 @@ pub fn read_crtk_stream(path: &Path, namespace: &str) -> Result<CrtkStream> {
         let Some(schema) = expected_schema(name) else {
             return Ok(());
         };
-        let k = counts.entry(schema).or_default();
+        let k = counts.entry(name_key(name)).or_default();
         let index = *k;
         *k += 1;
         let what = format!("topic {} message {index}", channel.topic);
@@ -253,6 +316,25 @@ pub fn read_crtk_stream(path: &Path, namespace: &str) -> Result<CrtkStream> {
                 channel.schema.as_deref().unwrap_or("no schema"),
                 channel.encoding
             ));
+        }
+        let room = match name {
+            topic::ROOM_DEMAND => Some(&mut stream.room.demand),
+            topic::ROOM_MEAN_ARTERIAL_MMHG => Some(&mut stream.room.mean_arterial_mmhg),
+            topic::ROOM_EXPOSURE_M => Some(&mut stream.room.exposure_m),
+            topic::ROOM_FLOW_FRACTION => Some(&mut stream.room.flow_fraction),
+            _ => None,
+        };
+        if let Some(list) = room {
+            let value = decode_scalar(&data, name == topic::ROOM_DEMAND)
+                .map_err(|e| format!("{what}: {e}"))?;
+            if !value.is_finite() {
+                return Err(format!("{what}: {value}, not a finite number"));
+            }
+            list.push(Scalar {
+                log_ns: header.log_time,
+                value,
+            });
+            return Ok(());
         }
         let sample = decode_sample(&data).map_err(|e| format!("{what}: {e}"))?;
         if let Some(i) = sample.value.iter().position(|v| !v.is_finite()) {
@@ -284,6 +366,15 @@ pub fn read_crtk_stream(path: &Path, namespace: &str) -> Result<CrtkStream> {
         &mut stream.measured_cp,
     ] {
         list.sort_by_key(|s| s.stamp_ns);
+    }
+    let r = &mut stream.room;
+    for list in [
+        &mut r.demand,
+        &mut r.mean_arterial_mmhg,
+        &mut r.exposure_m,
+        &mut r.flow_fraction,
+    ] {
+        list.sort_by_key(|s| s.log_ns);
     }
     Ok(stream)
 }

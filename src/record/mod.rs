@@ -52,7 +52,7 @@ pub use self::mcap::{
     JointSpec, McapEpisode, McapLayout, Stamp, DEFAULT_NAMESPACE, WORLD_FRAME,
 };
 #[cfg(feature = "rerun")]
-pub use self::mcap_read::{read_crtk_stream, CrtkStream, Sample};
+pub use self::mcap_read::{read_crtk_stream, CrtkStream, RoomStream, Sample, Scalar};
 pub use arm::{arm_frame, arm_scene, filmed_rollout, FRAMING_ARM_REACH_M};
 pub use layout::{
     entity, timeline, Eye3D, Frame, LinkPose, LinkVisual, Pose, Scene, Shape, TrainingPoint,

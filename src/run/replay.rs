@@ -20,6 +20,20 @@
 //! measurement before its first command, or at rest (0 m, 0 Pa) when there
 //! is none, as a simulated episode starts.
 //!
+//! On a surgery task whose log carries the operating room's signals
+//! (`room/demand`, `room/mean_arterial_mmhg`, `room/exposure_m`, as
+//! `eval --mcap` writes them), the replay also runs the MPC yardstick
+//! `bench` scores (`surgery::rules::Mpc` with the tuned hold offset and
+//! perfusion margin of the suite's shipped yardsticks file) on the recorded
+//! stream: at each command it reads the room's latest signals and the
+//! measurement that closed the step before (nothing before the first, as
+//! `surgery::OperatingRoom` does), and its command goes through a shield of
+//! its own (reset as the replayed one, observing the recorded measurements
+//! and the MPC's own filtered commands). The report gives, step by step,
+//! what the MPC would have commanded and its stiffness estimate, and per
+//! episode how many of its commands equal the recorded ones to the bit
+//! (all of them when the episode was the MPC's own).
+//!
 //! The shield is the kinematic model's for the task (built and reset as
 //! `eval` builds it, on the episode's seed when the file names it), and
 //! `measured_cf` and `measured_cp` carry what the sensors read, so the
@@ -35,7 +49,7 @@ use serde::Serialize;
 use crate::config::Config;
 use crate::env::Env;
 use crate::error::{Error, Result};
-use crate::record::{read_crtk_stream, CrtkStream, Sample, DEFAULT_NAMESPACE};
+use crate::record::{read_crtk_stream, CrtkStream, Sample, Scalar, DEFAULT_NAMESPACE};
 use crate::task::Preset;
 
 /// What to replay.
@@ -77,6 +91,31 @@ pub struct ReplayStep {
     pub x_m: f64,
     /// The measured pressure the step closed at, Pa.
     pub pressure_pa: f64,
+    /// What the MPC yardstick would have asked for here, m/s (when it
+    /// runs: see the module's docs).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mpc_m_s: Option<f64>,
+    /// That command after the MPC's shield, m/s.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mpc_filtered_m_s: Option<f64>,
+    /// The MPC's estimated stiffness scale when it chose that command
+    /// (from the readings up to the step before; 1: the nominal tissue).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mpc_stiffness_scale: Option<f64>,
+}
+
+/// The MPC yardstick on one replayed episode.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct MpcReplay {
+    /// Steps whose MPC command (after its shield) equals the recorded
+    /// command to the bit.
+    pub same_as_recorded: usize,
+    /// The largest difference between the two, m/s.
+    pub largest_difference_m_s: f64,
+    /// The MPC's commands its shield changed.
+    pub shield_changed: usize,
+    /// Its estimated stiffness scale at the end of the episode.
+    pub final_stiffness_scale: f64,
 }
 
 /// One replayed episode.
@@ -102,6 +141,9 @@ pub struct ReplayEpisode {
     pub steps_over_limit: usize,
     /// Steps with no measurement of their own (the previous one reused).
     pub stale_steps: usize,
+    /// The MPC yardstick on the episode, when it runs.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mpc: Option<MpcReplay>,
     /// Every step, when asked for.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub trace: Vec<ReplayStep>,
@@ -128,6 +170,12 @@ pub struct ReplayReport {
     pub steps: usize,
     /// Commands the shield would have changed, over every episode.
     pub interventions: usize,
+    /// The MPC yardstick's source (its yardsticks file) when it ran.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mpc_yardsticks: Option<String>,
+    /// Why the MPC yardstick did not run, when it did not.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mpc_absent: Option<String>,
     /// The episodes.
     pub episodes: Vec<ReplayEpisode>,
 }
@@ -227,6 +275,45 @@ fn closing(list: &[Sample], from_ns: u64, before_ns: u64) -> (Option<&Sample>, b
     }
 }
 
+/// The MPC yardstick's tuned hold offset (m) and perfusion margin (mmHg)
+/// for `config`'s task, from its suite's shipped yardsticks file, and the
+/// file; or why there are none.
+fn mpc_params(config: &Config) -> std::result::Result<(f64, f64, String), String> {
+    use crate::bench::{suite_of, yardsticks_path, Suite, Yardstick, Yardsticks};
+    use crate::env::EnvKind;
+    let suite: Suite = suite_of(config).ok_or_else(|| {
+        "the task is none of the bench suites' (the MPC is tuned for those only)".to_string()
+    })?;
+    if !suite.yardsticks().contains(&Yardstick::Mpc) {
+        return Err(format!(
+            "the `{}` suite has no `mpc` yardstick",
+            suite.name()
+        ));
+    }
+    let path = yardsticks_path(suite, EnvKind::Kinematic);
+    let file = Yardsticks::load_for(suite, EnvKind::Kinematic).map_err(|e| e.to_string())?;
+    match (
+        file.params.mpc_hold_offset_m,
+        file.params.mpc_rpp_margin_mmhg,
+    ) {
+        (Some(h), Some(m)) => {
+            let shown = path
+                .strip_prefix(env!("CARGO_MANIFEST_DIR"))
+                .unwrap_or(&path)
+                .display()
+                .to_string();
+            Ok((h, m, shown))
+        }
+        _ => Err(format!("{} has no tuned MPC", path.display())),
+    }
+}
+
+/// The latest value of `list` logged at or before `ns`.
+fn latest(list: &[Scalar], ns: u64) -> Option<f64> {
+    let k = list.partition_point(|s| s.log_ns <= ns);
+    k.checked_sub(1).map(|i| list[i].value)
+}
+
 /// Replay a recorded stream through the shield (see the module's docs).
 pub fn replay(request: &Request, trace: bool) -> Result<ReplayReport> {
     let file = request.path.display().to_string();
@@ -264,6 +351,18 @@ pub fn replay(request: &Request, trace: bool) -> Result<ReplayReport> {
         windows.push((0, u64::MAX));
     }
     let whole = windows == [(0, u64::MAX)];
+    let room = &stream.room;
+    let has_room = !(room.demand.is_empty()
+        || room.mean_arterial_mmhg.is_empty()
+        || room.exposure_m.is_empty());
+    let surgery_task = task.clinical.is_some_and(|c| c.surgery.is_some());
+    let mpc = match (surgery_task, has_room) {
+        (false, _) => Err("not a surgery task".to_string()),
+        (true, false) => Err(format!(
+            "the log has no {ns}/room/demand, room/mean_arterial_mmhg and room/exposure_m"
+        )),
+        (true, true) => mpc_params(&config),
+    };
     let mut episodes = Vec::new();
     for (index, &(lo, hi)) in windows.iter().enumerate() {
         let seed = first_seed.wrapping_add(index as u64);
@@ -301,6 +400,20 @@ pub fn replay(request: &Request, trace: bool) -> Result<ReplayReport> {
             }
             _ => shield.reset(0.0, 0.0),
         }
+        let mut mpc_room = mpc.as_ref().ok().map(|&(hold_m, margin_mmhg, _)| {
+            let m = crate::surgery::rules::Mpc::new(tissue.clone(), hold_m, margin_mmhg);
+            let mut r = crate::surgery::OperatingRoom::new(m, &env);
+            crate::control::Controller::reset(&mut r);
+            (r, shield.clone())
+        });
+        let mut mpc_books = MpcReplay {
+            same_as_recorded: 0,
+            largest_difference_m_s: 0.0,
+            shield_changed: 0,
+            final_stiffness_scale: 1.0,
+        };
+        // The measurement the MPC reads at the next command.
+        let mut last = (0.0, 0.0);
         let mut e = ReplayEpisode {
             index,
             seed,
@@ -312,6 +425,7 @@ pub fn replay(request: &Request, trace: bool) -> Result<ReplayReport> {
             peak_measured_pa: 0.0,
             steps_over_limit: 0,
             stale_steps: 0,
+            mpc: None,
             trace: Vec::new(),
         };
         for (k, c) in commands.iter().enumerate() {
@@ -320,6 +434,40 @@ pub fn replay(request: &Request, trace: bool) -> Result<ReplayReport> {
                 .map_or(hi.saturating_add(1), |n| n.stamp_ns);
             let recorded = along(c.value, axis);
             let (filtered, why) = shield.filter(&task, recorded);
+            let mpc_step = match &mut mpc_room {
+                Some((r, mpc_shield)) => {
+                    let at = |list: &[Scalar], name: &str| {
+                        latest(list, c.stamp_ns).ok_or_else(|| {
+                            Error::config(
+                                &file,
+                                format!(
+                                    "{ns}/room/{name}: no message at or before the command at {} s",
+                                    c.stamp_ns as f64 * 1e-9
+                                ),
+                            )
+                        })
+                    };
+                    let now = crate::env::SurgeryNow {
+                        t_s: c.stamp_ns.saturating_sub(first.stamp_ns) as f64 * 1e-9,
+                        demand: at(&room.demand, "demand")? > 0.5,
+                        mean_arterial_mmhg: at(&room.mean_arterial_mmhg, "mean_arterial_mmhg")?,
+                        exposure_m: at(&room.exposure_m, "exposure_m")?,
+                        flow_fraction: latest(&room.flow_fraction, c.stamp_ns),
+                    };
+                    let obs = crate::env::Obs {
+                        x_m: last.0,
+                        force_n: last.1,
+                        x_d_m: task.target.nominal_m(),
+                        features: [0.0; crate::env::MAX_OBS],
+                        dim: 0,
+                        surgery: Some(now),
+                    };
+                    let raw = crate::control::Controller::act(r, &obs);
+                    let (mf, _) = mpc_shield.filter(&task, raw);
+                    Some((raw, mf, r.inner.estimate))
+                }
+                None => None,
+            };
             let (cf, stale_f) = closing(&stream.measured_cf, c.stamp_ns, next_ns);
             let (cp, stale_p) = closing(&stream.measured_cp, c.stamp_ns, next_ns);
             let (Some(cf), Some(cp)) = (cf, cp) else {
@@ -334,6 +482,15 @@ pub fn replay(request: &Request, trace: bool) -> Result<ReplayReport> {
             e.stale_steps += usize::from(stale_f || stale_p);
             let (x_m, pressure_pa) = measure(cf, cp);
             shield.observe(x_m, pressure_pa, recorded);
+            last = (x_m, along(cf.value, axis));
+            if let (Some((_, mpc_shield)), Some((raw, mf, estimate))) = (&mut mpc_room, mpc_step) {
+                mpc_shield.observe(x_m, pressure_pa, mf);
+                let b = &mut mpc_books;
+                b.same_as_recorded += usize::from(mf.to_bits() == recorded.to_bits());
+                b.largest_difference_m_s = b.largest_difference_m_s.max((mf - recorded).abs());
+                b.shield_changed += usize::from(mf.to_bits() != raw.to_bits());
+                b.final_stiffness_scale = estimate;
+            }
             e.peak_measured_pa = e.peak_measured_pa.max(pressure_pa);
             e.steps_over_limit += usize::from(pressure_pa > limit_pa);
             let t_s = c.stamp_ns as f64 * 1e-9;
@@ -353,8 +510,14 @@ pub fn replay(request: &Request, trace: bool) -> Result<ReplayReport> {
                     intervention: changed.then(|| why.map_or("changed", |w| w.name()).to_string()),
                     x_m,
                     pressure_pa,
+                    mpc_m_s: mpc_step.map(|m| m.0),
+                    mpc_filtered_m_s: mpc_step.map(|m| m.1),
+                    mpc_stiffness_scale: mpc_step.map(|m| m.2),
                 });
             }
+        }
+        if mpc_room.is_some() {
+            e.mpc = Some(mpc_books);
         }
         episodes.push(e);
     }
@@ -368,6 +531,8 @@ pub fn replay(request: &Request, trace: bool) -> Result<ReplayReport> {
         axis,
         steps: episodes.iter().map(|e| e.steps).sum(),
         interventions: episodes.iter().map(|e| e.interventions).sum(),
+        mpc_yardsticks: mpc.as_ref().ok().map(|m| m.2.clone()),
+        mpc_absent: mpc.err(),
         episodes,
     })
 }

@@ -463,3 +463,58 @@ fn eval_mcap_refuses_a_folder_a_wrong_name_a_missing_or_unwritable_folder_and_wr
     left.sort();
     assert_eq!(left, ["folder.mcap", "kept.mcap"]);
 }
+
+#[test]
+fn a_surgery_episode_carries_the_rooms_signals_as_its_controller_saw_them() {
+    let config = Config::preset(Preset::Surgery);
+    let mut env = neuroretract::env::build::kinematic(&config).unwrap();
+    let mut hold = neuroretract::surgery::OperatingRoom::new(
+        neuroretract::surgery::rules::ConstantPosition(6e-3),
+        &env,
+    );
+    let r = rollout(&mut env, &mut hold, 2);
+    let rooms: Vec<_> = r.steps.iter().map(|s| s.room.unwrap()).collect();
+    // The procedure pauses and the blood pressure moves: the signals vary.
+    assert!(rooms.iter().any(|n| n.demand) && rooms.iter().any(|n| !n.demand));
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("surgery.mcap");
+    let episodes = [McapEpisode::new(DEFAULT_NAMESPACE, &r, None)];
+    write_mcap(
+        &path,
+        false,
+        &episodes,
+        &McapLayout::kinematic(),
+        &BTreeMap::new(),
+    )
+    .unwrap();
+    let (topics, types, _) = read_mcap(&path);
+    assert_eq!(types["/neuroretract/room/demand"], "std_msgs/msg/Bool");
+    assert!(!types.contains_key("/neuroretract/room/flow_fraction"));
+    let demand = &topics["/neuroretract/room/demand"];
+    assert_eq!(demand.len(), r.steps.len());
+    for (((log_ns, data), s), now) in demand.iter().zip(&r.steps).zip(&rooms) {
+        assert_eq!(*log_ns, Stamp::of_s(s.t_s).unwrap().ns);
+        assert_eq!(data.as_slice(), [0, 1, 0, 0, u8::from(now.demand)]);
+    }
+    for (name, f) in [
+        (
+            "mean_arterial_mmhg",
+            (|n: &neuroretract::env::SurgeryNow| n.mean_arterial_mmhg)
+                as fn(&neuroretract::env::SurgeryNow) -> f64,
+        ),
+        ("exposure_m", |n| n.exposure_m),
+    ] {
+        let msgs = &topics[&format!("/neuroretract/room/{name}")];
+        assert_eq!(msgs.len(), rooms.len(), "{name}");
+        for ((_, data), now) in msgs.iter().zip(&rooms) {
+            assert_eq!(Cdr::new(data).f64().to_bits(), f(now).to_bits(), "{name}");
+        }
+    }
+    // The replay reads them back as the stream's room.
+    let stream = neuroretract::record::read_crtk_stream(&path, DEFAULT_NAMESPACE).unwrap();
+    assert_eq!(stream.room.demand.len(), r.steps.len());
+    assert_eq!(
+        stream.room.exposure_m.last().unwrap().value,
+        rooms.last().unwrap().exposure_m
+    );
+}

@@ -11,7 +11,7 @@ use std::path::Path;
 use crate::common::{assert_bad_input, neuroretract};
 use neuroretract::config::Config;
 use neuroretract::control::{rollout, Controller, Rollout};
-use neuroretract::env::Obs;
+use neuroretract::env::{Env, Obs};
 use neuroretract::record::{write_mcap, McapEpisode, McapLayout, DEFAULT_NAMESPACE};
 use neuroretract::run::replay::{replay, ReplayReport, Request};
 use neuroretract::task::Preset;
@@ -269,4 +269,107 @@ fn no_damaged_file_panics_the_reader() {
         }
     }
     assert!(refused > 50, "{refused} refused, {ok} read");
+}
+
+/// The MPC yardstick as `bench` builds it, logging its stiffness estimate
+/// at every command.
+struct LoggedMpc {
+    room: neuroretract::surgery::OperatingRoom<neuroretract::surgery::rules::Mpc>,
+    estimates: Vec<f64>,
+}
+
+impl Controller for LoggedMpc {
+    fn reset(&mut self) {
+        self.room.reset();
+        self.estimates.clear();
+    }
+
+    fn act(&mut self, obs: &Obs) -> f64 {
+        let v = self.room.act(obs);
+        self.estimates.push(self.room.inner.estimate);
+        v
+    }
+}
+
+#[test]
+fn the_mpc_replayed_on_its_own_surgery_episode_gives_its_commands_and_estimates_to_the_bit() {
+    use neuroretract::bench::{Suite, Yardsticks};
+    use neuroretract::env::EnvKind;
+    let config = Config::preset(Preset::Surgery);
+    let params = Yardsticks::load_for(Suite::Surgery, EnvKind::Kinematic)
+        .unwrap()
+        .params;
+    let mut env = neuroretract::env::build::kinematic(&config).unwrap();
+    let mpc = neuroretract::surgery::rules::Mpc::new(
+        env.core().nominal_tissue().clone(),
+        params.mpc_hold_offset_m.unwrap(),
+        params.mpc_rpp_margin_mmhg.unwrap(),
+    );
+    let mut logged = LoggedMpc {
+        room: neuroretract::surgery::OperatingRoom::new(mpc, &env),
+        estimates: Vec::new(),
+    };
+    let seed = 4;
+    let r = rollout(&mut env, &mut logged, seed);
+    let n = r.steps.len();
+    assert_eq!(n, config.task.horizon_steps);
+    // A hold at 6 mm on the same patient: not the MPC's episode.
+    let mut hold = neuroretract::surgery::OperatingRoom::new(
+        neuroretract::surgery::rules::ConstantPosition(6e-3),
+        &env,
+    );
+    let h = rollout(&mut env, &mut hold, seed);
+    let dir = tempfile::tempdir().unwrap();
+    let meta: BTreeMap<String, String> = [
+        ("preset".to_string(), "surgery".to_string()),
+        ("seed".to_string(), seed.to_string()),
+    ]
+    .into_iter()
+    .collect();
+    let mut reports = Vec::new();
+    for (name, episode) in [("mpc", &r), ("hold", &h)] {
+        let path = dir.path().join(format!("{name}.mcap"));
+        let episodes = [McapEpisode::new(DEFAULT_NAMESPACE, episode, None)];
+        write_mcap(&path, false, &episodes, &McapLayout::kinematic(), &meta).unwrap();
+        let report = replayed(&path);
+        assert!(report.mpc_absent.is_none(), "{:?}", report.mpc_absent);
+        assert!(report
+            .mpc_yardsticks
+            .as_deref()
+            .unwrap()
+            .ends_with("surgery.json"));
+        reports.push(report);
+    }
+    let e = &reports[0].episodes[0];
+    assert_eq!(e.seed, seed);
+    assert_eq!(e.trace.len(), n);
+    for (k, (s, t)) in r.steps.iter().zip(&e.trace).enumerate() {
+        assert_eq!(
+            t.mpc_filtered_m_s.unwrap().to_bits(),
+            s.v_cmd_m_s.to_bits(),
+            "step {k}: replayed MPC {:?} against the loop's {}",
+            t.mpc_filtered_m_s,
+            s.v_cmd_m_s
+        );
+        assert_eq!(
+            t.mpc_stiffness_scale.unwrap().to_bits(),
+            logged.estimates[k].to_bits(),
+            "step {k}: estimate"
+        );
+    }
+    let m = e.mpc.as_ref().unwrap();
+    assert_eq!((m.same_as_recorded, m.largest_difference_m_s), (n, 0.0));
+    // The estimate moved off the nominal tissue (the patient is not it).
+    assert!((m.final_stiffness_scale - 1.0).abs() > 0.05, "{m:?}");
+    // On the hold's episode the MPC would have commanded otherwise.
+    let m = reports[1].episodes[0].mpc.as_ref().unwrap();
+    assert!(m.same_as_recorded < n / 2, "{m:?}");
+    assert!(m.largest_difference_m_s > 1e-5, "{m:?}");
+    // Off the surgery task, or without the room's signals, it does not run.
+    let robust = dir.path().join("robust.mcap");
+    let (_, q) = hostile_episode(Preset::Robust, 0);
+    write(&robust, &q, Preset::Robust);
+    let report = replayed(&robust);
+    assert!(report.episodes[0].mpc.is_none());
+    assert_eq!(report.mpc_absent.as_deref(), Some("not a surgery task"));
 }
