@@ -61,6 +61,11 @@ struct Cli {
     /// Where to record (default: `OUT/recording.rrd`).
     #[command(flatten)]
     sink: SinkArgs,
+    /// Also write the final evaluation's episodes in the arm as an MCAP
+    /// file of ROS 2 messages (docs/recording.md); refused if it exists
+    /// unless --force.
+    #[arg(long, value_name = "FILE.mcap")]
+    mcap: Option<PathBuf>,
 }
 
 fn main() -> ExitCode {
@@ -77,6 +82,7 @@ fn main() -> ExitCode {
         physics_step_s: cli.physics_step_s,
         force: cli.force,
         sink: cli.sink,
+        mcap: cli.mcap,
     };
     match run(&options) {
         Ok(report) => {

@@ -655,8 +655,19 @@ impl PatientEpisode {
     /// tilt `tilt_rad` (rad; None keeps it). A step after the end is
     /// ignored.
     pub fn step(&mut self, env: &mut dyn Env, speed_m_s: f64, tilt_rad: Option<f64>) {
+        self.advance(env, speed_m_s, tilt_rad);
+    }
+
+    /// [`PatientEpisode::step`], returning the step taken (None after the
+    /// end).
+    fn advance(
+        &mut self,
+        env: &mut dyn Env,
+        speed_m_s: f64,
+        tilt_rad: Option<f64>,
+    ) -> Option<crate::env::Step> {
         if self.books.done {
-            return;
+            return None;
         }
         let step = match tilt_rad {
             Some(t) => env.step_tilted(speed_m_s, t),
@@ -668,6 +679,7 @@ impl PatientEpisode {
         }
         self.books.add_step(&*env, self.x_d_m, &step);
         self.obs = step.obs;
+        Some(step)
     }
 
     /// The patient's score (of the books so far: call it when
@@ -746,6 +758,46 @@ pub fn score_patient(
             ep.score()
         }
     }
+}
+
+/// Patient `seed`'s episode of `suite` on `env` with `controller`, every
+/// step recorded: the loop and the score of [`score_patient`] (the same
+/// `J` to the bit), and the episode as a [`crate::control::Rollout`] (the
+/// Eq. 1 speed of each step 0 on the surgery suites, as in
+/// [`crate::surgery::run_recorded`]).
+pub fn patient_rollout(
+    suite: Suite,
+    env: &mut dyn Env,
+    controller: &mut dyn Controller,
+    seed: u64,
+) -> (crate::control::Rollout, PatientScore) {
+    let task = env.task().clone();
+    let mut ep = PatientEpisode::begin(suite, env, seed);
+    controller.reset();
+    let mut steps = Vec::new();
+    while !ep.done() {
+        let before = *ep.obs();
+        let v_eq1 = match suite.family() {
+            Family::Surgery => 0.0,
+            Family::Seed | Family::Clinical => task
+                .weights
+                .eq1_speed_m_s(before.x_d_m - before.x_m, before.force_n)
+                .min(task.v_max_m_s),
+        };
+        let v = controller.act(&before);
+        let tilt = controller.tilt_rad(&before);
+        let Some(step) = ep.advance(env, v, tilt) else {
+            break;
+        };
+        let t_s = steps.len() as f64 * task.ts_s + task.ts_s;
+        steps.push(crate::control::StepRecord::of(
+            t_s, &step, v_eq1, &before, task.ts_s,
+        ));
+    }
+    let score = ep.score();
+    let procedure = env.core().procedure().cloned();
+    let rollout = ep.books.into_rollout(ep.x_d_m, steps, procedure);
+    (rollout, score)
 }
 
 /// Score `make`'s controller (one per thread) on `seeds` of `suite` in

@@ -54,9 +54,77 @@ pub struct BenchArgs {
     /// Also draw the distribution of `J` per controller to this PNG file.
     #[arg(long)]
     pub png: Option<PathBuf>,
-    /// Write over an existing `--out`, `--page` or `--png` file.
+    /// Also write the scored controller's episodes on the first
+    /// `--mcap-patients` held-out patients as an MCAP file of ROS 2
+    /// messages (CRTK topics under `/neuroretract`, laid end to end as
+    /// `eval --mcap` lays them; docs/recording.md). Needs `--controller`
+    /// (not `oracle`) or `--agent`.
+    #[arg(long, value_name = "FILE.mcap")]
+    pub mcap: Option<PathBuf>,
+    /// Held-out patients whose episodes `--mcap` writes.
+    #[arg(long, default_value_t = 1, requires = "mcap")]
+    pub mcap_patients: usize,
+    /// Write over an existing `--out`, `--page`, `--png` or `--mcap` file.
     #[arg(long)]
     pub force: bool,
+}
+
+/// Write `--mcap`: the episodes of `make`'s controller on `seeds` (the
+/// first held-out patients) of `suite` in `env`, end to end under
+/// `/neuroretract`; each episode's `J` is checked against its score.
+#[allow(clippy::too_many_arguments)]
+fn write_mcap(
+    path: &std::path::Path,
+    force: bool,
+    suite: Suite,
+    env: EnvKind,
+    seeds: &[u64],
+    scores: &[crate::bench::PatientScore],
+    controller: &str,
+    make: &dyn Fn(&dyn crate::env::Env) -> crate::Result<Driven>,
+) -> anyhow::Result<()> {
+    use crate::record::{lay_end_to_end, McapEpisode, McapLayout, DEFAULT_NAMESPACE};
+    let config = suite.config();
+    let mut built = env.build(&config, None)?;
+    let Driven::Env(mut c) = make(built.env_ref())? else {
+        unreachable!("--mcap refuses the oracle before any work")
+    };
+    let mut rollouts = Vec::with_capacity(seeds.len());
+    for (&seed, score) in seeds.iter().zip(scores) {
+        let (r, s) = crate::bench::patient_rollout(suite, built.env(), c.as_mut(), seed);
+        if s.j.to_bits() != score.j.to_bits() {
+            return Err(Error::Record {
+                target: path.display().to_string(),
+                message: format!(
+                    "patient {seed}: the recorded episode's J {} is not the scored {}",
+                    s.j, score.j
+                ),
+            }
+            .into());
+        }
+        rollouts.push(r);
+    }
+    let layout = match built.env().as_arm_mut() {
+        Some(arm) => McapLayout::arm(arm.world()),
+        None => McapLayout::kinematic(),
+    };
+    let groups = rollouts
+        .iter()
+        .map(|r| vec![McapEpisode::new(DEFAULT_NAMESPACE, r, None)])
+        .collect();
+    let metadata = crate::record::mcap_metadata(
+        &config,
+        &layout,
+        &[
+            ("suite", suite.name().to_string()),
+            ("controller", controller.to_string()),
+            ("env", env.name().to_string()),
+            ("seed", seeds.first().copied().unwrap_or(0).to_string()),
+            ("episodes", rollouts.len().to_string()),
+        ],
+    );
+    crate::record::write_mcap(path, force, &lay_end_to_end(groups), &layout, &metadata)?;
+    Ok(())
 }
 
 /// `bench`'s subcommands.
@@ -284,15 +352,62 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     if let Some(png) = &args.png {
         crate::run::dir::refuse_existing("--png", [png.as_path()], args.force)?;
     }
+    if let Some(path) = &args.mcap {
+        crate::record::check_mcap_target("--mcap", path, args.force)?;
+        if args.controller.is_none() && args.agent.is_none() {
+            return Err(Error::invalid(
+                "--mcap",
+                path.display(),
+                "records the scored controller's episodes: give --controller or --agent",
+            )
+            .into());
+        }
+        if args.controller == Some(Yardstick::Oracle) {
+            return Err(Error::invalid(
+                "--mcap",
+                path.display(),
+                "the oracle's per-patient search is not recorded; score another controller",
+            )
+            .into());
+        }
+        if !(1..=n).contains(&args.mcap_patients) {
+            return Err(Error::invalid(
+                "--mcap-patients",
+                args.mcap_patients,
+                format!("must be from 1 to the {n} patients scored"),
+            )
+            .into());
+        }
+    }
     let file = Yardsticks::load_for(suite, args.env)?;
     let seeds = suite.held_out(n);
+    let mcap = |name: &str,
+                scores: &[crate::bench::PatientScore],
+                make: &dyn Fn(&dyn crate::env::Env) -> crate::Result<Driven>|
+     -> anyhow::Result<()> {
+        match &args.mcap {
+            Some(path) => {
+                let m = args.mcap_patients;
+                write_mcap(
+                    path,
+                    args.force,
+                    suite,
+                    args.env,
+                    &seeds[..m],
+                    &scores[..m],
+                    name,
+                    make,
+                )
+            }
+            None => Ok(()),
+        }
+    };
     let scored = match (&args.controller, &args.agent) {
         (Some(y), _) => {
             let make = |e: &dyn crate::env::Env| yardstick(suite, *y, &file.params, e);
-            Some((
-                format!("{} (run now)", y.name()),
-                score(suite, args.env, &seeds, &make)?,
-            ))
+            let scores = score(suite, args.env, &seeds, &make)?;
+            mcap(y.name(), &scores, &make)?;
+            Some((format!("{} (run now)", y.name()), scores))
         }
         (None, Some(dir)) => {
             // Checked once here, so a wrong agent is refused before any work.
@@ -301,10 +416,9 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             let make = |e: &dyn crate::env::Env| -> crate::Result<Driven> {
                 Ok(Driven::Env(Box::new(crate::bench::agent_policy(dir, e)?)))
             };
-            Some((
-                format!("agent {}", dir.display()),
-                score(suite, args.env, &seeds, &make)?,
-            ))
+            let scores = score(suite, args.env, &seeds, &make)?;
+            mcap("agent", &scores, &make)?;
+            Some((format!("agent {}", dir.display()), scores))
         }
         (None, None) => None,
     };

@@ -225,23 +225,17 @@ fn write_mcap(
             ]
         })
         .collect();
-    let metadata = [
-        ("preset", evaluation.config.preset.name().to_string()),
-        ("controller", controller.name()),
-        ("env", args.env.name().to_string()),
-        ("seed", args.seed.to_string()),
-        ("episodes", evaluation.results.len().to_string()),
-        ("ts_s", evaluation.config.task.ts_s.to_string()),
-        ("namespace", DEFAULT_NAMESPACE.to_string()),
-        ("eq1_namespace", comparison.clone()),
-        // What `replay` needs to rebuild the shield and read the pose.
-        ("config", evaluation.config.to_toml()),
-        ("retraction_origin_m", join_xyz(layout.origin_m)),
-        ("retraction_axis", join_xyz(layout.axis)),
-    ]
-    .into_iter()
-    .map(|(k, v)| (k.to_string(), v))
-    .collect();
+    let metadata = crate::record::mcap_metadata(
+        &evaluation.config,
+        &layout,
+        &[
+            ("controller", controller.name()),
+            ("env", args.env.name().to_string()),
+            ("seed", args.seed.to_string()),
+            ("episodes", evaluation.results.len().to_string()),
+            ("eq1_namespace", comparison.clone()),
+        ],
+    );
     crate::record::write_mcap(
         path,
         force,
@@ -249,9 +243,4 @@ fn write_mcap(
         &layout,
         &metadata,
     )
-}
-
-/// `x,y,z` with every digit (Rust's shortest round-trip form).
-fn join_xyz(v: [f64; 3]) -> String {
-    v.map(|c| c.to_string()).join(",")
 }

@@ -757,6 +757,35 @@ pub fn encode_mcap(
     Ok(cursor.into_inner())
 }
 
+/// The `neuroretract` metadata record of a file of `config`'s episodes laid
+/// out on `layout`: `fields` (such as the controller, the environment, the
+/// first seed), then the preset, the control period `ts_s`, the namespace,
+/// the whole configuration as TOML (`config`) and the retraction line
+/// (`retraction_origin_m`, `retraction_axis`, `x,y,z` with every digit):
+/// what `neuroretract replay` reads to rebuild the shield and the pose.
+pub fn mcap_metadata(
+    config: &crate::config::Config,
+    layout: &McapLayout,
+    fields: &[(&str, String)],
+) -> BTreeMap<String, String> {
+    let xyz = |v: [f64; 3]| v.map(|c| c.to_string()).join(",");
+    let mut m: BTreeMap<String, String> = fields
+        .iter()
+        .map(|(k, v)| (k.to_string(), v.clone()))
+        .collect();
+    for (k, v) in [
+        ("preset", config.preset.name().to_string()),
+        ("ts_s", config.task.ts_s.to_string()),
+        ("namespace", DEFAULT_NAMESPACE.to_string()),
+        ("config", config.to_toml()),
+        ("retraction_origin_m", xyz(layout.origin_m)),
+        ("retraction_axis", xyz(layout.axis)),
+    ] {
+        m.insert(k.to_string(), v);
+    }
+    m
+}
+
 /// Check that `path` can take an MCAP file before any work: it names a
 /// `.mcap` file, is not a folder, does not exist (unless `force`), and its
 /// folder exists and is writable. Errors name `flag` (the option, such as

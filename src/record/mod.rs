@@ -48,8 +48,8 @@ mod writer;
 
 #[cfg(feature = "rerun")]
 pub use self::mcap::{
-    check_mcap_target, encode_mcap, lay_end_to_end, topic as mcap_topic, write_mcap, CdrWriter,
-    JointSpec, McapEpisode, McapLayout, Stamp, DEFAULT_NAMESPACE, WORLD_FRAME,
+    check_mcap_target, encode_mcap, lay_end_to_end, mcap_metadata, topic as mcap_topic, write_mcap,
+    CdrWriter, JointSpec, McapEpisode, McapLayout, Stamp, DEFAULT_NAMESPACE, WORLD_FRAME,
 };
 #[cfg(feature = "rerun")]
 pub use self::mcap_read::{read_crtk_stream, CrtkStream, RoomStream, Sample, Scalar};

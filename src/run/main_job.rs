@@ -92,6 +92,11 @@ pub struct Options {
     pub force: bool,
     /// Where to record (default: `OUT/recording.rrd`).
     pub sink: SinkArgs,
+    /// Also write the final evaluation's episodes in the arm (the agent's
+    /// at each depth beside Eq. 1's, as `eval --mcap` lays them) as an MCAP
+    /// file of ROS 2 messages; refused before any work if it exists, unless
+    /// `force`.
+    pub mcap: Option<PathBuf>,
 }
 
 impl Default for Options {
@@ -110,6 +115,7 @@ impl Default for Options {
             physics_step_s: defaults::PHYSICS_STEP_S,
             force: false,
             sink: SinkArgs::default(),
+            mcap: None,
         }
     }
 }
@@ -203,6 +209,9 @@ pub fn run(args: &Options) -> anyhow::Result<Report> {
     })?;
     if let Some(record) = &args.sink.record {
         run_dir::refuse_existing_recording(record, args.force)?;
+    }
+    if let Some(path) = &args.mcap {
+        crate::record::check_mcap_target("--mcap", path, args.force)?;
     }
     let mut train_cfg = TrainConfig::preset(Preset::Goal);
     train_cfg.max_episodes = args.episodes;
@@ -332,12 +341,17 @@ pub fn run(args: &Options) -> anyhow::Result<Report> {
     let mut eq1 = Eq1::for_task(&config.task);
     let mut results = Vec::new();
     let mut figure_pair: Option<(Rollout, Rollout)> = None;
+    // The evaluation's episodes and frames, for `--mcap`.
+    let mut filmed = Vec::new();
     for (k, &x_d) in (0_u64..).zip(DEPTHS_M.iter()) {
         let (r, frames) = filmed_rollout(&mut arm, &mut policy, 0, Some(x_d));
         let stats = arm.stats().to_owned();
         let (e, eq1_frames) = filmed_rollout(&mut arm, &mut eq1, 0, Some(x_d));
-        recorder.record_episode(2 * k, &r, Some(frames))?;
-        recorder.record_episode(2 * k + 1, &e, Some(eq1_frames))?;
+        recorder.record_episode(2 * k, &r, Some(frames.clone()))?;
+        recorder.record_episode(2 * k + 1, &e, Some(eq1_frames.clone()))?;
+        if args.mcap.is_some() {
+            filmed.push(((r.clone(), frames), (e.clone(), eq1_frames)));
+        }
         results.push(DepthResult {
             x_d,
             j: r.j,
@@ -355,6 +369,40 @@ pub fn run(args: &Options) -> anyhow::Result<Report> {
         }
     }
     let recording = recorder.finish()?;
+    if let Some(path) = &args.mcap {
+        use crate::record::{lay_end_to_end, McapEpisode, McapLayout, DEFAULT_NAMESPACE};
+        let layout = McapLayout::arm(arm.world());
+        let comparison = format!("{DEFAULT_NAMESPACE}/eq1");
+        let groups = filmed
+            .iter()
+            .map(|((r, f), (e, g))| {
+                vec![
+                    McapEpisode::new(DEFAULT_NAMESPACE, r, Some(f.as_slice())),
+                    McapEpisode::new(&comparison, e, Some(g.as_slice())).with_own_tf(),
+                ]
+            })
+            .collect();
+        let depths: Vec<String> = DEPTHS_M.iter().map(|d| d.to_string()).collect();
+        let metadata = crate::record::mcap_metadata(
+            &config,
+            &layout,
+            &[
+                ("controller", "agent".to_string()),
+                ("env", "arm".to_string()),
+                ("seed", "0".to_string()),
+                ("episodes", filmed.len().to_string()),
+                ("eq1_namespace", comparison.clone()),
+                ("targets_m", depths.join(",")),
+            ],
+        );
+        crate::record::write_mcap(
+            path,
+            args.force,
+            &lay_end_to_end(groups),
+            &layout,
+            &metadata,
+        )?;
+    }
 
     let mut files = Vec::new();
     let agent_path = args.out.join("agent.safetensors");
@@ -374,6 +422,9 @@ pub fn run(args: &Options) -> anyhow::Result<Report> {
     files.push(path);
     if let Some(r) = recording {
         files.push(r);
+    }
+    if let Some(p) = &args.mcap {
+        files.push(p.clone());
     }
 
     let n = results.len() as f64;

@@ -518,3 +518,166 @@ fn a_surgery_episode_carries_the_rooms_signals_as_its_controller_saw_them() {
         rooms.last().unwrap().exposure_m
     );
 }
+
+#[test]
+fn bench_mcap_writes_the_scored_controllers_first_patients_end_to_end() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("bench.mcap");
+    let p = path.display().to_string();
+    // Refused before any work: no controller to record, too many patients.
+    let kept = dir.path().join("kept.mcap");
+    std::fs::write(&kept, b"not mine").unwrap();
+    let k = kept.display().to_string();
+    assert_bad_input(&[
+        (
+            vec!["bench", "surgery", "--patients", "2", "--mcap", p.as_str()],
+            vec!["--mcap", "--controller"],
+        ),
+        (
+            vec![
+                "bench",
+                "surgery",
+                "--controller",
+                "mpc",
+                "--patients",
+                "2",
+                "--mcap",
+                p.as_str(),
+                "--mcap-patients",
+                "3",
+            ],
+            vec!["--mcap-patients", "3"],
+        ),
+        (
+            vec![
+                "bench",
+                "surgery",
+                "--controller",
+                "mpc",
+                "--mcap",
+                k.as_str(),
+            ],
+            vec!["--mcap", k.as_str(), "already exists"],
+        ),
+    ]);
+    assert!(!path.exists());
+    assert_eq!(std::fs::read(&kept).unwrap(), b"not mine");
+    let (code, _, err) = neuroretract(&[
+        "bench",
+        "surgery",
+        "--controller",
+        "mpc",
+        "--patients",
+        "3",
+        "--json",
+        "--mcap",
+        &p,
+        "--mcap-patients",
+        "2",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let (topics, types, _) = read_mcap(&path);
+    let episodes: Vec<_> = (0..2)
+        .map(|k| metadata(&path, &format!("episode_{k}"))[0].clone())
+        .collect();
+    let steps: usize = episodes
+        .iter()
+        .map(|e| e["steps"].parse::<usize>().unwrap())
+        .sum();
+    // Two 60-min procedures at 1 s, end to end.
+    assert_eq!(steps, 7200);
+    assert_eq!(episodes[1]["start_s"], "3600");
+    for (t, _) in STEP_TOPICS {
+        assert_eq!(topics[&format!("/neuroretract/{t}")].len(), steps, "{t}");
+    }
+    assert_eq!(topics["/neuroretract/room/demand"].len(), steps);
+    assert_eq!(
+        types["/neuroretract/servo_cv"],
+        "geometry_msgs/msg/TwistStamped"
+    );
+    let meta = &metadata(&path, "neuroretract")[0];
+    assert_eq!(
+        (meta["suite"].as_str(), meta["controller"].as_str()),
+        ("surgery", "mpc")
+    );
+    assert_eq!(meta["seed"], "1000000");
+    // The file replays: the shield never steps in, and the MPC yardstick
+    // replayed on its own episodes gives every command to the bit.
+    let r =
+        neuroretract::run::replay::replay(&neuroretract::run::replay::Request::new(&path), false)
+            .unwrap();
+    assert_eq!(r.steps, steps);
+    assert_eq!(r.interventions, 0);
+    assert_eq!(r.episodes[1].seed, 1_000_001);
+    for e in &r.episodes {
+        assert_eq!(e.mpc.as_ref().unwrap().same_as_recorded, e.steps);
+    }
+}
+
+#[test]
+fn the_main_jobs_mcap_holds_its_final_arm_evaluation_against_the_report() {
+    use neuroretract::run::main_job::{run, Options, DEPTHS_M};
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("train_arm.mcap");
+    // A short job: one warm-start episode, no fine-tuning in the arm.
+    let short = |out: &str| Options {
+        out: dir.path().join(out),
+        episodes: 1,
+        warm_patience: 1,
+        arm_episodes: 0,
+        mcap: Some(path.clone()),
+        ..Options::default()
+    };
+    // An existing file is refused before any work: no run folder.
+    std::fs::write(&path, b"not mine").unwrap();
+    let e = run(&short("refused")).unwrap_err().to_string();
+    assert!(e.contains("--mcap") && e.contains("already exists"), "{e}");
+    assert!(!dir.path().join("refused").exists());
+    assert_eq!(std::fs::read(&path).unwrap(), b"not mine");
+    std::fs::remove_file(&path).unwrap();
+    let report = run(&short("run")).unwrap();
+    assert!(report.files.contains(&path));
+    let (topics, types, _) = read_mcap(&path);
+    let n = DEPTHS_M.len();
+    let (mut agent_steps, mut eq1_steps) = (0, 0);
+    for (k, depth) in report.results.iter().enumerate() {
+        let a = &metadata(&path, &format!("episode_{}", 2 * k))[0];
+        let b = &metadata(&path, &format!("episode_{}", 2 * k + 1))[0];
+        assert_eq!(a["namespace"], "/neuroretract");
+        assert_eq!(b["namespace"], "/neuroretract/eq1");
+        assert_eq!(a["x_d_m"].parse::<f64>().unwrap(), depth.x_d);
+        assert_eq!(a["j"].parse::<f64>().unwrap(), depth.j);
+        assert_eq!(b["j"].parse::<f64>().unwrap(), depth.j_eq1);
+        agent_steps += a["steps"].parse::<usize>().unwrap();
+        eq1_steps += b["steps"].parse::<usize>().unwrap();
+        assert_eq!(
+            a["frames"].parse::<usize>().unwrap(),
+            a["steps"].parse::<usize>().unwrap() + 1
+        );
+    }
+    assert_eq!(report.results.len(), n);
+    for (t, _) in STEP_TOPICS {
+        assert_eq!(
+            topics[&format!("/neuroretract/{t}")].len(),
+            agent_steps,
+            "{t}"
+        );
+        assert_eq!(
+            topics[&format!("/neuroretract/eq1/{t}")].len(),
+            eq1_steps,
+            "{t}"
+        );
+    }
+    // Filmed: the links on /tf and the joints, one more per episode.
+    assert_eq!(topics["/tf"].len(), agent_steps + n);
+    assert_eq!(topics["/neuroretract/eq1/tf"].len(), eq1_steps + n);
+    assert_eq!(
+        types["/neuroretract/measured_js"],
+        "sensor_msgs/msg/JointState"
+    );
+    let meta = &metadata(&path, "neuroretract")[0];
+    assert_eq!(
+        (meta["env"].as_str(), meta["controller"].as_str()),
+        ("arm", "agent")
+    );
+}
