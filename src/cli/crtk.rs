@@ -23,7 +23,8 @@ pub struct CrtkArgs {
 pub enum CrtkCommand {
     /// The co-simulation as a CRTK device: publishes measured_cf,
     /// measured_cp, measured_cv, measured_js (arm), operating_state and
-    /// observation under /NS, obeys servo_cv through its shield; prints
+    /// observation under /NS, obeys servo_cv (and servo_cp, a position on
+    /// the retraction line) through its shield; prints
     /// its report (JSON, one line) at the end.
     Device(DeviceArgs),
     /// A controller as a CRTK client of the device on /NS, with the shield

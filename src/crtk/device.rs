@@ -1,6 +1,15 @@
 //! The co-simulation as a CRTK device: it publishes what the blade
 //! measures and obeys `servo_cv` through the environment's own shield.
 //!
+//! It obeys `servo_cp` as well: a `PoseStamped` position of the blade's
+//! face centre on the retraction line (`measured_cp`'s point), in `world`,
+//! becomes the speed that reaches it in one control period from the
+//! measured displacement, `(x_cmd - x) / Ts`, which the shield filters as
+//! any `servo_cv`. A position off the retraction line by more than
+//! [`OFF_AXIS_TOLERANCE_M`], or in another frame, is refused as a
+//! `servo_cv` in a wrong frame is: a stop, counted. The orientation is not
+//! read (the blade's is held).
+//!
 //! Two clocks:
 //! - **lock-step:** one step per command. The device publishes the state
 //!   of step `n` (stamped `n Ts`) and steps only when a `servo_cv` with
@@ -95,7 +104,10 @@ pub struct DeviceReport {
     pub ts_s: f64,
     /// The episodes run to their end.
     pub episodes: Vec<DeviceEpisode>,
-    /// Commands refused (a frame other than `world`): each a stop.
+    /// Position commands (`servo_cp`) obeyed.
+    pub position_commands: usize,
+    /// Commands refused (a frame other than `world`, or a `servo_cp` off
+    /// the retraction line): each a stop.
     pub refused_commands: usize,
     /// Messages that could not be decoded (skipped).
     pub malformed_messages: usize,
@@ -131,6 +143,7 @@ struct DeviceBus {
     state: Publisher<msg::OperatingState>,
     obs: Publisher<msg::Float64MultiArray>,
     servo: Subscription<msg::TwistStamped>,
+    servo_cp: Subscription<msg::PoseStamped>,
 }
 
 impl DeviceBus {
@@ -145,6 +158,7 @@ impl DeviceBus {
             state: part.publisher(topic::OPERATING_STATE, t::OPERATING_STATE)?,
             obs: part.publisher(topic::OBSERVATION, t::FLOAT64_MULTI_ARRAY)?,
             servo: part.subscription(topic::SERVO_CV, t::TWIST_STAMPED)?,
+            servo_cp: part.subscription(topic::SERVO_CP, t::POSE_STAMPED)?,
             part,
         })
     }
@@ -260,50 +274,126 @@ impl Publishing {
     }
 }
 
-/// A command read off `servo_cv`: its stamp and the speed along the axis
-/// (a refused command is a stop).
+/// A command read off `servo_cv` or `servo_cp`: its stamp and the speed
+/// along the axis (a refused command is a stop).
 struct Heard {
     stamp: Time,
     v_m_s: f64,
+    /// A `servo_cp`'s displacement along the axis, m: held by the
+    /// free-running clock, its speed is taken again from each step's
+    /// measurement.
+    target_m: Option<f64>,
     at: Instant,
 }
 
-/// Read the commands waiting on `servo_cv`: a frame other than `world` is
-/// refused (a stop, counted, said once on stderr).
-fn hear(bus: &DeviceBus, axis: [f64; 3], report: &mut DeviceReport) -> Vec<Heard> {
+/// How far off the retraction line a `servo_cp` position may be and still
+/// be read as a point on it, m (modelling choice: a micrometre, far under
+/// one step of the blade at its top speed and far over the rounding of a
+/// point written as origin plus displacement times axis).
+pub const OFF_AXIS_TOLERANCE_M: f64 = 1e-6;
+
+/// Where the commands are read against: the retraction line, the measured
+/// displacement now (m) and the control period (s).
+struct Reading {
+    origin_m: [f64; 3],
+    axis: [f64; 3],
+    x_now_m: f64,
+    ts_s: f64,
+}
+
+/// Say a refused command once on stderr and count it.
+fn refuse(report: &mut DeviceReport, why: std::fmt::Arguments<'_>) {
+    if report.refused_commands == 0 {
+        eprintln!(
+            "crtk device {}: {why}: refused, the blade stopped",
+            report.namespace
+        );
+    }
+    report.refused_commands += 1;
+}
+
+/// Read the commands waiting on `servo_cv` and `servo_cp`: a frame other
+/// than `world`, or a position off the retraction line, is refused (a
+/// stop, counted, said once on stderr).
+fn hear(bus: &DeviceBus, at: &Reading, report: &mut DeviceReport) -> Vec<Heard> {
     let mut why = None;
     let got = drain(&bus.servo, &mut report.malformed_messages, &mut why);
+    let got_cp = drain(&bus.servo_cp, &mut report.malformed_messages, &mut why);
     if report.malformed_reason.is_none() {
         if let Some(w) = &why {
             eprintln!(
-                "crtk device {}: a malformed servo_cv was skipped: {w}",
+                "crtk device {}: a malformed servo_cv or servo_cp was skipped: {w}",
                 report.namespace
             );
         }
         report.malformed_reason = why;
     }
-    got.into_iter()
+    let mut heard: Vec<Heard> = got
+        .into_iter()
         .map(|c| {
             let v = if c.header.frame_id == WORLD_FRAME {
-                along(c.twist.linear, axis)
+                along(c.twist.linear, at.axis)
             } else {
-                if report.refused_commands == 0 {
-                    eprintln!(
-                        "crtk device {}: servo_cv in frame `{}`, not `{WORLD_FRAME}`: refused, the \
-                         blade stopped",
-                        report.namespace, c.header.frame_id
-                    );
-                }
-                report.refused_commands += 1;
+                refuse(
+                    report,
+                    format_args!(
+                        "servo_cv in frame `{}`, not `{WORLD_FRAME}`",
+                        c.header.frame_id
+                    ),
+                );
                 0.0
             };
             Heard {
                 stamp: c.header.stamp,
                 v_m_s: v,
+                target_m: None,
                 at: Instant::now(),
             }
         })
-        .collect()
+        .collect();
+    for c in got_cp {
+        let p = c.pose.position.array();
+        let d = [0, 1, 2].map(|i| p[i] - at.origin_m[i]);
+        let x_m = d[0] * at.axis[0] + d[1] * at.axis[1] + d[2] * at.axis[2];
+        let off_m = [0, 1, 2]
+            .map(|i| d[i] - x_m * at.axis[i])
+            .iter()
+            .map(|c| c * c)
+            .sum::<f64>()
+            .sqrt();
+        let mut target_m = None;
+        let v = if c.header.frame_id != WORLD_FRAME {
+            refuse(
+                report,
+                format_args!(
+                    "servo_cp in frame `{}`, not `{WORLD_FRAME}`",
+                    c.header.frame_id
+                ),
+            );
+            0.0
+        } else if off_m > OFF_AXIS_TOLERANCE_M {
+            refuse(
+                report,
+                format_args!(
+                    "servo_cp {off_m:.3e} m off the retraction line (more than \
+                     {OFF_AXIS_TOLERANCE_M} m)"
+                ),
+            );
+            0.0
+        } else {
+            // NaN stays NaN: the shield stops the blade and counts it.
+            report.position_commands += 1;
+            target_m = Some(x_m);
+            (x_m - at.x_now_m) / at.ts_s
+        };
+        heard.push(Heard {
+            stamp: c.header.stamp,
+            v_m_s: v,
+            target_m,
+            at: Instant::now(),
+        });
+    }
+    heard
 }
 
 fn episode_of(seed: u64, r: &crate::control::Rollout, limit_pa: f64) -> DeviceEpisode {
@@ -369,6 +459,7 @@ pub fn run_device(config: &Config, options: &DeviceOptions) -> Result<DeviceRepo
         clock: options.clock,
         ts_s,
         episodes: Vec::new(),
+        position_commands: 0,
         refused_commands: 0,
         malformed_messages: 0,
         malformed_reason: None,
@@ -381,6 +472,7 @@ pub fn run_device(config: &Config, options: &DeviceOptions) -> Result<DeviceRepo
     };
     let publishing = Publishing { layout, ts_s };
     let axis = publishing.layout.axis;
+    let origin_m = publishing.layout.origin_m;
     let limit_pa = config.task.pressure_limit_pa;
     let timeout = Duration::from_secs_f64(options.timeout_s);
     // The free-running clock: its start, and the last command heard.
@@ -416,7 +508,12 @@ pub fn run_device(config: &Config, options: &DeviceOptions) -> Result<DeviceRepo
                     let wait = Wait {
                         bus: &bus,
                         publishing: &publishing,
-                        axis,
+                        at: Reading {
+                            origin_m,
+                            axis,
+                            x_now_m: obs.x_m,
+                            ts_s,
+                        },
                         timeout,
                     };
                     wait.command(env, &state, stamp, true, &mut report)?.v_m_s
@@ -429,7 +526,12 @@ pub fn run_device(config: &Config, options: &DeviceOptions) -> Result<DeviceRepo
                             let wait = Wait {
                                 bus: &bus,
                                 publishing: &publishing,
-                                axis,
+                                at: Reading {
+                                    origin_m,
+                                    axis,
+                                    x_now_m: obs.x_m,
+                                    ts_s,
+                                },
                                 timeout,
                             };
                             let mut first = wait.command(env, &state, stamp, false, &mut report)?;
@@ -443,7 +545,13 @@ pub fn run_device(config: &Config, options: &DeviceOptions) -> Result<DeviceRepo
                     ticks += 1;
                     let due = start + Duration::from_secs_f64(ticks as f64 * ts_s);
                     while Instant::now() < due {
-                        if let Some(h) = hear(&bus, axis, &mut report).pop() {
+                        let at = Reading {
+                            origin_m,
+                            axis,
+                            x_now_m: obs.x_m,
+                            ts_s,
+                        };
+                        if let Some(h) = hear(&bus, &at, &mut report).pop() {
                             held = Some(h);
                             stopped_since_command = false;
                         }
@@ -462,7 +570,7 @@ pub fn run_device(config: &Config, options: &DeviceOptions) -> Result<DeviceRepo
                             report.oldest_command_obeyed_s =
                                 Some(report.oldest_command_obeyed_s.unwrap_or(0.0).max(age));
                             last_command_stamp = h.stamp.seconds();
-                            h.v_m_s
+                            h.target_m.map_or(h.v_m_s, |x| (x - obs.x_m) / ts_s)
                         }
                         Some(h) => {
                             report.watchdog_stops += 1;
@@ -532,7 +640,7 @@ pub fn run_device(config: &Config, options: &DeviceOptions) -> Result<DeviceRepo
 struct Wait<'a> {
     bus: &'a DeviceBus,
     publishing: &'a Publishing,
-    axis: [f64; 3],
+    at: Reading,
     timeout: Duration,
 }
 
@@ -553,7 +661,7 @@ impl Wait<'_> {
         let start = Instant::now();
         let mut resend = start + Duration::from_secs_f64(RESEND_S);
         loop {
-            if let Some(h) = hear(self.bus, self.axis, report)
+            if let Some(h) = hear(self.bus, &self.at, report)
                 .into_iter()
                 .find(|h| stamp.is_none_or(|s| h.stamp == s))
             {

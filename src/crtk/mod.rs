@@ -59,6 +59,9 @@ pub mod topic {
     pub const OPERATING_STATE: &str = "operating_state";
     /// TwistStamped: the velocity command.
     pub const SERVO_CV: &str = "servo_cv";
+    /// PoseStamped: the position command (the device's blade face centre
+    /// on the retraction line, reached in one control period).
+    pub const SERVO_CP: &str = "servo_cp";
     /// Float64MultiArray: the task's observation ([`super::msg::observation`]).
     pub const OBSERVATION: &str = "observation";
     /// TwistStamped: the client's controller's command before its shield.

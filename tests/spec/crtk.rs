@@ -441,3 +441,121 @@ fn probe_garbage() {
         std::thread::sleep(Duration::from_millis(20));
     }
 }
+
+/// The position step the servo_cp probe asks for: half the top speed's
+/// step on the seed's task, m.
+fn cp_step_m() -> f64 {
+    let task = Config::preset(Preset::Variational).task;
+    0.5 * task.v_max_m_s * task.ts_s
+}
+
+#[test]
+fn servo_cp_positions_on_the_axis_drive_the_blade_and_off_axis_ones_are_refused() {
+    let s = in_netns(
+        "run device $NR crtk device --ns cp --episodes 2 --timeout-s 3 & \
+         NEURORETRACT_CRTK_PROBE=servo_cp run probe $PROBE crtk::probe_servo_cp --exact \
+         --ignored --nocapture; wait",
+    );
+    assert_eq!(s.code("probe"), 0, "probe: {}", s.err("probe"));
+    let device = s.report("device");
+    assert!(!s.err("device").contains("panicked"), "{}", s.err("device"));
+    // Episode 0: every state answered with a position one step ahead on
+    // the axis; the same episode as in the process, where the command is
+    // the speed that reaches it, to the bit.
+    let config = Config::preset(Preset::Variational);
+    let mut env = neuroretract::env::build::kinematic(&config).unwrap();
+    struct Ahead(f64, f64);
+    impl neuroretract::control::Controller for Ahead {
+        fn act(&mut self, obs: &neuroretract::env::Obs) -> f64 {
+            ((obs.x_m + self.0) - obs.x_m) / self.1
+        }
+    }
+    let r = neuroretract::control::rollout(&mut env, &mut Ahead(cp_step_m(), config.task.ts_s), 0);
+    assert_eq!(j_of(&device).to_bits(), r.j.to_bits(), "{device}");
+    let e = &device["episodes"][0];
+    assert_eq!(e["steps"].as_u64(), Some(r.steps.len() as u64));
+    assert!(
+        r.x_end_m > 0.5 * config.task.target.nominal_m(),
+        "the blade moved"
+    );
+    // Episode 1: two positions off the axis and one in another frame were
+    // refused (stops), then silence ended it safely.
+    assert!(
+        device["position_commands"].as_u64().unwrap() >= r.steps.len() as u64,
+        "{device}"
+    );
+    assert_eq!(device["refused_commands"].as_u64(), Some(3), "{device}");
+    assert!(
+        s.err("device").contains("off the retraction line"),
+        "{}",
+        s.err("device")
+    );
+    assert!(
+        device["stopped"]
+            .as_str()
+            .unwrap_or("")
+            .contains("no servo_cv"),
+        "{device}"
+    );
+}
+
+/// Not a test: the servo_cp client the test above runs inside its
+/// namespace (`NEURORETRACT_CRTK_PROBE=servo_cp`).
+#[test]
+#[ignore = "run by servo_cp_positions_on_the_axis_drive_the_blade_and_off_axis_ones_are_refused"]
+fn probe_servo_cp() {
+    use neuroretract::crtk::msg::{self, observation, types};
+    use neuroretract::crtk::{header, topic, Network, Participant};
+    use std::time::{Duration, Instant};
+    if std::env::var("NEURORETRACT_CRTK_PROBE").as_deref() != Ok("servo_cp") {
+        return;
+    }
+    let mut part = Participant::new(&Network::default(), "cp", "probe").unwrap();
+    let obs = part
+        .subscription::<msg::Float64MultiArray>(topic::OBSERVATION, types::FLOAT64_MULTI_ARRAY)
+        .unwrap();
+    let servo = part
+        .publisher::<msg::PoseStamped>(topic::SERVO_CP, types::POSE_STAMPED)
+        .unwrap();
+    let d = cp_step_m();
+    let start = Instant::now();
+    let (mut last, mut refused) = (None, 0);
+    while start.elapsed() < Duration::from_secs(60) && refused < 3 {
+        while let Ok(Some((m, _))) = obs.take() {
+            let Ok(o) = observation::decode(&m.data) else {
+                continue;
+            };
+            // Episode 0: every state answered (a state sent again is
+            // answered again); episode 1: each once.
+            if o.done || (o.episode == 1 && last == Some(o.stamp)) {
+                continue;
+            }
+            last = Some(o.stamp);
+            let mut cmd = msg::PoseStamped {
+                header: header(o.stamp),
+                pose: msg::Pose {
+                    position: msg::Vector3::of([o.obs.x_m + d, 0.0, 0.0]),
+                    orientation: msg::Quaternion {
+                        x: 0.0,
+                        y: 0.0,
+                        z: 0.0,
+                        w: 1.0,
+                    },
+                },
+            };
+            if o.episode == 1 {
+                // Off the line by 2 mm twice, then in another frame.
+                if refused < 2 {
+                    cmd.pose.position.y = 2e-3;
+                } else {
+                    cmd.header.frame_id = "base_link".into();
+                }
+                refused += 1;
+            }
+            servo.publish(cmd).unwrap();
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    // The last command delivered before the participant goes.
+    std::thread::sleep(Duration::from_millis(500));
+}
