@@ -121,15 +121,17 @@ fn eq1_kinematic() -> Rollout {
     rollout(&mut env, &mut Eq1::for_task(&config.task), 0)
 }
 
-const STEP_TOPICS: [(&str, &str); 10] = [
+const STEP_TOPICS: [(&str, &str); 12] = [
     ("measured_cf", "geometry_msgs/msg/WrenchStamped"),
     ("measured_cp", "geometry_msgs/msg/PoseStamped"),
     ("measured_cv", "geometry_msgs/msg/TwistStamped"),
     ("servo_cv", "geometry_msgs/msg/TwistStamped"),
-    ("x_m", "std_msgs/msg/Float64"),
+    ("truth/x_m", "std_msgs/msg/Float64"),
+    ("truth/force_n", "std_msgs/msg/Float64"),
+    ("truth/v_m_s", "std_msgs/msg/Float64"),
+    ("truth/pressure_pa", "std_msgs/msg/Float64"),
+    ("truth/peak_pressure_pa", "std_msgs/msg/Float64"),
     ("target_m", "std_msgs/msg/Float64"),
-    ("pressure_pa", "std_msgs/msg/Float64"),
-    ("peak_pressure_pa", "std_msgs/msg/Float64"),
     ("eq1_speed_m_s", "std_msgs/msg/Float64"),
     ("reward", "std_msgs/msg/Float64"),
 ];
@@ -155,13 +157,14 @@ fn assert_episode(topics: &Topics, ns: &str, r: &Rollout, start_s: f64) {
             c.done();
         }
     };
-    along("measured_cf", |s| s.force_n);
-    along("measured_cv", |s| s.v_m_s);
+    // The CRTK topics carry what the sensors read.
+    along("measured_cf", |s| s.sensed_force_n);
+    along("measured_cv", |s| s.sensed_v_m_s);
     along("servo_cv", |s| s.v_cmd_m_s);
     for ((_, data), s) in topics[&format!("{ns}/measured_cp")].iter().zip(&r.steps) {
         let mut c = Cdr::new(data);
         assert_eq!(c.header(), (stamp(start_s + s.t_s), "world".into()));
-        assert_eq!(c.xyz(), [s.x_m, 0.0, 0.0]);
+        assert_eq!(c.xyz(), [s.sensed_x_m, 0.0, 0.0]);
         assert_eq!([c.f64(), c.f64(), c.f64(), c.f64()], [0.0, 0.0, 0.0, 1.0]);
         c.done();
     }
@@ -172,10 +175,13 @@ fn assert_episode(topics: &Topics, ns: &str, r: &Rollout, start_s: f64) {
             c.done();
         }
     };
-    scalar("x_m", &|s| s.x_m);
+    // The truth on its own topics.
+    scalar("truth/x_m", &|s| s.x_m);
+    scalar("truth/force_n", &|s| s.force_n);
+    scalar("truth/v_m_s", &|s| s.v_m_s);
+    scalar("truth/pressure_pa", &|s| s.pressure_pa);
+    scalar("truth/peak_pressure_pa", &|s| s.peak_pressure_pa);
     scalar("target_m", &|_| r.x_d_m);
-    scalar("pressure_pa", &|s| s.pressure_pa);
-    scalar("peak_pressure_pa", &|s| s.peak_pressure_pa);
     scalar("eq1_speed_m_s", &|s| s.v_eq1_m_s);
     scalar("reward", &|s| s.reward);
 }
@@ -200,7 +206,10 @@ fn a_kinematic_episode_reads_back_one_cdr_message_per_step_with_its_exact_values
     // The summary's statistics agree, and the schemas carry their
     // dependencies as rosbag2 writes them.
     let stats = summary.stats.unwrap();
-    assert_eq!(stats.message_count, 10 * r.steps.len() as u64);
+    assert_eq!(
+        stats.message_count,
+        STEP_TOPICS.len() as u64 * r.steps.len() as u64
+    );
     let wrench = summary
         .schemas
         .values()
@@ -261,7 +270,7 @@ fn episodes_side_by_side_share_a_start_and_pairs_follow_end_to_end() {
         let second = m[n..].to_vec();
         (m[..n].to_vec(), second)
     };
-    let (first, second) = split("/nr/x_m");
+    let (first, second) = split("/nr/truth/x_m");
     for (((t0, d0), (t1, d1)), s) in first.iter().zip(&second).zip(&a.steps) {
         assert_eq!(d0, d1);
         assert_eq!(*t0, Stamp::of_s(s.t_s).unwrap().ns);
@@ -335,7 +344,7 @@ fn an_arm_episode_carries_its_links_on_tf_and_its_urdf_joints_on_measured_js() {
     c.header();
     let p = c.xyz();
     let s = r.steps.last().unwrap();
-    let expected = line.origin.coords + line.axis.into_inner() * s.x_m;
+    let expected = line.origin.coords + line.axis.into_inner() * s.sensed_x_m;
     assert_eq!(p, [expected.x, expected.y, expected.z]);
 }
 
@@ -354,12 +363,8 @@ fn eval_mcap_writes_the_controller_and_eq1_episodes_against_the_report() {
     assert_eq!(steps, r.steps.len());
     assert_episode(&topics, "/neuroretract", &r, 0.0);
     assert_episode(&topics, "/neuroretract/eq1", &r, 0.0);
-    let force = |data: &Vec<u8>| {
-        let mut c = Cdr::new(data);
-        c.header();
-        c.f64()
-    };
-    let peak = topics["/neuroretract/measured_cf"]
+    let force = |data: &Vec<u8>| Cdr::new(data).f64();
+    let peak = topics["/neuroretract/truth/force_n"]
         .iter()
         .map(|(_, d)| force(d))
         .fold(0.0, f64::max);
@@ -374,6 +379,45 @@ fn eval_mcap_writes_the_controller_and_eq1_episodes_against_the_report() {
     )]);
     let (code, _, err) = neuroretract(&["eval", "--mcap", &p, "--force"]);
     assert_eq!(code, 0, "{err}");
+}
+
+#[test]
+fn on_a_noisy_task_measured_topics_carry_the_sensors_and_truth_topics_the_truth() {
+    // `robust` reads the blade through noisy sensors: the CRTK topics carry
+    // the readings the controller and the shield were given, the truth
+    // goes to `truth/*`, and the two differ.
+    let config = Config::preset(Preset::Robust);
+    let mut env = neuroretract::env::build::kinematic(&config).unwrap();
+    let r = rollout(&mut env, &mut Eq1::for_task(&config.task), 0);
+    let differ_f = r
+        .steps
+        .iter()
+        .filter(|s| s.sensed_force_n != s.force_n)
+        .count();
+    let differ_x = r.steps.iter().filter(|s| s.sensed_x_m != s.x_m).count();
+    assert!(
+        differ_f * 2 > r.steps.len(),
+        "{differ_f} of {}",
+        r.steps.len()
+    );
+    assert!(
+        differ_x * 2 > r.steps.len(),
+        "{differ_x} of {}",
+        r.steps.len()
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("robust.mcap");
+    let episodes = [McapEpisode::new(DEFAULT_NAMESPACE, &r, None)];
+    write_mcap(
+        &path,
+        false,
+        &episodes,
+        &McapLayout::kinematic(),
+        &BTreeMap::new(),
+    )
+    .unwrap();
+    let (topics, _, _) = read_mcap(&path);
+    assert_episode(&topics, "/neuroretract", &r, 0.0);
 }
 
 #[test]
@@ -418,4 +462,222 @@ fn eval_mcap_refuses_a_folder_a_wrong_name_a_missing_or_unwritable_folder_and_wr
         .collect();
     left.sort();
     assert_eq!(left, ["folder.mcap", "kept.mcap"]);
+}
+
+#[test]
+fn a_surgery_episode_carries_the_rooms_signals_as_its_controller_saw_them() {
+    let config = Config::preset(Preset::Surgery);
+    let mut env = neuroretract::env::build::kinematic(&config).unwrap();
+    let mut hold = neuroretract::surgery::OperatingRoom::new(
+        neuroretract::surgery::rules::ConstantPosition(6e-3),
+        &env,
+    );
+    let r = rollout(&mut env, &mut hold, 2);
+    let rooms: Vec<_> = r.steps.iter().map(|s| s.room.unwrap()).collect();
+    // The procedure pauses and the blood pressure moves: the signals vary.
+    assert!(rooms.iter().any(|n| n.demand) && rooms.iter().any(|n| !n.demand));
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("surgery.mcap");
+    let episodes = [McapEpisode::new(DEFAULT_NAMESPACE, &r, None)];
+    write_mcap(
+        &path,
+        false,
+        &episodes,
+        &McapLayout::kinematic(),
+        &BTreeMap::new(),
+    )
+    .unwrap();
+    let (topics, types, _) = read_mcap(&path);
+    assert_eq!(types["/neuroretract/room/demand"], "std_msgs/msg/Bool");
+    assert!(!types.contains_key("/neuroretract/room/flow_fraction"));
+    let demand = &topics["/neuroretract/room/demand"];
+    assert_eq!(demand.len(), r.steps.len());
+    for (((log_ns, data), s), now) in demand.iter().zip(&r.steps).zip(&rooms) {
+        assert_eq!(*log_ns, Stamp::of_s(s.t_s).unwrap().ns);
+        assert_eq!(data.as_slice(), [0, 1, 0, 0, u8::from(now.demand)]);
+    }
+    for (name, f) in [
+        (
+            "mean_arterial_mmhg",
+            (|n: &neuroretract::env::SurgeryNow| n.mean_arterial_mmhg)
+                as fn(&neuroretract::env::SurgeryNow) -> f64,
+        ),
+        ("exposure_m", |n| n.exposure_m),
+    ] {
+        let msgs = &topics[&format!("/neuroretract/room/{name}")];
+        assert_eq!(msgs.len(), rooms.len(), "{name}");
+        for ((_, data), now) in msgs.iter().zip(&rooms) {
+            assert_eq!(Cdr::new(data).f64().to_bits(), f(now).to_bits(), "{name}");
+        }
+    }
+    // The replay reads them back as the stream's room.
+    let stream = neuroretract::record::read_crtk_stream(&path, DEFAULT_NAMESPACE).unwrap();
+    assert_eq!(stream.room.demand.len(), r.steps.len());
+    assert_eq!(
+        stream.room.exposure_m.last().unwrap().value,
+        rooms.last().unwrap().exposure_m
+    );
+}
+
+#[test]
+fn bench_mcap_writes_the_scored_controllers_first_patients_end_to_end() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("bench.mcap");
+    let p = path.display().to_string();
+    // Refused before any work: no controller to record, too many patients.
+    let kept = dir.path().join("kept.mcap");
+    std::fs::write(&kept, b"not mine").unwrap();
+    let k = kept.display().to_string();
+    assert_bad_input(&[
+        (
+            vec!["bench", "surgery", "--patients", "2", "--mcap", p.as_str()],
+            vec!["--mcap", "--controller"],
+        ),
+        (
+            vec![
+                "bench",
+                "surgery",
+                "--controller",
+                "mpc",
+                "--patients",
+                "2",
+                "--mcap",
+                p.as_str(),
+                "--mcap-patients",
+                "3",
+            ],
+            vec!["--mcap-patients", "3"],
+        ),
+        (
+            vec![
+                "bench",
+                "surgery",
+                "--controller",
+                "mpc",
+                "--mcap",
+                k.as_str(),
+            ],
+            vec!["--mcap", k.as_str(), "already exists"],
+        ),
+    ]);
+    assert!(!path.exists());
+    assert_eq!(std::fs::read(&kept).unwrap(), b"not mine");
+    let (code, _, err) = neuroretract(&[
+        "bench",
+        "surgery",
+        "--controller",
+        "mpc",
+        "--patients",
+        "3",
+        "--json",
+        "--mcap",
+        &p,
+        "--mcap-patients",
+        "2",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let (topics, types, _) = read_mcap(&path);
+    let episodes: Vec<_> = (0..2)
+        .map(|k| metadata(&path, &format!("episode_{k}"))[0].clone())
+        .collect();
+    let steps: usize = episodes
+        .iter()
+        .map(|e| e["steps"].parse::<usize>().unwrap())
+        .sum();
+    // Two 60-min procedures at 1 s, end to end.
+    assert_eq!(steps, 7200);
+    assert_eq!(episodes[1]["start_s"], "3600");
+    for (t, _) in STEP_TOPICS {
+        assert_eq!(topics[&format!("/neuroretract/{t}")].len(), steps, "{t}");
+    }
+    assert_eq!(topics["/neuroretract/room/demand"].len(), steps);
+    assert_eq!(
+        types["/neuroretract/servo_cv"],
+        "geometry_msgs/msg/TwistStamped"
+    );
+    let meta = &metadata(&path, "neuroretract")[0];
+    assert_eq!(
+        (meta["suite"].as_str(), meta["controller"].as_str()),
+        ("surgery", "mpc")
+    );
+    assert_eq!(meta["seed"], "1000000");
+    // The file replays: the shield never steps in, and the MPC yardstick
+    // replayed on its own episodes gives every command to the bit.
+    let r =
+        neuroretract::run::replay::replay(&neuroretract::run::replay::Request::new(&path), false)
+            .unwrap();
+    assert_eq!(r.steps, steps);
+    assert_eq!(r.interventions, 0);
+    assert_eq!(r.episodes[1].seed, 1_000_001);
+    for e in &r.episodes {
+        assert_eq!(e.mpc.as_ref().unwrap().same_as_recorded, e.steps);
+    }
+}
+
+#[test]
+fn the_main_jobs_mcap_holds_its_final_arm_evaluation_against_the_report() {
+    use neuroretract::run::main_job::{run, Options, DEPTHS_M};
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("train_arm.mcap");
+    // A short job: one warm-start episode, no fine-tuning in the arm.
+    let short = |out: &str| Options {
+        out: dir.path().join(out),
+        episodes: 1,
+        warm_patience: 1,
+        arm_episodes: 0,
+        mcap: Some(path.clone()),
+        ..Options::default()
+    };
+    // An existing file is refused before any work: no run folder.
+    std::fs::write(&path, b"not mine").unwrap();
+    let e = run(&short("refused")).unwrap_err().to_string();
+    assert!(e.contains("--mcap") && e.contains("already exists"), "{e}");
+    assert!(!dir.path().join("refused").exists());
+    assert_eq!(std::fs::read(&path).unwrap(), b"not mine");
+    std::fs::remove_file(&path).unwrap();
+    let report = run(&short("run")).unwrap();
+    assert!(report.files.contains(&path));
+    let (topics, types, _) = read_mcap(&path);
+    let n = DEPTHS_M.len();
+    let (mut agent_steps, mut eq1_steps) = (0, 0);
+    for (k, depth) in report.results.iter().enumerate() {
+        let a = &metadata(&path, &format!("episode_{}", 2 * k))[0];
+        let b = &metadata(&path, &format!("episode_{}", 2 * k + 1))[0];
+        assert_eq!(a["namespace"], "/neuroretract");
+        assert_eq!(b["namespace"], "/neuroretract/eq1");
+        assert_eq!(a["x_d_m"].parse::<f64>().unwrap(), depth.x_d);
+        assert_eq!(a["j"].parse::<f64>().unwrap(), depth.j);
+        assert_eq!(b["j"].parse::<f64>().unwrap(), depth.j_eq1);
+        agent_steps += a["steps"].parse::<usize>().unwrap();
+        eq1_steps += b["steps"].parse::<usize>().unwrap();
+        assert_eq!(
+            a["frames"].parse::<usize>().unwrap(),
+            a["steps"].parse::<usize>().unwrap() + 1
+        );
+    }
+    assert_eq!(report.results.len(), n);
+    for (t, _) in STEP_TOPICS {
+        assert_eq!(
+            topics[&format!("/neuroretract/{t}")].len(),
+            agent_steps,
+            "{t}"
+        );
+        assert_eq!(
+            topics[&format!("/neuroretract/eq1/{t}")].len(),
+            eq1_steps,
+            "{t}"
+        );
+    }
+    // Filmed: the links on /tf and the joints, one more per episode.
+    assert_eq!(topics["/tf"].len(), agent_steps + n);
+    assert_eq!(topics["/neuroretract/eq1/tf"].len(), eq1_steps + n);
+    assert_eq!(
+        types["/neuroretract/measured_js"],
+        "sensor_msgs/msg/JointState"
+    );
+    let meta = &metadata(&path, "neuroretract")[0];
+    assert_eq!(
+        (meta["env"].as_str(), meta["controller"].as_str()),
+        ("arm", "agent")
+    );
 }
