@@ -140,12 +140,14 @@ impl TissueConfig {
                 TissueLaw::Ogden(ogden)
             }
             LawKind::Table => {
-                // A file that cannot be read is named with its key.
+                // A file that cannot be read stays an I/O error (a missing
+                // one is Python's FileNotFoundError), named with its key.
                 let table = ForceTable::load(&self.table_csv, self.table_p_max_pa).map_err(
                     |e| match e {
-                        Error::Io { path, message } => {
-                            Error::invalid("tissue.table_csv", path, message)
-                        }
+                        Error::Io { path, message } => Error::Io {
+                            path,
+                            message: format!("{message} (tissue.table_csv)"),
+                        },
                         e => e,
                     },
                 )?;
