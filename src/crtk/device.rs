@@ -28,7 +28,7 @@ use super::msg::{self, observation, Time};
 use super::{along, drain, header, nap, topic, twist_along, Network, Participant, WORLD_FRAME};
 use crate::config::Config;
 use crate::control::rollout_driven;
-use crate::env::{Env, EnvKind, Obs, Step};
+use crate::env::{Env, EnvKind, Obs};
 use crate::error::{Error, Result};
 use crate::record::McapLayout;
 
@@ -186,8 +186,10 @@ struct State<'a> {
     episode: usize,
     step: usize,
     obs: &'a Obs,
-    /// The step that led here (None: the episode's start).
-    last: Option<&'a Step>,
+    /// The sensed speed over that step along the axis, m/s: the sensed
+    /// position's change over the control period, as the MCAP episode's
+    /// `measured_cv` (0 at the episode's start).
+    sensed_v_m_s: f64,
     done: bool,
     /// The stamp of the command that step obeyed (NaN: none).
     command_stamp_s: f64,
@@ -216,7 +218,7 @@ impl Publishing {
         let p = along(s.obs.x_m).array();
         let position = msg::Vector3::of([0, 1, 2].map(|i| l.origin_m[i] + p[i]));
         let [qx, qy, qz, qw] = l.rotation_xyzw;
-        let v_m_s = s.last.map_or(0.0, |st| st.info.v_m_s);
+        let v_m_s = s.sensed_v_m_s;
         let fail = |e: &dyn std::fmt::Debug| bus.failed(e);
         bus.cf
             .publish(msg::WrenchStamped {
@@ -487,16 +489,21 @@ pub fn run_device(config: &Config, options: &DeviceOptions) -> Result<DeviceRepo
         let episode = k as usize;
         let mut step = 0_usize;
         let mut last_command_stamp = f64::NAN;
+        // The sensed position before the step, for the sensed speed.
+        let mut sensed_before_m = f64::NAN;
+        let mut sensed_v_m_s = 0.0;
         let result = rollout_driven(env.as_mut(), seed, |env, obs, last| {
             if last.is_some() {
                 step += 1;
+                sensed_v_m_s = (obs.x_m - sensed_before_m) / ts_s;
             }
+            sensed_before_m = obs.x_m;
             let stamp = publishing.stamp(step, t0_s);
             let state = State {
                 episode,
                 step,
                 obs,
-                last,
+                sensed_v_m_s,
                 done: false,
                 command_stamp_s: last_command_stamp,
             };
@@ -607,7 +614,7 @@ pub fn run_device(config: &Config, options: &DeviceOptions) -> Result<DeviceRepo
                     episode,
                     step: r.steps.len(),
                     obs: &last.obs,
-                    last: Some(&last),
+                    sensed_v_m_s: (last.obs.x_m - sensed_before_m) / ts_s,
                     done: true,
                     command_stamp_s: last_command_stamp,
                 };

@@ -559,3 +559,98 @@ fn probe_servo_cp() {
     // The last command delivered before the participant goes.
     std::thread::sleep(Duration::from_millis(500));
 }
+
+#[test]
+fn measured_cv_is_the_sensed_speed_the_mcap_episode_records() {
+    // On `robust` the sensors are noisy: the sensed speed (the sensed
+    // position's change over a step) is not the true one.
+    let s = in_netns(
+        "NEURORETRACT_CRTK_PROBE=cv run probe $PROBE crtk::probe_measured_cv --exact --ignored \
+         --nocapture & sleep 1; \
+         run device $NR crtk device --ns cv --preset robust --timeout-s 20 & sleep 0.5; \
+         run client $NR crtk client --ns cv --preset robust --controller eq1 --timeout-s 20; wait",
+    );
+    assert_eq!(s.code("device"), 0, "device: {}", s.err("device"));
+    assert_eq!(s.code("probe"), 0, "probe: {}", s.err("probe"));
+    let config = Config::preset(Preset::Robust);
+    let ts_ns = (config.task.ts_s * 1e9).round() as i64;
+    let out = std::fs::read_to_string(s.dir.path().join("probe.out")).unwrap();
+    let mut by_step = std::collections::BTreeMap::new();
+    for line in out.lines().filter(|l| l.starts_with("cv ")) {
+        let f: Vec<&str> = line.split(' ').collect();
+        let ns: i64 = f[1].parse().unwrap();
+        assert_eq!(ns % ts_ns, 0, "a stamp off the control grid: {line}");
+        by_step.insert((ns / ts_ns) as usize, f64::from_bits(f[2].parse().unwrap()));
+    }
+    // The in-process episode behind the same shield (the client's).
+    let request = Request {
+        controller: ControllerKind::Eq1,
+        env: EnvKind::Kinematic,
+        speed_m_s: None,
+        agent: None,
+        urdf: None,
+        seed: 0,
+        episodes: 1,
+        randomize: false,
+        dp_gap: false,
+        tilt_gain: None,
+        clinical_optimum: false,
+        film: false,
+    };
+    let suite = neuroretract::bench::suite_of(&config);
+    let mut env = EnvKind::Kinematic.build(&config, None).unwrap().boxed();
+    let mut c = build_controller(&request, &config, suite, env.as_ref()).unwrap();
+    let r = guarded_rollout(env.as_mut(), c.as_mut(), 0);
+    assert!(
+        by_step.len() > r.steps.len() / 2,
+        "states read: {} of {}",
+        by_step.len(),
+        r.steps.len()
+    );
+    let mut differ_from_truth = 0;
+    for (k, step) in r.steps.iter().enumerate() {
+        if let Some(v) = by_step.get(&(k + 1)) {
+            assert_eq!(
+                v.to_bits(),
+                step.sensed_v_m_s.to_bits(),
+                "step {k}: measured_cv {v} m/s, sensed {} m/s",
+                step.sensed_v_m_s
+            );
+            differ_from_truth += usize::from(step.sensed_v_m_s != step.v_m_s);
+        }
+    }
+    assert!(differ_from_truth > 0, "the noise never showed");
+}
+
+/// Not a test: the reader of `measured_cv` the test above runs inside its
+/// namespace (`NEURORETRACT_CRTK_PROBE=cv`): one line `cv STAMP_NS BITS`
+/// per sample, the speed along the kinematic layout's x axis.
+#[test]
+#[ignore = "run by measured_cv_is_the_sensed_speed_the_mcap_episode_records"]
+fn probe_measured_cv() {
+    use neuroretract::crtk::msg::{self, types};
+    use neuroretract::crtk::{topic, Network, Participant};
+    use std::time::{Duration, Instant};
+    if std::env::var("NEURORETRACT_CRTK_PROBE").as_deref() != Ok("cv") {
+        return;
+    }
+    let mut part = Participant::new(&Network::default(), "cv", "probe").unwrap();
+    let cv = part
+        .subscription::<msg::TwistStamped>(topic::MEASURED_CV, types::TWIST_STAMPED)
+        .unwrap();
+    let start = Instant::now();
+    let mut last_sample = None::<Instant>;
+    // Until 2 s after the last sample (the episode is over), at most 20 s.
+    while start.elapsed() < Duration::from_secs(20)
+        && last_sample.is_none_or(|t| t.elapsed() < Duration::from_secs(2))
+    {
+        while let Ok(Some((m, _))) = cv.take() {
+            let ns =
+                i64::from(m.header.stamp.sec) * 1_000_000_000 + i64::from(m.header.stamp.nanosec);
+            assert_eq!((m.twist.linear.y, m.twist.linear.z), (0.0, 0.0));
+            println!("cv {ns} {}", m.twist.linear.x.to_bits());
+            last_sample = Some(Instant::now());
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
