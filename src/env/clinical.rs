@@ -85,16 +85,17 @@ impl LiteratureBook {
     }
 
     /// Advance the harm models and the flow monitor one step of `ts_s` at
-    /// the pressure the tissue reads (`harm_pa`, Pa) and MAP `map_mmhg`.
-    fn advance(&mut self, harm_pa: f64, map_mmhg: f64, ts_s: f64) {
+    /// the pressure the tissue reads (`harm_pa`, Pa) and the mean arterial
+    /// pressure `mean_arterial_mmhg` (mmHg).
+    fn advance(&mut self, harm_pa: f64, mean_arterial_mmhg: f64, ts_s: f64) {
         use crate::ischaemia::models::{LahaParams, PressureDoseParams};
         let params = crate::ischaemia::IschaemiaParams {
-            mean_arterial_mmhg: map_mmhg,
+            mean_arterial_mmhg,
             ..crate::ischaemia::IschaemiaParams::default()
         };
         self.perfusion.advance(&params, harm_pa, ts_s);
         self.dose_mmhg_min += PressureDoseParams::default().dose_mmhg_min(&[harm_pa], ts_s);
-        self.laha_min += LahaParams::default().exposure_min(&[harm_pa], map_mmhg, ts_s);
+        self.laha_min += LahaParams::default().exposure_min(&[harm_pa], mean_arterial_mmhg, ts_s);
         if self.spec.flow_sample_s > 0.0 {
             self.flow_next_s -= ts_s;
             if self.flow_next_s <= 1e-9 {
@@ -124,10 +125,10 @@ impl LiteratureBook {
 
     /// The infarct probability of each harm model of
     /// [`crate::ischaemia::models::HarmModel::ALL`], in its order.
-    fn harm(&self, map_mmhg: f64) -> [f64; 3] {
+    fn harm(&self, mean_arterial_mmhg: f64) -> [f64; 3] {
         use crate::ischaemia::models::{LahaParams, PressureDoseParams};
         let params = crate::ischaemia::IschaemiaParams {
-            mean_arterial_mmhg: map_mmhg,
+            mean_arterial_mmhg,
             ..crate::ischaemia::IschaemiaParams::default()
         };
         [
