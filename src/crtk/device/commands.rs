@@ -26,6 +26,7 @@ pub const OFF_AXIS_TOLERANCE_M: f64 = 1e-6;
 
 /// Where the commands are read against: the retraction line, the measured
 /// displacement now (m) and the control period (s).
+#[derive(Clone, Copy)]
 pub(super) struct Reading {
     pub(super) origin_m: [f64; 3],
     pub(super) axis: [f64; 3],

@@ -250,37 +250,26 @@ pub fn run_device(config: &Config, options: &DeviceOptions) -> Result<DeviceRepo
             publishing
                 .publish(&bus, env, &state, stamp)
                 .map_err(|e| e.to_string())?;
+            // Commands are read against this state.
+            let at = Reading {
+                origin_m,
+                axis,
+                x_now_m: obs.x_m,
+                ts_s,
+            };
+            let wait = Wait {
+                bus: &bus,
+                publishing: &publishing,
+                at,
+                timeout,
+            };
             let v = match options.clock {
-                Clock::LockStep => {
-                    let wait = Wait {
-                        bus: &bus,
-                        publishing: &publishing,
-                        at: Reading {
-                            origin_m,
-                            axis,
-                            x_now_m: obs.x_m,
-                            ts_s,
-                        },
-                        timeout,
-                    };
-                    wait.command(env, &state, stamp, true, &mut report)?.v_m_s
-                }
+                Clock::LockStep => wait.command(env, &state, stamp, true, &mut report)?.v_m_s,
                 Clock::Free => {
                     let start = match clock_start {
                         Some(s) => s,
                         None => {
                             // The clock starts with the first command.
-                            let wait = Wait {
-                                bus: &bus,
-                                publishing: &publishing,
-                                at: Reading {
-                                    origin_m,
-                                    axis,
-                                    x_now_m: obs.x_m,
-                                    ts_s,
-                                },
-                                timeout,
-                            };
                             let mut first = wait.command(env, &state, stamp, false, &mut report)?;
                             // The first command counts from the clock's start.
                             first.at = Instant::now();
@@ -292,12 +281,6 @@ pub fn run_device(config: &Config, options: &DeviceOptions) -> Result<DeviceRepo
                     ticks += 1;
                     let due = start + Duration::from_secs_f64(ticks as f64 * ts_s);
                     while Instant::now() < due {
-                        let at = Reading {
-                            origin_m,
-                            axis,
-                            x_now_m: obs.x_m,
-                            ts_s,
-                        };
                         if let Some(h) = hear(&bus, &at, &mut report).pop() {
                             held = Some(h);
                             stopped_since_command = false;
