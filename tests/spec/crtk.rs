@@ -89,7 +89,16 @@ fn in_netns(script: &str) -> Scenario {
 /// `J` and the peak pressure (Pa) of the in-process episode of
 /// `controller` with the client's shield in front of it (what the client
 /// runs), and of the bare one.
-fn in_process(preset: Preset, controller: ControllerKind, seed: u64) -> [(f64, f64); 2] {
+/// The kinematic environment of `preset` and `controller` as `eval`
+/// builds them (the device's and the client's defaults).
+fn env_and_controller(
+    preset: Preset,
+    controller: ControllerKind,
+    seed: u64,
+) -> (
+    Box<dyn neuroretract::env::Env>,
+    Box<dyn neuroretract::control::Controller>,
+) {
     let config = Config::preset(preset);
     let request = Request {
         controller,
@@ -106,8 +115,13 @@ fn in_process(preset: Preset, controller: ControllerKind, seed: u64) -> [(f64, f
         film: false,
     };
     let suite = neuroretract::bench::suite_of(&config);
-    let mut env = EnvKind::Kinematic.build(&config, None).unwrap().boxed();
-    let mut c = build_controller(&request, &config, suite, env.as_ref()).unwrap();
+    let env = EnvKind::Kinematic.build(&config, None).unwrap().boxed();
+    let c = build_controller(&request, &config, suite, env.as_ref()).unwrap();
+    (env, c)
+}
+
+fn in_process(preset: Preset, controller: ControllerKind, seed: u64) -> [(f64, f64); 2] {
+    let (mut env, mut c) = env_and_controller(preset, controller, seed);
     let guarded = guarded_rollout(env.as_mut(), c.as_mut(), seed);
     let bare = neuroretract::control::rollout(env.as_mut(), &mut c, seed);
     [
@@ -583,23 +597,7 @@ fn measured_cv_is_the_sensed_speed_the_mcap_episode_records() {
         by_step.insert((ns / ts_ns) as usize, f64::from_bits(f[2].parse().unwrap()));
     }
     // The in-process episode behind the same shield (the client's).
-    let request = Request {
-        controller: ControllerKind::Eq1,
-        env: EnvKind::Kinematic,
-        speed_m_s: None,
-        agent: None,
-        urdf: None,
-        seed: 0,
-        episodes: 1,
-        randomize: false,
-        dp_gap: false,
-        tilt_gain: None,
-        clinical_optimum: false,
-        film: false,
-    };
-    let suite = neuroretract::bench::suite_of(&config);
-    let mut env = EnvKind::Kinematic.build(&config, None).unwrap().boxed();
-    let mut c = build_controller(&request, &config, suite, env.as_ref()).unwrap();
+    let (mut env, mut c) = env_and_controller(Preset::Robust, ControllerKind::Eq1, 0);
     let r = guarded_rollout(env.as_mut(), c.as_mut(), 0);
     assert!(
         by_step.len() > r.steps.len() / 2,
