@@ -257,10 +257,19 @@ pub fn cached_yardsticks(
     file: &Yardsticks,
     patients: usize,
 ) -> Result<Vec<(String, Vec<PatientScore>)>> {
-    let path = yardsticks_path(suite, env);
+    cached_yardsticks_at(suite, file, &yardsticks_path(suite, env), patients)
+}
+
+/// [`cached_yardsticks`] of a yardsticks file read from `path`.
+pub(super) fn cached_yardsticks_at(
+    suite: Suite,
+    file: &Yardsticks,
+    path: &Path,
+    patients: usize,
+) -> Result<Vec<(String, Vec<PatientScore>)>> {
     let mut v = Vec::new();
     for &y in suite.yardsticks() {
-        let cached = file.scores_of(y, &path)?;
+        let cached = file.scores_of(y, path)?;
         if cached.len() < patients {
             return Err(Error::invalid(
                 "--patients",

@@ -325,10 +325,58 @@ pub fn scorecard_and_distributions(
             .map(|(y, s)| (y.name().to_string(), s))
             .collect()
     } else {
-        cached_yardsticks(suite, env, file, patients)?
+        cached_yardsticks_at(suite, file, &path, patients)?
     };
-    // The oracle on the first of the patients it is solved for.
-    let mut oracle = file.scores_of(Yardstick::Oracle, &path)?;
+    let scored: Vec<(&str, &[PatientScore])> = scored.into_iter().collect();
+    assemble(
+        suite, env, file, &path, patients, yardsticks, &scored, recompute,
+    )
+}
+
+/// The scorecard of several scored controllers (a learner's seeds, several
+/// yardsticks run now; each a name and its scores on the first `patients`
+/// held-out patients) beside the yardsticks of `file`, a yardsticks file
+/// read from `path` (the suite's own, or one a bench sweep wrote), with
+/// each line's `J` per patient.
+pub fn scorecard_of_file(
+    suite: Suite,
+    env: EnvKind,
+    file: &Yardsticks,
+    path: &Path,
+    patients: usize,
+    scored: &[(&str, &[PatientScore])],
+) -> Result<(Scorecard, Vec<crate::record::plot::Distribution>)> {
+    if (file.suite, file.env) != (suite, env) {
+        return Err(Error::config(
+            path.display().to_string(),
+            format!(
+                "holds the yardsticks of suite `{}` in the {} model, not of `{}` in the {} model",
+                file.suite.name(),
+                file.env.name(),
+                suite.name(),
+                env.name()
+            ),
+        ));
+    }
+    let yardsticks = cached_yardsticks_at(suite, file, path, patients)?;
+    assemble(suite, env, file, path, patients, yardsticks, scored, false)
+}
+
+/// The scorecard's lines: the scored controllers first, then the
+/// yardsticks, then the oracle on the first of the patients it is solved
+/// for (read from `file`).
+#[allow(clippy::too_many_arguments)]
+fn assemble(
+    suite: Suite,
+    env: EnvKind,
+    file: &Yardsticks,
+    path: &Path,
+    patients: usize,
+    yardsticks: Vec<(String, Vec<PatientScore>)>,
+    scored: &[(&str, &[PatientScore])],
+    recompute: bool,
+) -> Result<(Scorecard, Vec<crate::record::plot::Distribution>)> {
+    let mut oracle = file.scores_of(Yardstick::Oracle, path)?;
     if oracle
         .first()
         .is_some_and(|o| o.seed != HELD_OUT_FIRST_SEED)
@@ -345,7 +393,7 @@ pub fn scorecard_and_distributions(
         .chain((!oracle.is_empty()).then(|| (Yardstick::Oracle.name().to_string(), &oracle[..])))
         .collect();
     let mut lines: Vec<(String, &[PatientScore])> = Vec::new();
-    if let Some((name, s)) = scored {
+    for &(name, s) in scored {
         if s.len() != patients {
             return Err(Error::invalid(
                 "patients",
@@ -380,7 +428,7 @@ pub fn scorecard_and_distributions(
         yardsticks_from: format!(
             "{} ({}, commit {}{})",
             path.strip_prefix(env!("CARGO_MANIFEST_DIR"))
-                .unwrap_or(&path)
+                .unwrap_or(path)
                 .display(),
             file.command,
             file.commit,

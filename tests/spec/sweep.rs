@@ -325,7 +325,7 @@ fn a_bench_split_into_jobs_merges_into_the_scorecard_bench_prints() {
             "[bench]\nsuite = \"nope\"\ncontroller = \"mpc\"\n",
             "bench.suite",
         ),
-        ("[bench]\nsuite = \"seed\"\n", "exactly one of"),
+        ("[bench]\nsuite = \"seed\"\n", "at least one of"),
         (
             "[bench]\nsuite = \"seed\"\ncontroller = \"eq1\"\nshards = 0\n",
             "bench.shards",
@@ -340,6 +340,189 @@ fn a_bench_split_into_jobs_merges_into_the_scorecard_bench_prints() {
         ),
     ] {
         let bad = write_file(dir.path(), "bad.toml", text);
+        let fresh = dir.path().join("fresh");
+        let (code, _, err) =
+            neuroretract(&["sweep", "plan", &bad, "--out", fresh.to_str().unwrap()]);
+        assert_eq!(code, 2, "{text}: {err}");
+        assert!(err.contains(says), "{text}: {err}");
+        assert!(!fresh.exists(), "{text}: nothing written");
+    }
+}
+
+/// Plan, run over 2 workers and report a bench sweep; its report as JSON.
+fn bench_sweep(dir: &Path, text: &str) -> (std::path::PathBuf, serde_json::Value) {
+    let file = write_file(dir, "bench.toml", text);
+    let out = dir.join("sweep");
+    let out_s = out.display().to_string();
+    let (code, _, err) = neuroretract(&["sweep", "plan", &file, "--out", &out_s]);
+    assert_eq!(code, 0, "{err}");
+    let (code, _, err) = neuroretract(&["sweep", "run", &out_s, "--workers", "2"]);
+    assert_eq!(code, 0, "{err}");
+    let (code, report, err) = neuroretract(&["sweep", "report", &out_s, "--json"]);
+    assert_eq!(code, 0, "{err}");
+    (out, serde_json::from_str(report.trim()).unwrap())
+}
+
+#[test]
+fn a_yardsticks_sweep_tunes_as_bench_tune_does_and_writes_the_same_file() {
+    // `yardsticks = "tune"` on the seed suite, 6 patients in 2 shards per
+    // yardstick: the parameters and every per-patient score are those of
+    // the shipped file that `bench tune seed` wrote (its first 6 patients),
+    // to the bit.
+    let dir = tempfile::tempdir().unwrap();
+    let (out, report) = bench_sweep(
+        dir.path(),
+        "[bench]\nsuite = \"seed\"\nyardsticks = \"tune\"\npatients = 6\nshards = 2\n",
+    );
+    let plan = read_json(&out.join("plan.json"));
+    assert_eq!(
+        plan["jobs"].as_array().unwrap().len(),
+        4 * 2,
+        "4 yardsticks"
+    );
+    let made = read_json(&out.join("yardsticks.json"));
+    let shipped = read_json(&Path::new(env!("CARGO_MANIFEST_DIR")).join("bench/seed.json"));
+    assert_eq!(made["params"], shipped["params"]);
+    assert_eq!(made["training_patients"], shipped["training_patients"]);
+    let (a, b) = (
+        made["scores"].as_array().unwrap(),
+        shipped["scores"].as_array().unwrap(),
+    );
+    assert_eq!(a.len(), b.len());
+    for (a, b) in a.iter().zip(b) {
+        assert_eq!(a["yardstick"], b["yardstick"]);
+        let bj: Vec<_> = b["j"].as_array().unwrap()[..6].to_vec();
+        assert_eq!(a["j"].as_array().unwrap(), &bj, "{}", a["yardstick"]);
+    }
+    // The scorecard reads the file the sweep wrote.
+    let card = &report["bench"];
+    assert!(card["yardsticks_from"]
+        .as_str()
+        .unwrap()
+        .contains("yardsticks.json"));
+    assert_eq!(card["controllers"].as_array().unwrap().len(), 4);
+    // The report is not written over.
+    let (code, _, err) = neuroretract(&["sweep", "report", out.to_str().unwrap()]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("--force"), "{err}");
+}
+
+#[test]
+fn a_learners_seeds_and_the_recomputed_yardsticks_merge_into_one_scorecard() {
+    // Two agents (the shipped surgery-deep agent and a copy of its folder)
+    // with the yardsticks scored again, 12 patients in 3 shards each: both
+    // agents' lines are `bench --agent`'s on the same 12, the yardsticks
+    // are the shipped file's first 12 to the bit, and the spread over the
+    // agents is nil.
+    let dir = tempfile::tempdir().unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let agent = root.join("bench/agents/surgery-deep-ddpg-seed0");
+    let copy = dir.path().join("copy");
+    std::fs::create_dir(&copy).unwrap();
+    for f in ["agent.safetensors", "config.toml"] {
+        std::fs::copy(agent.join(f), copy.join(f)).unwrap();
+    }
+    let (out, report) = bench_sweep(
+        dir.path(),
+        &format!(
+            "[bench]\nsuite = \"surgery-deep\"\nyardsticks = \"recompute\"\noracle_patients = 0\n\
+             agent = [{:?}, {:?}]\npatients = 12\nshards = 3\n",
+            agent.display().to_string(),
+            copy.display().to_string()
+        ),
+    );
+    let made = read_json(&out.join("yardsticks.json"));
+    let shipped = read_json(&root.join("bench/surgery-deep.json"));
+    assert_eq!(made["params"], shipped["params"]);
+    assert!(made.get("oracle").is_none(), "no oracle asked");
+    for (a, b) in made["scores"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(shipped["scores"].as_array().unwrap())
+    {
+        let bj: Vec<_> = b["j"].as_array().unwrap()[..12].to_vec();
+        assert_eq!(a["j"].as_array().unwrap(), &bj, "{}", a["yardstick"]);
+    }
+    let lines = report["bench"]["controllers"].as_array().unwrap();
+    let (code, direct, err) = neuroretract(&[
+        "bench",
+        "surgery-deep",
+        "--agent",
+        agent.to_str().unwrap(),
+        "--patients",
+        "12",
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let direct: serde_json::Value = serde_json::from_str(&direct).unwrap();
+    for line in &lines[..2] {
+        for key in ["j_mean", "j_p50", "success_rate", "breaches"] {
+            assert_eq!(line[key], direct["controllers"][0][key], "{key}");
+        }
+    }
+    assert_eq!(lines.len(), 2 + 6, "two agents, six yardsticks");
+    let over = &report["over_agents"];
+    assert_eq!(over["agents"], 2);
+    assert_eq!(over["j_mean"]["sd"], 0.0);
+    assert_eq!(
+        over["j_mean"]["mean"],
+        direct["controllers"][0]["j_mean"]["value"]
+    );
+    assert!(read_json(&out.join("report.json"))["over_agents"].is_object());
+}
+
+#[test]
+fn bad_bench_sweep_lists_and_yardsticks_are_refused_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let agent = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("bench/agents/surgery-deep-ddpg-seed0")
+        .display()
+        .to_string();
+    for (text, says) in [
+        (
+            "[bench]\nsuite = \"seed\"\nyardsticks = \"all\"\n".to_string(),
+            "`bench.yardsticks` = \"all\"",
+        ),
+        (
+            "[bench]\nsuite = \"seed\"\nyardsticks = \"tune\"\ncontroller = \"eq1\"\n".into(),
+            "leave `controller` out",
+        ),
+        (
+            "[bench]\nsuite = \"seed\"\ncontroller = [\"eq1\", \"eq1\"]\n".into(),
+            "lists \"eq1\" twice",
+        ),
+        (
+            "[bench]\nsuite = \"seed\"\ncontroller = []\n".into(),
+            "non-empty list",
+        ),
+        (
+            "[bench]\nsuite = \"seed\"\ncontroller = [\"eq1\", 3]\n".into(),
+            "entries must be strings",
+        ),
+        (
+            "[bench]\nsuite = \"seed\"\ncontroller = [\"eq1\", \"mpc\"]\n".into(),
+            "\"mpc\": not a yardstick of `seed`",
+        ),
+        (
+            "[bench]\nsuite = \"seed\"\nyardsticks = \"tune\"\noracle_patients = 2\npatients = 4\n"
+                .into(),
+            "has no oracle",
+        ),
+        (
+            "[bench]\nsuite = \"surgery\"\ncontroller = \"mpc\"\noracle_patients = 2\n".into(),
+            "goes with `bench.yardsticks`",
+        ),
+        (
+            format!("[bench]\nsuite = \"surgery-deep\"\nagent = [{agent:?}, {agent:?}]\n"),
+            "twice",
+        ),
+        (
+            format!("[bench]\nsuite = \"seed\"\nagent = [{agent:?}]\n"),
+            "agent",
+        ),
+    ] {
+        let bad = write_file(dir.path(), "bad.toml", &text);
         let fresh = dir.path().join("fresh");
         let (code, _, err) =
             neuroretract(&["sweep", "plan", &bad, "--out", fresh.to_str().unwrap()]);

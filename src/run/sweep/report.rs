@@ -7,7 +7,7 @@ use std::path::Path;
 
 use serde_json::json;
 
-use super::{load_plan, ok_result, result_path, BenchShard, Job};
+use super::{load_plan_file, ok_result, result_path, BenchShard, Plan, YardsticksMode};
 use crate::error::{Error, Result};
 use crate::run::dir as run_dir;
 
@@ -29,10 +29,11 @@ fn t975(df: usize) -> f64 {
 /// `report.json` and `report.png`, replacing existing ones only when
 /// `force`.
 pub fn report(dir: &Path, force: bool) -> Result<serde_json::Value> {
-    let jobs = load_plan(dir)?;
-    if let Some(Some(b)) = jobs.first().map(|j| j.bench.clone()) {
-        return bench_report(dir, &jobs, &b, force);
+    let plan = load_plan_file(dir)?;
+    if plan.jobs.first().is_some_and(|j| j.bench.is_some()) {
+        return bench_report(dir, &plan, force);
     }
+    let jobs = plan.jobs;
     run_dir::refuse_existing(
         "DIR",
         [
@@ -106,20 +107,42 @@ pub fn report(dir: &Path, force: bool) -> Result<serde_json::Value> {
 }
 
 /// A bench sweep's report: every shard's scores, in order, as one
-/// scorecard beside the suite's yardsticks (`report.json`, the table,
-/// `report.md` and `report.png`). Refused while a shard has no `ok`
-/// result, naming them.
-fn bench_report(
-    dir: &Path,
-    jobs: &[Job],
-    b: &BenchShard,
-    force: bool,
-) -> Result<serde_json::Value> {
-    let files = ["report.json", "report.png", "report.md"].map(|f| dir.join(f));
+/// scorecard of every controller it scored beside the suite's yardsticks
+/// (`report.json`, the table, `report.md` and `report.png`). A sweep of
+/// the yardsticks also writes them as a yardsticks file,
+/// `yardsticks.json`, which the scorecard reads. Refused while a shard has
+/// no `ok` result, naming them.
+fn bench_report(dir: &Path, plan: &Plan, force: bool) -> Result<serde_json::Value> {
+    use crate::bench::{PatientScore, ScoreColumns, Yardstick, Yardsticks, HELD_OUT_FIRST_SEED};
+    let mut files = vec![
+        dir.join("report.json"),
+        dir.join("report.png"),
+        dir.join("report.md"),
+    ];
+    if plan.yardsticks.is_some() {
+        files.push(dir.join("yardsticks.json"));
+    }
     run_dir::refuse_existing("DIR", files.iter().map(|p| p.as_path()), force)?;
-    let mut scores: Vec<crate::bench::PatientScore> = Vec::with_capacity(b.total_patients);
+    // Each controller's shards, in the plan's order.
+    let mut groups: Vec<(BenchShard, Vec<PatientScore>)> = Vec::new();
     let mut missing = Vec::new();
-    for job in jobs {
+    for job in &plan.jobs {
+        let b = job.bench.as_ref().ok_or_else(|| {
+            Error::config(
+                dir.join("plan.json").display().to_string(),
+                format!("job {} is not a bench job", job.index),
+            )
+        })?;
+        let at = match groups
+            .iter()
+            .position(|(g, _)| (g.controller, &g.agent) == (b.controller, &b.agent))
+        {
+            Some(at) => at,
+            None => {
+                groups.push((b.clone(), Vec::with_capacity(b.total_patients)));
+                groups.len() - 1
+            }
+        };
         match ok_result(dir, job.index) {
             Some(line) => {
                 let v: serde_json::Value = serde_json::from_str(&line).map_err(|e| {
@@ -128,14 +151,14 @@ fn bench_report(
                         e.to_string(),
                     )
                 })?;
-                let part: Vec<crate::bench::PatientScore> =
+                let part: Vec<PatientScore> =
                     serde_json::from_value(v["scores"].clone()).map_err(|e| {
                         Error::config(
                             result_path(dir, job.index).display().to_string(),
                             format!("`scores`: {e}"),
                         )
                     })?;
-                scores.extend(part);
+                groups[at].1.extend(part);
             }
             None => missing.push(job.index.to_string()),
         }
@@ -151,39 +174,157 @@ fn bench_report(
             ),
         ));
     }
-    let expected = crate::bench::HELD_OUT_FIRST_SEED..;
-    if scores.len() != b.total_patients
-        || scores.iter().zip(expected).any(|(s, seed)| s.seed != seed)
-    {
-        return Err(Error::config(
-            dir.join("results").display().to_string(),
-            format!(
-                "the shards hold {} patients' scores, not the {} consecutive held-out ones planned",
-                scores.len(),
-                b.total_patients
-            ),
-        ));
+    for (b, scores) in &groups {
+        let expected = HELD_OUT_FIRST_SEED..;
+        if scores.len() != b.total_patients
+            || scores.iter().zip(expected).any(|(s, seed)| s.seed != seed)
+        {
+            return Err(Error::config(
+                dir.join("results").display().to_string(),
+                format!(
+                    "the shards of `{}` hold {} patients' scores, not the {} consecutive \
+                     held-out ones planned",
+                    b.name(),
+                    scores.len(),
+                    b.total_patients
+                ),
+            ));
+        }
     }
-    let file = crate::bench::Yardsticks::load_for(b.suite, b.env)?;
-    let name = b.name();
-    let (card, dist) = crate::bench::scorecard_and_distributions(
-        b.suite,
-        b.env,
-        &file,
-        b.total_patients,
-        Some((&name, &scores)),
-        false,
-    )?;
-    let table = crate::bench::scorecard::table(&card);
-    let page = crate::bench::scorecard::page(
+    let b0 = groups[0].0.clone();
+    let (suite, env) = (b0.suite, b0.env);
+    let is_yardstick = |b: &BenchShard| plan.yardsticks.is_some() && b.agent.is_none();
+    let (file, path, patients) = match &plan.yardsticks {
+        Some(y) => {
+            let of = |want: Yardstick| {
+                groups
+                    .iter()
+                    .find(|(b, _)| b.agent.is_none() && b.controller == Some(want))
+                    .map(|(_, s)| ScoreColumns::of(want, s))
+            };
+            let mut scores = Vec::new();
+            for &want in suite.yardsticks() {
+                scores.push(of(want).ok_or_else(|| {
+                    Error::config(
+                        dir.join("plan.json").display().to_string(),
+                        format!("plans no job of the yardstick `{}`", want.name()),
+                    )
+                })?);
+            }
+            let mode = match y.mode {
+                YardsticksMode::Tune => "tune",
+                YardsticksMode::Recompute => "recompute",
+            };
+            let file = Yardsticks {
+                suite,
+                command: format!(
+                    "neuroretract sweep plan with [bench] suite = \"{}\", env = \"{}\", \
+                     yardsticks = \"{mode}\", patients = {}, oracle_patients = {}; sweep run; \
+                     sweep report",
+                    suite.name(),
+                    env.name(),
+                    y.patients,
+                    y.oracle_patients
+                ),
+                commit: crate::bench::commit(),
+                training_patients: y.training_patients,
+                params: y.params.clone(),
+                env,
+                scores,
+                oracle: (y.oracle_patients > 0)
+                    .then(|| of(Yardstick::Oracle))
+                    .flatten(),
+            };
+            (file, dir.join("yardsticks.json"), y.patients)
+        }
+        None => (
+            Yardsticks::load_for(suite, env)?,
+            crate::bench::yardsticks_path(suite, env),
+            b0.total_patients,
+        ),
+    };
+    let names: Vec<String> = groups
+        .iter()
+        .filter(|(b, _)| !is_yardstick(b))
+        .map(|(b, _)| b.name())
+        .collect();
+    let scored: Vec<(&str, &[PatientScore])> = groups
+        .iter()
+        .filter(|(b, _)| !is_yardstick(b))
+        .zip(&names)
+        .map(|((_, s), name)| (name.as_str(), s.as_slice()))
+        .collect();
+    let (card, dist) =
+        crate::bench::scorecard_of_file(suite, env, &file, &path, patients, &scored)?;
+    // A learner's seeds: the spread of their means over the agents.
+    let agents: Vec<&[PatientScore]> = groups
+        .iter()
+        .filter(|(b, _)| b.agent.is_some())
+        .map(|(_, s)| s.as_slice())
+        .collect();
+    let over_agents = (agents.len() >= 2).then(|| {
+        let mean = |s: &[PatientScore], f: &dyn Fn(&PatientScore) -> f64| {
+            s.iter().map(f).sum::<f64>() / s.len() as f64
+        };
+        let spread = |v: Vec<f64>| {
+            let n = v.len() as f64;
+            let m = v.iter().sum::<f64>() / n;
+            let sd = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+            let h = t975(v.len() - 1) * sd / n.sqrt();
+            json!({ "mean": m, "sd": sd, "ci95": [m - h, m + h], "per_agent": v })
+        };
+        json!({
+            "agents": agents.len(),
+            "j_mean": spread(agents.iter().map(|s| mean(s, &|p| p.j)).collect()),
+            "success_rate": spread(
+                agents
+                    .iter()
+                    .map(|s| mean(s, &|p| f64::from(u8::from(p.success))))
+                    .collect()
+            ),
+        })
+    });
+    let mut table = crate::bench::scorecard::table(&card);
+    let mut page = crate::bench::scorecard::page(
         &card,
         &format!("neuroretract sweep report {}", dir.display()),
         &crate::bench::commit(),
     );
-    run_dir::write_json(&files[0], &card)?;
+    if let Some(o) = &over_agents {
+        let j = &o["j_mean"];
+        let sr = &o["success_rate"];
+        let line = format!(
+            "Over the {} agents (a learner's seeds): J mean {:.4e} s (sd {:.3e}, 95% t \
+             interval [{:.4e}, {:.4e}]); success {:.1}% (sd {:.1} points).\n",
+            o["agents"],
+            j["mean"].as_f64().unwrap_or(f64::NAN),
+            j["sd"].as_f64().unwrap_or(f64::NAN),
+            j["ci95"][0].as_f64().unwrap_or(f64::NAN),
+            j["ci95"][1].as_f64().unwrap_or(f64::NAN),
+            100.0 * sr["mean"].as_f64().unwrap_or(f64::NAN),
+            100.0 * sr["sd"].as_f64().unwrap_or(f64::NAN),
+        );
+        table.push_str(&line);
+        page.push('\n');
+        page.push_str(&line);
+    }
+    if plan.yardsticks.is_some() {
+        // Compact, as `bench tune` writes it.
+        let text = serde_json::to_string(&file)
+            .map_err(|e| Error::invalid("yardsticks", "?", e.to_string()))?;
+        run_dir::write_atomic(&files[3], format!("{text}\n").as_bytes())?;
+    }
+    let mut report = json!({ "bench": card, "table": table, "jobs": plan.jobs.len() });
+    // report.json: the scorecard, with the spread over the agents beside it.
+    let mut written = report["bench"].clone();
+    if let Some(o) = over_agents {
+        written["over_agents"] = o.clone();
+        report["over_agents"] = o;
+    }
+    run_dir::write_json(&files[0], &written)?;
     crate::bench::figure(&card, &dist, &files[1])?;
     run_dir::write_atomic(&files[2], page.as_bytes())?;
-    Ok(json!({ "bench": card, "table": table, "jobs": jobs.len() }))
+    Ok(report)
 }
 
 /// The report as a text table.
