@@ -56,6 +56,7 @@ pub mod pressure_map;
 pub mod record;
 pub mod run;
 pub mod safety;
+pub mod stats;
 pub mod surgery;
 pub mod task;
 pub mod tissue;

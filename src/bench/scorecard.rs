@@ -177,11 +177,7 @@ pub struct Scorecard {
     pub controllers: Vec<ControllerScore>,
 }
 
-/// Percentile `q` in [0, 1] of `v` (nearest rank of the sorted finite
-/// values; NaN for none).
-pub fn percentile(v: &[f64], q: f64) -> f64 {
-    crate::surgery::percentile(v, q)
-}
+pub use crate::stats::percentile;
 
 fn mean(v: &[f64]) -> f64 {
     v.iter().sum::<f64>() / v.len() as f64

@@ -385,16 +385,7 @@ pub fn par_map_with<E: Env, I: Sync, T: Send>(
     })
 }
 
-/// Percentile `q` in [0, 1] of `v` (sorted copy, nearest rank).
-pub fn percentile(v: &[f64], q: f64) -> f64 {
-    let mut s: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
-    if s.is_empty() {
-        return f64::NAN;
-    }
-    s.sort_by(f64::total_cmp);
-    let i = ((s.len() - 1) as f64 * q).round() as usize;
-    s[i]
-}
+pub use crate::stats::percentile;
 
 /// Follows a schedule of hold positions, one per segment of the procedure
 /// (the oracle's open-loop plan: it knows when the phases switch and when

@@ -440,13 +440,10 @@ pub struct AggregateRegion {
     pub one_peak_cell_episodes: usize,
 }
 
-/// The value at quantile `p` of `sorted` (nearest rank), None when empty.
-fn percentile(sorted: &[f64], p: f64) -> Option<f64> {
-    if sorted.is_empty() {
-        return None;
-    }
-    let i = ((sorted.len() - 1) as f64 * p).round() as usize;
-    Some(sorted[i])
+/// The value at quantile `p` of `v` ([`crate::stats::percentile`]), None
+/// when empty.
+fn percentile(v: &[f64], p: f64) -> Option<f64> {
+    (!v.is_empty()).then(|| crate::stats::percentile(v, p))
 }
 
 impl AggregateReport {
