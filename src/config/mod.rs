@@ -112,13 +112,13 @@ impl TissueConfig {
                         self.parameter_set.clone(),
                     ))
                     .map_err(|_| {
-                        let names: Vec<&str> = std::iter::once("custom")
-                            .chain(ParameterSet::ALL.iter().map(|p| p.name()))
-                            .collect();
                         Error::invalid(
                             "tissue.parameter_set",
                             &self.parameter_set,
-                            format!("unknown set (expected one of: {})", names.join(", ")),
+                            format!(
+                                "unknown set (expected one of: {})",
+                                ParameterSet::CUSTOM_OR_NAMES.join(", ")
+                            ),
                         )
                     })?;
                     set.ogden()

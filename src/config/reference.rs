@@ -253,36 +253,11 @@ const fn pair(i: Interval, ordered: bool) -> Range {
     }
 }
 
-/// The tissue parameter sets by name (`tissue.parameter_set`;
-/// `crate::tissue::ParameterSet`).
-const PARAMETER_SETS: &[&str] = &[
-    "miller_chinzei2002",
-    "budday2017_cortex_tension",
-    "budday2017_cortex_compression",
-    "budday2017_basal_ganglia_tension",
-    "budday2017_corona_radiata_tension",
-    "budday2017_corpus_callosum_tension",
-    "rashid2013",
-    "in_vivo_human",
-    "budday2017_basal_ganglia_compression",
-    "budday2017_corona_radiata_compression",
-    "budday2017_corpus_callosum_compression",
-];
+/// The tissue parameter sets by name (`randomization.literature_sets`).
+const PARAMETER_SETS: &[&str] = &crate::tissue::ParameterSet::NAMES;
 
-const CUSTOM_OR_SETS: &[&str] = &[
-    "custom",
-    "miller_chinzei2002",
-    "budday2017_cortex_tension",
-    "budday2017_cortex_compression",
-    "budday2017_basal_ganglia_tension",
-    "budday2017_corona_radiata_tension",
-    "budday2017_corpus_callosum_tension",
-    "rashid2013",
-    "in_vivo_human",
-    "budday2017_basal_ganglia_compression",
-    "budday2017_corona_radiata_compression",
-    "budday2017_corpus_callosum_compression",
-];
+/// What `tissue.parameter_set` accepts: `custom` or a set's name.
+const CUSTOM_OR_SETS: &[&str] = &crate::tissue::ParameterSet::CUSTOM_OR_NAMES;
 
 const TILT: Interval = Interval {
     lo: Some(End::Open(0.0)),

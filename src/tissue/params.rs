@@ -66,8 +66,31 @@ impl ParameterSet {
         Self::Budday2017CorpusCallosumCompression,
     ];
 
+    /// Every set's name, in the order of [`ParameterSet::ALL`].
+    pub const NAMES: [&'static str; 11] = {
+        let mut names = [""; 11];
+        let mut i = 0;
+        while i < names.len() {
+            names[i] = Self::ALL[i].name();
+            i += 1;
+        }
+        names
+    };
+
+    /// `custom` (the configuration's own `mu_pa` and `alpha`), then every
+    /// set's name: what `tissue.parameter_set` accepts.
+    pub const CUSTOM_OR_NAMES: [&'static str; 12] = {
+        let mut names = ["custom"; 12];
+        let mut i = 0;
+        while i < Self::NAMES.len() {
+            names[i + 1] = Self::NAMES[i];
+            i += 1;
+        }
+        names
+    };
+
     /// The name as written in config files (`tissue.parameter_set`).
-    pub fn name(self) -> &'static str {
+    pub const fn name(self) -> &'static str {
         match self {
             Self::MillerChinzei2002 => "miller_chinzei2002",
             Self::Budday2017CortexTension => "budday2017_cortex_tension",

@@ -343,12 +343,15 @@ fn position(set: ParameterSet) -> usize {
 #[test]
 fn every_set_is_listed_named_and_tagged_with_its_loading() {
     assert_eq!(ParameterSet::ALL.len(), 11);
+    assert_eq!(ParameterSet::CUSTOM_OR_NAMES[0], "custom");
     for (i, set) in ParameterSet::ALL.into_iter().enumerate() {
         assert_eq!(position(set), i, "{set:?}");
         // The config name is the serde name.
         let back: ParameterSet =
             serde_json::from_value(serde_json::Value::String(set.name().into())).unwrap();
         assert_eq!(back, set);
+        assert_eq!(ParameterSet::NAMES[i], set.name());
+        assert_eq!(ParameterSet::CUSTOM_OR_NAMES[i + 1], set.name());
         // Budday's names say their loading.
         let name = set.name();
         if name.starts_with("budday2017") {
