@@ -367,11 +367,6 @@ fn tissue_relax_bad_input_exits_2_naming_the_field() {
 
 #[test]
 fn the_cli_reference_in_the_docs_is_the_binarys_help() {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/cli.md");
-    let page = std::fs::read_to_string(&path).unwrap();
-    let (start, end) = ("<!-- cli-reference -->\n", "<!-- /cli-reference -->");
-    let i = page.find(start).expect("the reference's start marker") + start.len();
-    let j = page.find(end).expect("the reference's end marker");
     let generated = neuroretract::cli::reference_markdown();
     // Help text comes from doc comments: a rustdoc link there reads as
     // noise in a terminal and as a dead link in the book.
@@ -395,16 +390,14 @@ fn the_cli_reference_in_the_docs_is_the_binarys_help() {
         generated.contains(&patients),
         "the oracle's help names {patients}"
     );
-    if std::env::var_os("NEURORETRACT_WRITE_DOCS").is_some() {
-        let page = format!("{}{generated}{}", &page[..i], &page[j..]);
-        neuroretract::atomic::write_atomic_io(&path, page.as_bytes()).unwrap();
+    if crate::common::generated_section(
+        "docs/cli.md",
+        "cli-reference",
+        &generated,
+        "cli::the_cli_reference",
+    ) {
         return;
     }
-    assert!(
-        page[i..j] == generated,
-        "docs/cli.md's reference differs from the binary's help: regenerate it with \
-         NEURORETRACT_WRITE_DOCS=1 cargo test --release --test spec -- cli::the_cli_reference"
-    );
     // The generated text is the binary's: `eval --help` as printed.
     let (code, out, _) = neuroretract(&["eval", "--help"]);
     assert_eq!(code, 0);

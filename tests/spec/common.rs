@@ -311,3 +311,32 @@ pub fn metadata_mutations(
     }
     cases
 }
+
+/// The part of `doc` (a path in the repository) between `<!-- NAME -->` and
+/// `<!-- /NAME -->` is `generated`. With `NEURORETRACT_WRITE_DOCS` set the
+/// part is written instead and this returns true (the caller stops there);
+/// otherwise a difference fails, naming the test (`test`, a filter of the
+/// spec binary) that regenerates it.
+pub fn generated_section(doc: &str, name: &str, generated: &str, test: &str) -> bool {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(doc);
+    let page = std::fs::read_to_string(&path).unwrap();
+    let (start, end) = (format!("<!-- {name} -->\n"), format!("<!-- /{name} -->"));
+    let i = page
+        .find(&start)
+        .unwrap_or_else(|| panic!("{doc}: no {start:?} marker"))
+        + start.len();
+    let j = page
+        .find(&end)
+        .unwrap_or_else(|| panic!("{doc}: no {end:?} marker"));
+    if std::env::var_os("NEURORETRACT_WRITE_DOCS").is_some() {
+        let page = format!("{}{generated}{}", &page[..i], &page[j..]);
+        neuroretract::atomic::write_atomic_io(&path, page.as_bytes()).unwrap();
+        return true;
+    }
+    assert!(
+        page[i..j] == *generated,
+        "{doc}'s {name} differs from the code's: regenerate it with \
+         NEURORETRACT_WRITE_DOCS=1 cargo test --release --test spec -- {test}"
+    );
+    false
+}

@@ -78,22 +78,15 @@ fn the_reference_has_every_key_of_every_configuration_and_no_other() {
 
 #[test]
 fn the_configuration_reference_in_the_docs_is_generated_from_the_code() {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/configuration.md");
-    let page = std::fs::read_to_string(&path).unwrap();
-    let (start, end) = ("<!-- config-reference -->\n", "<!-- /config-reference -->");
-    let i = page.find(start).expect("the reference's start marker") + start.len();
-    let j = page.find(end).expect("the reference's end marker");
     let generated = reference::markdown();
-    if std::env::var_os("NEURORETRACT_WRITE_DOCS").is_some() {
-        let page = format!("{}{generated}{}", &page[..i], &page[j..]);
-        neuroretract::atomic::write_atomic_io(&path, page.as_bytes()).unwrap();
+    if crate::common::generated_section(
+        "docs/configuration.md",
+        "config-reference",
+        &generated,
+        "config_reference::",
+    ) {
         return;
     }
-    assert!(
-        page[i..j] == generated,
-        "docs/configuration.md's key reference differs from the code's: regenerate it with \
-         NEURORETRACT_WRITE_DOCS=1 cargo test --release --test spec -- config_reference::"
-    );
     // One row per key, each preset a column.
     for k in KEYS {
         assert!(generated.contains(&format!("| `{}` |", k.key)), "{}", k.key);
