@@ -138,6 +138,22 @@ const STEP_TOPICS: [(&str, &str); 12] = [
 
 /// Every step topic of `r` under `ns` in `topics` holds one message per
 /// step, stamped `start_s + t_s`, with the step's values exactly.
+/// `r` alone written to `path` in the kinematic layout, without metadata,
+/// and read back: its topics and their types.
+fn write_and_read_one(path: &Path, r: &Rollout) -> (Topics, BTreeMap<String, String>) {
+    let episodes = [McapEpisode::new(DEFAULT_NAMESPACE, r, None)];
+    write_mcap(
+        path,
+        false,
+        &episodes,
+        &McapLayout::kinematic(),
+        &BTreeMap::new(),
+    )
+    .unwrap();
+    let (topics, types, _) = read_mcap(path);
+    (topics, types)
+}
+
 fn assert_episode(topics: &Topics, ns: &str, r: &Rollout, start_s: f64) {
     let n = r.steps.len();
     for (name, _) in STEP_TOPICS {
@@ -406,17 +422,7 @@ fn on_a_noisy_task_measured_topics_carry_the_sensors_and_truth_topics_the_truth(
         r.steps.len()
     );
     let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("robust.mcap");
-    let episodes = [McapEpisode::new(DEFAULT_NAMESPACE, &r, None)];
-    write_mcap(
-        &path,
-        false,
-        &episodes,
-        &McapLayout::kinematic(),
-        &BTreeMap::new(),
-    )
-    .unwrap();
-    let (topics, _, _) = read_mcap(&path);
+    let (topics, _) = write_and_read_one(&dir.path().join("robust.mcap"), &r);
     assert_episode(&topics, "/neuroretract", &r, 0.0);
 }
 
@@ -478,16 +484,7 @@ fn a_surgery_episode_carries_the_rooms_signals_as_its_controller_saw_them() {
     assert!(rooms.iter().any(|n| n.demand) && rooms.iter().any(|n| !n.demand));
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("surgery.mcap");
-    let episodes = [McapEpisode::new(DEFAULT_NAMESPACE, &r, None)];
-    write_mcap(
-        &path,
-        false,
-        &episodes,
-        &McapLayout::kinematic(),
-        &BTreeMap::new(),
-    )
-    .unwrap();
-    let (topics, types, _) = read_mcap(&path);
+    let (topics, types) = write_and_read_one(&path, &r);
     assert_eq!(types["/neuroretract/room/demand"], "std_msgs/msg/Bool");
     assert!(!types.contains_key("/neuroretract/room/flow_fraction"));
     let demand = &topics["/neuroretract/room/demand"];
