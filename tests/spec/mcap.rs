@@ -678,3 +678,58 @@ fn the_main_jobs_mcap_holds_its_final_arm_evaluation_against_the_report() {
         ("arm", "agent")
     );
 }
+
+#[test]
+fn bench_mcap_records_a_trained_agents_scored_episodes() {
+    // `bench --agent --mcap`: the file holds the agent's first patients,
+    // the very episodes scored (their J's mean is the scorecard's), and
+    // says which agent drove them.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("agent.mcap");
+    let agent = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("bench/agents/surgery-deep-ddpg-seed0")
+        .display()
+        .to_string();
+    let (code, out, err) = neuroretract(&[
+        "bench",
+        "surgery-deep",
+        "--agent",
+        &agent,
+        "--patients",
+        "2",
+        "--json",
+        "--mcap",
+        path.to_str().unwrap(),
+        "--mcap-patients",
+        "2",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let card: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let line = &card["controllers"][0];
+    assert!(line["name"].as_str().unwrap().starts_with("agent "));
+    let j: Vec<f64> = (0..2)
+        .map(|k| {
+            metadata(&path, &format!("episode_{k}"))[0]["j"]
+                .parse()
+                .unwrap()
+        })
+        .collect();
+    let mean = (j[0] + j[1]) / 2.0;
+    let scored = line["j_mean"]["value"].as_f64().unwrap();
+    assert!(
+        (mean - scored).abs() <= 1e-9 * scored.abs().max(1.0),
+        "{j:?} against the scorecard's mean {scored}"
+    );
+    let meta = &metadata(&path, "neuroretract")[0];
+    assert_eq!(meta["suite"], "surgery-deep");
+    assert_eq!(meta["controller"], "agent");
+    let (topics, _, _) = read_mcap(&path);
+    let steps: usize = (0..2)
+        .map(|k| {
+            metadata(&path, &format!("episode_{k}"))[0]["steps"]
+                .parse::<usize>()
+                .unwrap()
+        })
+        .sum();
+    assert_eq!(topics["/neuroretract/servo_cv"].len(), steps);
+}
