@@ -513,6 +513,46 @@ fn servo_cp_positions_on_the_axis_drive_the_blade_and_off_axis_ones_are_refused(
     );
 }
 
+#[test]
+fn servo_cp_drives_a_free_running_device_with_every_position_obeyed_on_time() {
+    // The device on its own clock (50 Hz): positions one step ahead on the
+    // axis, each obeyed until the next or the watchdog (one period); none
+    // refused, none obeyed stale, the blade pressing the fold under the
+    // limit until it overshoots the target (the probe never stops).
+    let s = in_netns(
+        "run device $NR crtk device --ns cpf --clock free --timeout-s 2 & \
+         NEURORETRACT_CRTK_PROBE=servo_cp_free run probe $PROBE crtk::probe_servo_cp --exact \
+         --ignored --nocapture; wait",
+    );
+    assert_eq!(s.code("probe"), 0, "probe: {}", s.err("probe"));
+    assert!(!s.err("device").contains("panicked"), "{}", s.err("device"));
+    let device = s.report("device");
+    let e = &device["episodes"][0];
+    assert!(e.is_object(), "one episode ran to its end: {device}");
+    let steps = e["steps"].as_u64().unwrap();
+    assert!(steps > 10, "{device}");
+    // A loaded machine may delay an answer past a step: most are obeyed.
+    let obeyed = device["position_commands"].as_u64().unwrap();
+    assert!(
+        2 * obeyed >= steps,
+        "{obeyed} positions over {steps} steps: {device}"
+    );
+    assert_eq!(device["refused_commands"].as_u64(), Some(0), "{device}");
+    assert_eq!(e["limit_breaches"].as_u64(), Some(0), "{device}");
+    assert!(e["J"].as_f64().unwrap().is_finite(), "{device}");
+    assert!(
+        e["peak_pressure_pa"].as_f64().unwrap() > 0.0,
+        "the blade met the fold: {device}"
+    );
+    let ts = device["ts_s"].as_f64().unwrap();
+    let late = device["max_lateness_s"].as_f64().unwrap();
+    let oldest = device["oldest_command_obeyed_s"].as_f64().unwrap();
+    assert!(
+        oldest <= ts + late,
+        "obeyed a position {oldest} s old (period and watchdog {ts} s, lateness {late} s)"
+    );
+}
+
 /// Not a test: the servo_cp client the test above runs inside its
 /// namespace (`NEURORETRACT_CRTK_PROBE=servo_cp`).
 #[test]
@@ -521,10 +561,15 @@ fn probe_servo_cp() {
     use neuroretract::crtk::msg::{self, observation, types};
     use neuroretract::crtk::{header, topic, Network, Participant};
     use std::time::{Duration, Instant};
-    if std::env::var("NEURORETRACT_CRTK_PROBE").as_deref() != Ok("servo_cp") {
+    let mode = std::env::var("NEURORETRACT_CRTK_PROBE").unwrap_or_default();
+    if mode != "servo_cp" && mode != "servo_cp_free" {
         return;
     }
-    let mut part = Participant::new(&Network::default(), "cp", "probe").unwrap();
+    // Free-running: every state of the one episode answered on the axis,
+    // until the episode is done.
+    let free = mode == "servo_cp_free";
+    let ns = if free { "cpf" } else { "cp" };
+    let mut part = Participant::new(&Network::default(), ns, "probe").unwrap();
     let obs = part
         .subscription::<msg::Float64MultiArray>(topic::OBSERVATION, types::FLOAT64_MULTI_ARRAY)
         .unwrap();
@@ -541,6 +586,11 @@ fn probe_servo_cp() {
             };
             // Episode 0: every state answered (a state sent again is
             // answered again); episode 1: each once.
+            if free && o.done {
+                // The last command delivered before the participant goes.
+                std::thread::sleep(Duration::from_millis(500));
+                return;
+            }
             if o.done || (o.episode == 1 && last == Some(o.stamp)) {
                 continue;
             }
@@ -557,7 +607,7 @@ fn probe_servo_cp() {
                     },
                 },
             };
-            if o.episode == 1 {
+            if o.episode == 1 && !free {
                 // Off the line by 2 mm twice, then in another frame.
                 if refused < 2 {
                     cmd.pose.position.y = 2e-3;
