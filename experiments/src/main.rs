@@ -22,6 +22,7 @@ mod record_overhead;
 mod surgery_arm;
 mod surgery_learner;
 mod surgery_need;
+mod surgery_v2_belief;
 mod surgery_v2_tuning;
 mod sweep_bench;
 mod tilt_control;
@@ -56,6 +57,11 @@ const EXPERIMENTS: &[Experiment] = &[
         name: "surgery_need",
         about: "does the surgery task need a learner? the yardsticks on held-out patients",
         run: surgery_need::main,
+    },
+    Experiment {
+        name: "surgery_v2_belief",
+        about: "surgery-v2's belief planner: the posterior's spread after N flow readings, the tuning grid (training patients)",
+        run: surgery_v2_belief::main,
     },
     Experiment {
         name: "surgery_v2_tuning",

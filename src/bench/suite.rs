@@ -114,6 +114,7 @@ impl Suite {
                 PopulationRule,
                 Mpc,
                 Mpc2,
+                BeliefPlanner,
                 Untrained,
             ];
         }

@@ -51,6 +51,12 @@ pub enum Yardstick {
     /// fold's rest offset and the stiffness scale together
     /// (`surgery::rules::Mpc2`), tuned as `mpc` is (`surgery-v2`).
     Mpc2,
+    /// Surgery: the release planner with a belief over the hidden
+    /// tolerance (`surgery::belief::BeliefPlanner`): the tuned hold, and a
+    /// release when the posterior probability of an infarct within its
+    /// look-ahead passes its threshold, both tuned on the training patients
+    /// (`surgery-v2`).
+    BeliefPlanner,
     /// Surgery: the oracle, which knows the patient, the demand and the
     /// blood pressure in advance: the best open-loop schedule of hold
     /// positions its cross-entropy search (4 restarts of 30 generations of
@@ -75,6 +81,7 @@ impl Yardstick {
             Yardstick::PopulationRule => "population-rule",
             Yardstick::Mpc => "mpc",
             Yardstick::Mpc2 => "mpc2",
+            Yardstick::BeliefPlanner => "belief-planner",
             Yardstick::Oracle => "oracle",
         }
     }
@@ -108,6 +115,9 @@ pub struct TunedParams {
     /// See [`TunedParams::mpc2_hold_offset_m`].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mpc2_rpp_margin_mmhg: Option<f64>,
+    /// The belief planner's risk threshold and look-ahead (`surgery-v2`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub belief_planner: Option<crate::surgery::belief::BeliefParams>,
 }
 
 /// The controller of yardstick `y` on `env` (a `suite` environment) with
@@ -200,6 +210,20 @@ pub fn yardstick(
                 .mpc2_rpp_margin_mmhg
                 .ok_or_else(|| missing("mpc2_rpp_margin_mmhg"))?,
         ))),
+        Yardstick::BeliefPlanner => {
+            let spec = task
+                .clinical
+                .and_then(|c| c.surgery)
+                .ok_or_else(|| missing("surgery task"))?;
+            room(Box::new(crate::surgery::belief::BeliefPlanner::new(
+                &spec,
+                env.core().nominal_tissue().area_m2,
+                params.hold_m.ok_or_else(|| missing("hold_m"))?,
+                params
+                    .belief_planner
+                    .ok_or_else(|| missing("belief_planner"))?,
+            )?))
+        }
         Yardstick::Oracle => {
             let hold = params.hold_m.ok_or_else(|| missing("hold_m"))?;
             let rule = params
@@ -320,6 +344,17 @@ pub fn tune(suite: Suite) -> Result<TunedParams> {
                     crate::surgery::rules::tune_mpc2(&spec, &nominal, &train, w);
                 p.mpc2_hold_offset_m = Some(off);
                 p.mpc2_rpp_margin_mmhg = Some(margin);
+            }
+            if suite.yardsticks().contains(&Yardstick::BeliefPlanner) {
+                let hold = p.hold_m.expect("tuned above");
+                let grid =
+                    crate::surgery::belief::tune_grid(&spec, nominal.area_m2, hold, &train, w)?;
+                eprintln!("belief-planner grid on {} training patients:", train.len());
+                eprintln!("| risk_threshold | lookahead_s | J mean (s) |");
+                for (bp, j) in &grid {
+                    eprintln!("| {} | {} | {j:.3} |", bp.risk_threshold, bp.lookahead_s);
+                }
+                p.belief_planner = Some(crate::surgery::belief::best_of(&grid));
             }
         }
     }

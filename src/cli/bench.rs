@@ -25,7 +25,8 @@ pub struct BenchArgs {
     /// tasks: eq1, constant, constant-action, untrained; clinical: eq1,
     /// constant, constant-action, pressure, practice, untrained; surgery:
     /// hold, constant-action, rule-20mmhg, population-rule, mpc, untrained,
-    /// and oracle (a per-patient search: about 20 s a patient on one core).
+    /// and oracle (a per-patient search: about 20 s a patient on one core);
+    /// surgery-v2 also mpc2 and belief-planner.
     #[arg(long, value_enum, conflicts_with = "agent")]
     pub controller: Option<Yardstick>,
     /// Score a trained agent (its run folder or `.safetensors` file).

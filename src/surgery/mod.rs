@@ -18,6 +18,7 @@
 //! Every number is sourced in `docs/surgery.md` or named a modelling choice
 //! there.
 
+pub mod belief;
 pub mod residual;
 pub mod rules;
 

@@ -371,3 +371,186 @@ fn bad_literature_settings_name_the_field_and_value() {
         );
     }
 }
+
+mod belief_planner {
+    use super::*;
+    use neuroretract::ischaemia::{flow_fraction, IschaemiaParams};
+    use neuroretract::surgery::belief::{Belief, BeliefParams, BeliefPlanner, BELIEF_GRID};
+    use rand::SeedableRng;
+
+    const AREA_M2: f64 = 8e-4;
+    const HOLD_M: f64 = 0.009775;
+
+    fn planner(risk_threshold: f64, lookahead_s: f64) -> BeliefPlanner {
+        BeliefPlanner::new(
+            &SurgerySpec::literature(),
+            AREA_M2,
+            HOLD_M,
+            BeliefParams {
+                risk_threshold,
+                lookahead_s,
+            },
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn it_is_deterministic_and_resets_between_procedures() {
+        let spec = SurgerySpec::literature();
+        let mut env = v2_env(&spec);
+        let mut p = planner(0.01, 480.0);
+        let a = run(&mut env, &mut p, 7, 3600.0);
+        let _ = run(&mut env, &mut p, 11, 3600.0);
+        let b = run(&mut env, &mut p, 7, 3600.0);
+        let c = run(&mut env, &mut planner(0.01, 480.0), 7, 3600.0);
+        assert_eq!(a, b);
+        assert_eq!(a, c);
+    }
+
+    #[test]
+    fn fed_the_monitor_readings_the_belief_concentrates_on_the_true_sensitivity() {
+        // Readings drawn from the monitor's model at pressures over the
+        // range a blade presses (10-90 mmHg, so every sensitivity of the
+        // grid has its flow under normal at some of them), MAP 85 mmHg.
+        let l = LiteratureSpec::default();
+        let params = IschaemiaParams {
+            mean_arterial_mmhg: 85.0,
+            ..IschaemiaParams::default()
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        for s_true in [0.4, 0.6, 0.9, 1.3, 1.9, 2.6] {
+            let mut b = Belief::prior(l.tolerance_spread, BELIEF_GRID);
+            let prior_mass = b.mass_near(s_true, 1.15);
+            for k in 0..60 {
+                let p_pa = (10.0 + 80.0 * (k % 9) as f64 / 8.0) * PA_PER_MMHG;
+                let f = flow_fraction(&params, s_true * p_pa);
+                let e = neuroretract::tissue::truncated_normal(&mut rng, l.flow_noise_sd);
+                let reading = (f * (1.0 + e)).max(0.0);
+                b.update_flow(reading, p_pa, 85.0, l.flow_noise_sd, 0.0);
+            }
+            let mass = b.mass_near(s_true, 1.15);
+            assert!(
+                mass > 0.9 && b.sd_ln() < 0.06,
+                "s {s_true}: mass within 15% {mass:.3} (prior {prior_mass:.3}), sd of ln s {:.3}",
+                b.sd_ln()
+            );
+            assert!(
+                (b.mean_ln() - s_true.ln()).abs() < 0.05,
+                "s {s_true}: posterior mean {}",
+                b.mean_ln().exp()
+            );
+        }
+    }
+
+    #[test]
+    fn on_sensitive_patients_the_procedures_readings_concentrate_the_belief() {
+        // The first training patients more sensitive than 1.5, the blade
+        // at the hold (threshold 1: no release). Where the hold's pressure
+        // lowers the flow, the readings pin the sensitivity down; where it
+        // does not (a soft tissue), they only bound it above. Either way the
+        // truth stays inside the posterior's 1-99% interval.
+        let spec = SurgerySpec::literature();
+        let seeds: Vec<u64> = (0..400u64)
+            .filter(|&s| Procedure::draw(&spec, s).sensitivity() > 1.5)
+            .take(8)
+            .collect();
+        assert_eq!(seeds.len(), 8);
+        let mut env = v2_env(&spec);
+        let prior = Belief::prior(7.5, BELIEF_GRID);
+        let mut masses = Vec::new();
+        for &seed in &seeds {
+            let s_true = Procedure::draw(&spec, seed).sensitivity();
+            let mut p = planner(1.0, 0.0);
+            run(&mut env, &mut p, seed, 3600.0);
+            assert!(p.readings >= 14, "a reading a minute: {}", p.readings);
+            let b = &p.belief;
+            assert!(
+                b.quantile(0.01) <= s_true && s_true <= b.quantile(0.99) * 1.0001,
+                "seed {seed}, s {s_true:.2}: outside {:.2}-{:.2}",
+                b.quantile(0.01),
+                b.quantile(0.99)
+            );
+            masses.push(b.mass_near(s_true, 1.25) / prior.mass_near(s_true, 1.25));
+        }
+        masses.sort_by(f64::total_cmp);
+        eprintln!("posterior over prior mass within 25% of the truth: {masses:?}");
+        assert!(
+            masses[4] > 3.0,
+            "the median patient's mass within 25% is {:.2} times the prior's: {masses:?}",
+            masses[4]
+        );
+    }
+
+    #[test]
+    fn it_never_breaches_the_ceiling() {
+        let spec = SurgerySpec::literature();
+        let mut env = v2_env(&spec);
+        for seed in 0..5 {
+            for (r, l) in [(0.01, 480.0), (0.1, 120.0)] {
+                let out = run(&mut env, &mut planner(r, l), seed, 3600.0);
+                assert!(out.breaches == 0 && !out.nan, "seed {seed}: {out:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_release_it_calls_averts_the_holds_infarct_on_a_sensitive_patient() {
+        // Patient 501610 (neither a training nor a held-out patient),
+        // sensitivity 2.43: the hold infarcts by the criterion.
+        let spec = SurgerySpec::literature();
+        let mut env = v2_env(&spec);
+        let hold = run(&mut env, &mut ConstantPosition(HOLD_M), 501_610, 3600.0);
+        assert_eq!(hold.infarct_criterion, 1.0, "{hold:?}");
+        let p = run(&mut env, &mut planner(0.01, 480.0), 501_610, 3600.0);
+        assert_eq!(p.infarct_criterion, 0.0, "{p:?}");
+        assert!(p.breaches == 0);
+    }
+
+    #[test]
+    fn bad_parameters_are_refused_by_name() {
+        let spec = SurgerySpec::literature();
+        for (r, l, field) in [
+            (0.0, 60.0, "belief_planner.risk_threshold"),
+            (1.5, 60.0, "belief_planner.risk_threshold"),
+            (f64::NAN, 60.0, "belief_planner.risk_threshold"),
+            (0.1, -1.0, "belief_planner.lookahead_s"),
+            (0.1, f64::INFINITY, "belief_planner.lookahead_s"),
+        ] {
+            let e = BeliefPlanner::new(
+                &spec,
+                AREA_M2,
+                HOLD_M,
+                BeliefParams {
+                    risk_threshold: r,
+                    lookahead_s: l,
+                },
+            )
+            .unwrap_err()
+            .to_string();
+            assert!(e.contains(field), "{e}");
+        }
+        let e = BeliefPlanner::new(
+            &SurgerySpec::default(),
+            AREA_M2,
+            HOLD_M,
+            BeliefParams {
+                risk_threshold: 0.1,
+                lookahead_s: 60.0,
+            },
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("belief-planner") && e.contains("surgery-v2"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn it_is_a_yardstick_of_surgery_v2_only() {
+        assert!(Suite::SurgeryV2
+            .yardstick_names()
+            .contains(&"belief-planner"));
+        assert!(!Suite::Surgery.yardstick_names().contains(&"belief-planner"));
+    }
+}

@@ -51,6 +51,9 @@ pub enum ControllerKind {
     PopulationRule,
     /// Surgery yardstick: the model-predictive estimator.
     Mpc,
+    /// Surgery yardstick (`surgery-v2`): the release planner with a belief
+    /// over the hidden tolerance.
+    BeliefPlanner,
     /// Bench yardstick: the suite's preset's networks at their initial
     /// weights.
     Untrained,
@@ -66,6 +69,7 @@ impl ControllerKind {
             ControllerKind::Rule20Mmhg => Y::Rule20Mmhg,
             ControllerKind::PopulationRule => Y::PopulationRule,
             ControllerKind::Mpc => Y::Mpc,
+            ControllerKind::BeliefPlanner => Y::BeliefPlanner,
             ControllerKind::Untrained => Y::Untrained,
             _ => return None,
         })
