@@ -292,15 +292,20 @@ impl BeliefPlanner {
     }
 
     /// The posterior probability of a new infarct by the criterion within
-    /// the look-ahead if the perfusion stays as it is: per grid value, the
-    /// chance that the limit lies past the longest stretch so far but
-    /// within the current stretch plus the look-ahead.
+    /// the look-ahead if the perfusion stays as it is: per grid value whose
+    /// perfusion is under the threshold now, the chance that the limit lies
+    /// past the longest stretch so far but within the current stretch plus
+    /// the look-ahead (a grid value whose perfusion is over it adds
+    /// nothing: no stretch runs).
     pub fn risk(&self) -> f64 {
         self.belief
             .weights()
             .iter()
             .zip(&self.timers_s)
             .map(|(w, [current, longest])| {
+                if *current <= 0.0 {
+                    return 0.0;
+                }
                 let done = self.limit_cdf(*longest);
                 if done >= 1.0 {
                     return 0.0;

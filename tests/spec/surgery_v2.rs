@@ -504,6 +504,11 @@ mod belief_planner {
         let p = run(&mut env, &mut planner(0.01, 480.0), 501_610, 3600.0);
         assert_eq!(p.infarct_criterion, 0.0, "{p:?}");
         assert!(p.breaches == 0);
+        eprintln!(
+            "hold J {} s, planner J {} s (lost {} s)",
+            hold.j_s, p.j_s, p.lost_s
+        );
+        assert!(p.j_s < hold.j_s, "{p:?} against the hold's {hold:?}");
     }
 
     #[test]
