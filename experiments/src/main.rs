@@ -23,6 +23,7 @@ mod surgery_arm;
 mod surgery_learner;
 mod surgery_need;
 mod surgery_v2_belief;
+mod surgery_v2_learner_page;
 mod surgery_v2_tuning;
 mod sweep_bench;
 mod tilt_control;
@@ -62,6 +63,11 @@ const EXPERIMENTS: &[Experiment] = &[
         name: "surgery_v2_belief",
         about: "surgery-v2's belief planner: the posterior's spread after N flow readings, the tuning grid (training patients)",
         run: surgery_v2_belief::main,
+    },
+    Experiment {
+        name: "surgery_v2_learner_page",
+        about: "the results page of the DDPG with memory on surgery-v2, 5 seeds, from their bench scorecards",
+        run: surgery_v2_learner_page::main,
     },
     Experiment {
         name: "surgery_v2_tuning",

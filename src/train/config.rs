@@ -91,6 +91,13 @@ pub struct TrainConfig {
     /// Off by default.
     #[serde(skip_serializing_if = "PerfusionPenalty::is_off")]
     pub perfusion_penalty: PerfusionPenalty,
+    /// Draw each training episode's seed (its patient) uniformly from
+    /// `0..N`, a suite's training patients (`surgery-v2`: 400), instead of
+    /// from every 64-bit seed. At most the held-out patients' first seed
+    /// (1000000), so that no training episode is a held-out patient.
+    /// Default `None`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub episode_seeds: Option<u64>,
 }
 
 /// A fixed Lagrange multiplier on the surgery criterion's precursor: every
@@ -162,6 +169,7 @@ impl Default for TrainConfig {
             n_step: 1,
             reward_scale: 1.0,
             perfusion_penalty: PerfusionPenalty::default(),
+            episode_seeds: None,
         }
     }
 }
@@ -309,6 +317,19 @@ impl TrainConfig {
         }
         if self.eval_seeds == 0 {
             return bad("eval_seeds", "0".into(), "must be at least 1");
+        }
+        if let Some(n) = self.episode_seeds {
+            let first = crate::bench::HELD_OUT_FIRST_SEED;
+            if !(1..=first).contains(&n) {
+                return bad(
+                    "episode_seeds",
+                    n.to_string(),
+                    &format!(
+                        "must be from 1 to {first} (the held-out patients' first seed: no \
+                         training episode may be a held-out patient)"
+                    ),
+                );
+            }
         }
         if a.batch_size > self.replay_capacity {
             return bad(

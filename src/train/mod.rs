@@ -107,7 +107,11 @@ pub fn train_resumed<E: Env + ?Sized>(
     let mut eq1_runs: Option<Vec<crate::control::Rollout>> = None;
     let mut stopped_by = StopReason::MaxEpisodes;
     'episodes: for episode in s.episodes..cfg.max_episodes {
-        let mut obs = env.reset(s.rng.random());
+        let seed = match cfg.episode_seeds {
+            Some(n) => s.rng.random_range(0..n),
+            None => s.rng.random(),
+        };
+        let mut obs = env.reset(seed);
         history.reset(obs.features());
         input.copy_from_slice(history.input(obs.features()));
         s.noise.reset();

@@ -559,3 +559,36 @@ mod belief_planner {
         assert!(!Suite::Surgery.yardstick_names().contains(&"belief-planner"));
     }
 }
+
+#[test]
+fn the_packaged_learner_config_is_the_suite_and_trains_on_its_training_patients() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/surgery_v2.toml");
+    let config =
+        neuroretract::config::Config::load(&path, neuroretract::task::Preset::Surgery).unwrap();
+    assert_eq!(
+        neuroretract::bench::suite_of(&config),
+        Some(Suite::SurgeryV2)
+    );
+    let text = std::fs::read_to_string(&path).unwrap();
+    let table: toml::Table = text.parse().unwrap();
+    let train = neuroretract::run::resolve::train_config_with(
+        neuroretract::task::Preset::Surgery,
+        table["train"].as_table().unwrap(),
+        "assets/surgery_v2.toml",
+    )
+    .unwrap();
+    train.validate().unwrap();
+    // Every training episode a training patient (seeds 0-399), never a
+    // held-out one (from 1000000); whole procedures (up to 290 min).
+    assert_eq!(
+        train.episode_seeds,
+        Some(Suite::SurgeryV2.training_patients())
+    );
+    assert!(train.episode_seeds.unwrap() <= neuroretract::bench::HELD_OUT_FIRST_SEED);
+    assert_eq!(train.max_steps_per_episode, config.task.horizon_steps);
+    assert_eq!(
+        (train.agent.history.steps, train.agent.history.stride),
+        (8, 30)
+    );
+    assert_eq!(train.agent.gamma, 0.999);
+}

@@ -64,6 +64,8 @@ fn bad_train_values_exit_2_naming_the_key_and_write_nothing() {
             "train.perfusion_penalty.weight_s_per_s",
         ),
         ("n_step = 0", "train.n_step"),
+        ("episode_seeds = 0", "train.episode_seeds"),
+        ("episode_seeds = 1000001", "train.episode_seeds"),
         (
             "agent.init_output_scale = 1.5",
             "train.agent.init_output_scale",
