@@ -18,11 +18,28 @@ for each depth H and Poisson ratio:
 
     pip install scikit-fem          # 12.0.2 was used
     python scripts/fem_punch.py
+    python scripts/fem_punch.py --json bench/results/fem_punch.json [--force]
+
+With `--json`, it also writes the rows as a report (with the command,
+commit, machine and date) that `neuroretract bench pages` renders into
+`docs/results/pressure_map.md`; an existing file is refused unless
+`--force`, and the file is written whole or not at all.
 """
 
 from __future__ import annotations
 
+import argparse
+import datetime
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
 import numpy as np
+import skfem
 from skfem import Basis, ElementTriP1, ElementVector, MeshTri, asm, condense, solve
 from skfem.models.elasticity import lame_parameters, linear_elasticity
 
@@ -94,7 +111,64 @@ def layer(H: float, nu: float, half_width: float | None):
     return f.sum(), x, p, W
 
 
+def commit() -> str:
+    """The working tree's commit, `-dirty` when a tracked file outside
+    `bench/` differs (as `neuroretract::bench::commit`); "unknown" outside
+    a checkout."""
+    root = Path(__file__).resolve().parent.parent
+
+    def git(*args: str) -> str | None:
+        try:
+            out = subprocess.run(["git", *args], cwd=root, capture_output=True, text=True, check=True)
+        except (OSError, subprocess.CalledProcessError):
+            return None
+        return out.stdout.strip()
+
+    head = git("rev-parse", "--short", "HEAD")
+    if head is None:
+        return "unknown"
+    dirty = git("status", "--porcelain", "--untracked-files=no", "--", ".", ":(exclude)bench")
+    return f"{head}-dirty" if dirty else head
+
+
+def machine() -> dict:
+    cpu = "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return {"cores": cores or 1, "cpu": cpu}
+
+
+def write_atomic(path: Path, text: str) -> None:
+    """`text` at `path`, whole or not at all (a temporary file renamed)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+
+
 def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--json", type=Path, help="also write the rows as a report to this file")
+    parser.add_argument("--force", action="store_true", help="write over an existing --json file")
+    args = parser.parse_args()
+    if args.json is not None and args.json.exists() and not args.force:
+        print(f"fem_punch.py: --json {args.json}: already exists; pass --force to write over it", file=sys.stderr)
+        sys.exit(2)
+    t0 = time.perf_counter()
+    rows = []
     print("| H (mm) | nu | k_FEM (Pa/m) | F / (k 2a w0) | lambda (mm) | lambda / H | FEM centre / mean | Pasternak centre / mean at that lambda | FEM edge pressure / centre (0.1 mm from the edge) |")
     print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for H in (0.020, 0.060):
@@ -110,6 +184,28 @@ def main():
                 f"| {H * 1e3:.0f} | {nu} | {k:.4g} | {F / (k * 2 * A_M * W0_M):.3f} | {lam * 1e3:.2f} | "
                 f"{lam / H:.3f} | {centre / mean:.3f} | {1 / (1 + lam / A_M):.3f} | {near_edge / centre:.2f} |"
             )
+            rows.append({
+                "layer_depth_m": H,
+                "poisson_ratio": nu,
+                "force_over_k_2a_w0": F / (k * 2 * A_M * W0_M),
+                "decay_length_m": lam,
+                "centre_over_mean": centre / mean,
+                "foundation_centre_over_mean": 1 / (1 + lam / A_M),
+            })
+    if args.json is not None:
+        report = {
+            "provenance": {
+                "command": "python " + " ".join(["scripts/fem_punch.py", *sys.argv[1:]]),
+                "commit": commit(),
+                "date_utc": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M"),
+                "machine": machine(),
+            },
+            "scikit_fem": skfem.__version__,
+            "wall_s": time.perf_counter() - t0,
+            "rows": rows,
+        }
+        write_atomic(args.json, json.dumps(report, indent=2) + "\n")
+        print(f"wrote {args.json}")
 
 
 if __name__ == "__main__":

@@ -18,6 +18,7 @@ mod checkpoint_cost;
 mod clinical_arm;
 mod clinical_robust_bounds;
 mod guard_search;
+mod pressure_map_figures;
 mod record_overhead;
 mod surgery_arm;
 mod surgery_learner;
@@ -51,6 +52,11 @@ const EXPERIMENTS: &[Experiment] = &[
         name: "guard_search",
         about: "the arm's pressure guarantee, searched for its violation at full size",
         run: || infallible(guard_search::main),
+    },
+    Experiment {
+        name: "pressure_map_figures",
+        about: "the contact map's validation and the peak-cell shield's searches and costs (bench/results/pressure_map.json)",
+        run: pressure_map_figures::main,
     },
     Experiment {
         name: "surgery_need",

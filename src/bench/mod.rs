@@ -19,6 +19,7 @@
 //! environment per thread; the scores do not depend on the thread count.
 
 mod file;
+pub mod results;
 mod score;
 pub mod scorecard;
 mod suite;

@@ -564,7 +564,8 @@ fn eval_runs_the_bench_yardsticks_by_name_and_never_rates_eq1_against_itself() {
 #[test]
 fn the_shipped_results_pages_are_what_bench_pages_writes() {
     // docs/results/bench*.md and their figures are generated from the
-    // yardsticks files, never typed: regenerated here, they are the same
+    // yardsticks files, and the measurements' pages from their reports in
+    // bench/results/, never typed: regenerated here, they are the same
     // bytes (a stale page fails).
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("results");
@@ -577,7 +578,12 @@ fn the_shipped_results_pages_are_what_bench_pages_writes() {
         .map(|e| e.unwrap().file_name().into_string().unwrap())
         .collect();
     names.sort();
-    assert_eq!(names.len(), 1 + 2 * Suite::ALL.len(), "{names:?}");
+    let results = neuroretract::bench::results::PAGES;
+    assert_eq!(
+        names.len(),
+        1 + 2 * Suite::ALL.len() + results.len(),
+        "{names:?}"
+    );
     for name in &names {
         let fresh = std::fs::read(out.join(name)).unwrap();
         let shipped = std::fs::read(docs.join(name)).unwrap_or_else(|e| {
@@ -591,6 +597,9 @@ fn the_shipped_results_pages_are_what_bench_pages_writes() {
     let index = std::fs::read_to_string(out.join("bench.md")).unwrap();
     for s in Suite::ALL {
         assert!(index.contains(&format!("`{}`", s.name())), "{}", s.name());
+    }
+    for p in results {
+        assert!(index.contains(&format!("]({})", p.file)), "{}", p.file);
     }
     // Again without --force: refused, nothing changed.
     let (code, _, err) = neuroretract(&["bench", "pages", "--out", &out_s]);
