@@ -10,6 +10,11 @@
 //! `cargo run --release -p experiments -- guard_search` (two worker threads;
 //! `-- --quick` for a tenth of the search; `-- --substeps N` for the arm's
 //! physics substeps per control step, default `ArmParams::default()`'s).
+//! Writes the typed report `--out FILE` (default
+//! `bench/results/guard_search.json`; refused if it exists, unless
+//! `--force`), which `neuroretract bench pages` renders with the 2 ms run's
+//! (`-- --substeps 10 --out bench/results/guard_search_2ms.json`) as
+//! `docs/results/guard_search.md`.
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
@@ -102,18 +107,31 @@ fn cases(quick: bool) -> Vec<Case> {
     out
 }
 
-pub fn main() {
+pub fn main() -> anyhow::Result<()> {
     let args: Vec<String> = crate::args().collect();
+    let out: std::path::PathBuf = crate::flag("--out")?.unwrap_or_else(|| {
+        neuroretract::bench::results::dir().join(neuroretract::bench::results::shield::JSON)
+    });
+    let force = args.iter().any(|a| a == "--force");
+    // Refused before the minutes of work, not after.
+    if out.exists() && !force {
+        anyhow::bail!(
+            "--out {}: already exists; pass --force to write over it",
+            out.display()
+        );
+    }
+    let command = std::iter::once("cargo run --release -p experiments --".to_string())
+        .chain(crate::args())
+        .collect::<Vec<_>>()
+        .join(" ");
+    let provenance = neuroretract::bench::results::Provenance::here(command);
     let quick = args.iter().any(|a| a == "--quick");
     let mut params = ArmParams::default();
     if let Some(i) = args.iter().position(|a| a == "--substeps") {
         let text = args.get(i + 1).map(String::as_str).unwrap_or("");
         match text.parse::<u32>() {
             Ok(n) if n > 0 => params.substeps = n,
-            _ => {
-                eprintln!("error: --substeps: expected a positive integer, got {text:?}");
-                std::process::exit(2);
-            }
+            _ => anyhow::bail!("--substeps: expected a positive integer, got {text:?}"),
         }
     }
     println!(
@@ -172,7 +190,9 @@ pub fn main() {
             });
         }
     });
-    let results = results.into_inner().expect("results");
+    let wall_s = started.elapsed().as_secs_f64();
+    let mut results = results.into_inner().expect("results");
+    results.sort_by_key(|r| r.0);
     let overall = results
         .iter()
         .max_by(|a, b| a.2.ratio.total_cmp(&b.2.ratio))
@@ -187,4 +207,27 @@ pub fn main() {
         overall.2.what,
         over
     );
+    let report = neuroretract::bench::results::shield::GuardSearch {
+        provenance,
+        substeps: params.substeps,
+        solver_iterations: params.solver_iterations,
+        quick,
+        threads: 2,
+        wall_s,
+        cases: results
+            .iter()
+            .map(
+                |(_, label, w, case_s)| neuroretract::bench::results::shield::GuardCase {
+                    case: label.clone(),
+                    worst_over_limit: w.ratio,
+                    by: w.what.clone(),
+                    breaching_substeps: w.rollout.limit_breaches,
+                    wall_s: *case_s,
+                },
+            )
+            .collect(),
+    };
+    neuroretract::bench::results::write(&out, &report, force, "--out")?;
+    println!("wrote {}", out.display());
+    Ok(())
 }

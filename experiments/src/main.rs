@@ -51,7 +51,7 @@ const EXPERIMENTS: &[Experiment] = &[
     Experiment {
         name: "guard_search",
         about: "the arm's pressure guarantee, searched for its violation at full size",
-        run: || infallible(guard_search::main),
+        run: guard_search::main,
     },
     Experiment {
         name: "pressure_map_figures",

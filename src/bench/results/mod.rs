@@ -7,6 +7,7 @@
 //! so a page cannot drift from its data.
 
 pub mod pressure_map;
+pub mod shield;
 
 use std::path::{Path, PathBuf};
 
@@ -160,11 +161,18 @@ pub struct Page {
 }
 
 /// Every results page rendered from reports.
-pub const PAGES: &[Page] = &[Page {
-    file: "pressure_map.md",
-    title: "The contact map's validation",
-    render: pressure_map::page,
-}];
+pub const PAGES: &[Page] = &[
+    Page {
+        file: "pressure_map.md",
+        title: "The contact map's validation",
+        render: pressure_map::page,
+    },
+    Page {
+        file: "guard_search.md",
+        title: "The shield's adversarial search through the arm",
+        render: shield::page,
+    },
+];
 
 /// A number with `digits` significant digits, as the pages print them.
 pub(crate) fn sig(v: f64, digits: usize) -> String {
