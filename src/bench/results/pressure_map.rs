@@ -343,14 +343,15 @@ pub fn page(dir: &Path) -> Result<String> {
     let _ = writeln!(
         s,
         "\n## Edges, corners and tilt\n\n2 mm cells, 5 mm deep; the end cells are on the \
-         blade's axis.\n\n\
-         | case | centre | edge | tip end | heel end | peak / mean |\n|---|---:|---:|---:|---:|---:|"
+         blade's axis, the edge cell at the middle of a long side.\n\n\
+         | case | fold `L0` | tilt about the width | centre | edge | tip end | heel end | \
+         peak / mean |\n|---|---:|---:|---:|---:|---:|---:|---:|"
     );
     for c in &m.cases {
         let _ = writeln!(
             s,
-            "| {} (`L0` {} mm, tilt {} deg) | {:.0} Pa ({:.3} x mean) | {:.0} Pa | {:.0} Pa | \
-             {:.0} Pa | {:.2} (at {} cell) |",
+            "| {} | {} mm | {} deg | {:.0} Pa ({:.3} x mean) | {:.0} Pa | {:.0} Pa | {:.0} Pa | \
+             {:.2} (at {} cell) |",
             c.case,
             mm(c.l0_m),
             c.tilt_deg,
@@ -419,20 +420,20 @@ pub fn page(dir: &Path) -> Result<String> {
         s,
         "\n## The peak-cell shield's searches\n\n2 mm cells; the true peak cell is each step's \
          pressure times the actual tissue's own ratio, tabulated at other depths than the \
-         shield's.\n\n| check | figure |\n|---|---:|\n\
-         | ratio bound over ratio, {} clinical-robust draws (mu, alpha, L0) at {} depths each | \
-         >= {:.3} (never below 1) |",
+         shield's. The ratio bound over the ratio, {} clinical-robust draws (mu, alpha, L0) at \
+         {} depths each: at least {:.3} (never below 1).\n\n\
+         | search | case | worst peak cell / limit | by |\n|---|---|---:|---|",
         ps.draws, ps.depths, ps.min_bound_over_ratio
     );
     for (kind, cases, tol) in [
         (
-            "kinematic adversaries (v_max, creep then jump, release and return, 8 bursts, \
-             8 piecewise, a cross-entropy search)",
+            "kinematic: v_max, creep then jump, release and return, 8 bursts, 8 piecewise, a \
+             cross-entropy search",
             &ps.kinematic,
             ps.kinematic_tolerance,
         ),
         (
-            "through the arm (v_max, release and return, 3 bursts)",
+            "through the arm: v_max, release and return, 3 bursts",
             &ps.arm,
             ps.arm_tolerance,
         ),
@@ -440,15 +441,15 @@ pub fn page(dir: &Path) -> Result<String> {
         for c in cases {
             let _ = writeln!(
                 s,
-                "| {kind}, worst peak cell / limit (tolerance {tol}): {} | {:.3} ({}) |",
+                "| {kind} (tolerance {tol}) | {} | {:.3} | {} |",
                 c.case, c.worst_over_limit, c.by
             );
         }
     }
     let _ = writeln!(
         s,
-        "| at v_max for 5 min (kinematic, clinical), the deepest the blade goes: the mean's \
-         shield / the peak cell's | {} mm / {} mm |",
+        "\nAt v_max for 5 min (kinematic, clinical) the blade goes {} mm deep under the mean's \
+         shield and {} mm under the peak cell's.",
         sig(ps.v_max_reach_mean_shield_m * 1e3, 4),
         sig(ps.v_max_reach_peak_shield_m * 1e3, 3)
     );
@@ -457,12 +458,12 @@ pub fn page(dir: &Path) -> Result<String> {
         "\n## What the peak-cell shield costs\n\n`eval --preset clinical --config peak.toml \
          --json`, Eq. 1, a 15-min hold:\n\n\
          | shield | cell | blade at the end | mean pressure (peak) | peak cell | `J` (s) | worst \
-         region's infarct probability | wall (s) |\n|---|---:|---:|---:|---:|---:|---:|---:|"
+         region's infarct probability | episode wall (s) |\n|---|---:|---:|---:|---:|---:|---:|---:|"
     );
     for c in &m.shield_cost {
         let _ = writeln!(
             s,
-            "| {} | {} | {} mm{} | {:.1} mmHg | {:.1} mmHg | {:.1} | {:.3} | {:.1} |",
+            "| {} | {} | {} mm{} | {:.2} mmHg | {:.1} mmHg | {:.1} | {:.3} | {:.2} |",
             if c.peak_cell_m.is_some() {
                 "the peak cell"
             } else {
