@@ -18,6 +18,7 @@ mod checkpoint_cost;
 mod clinical_arm;
 mod clinical_robust_bounds;
 mod guard_search;
+mod learner_seed_tasks;
 mod pressure_map_figures;
 mod record_overhead;
 mod surgery_arm;
@@ -47,6 +48,11 @@ const EXPERIMENTS: &[Experiment] = &[
         name: "train_arm_seeds",
         about: "the main job (train_arm) on seeds 0-9 through the arm: mean and worst J/J_eq1",
         run: train_arm_seeds::main,
+    },
+    Experiment {
+        name: "learner_seed_tasks",
+        about: "DDPG on the seed's tasks against Eq. 1; the robust agent on drawn tissues (bench/results/learner.json)",
+        run: learner_seed_tasks::main,
     },
     Experiment {
         name: "guard_search",

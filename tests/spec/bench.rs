@@ -606,3 +606,61 @@ fn the_shipped_results_pages_are_what_bench_pages_writes() {
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("--force"), "{err}");
 }
+
+#[test]
+fn a_bad_results_report_is_named_by_file_and_field() {
+    // Each page reads its reports from a folder: a report with a field of
+    // the wrong type, or missing, is an error naming the file and the
+    // field, not a panic or a page of defaults.
+    use neuroretract::bench::results::{learner, PAGES};
+    let dir = tempfile::tempdir().unwrap();
+    let page = PAGES.iter().find(|p| p.file == "learner.md").unwrap();
+    let shipped = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("bench/results")
+        .join(learner::JSON);
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&shipped).unwrap()).unwrap();
+    let good = (page.render)(shipped.parent().unwrap()).unwrap();
+    v["runs"][0]["j_ratio"] = serde_json::json!("low");
+    let path = dir.path().join(learner::JSON);
+    std::fs::write(&path, v.to_string()).unwrap();
+    let e = (page.render)(dir.path()).unwrap_err().to_string();
+    assert!(
+        e.contains(learner::JSON) && e.contains("runs[0].j_ratio"),
+        "{e}"
+    );
+    v["runs"][0].as_object_mut().unwrap().remove("j_ratio");
+    std::fs::write(&path, v.to_string()).unwrap();
+    let e = (page.render)(dir.path()).unwrap_err().to_string();
+    assert!(e.contains("j_ratio"), "{e}");
+    std::fs::remove_file(&path).unwrap();
+    let e = (page.render)(dir.path()).unwrap_err().to_string();
+    assert!(e.contains(learner::JSON), "{e}");
+    assert!(good.contains("| `variational` | 0 |"), "{good}");
+}
+
+#[test]
+fn a_results_report_is_not_written_over_without_force() {
+    use neuroretract::bench::results::{write, Provenance};
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("sub/report.json");
+    let first = Provenance::here("first");
+    write(&path, &first, false, "--out").unwrap();
+    let e = write(&path, &Provenance::here("second"), false, "--out")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("--out") && e.contains("--force"), "{e}");
+    let kept: Provenance = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    assert_eq!(kept, first, "nothing written over");
+    write(&path, &Provenance::here("third"), true, "--out").unwrap();
+    let kept: Provenance = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    assert_eq!(kept.command, "third");
+    // The date is UTC `YYYY-MM-DD HH:MM`, the machine's cores at least 1.
+    let d = &kept.date_utc;
+    assert_eq!(d.len(), 16, "{d}");
+    assert!(
+        d.starts_with("20") && &d[4..5] == "-" && &d[10..11] == " ",
+        "{d}"
+    );
+    assert!(kept.machine.cores >= 1);
+}

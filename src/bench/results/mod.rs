@@ -6,6 +6,7 @@
 //! figures typed by hand; a spec test regenerates them and compares bytes,
 //! so a page cannot drift from its data.
 
+pub mod learner;
 pub mod pressure_map;
 pub mod shield;
 
@@ -166,6 +167,11 @@ pub const PAGES: &[Page] = &[
         file: "pressure_map.md",
         title: "The contact map's validation",
         render: pressure_map::page,
+    },
+    Page {
+        file: "learner.md",
+        title: "The learner on the seed's tasks",
+        render: learner::page,
     },
     Page {
         file: "guard_search.md",
