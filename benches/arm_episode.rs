@@ -21,9 +21,10 @@ use std::time::Instant;
 use criterion::{criterion_group, criterion_main, Criterion};
 use neuroretract::arm::{ArmModel, ArmParams};
 use neuroretract::config::{ArmConfig, Config};
-use neuroretract::control::{rollout, Controller, Eq1};
+use neuroretract::control::map_watch::MapWatch;
+use neuroretract::control::{rollout, Eq1};
 use neuroretract::env::ArmEnv;
-use neuroretract::pressure_map::{solve, BladePose, MapConfig, RatioTable};
+use neuroretract::pressure_map::MapConfig;
 use neuroretract::task::Preset;
 
 fn env(params: ArmParams) -> ArmEnv {
@@ -69,65 +70,12 @@ fn report(label: &str, params: ArmParams) {
     );
 }
 
-/// Eq. 1 with the contact map computed at every control step from the
-/// sensed displacement: `solve` (the whole map, warm-started from the
-/// previous step's) or the ratio table the books and the shield read.
-struct WithMap {
-    law: Eq1,
-    tissue: neuroretract::tissue::Tissue,
-    cfg: MapConfig,
-    table: Option<RatioTable>,
-    warm: Option<Vec<f64>>,
-    /// Largest peak-cell pressure seen, Pa (so the work is not optimised away).
-    peak_pa: f64,
-}
-
-impl Controller for WithMap {
-    fn act(&mut self, obs: &neuroretract::env::Obs) -> f64 {
-        let x = obs.x_m.max(0.0);
-        let peak = match &self.table {
-            Some(t) => t.peak_cell_pa(x, obs.force_n / self.tissue.area_m2),
-            None => {
-                let pose = BladePose {
-                    depth_m: x,
-                    ..BladePose::default()
-                };
-                let m = solve(&self.tissue, &self.cfg, &pose, 1e-9, self.warm.as_deref());
-                // The map distributes the sensed (lumped) pressure.
-                let mean = m.mean_pa();
-                let p = if mean > 0.0 {
-                    m.peak_pa() / mean * obs.force_n / self.tissue.area_m2
-                } else {
-                    0.0
-                };
-                self.warm = Some(m.deflection_m);
-                p
-            }
-        };
-        self.peak_pa = self.peak_pa.max(peak);
-        self.law.act(obs)
-    }
-    fn reset(&mut self) {
-        self.warm = None;
-        self.law.reset();
-    }
-}
-
 /// The 4 s episode at `params` with the map at every control step.
 fn report_with_map(params: ArmParams, whole_map: bool) {
     let c = Config::preset(Preset::Variational);
     let tissue = c.tissue.build().expect("tissue");
-    let cfg = MapConfig::default();
-    let table = (!whole_map).then(|| RatioTable::from_contact(&tissue, &cfg, 0.02, 16));
     let mut e = env(params.clone());
-    let mut ctl = WithMap {
-        law: Eq1::for_task(&c.task),
-        tissue,
-        cfg,
-        table,
-        warm: None,
-        peak_pa: 0.0,
-    };
+    let mut ctl = MapWatch::new(&c.task, tissue, MapConfig::default(), whole_map);
     let _ = rollout(&mut e, &mut ctl, 0);
     let n = 10;
     let start = Instant::now();

@@ -23,7 +23,9 @@ the host's speed varies from day to day, the ratio much less.
 """
 
 import argparse
+import json
 import pathlib
+import platform
 import time
 
 import mujoco
@@ -153,7 +155,15 @@ def episode(model, data, q0, control):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--episodes", type=int, default=20)
+    ap.add_argument(
+        "--json",
+        action="store_true",
+        help="end with one JSON line of the medians (what `experiments arm_speed` reads)",
+    )
     args = ap.parse_args()
+    if args.episodes < 1:
+        ap.error(f"--episodes: must be at least 1, got {args.episodes}")
+    medians_ms = {}
     model, q0 = build()
     data = mujoco.MjData(model)
     print(f"MuJoCo {mujoco.__version__}: nq {model.nq}, nbody {model.nbody}, ngeom {model.ngeom}")
@@ -165,12 +175,21 @@ def main():
             steps, y, fold = episode(model, data, q0, control)
             best.append(time.perf_counter() - t)
         wall = float(np.median(best))
+        medians_ms["law" if control else "held"] = wall * 1e3
         label = "with the resolved-rate law" if control else "held still"
         print(
             f"{label}: {wall * 1e3:.2f} ms per 4 s episode (median of {args.episodes}), "
             f"{EPISODE_S / wall:.0f}x real time, {wall / steps * 1e6:.2f} us per step; "
             f"blade at y {y * 1e3:.2f} mm, fold at {fold * 1e3:.2f} mm, contacts {data.ncon}"
         )
+    if args.json:
+        print(json.dumps({
+            "mujoco": mujoco.__version__,
+            "python": platform.python_version(),
+            "episodes": args.episodes,
+            "held_still_ms": medians_ms["held"],
+            "resolved_rate_ms": medians_ms["law"],
+        }))
 
 
 if __name__ == "__main__":

@@ -14,6 +14,7 @@
 use std::process::ExitCode;
 use std::sync::OnceLock;
 
+mod arm_speed;
 mod checkpoint_cost;
 mod clinical_arm;
 mod clinical_robust_bounds;
@@ -53,6 +54,11 @@ const EXPERIMENTS: &[Experiment] = &[
         name: "learner_seed_tasks",
         about: "DDPG on the seed's tasks against Eq. 1; the robust agent on drawn tissues (bench/results/learner.json)",
         run: learner_seed_tasks::main,
+    },
+    Experiment {
+        name: "arm_speed",
+        about: "the arm episode at 1 and 2 ms, with and without the map, alternated with MuJoCo's (bench/results/arm_speed.json)",
+        run: arm_speed::main,
     },
     Experiment {
         name: "guard_search",

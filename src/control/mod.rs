@@ -4,6 +4,7 @@
 pub mod adversary;
 mod clinical;
 mod dp;
+pub mod map_watch;
 pub mod peak_search;
 
 pub use adversary::Sequence;

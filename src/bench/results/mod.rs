@@ -9,6 +9,7 @@
 pub mod learner;
 pub mod pressure_map;
 pub mod shield;
+pub mod speed;
 
 use std::path::{Path, PathBuf};
 
@@ -172,6 +173,11 @@ pub const PAGES: &[Page] = &[
         file: "learner.md",
         title: "The learner on the seed's tasks",
         render: learner::page,
+    },
+    Page {
+        file: "arm_speed.md",
+        title: "The arm episode against MuJoCo",
+        render: speed::page,
     },
     Page {
         file: "guard_search.md",
