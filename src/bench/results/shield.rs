@@ -74,12 +74,13 @@ fn section(s: &mut String, title: &str, json: &str, g: &GuardSearch) {
         let _ =
             writeln!(
             s,
-            "{} cases{}, {} physics substeps per 20 ms step ({} solver iterations), {} threads: \
+            "{} cases{}, {} physics substeps per 20 ms step ({} solver iteration{}), {} threads: \
              worst {:.4} x the limit ({}: {}) in {:.0} s; {over} over {TOLERANCE} x.\n",
             g.cases.len(),
             if g.quick { " (a tenth of the search)" } else { "" },
             g.substeps,
             g.solver_iterations,
+            if g.solver_iterations == 1 { "" } else { "s" },
             g.threads,
             w.worst_over_limit,
             w.case,
