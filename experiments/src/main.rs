@@ -14,10 +14,13 @@
 use std::process::ExitCode;
 use std::sync::OnceLock;
 
+mod arm_speed;
 mod checkpoint_cost;
 mod clinical_arm;
 mod clinical_robust_bounds;
 mod guard_search;
+mod learner_seed_tasks;
+mod pressure_map_figures;
 mod record_overhead;
 mod surgery_arm;
 mod surgery_learner;
@@ -50,9 +53,24 @@ const EXPERIMENTS: &[Experiment] = &[
         run: train_arm_seeds::main,
     },
     Experiment {
+        name: "learner_seed_tasks",
+        about: "DDPG on the seed's tasks against Eq. 1; the robust agent on drawn tissues (bench/results/learner.json)",
+        run: learner_seed_tasks::main,
+    },
+    Experiment {
+        name: "arm_speed",
+        about: "the arm episode at 1 and 2 ms, with and without the map, alternated with MuJoCo's (bench/results/arm_speed.json)",
+        run: arm_speed::main,
+    },
+    Experiment {
         name: "guard_search",
         about: "the arm's pressure guarantee, searched for its violation at full size",
-        run: || infallible(guard_search::main),
+        run: guard_search::main,
+    },
+    Experiment {
+        name: "pressure_map_figures",
+        about: "the contact map's validation and the peak-cell shield's searches and costs (bench/results/pressure_map.json)",
+        run: pressure_map_figures::main,
     },
     Experiment {
         name: "surgery_need",
