@@ -11,12 +11,11 @@
 //! rounds, 10 episodes, `python3`; MuJoCo from the package index: `pip
 //! install mujoco numpy`).
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Instant;
 
 use neuroretract::arm::{ArmModel, ArmParams};
 use neuroretract::bench::results::speed::{ArmSpeed, OurSetting, SpeedRound};
-use neuroretract::bench::results::Provenance;
 use neuroretract::config::{ArmConfig, Config};
 use neuroretract::control::map_watch::MapWatch;
 use neuroretract::control::{rollout, Controller, Eq1};
@@ -100,21 +99,7 @@ pub fn main() -> anyhow::Result<()> {
     anyhow::ensure!(rounds >= 1, "--rounds: must be at least 1");
     anyhow::ensure!(episodes >= 1, "--episodes: must be at least 1");
     let python: String = flag("--python")?.unwrap_or_else(|| "python3".into());
-    let out: PathBuf = flag("--out")?.unwrap_or_else(|| {
-        neuroretract::bench::results::dir().join(neuroretract::bench::results::speed::JSON)
-    });
-    let force = crate::args().any(|a| a == "--force");
-    if out.exists() && !force {
-        anyhow::bail!(
-            "--out {}: already exists; pass --force to write over it",
-            out.display()
-        );
-    }
-    let command = std::iter::once("cargo run --release -p experiments --".to_string())
-        .chain(crate::args())
-        .collect::<Vec<_>>()
-        .join(" ");
-    let provenance = Provenance::here(command);
+    let (out, force, provenance) = crate::report_target(neuroretract::bench::results::speed::JSON)?;
     let one_ms = ArmParams::default();
     let two_ms = ArmConfig {
         physics_step_s: 0.002,

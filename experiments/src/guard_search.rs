@@ -109,22 +109,8 @@ fn cases(quick: bool) -> Vec<Case> {
 
 pub fn main() -> anyhow::Result<()> {
     let args: Vec<String> = crate::args().collect();
-    let out: std::path::PathBuf = crate::flag("--out")?.unwrap_or_else(|| {
-        neuroretract::bench::results::dir().join(neuroretract::bench::results::shield::JSON)
-    });
-    let force = args.iter().any(|a| a == "--force");
-    // Refused before the minutes of work, not after.
-    if out.exists() && !force {
-        anyhow::bail!(
-            "--out {}: already exists; pass --force to write over it",
-            out.display()
-        );
-    }
-    let command = std::iter::once("cargo run --release -p experiments --".to_string())
-        .chain(crate::args())
-        .collect::<Vec<_>>()
-        .join(" ");
-    let provenance = neuroretract::bench::results::Provenance::here(command);
+    let (out, force, provenance) =
+        crate::report_target(neuroretract::bench::results::shield::JSON)?;
     let quick = args.iter().any(|a| a == "--quick");
     let mut params = ArmParams::default();
     if let Some(i) = args.iter().position(|a| a == "--substeps") {

@@ -15,7 +15,6 @@ use std::path::{Path, PathBuf};
 
 use clap::Parser;
 use neuroretract::bench::results::learner::{LearnerReport, RobustEval, TrainRun};
-use neuroretract::bench::results::Provenance;
 use neuroretract::env::EnvKind;
 use neuroretract::run::eval::{eval, ControllerKind, Request};
 use neuroretract::task::Preset;
@@ -105,23 +104,9 @@ fn robust_eval(agent: &Path, env: EnvKind, episodes: u64) -> anyhow::Result<Robu
 }
 
 pub fn main() -> anyhow::Result<()> {
-    let out: PathBuf = flag("--out")?.unwrap_or_else(|| {
-        neuroretract::bench::results::dir().join(neuroretract::bench::results::learner::JSON)
-    });
+    let (out, force, provenance) =
+        crate::report_target(neuroretract::bench::results::learner::JSON)?;
     let runs: PathBuf = flag("--runs")?.unwrap_or_else(|| PathBuf::from("runs/learner_seed_tasks"));
-    let force = crate::args().any(|a| a == "--force");
-    // Refused before the minutes of work, not after.
-    if out.exists() && !force {
-        anyhow::bail!(
-            "--out {}: already exists; pass --force to write over it",
-            out.display()
-        );
-    }
-    let command = std::iter::once("cargo run --release -p experiments --".to_string())
-        .chain(crate::args())
-        .collect::<Vec<_>>()
-        .join(" ");
-    let provenance = Provenance::here(command);
     let plan: &[(&str, &[u64])] = &[
         ("variational", &[0, 1, 2, 3, 4]),
         ("goal", &[0, 1]),

@@ -149,6 +149,37 @@ pub fn args() -> impl Iterator<Item = String> {
         .into_iter()
 }
 
+/// A report's file (`--out`, by default `json` in `bench/results/`), refused
+/// before the minutes of work when it exists and `--force` is not given, and
+/// the provenance of this run (its command line, commit, machine, date).
+/// Returns the file, whether `--force` was given, and the provenance.
+pub fn report_target(
+    json: &str,
+) -> anyhow::Result<(
+    std::path::PathBuf,
+    bool,
+    neuroretract::bench::results::Provenance,
+)> {
+    let out: std::path::PathBuf =
+        flag("--out")?.unwrap_or_else(|| neuroretract::bench::results::dir().join(json));
+    let force = args().any(|a| a == "--force");
+    if out.exists() && !force {
+        anyhow::bail!(
+            "--out {}: already exists; pass --force to write over it",
+            out.display()
+        );
+    }
+    let command = std::iter::once("cargo run --release -p experiments --".to_string())
+        .chain(args())
+        .collect::<Vec<_>>()
+        .join(" ");
+    Ok((
+        out,
+        force,
+        neuroretract::bench::results::Provenance::here(command),
+    ))
+}
+
 /// The value after `flag` among the experiment's options, parsed (`None`
 /// when the flag is absent; an error naming the flag and the value when it
 /// cannot be read).

@@ -10,13 +10,10 @@
 //!
 //! `cargo run --release -p experiments -- pressure_map_figures [--out FILE] [--force]`
 
-use std::path::PathBuf;
-
 use neuroretract::bench::results::pressure_map::{
     BladeCase, EvenBlade, HarmCell, MapFigures, PeakShieldSearch, Punch, RegionRow, Resolution,
     RobustMap, SearchCase, ShieldCost, Strip,
 };
-use neuroretract::bench::results::Provenance;
 use neuroretract::config::Config;
 use neuroretract::control::peak_search::{
     arm_case, arm_worst, kinematic_case, kinematic_worst, peak_config, ratio_bound_draws,
@@ -32,8 +29,6 @@ use neuroretract::task::Preset;
 use neuroretract::tissue::{Loading, Tissue};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-
-use crate::flag;
 
 /// The shield's and the searches' cell edge, m.
 const CELL_M: f64 = 2e-3;
@@ -364,22 +359,8 @@ fn harm_cell() -> anyhow::Result<Vec<HarmCell>> {
 }
 
 pub fn main() -> anyhow::Result<()> {
-    let out: PathBuf = flag("--out")?.unwrap_or_else(|| {
-        neuroretract::bench::results::dir().join(neuroretract::bench::results::pressure_map::JSON)
-    });
-    let force = crate::args().any(|a| a == "--force");
-    // Refused before the minutes of work, not after.
-    if out.exists() && !force {
-        anyhow::bail!(
-            "--out {}: already exists; pass --force to write over it",
-            out.display()
-        );
-    }
-    let command = std::iter::once("cargo run --release -p experiments --".to_string())
-        .chain(crate::args())
-        .collect::<Vec<_>>()
-        .join(" ");
-    let provenance = Provenance::here(command);
+    let (out, force, provenance) =
+        crate::report_target(neuroretract::bench::results::pressure_map::JSON)?;
     let figures = MapFigures {
         even_blade: even_blade(),
         punch: punch(),

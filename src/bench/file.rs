@@ -214,19 +214,26 @@ impl Yardsticks {
     pub fn load_for(suite: Suite, env: EnvKind) -> Result<Self> {
         let path = yardsticks_path(suite, env);
         let file = Self::load(&path)?;
-        if (file.suite, file.env) != (suite, env) {
+        file.refuse_other(suite, env, &path)?;
+        Ok(file)
+    }
+
+    /// An error, naming `path` (where the file was read), unless this file
+    /// holds the yardsticks of `suite` in `env`.
+    pub fn refuse_other(&self, suite: Suite, env: EnvKind, path: &Path) -> Result<()> {
+        if (self.suite, self.env) != (suite, env) {
             return Err(Error::config(
                 path.display().to_string(),
                 format!(
                     "holds the yardsticks of suite `{}` in the {} model, not of `{}` in the {} model",
-                    file.suite.name(),
-                    file.env.name(),
+                    self.suite.name(),
+                    self.env.name(),
                     suite.name(),
                     env.name()
                 ),
             ));
         }
-        Ok(file)
+        Ok(())
     }
 
     /// The scores of `y` read from `path` (empty if the file has none).

@@ -346,18 +346,7 @@ pub fn scorecard_of_file(
     patients: usize,
     scored: &[(&str, &[PatientScore])],
 ) -> Result<(Scorecard, Vec<crate::record::plot::Distribution>)> {
-    if (file.suite, file.env) != (suite, env) {
-        return Err(Error::config(
-            path.display().to_string(),
-            format!(
-                "holds the yardsticks of suite `{}` in the {} model, not of `{}` in the {} model",
-                file.suite.name(),
-                file.env.name(),
-                suite.name(),
-                env.name()
-            ),
-        ));
-    }
+    file.refuse_other(suite, env, path)?;
     let yardsticks = cached_yardsticks_at(suite, file, path, patients)?;
     assemble(suite, env, file, path, patients, yardsticks, scored, false)
 }

@@ -339,14 +339,19 @@ fn a_bench_split_into_jobs_merges_into_the_scorecard_bench_prints() {
             "`preset`",
         ),
     ] {
-        let bad = write_file(dir.path(), "bad.toml", text);
-        let fresh = dir.path().join("fresh");
-        let (code, _, err) =
-            neuroretract(&["sweep", "plan", &bad, "--out", fresh.to_str().unwrap()]);
-        assert_eq!(code, 2, "{text}: {err}");
-        assert!(err.contains(says), "{text}: {err}");
-        assert!(!fresh.exists(), "{text}: nothing written");
+        assert_plan_refused(dir.path(), text, says);
     }
+}
+
+/// `sweep plan` of the sweep file `text` exits 2 with an error that says
+/// `says`, and writes nothing.
+fn assert_plan_refused(dir: &Path, text: &str, says: &str) {
+    let bad = write_file(dir, "bad.toml", text);
+    let fresh = dir.join("fresh");
+    let (code, _, err) = neuroretract(&["sweep", "plan", &bad, "--out", fresh.to_str().unwrap()]);
+    assert_eq!(code, 2, "{text}: {err}");
+    assert!(err.contains(says), "{text}: {err}");
+    assert!(!fresh.exists(), "{text}: nothing written");
 }
 
 /// Plan, run over 2 workers and report a bench sweep; its report as JSON.
@@ -522,12 +527,6 @@ fn bad_bench_sweep_lists_and_yardsticks_are_refused_by_name() {
             "agent",
         ),
     ] {
-        let bad = write_file(dir.path(), "bad.toml", &text);
-        let fresh = dir.path().join("fresh");
-        let (code, _, err) =
-            neuroretract(&["sweep", "plan", &bad, "--out", fresh.to_str().unwrap()]);
-        assert_eq!(code, 2, "{text}: {err}");
-        assert!(err.contains(says), "{text}: {err}");
-        assert!(!fresh.exists(), "{text}: nothing written");
+        assert_plan_refused(dir.path(), &text, says);
     }
 }
