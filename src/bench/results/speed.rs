@@ -83,9 +83,9 @@ pub fn page(dir: &Path) -> Result<String> {
          `variational` task) against `scripts/mujoco_arm_episode.py` (the same URDF, a box fold \
          on a spring, a resolved-rate law at 20 ms, MuJoCo's own loop between control steps, \
          1 ms steps): rapier3d {}, MuJoCo {} (Python {}). {} rounds, each every setting of ours \
-         then MuJoCo's, {} episodes per setting and round (its median). The machine was shared \
-         with other builds and runs while this ran, so single figures are noisy: the table \
-         gives the median over rounds, and each round's ratio to MuJoCo's in the same round.\n\n\
+         then MuJoCo's, {} episodes per setting and round (its median). Other work on the \
+         machine slows single rounds, so the table gives the median over rounds, and each \
+         round's ratio to MuJoCo's in the same round (the range shows the spread).\n\n\
          | physics step | map every 20 ms | ms per 4 s episode (median over rounds) | x real \
          time | MuJoCo's 1 ms time over ours, median over rounds [range] |\n\
          |---|---|---:|---:|---|",
