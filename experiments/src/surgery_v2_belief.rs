@@ -57,14 +57,6 @@ impl SurgeryController for Counting {
     }
 }
 
-fn arg(name: &str) -> Option<usize> {
-    let a: Vec<String> = std::env::args().collect();
-    a.iter()
-        .position(|x| x == name)
-        .and_then(|i| a.get(i + 1))
-        .and_then(|v| v.parse().ok())
-}
-
 pub fn main() -> anyhow::Result<()> {
     let suite = Suite::SurgeryV2;
     let file = Yardsticks::load_for(suite, EnvKind::Kinematic)?;
@@ -77,7 +69,7 @@ pub fn main() -> anyhow::Result<()> {
         .expect("surgery");
     let area = config.tissue.area_m2;
     let w = suite.harm_weight_s().unwrap_or(0.0);
-    let n = arg("--patients").unwrap_or(suite.training_patients() as usize);
+    let n = crate::flag::<usize>("--patients")?.unwrap_or(suite.training_patients() as usize);
     let seeds: Vec<u64> = suite.training().into_iter().take(n).collect();
     let hold_only = BeliefParams {
         risk_threshold: 1.0,

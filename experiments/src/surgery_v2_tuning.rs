@@ -12,14 +12,6 @@ use neuroretract::bench::{score, yardstick, Suite, Yardstick, Yardsticks};
 use neuroretract::env::EnvKind;
 use neuroretract::surgery::rules::{tune, Search};
 
-fn arg(name: &str) -> Option<usize> {
-    let a: Vec<String> = std::env::args().collect();
-    a.iter()
-        .position(|x| x == name)
-        .and_then(|i| a.get(i + 1))
-        .and_then(|v| v.parse().ok())
-}
-
 fn line(name: &str, set: &str, s: &[neuroretract::bench::PatientScore]) {
     let n = s.len() as f64;
     let infarcts = s.iter().filter_map(|p| p.infarct_criterion).sum::<f64>();
@@ -35,7 +27,7 @@ fn line(name: &str, set: &str, s: &[neuroretract::bench::PatientScore]) {
 
 pub fn main() -> anyhow::Result<()> {
     let suite = Suite::SurgeryV2;
-    let held_out = arg("--held-out").unwrap_or(1000);
+    let held_out = crate::flag::<usize>("--held-out")?.unwrap_or(1000);
     let file = Yardsticks::load_for(suite, EnvKind::Kinematic)?;
     let train = suite.training();
     let test = suite.held_out(held_out);
@@ -54,7 +46,7 @@ pub fn main() -> anyhow::Result<()> {
             &score(suite, EnvKind::Kinematic, &test, &make)?,
         );
     }
-    if let Some(n) = arg("--retune") {
+    if let Some(n) = crate::flag::<usize>("--retune")? {
         let config = suite.config();
         let spec = config
             .task

@@ -138,33 +138,30 @@ pub fn kinematic_worst(
     );
     for (what, speeds) in plays {
         let r = play(env, speeds, seed);
-        let t = truth.get_or_insert_with(|| {
-            TrueRatio::new(
-                env.tissue().expect("a tissue"),
-                cell_m,
-                task.deformation_limit_m,
-                37,
-            )
-        });
+        let t = truth.get_or_insert_with(|| episode_truth(env, task, cell_m));
         let ratio = peak_cell_over_limit(&r, t, limit, false);
         if ratio > worst.0 {
             worst = (ratio, what);
         }
     }
     let w = cem_worst(env, 10, 8, 24, 5, seed);
-    let t = truth.get_or_insert_with(|| {
-        TrueRatio::new(
-            env.tissue().expect("a tissue"),
-            cell_m,
-            task.deformation_limit_m,
-            37,
-        )
-    });
+    let t = truth.get_or_insert_with(|| episode_truth(env, task, cell_m));
     let ratio = peak_cell_over_limit(&w.rollout, t, limit, false);
     if ratio > worst.0 {
         worst = (ratio, format!("CEM: {}", w.what));
     }
     worst
+}
+
+/// The true peak-cell ratio of the tissue `env` holds after its reset (a
+/// drawn patient's), on cells of `cell_m`, over the task's deformation.
+fn episode_truth(env: &dyn Env, task: &Task, cell_m: f64) -> TrueRatio {
+    TrueRatio::new(
+        env.tissue().expect("a tissue"),
+        cell_m,
+        task.deformation_limit_m,
+        37,
+    )
 }
 
 /// The worst true peak cell over the limit through the arm `env` on
@@ -206,14 +203,7 @@ pub fn arm_worst(
             return None;
         }
         // The episode's own tissue (a drawn patient's after the reset).
-        let t = truth.get_or_insert_with(|| {
-            TrueRatio::new(
-                env.tissue().expect("a tissue"),
-                cell_m,
-                task.deformation_limit_m,
-                37,
-            )
-        });
+        let t = truth.get_or_insert_with(|| episode_truth(env, task, cell_m));
         let ratio = peak_cell_over_limit(&r, t, limit, true);
         if ratio > worst.0 {
             worst = (ratio, what);
