@@ -22,6 +22,7 @@ mod guard_search;
 mod learner_seed_tasks;
 mod pressure_map_figures;
 mod record_overhead;
+mod shield_figures;
 mod surgery_arm;
 mod surgery_learner;
 mod surgery_need;
@@ -66,6 +67,11 @@ const EXPERIMENTS: &[Experiment] = &[
         name: "guard_search",
         about: "the arm's pressure guarantee, searched for its violation at full size",
         run: guard_search::main,
+    },
+    Experiment {
+        name: "shield_figures",
+        about: "the shield's test searches run whole, at the acceptance tier's sizes (bench/results/shield_suite.json)",
+        run: shield_figures::main,
     },
     Experiment {
         name: "pressure_map_figures",

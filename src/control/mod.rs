@@ -6,6 +6,7 @@ mod clinical;
 mod dp;
 pub mod map_watch;
 pub mod peak_search;
+pub mod shield_search;
 
 pub use adversary::Sequence;
 

@@ -262,26 +262,9 @@ pub fn edit_metadata(
 /// The quick tier's sample of a search: `n` of `cases` (all of them when
 /// `n` is `None`, the acceptance tier's `cargo test --release -- --ignored`,
 /// or there are no more), drawn without replacement by `seed`, kept in
-/// their order.
+/// their order (the library's `control::shield_search::sample`).
 pub fn sample<T>(cases: Vec<T>, n: Option<usize>, seed: u64) -> Vec<T> {
-    use rand::SeedableRng;
-    let Some(n) = n.filter(|&n| n < cases.len()) else {
-        return cases;
-    };
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let mut keep = rand::seq::index::sample(&mut rng, cases.len(), n).into_vec();
-    keep.sort_unstable();
-    let mut keep = keep.into_iter().peekable();
-    cases
-        .into_iter()
-        .enumerate()
-        .filter_map(|(i, c)| {
-            (keep.peek() == Some(&i)).then(|| {
-                keep.next();
-                c
-            })
-        })
-        .collect()
+    neuroretract::control::shield_search::sample(cases, n, seed)
 }
 
 /// A safetensors file's bytes with each of `keys`' metadata values replaced
