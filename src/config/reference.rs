@@ -132,6 +132,15 @@ pub enum Range {
     },
     /// A non-empty list of finite numbers, each in the interval.
     List(Interval),
+    /// A list of finite numbers, each in the interval; empty allowed.
+    ListOrEmpty(Interval),
+    /// A list of whole numbers, each in `[min, max]`; empty allowed.
+    IntegerList {
+        /// Smallest.
+        min: i64,
+        /// Largest.
+        max: i64,
+    },
     /// One of these strings.
     OneOf(&'static [&'static str]),
     /// A list of these strings.
@@ -156,6 +165,7 @@ impl Range {
             Range::Bool => "true, false".into(),
             Range::Number(i) => i.text(),
             Range::NonZero => "finite, not 0".into(),
+            Range::Integer { min, max } if *max == i64::MAX => format!("whole, at least {min}"),
             Range::Integer { min, max } => format!("whole, [{min}, {max}]"),
             Range::Pair {
                 first,
@@ -174,6 +184,10 @@ impl Range {
                 }
             }
             Range::List(i) => format!("non-empty list, each {}", i.text()),
+            Range::ListOrEmpty(i) => format!("list (empty allowed), each {}", i.text()),
+            Range::IntegerList { min, max } => {
+                format!("list of whole numbers (empty allowed), each in [{min}, {max}]")
+            }
             Range::OneOf(v) => v
                 .iter()
                 .map(|s| format!("`{s}`"))
@@ -213,7 +227,8 @@ pub struct Key {
     pub also: &'static str,
 }
 
-const fn key(
+/// A key with no `when` condition and no rule tying it to others.
+pub const fn key(
     key: &'static str,
     unit: &'static str,
     range: Range,
@@ -522,24 +537,21 @@ fn cell(v: &toml::Value) -> String {
     }
 }
 
-/// The reference as Markdown: one row per key, with each preset's resolved
-/// value ("—" where the preset has no such key).
-pub fn markdown() -> String {
-    let trees: Vec<(Preset, Vec<(String, toml::Value)>)> = Preset::ALL
-        .iter()
-        .map(|&p| (p, leaves(&tree(&Config::preset(p)))))
-        .collect();
+/// A table of `keys` with a column of values per tree (`(name, leaves)`):
+/// key, unit, the range the loader enforces, each tree's value ("—" where
+/// it has no such key), meaning.
+pub fn table(keys: &[Key], trees: &[(String, Vec<(String, toml::Value)>)]) -> String {
     let mut out = String::new();
     out.push_str("| key | unit | range the loader enforces |");
-    for (p, _) in &trees {
-        out.push_str(&format!(" `{}` |", p.name()));
+    for (name, _) in trees {
+        out.push_str(&format!(" `{name}` |"));
     }
     out.push_str(" meaning |\n|---|---|---|");
-    for _ in &trees {
+    for _ in trees {
         out.push_str("---|");
     }
     out.push_str("---|\n");
-    for k in KEYS {
+    for k in keys {
         let mut range = k.range.text();
         if !k.when.is_empty() {
             let w: Vec<String> = k.when.iter().map(|(k, v)| format!("`{k} = {v}`")).collect();
@@ -549,7 +561,7 @@ pub fn markdown() -> String {
             range.push_str(&format!("; {}", k.also));
         }
         out.push_str(&format!("| `{}` | {} | {} |", k.key, k.unit, range));
-        for (_, leaves) in &trees {
+        for (_, leaves) in trees {
             let v = leaves
                 .iter()
                 .find(|(path, _)| path == k.key)
@@ -558,6 +570,17 @@ pub fn markdown() -> String {
         }
         out.push_str(&format!(" {} |\n", k.description));
     }
+    out
+}
+
+/// The reference as Markdown: one row per key, with each preset's resolved
+/// value ("—" where the preset has no such key).
+pub fn markdown() -> String {
+    let trees: Vec<(String, Vec<(String, toml::Value)>)> = Preset::ALL
+        .iter()
+        .map(|&p| (p.name().to_string(), leaves(&tree(&Config::preset(p)))))
+        .collect();
+    let mut out = table(KEYS, &trees);
     out.push_str(
         "\nRenamed keys: a file that uses the old name is refused by an error \
          naming the new one.\n\n| old key | new key |\n|---|---|\n",

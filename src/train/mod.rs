@@ -9,6 +9,7 @@ mod config;
 mod eval;
 mod observer;
 mod outcome;
+pub mod reference;
 mod state;
 pub mod state_file;
 

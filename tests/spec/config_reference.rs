@@ -12,6 +12,8 @@ use std::collections::BTreeSet;
 use neuroretract::config::reference::{self, End, Interval, Key, Range, KEYS};
 use neuroretract::config::Config;
 use neuroretract::task::Preset;
+use neuroretract::train::reference as train_reference;
+use neuroretract::train::TrainConfig;
 
 /// Every preset's resolved configuration, then the examples.
 fn configs() -> Vec<(String, Config)> {
@@ -128,13 +130,21 @@ fn toml_value(text: &str) -> toml::Value {
 
 /// The first configuration holding `key`, as a TOML tree.
 fn base_for(key: &Key, configs: &[(String, Config)]) -> (String, toml::Table, toml::Value) {
-    for (name, c) in configs {
-        let tree = reference::tree(c);
-        if let Some((_, v)) = reference::leaves(&tree)
+    let trees: Vec<(String, toml::Table)> = configs
+        .iter()
+        .map(|(n, c)| (n.clone(), reference::tree(c)))
+        .collect();
+    base_in(key, &trees)
+}
+
+/// The first of `trees` holding `key`: its name, the tree and the value.
+fn base_in(key: &Key, trees: &[(String, toml::Table)]) -> (String, toml::Table, toml::Value) {
+    for (name, tree) in trees {
+        if let Some((_, v)) = reference::leaves(tree)
             .into_iter()
             .find(|(k, _)| k == key.key)
         {
-            return (name.clone(), tree, v);
+            return (name.clone(), tree.clone(), v);
         }
     }
     panic!("no configuration has {}", key.key)
@@ -213,9 +223,31 @@ fn cases(key: &Key, default: &toml::Value) -> (Vec<toml::Value>, Vec<toml::Value
             vec![float(0.0f64.next_up()), float(0.0f64.next_down())],
         ),
         Range::Integer { min, max } => (
-            vec![toml::Value::Integer(min - 1), toml::Value::Integer(max + 1)],
+            [min.checked_sub(1), max.checked_add(1)]
+                .into_iter()
+                .flatten()
+                .map(toml::Value::Integer)
+                .collect(),
             vec![toml::Value::Integer(min), toml::Value::Integer(max)],
         ),
+        Range::IntegerList { min, max } => {
+            let list = |v: i64| toml::Value::Array(vec![toml::Value::Integer(v)]);
+            (
+                [min.checked_sub(1), max.checked_add(1)]
+                    .into_iter()
+                    .flatten()
+                    .map(list)
+                    .collect(),
+                vec![list(min), list(max), toml::Value::Array(Vec::new())],
+            )
+        }
+        Range::ListOrEmpty(i) => {
+            let (r, a) = probes(i);
+            let list = |v: f64| floats(&[v]);
+            let mut accepted: Vec<toml::Value> = a.into_iter().map(list).collect();
+            accepted.push(toml::Value::Array(Vec::new()));
+            (r.into_iter().map(list).collect(), accepted)
+        }
         Range::Pair {
             first,
             second,
@@ -307,25 +339,26 @@ fn listed_names(message: &str) -> BTreeSet<String> {
         .collect()
 }
 
-#[test]
-fn every_range_in_the_reference_is_the_loaders() {
-    let configs = configs();
+/// Every key of `keys` probed through `load` (a whole TOML tree to a
+/// result) on the first of `trees` that holds it: (disagreements, ends
+/// refused by a rule tying the key to another, probes).
+fn probe_keys(
+    keys: &[Key],
+    trees: &[(String, toml::Table)],
+    load: &dyn Fn(&toml::Table) -> Result<(), String>,
+) -> (Vec<String>, Vec<String>, usize) {
     let mut wrong = Vec::new();
     let mut cross = Vec::new();
     let mut probed = 0;
-    for key in KEYS {
-        let (name, mut base, default) = base_for(key, &configs);
+    for key in keys {
+        let (name, mut base, default) = base_in(key, trees);
         for (k, v) in key.when {
             set(&mut base, k, toml_value(v));
         }
         let load = |value: &toml::Value| {
             let mut t = base.clone();
             set(&mut t, key.key, value.clone());
-            Config::parse(
-                &toml::to_string(&t).unwrap(),
-                "probe.toml",
-                Preset::Variational,
-            )
+            load(&t)
         };
         // The base (with the `when` keys) is itself accepted.
         if let Err(e) = load(&default) {
@@ -340,8 +373,7 @@ fn every_range_in_the_reference_is_the_loaders() {
             probed += 1;
             match load(v) {
                 Ok(_) => wrong.push(format!("{} = {v} on {name}: accepted", key.key)),
-                Err(e) => {
-                    let m = e.to_string();
+                Err(m) => {
                     if !names(&m, key.key) {
                         wrong.push(format!(
                             "{} = {v} on {name}: refused without naming the key: {m}",
@@ -380,6 +412,25 @@ fn every_range_in_the_reference_is_the_loaders() {
             }
         }
     }
+    (wrong, cross, probed)
+}
+
+#[test]
+fn every_range_in_the_reference_is_the_loaders() {
+    let trees: Vec<(String, toml::Table)> = configs()
+        .iter()
+        .map(|(n, c)| (n.clone(), reference::tree(c)))
+        .collect();
+    let load = |t: &toml::Table| {
+        Config::parse(
+            &toml::to_string(t).unwrap(),
+            "probe.toml",
+            Preset::Variational,
+        )
+        .map(|_| ())
+        .map_err(|e| e.to_string())
+    };
+    let (wrong, cross, probed) = probe_keys(KEYS, &trees, &load);
     eprintln!(
         "{probed} probes; ends refused by a rule tying the key to another:\n{}",
         cross.join("\n")
@@ -390,6 +441,95 @@ fn every_range_in_the_reference_is_the_loaders() {
         wrong.join("\n")
     );
     assert!(probed > 300, "{probed} probes");
+}
+
+/// Every preset's training settings, then the examples, as trees under
+/// `train`.
+fn train_trees() -> Vec<(String, toml::Table)> {
+    let mut out: Vec<(String, toml::Table)> = Preset::ALL
+        .iter()
+        .map(|&p| {
+            (
+                p.name().to_string(),
+                train_reference::tree(&TrainConfig::preset(p)),
+            )
+        })
+        .collect();
+    out.extend(
+        train_reference::example_configs()
+            .into_iter()
+            .map(|(n, c)| (n.to_string(), train_reference::tree(&c))),
+    );
+    out
+}
+
+#[test]
+fn the_train_reference_has_every_key_of_every_training_configuration_and_no_other() {
+    for (name, c) in train_reference::example_configs() {
+        c.validate()
+            .unwrap_or_else(|e| panic!("the example `{name}` is valid: {e}"));
+    }
+    let mut union = BTreeSet::new();
+    for (_, t) in train_trees() {
+        for (k, _) in reference::leaves(&t) {
+            union.insert(k);
+        }
+    }
+    let keys = train_reference::keys();
+    let listed: BTreeSet<String> = keys.iter().map(|k| k.key.to_string()).collect();
+    assert_eq!(listed.len(), keys.len(), "a key listed twice");
+    let missing: Vec<&String> = union.difference(&listed).collect();
+    let stale: Vec<&String> = listed.difference(&union).collect();
+    assert!(
+        missing.is_empty(),
+        "[train] keys without a reference entry (src/train/reference.rs): {missing:?}"
+    );
+    assert!(
+        stale.is_empty(),
+        "[train] reference entries no configuration has: {stale:?}"
+    );
+    for k in &keys {
+        assert!(!k.unit.is_empty() && !k.description.is_empty(), "{}", k.key);
+    }
+}
+
+#[test]
+fn every_train_range_in_the_reference_is_the_loaders() {
+    // The loader `train` runs: the file's `[train]` patched onto the
+    // preset's settings, then validated.
+    let load = |t: &toml::Table| {
+        let user = t["train"].as_table().expect("a [train] table");
+        neuroretract::run::resolve::train_config_with(Preset::Variational, user, "probe.toml")
+            .and_then(|c| c.validate())
+            .map_err(|e| e.to_string())
+    };
+    let (wrong, cross, probed) = probe_keys(&train_reference::keys(), &train_trees(), &load);
+    eprintln!(
+        "{probed} probes; ends refused by a rule tying the key to another:\n{}",
+        cross.join("\n")
+    );
+    assert!(
+        wrong.is_empty(),
+        "the [train] reference and the loader disagree:\n{}",
+        wrong.join("\n")
+    );
+    assert!(probed > 150, "{probed} probes");
+}
+
+#[test]
+fn the_train_reference_in_the_docs_is_generated_from_the_code() {
+    let generated = train_reference::markdown();
+    if crate::common::generated_section(
+        "docs/configuration.md",
+        "train-reference",
+        &generated,
+        "config_reference::",
+    ) {
+        return;
+    }
+    for k in train_reference::keys() {
+        assert!(generated.contains(&format!("| `{}` |", k.key)), "{}", k.key);
+    }
 }
 
 #[test]
