@@ -181,7 +181,7 @@ pub const PAGES: &[Page] = &[
     },
     Page {
         file: "guard_search.md",
-        title: "The shield's adversarial search through the arm",
+        title: "The shield's adversarial searches",
         render: shield::page,
     },
 ];
