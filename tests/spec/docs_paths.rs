@@ -106,3 +106,105 @@ fn the_path_scanner_finds_what_it_should() {
     assert_eq!(links(text), ["docs/x.md"]);
     assert_eq!(backticked_paths(text), ["src/lib.rs"]);
 }
+
+/// Every number written in `text` (decimal or scientific): its value, half
+/// a unit of its last printed digit, and the token.
+fn numbers_in(text: &str) -> Vec<(f64, f64, String)> {
+    let mut out = Vec::new();
+    let b = text.as_bytes();
+    let mut i = 0;
+    while i < b.len() {
+        let starts = b[i].is_ascii_digit() && (i == 0 || !(b[i - 1].is_ascii_alphanumeric()));
+        if !starts {
+            i += 1;
+            continue;
+        }
+        let mut j = i;
+        while j < b.len() && b[j].is_ascii_digit() {
+            j += 1;
+        }
+        let mut decimals = 0i32;
+        if j + 1 < b.len() && b[j] == b'.' && b[j + 1].is_ascii_digit() {
+            let k = j + 1;
+            j = k;
+            while j < b.len() && b[j].is_ascii_digit() {
+                j += 1;
+            }
+            decimals = (j - k) as i32;
+        }
+        let mut exponent = 0i32;
+        if j + 1 < b.len() && b[j] == b'e' {
+            let mut k = j + 1;
+            if b[k] == b'-' {
+                k += 1;
+            }
+            if k < b.len() && b[k].is_ascii_digit() {
+                let e0 = j + 1;
+                j = k;
+                while j < b.len() && b[j].is_ascii_digit() {
+                    j += 1;
+                }
+                exponent = text[e0..j].parse().unwrap_or(0);
+            }
+        }
+        let token = &text[i..j];
+        if let Ok(v) = token.parse::<f64>() {
+            out.push((v, 0.5 * 10f64.powi(exponent - decimals), token.to_string()));
+        }
+        i = j.max(i + 1);
+    }
+    out
+}
+
+/// Whether `x`, printed to within `half_unit`, is some number of `page`
+/// rounded as `x` was printed.
+fn figure_on_page(x: f64, half_unit: f64, page: &[(f64, f64, String)]) -> bool {
+    page.iter()
+        .any(|(v, _, _)| (v - x).abs() <= half_unit * (1.0 + 1e-9))
+}
+
+#[test]
+fn the_readmes_headline_figures_are_on_the_pages_it_cites() {
+    // The README's headline table copies figures from generated results
+    // pages; each figure must be a number of the page its row links to, as
+    // that page prints it or rounded to the README's digits.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
+    let start = readme
+        .find("## Headline results")
+        .expect("README: a headline results section");
+    let section = &readme[start..];
+    let section = &section[..section[3..].find("\n## ").map_or(section.len(), |i| i + 3)];
+    let rows: Vec<&str> = section
+        .lines()
+        .filter(|l| l.starts_with('|') && !l.starts_with("|---"))
+        .skip(1)
+        .collect();
+    assert!(rows.len() >= 4, "{} headline rows", rows.len());
+    let mut wrong = Vec::new();
+    for row in rows {
+        let cells: Vec<&str> = row.trim_matches('|').split('|').map(str::trim).collect();
+        let page = links(cells.last().unwrap());
+        assert_eq!(page.len(), 1, "{row}: one page per row");
+        let page_text = std::fs::read_to_string(root.join(&page[0]))
+            .unwrap_or_else(|e| panic!("{row}: {}: {e}", page[0]));
+        let on_page = numbers_in(&page_text);
+        for (x, half_unit, token) in numbers_in(cells[1]) {
+            if !figure_on_page(x, half_unit, &on_page) {
+                wrong.push(format!("{token} ({}): not on {}", cells[0], page[0]));
+            }
+        }
+    }
+    assert!(
+        wrong.is_empty(),
+        "README headline figures off their pages:\n{}",
+        wrong.join("\n")
+    );
+    // The check can fail: a figure off by one digit is found.
+    let page = numbers_in("J p50 1.0000e1, mean 4.6624e2");
+    assert!(figure_on_page(466.0, 0.5, &page));
+    assert!(!figure_on_page(467.0, 0.5, &page));
+    let (x, half, _) = numbers_in("9.5302e-7")[0].clone();
+    assert!(!figure_on_page(x, half, &numbers_in("eq1 9.5301e-7")));
+    assert!(figure_on_page(x, half, &numbers_in("eq1 9.53018e-7")));
+}
