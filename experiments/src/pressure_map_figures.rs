@@ -20,10 +20,7 @@ use neuroretract::control::peak_search::{
     v_max_reach, ARM_CASES, KINEMATIC_CASES,
 };
 use neuroretract::env::EnvKind;
-use neuroretract::pressure_map::{
-    shear_stiffness_n_per_m, small_strain_stiffness_pa_per_m, solve, BladePose, MapConfig,
-    PressureMap,
-};
+use neuroretract::pressure_map::{solve, BladePose, MapConfig, PressureMap};
 use neuroretract::run::eval::{clinical_reference, eval, ControllerKind, Request};
 use neuroretract::task::Preset;
 use neuroretract::tissue::{Loading, Tissue};
@@ -45,87 +42,6 @@ fn flat(depth_m: f64) -> BladePose {
     BladePose {
         depth_m,
         ..Default::default()
-    }
-}
-
-fn even_blade() -> EvenBlade {
-    let t = fold();
-    let cfg = MapConfig {
-        decay_length_over_l0: 0.05,
-        margin_m: 5e-3,
-        ..MapConfig::default()
-    };
-    let depths_m = vec![1e-4, 1e-3, 3e-3, 5e-3];
-    let max_relative_error = depths_m
-        .iter()
-        .map(|&d| {
-            let map = solve(&t, &cfg, &flat(d), 1e-12, None);
-            (map.pressure_at(0.0, 0.0) / t.stress_pa(d) - 1.0).abs()
-        })
-        .fold(0.0, f64::max);
-    EvenBlade {
-        depths_m,
-        max_relative_error,
-    }
-}
-
-fn punch() -> Punch {
-    let t = fold();
-    let cfg = MapConfig {
-        cell_m: 0.5e-3,
-        blade_length_m: 0.2,
-        edge_radius_m: 0.0,
-        decay_length_over_l0: 0.1,
-        margin_m: 10e-3,
-        ..MapConfig::default()
-    };
-    let map = solve(&t, &cfg, &flat(1e-6), 1e-16, None);
-    let k = small_strain_stiffness_pa_per_m(&t);
-    let g = shear_stiffness_n_per_m(&t, &cfg);
-    let lambda = (g / k).sqrt();
-    let h = cfg.cell_m;
-    let q = (h / lambda).powi(2);
-    let r = 1.0 + 0.5 * q - (q + 0.25 * q * q).sqrt();
-    let half = 0.5 * cfg.blade_width_m;
-    let centre = map.pressure_at(0.0, 0.0);
-    let w0 = map.penetration_m[(map.nz / 2) * map.nx + map.nx / 2];
-    let row: f64 = (0..map.nx)
-        .map(|i| map.pressure_pa[(map.nz / 2) * map.nx + i])
-        .sum::<f64>()
-        * h;
-    Punch {
-        cell_m: h,
-        decay_length_m: lambda,
-        edge_over_centre: map.pressure_at(half - 0.5 * h, 0.0) / centre,
-        exact_edge_over_centre: 1.0 + (1.0 - r) / q,
-        centre_pa: centre,
-        k_w0_pa: k * w0,
-        excess_n_per_m: 0.5 * (row - centre * cfg.blade_width_m),
-        discrete_n_per_m: g * w0 * (1.0 - r) / h,
-        continuum_n_per_m: (k * g).sqrt() * w0,
-    }
-}
-
-fn strip() -> Strip {
-    let t = Tissue {
-        l0_m: 0.020,
-        ..fold()
-    };
-    let cfg = MapConfig {
-        cell_m: 0.5e-3,
-        blade_length_m: 0.2,
-        edge_radius_m: 0.0,
-        margin_m: 20e-3,
-        ..MapConfig::default()
-    };
-    let map = solve(&t, &cfg, &flat(1e-5), 1e-16, None);
-    let k = map.nz / 2;
-    let row: f64 = (0..map.nx)
-        .map(|i| map.pressure_pa[k * map.nx + i])
-        .sum::<f64>()
-        * cfg.cell_m;
-    Strip {
-        centre_over_mean: map.pressure_at(0.0, 0.0) / (row / cfg.blade_width_m),
     }
 }
 
@@ -362,9 +278,9 @@ pub fn main() -> anyhow::Result<()> {
     let (out, force, provenance) =
         crate::report_target(neuroretract::bench::results::pressure_map::JSON)?;
     let figures = MapFigures {
-        even_blade: even_blade(),
-        punch: punch(),
-        strip: strip(),
+        even_blade: EvenBlade::measure(),
+        punch: Punch::measure(),
+        strip: Strip::measure(),
         cases: vec![
             blade_case("flat blade, default fold", 0.020, 0.0),
             blade_case("the same, tilted about its width (tip deeper)", 0.020, 2.0),

@@ -4,9 +4,9 @@
 //! tilted blade, and an adversarial search over poses, shapes and tissues
 //! for a map that breaks contact's conditions.
 
+use neuroretract::bench::results::pressure_map::{EvenBlade, Punch, Strip};
 use neuroretract::pressure_map::{
-    penetration, shear_stiffness_n_per_m, small_strain_stiffness_pa_per_m, solve, BladePose,
-    MapConfig,
+    penetration, shear_stiffness_n_per_m, solve, BladePose, MapConfig,
 };
 use neuroretract::tissue::{Loading, Tissue};
 use rand::{Rng, SeedableRng};
@@ -22,87 +22,30 @@ fn fold() -> Tissue {
 
 #[test]
 fn an_evenly_pressed_blade_gives_the_1d_law_at_its_centre() {
-    let t = fold();
     // A decay length of 1 mm under a 20 mm blade: the centre is ten decay
-    // lengths from any edge.
-    let cfg = MapConfig {
-        decay_length_over_l0: 0.05,
-        margin_m: 5e-3,
-        ..MapConfig::default()
-    };
-    for depth_m in [1e-4, 1e-3, 3e-3, 5e-3] {
-        let map = solve(
-            &t,
-            &cfg,
-            &BladePose {
-                depth_m,
-                ..Default::default()
-            },
-            1e-12,
-            None,
-        );
-        let centre = map.pressure_at(0.0, 0.0);
-        let law = t.stress_pa(depth_m);
-        let err = centre / law - 1.0;
-        assert!(err.abs() < 1e-3, "centre {centre} vs {law}");
-    }
+    // lengths from any edge (the figure `experiments pressure_map_figures`
+    // reports).
+    let e = EvenBlade::measure();
+    assert_eq!(e.depths_m.len(), 4);
+    assert!(e.max_relative_error < 1e-3, "{e:?}");
 }
 
 #[test]
 fn a_rigid_punch_concentrates_pressure_at_its_edges_as_the_foundation_model_says() {
-    let t = fold();
     // A long sharp-edged strip pressed 1 um (small strain): across the
     // middle of its length the map is the 1-D foundation problem, whose
     // free surface decays as r^n with r + 1/r = 2 + (h / lambda)^2.
-    let cfg = MapConfig {
-        cell_m: 0.5e-3,
-        blade_length_m: 0.2,
-        edge_radius_m: 0.0,
-        decay_length_over_l0: 0.1,
-        margin_m: 10e-3,
-        ..MapConfig::default()
-    };
-    let w0 = 1e-6;
-    let map = solve(
-        &t,
-        &cfg,
-        &BladePose {
-            depth_m: w0,
-            ..Default::default()
-        },
-        1e-16,
-        None,
-    );
-    let k = small_strain_stiffness_pa_per_m(&t);
-    let g = shear_stiffness_n_per_m(&t, &cfg);
-    let lambda = (g / k).sqrt();
-    let h = cfg.cell_m;
-    let q = (h / lambda).powi(2);
-    let r = 1.0 + 0.5 * q - (q + 0.25 * q * q).sqrt();
-    let exact_edge_ratio = 1.0 + (1.0 - r) / q;
-    let half = 0.5 * cfg.blade_width_m;
-    let edge = map.pressure_at(half - 0.5 * h, 0.0);
-    let centre = map.pressure_at(0.0, 0.0);
-    let ratio = edge / centre;
-    // The blade's own penetration (f32 ray casts: within nanometres of w0).
-    let w0 = map.penetration_m[(map.nz / 2) * map.nx + map.nx / 2];
-    // The excess line force at one edge, N/m: continuum sqrt(k G) w0.
-    let row: f64 = (0..map.nx)
-        .map(|i| map.pressure_pa[(map.nz / 2) * map.nx + i])
-        .sum::<f64>()
-        * h;
-    let excess = 0.5 * (row - centre * cfg.blade_width_m);
+    let p = Punch::measure();
     assert!(
-        (ratio / exact_edge_ratio - 1.0).abs() < 2e-3,
-        "{ratio} vs {exact_edge_ratio}"
+        (p.edge_over_centre / p.exact_edge_over_centre - 1.0).abs() < 2e-3,
+        "{p:?}"
     );
-    assert!((centre / (k * w0) - 1.0).abs() < 2e-3);
-    // The discrete excess is G w0 (1 - r) / h, which tends to the continuum's
-    // sqrt(k G) w0 as h / lambda -> 0.
-    let discrete = g * w0 * (1.0 - r) / h;
+    assert!((p.centre_pa / p.k_w0_pa - 1.0).abs() < 2e-3, "{p:?}");
+    // The discrete excess is G w0 (1 - r) / h, which tends to the
+    // continuum's sqrt(k G) w0 as h / lambda -> 0.
     assert!(
-        (excess / discrete - 1.0).abs() < 5e-3,
-        "{excess} vs {discrete}"
+        (p.excess_n_per_m / p.discrete_n_per_m - 1.0).abs() < 5e-3,
+        "{p:?}"
     );
 }
 
@@ -301,34 +244,7 @@ fn a_strip_across_a_20_mm_fold_matches_the_finite_element_solution() {
     // 20 mm layer has its centre pressure at 0.701 (nu 0.45) and 0.696
     // (nu 0.49) of its mean.
     const FEM_CENTRE_OVER_MEAN: f64 = 0.701;
-    let t = Tissue {
-        l0_m: 0.020,
-        ..fold()
-    };
-    let cfg = MapConfig {
-        cell_m: 0.5e-3,
-        blade_length_m: 0.2,
-        edge_radius_m: 0.0,
-        margin_m: 20e-3,
-        ..MapConfig::default()
-    };
-    let map = solve(
-        &t,
-        &cfg,
-        &BladePose {
-            depth_m: 1e-5,
-            ..Default::default()
-        },
-        1e-16,
-        None,
-    );
-    let k = map.nz / 2;
-    let row: f64 = (0..map.nx)
-        .map(|i| map.pressure_pa[k * map.nx + i])
-        .sum::<f64>()
-        * cfg.cell_m;
-    let mean = row / cfg.blade_width_m;
-    let ratio = map.pressure_at(0.0, 0.0) / mean;
+    let ratio = Strip::measure().centre_over_mean;
     // Measured 5.2% above: the foundation's uniform interior (its own
     // centre over mean at the fitted decay length is 0.727), and 0.5 mm
     // cells against a 3.8 mm decay length.

@@ -13,6 +13,10 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use super::{sig, Provenance};
+use crate::pressure_map::{
+    shear_stiffness_n_per_m, small_strain_stiffness_pa_per_m, solve, BladePose, MapConfig,
+};
+use crate::tissue::{Loading, Tissue};
 use crate::{Error, Result};
 
 /// The report's file name in `bench/results/`.
@@ -86,6 +90,122 @@ pub struct Punch {
 pub struct Strip {
     /// The centre's pressure over the row's mean.
     pub centre_over_mean: f64,
+}
+
+/// The clinical tasks' fold: the default law in compression.
+fn clinical_fold() -> Tissue {
+    Tissue {
+        loading: Loading::Compression,
+        ..Tissue::default()
+    }
+}
+
+/// A flat blade `depth_m` into the fold.
+fn flat(depth_m: f64) -> BladePose {
+    BladePose {
+        depth_m,
+        ..Default::default()
+    }
+}
+
+impl EvenBlade {
+    /// The 20 mm blade pressed 0.1, 1, 3 and 5 mm into the clinical fold
+    /// with a 1 mm decay length (its centre ten decay lengths from any
+    /// edge): the centre's largest relative error against the 1-D law.
+    pub fn measure() -> Self {
+        let t = clinical_fold();
+        let cfg = MapConfig {
+            decay_length_over_l0: 0.05,
+            margin_m: 5e-3,
+            ..MapConfig::default()
+        };
+        let depths_m = vec![1e-4, 1e-3, 3e-3, 5e-3];
+        let max_relative_error = depths_m
+            .iter()
+            .map(|&d| {
+                let map = solve(&t, &cfg, &flat(d), 1e-12, None);
+                (map.pressure_at(0.0, 0.0) / t.stress_pa(d) - 1.0).abs()
+            })
+            .fold(0.0, f64::max);
+        EvenBlade {
+            depths_m,
+            max_relative_error,
+        }
+    }
+}
+
+impl Punch {
+    /// A long sharp-edged strip (0.5 mm cells, 200 mm long) pressed 1 um
+    /// (small strain) into the clinical fold: across the middle of its
+    /// length the map is the 1-D foundation problem, whose free surface
+    /// decays as `r^n` with `r + 1/r = 2 + (h / lambda)^2`.
+    pub fn measure() -> Self {
+        let t = clinical_fold();
+        let cfg = MapConfig {
+            cell_m: 0.5e-3,
+            blade_length_m: 0.2,
+            edge_radius_m: 0.0,
+            decay_length_over_l0: 0.1,
+            margin_m: 10e-3,
+            ..MapConfig::default()
+        };
+        let map = solve(&t, &cfg, &flat(1e-6), 1e-16, None);
+        let k = small_strain_stiffness_pa_per_m(&t);
+        let g = shear_stiffness_n_per_m(&t, &cfg);
+        let lambda = (g / k).sqrt();
+        let h = cfg.cell_m;
+        let q = (h / lambda).powi(2);
+        let r = 1.0 + 0.5 * q - (q + 0.25 * q * q).sqrt();
+        let half = 0.5 * cfg.blade_width_m;
+        let centre = map.pressure_at(0.0, 0.0);
+        // The blade's own penetration (f32 ray casts: within nanometres of
+        // the 1 um commanded).
+        let w0 = map.penetration_m[(map.nz / 2) * map.nx + map.nx / 2];
+        let row: f64 = (0..map.nx)
+            .map(|i| map.pressure_pa[(map.nz / 2) * map.nx + i])
+            .sum::<f64>()
+            * h;
+        Punch {
+            cell_m: h,
+            decay_length_m: lambda,
+            edge_over_centre: map.pressure_at(half - 0.5 * h, 0.0) / centre,
+            exact_edge_over_centre: 1.0 + (1.0 - r) / q,
+            centre_pa: centre,
+            k_w0_pa: k * w0,
+            excess_n_per_m: 0.5 * (row - centre * cfg.blade_width_m),
+            discrete_n_per_m: g * w0 * (1.0 - r) / h,
+            continuum_n_per_m: (k * g).sqrt() * w0,
+        }
+    }
+}
+
+impl Strip {
+    /// A rigid 20 mm blade 10 um into a 20 mm layer of the clinical fold
+    /// (0.5 mm cells, 200 mm long): the centre's pressure over the middle
+    /// row's mean, the figure `scripts/fem_punch.py` solves by finite
+    /// elements.
+    pub fn measure() -> Self {
+        let t = Tissue {
+            l0_m: 0.020,
+            ..clinical_fold()
+        };
+        let cfg = MapConfig {
+            cell_m: 0.5e-3,
+            blade_length_m: 0.2,
+            edge_radius_m: 0.0,
+            margin_m: 20e-3,
+            ..MapConfig::default()
+        };
+        let map = solve(&t, &cfg, &flat(1e-5), 1e-16, None);
+        let k = map.nz / 2;
+        let row: f64 = (0..map.nx)
+            .map(|i| map.pressure_pa[k * map.nx + i])
+            .sum::<f64>()
+            * cfg.cell_m;
+        Strip {
+            centre_over_mean: map.pressure_at(0.0, 0.0) / (row / cfg.blade_width_m),
+        }
+    }
 }
 
 /// A blade's map at 5 mm on 2 mm cells.
