@@ -84,6 +84,22 @@ fn line(c: &Value) -> anyhow::Result<Line> {
     })
 }
 
+/// The surgery-v2 scorecard `DIR/scorecard.json` under `root`.
+fn scorecard(root: &Path, dir: &str) -> anyhow::Result<Value> {
+    let path = root.join(dir).join("scorecard.json");
+    let text = std::fs::read_to_string(&path).with_context(|| {
+        format!(
+            "{}: run `neuroretract bench surgery-v2 --agent {dir} --out {dir}/scorecard.json`",
+            path.display()
+        )
+    })?;
+    let card: Value = serde_json::from_str(&text).with_context(|| format!("{}", path.display()))?;
+    if card["suite"].as_str() != Some("surgery-v2") || !card["controllers"][0].is_object() {
+        return Err(anyhow!("{}: not a surgery-v2 scorecard", path.display()));
+    }
+    Ok(card)
+}
+
 fn stats(v: &[f64]) -> (f64, f64, f64, f64) {
     let n = v.len() as f64;
     let m = v.iter().sum::<f64>() / n;
@@ -154,8 +170,17 @@ pub fn main() -> anyhow::Result<()> {
     let page = root.join(PAGE);
     neuroretract::run::dir::refuse_existing("--force", [page.as_path()], force)?;
     let mut agents = Vec::new();
+    let mut inits = Vec::new();
     let mut yardsticks: Vec<Line> = Vec::new();
     let mut meta = String::new();
+    for seed in SEEDS {
+        // The learner as initialised, from the same seed.
+        let dir = format!("bench/agents/surgery-v2-ddpg-init-seed{seed}");
+        let card = scorecard(&root, &dir)?;
+        let mut a = line(&card["controllers"][0])?;
+        a.name = format!("DDPG + memory as initialised, seed {seed}");
+        inits.push(a);
+    }
     for seed in SEEDS {
         let dir = format!("bench/agents/surgery-v2-ddpg-seed{seed}");
         let path = root.join(&dir).join("scorecard.json");
@@ -202,7 +227,11 @@ pub fn main() -> anyhow::Result<()> {
          suite (`train.episode_seeds = 400`: seeds 0-399, never a held-out one), trained by \
          `neuroretract train --config assets/surgery_v2.toml --seed K --max-episodes 30 --out DIR` \
          for K = 0-4 ([bench/agents](../../bench/agents/README.md)); the kept agent is each run's \
-         best greedy evaluation on training patients 0-3.\n\n\
+         best greedy evaluation on training patients 0-3. Each seed's initialisation is scored \
+         too (the same configuration with one episode of random actions and no gradient step, \
+         `[train] max_episodes = 1, warmup_steps = 20000`: folders \
+         surgery-v2-ddpg-init-seed0 to seed4); the suite's own `untrained` yardstick is the \
+         memoryless `surgery` preset's actor.\n\n\
          `J` is the lost working time plus 3600 s per infarct by the human criterion; the harm \
          columns are the criterion's infarct rate and each harm model's mean infarct probability \
          ([harm models](../harm_models.md)). Wins are patients better / tied / worse than the \
@@ -262,9 +291,16 @@ pub fn main() -> anyhow::Result<()> {
             ));
         }
     }
-    out.push_str("\n## Each seed, and the yardsticks on the same patients\n\n");
+    let init_j: Vec<f64> = inits.iter().map(|l| l.j_mean).collect();
+    let (m, sd, lo, hi) = stats(&init_j);
+    out.push_str(&format!(
+        "| J mean (s), the same seeds as initialised | {m:.1} +/- {sd:.1} [{lo:.1}, {hi:.1}] |\n"
+    ));
+    out.push_str(
+        "\n## Each seed, trained and as initialised, and the yardsticks on the same patients\n\n",
+    );
     out.push_str(head);
-    for a in agents.iter().chain(&yardsticks) {
+    for a in agents.iter().chain(&inits).chain(&yardsticks) {
         out.push_str(&row(a));
     }
     out.push_str(
