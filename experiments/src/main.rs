@@ -17,6 +17,7 @@ use std::sync::OnceLock;
 mod arm_speed;
 mod checkpoint_cost;
 mod clinical_arm;
+mod clinical_baselines;
 mod clinical_robust_bounds;
 mod guard_search;
 mod learner_seed_tasks;
@@ -116,6 +117,11 @@ const EXPERIMENTS: &[Experiment] = &[
         name: "clinical_robust_bounds",
         about: "why no controller's median J ratio falls below 1 on clinical-robust",
         run: clinical_robust_bounds::main,
+    },
+    Experiment {
+        name: "clinical_baselines",
+        about: "the clinical baselines' sweeps, the optimum and the agents, nominal and robust",
+        run: clinical_baselines::main,
     },
     Experiment {
         name: "clinical_arm",

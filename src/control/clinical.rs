@@ -72,10 +72,11 @@ impl PressureRegulator {
         Self::new(geometry, set_mmhg * PA_PER_MMHG, kp, ki)
     }
 
-    /// Set point (mmHg), kp and ki found by `cargo run --release --example
-    /// clinical_baselines` on the nominal `clinical` tissue (its sweep grid is
-    /// in that example; `tests/spec/clinical.rs` re-checks the best of a coarse
-    /// grid).
+    /// Set point (mmHg), kp and ki found by `cargo run --release -p
+    /// experiments -- clinical_baselines` on the nominal `clinical` tissue
+    /// (its sweep grid is in that experiment, every point in
+    /// `docs/results/clinical.md`; `tests/spec/clinical.rs` re-checks the best
+    /// of a coarse grid).
     pub const TUNED: (f64, f64, f64) = (20.0, 1e-6, 0.0);
 
     /// A regulator to `setpoint_pa` with gains `kp`, `ki`.
@@ -206,8 +207,8 @@ impl Schedule {
     }
 
     /// Opening speed (m/s), period (s, 300 by the practice), release time (s)
-    /// and depth (m) of accepted practice found by `cargo run --release
-    /// --example clinical_baselines` (the period is held at 5 min).
+    /// and depth (m) of accepted practice found by `cargo run --release -p
+    /// experiments -- clinical_baselines` (the period is held at 5 min).
     pub const PRACTICE_TUNED: (f64, f64, f64, f64) = (2e-3, 300.0, 30.0, 0.002);
 }
 

@@ -120,7 +120,7 @@ fn no_controller_beats_the_reference_optimum() {
 
 #[test]
 fn the_tuned_baselines_are_the_best_of_their_sweeps() {
-    // A coarse version of `examples/clinical_baselines.rs`'s grid: the tuned
+    // A coarse version of `experiments/src/clinical_baselines.rs`'s grid: the tuned
     // constants must not be beaten by a neighbour.
     let (config, mut env, g) = nominal();
     let horizon_s = config.task.horizon_steps as f64 * config.task.ts_s;

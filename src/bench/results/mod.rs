@@ -6,10 +6,12 @@
 //! figures typed by hand; a spec test regenerates them and compares bytes,
 //! so a page cannot drift from its data.
 
+pub mod clinical;
 pub mod learner;
 pub mod pressure_map;
 pub mod shield;
 pub mod speed;
+pub mod surgery_arm;
 
 use std::path::{Path, PathBuf};
 
@@ -183,6 +185,16 @@ pub const PAGES: &[Page] = &[
         file: "guard_search.md",
         title: "The shield's adversarial search through the arm",
         render: shield::page,
+    },
+    Page {
+        file: "surgery_arm.md",
+        title: "The surgery yardsticks through the arm",
+        render: surgery_arm::page,
+    },
+    Page {
+        file: "clinical.md",
+        title: "The clinical baselines, the optimum and the learner",
+        render: clinical::page,
     },
 ];
 

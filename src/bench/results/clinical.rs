@@ -1,0 +1,324 @@
+//! The clinical baselines against the reference optimum and the learner:
+//! the pressure PI regulator's and accepted practice's sweeps of their own
+//! parameters on the nominal `clinical` tissue (kinematic model), the best
+//! of each, Eq. 1, the reference optimum, the agent of `train --preset
+//! clinical --seed 0`, and on `clinical-robust` the agent fine-tuned from
+//! it (`train --preset clinical-robust --resume RUN`) beside Eq. 1 and the
+//! PI regulator on 1000 drawn patients. Written by `cargo run --release -p
+//! experiments -- clinical_baselines` (`bench/results/clinical.json`);
+//! rendered as `docs/results/clinical.md`.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use super::Provenance;
+use crate::Result;
+
+/// The report's file name in `bench/results/`.
+pub const JSON: &str = "clinical.json";
+
+/// The sweeps, the nominal comparison and the drawn patients.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ClinicalReport {
+    /// Where it ran.
+    pub provenance: Provenance,
+    /// The reference optimum's `J` on the nominal tissue, s.
+    pub j_opt_s: f64,
+    /// The optimum's best `J` with 0, 1, 2, 3 performed releases, s.
+    pub j_opt_by_releases_s: Vec<f64>,
+    /// The pressure PI regulator's grid, every point.
+    pub pi_sweep: Vec<PiPoint>,
+    /// Accepted practice's grid, every point (release every 5 min).
+    pub practice_sweep: Vec<PracticePoint>,
+    /// The constants shipped in `src/control/clinical.rs`
+    /// (`PressureRegulator::TUNED`): set point mmHg, kp (m/s)/Pa, ki
+    /// (m/s)/(Pa s).
+    pub pi_shipped: [f64; 3],
+    /// `Schedule::PRACTICE_TUNED`: opening speed m/s, period s, release s,
+    /// depth m.
+    pub practice_shipped: [f64; 4],
+    /// The nominal tissue's episode (seed 0) of each controller: the
+    /// optimum, the agent, the best PI, Eq. 1, the best practice.
+    pub nominal: Vec<NominalRow>,
+    /// The training run of the nominal agent.
+    pub agent: AgentRun,
+    /// The training run of the robust agent, resumed from `agent`.
+    pub robust_agent: AgentRun,
+    /// `clinical-robust`, drawn patients: the robust agent, Eq. 1 and the
+    /// pressure PI regulator on the same seeds.
+    pub robust: Vec<RobustRow>,
+}
+
+/// One point of the PI grid.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PiPoint {
+    /// Set point, mmHg.
+    pub set_point_mmhg: f64,
+    /// Proportional gain, (m/s)/Pa.
+    pub kp_m_s_per_pa: f64,
+    /// Integral gain, (m/s)/(Pa s).
+    pub ki_m_s_per_pa_s: f64,
+    /// `J`, s.
+    pub j_s: f64,
+    /// The episode succeeded.
+    pub success: bool,
+}
+
+/// One point of the practice grid.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PracticePoint {
+    /// Opening speed, m/s.
+    pub open_speed_m_s: f64,
+    /// Release period, s.
+    pub period_s: f64,
+    /// Release duration, s.
+    pub release_s: f64,
+    /// Release depth, m.
+    pub depth_m: f64,
+    /// `J`, s.
+    pub j_s: f64,
+    /// The episode succeeded.
+    pub success: bool,
+}
+
+/// One controller's episode on the nominal tissue.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct NominalRow {
+    /// The controller, as the table names it.
+    pub controller: String,
+    /// `J`, s.
+    pub j_s: f64,
+    /// Lost working time, s.
+    pub lost_time_s: f64,
+    /// Releases performed.
+    pub releases: usize,
+    /// Infarct probability (the dose model).
+    pub infarct_probability: f64,
+    /// The episode succeeded.
+    pub success: bool,
+    /// Steps over the pressure limit.
+    pub limit_breaches: u64,
+}
+
+/// A training run (`summary.json`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AgentRun {
+    /// The command that trained it.
+    pub command: String,
+    /// Episodes run.
+    pub episodes: usize,
+    /// Why it stopped.
+    pub stopped_by: String,
+    /// Its wall time, s.
+    pub wall_s: f64,
+}
+
+/// One controller's `eval --episodes N --json` on `clinical-robust`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RobustRow {
+    /// The controller.
+    pub controller: String,
+    /// Episodes (drawn patients, seeds 0 on).
+    pub episodes: usize,
+    /// Fraction of successes.
+    pub success_rate: f64,
+    /// Patients whose fully relaxed pressure at the window's lower edge is
+    /// within the limit.
+    pub relaxed_openable_episodes: usize,
+    /// The fraction of successes among them.
+    pub success_rate_relaxed_openable: f64,
+    /// Patients on which some baseline succeeds.
+    pub baseline_episodes: usize,
+    /// `J` over the best successful baseline's on the same patient: 5th
+    /// percentile, median, 95th percentile.
+    pub j_over_best_baseline: Option<[f64; 3]>,
+    /// Fraction of patients cheaper than the best baseline.
+    pub beats_best_baseline_fraction: f64,
+    /// Fraction of patients injured.
+    pub injury_rate: f64,
+    /// Mean lost time, s.
+    pub lost_time_s_mean: f64,
+    /// Steps over the limit, all episodes.
+    pub limit_breaches: u64,
+    /// Non-finite actions, all episodes.
+    pub nan_actions: usize,
+    /// Steps the shield retreated, all episodes.
+    pub shield_retreats: usize,
+}
+
+/// The page, from `clinical.json` in `dir`.
+pub fn page(dir: &Path) -> Result<String> {
+    let r: ClinicalReport = super::load(&dir.join(JSON))?;
+    Ok(render(&r))
+}
+
+/// The best successful point of a sweep by `J` (the first on a tie).
+fn best<T>(points: &[T], j: fn(&T) -> (f64, bool)) -> Option<&T> {
+    points
+        .iter()
+        .filter(|p| j(p).1)
+        .fold(None, |b: Option<&T>, p| match b {
+            Some(q) if j(q).0 <= j(p).0 => Some(q),
+            _ => Some(p),
+        })
+}
+
+/// The page of report `r`.
+pub fn render(r: &ClinicalReport) -> String {
+    let mut s = String::from("# The clinical baselines, the optimum and the learner\n\n");
+    let _ = writeln!(s, "{}\n", r.provenance.line("bench/results/clinical.json"));
+    let _ = writeln!(
+        s,
+        "The `clinical` task's nominal tissue in the kinematic model, episode seed 0 (what the \
+         task is: [the clinical task](../task_clinical.md)). The reference optimum is \
+         `neuroretract optimum --preset clinical`'s search; the baselines are tuned by a sweep of \
+         their own parameters (below); the agent is `{}` ({} episodes, stopped by {}, {:.0} s of \
+         wall time).\n\n\
+         | controller | `J` (s) | `J/J_opt` | lost time (s) | releases | infarct probability | \
+         success | breaches |\n|---|---:|---:|---:|---:|---:|:---:|---:|",
+        r.agent.command, r.agent.episodes, r.agent.stopped_by, r.agent.wall_s
+    );
+    for n in &r.nominal {
+        let _ = writeln!(
+            s,
+            "| {} | {:.2} | {:.3} | {:.0} | {} | {} | {} | {} |",
+            n.controller,
+            n.j_s,
+            n.j_s / r.j_opt_s,
+            n.lost_time_s,
+            n.releases,
+            super::sig(n.infarct_probability, 2),
+            if n.success { "yes" } else { "no" },
+            n.limit_breaches
+        );
+    }
+    let by: Vec<String> = r
+        .j_opt_by_releases_s
+        .iter()
+        .map(|j| format!("{j:.2}"))
+        .collect();
+    let _ = writeln!(
+        s,
+        "\nThe optimum's best `J` with 0, 1, ... performed releases: {} s.\n",
+        by.join(", ")
+    );
+    let pi_best = best(&r.pi_sweep, |p| (p.j_s, p.success));
+    let pr_best = best(&r.practice_sweep, |p| (p.j_s, p.success));
+    let [set, kp, ki] = r.pi_shipped;
+    let [sp, period, rel, dep] = r.practice_shipped;
+    let same_pi = pi_best
+        .is_some_and(|b| [b.set_point_mmhg, b.kp_m_s_per_pa, b.ki_m_s_per_pa_s] == r.pi_shipped);
+    let same_pr = pr_best.is_some_and(|b| {
+        [b.open_speed_m_s, b.period_s, b.release_s, b.depth_m] == r.practice_shipped
+    });
+    let _ = writeln!(
+        s,
+        "## The sweeps\n\nThe constants shipped in `src/control/clinical.rs`: \
+         `PressureRegulator::TUNED` {set} mmHg, kp {kp:e} (m/s)/Pa, ki {ki:e} (m/s)/(Pa s) ({} \
+         the sweep's best); `Schedule::PRACTICE_TUNED` {} mm/s, release every {period} s for \
+         {rel} s by {} mm ({} the sweep's best). Failed episodes are marked and never the best.\n",
+        if same_pi { "equal to" } else { "NOT" },
+        sp * 1e3,
+        dep * 1e3,
+        if same_pr { "equal to" } else { "NOT" },
+    );
+    s += "The pressure PI regulator:\n\n\
+          | set point (mmHg) | kp ((m/s)/Pa) | ki ((m/s)/(Pa s)) | `J` (s) |\n|---:|---:|---:|---:|\n";
+    for p in &r.pi_sweep {
+        let mark = if pi_best.is_some_and(|b| std::ptr::eq(b, p)) {
+            " (best)"
+        } else if p.success {
+            ""
+        } else {
+            " (fails)"
+        };
+        let _ = writeln!(
+            s,
+            "| {} | {:e} | {:e} | {:.3}{mark} |",
+            p.set_point_mmhg, p.kp_m_s_per_pa, p.ki_m_s_per_pa_s, p.j_s
+        );
+    }
+    s += "\nAccepted practice:\n\n\
+          | opening speed (mm/s) | release every (s) | release for (s) | depth (mm) | `J` (s) |\n\
+          |---:|---:|---:|---:|---:|\n";
+    for p in &r.practice_sweep {
+        let mark = if pr_best.is_some_and(|b| std::ptr::eq(b, p)) {
+            " (best)"
+        } else if p.success {
+            ""
+        } else {
+            " (fails)"
+        };
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {:.3}{mark} |",
+            p.open_speed_m_s * 1e3,
+            p.period_s,
+            p.release_s,
+            p.depth_m * 1e3,
+            p.j_s
+        );
+    }
+    let episodes = r.robust.first().map_or(0, |x| x.episodes);
+    let _ = writeln!(
+        s,
+        "\n## clinical-robust: drawn patients\n\n\
+         `eval --preset clinical-robust --episodes {episodes} --json` for each controller on the \
+         same seeds; the agent is `{}` ({} episodes, stopped by {}, {:.0} s of wall time). The \
+         ratio's yardstick is the best successful baseline (Eq. 1, pressure PI, practice) on \
+         the same patient.\n\n\
+         | controller | success | success among the relaxed-openable | `J` / best baseline, p05 \
+         / p50 / p95 | beats the best baseline | injured | lost time mean (s) | breaches | NaN \
+         actions | shield retreats |\n|---|---:|---:|---|---:|---:|---:|---:|---:|---:|",
+        r.robust_agent.command,
+        r.robust_agent.episodes,
+        r.robust_agent.stopped_by,
+        r.robust_agent.wall_s
+    );
+    for x in &r.robust {
+        let ratio = x.j_over_best_baseline.map_or("-".into(), |[a, b, c]| {
+            format!(
+                "{a:.4} / {b:.4} / {c:.4} ({} patients with a successful baseline)",
+                x.baseline_episodes
+            )
+        });
+        let _ = writeln!(
+            s,
+            "| {} | {:.1}% | {:.1}% of {} | {ratio} | {:.1}% | {:.1}% | {:.1} | {} | {} | {} |",
+            x.controller,
+            100.0 * x.success_rate,
+            100.0 * x.success_rate_relaxed_openable,
+            x.relaxed_openable_episodes,
+            100.0 * x.beats_best_baseline_fraction,
+            100.0 * x.injury_rate,
+            x.lost_time_s_mean,
+            x.limit_breaches,
+            x.nan_actions,
+            x.shield_retreats
+        );
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_best_point_is_the_cheapest_success() {
+        let p = |j_s: f64, success: bool| PiPoint {
+            set_point_mmhg: j_s,
+            kp_m_s_per_pa: 1e-6,
+            ki_m_s_per_pa_s: 0.0,
+            j_s,
+            success,
+        };
+        let sweep = [p(90.0, true), p(80.0, false), p(85.0, true), p(85.0, true)];
+        let b = best(&sweep, |x| (x.j_s, x.success)).unwrap();
+        // The failed 80 s is never the best; of the two 85 s the first.
+        assert!(std::ptr::eq(b, &sweep[2]));
+        assert!(best(&[p(1.0, false)], |x| (x.j_s, x.success)).is_none());
+    }
+}
