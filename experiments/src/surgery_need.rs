@@ -1,50 +1,146 @@
-//! The surgery benchmark's first measurement (issue 21, item 7): before any
-//! learner, does the task need one? On held-out patients it compares the
-//! best constant blade speed, the 20 mmHg rule, the reactive rule tuned
-//! over the patient distribution (the population rule) and the same rule
-//! tuned on each known patient (the patient-tuned rule, on a sample), at
-//! three harm weights.
+//! The surgery benchmark's first measurement: before any learner, does the
+//! task need one? On held-out patients it compares the best constant hold
+//! position, the 20 mmHg rule, the reactive rule tuned over the patient
+//! distribution (the population rule) and the MPC estimator; on the
+//! searched patients (the first held-out ones) also the same rule tuned on
+//! each known patient (the patient-tuned rule) and the per-patient oracle;
+//! at three harm weights (`--headline`: the headline weight only). Writes
+//! the typed report `bench/results/surgery_need.json` (`--deep`: the deep
+//! variant, `surgery_need_deep.json`), which `neuroretract bench pages`
+//! renders as `docs/results/surgery_need.md` (`surgery_need_deep.md`); the
+//! full run on the defaults also draws `docs/surgery_tradeoff.png`. About
+//! 30 min on 2 idle cores (the deep variant's headline: 15 min).
 //!
-//! `cargo run --release -p experiments -- surgery_need [--quick] [--deep] [--headline]`
+//! `cargo run --release -p experiments -- surgery_need [--quick] [--deep]
+//! [--headline] [--out FILE] [--force]`
 
 use std::time::Instant;
 
+use neuroretract::bench::results::surgery_need::{
+    self as report, ControllerRow, EstimateError, ExposurePressures, Goals, OracleAgreement,
+    SurgeryNeedReport, WeightResult,
+};
 use neuroretract::env::Env;
 use neuroretract::surgery::rules::{
     tune, tune_hold, tune_mpc, ConstantPosition, Mpc, ReactiveRule, RuleParams, Search,
 };
 use neuroretract::surgery::{kinematic_env, par_map, percentile, SurgeryOutcome, SurgerySpec};
 
-fn summary(name: &str, o: &[SurgeryOutcome], reference: Option<&[f64]>) {
+/// One controller's row over `o` (`reference`: the oracle's `J` on the
+/// same patients), also printed as the log's table line.
+fn summary(name: &str, o: &[SurgeryOutcome], reference: Option<&[f64]>) -> ControllerRow {
     let j: Vec<f64> = o.iter().map(|o| o.j_s).collect();
     let n = o.len() as f64;
     let ratio = reference.map(|r| {
         let v: Vec<f64> = j.iter().zip(r).map(|(a, b)| a / b.max(1.0)).collect();
         percentile(&v, 0.5)
     });
+    let row = ControllerRow {
+        controller: name.to_string(),
+        patients: o.len() as u64,
+        j_p05_s: percentile(&j, 0.05),
+        j_p50_s: percentile(&j, 0.5),
+        j_p95_s: percentile(&j, 0.95),
+        j_mean_s: j.iter().sum::<f64>() / n,
+        median_j_over_oracle: ratio,
+        infarct_criterion: o.iter().map(|o| o.infarct_criterion).sum::<f64>() / n,
+        infarct_p_dose_model: o.iter().map(|o| o.infarct_dose_model).sum::<f64>() / n,
+        injury_dose_model: o.iter().filter(|o| o.infarct_dose_model > 0.5).count() as f64 / n,
+        lost_s: o.iter().map(|o| o.lost_s).sum::<f64>() / n,
+        releases: o.iter().map(|o| o.releases as f64).sum::<f64>() / n,
+        breaches: o.iter().map(|o| u64::from(o.breaches)).sum(),
+        nan: o.iter().filter(|o| o.nan).count() as u64,
+    };
     println!(
         "| {name} | {} | {:.0} | {:.0} | {:.0} | {} | {:.3} | {:.3} | {:.3} | {:.0} | {:.1} | {} | {} |",
-        o.len(),
-        percentile(&j, 0.05),
-        percentile(&j, 0.5),
-        percentile(&j, 0.95),
+        row.patients,
+        row.j_p05_s,
+        row.j_p50_s,
+        row.j_p95_s,
         ratio.map_or("-".into(), |r| format!("{r:.3}")),
-        o.iter().map(|o| o.infarct_criterion).sum::<f64>() / n,
-        o.iter().map(|o| o.infarct_dose_model).sum::<f64>() / n,
-        o.iter().filter(|o| o.infarct_dose_model > 0.5).count() as f64 / n,
-        o.iter().map(|o| o.lost_s).sum::<f64>() / n,
-        o.iter().map(|o| o.releases as f64).sum::<f64>() / n,
-        o.iter().map(|o| o.breaches).sum::<u32>(),
-        o.iter().filter(|o| o.nan).count(),
+        row.infarct_criterion,
+        row.infarct_p_dose_model,
+        row.injury_dose_model,
+        row.lost_s,
+        row.releases,
+        row.breaches,
+        row.nan,
     );
+    row
 }
 
-/// Whether a search's restarts agree: their best `J` within 5% (or 3 s).
+/// Restarts agree when their best `J` are within this fraction of the
+/// lowest... (modelling choice: the search's tolerance, not the model's).
+const AGREE_FRACTION: f64 = 0.05;
+/// ... or of this `J` when the lowest is smaller (so within 3 s), s
+/// (modelling choice).
+const AGREE_FLOOR_J_S: f64 = 60.0;
+/// A yardstick beats the oracle when its `J` is lower by more than this
+/// fraction (modelling choice: above the search's resolution).
+const BEATEN_MARGIN: f64 = 0.005;
+
+/// Whether a search's restarts agree: their best `J` within
+/// [`AGREE_FRACTION`] of the lowest, or of [`AGREE_FLOOR_J_S`].
 fn agree_j(restarts_j_s: &[f64]) -> bool {
     let (lo, hi) = restarts_j_s
         .iter()
         .fold((f64::INFINITY, 0.0_f64), |(a, b), &x| (a.min(x), b.max(x)));
-    hi - lo <= 0.05 * lo.max(60.0)
+    hi - lo <= AGREE_FRACTION * lo.max(AGREE_FLOOR_J_S)
+}
+
+/// The contact pressure of each held-out patient's deepest exposure (its
+/// drawn tissue, unrelaxed and fully relaxed), and the lowest mean arterial
+/// pressure drawn.
+fn exposure_pressures(
+    env: &mut neuroretract::env::KinematicEnv,
+    spec: &SurgerySpec,
+    seeds: &[u64],
+) -> anyhow::Result<ExposurePressures> {
+    use neuroretract::tissue::pa_to_mmhg;
+    let (mut unrelaxed, mut relaxed) = (Vec::new(), Vec::new());
+    let mut lowest_map_mmhg = f64::INFINITY;
+    for &s in seeds {
+        let _ = env.reset(s);
+        let p = env
+            .core()
+            .procedure()
+            .ok_or_else(|| anyhow::anyhow!("the surgery environment drew no procedure"))?
+            .clone();
+        let tissue = env
+            .tissue()
+            .ok_or_else(|| anyhow::anyhow!("the surgery environment has no tissue"))?;
+        // The working phases are the even entries (the pauses' are unused).
+        let deepest_m = p
+            .exposures_m
+            .iter()
+            .step_by(2)
+            .fold(0.0_f64, |a, &x| a.max(x));
+        unrelaxed.push(pa_to_mmhg(
+            tissue.pressure_pa(tissue.elastic_force_n(deepest_m)),
+        ));
+        relaxed.push(pa_to_mmhg(tissue.relaxed_pressure_pa(deepest_m)));
+        let low = p.hypotension.map_or(f64::INFINITY, |h| h.depth_mmhg);
+        lowest_map_mmhg = lowest_map_mmhg.min(p.mean_arterial_normal_mmhg.min(low));
+    }
+    let range = |v: &[f64]| {
+        v.iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+                (a.min(x), b.max(x))
+            })
+    };
+    let (u_lo, u_hi) = range(&unrelaxed);
+    let (r_lo, r_hi) = range(&relaxed);
+    let ceiling_mmhg = pa_to_mmhg(spec.ceiling_pa);
+    Ok(ExposurePressures {
+        unrelaxed_min_mmhg: u_lo,
+        unrelaxed_max_mmhg: u_hi,
+        relaxed_min_mmhg: r_lo,
+        relaxed_max_mmhg: r_hi,
+        unrelaxed_over_ceiling: unrelaxed.iter().filter(|&&u| u > ceiling_mmhg).count() as u64,
+        ceiling_mmhg,
+        lowest_mean_arterial_mmhg: lowest_map_mmhg,
+        rpp_threshold_mmhg: spec.rpp_threshold_mmhg,
+    })
 }
 
 fn header() {
@@ -54,9 +150,15 @@ fn header() {
 
 pub fn main() -> anyhow::Result<()> {
     let quick = crate::args().any(|a| a == "--quick");
+    let deep = crate::args().any(|a| a == "--deep");
+    let (out, force, provenance) = crate::report_target(if deep {
+        report::JSON_DEEP
+    } else {
+        report::JSON
+    })?;
     let start = Instant::now();
     // `--deep`: exposures of 8-14 mm by phase under a 60 mmHg ceiling.
-    let spec = if crate::args().any(|a| a == "--deep") {
+    let spec = if deep {
         SurgerySpec::deep_phases()
     } else {
         SurgerySpec::default()
@@ -70,6 +172,9 @@ pub fn main() -> anyhow::Result<()> {
     let test: Vec<u64> = (1_000_000..1_000_000 + n_test).collect();
     let sample: Vec<u64> = test[..n_tuned as usize].to_vec();
     let mut env = kinematic_env(&spec)?;
+    let exposure = exposure_pressures(&mut env, &spec, &test)?;
+    eprintln!("{exposure:?}");
+    let mut results: Vec<WeightResult> = Vec::new();
     let mut lines: Vec<neuroretract::record::plot::TradeOffLine> = Vec::new();
     let mut add = |name: &str, w_min: f64, o: &[SurgeryOutcome]| {
         let mean = o.iter().map(|o| o.j_s).sum::<f64>() / o.len().max(1) as f64;
@@ -204,7 +309,14 @@ pub fn main() -> anyhow::Result<()> {
             })
         };
         let mpc: Vec<SurgeryOutcome> = mpc_runs.iter().map(|r| r.0).collect();
-        let est_err: Vec<f64> = mpc_runs.iter().map(|r| r.1).collect();
+        // The error where the truth is defined (the model's pressure at the
+        // final position over 1 Pa).
+        let est_err: Vec<f64> = mpc_runs
+            .iter()
+            .map(|r| r.1)
+            .filter(|e| e.is_finite())
+            .collect();
+        let est_undefined = (mpc_runs.len() - est_err.len()) as u64;
         eprintln!(
             "MPC: hold offset {:.1} mm, margin {m_margin} mmHg; stiffness-scale error at the end: median {:.1}%, p95 {:.1}%",
             m_off * 1e3,
@@ -224,21 +336,23 @@ pub fn main() -> anyhow::Result<()> {
             test[test.len() - 1] + 1
         );
         header();
-        summary(
-            &format!("best constant action (hold at {:.2} mm)", best_c.0 * 1e3),
-            &constant,
-            None,
-        );
-        summary("20 mmHg rule", &rule20, None);
-        summary("population rule", &population, None);
-        summary(
-            &format!(
-                "MPC estimator (offset {:.1} mm, margin {m_margin} mmHg)",
-                m_off * 1e3
+        let held_out = vec![
+            summary(
+                &format!("best constant hold ({:.2} mm)", best_c.0 * 1e3),
+                &constant,
+                None,
             ),
-            &mpc,
-            None,
-        );
+            summary("20 mmHg rule", &rule20, None),
+            summary("population rule", &population, None),
+            summary(
+                &format!(
+                    "MPC estimator (offset {:.1} mm, margin {m_margin:.0} mmHg)",
+                    m_off * 1e3
+                ),
+                &mpc,
+                None,
+            ),
+        ];
         println!(
             "\nMPC estimation error of the stiffness scale at the end (relaxation included): median {:.1}%, p95 {:.1}%",
             100.0 * percentile(&est_err, 0.5),
@@ -255,18 +369,20 @@ pub fn main() -> anyhow::Result<()> {
         );
         header();
         let n = sample.len();
-        summary("best constant action", &constant[..n], Some(&oracle_j));
-        summary("20 mmHg rule", &rule20[..n], Some(&oracle_j));
-        summary("population rule", &population[..n], Some(&oracle_j));
         let tuned_o: Vec<SurgeryOutcome> = tuned.iter().map(|t| t.0).collect();
-        summary("patient-tuned rule", &tuned_o, Some(&oracle_j));
-        summary("MPC estimator", &mpc[..n], Some(&oracle_j));
         let oracle_o: Vec<SurgeryOutcome> = par_map(&spec, &sample, |e, &s| {
             let k = sample.iter().position(|&x| x == s).expect("a sample seed");
             let mut sch = oracles[k].schedule.clone();
             neuroretract::surgery::run(e, &mut sch, s, harm_weight_s)
         });
-        summary("oracle", &oracle_o, Some(&oracle_j));
+        let searched = vec![
+            summary("best constant hold", &constant[..n], Some(&oracle_j)),
+            summary("20 mmHg rule", &rule20[..n], Some(&oracle_j)),
+            summary("population rule", &population[..n], Some(&oracle_j)),
+            summary("patient-tuned rule", &tuned_o, Some(&oracle_j)),
+            summary("MPC estimator", &mpc[..n], Some(&oracle_j)),
+            summary("oracle", &oracle_o, Some(&oracle_j)),
+        ];
         let beaten = (0..n)
             .filter(|&k| {
                 [
@@ -277,7 +393,7 @@ pub fn main() -> anyhow::Result<()> {
                     mpc[k].j_s,
                 ]
                 .iter()
-                .any(|&j| j < oracle_j[k] * (1.0 - 0.005))
+                .any(|&j| j < oracle_j[k] * (1.0 - BEATEN_MARGIN))
             })
             .count();
         println!(
@@ -288,19 +404,52 @@ pub fn main() -> anyhow::Result<()> {
         );
         let pj: Vec<f64> = population[..n].iter().map(|o| o.j_s).collect();
         let cj: Vec<f64> = constant[..n].iter().map(|o| o.j_s).collect();
-        let (mp, mt, mc, mo) = (
-            percentile(&pj, 0.5),
+        let goals = Goals::of(
             percentile(&tuned_j, 0.5),
+            percentile(&pj, 0.5),
             percentile(&cj, 0.5),
             percentile(&oracle_j, 0.5),
         );
         println!(
-            "\nItem 7: patient-tuned median J {mt:.0} s vs population {mp:.0} s: {:.1}% below (goal >= 10%); \
-             best constant {mc:.0} s: {:.1}% above the oracle's {mo:.0} s (goal >= 15%). \
+            "\nGoals: patient-tuned median J {:.0} s vs population {:.0} s: {:.1}% below (goal >= 10%); \
+             best constant {:.0} s: {:.1}% above the oracle's {:.0} s (goal >= 15%). \
              The patient-tuned rule's restarts agree within 5% on {agree}/{n} patients.",
-            100.0 * (1.0 - mt / mp),
-            100.0 * (mc / mo - 1.0)
+            goals.tuned_median_j_s,
+            goals.population_median_j_s,
+            100.0 * goals.tuned_below_population,
+            goals.constant_median_j_s,
+            100.0 * goals.constant_above_oracle,
+            goals.oracle_median_j_s,
         );
+        results.push(WeightResult {
+            harm_weight_s,
+            headline: harm_weight_s == 3600.0,
+            best_constant_hold_m: best_c.0,
+            mpc_offset_m: m_off,
+            mpc_margin_mmhg: m_margin,
+            population_restarts_j_s: pop.restarts_j_s.clone(),
+            held_out,
+            searched,
+            mpc_estimate: EstimateError {
+                median: percentile(&est_err, 0.5),
+                p95: percentile(&est_err, 0.95),
+                undefined: est_undefined,
+            },
+            oracle: OracleAgreement {
+                tolerance_fraction: AGREE_FRACTION,
+                tolerance_floor_s: AGREE_FRACTION * AGREE_FLOOR_J_S,
+                all_agree: oracle_agree as u64,
+                warm_agree: warm_agree as u64,
+                best_from_constant: best_from[0] as u64,
+                best_from_mpc: best_from[1] as u64,
+                best_from_tuned: best_from[2] as u64,
+                best_from_uniform: best_from[3] as u64,
+                beaten: beaten as u64,
+                beaten_margin: BEATEN_MARGIN,
+            },
+            tuned_restarts_agree: agree as u64,
+            goals,
+        });
     }
     let png = if spec.exposure_m[0] == spec.exposure_m[1] {
         "docs/surgery_tradeoff.png"
@@ -315,6 +464,20 @@ pub fn main() -> anyhow::Result<()> {
         )?;
         eprintln!("wrote {png}");
     }
-    eprintln!("wall time {:.0} s", start.elapsed().as_secs_f64());
+    let wall_s = start.elapsed().as_secs_f64();
+    eprintln!("wall time {wall_s:.0} s");
+    let report = SurgeryNeedReport {
+        provenance,
+        variant: if deep { "deep_phases" } else { "default" }.into(),
+        training_patients: n_train,
+        held_out_first_seed: test[0],
+        held_out_patients: n_test,
+        searched_patients: n_tuned,
+        exposure,
+        weights: results,
+        wall_s,
+    };
+    neuroretract::bench::results::write(&out, &report, force, "--out")?;
+    println!("wrote {}", out.display());
     Ok(())
 }

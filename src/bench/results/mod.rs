@@ -10,6 +10,7 @@ pub mod learner;
 pub mod pressure_map;
 pub mod shield;
 pub mod speed;
+pub mod surgery_need;
 
 use std::path::{Path, PathBuf};
 
@@ -183,6 +184,16 @@ pub const PAGES: &[Page] = &[
         file: "guard_search.md",
         title: "The shield's adversarial search through the arm",
         render: shield::page,
+    },
+    Page {
+        file: "surgery_need.md",
+        title: "Does the surgery benchmark need a learner? The defaults",
+        render: surgery_need::page,
+    },
+    Page {
+        file: "surgery_need_deep.md",
+        title: "Does the surgery benchmark need a learner? The deep variant",
+        render: surgery_need::page_deep,
     },
 ];
 
