@@ -134,6 +134,7 @@ fn exposure_pressures(
     Ok(ExposurePressures {
         unrelaxed_min_mmhg: u_lo,
         unrelaxed_max_mmhg: u_hi,
+        unrelaxed_p05_p50_p95_mmhg: [0.05, 0.5, 0.95].map(|q| percentile(&unrelaxed, q)),
         relaxed_min_mmhg: r_lo,
         relaxed_max_mmhg: r_hi,
         unrelaxed_over_ceiling: unrelaxed.iter().filter(|&&u| u > ceiling_mmhg).count() as u64,

@@ -62,6 +62,8 @@ pub struct ExposurePressures {
     pub unrelaxed_min_mmhg: f64,
     /// The highest, mmHg.
     pub unrelaxed_max_mmhg: f64,
+    /// Its 5th percentile, median and 95th percentile, mmHg.
+    pub unrelaxed_p05_p50_p95_mmhg: [f64; 3],
     /// The lowest fully relaxed pressure, mmHg.
     pub relaxed_min_mmhg: f64,
     /// The highest, mmHg.
@@ -383,8 +385,9 @@ pub fn render(r: &SurgeryNeedReport, json: &str, title: &str) -> String {
          {} training patients, {} held out (seeds from {}), the first {} searched per patient; \
          wall time {:.0} min.\n\n\
          - **The exposure's pressure** on the held-out patients (each one's deepest exposure, \
-         its drawn tissue): {:.1}-{:.1} mmHg unrelaxed, {:.1}-{:.1} mmHg fully relaxed; {} \
-         patients' unrelaxed pressure is over the {:.0} mmHg ceiling.\n\
+         its drawn tissue): {:.1}-{:.1} mmHg unrelaxed (p05 {:.1}, median {:.1}, p95 {:.1}), \
+         {:.1}-{:.1} mmHg fully relaxed; {} patients' unrelaxed pressure is over the {:.0} \
+         mmHg ceiling.\n\
          - **Perfusion.** The lowest mean arterial pressure drawn is {:.1} mmHg, so under the \
          ceiling perfusion stays at {:.1} mmHg or more, against the criterion's {:.0} mmHg \
          threshold.\n",
@@ -395,6 +398,9 @@ pub fn render(r: &SurgeryNeedReport, json: &str, title: &str) -> String {
         r.wall_s / 60.0,
         x.unrelaxed_min_mmhg,
         x.unrelaxed_max_mmhg,
+        x.unrelaxed_p05_p50_p95_mmhg[0],
+        x.unrelaxed_p05_p50_p95_mmhg[1],
+        x.unrelaxed_p05_p50_p95_mmhg[2],
         x.relaxed_min_mmhg,
         x.relaxed_max_mmhg,
         x.unrelaxed_over_ceiling,
@@ -519,6 +525,7 @@ mod tests {
             exposure: ExposurePressures {
                 unrelaxed_min_mmhg: 16.2,
                 unrelaxed_max_mmhg: 37.9,
+                unrelaxed_p05_p50_p95_mmhg: [18.0, 30.1, 35.5],
                 relaxed_min_mmhg: 5.1,
                 relaxed_max_mmhg: 12.0,
                 unrelaxed_over_ceiling: 0,
@@ -592,7 +599,7 @@ mod tests {
             page.contains("| hold | 10 | 6 / 7 / 37 | 11 | 1.167 |"),
             "{page}"
         );
-        assert!(page.contains("16.2-37.9 mmHg unrelaxed"));
+        assert!(page.contains("16.2-37.9 mmHg unrelaxed (p05 18.0, median 30.1, p95 35.5)"));
         assert!(page.contains("perfusion stays at 10.2 mmHg or more"));
         assert!(page.contains("off the truth by 0.3% (median), 3.4% at p95."));
         // A headline-only report has no table of weights.
