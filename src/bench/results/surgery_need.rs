@@ -223,14 +223,15 @@ impl Goals {
         }
     }
 
-    /// Whether the patient-tuned rule's goal is met.
+    /// Whether the patient-tuned rule's goal is met (compared on the
+    /// medians, so that a goal met exactly is met).
     pub fn tuned_met(&self) -> bool {
-        self.tuned_below_population >= TUNED_BELOW_POPULATION_GOAL
+        self.tuned_median_j_s <= (1.0 - TUNED_BELOW_POPULATION_GOAL) * self.population_median_j_s
     }
 
-    /// Whether the constant hold's goal is met.
+    /// Whether the constant hold's goal is met (on the medians).
     pub fn constant_met(&self) -> bool {
-        self.constant_above_oracle >= CONSTANT_ABOVE_ORACLE_GOAL
+        self.constant_median_j_s >= (1.0 + CONSTANT_ABOVE_ORACLE_GOAL) * self.oracle_median_j_s
     }
 }
 
@@ -614,6 +615,7 @@ mod tests {
         assert!((g.tuned_below_population - 0.1).abs() < 1e-12);
         assert!((g.constant_above_oracle - 0.15).abs() < 1e-12);
         assert!(g.tuned_met() && g.constant_met());
-        assert!(!Goals::of(95.0, 100.0, 110.0, 100.0).tuned_met());
+        let short = Goals::of(95.0, 100.0, 110.0, 100.0);
+        assert!(!short.tuned_met() && !short.constant_met());
     }
 }
