@@ -12,7 +12,9 @@
 //! 30 min on 2 idle cores (the deep variant's headline: 15 min).
 //!
 //! `cargo run --release -p experiments -- surgery_need [--quick] [--deep]
-//! [--headline] [--out FILE] [--force]`
+//! [--headline] [--searched N] [--out FILE] [--force]` (`--searched`: the
+//! per-patient searches on the first N held-out patients, 100 by default;
+//! fewer for a shorter run, which the page then says).
 
 use std::time::Instant;
 
@@ -169,6 +171,10 @@ pub fn main() -> anyhow::Result<()> {
     } else {
         (100, 1000, 100)
     };
+    let n_tuned: u64 = crate::flag("--searched")?.unwrap_or(n_tuned);
+    if n_tuned == 0 || n_tuned > n_test {
+        anyhow::bail!("--searched {n_tuned}: must be 1 to {n_test} (the held-out patients)");
+    }
     let train: Vec<u64> = (0..n_train).collect();
     let test: Vec<u64> = (1_000_000..1_000_000 + n_test).collect();
     let sample: Vec<u64> = test[..n_tuned as usize].to_vec();
