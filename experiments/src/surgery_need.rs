@@ -169,7 +169,11 @@ pub fn main() -> anyhow::Result<()> {
     let (n_train, n_test, n_tuned) = if quick {
         (20, 100, 10)
     } else {
-        (100, 1000, 100)
+        (
+            100,
+            report::FULL_HELD_OUT_PATIENTS,
+            report::FULL_SEARCHED_PATIENTS,
+        )
     };
     let n_tuned: u64 = crate::flag("--searched")?.unwrap_or(n_tuned);
     if n_tuned == 0 || n_tuned > n_test {

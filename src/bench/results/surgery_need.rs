@@ -22,6 +22,13 @@ pub const JSON: &str = "surgery_need.json";
 /// The deep variant's (`SurgerySpec::deep_phases`).
 pub const JSON_DEEP: &str = "surgery_need_deep.json";
 
+/// The held-out patients of the full measurement (modelling choice: enough
+/// for the 5th and 95th percentiles to rest on 50 patients each).
+pub const FULL_HELD_OUT_PATIENTS: u64 = 1000;
+/// The searched patients of the full measurement (modelling choice: the
+/// per-patient searches are the run's cost).
+pub const FULL_SEARCHED_PATIENTS: u64 = 100;
+
 /// The goal on the patient-tuned rule: its median `J` at least 10% below the
 /// population rule's (the benchmark's test that reading the patient pays).
 pub const TUNED_BELOW_POPULATION_GOAL: f64 = 0.10;
@@ -369,6 +376,22 @@ fn weight_section(s: &mut String, r: &SurgeryNeedReport, w: &WeightResult) {
     );
 }
 
+/// The page's sentence on a run shorter than the full measurement.
+fn reduced(r: &SurgeryNeedReport) -> String {
+    if r.held_out_patients >= FULL_HELD_OUT_PATIENTS
+        && r.searched_patients >= FULL_SEARCHED_PATIENTS
+    {
+        return String::new();
+    }
+    format!(
+        " **A shorter run:** the full measurement holds out {FULL_HELD_OUT_PATIENTS} patients \
+         and searches {FULL_SEARCHED_PATIENTS}; this one held out {} and searched {} (the \
+         machine's time), so the searched patients' figures (the oracle, the patient-tuned rule, \
+         the goals) rest on fewer patients.",
+        r.held_out_patients, r.searched_patients
+    )
+}
+
 /// A variant's page.
 pub fn render(r: &SurgeryNeedReport, json: &str, title: &str) -> String {
     let mut s = format!("# {title}\n\n");
@@ -384,7 +407,7 @@ pub fn render(r: &SurgeryNeedReport, json: &str, title: &str) -> String {
          weight times the criterion's infarct probability. What the figures mean is on [the \
          concept page](../surgery_results.md).\n\n\
          {} training patients, {} held out (seeds from {}), the first {} searched per patient; \
-         wall time {:.0} min.\n\n\
+         wall time {:.0} min.{}\n\n\
          - **The exposure's pressure** on the held-out patients (each one's deepest exposure, \
          its drawn tissue): {:.1}-{:.1} mmHg unrelaxed (p05 {:.1}, median {:.1}, p95 {:.1}), \
          {:.1}-{:.1} mmHg fully relaxed; {} patients' unrelaxed pressure is over the {:.0} \
@@ -397,6 +420,7 @@ pub fn render(r: &SurgeryNeedReport, json: &str, title: &str) -> String {
         r.held_out_first_seed,
         r.searched_patients,
         r.wall_s / 60.0,
+        reduced(r),
         x.unrelaxed_min_mmhg,
         x.unrelaxed_max_mmhg,
         x.unrelaxed_p05_p50_p95_mmhg[0],
@@ -603,6 +627,14 @@ mod tests {
         assert!(page.contains("16.2-37.9 mmHg unrelaxed (p05 18.0, median 30.1, p95 35.5)"));
         assert!(page.contains("perfusion stays at 10.2 mmHg or more"));
         assert!(page.contains("off the truth by 0.3% (median), 3.4% at p95."));
+        assert!(!page.contains("A shorter run"));
+        let mut short = report(&[3600.0]);
+        short.searched_patients = 20;
+        let short = render(&short, "x.json", "T");
+        assert!(
+            short.contains("this one held out 1000 and searched 20"),
+            "{short}"
+        );
         // A headline-only report has no table of weights.
         let one = render(&report(&[3600.0]), "x.json", "T");
         assert!(!one.contains("Every harm weight"));
