@@ -217,8 +217,9 @@ fn bad_bench_input_is_refused_by_name() {
 
 #[test]
 fn the_deep_variants_shipped_medians_are_the_published_ones() {
-    // docs/surgery_need_deep.md, 1000 held-out patients: the best constant
-    // hold 18 s, the population rule 15 s, the MPC 7 s.
+    // The shipped yardsticks' medians on the 1000 held-out patients
+    // (docs/results/bench_surgery_deep.md): the best constant hold 18 s,
+    // the population rule 15 s, the MPC 7 s.
     let suite = Suite::SurgeryDeep;
     let path = yardsticks_path(suite, EnvKind::Kinematic);
     let file = Yardsticks::load(&path).unwrap();
@@ -232,6 +233,28 @@ fn the_deep_variants_shipped_medians_are_the_published_ones() {
             .map(|s| s.j)
             .collect();
         assert_eq!(scorecard::percentile(&j, 0.5), median_s, "{y:?}");
+    }
+    // The need's report (`surgery_need --deep`), which tunes its own
+    // yardsticks on the same training patients, finds the same medians on
+    // the same held-out patients.
+    use neuroretract::bench::results::surgery_need::{SurgeryNeedReport, JSON_DEEP};
+    let report: SurgeryNeedReport =
+        neuroretract::bench::results::load(&neuroretract::bench::results::dir().join(JSON_DEEP))
+            .unwrap();
+    assert_eq!(report.held_out_first_seed, 1_000_000);
+    assert_eq!(report.held_out_patients, 1000);
+    let headline = report.weights.iter().find(|w| w.headline).unwrap();
+    for (name, median_s) in [
+        ("best constant hold", 18.0),
+        ("population rule", 15.0),
+        ("MPC estimator", 7.0),
+    ] {
+        let row = headline
+            .held_out
+            .iter()
+            .find(|r| r.controller.starts_with(name))
+            .unwrap_or_else(|| panic!("no row {name}"));
+        assert_eq!(row.j_p50_s.round(), median_s, "{name}: {row:?}");
     }
 }
 

@@ -376,6 +376,28 @@ fn weight_section(s: &mut String, r: &SurgeryNeedReport, w: &WeightResult) {
     );
 }
 
+/// The page's sentence on what the ceiling leaves of perfusion.
+fn perfusion(x: &ExposurePressures) -> String {
+    let floor_mmhg = x.lowest_mean_arterial_mmhg - x.ceiling_mmhg;
+    let head = format!(
+        "The lowest mean arterial pressure drawn is {:.1} mmHg and the ceiling {:.0} mmHg",
+        x.lowest_mean_arterial_mmhg, x.ceiling_mmhg
+    );
+    if floor_mmhg >= x.rpp_threshold_mmhg {
+        format!(
+            "{head}, so under the ceiling perfusion stays at {floor_mmhg:.1} mmHg or more: \
+             the criterion's {:.0} mmHg threshold cannot be crossed.",
+            x.rpp_threshold_mmhg
+        )
+    } else {
+        format!(
+            "{head}: at the ceiling perfusion can fall to {floor_mmhg:.1} mmHg, under the \
+             criterion's {:.0} mmHg threshold, so a controller can cause an infarct.",
+            x.rpp_threshold_mmhg
+        )
+    }
+}
+
 /// The page's sentence on a run shorter than the full measurement.
 fn reduced(r: &SurgeryNeedReport) -> String {
     if r.held_out_patients >= FULL_HELD_OUT_PATIENTS
@@ -412,9 +434,7 @@ pub fn render(r: &SurgeryNeedReport, json: &str, title: &str) -> String {
          its drawn tissue): {:.1}-{:.1} mmHg unrelaxed (p05 {:.1}, median {:.1}, p95 {:.1}), \
          {:.1}-{:.1} mmHg fully relaxed; {} patients' unrelaxed pressure is over the {:.0} \
          mmHg ceiling.\n\
-         - **Perfusion.** The lowest mean arterial pressure drawn is {:.1} mmHg, so under the \
-         ceiling perfusion stays at {:.1} mmHg or more, against the criterion's {:.0} mmHg \
-         threshold.\n",
+         - **Perfusion.** {}\n",
         r.training_patients,
         r.held_out_patients,
         r.held_out_first_seed,
@@ -430,9 +450,7 @@ pub fn render(r: &SurgeryNeedReport, json: &str, title: &str) -> String {
         x.relaxed_max_mmhg,
         x.unrelaxed_over_ceiling,
         x.ceiling_mmhg,
-        x.lowest_mean_arterial_mmhg,
-        x.lowest_mean_arterial_mmhg - x.ceiling_mmhg,
-        x.rpp_threshold_mmhg,
+        perfusion(x),
     );
     let headline = r.weights.iter().position(|w| w.headline).unwrap_or(0);
     if let Some(w) = r.weights.get(headline) {
@@ -625,7 +643,14 @@ mod tests {
             "{page}"
         );
         assert!(page.contains("16.2-37.9 mmHg unrelaxed (p05 18.0, median 30.1, p95 35.5)"));
-        assert!(page.contains("perfusion stays at 10.2 mmHg or more"));
+        assert!(page.contains("perfusion stays at 10.2 mmHg or more: the criterion's"));
+        let mut deep = report(&[3600.0]);
+        deep.exposure.ceiling_mmhg = 60.0;
+        let deep = render(&deep, "x.json", "T");
+        assert!(
+            deep.contains("perfusion can fall to -9.8 mmHg, under the"),
+            "{deep}"
+        );
         assert!(page.contains("off the truth by 0.3% (median), 3.4% at p95."));
         assert!(!page.contains("A shorter run"));
         let mut short = report(&[3600.0]);
