@@ -12,6 +12,7 @@ pub mod pressure_map;
 pub mod shield;
 pub mod speed;
 pub mod surgery_arm;
+pub mod surgery_need;
 
 use std::path::{Path, PathBuf};
 
@@ -195,6 +196,16 @@ pub const PAGES: &[Page] = &[
         file: "clinical.md",
         title: "The clinical baselines, the optimum and the learner",
         render: clinical::page,
+    },
+    Page {
+        file: "surgery_need.md",
+        title: "Does the surgery benchmark need a learner? The defaults",
+        render: surgery_need::page,
+    },
+    Page {
+        file: "surgery_need_deep.md",
+        title: "Does the surgery benchmark need a learner? The deep variant",
+        render: surgery_need::page_deep,
     },
 ];
 
