@@ -158,40 +158,50 @@ def test_vector_bad_input():
 
 
 def test_the_gil_is_released_while_stepping():
-    """A Python thread keeps running while the vector arm environment steps:
-    the Rust steps run with the GIL released."""
+    """A Python thread runs while the vector arm environment steps: the Rust
+    steps run with the GIL released."""
+    import sys
     import threading
     import time
 
-    def count_for(seconds, stop=None):
-        c, end = 0, time.perf_counter() + seconds
-        while time.perf_counter() < end and not (stop and stop.is_set()):
-            c += 1
-        return c
+    # A thread that notes the time whenever it runs (at most every 0.5 ms).
+    seen = []
+    stop = threading.Event()
 
-    # The clinical arm: a 1 s step is 1000 physics substeps, about 15 ms.
+    def note():
+        last = 0.0
+        while not stop.is_set():
+            now = time.perf_counter()
+            if now - last > 5e-4:
+                seen.append(now)
+                last = now
+
+    # The clinical arm: a 1 s step is 1000 physics substeps, about 15 ms;
+    # four environments on one thread, about 60 ms a batch.
     venv = RetractVectorEnv(4, env="arm", preset="clinical", num_threads=1)
     venv.reset(seed=0)
     actions = np.full((4, 1), 1.0)
-    counted = {}
-    stop = threading.Event()
-    t = threading.Thread(target=lambda: counted.setdefault("n", count_for(10.0, stop)))
-    start = time.perf_counter()
+    t = threading.Thread(target=note)
     t.start()
-    steps = 0
-    # At least 0.8 s and 5 batches, however loaded the machine.
-    while time.perf_counter() - start < 0.8 or steps < 5:
+    windows = []
+    start = time.perf_counter()
+    while time.perf_counter() - start < 0.8 or len(windows) < 5:
+        t0 = time.perf_counter()
         venv.step(actions)
-        steps += 1
+        windows.append((t0, time.perf_counter()))
     stop.set()
     t.join()
-    wall = time.perf_counter() - start
-    alone = count_for(wall)
-    # Holding the GIL through each ~60 ms batch would leave the counting
-    # thread one 5 ms switch interval per batch (under 10% of the time);
-    # released, it runs alongside on the other core (about half of that
-    # core when a third process loads the machine).
-    assert counted["n"] > 0.3 * alone, (counted["n"], alone)
+    # Were the GIL held through a step, the other thread could run only in
+    # the switch intervals at its two ends (the holder may yield between
+    # reading the clock and calling, and between returning and reading it):
+    # never in the step's interior, more than two intervals from either end.
+    # Released, the thread runs alongside on the other core (or in the
+    # scheduler's slices of this one, however loaded the machine).
+    margin = 2.0 * sys.getswitchinterval() + 2e-3
+    long = [(a, b) for a, b in windows if b - a > 3.0 * margin]
+    assert len(long) >= 3, windows
+    inside = sum(any(a + margin < s < b - margin for s in seen) for a, b in long)
+    assert inside >= len(long) / 2, (inside, len(long), margin)
 
 
 @pytest.mark.parametrize("preset", ["variational", "clinical"])
