@@ -11,8 +11,8 @@
 //! `cargo run --release -p experiments -- pressure_map_figures [--out FILE] [--force]`
 
 use neuroretract::bench::results::pressure_map::{
-    BladeCase, EvenBlade, HarmCell, MapFigures, PeakShieldSearch, Punch, RegionRow, Resolution,
-    RobustMap, SearchCase, ShieldCost, Strip,
+    clinical_fold, flat, BladeCase, EvenBlade, HarmCell, MapFigures, PeakShieldSearch, Punch,
+    RegionRow, Resolution, RobustMap, SearchCase, ShieldCost, Strip,
 };
 use neuroretract::config::Config;
 use neuroretract::control::peak_search::{
@@ -23,27 +23,12 @@ use neuroretract::env::EnvKind;
 use neuroretract::pressure_map::{solve, BladePose, MapConfig, PressureMap};
 use neuroretract::run::eval::{clinical_reference, eval, ControllerKind, Request};
 use neuroretract::task::Preset;
-use neuroretract::tissue::{Loading, Tissue};
+use neuroretract::tissue::Tissue;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 /// The shield's and the searches' cell edge, m.
 const CELL_M: f64 = 2e-3;
-
-/// The clinical tasks' fold: the default law in compression.
-fn fold() -> Tissue {
-    Tissue {
-        loading: Loading::Compression,
-        ..Tissue::default()
-    }
-}
-
-fn flat(depth_m: f64) -> BladePose {
-    BladePose {
-        depth_m,
-        ..Default::default()
-    }
-}
 
 /// Where the peak cell is on the blade's face.
 fn peak_at(map: &PressureMap) -> String {
@@ -63,7 +48,10 @@ fn peak_at(map: &PressureMap) -> String {
 }
 
 fn blade_case(case: &str, l0_m: f64, tilt_deg: f64) -> BladeCase {
-    let t = Tissue { l0_m, ..fold() };
+    let t = Tissue {
+        l0_m,
+        ..clinical_fold()
+    };
     let cfg = MapConfig::default();
     let map = solve(
         &t,
@@ -95,7 +83,7 @@ fn blade_case(case: &str, l0_m: f64, tilt_deg: f64) -> BladeCase {
 fn resolution(cell_m: f64) -> Resolution {
     let t = Tissue {
         l0_m: 0.060,
-        ..fold()
+        ..clinical_fold()
     };
     let cfg = MapConfig {
         cell_m,

@@ -183,21 +183,10 @@ pub fn main() -> anyhow::Result<()> {
     }
     for seed in SEEDS {
         let dir = format!("bench/agents/surgery-v2-ddpg-seed{seed}");
-        let path = root.join(&dir).join("scorecard.json");
-        let text = std::fs::read_to_string(&path).with_context(|| {
-            format!(
-                "{}: run `neuroretract bench surgery-v2 --agent {dir} --out {dir}/scorecard.json`",
-                path.display()
-            )
-        })?;
-        let card: Value =
-            serde_json::from_str(&text).with_context(|| format!("{}", path.display()))?;
-        if card["suite"].as_str() != Some("surgery-v2") {
-            return Err(anyhow!("{}: not a surgery-v2 scorecard", path.display()));
-        }
+        let card = scorecard(&root, &dir)?;
         let controllers = card["controllers"]
             .as_array()
-            .ok_or_else(|| anyhow!("{}: no controllers", path.display()))?;
+            .ok_or_else(|| anyhow!("{dir}/scorecard.json: no controllers"))?;
         let mut a = line(&controllers[0])?;
         a.name = format!("DDPG + memory, seed {seed}");
         agents.push(a);

@@ -4,21 +4,13 @@
 //! tilted blade, and an adversarial search over poses, shapes and tissues
 //! for a map that breaks contact's conditions.
 
-use neuroretract::bench::results::pressure_map::{EvenBlade, Punch, Strip};
+use neuroretract::bench::results::pressure_map::{clinical_fold, EvenBlade, Punch, Strip};
 use neuroretract::pressure_map::{
     penetration, shear_stiffness_n_per_m, solve, BladePose, MapConfig,
 };
 use neuroretract::tissue::{Loading, Tissue};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-
-/// The clinical tasks' fold: the default law in compression.
-fn fold() -> Tissue {
-    Tissue {
-        loading: Loading::Compression,
-        ..Tissue::default()
-    }
-}
 
 #[test]
 fn an_evenly_pressed_blade_gives_the_1d_law_at_its_centre() {
@@ -51,7 +43,7 @@ fn a_rigid_punch_concentrates_pressure_at_its_edges_as_the_foundation_model_says
 
 #[test]
 fn a_tilted_blade_loads_its_tip() {
-    let t = fold();
+    let t = clinical_fold();
     let cfg = MapConfig::default();
     let flat = solve(
         &t,
@@ -257,7 +249,7 @@ fn the_peak_cell_of_the_clinical_fold_at_three_resolutions() {
     // cells shrink, towards the limit the edge radius sets.
     let t = Tissue {
         l0_m: 0.060,
-        ..fold()
+        ..clinical_fold()
     };
     let mut peaks = Vec::new();
     for cell_m in [2e-3, 1e-3, 0.5e-3] {

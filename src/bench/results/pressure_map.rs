@@ -93,7 +93,7 @@ pub struct Strip {
 }
 
 /// The clinical tasks' fold: the default law in compression.
-fn clinical_fold() -> Tissue {
+pub fn clinical_fold() -> Tissue {
     Tissue {
         loading: Loading::Compression,
         ..Tissue::default()
@@ -101,7 +101,7 @@ fn clinical_fold() -> Tissue {
 }
 
 /// A flat blade `depth_m` into the fold.
-fn flat(depth_m: f64) -> BladePose {
+pub fn flat(depth_m: f64) -> BladePose {
     BladePose {
         depth_m,
         ..Default::default()
