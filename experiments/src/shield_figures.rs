@@ -159,13 +159,11 @@ pub fn main() -> anyhow::Result<()> {
     };
     let eq1 = ss::eq1_under_the_shield()
         .into_iter()
-        .map(|(kind, r)| Eq1UnderShield {
+        .map(|(kind, r, limit_pa)| Eq1UnderShield {
             model: kind.name().into(),
             j: r.j,
             interventions: r.interventions,
-            peak_over_limit: r.peak_pressure_pa
-                / neuroretract::task::Task::preset(neuroretract::task::Preset::Variational)
-                    .pressure_limit_pa,
+            peak_over_limit: r.peak_pressure_pa / limit_pa,
         })
         .collect();
     let report = ShieldSuite {

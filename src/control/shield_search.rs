@@ -529,8 +529,9 @@ pub fn stiffer_than_told() -> StifferThanTold {
 
 /// Eq. 1 on the seed's task (`variational`), in the kinematic model and
 /// through the arm: its `J` and how often the shield changed its command
-/// (the cost of safety for the predecessor's law).
-pub fn eq1_under_the_shield() -> Vec<(EnvKind, Rollout)> {
+/// (the cost of safety for the predecessor's law). Each model's episode and
+/// the task's limit (Pa).
+pub fn eq1_under_the_shield() -> Vec<(EnvKind, Rollout, f64)> {
     let config = Config::preset(Preset::Variational);
     [EnvKind::Kinematic, EnvKind::Arm]
         .into_iter()
@@ -541,7 +542,7 @@ pub fn eq1_under_the_shield() -> Vec<(EnvKind, Rollout)> {
                 .boxed();
             let mut eq1 = super::Eq1::for_task(&config.task);
             let r = rollout(env.as_mut(), &mut eq1, 0);
-            (kind, r)
+            (kind, r, config.task.pressure_limit_pa)
         })
         .collect()
 }
