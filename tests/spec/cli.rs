@@ -90,7 +90,7 @@ fn eval_reports_the_worst_cell_under_the_blade() {
     // One episode and an aggregate: the map of the episode's tissue, scaled
     // to the lumped pressure, read against the library's own map. The
     // clinical episode's report is read by every check below.
-    let clinical_args = ["eval", "--preset", "clinical", "--json"];
+    let clinical_args = ["eval", "--preset", "clinical", "--no-optimum", "--json"];
     let (code, clinical_out, err) = neuroretract(&clinical_args);
     assert_eq!(code, 0, "{err}");
     let (code, robust_out, err) =

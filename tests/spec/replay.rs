@@ -65,6 +65,9 @@ fn a_shielded_eval_episode_replays_with_no_change_to_the_last_bit() {
             controller,
             "--episodes",
             "2",
+            // The replay reads the commands, not the reference optimum
+            // (the clinical search alone is most of this test's time).
+            "--no-optimum",
             "--json",
             "--mcap",
             &p,
