@@ -50,6 +50,13 @@ pub struct TissueConfig {
     /// a relative path is read relative to that file's folder (and stored
     /// absolute, so a run's `config.toml` reads the same table from
     /// anywhere); the default is the project's own Miller-Chinzei table.
+    /// That default is left out of a written configuration (a run's
+    /// `config.toml`, a checkpoint's header), whose reader fills in its own
+    /// build's copy: a shipped run names no path of the machine it ran on.
+    #[serde(
+        default = "default_table_csv",
+        skip_serializing_if = "is_default_table_csv"
+    )]
     pub table_csv: PathBuf,
     /// Pressure that scales the table's normalised force, Pa (seed Eq. 5).
     pub table_p_max_pa: f64,
@@ -72,6 +79,14 @@ pub const DEFAULT_TABLE_CSV: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
     "/assets/ogden_miller_chinzei.csv"
 );
+
+fn default_table_csv() -> PathBuf {
+    PathBuf::from(DEFAULT_TABLE_CSV)
+}
+
+fn is_default_table_csv(path: &Path) -> bool {
+    path == Path::new(DEFAULT_TABLE_CSV)
+}
 
 impl Default for TissueConfig {
     fn default() -> Self {
@@ -418,7 +433,7 @@ impl Config {
             Some(v) => return Err(cfg_err(format!("`preset` must be a string, found {v}"))),
         };
         let base = Self::preset(preset);
-        let mut merged = toml::Table::try_from(&base).map_err(|e| cfg_err(e.to_string()))?;
+        let mut merged = base.tree();
         merge(&mut merged, &user, "").map_err(cfg_err)?;
         // The path of the field at fault (`task.clinical.surgery.pause_s`):
         // serde's own message does not say where.
@@ -492,7 +507,21 @@ impl Config {
         Ok(())
     }
 
-    /// The resolved configuration as TOML.
+    /// The configuration as a TOML tree with every key, the packaged
+    /// table's path too (what a file may set: the loader merges a file into
+    /// its preset's tree).
+    pub fn tree(&self) -> toml::Table {
+        let mut tree = toml::Table::try_from(self).expect("a config always serialises");
+        if let Some(toml::Value::Table(tissue)) = tree.get_mut("tissue") {
+            tissue
+                .entry("table_csv")
+                .or_insert_with(|| self.tissue.table_csv.display().to_string().into());
+        }
+        tree
+    }
+
+    /// The resolved configuration as TOML (the packaged table's path left
+    /// out: see [`TissueConfig::table_csv`]).
     pub fn to_toml(&self) -> String {
         toml::to_string(self).expect("a config always serialises")
     }

@@ -509,7 +509,7 @@ pub fn leaves(table: &toml::Table) -> Vec<(String, toml::Value)> {
 
 /// A configuration as a TOML tree.
 pub fn tree(config: &Config) -> toml::Table {
-    toml::Table::try_from(config).expect("a config always serialises")
+    config.tree()
 }
 
 fn cell(v: &toml::Value) -> String {

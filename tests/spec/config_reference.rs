@@ -575,3 +575,23 @@ fn a_when_condition_is_what_turns_the_check_on() {
         }
     }
 }
+
+#[test]
+fn a_written_configuration_names_no_path_of_this_machine_for_the_packaged_table() {
+    // The paper preset reads the project's own force table. Its written
+    // form (a run's `config.toml`, a checkpoint's header) leaves the
+    // packaged path out, and reads back through this build's copy.
+    let c = Config::preset(Preset::Paper);
+    assert_eq!(c.tissue.law, neuroretract::config::LawKind::Table);
+    let text = c.to_toml();
+    assert!(!text.contains("table_csv"), "{text}");
+    assert!(!text.contains(env!("CARGO_MANIFEST_DIR")), "{text}");
+    let back = Config::parse(&text, "paper.toml", Preset::Variational).unwrap();
+    assert_eq!(back, c);
+    // A table of one's own keeps its path: the run's record of what it read.
+    let mut own = c.clone();
+    own.tissue.table_csv = "/data/own_table.csv".into();
+    assert!(own
+        .to_toml()
+        .contains("table_csv = \"/data/own_table.csv\""));
+}

@@ -107,6 +107,58 @@ fn the_path_scanner_finds_what_it_should() {
     assert_eq!(backticked_paths(text), ["src/lib.rs"]);
 }
 
+/// Absolute paths a file written on one machine would carry to another:
+/// home, scratch and checkout folders, and this checkout's own folder.
+fn machine_paths(bytes: &[u8], checkout: &str) -> Vec<String> {
+    let text = String::from_utf8_lossy(bytes);
+    ["/work/", "/home/", "/root/", "/Users/", "/tmp/", checkout]
+        .iter()
+        .filter(|p| text.contains(*p))
+        .map(|p| p.to_string())
+        .collect()
+}
+
+fn files_under(dir: &Path, out: &mut Vec<PathBuf>) {
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.is_dir() {
+            files_under(&path, out);
+        } else {
+            out.push(path);
+        }
+    }
+}
+
+#[test]
+fn no_shipped_file_names_a_path_of_the_machine_that_wrote_it() {
+    // What runs wrote and the repository ships (yardsticks, reports,
+    // agents with their `config.toml` and checkpoint headers, pages):
+    // a path of the machine they ran on would be read on another.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let checkout = format!("{}/", root.display());
+    let mut files = Vec::new();
+    for dir in ["bench", "docs/results", "assets"] {
+        files_under(&root.join(dir), &mut files);
+    }
+    assert!(files.len() > 50, "{} files", files.len());
+    let found: Vec<String> = files
+        .iter()
+        .filter_map(|f| {
+            let hits = machine_paths(&std::fs::read(f).unwrap(), &checkout);
+            (!hits.is_empty())
+                .then(|| format!("{}: {hits:?}", f.strip_prefix(root).unwrap().display()))
+        })
+        .collect();
+    assert!(
+        found.is_empty(),
+        "machine paths in shipped files:\n{}",
+        found.join("\n")
+    );
+    // The scanner sees a path inside a checkpoint's binary header.
+    let header = b"\x10\x00{\"config\":\"table_csv = \\\"/work/x/assets/t.csv\\\"\"}";
+    assert_eq!(machine_paths(header, &checkout), ["/work/"]);
+}
+
 /// Every number written in `text` (decimal or scientific): its value, half
 /// a unit of its last printed digit, and the token.
 fn numbers_in(text: &str) -> Vec<(f64, f64, String)> {
