@@ -8,6 +8,7 @@ use std::process::ExitCode;
 use clap::Parser;
 
 fn main() -> ExitCode {
+    default_sigpipe();
     let cli = neuroretract::cli::Cli::parse();
     match neuroretract::cli::run(cli) {
         Ok(()) => ExitCode::SUCCESS,
@@ -15,5 +16,18 @@ fn main() -> ExitCode {
             eprintln!("error: {}", neuroretract::cli::error_text(&e));
             ExitCode::from(neuroretract::cli::exit_code(&e))
         }
+    }
+}
+
+/// Rust ignores SIGPIPE, so a print to a closed pipe (`neuroretract eval
+/// --json | head -c 100`) is an error, and `println!` panics on it. The
+/// command line takes the signal's default instead, as other command-line
+/// tools do: it ends quietly when its reader does. (Sockets are unaffected:
+/// the standard library sends with `MSG_NOSIGNAL`.)
+fn default_sigpipe() {
+    #[cfg(unix)]
+    // SAFETY: sets one signal's disposition, before any thread starts.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
 }

@@ -91,8 +91,19 @@ fn write_mcap(
         unreachable!("--mcap refuses the oracle before any work")
     };
     let mut rollouts = Vec::with_capacity(seeds.len());
+    // Through the arm each episode is filmed: its links on `/tf`, its
+    // joints on `measured_js`, as `eval --mcap` lays them.
+    let mut frames = Vec::with_capacity(seeds.len());
     for (&seed, score) in seeds.iter().zip(scores) {
-        let (r, s) = crate::bench::patient_rollout(suite, built.env(), c.as_mut(), seed);
+        let (r, s) = match built.env().as_arm_mut() {
+            Some(arm) => {
+                let mut filming = crate::record::Filming::new(arm);
+                let out = crate::bench::patient_rollout(suite, &mut filming, c.as_mut(), seed);
+                frames.push(filming.into_frames());
+                out
+            }
+            None => crate::bench::patient_rollout(suite, built.env(), c.as_mut(), seed),
+        };
         if s.j.to_bits() != score.j.to_bits() {
             return Err(Error::Record {
                 target: path.display().to_string(),
@@ -111,7 +122,11 @@ fn write_mcap(
     };
     let groups = rollouts
         .iter()
-        .map(|r| vec![McapEpisode::new(DEFAULT_NAMESPACE, r, None)])
+        .enumerate()
+        .map(|(k, r)| {
+            let filmed = frames.get(k).map(Vec::as_slice);
+            vec![McapEpisode::new(DEFAULT_NAMESPACE, r, filmed)]
+        })
         .collect();
     let metadata = crate::record::mcap_metadata(
         &config,

@@ -178,10 +178,26 @@ pub fn arm_frame(world: &ArmWorld, t_s: f64) -> Frame {
 }
 
 /// An [`ArmEnv`] that films itself: one frame after the reset and one after
-/// every control step.
-struct Filming<'a> {
+/// every control step (any driver of an [`crate::env::Env`] films through
+/// it; [`filmed_rollout`] is the plain episode's).
+pub struct Filming<'a> {
     env: &'a mut ArmEnv,
     frames: Vec<Frame>,
+}
+
+impl<'a> Filming<'a> {
+    /// `env`, filmed from its next reset.
+    pub fn new(env: &'a mut ArmEnv) -> Self {
+        Self {
+            env,
+            frames: Vec::new(),
+        }
+    }
+
+    /// The frames since the last reset: that one's, then one per step.
+    pub fn into_frames(self) -> Vec<Frame> {
+        self.frames
+    }
 }
 
 impl Filming<'_> {
@@ -230,10 +246,7 @@ pub fn filmed_rollout(
     seed: u64,
     x_d_m: Option<f64>,
 ) -> (Rollout, Vec<Frame>) {
-    let mut filming = Filming {
-        env,
-        frames: Vec::new(),
-    };
+    let mut filming = Filming::new(env);
     let r = match x_d_m {
         Some(x_d) => rollout(&mut FixedTarget::new(&mut filming, x_d), controller, seed),
         None => rollout(&mut filming, controller, seed),

@@ -53,7 +53,7 @@ pub use self::mcap::{
 };
 #[cfg(feature = "rerun")]
 pub use self::mcap_read::{read_crtk_stream, CrtkStream, RoomStream, Sample, Scalar};
-pub use arm::{arm_frame, arm_scene, filmed_rollout, FRAMING_ARM_REACH_M};
+pub use arm::{arm_frame, arm_scene, filmed_rollout, Filming, FRAMING_ARM_REACH_M};
 pub use layout::{
     entity, timeline, Eye3D, Frame, LinkPose, LinkVisual, Pose, Scene, Shape, TrainingPoint,
     FRAMING_HALF_ANGLE_RAD,

@@ -523,3 +523,38 @@ fn a_renamed_key_is_refused_by_a_message_that_names_the_new_one() {
         assert!(err.contains(new), "{old} as an override: {err}");
     }
 }
+
+#[test]
+fn a_reader_that_goes_away_ends_the_command_quietly_never_a_panic() {
+    // `neuroretract eval --json | head -c 10`, with the reader gone before
+    // the first line: the print meets a closed pipe. Rust's `println!`
+    // panics there unless SIGPIPE takes its default, which ends the command
+    // as it ends `cat`.
+    use std::os::unix::process::ExitStatusExt;
+    use std::process::Stdio;
+    for args in [
+        &["eval", "--json"][..],
+        &["bench", "seed", "--controller", "eq1", "--patients", "2"][..],
+        &["--help"][..],
+    ] {
+        let mut child = common::bin()
+            .args(args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        drop(child.stdout.take());
+        let out = child.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+        assert_eq!(
+            out.status.signal(),
+            Some(SIGPIPE),
+            "{args:?}: {:?} {err}",
+            out.status
+        );
+    }
+}
+
+/// SIGPIPE's number on Linux and the BSDs.
+const SIGPIPE: i32 = 13;

@@ -612,6 +612,45 @@ fn bench_mcap_writes_the_scored_controllers_first_patients_end_to_end() {
 }
 
 #[test]
+fn bench_mcap_through_the_arm_films_the_links_and_joints_of_every_episode() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("arm.mcap");
+    let p = path.display().to_string();
+    let (code, _, err) = neuroretract(&[
+        "bench",
+        "seed",
+        "--env",
+        "arm",
+        "--controller",
+        "eq1",
+        "--patients",
+        "2",
+        "--mcap",
+        &p,
+        "--mcap-patients",
+        "2",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let (topics, types, _) = read_mcap(&path);
+    assert_eq!(types["/tf"], "tf2_msgs/msg/TFMessage");
+    let steps: usize = (0..2)
+        .map(|k| {
+            metadata(&path, &format!("episode_{k}"))[0]["steps"]
+                .parse::<usize>()
+                .unwrap()
+        })
+        .sum();
+    assert!(steps > 0);
+    // Each episode's reset frame, then one per step, on both topics.
+    assert_eq!(topics["/tf"].len(), steps + 2);
+    assert_eq!(topics["/neuroretract/measured_js"].len(), steps + 2);
+    assert_eq!(topics["/neuroretract/measured_cf"].len(), steps);
+    // The frames lie on the episodes' clock, end to end.
+    let stamps: Vec<u64> = topics["/tf"].iter().map(|(t, _)| *t).collect();
+    assert!(stamps.windows(2).all(|w| w[0] <= w[1]), "{stamps:?}");
+}
+
+#[test]
 fn the_main_jobs_mcap_holds_its_final_arm_evaluation_against_the_report() {
     use neuroretract::run::main_job::{run, Options, DEPTHS_M};
     let dir = tempfile::tempdir().unwrap();
