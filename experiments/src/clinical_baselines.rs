@@ -8,13 +8,16 @@
 //! About three minutes on 2 cores.
 //!
 //! `cargo run --release -p experiments -- clinical_baselines [--out FILE]
-//! [--runs DIR] [--figures DIR] [--force]`
+//! [--runs DIR] [--seeds N] [--figures DIR] [--force]`
 //!
 //! The agents are trained here, by the command line's own path:
 //! `neuroretract train --preset clinical --seed 0 --out RUNS/clinical-seed0`,
 //! then `neuroretract train --preset clinical-robust --resume
 //! RUNS/clinical-seed0 --out RUNS/clinical-robust` (`--runs`, default
 //! `runs/clinical_baselines`; `--force` also lets `train` write over them).
+//! The nominal agent is also trained with seeds 1 to N-1 by the same
+//! command (`--seeds N`, default 6; `RUNS/clinical-seedK`), each scored on
+//! the nominal tissue: about a minute each.
 //!
 //! With `--figures DIR` it also writes `DIR/controllers.png` (the optimum,
 //! the agent and the tuned baselines) and `DIR/recording.rrd` (their
@@ -30,7 +33,7 @@ use std::path::{Path, PathBuf};
 
 use clap::Parser;
 use neuroretract::bench::results::clinical::{
-    AgentRun, ClinicalReport, NominalRow, PiPoint, PracticePoint, RobustRow,
+    AgentRun, AgentSeed, ClinicalReport, NominalRow, PiPoint, PracticePoint, RobustRow,
 };
 use neuroretract::config::Config;
 use neuroretract::control::{
@@ -137,6 +140,10 @@ pub fn main() -> anyhow::Result<()> {
         crate::report_target(neuroretract::bench::results::clinical::JSON)?;
     let runs: PathBuf = flag("--runs")?.unwrap_or_else(|| PathBuf::from("runs/clinical_baselines"));
     let figures: Option<PathBuf> = flag("--figures")?;
+    let seeds: u64 = flag("--seeds")?.unwrap_or(6);
+    if seeds == 0 {
+        anyhow::bail!("--seeds 0: at least seed 0 is trained");
+    }
     if let Some(dir) = &figures {
         neuroretract::run::dir::prepare(dir, force)?;
     }
@@ -195,10 +202,18 @@ pub fn main() -> anyhow::Result<()> {
         .min_by(|a, b| a.j_s.total_cmp(&b.j_s))
         .ok_or_else(|| anyhow::anyhow!("no practice setting succeeds"))?
         .clone();
+    let started = std::time::Instant::now();
     let o = clinical_reference(&config)?;
+    let optimum_wall_s = started.elapsed().as_secs_f64();
+    let per = o.j_restarts.len() / o.j_by_releases.len().max(1);
+    let j_opt_restarts_s: Vec<Vec<f64>> = o
+        .j_restarts
+        .chunks(per.max(1))
+        .map(<[f64]>::to_vec)
+        .collect();
     eprintln!(
-        "J_opt {:.3} s (0-3 releases: {:?})",
-        o.j_opt, o.j_by_releases
+        "J_opt {:.3} s (0-3 releases: {:?}; restarts {:?}; {optimum_wall_s:.1} s)",
+        o.j_opt, o.j_by_releases, j_opt_restarts_s
     );
 
     // The agents.
@@ -236,6 +251,41 @@ pub fn main() -> anyhow::Result<()> {
         argv.push("--force");
     }
     let robust_agent = train(&argv, &robust_dir)?;
+
+    // The nominal agent's other training seeds, by the same command.
+    let mut agent_seeds = Vec::new();
+    for seed in 0..seeds {
+        let dir = runs.join(format!("clinical-seed{seed}"));
+        let run = if seed == 0 {
+            agent.clone()
+        } else {
+            let (dir_s, seed_s) = (dir.display().to_string(), seed.to_string());
+            let mut argv = vec![
+                "neuroretract",
+                "train",
+                "--preset",
+                "clinical",
+                "--seed",
+                &seed_s,
+                "--out",
+                &dir_s,
+            ];
+            if force {
+                argv.push("--force");
+            }
+            train(&argv, &dir)?
+        };
+        let actor = neuroretract::agent::checkpoint::load_actor(&dir.join("agent.safetensors"))?;
+        let mut policy = neuroretract::agent::Policy::new(actor, &config.task);
+        let r = rollout(&mut env, &mut policy, 0);
+        eprintln!("seed {seed}: J {:.3} s ({:.4} J_opt)", r.j, r.j / o.j_opt);
+        agent_seeds.push(AgentSeed {
+            seed,
+            run,
+            j_s: r.j,
+            success: r.success,
+        });
+    }
 
     // Each episode's name in the figure, in the table, and the episode.
     let mut entries: Vec<(&str, String, Rollout)> = Vec::new();
@@ -314,6 +364,9 @@ pub fn main() -> anyhow::Result<()> {
         provenance,
         j_opt_s: o.j_opt,
         j_opt_by_releases_s: o.j_by_releases.clone(),
+        j_opt_restarts_s,
+        optimum_evaluations: o.evaluations,
+        optimum_wall_s,
         pi_sweep,
         practice_sweep,
         pi_shipped: [set, kp, ki],
@@ -321,6 +374,7 @@ pub fn main() -> anyhow::Result<()> {
         nominal,
         agent,
         robust_agent,
+        agent_seeds,
         robust,
     };
     neuroretract::bench::results::write(&out, &report, force, "--out")?;

@@ -121,17 +121,17 @@ const EXPERIMENTS: &[Experiment] = &[
     },
     Experiment {
         name: "clinical_robust_bounds",
-        about: "why no controller's median J ratio falls below 1 on clinical-robust",
+        about: "why no controller's median J ratio falls below 1 on clinical-robust; the longer horizons (bench/results/clinical_bounds.json)",
         run: clinical_robust_bounds::main,
     },
     Experiment {
         name: "clinical_baselines",
-        about: "the clinical baselines' sweeps, the optimum and the agents, nominal and robust",
+        about: "the clinical baselines' sweeps, the optimum and the agents (seeds 0-5), nominal and robust (bench/results/clinical.json)",
         run: clinical_baselines::main,
     },
     Experiment {
         name: "clinical_arm",
-        about: "the clinical episode through the rapier arm: wall time per episode",
+        about: "the clinical episode through the rapier arm: wall time, J against a finer reference (bench/results/clinical_arm.json)",
         run: clinical_arm::main,
     },
     Experiment {

@@ -28,6 +28,14 @@ pub struct ClinicalReport {
     pub j_opt_s: f64,
     /// The optimum's best `J` with 0, 1, 2, 3 performed releases, s.
     pub j_opt_by_releases_s: Vec<f64>,
+    /// The optimum's search, each restart's `J` (after its coordinate
+    /// search), per number of performed releases (0, 1, 2, 3), s: the
+    /// agreement of the restarts is the evidence of convergence.
+    pub j_opt_restarts_s: Vec<Vec<f64>>,
+    /// Schedules the optimum's search ran.
+    pub optimum_evaluations: usize,
+    /// The optimum's search, wall time, s (on the machine's cores, up to 4).
+    pub optimum_wall_s: f64,
     /// The pressure PI regulator's grid, every point.
     pub pi_sweep: Vec<PiPoint>,
     /// Accepted practice's grid, every point (release every 5 min).
@@ -46,6 +54,10 @@ pub struct ClinicalReport {
     pub agent: AgentRun,
     /// The training run of the robust agent, resumed from `agent`.
     pub robust_agent: AgentRun,
+    /// The nominal agent trained with each seed by the same command
+    /// (`train --preset clinical --seed K`), seed 0 being `agent`, and
+    /// its episode on the nominal tissue (episode seed 0).
+    pub agent_seeds: Vec<AgentSeed>,
     /// `clinical-robust`, drawn patients: the robust agent, Eq. 1 and the
     /// pressure PI regulator on the same seeds.
     pub robust: Vec<RobustRow>,
@@ -115,6 +127,19 @@ pub struct AgentRun {
     pub wall_s: f64,
 }
 
+/// One training seed of the nominal agent.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AgentSeed {
+    /// The training seed (`--seed`).
+    pub seed: u64,
+    /// Its training run.
+    pub run: AgentRun,
+    /// Its `J` on the nominal tissue, episode seed 0, s.
+    pub j_s: f64,
+    /// The episode succeeded.
+    pub success: bool,
+}
+
 /// One controller's `eval --episodes N --json` on `clinical-robust`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RobustRow {
@@ -165,6 +190,104 @@ fn best<T>(points: &[T], j: fn(&T) -> (f64, bool)) -> Option<&T> {
         })
 }
 
+/// The restarts' agreement the page counts: within 0.05% of the best, the
+/// tolerance `tests/spec/clinical.rs` holds three of the four restarts
+/// without releases to.
+const RESTART_AGREEMENT: f64 = 5e-4;
+
+/// The band around `J_opt` the page counts the seeds within: 2.5%, a
+/// modelling choice of the page (the seeds' spread, not a goal).
+const SEED_BAND: f64 = 0.025;
+
+/// The optimum's restarts, per number of performed releases.
+fn optimum_section(r: &ClinicalReport) -> String {
+    let mut s = format!(
+        "\n## The reference optimum\n\n`neuroretract optimum --preset clinical`'s search \
+         (`run::eval::clinical_reference`): {} schedules in {:.1} s of wall time. Each restart's \
+         `J` after its coordinate search, per number of performed releases:\n\n\
+         | releases | best `J` (s) | `J` of each restart (s) |\n|---:|---:|---|\n",
+        r.optimum_evaluations, r.optimum_wall_s
+    );
+    for (n, (best, restarts)) in r
+        .j_opt_by_releases_s
+        .iter()
+        .zip(&r.j_opt_restarts_s)
+        .enumerate()
+    {
+        let js: Vec<String> = restarts.iter().map(|j| format!("{j:.4}")).collect();
+        let _ = writeln!(s, "| {n} | {best:.4} | {} |", js.join(", "));
+    }
+    if let Some(first) = r.j_opt_restarts_s.first().filter(|v| !v.is_empty()) {
+        let (agree, rest): (Vec<f64>, Vec<f64>) = first
+            .iter()
+            .partition(|&&j| j <= r.j_opt_s * (1.0 + RESTART_AGREEMENT));
+        let lo = agree.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = agree.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let _ = write!(
+            s,
+            "\nWithout releases, {} of {} restarts are within {}% of the best",
+            agree.len(),
+            first.len(),
+            RESTART_AGREEMENT * 100.0
+        );
+        if !agree.is_empty() {
+            let _ = write!(
+                s,
+                " ({lo:.4}-{hi:.4} s, a spread of {:.4}%)",
+                (hi / lo - 1.0) * 100.0
+            );
+        }
+        if !rest.is_empty() {
+            let others: Vec<String> = rest.iter().map(|j| format!("{j:.2} s")).collect();
+            let _ = write!(s, "; the others stall at {}", others.join(", "));
+        }
+        s += ".\n";
+    }
+    s += "\n";
+    s
+}
+
+/// The nominal agent's training seeds.
+fn seeds_section(r: &ClinicalReport) -> String {
+    if r.agent_seeds.is_empty() {
+        return String::new();
+    }
+    let mut s = String::from(
+        "## The agent's training seeds\n\nThe nominal agent trained by the same command with \
+         each seed, each scored on the nominal tissue (episode seed 0):\n\n\
+         | seed | episodes | stopped by | wall time (s) | `J` (s) | `J/J_opt` | success |\n\
+         |---:|---:|---|---:|---:|---:|:---:|\n",
+    );
+    for a in &r.agent_seeds {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {:.0} | {:.2} | {:.3} | {} |",
+            a.seed,
+            a.run.episodes,
+            a.run.stopped_by,
+            a.run.wall_s,
+            a.j_s,
+            a.j_s / r.j_opt_s,
+            if a.success { "yes" } else { "no" }
+        );
+    }
+    let ratios: Vec<f64> = r.agent_seeds.iter().map(|a| a.j_s / r.j_opt_s).collect();
+    let lo = ratios.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = ratios.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let within = ratios.iter().filter(|&&x| x <= 1.0 + SEED_BAND).count();
+    let successes = r.agent_seeds.iter().filter(|a| a.success).count();
+    let _ = writeln!(
+        s,
+        "\n{} seeds: `J/J_opt` from {lo:.3} to {hi:.3}; {within} of {} within {}% of `J_opt`; \
+         {successes} of {} succeed.\n",
+        ratios.len(),
+        ratios.len(),
+        SEED_BAND * 100.0,
+        ratios.len()
+    );
+    s
+}
+
 /// The page of report `r`.
 pub fn render(r: &ClinicalReport) -> String {
     let mut s = String::from("# The clinical baselines, the optimum and the learner\n\n");
@@ -194,16 +317,8 @@ pub fn render(r: &ClinicalReport) -> String {
             n.limit_breaches
         );
     }
-    let by: Vec<String> = r
-        .j_opt_by_releases_s
-        .iter()
-        .map(|j| format!("{j:.2}"))
-        .collect();
-    let _ = writeln!(
-        s,
-        "\nThe optimum's best `J` with 0, 1, ... performed releases: {} s.\n",
-        by.join(", ")
-    );
+    s += &optimum_section(r);
+    s += &seeds_section(r);
     let pi_best = best(&r.pi_sweep, |p| (p.j_s, p.success));
     let pr_best = best(&r.practice_sweep, |p| (p.j_s, p.success));
     let [set, kp, ki] = r.pi_shipped;

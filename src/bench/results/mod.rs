@@ -7,6 +7,8 @@
 //! so a page cannot drift from its data.
 
 pub mod clinical;
+pub mod clinical_arm;
+pub mod clinical_bounds;
 pub mod learner;
 pub mod pressure_map;
 pub mod shield;
@@ -206,6 +208,16 @@ pub const PAGES: &[Page] = &[
         file: "surgery_need_deep.md",
         title: "Does the surgery benchmark need a learner? The deep variant",
         render: surgery_need::page_deep,
+    },
+    Page {
+        file: "clinical_bounds.md",
+        title: "The clinical-robust bounds",
+        render: clinical_bounds::page,
+    },
+    Page {
+        file: "clinical_arm.md",
+        title: "The clinical episode through the arm",
+        render: clinical_arm::page,
     },
 ];
 
