@@ -436,4 +436,56 @@ mod tests {
         assert!(std::ptr::eq(b, &sweep[2]));
         assert!(best(&[p(1.0, false)], |x| (x.j_s, x.success)).is_none());
     }
+
+    #[test]
+    fn the_page_derives_the_restarts_and_seeds_sentences() {
+        let run = |seed: u64| AgentRun {
+            command: format!("neuroretract train --preset clinical --seed {seed}"),
+            episodes: 100,
+            stopped_by: "stale_evals".into(),
+            wall_s: 60.0,
+        };
+        let seed = |k: u64, j_s: f64| AgentSeed {
+            seed: k,
+            run: run(k),
+            j_s,
+            success: true,
+        };
+        let r = ClinicalReport {
+            provenance: Provenance {
+                command: "c".into(),
+                commit: "x".into(),
+                date_utc: "d".into(),
+                machine: super::super::Machine {
+                    cores: 2,
+                    cpu: "cpu".into(),
+                },
+            },
+            j_opt_s: 100.0,
+            j_opt_by_releases_s: vec![100.0, 120.0],
+            j_opt_restarts_s: vec![vec![100.0, 100.04, 110.0], vec![130.0, 120.0, 125.0]],
+            optimum_evaluations: 3000,
+            optimum_wall_s: 6.0,
+            pi_sweep: vec![],
+            practice_sweep: vec![],
+            pi_shipped: [20.0, 1e-6, 0.0],
+            practice_shipped: [2e-3, 300.0, 30.0, 2e-3],
+            nominal: vec![],
+            agent: run(0),
+            robust_agent: run(0),
+            agent_seeds: vec![seed(0, 102.0), seed(1, 101.0), seed(2, 110.0)],
+            robust: vec![],
+        };
+        let page = render(&r);
+        for want in [
+            "| 0 | 100.0000 | 100.0000, 100.0400, 110.0000 |",
+            // 100.04 is within 0.05% of 100, 110 is not.
+            "Without releases, 2 of 3 restarts are within 0.05% of the best \
+             (100.0000-100.0400 s, a spread of 0.0400%); the others stall at 110.00 s.",
+            "| 2 | 100 | stale_evals | 60 | 110.00 | 1.100 | yes |",
+            "3 seeds: `J/J_opt` from 1.010 to 1.100; 2 of 3 within 2.5% of `J_opt`; 3 of 3 succeed.",
+        ] {
+            assert!(page.contains(want), "{want:?} in {page}");
+        }
+    }
 }

@@ -130,3 +130,51 @@ pub fn render(r: &ClinicalArmReport) -> String {
     }
     s
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn episode(setting: &str, j_s: f64) -> ArmEpisode {
+        ArmEpisode {
+            setting: setting.into(),
+            substep_s: 1e-3,
+            substeps_per_step: 1000,
+            solver_iterations: 1,
+            j_s,
+            lost_time_s: 89.0,
+            infarct_probability: 0.005,
+            limit_breaches: 0,
+            success: true,
+            simulated_s: 989.0,
+            wall_s: 20.0,
+        }
+    }
+
+    #[test]
+    fn the_page_says_whether_the_default_is_within_the_aim() {
+        let report = |default_j_s: f64| ClinicalArmReport {
+            provenance: Provenance {
+                command: "c".into(),
+                commit: "x".into(),
+                date_utc: "d".into(),
+                machine: super::super::Machine {
+                    cores: 2,
+                    cpu: "cpu".into(),
+                },
+            },
+            kinematic_j_s: 100.0,
+            settings: vec![episode("default", default_j_s), episode("reference", 110.0)],
+        };
+        // 110.5 / 110 is +0.45%: within; 110.66 / 110 is +0.60%: over.
+        let within = render(&report(110.5));
+        assert!(within.contains("+0.45%, within the 0.5%"), "{within}");
+        assert!(
+            within.contains("the arm's default is +10.50% over it"),
+            "{within}"
+        );
+        let over = render(&report(110.66));
+        assert!(over.contains("+0.60%, **over** the 0.5%"), "{over}");
+        assert!(over.contains("| 989 | 20.0 | 49 |"), "{over}");
+    }
+}
