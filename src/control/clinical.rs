@@ -311,6 +311,13 @@ impl ScheduleParams {
     }
 }
 
+/// What the optimum's search adds to a schedule's `J` when its episode
+/// fails or performs fewer releases than the schedule sets, s: it ranks the
+/// schedule behind every admissible one (a modelling choice of the search,
+/// far above the `J` of any 40-min episode). A restart whose best score is
+/// at least this found no admissible schedule.
+pub const INADMISSIBLE_PENALTY_S: f64 = 1e6;
+
 /// The reference optimum of a clinical task on one environment (its
 /// nominal tissue): the best release schedule found, with the evidence.
 #[derive(Clone, Debug, PartialEq)]
@@ -321,7 +328,9 @@ pub struct ClinicalOptimum {
     pub best: ScheduleParams,
     /// Best `J` for each number of releases tried (0, 1, 2, ...), s.
     pub j_by_releases: Vec<f64>,
-    /// Best `J` of each restart, s (the spread is the evidence of convergence).
+    /// Best score of each restart, s: its `J`, plus
+    /// [`INADMISSIBLE_PENALTY_S`] when it found no admissible schedule (the
+    /// spread is the evidence of convergence).
     pub j_restarts: Vec<f64>,
     /// Episodes run.
     pub evaluations: usize,
@@ -377,7 +386,7 @@ pub fn clinical_optimum<E: Env + Clone + Send>(
             + if performed == p.releases.len() {
                 0.0
             } else {
-                1e6
+                INADMISSIBLE_PENALTY_S
             }
     };
     let run = |v: &[f64], env: &mut E| -> f64 {
@@ -586,6 +595,6 @@ fn score(r: &Rollout) -> f64 {
     if r.success {
         r.j
     } else {
-        r.j + 1e6
+        r.j + INADMISSIBLE_PENALTY_S
     }
 }

@@ -12,7 +12,7 @@ pub use adversary::Sequence;
 
 pub use clinical::{
     clinical_optimum, ClinicalGeometry, ClinicalOptimum, PressureRegulator, Release, Schedule,
-    ScheduleParams,
+    ScheduleParams, INADMISSIBLE_PENALTY_S,
 };
 pub use dp::{optimum, DpGrid, DpSolution};
 

@@ -14,6 +14,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use super::Provenance;
+use crate::control::INADMISSIBLE_PENALTY_S;
 use crate::Result;
 
 /// The report's file name in `bench/results/`.
@@ -204,7 +205,8 @@ fn optimum_section(r: &ClinicalReport) -> String {
     let mut s = format!(
         "\n## The reference optimum\n\n`neuroretract optimum --preset clinical`'s search \
          (`run::eval::clinical_reference`): {} schedules in {:.1} s of wall time. Each restart's \
-         `J` after its coordinate search, per number of performed releases:\n\n\
+         `J` after its coordinate search, per number of performed releases (\"none \
+         admissible\": the restart found no schedule that succeeds and performs them all):\n\n\
          | releases | best `J` (s) | `J` of each restart (s) |\n|---:|---:|---|\n",
         r.optimum_evaluations, r.optimum_wall_s
     );
@@ -214,7 +216,16 @@ fn optimum_section(r: &ClinicalReport) -> String {
         .zip(&r.j_opt_restarts_s)
         .enumerate()
     {
-        let js: Vec<String> = restarts.iter().map(|j| format!("{j:.4}")).collect();
+        let js: Vec<String> = restarts
+            .iter()
+            .map(|&j| {
+                if j >= INADMISSIBLE_PENALTY_S {
+                    "none admissible".to_string()
+                } else {
+                    format!("{j:.4}")
+                }
+            })
+            .collect();
         let _ = writeln!(s, "| {n} | {best:.4} | {} |", js.join(", "));
     }
     if let Some(first) = r.j_opt_restarts_s.first().filter(|v| !v.is_empty()) {
@@ -463,7 +474,7 @@ mod tests {
             },
             j_opt_s: 100.0,
             j_opt_by_releases_s: vec![100.0, 120.0],
-            j_opt_restarts_s: vec![vec![100.0, 100.04, 110.0], vec![130.0, 120.0, 125.0]],
+            j_opt_restarts_s: vec![vec![100.0, 100.04, 110.0], vec![1e6 + 130.0, 120.0, 125.0]],
             optimum_evaluations: 3000,
             optimum_wall_s: 6.0,
             pi_sweep: vec![],
@@ -479,6 +490,7 @@ mod tests {
         let page = render(&r);
         for want in [
             "| 0 | 100.0000 | 100.0000, 100.0400, 110.0000 |",
+            "| 1 | 120.0000 | none admissible, 120.0000, 125.0000 |",
             // 100.04 is within 0.05% of 100, 110 is not.
             "Without releases, 2 of 3 restarts are within 0.05% of the best \
              (100.0000-100.0400 s, a spread of 0.0400%); the others stall at 110.00 s.",
