@@ -5,7 +5,8 @@
 //! 1000 drawn patients. Writes the typed report
 //! `bench/results/clinical.json`
 //! ([`neuroretract::bench::results::clinical`]), whose page it also prints.
-//! About three minutes on 2 cores.
+//! About eight minutes on 2 cores, the six nominal seeds' and the robust
+//! agent's training included.
 //!
 //! `cargo run --release -p experiments -- clinical_baselines [--out FILE]
 //! [--runs DIR] [--seeds N] [--figures DIR] [--force]`

@@ -86,7 +86,7 @@ pub fn render(r: &ClinicalArmReport) -> String {
             s,
             "| {} | {} | {} | {} | {:.2} | {:.0} | {} | {} | {} | {:.0} | {:.1} | {:.0} |",
             e.setting,
-            e.substep_s * 1e3,
+            super::sig(e.substep_s * 1e3, 3),
             e.substeps_per_step,
             e.solver_iterations,
             e.j_s,
@@ -176,5 +176,9 @@ mod tests {
         let over = render(&report(110.66));
         assert!(over.contains("+0.60%, **over** the 0.5%"), "{over}");
         assert!(over.contains("| 989 | 20.0 | 49 |"), "{over}");
+        assert!(
+            over.contains("| default | 1.00 | 1000 | 1 | 110.66 |"),
+            "{over}"
+        );
     }
 }
