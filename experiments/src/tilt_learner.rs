@@ -27,14 +27,22 @@
 //!   patient), with the evener and with each patient's incline.
 //!
 //! `cargo run --release -p experiments -- tilt_learner [--seeds N]
-//! [--patients N] [--episodes N] [--history STEPS STRIDE] [--out DIR
-//! [--reuse]]` (`--history`: the agent's memory window; default 3
-//! training seeds, 50 held-out patients, 300 episodes at most, the clinical
-//! preset's budget). With `--out` the kept agents are saved there
-//! (`agent_seed<N>.safetensors`); `--reuse` scores the saved ones instead
-//! of training again.
+//! [--patients N] [--episodes N] [--history STEPS STRIDE] [--agents DIR
+//! [--reuse]] [--out FILE] [--force]` (`--history`: the agent's memory
+//! window; default 3 training seeds, 50 held-out patients, 300 episodes at
+//! most, the clinical preset's budget). With `--agents` the kept agents are
+//! saved there (`agent_seed<N>.safetensors`); `--reuse` scores the saved
+//! ones instead of training again. The report
+//! (`bench::results::tilt::TiltLearnerReport`) goes to `--out` (default
+//! `bench/results/tilt_learner.json`, with `--history`
+//! `bench/results/tilt_learner_history.json`; an existing file is refused
+//! without `--force`); the table is printed as the page shows it.
 
 use neuroretract::agent::{checkpoint, Ddpg, History, Policy};
+use neuroretract::bench::results::tilt::{
+    self, ConstantPoint, HoldPoint, LearnerController as C, LearnerRow, Optimum, PatientOutcome,
+    SchedulePoint, TiltLearnerReport, TiltPoint,
+};
 use neuroretract::config::Config;
 use neuroretract::control::{
     clinical_optimum, rollout, ClinicalGeometry, Controller, PressureRegulator, Rollout, Schedule,
@@ -47,6 +55,10 @@ use neuroretract::train::{train, Quiet, TrainConfig, TrainState};
 
 /// The largest tilt the control may command, rad (5 deg).
 const TILT_MAX_RAD: f64 = 0.087_266_462_599_716_48;
+
+/// The tilt evener's gain in every row that uses it, rad/s (the gain
+/// `tilt_control` chooses by its sweep).
+const EVENER_GAIN_RAD_S: f64 = 0.1;
 
 /// First held-out patient (incline draw) seed.
 const HELD_OUT: u64 = 1000;
@@ -111,18 +123,34 @@ fn train_mean<C: Controller>(env: &mut KinematicEnv, mut make: impl FnMut(u64) -
         / 20.0
 }
 
-/// Mean, median and 95th percentile of `j`.
-fn stats(j: &[f64]) -> (f64, f64, f64) {
-    let mut s = j.to_vec();
-    s.sort_by(f64::total_cmp);
-    let q = |p: f64| s[((s.len() - 1) as f64 * p).round() as usize];
-    (s.iter().sum::<f64>() / s.len() as f64, q(0.5), q(0.95))
+/// Rollout `r` of held-out patient `seed` as the report keeps it.
+fn outcome(task: &Task, r: &Rollout, seed: u64) -> PatientOutcome {
+    PatientOutcome {
+        j_s: r.j,
+        success: r.success,
+        lost_time_s: r.clinical.as_ref().map_or(f64::NAN, |c| c.lost_time_s),
+        infarct_probability: r
+            .clinical
+            .as_ref()
+            .map_or(f64::NAN, |c| c.infarct_probability),
+        x_end_m: r.x_end_m,
+        tilt_end_rad: r.steps.last().map_or(0.0, |st| st.tilt_rad),
+        incline_rad: task.incline_for_seed(seed),
+    }
 }
 
 pub fn main() -> anyhow::Result<()> {
     let seeds = arg("--seeds", 3)?;
     let patients = arg("--patients", 50)?;
     let max_episodes = arg("--episodes", 300)? as usize;
+    let with_history = crate::args().any(|a| a == "--history");
+    let json = if with_history {
+        tilt::LEARNER_HISTORY_JSON
+    } else {
+        tilt::LEARNER_JSON
+    };
+    let (out_path, force, provenance) = crate::report_target(json)?;
+    let t_run = std::time::Instant::now();
 
     let mut config = Config::preset(Preset::Clinical);
     if let Some(c) = &mut config.task.clinical {
@@ -145,23 +173,24 @@ pub fn main() -> anyhow::Result<()> {
     let score = |env: &mut KinematicEnv, c: &mut dyn Controller| -> Vec<Rollout> {
         held_out.iter().map(|&s| rollout(env, c, s)).collect()
     };
-    let mut rows: Vec<(String, Vec<Rollout>, Option<f64>)> = Vec::new();
+    let mut rows: Vec<(C, Vec<Rollout>, Option<usize>, Option<f64>)> = Vec::new();
 
     // Constants chosen on training patients 0-19.
     let tilts: Vec<f64> = (-5..=5).map(|d| f64::from(d).to_radians()).collect();
-    let mut best_tilt = (f64::INFINITY, 0.0);
+    let mut tilt_sweep = Vec::new();
     for &t in &tilts {
         let j = train_mean(&mut env, |_| {
             TiltEvener::holding(PressureRegulator::tuned(g), t, &task)
         });
-        if j < best_tilt.0 {
-            best_tilt = (j, t);
-        }
+        tilt_sweep.push(TiltPoint {
+            tilt_rad: t,
+            train_j_mean_s: j,
+        });
     }
     // The learner's map: position actions over the working window's upper
     // half (where a hold sits) and below, tilt actions every 1 deg.
     let positions: Vec<f64> = (0..=10).map(|k| 0.5 + 0.05 * f64::from(k)).collect();
-    let mut best_const = (f64::INFINITY, [0.5, 0.5]);
+    let mut constant_sweep = Vec::new();
     for &p in &positions {
         for &t in &tilts {
             let a = [p, tilt_action(t)];
@@ -169,13 +198,15 @@ pub fn main() -> anyhow::Result<()> {
                 task: task.clone(),
                 a,
             });
-            if j < best_const.0 {
-                best_const = (j, a);
-            }
+            constant_sweep.push(ConstantPoint {
+                position: p,
+                tilt_rad: t,
+                train_j_mean_s: j,
+            });
         }
     }
     // The best hold with each patient's own incline (an oracle's tilt).
-    let mut best_hold = (f64::INFINITY, 0.5);
+    let mut hold_sweep = Vec::new();
     for &p in &positions {
         let j = train_mean(&mut env, |s| {
             let incline = task.incline_for_seed(s);
@@ -188,101 +219,110 @@ pub fn main() -> anyhow::Result<()> {
                 &task,
             )
         });
-        if j < best_hold.0 {
-            best_hold = (j, p);
-        }
+        hold_sweep.push(HoldPoint {
+            position: p,
+            train_j_mean_s: j,
+        });
     }
+    // The choices, as the report derives them from the sweeps.
+    let pick = |points: &[f64]| -> usize {
+        let mut k = 0;
+        for (i, &j) in points.iter().enumerate() {
+            if j < points[k] {
+                k = i;
+            }
+        }
+        k
+    };
+    let best_tilt = tilts[pick(
+        &tilt_sweep
+            .iter()
+            .map(|p| p.train_j_mean_s)
+            .collect::<Vec<_>>(),
+    )];
+    let kc = pick(
+        &constant_sweep
+            .iter()
+            .map(|p| p.train_j_mean_s)
+            .collect::<Vec<_>>(),
+    );
+    let best_const = [
+        constant_sweep[kc].position,
+        tilt_action(constant_sweep[kc].tilt_rad),
+    ];
+    let best_hold = positions[pick(
+        &hold_sweep
+            .iter()
+            .map(|p| p.train_j_mean_s)
+            .collect::<Vec<_>>(),
+    )];
     let hold = Hold {
         task: task.clone(),
-        a: best_hold.1,
+        a: best_hold,
     };
-    println!(
-        "best hold with each patient's incline: position {:.2} (J mean {:.1} s on training patients)",
-        best_hold.1, best_hold.0
-    );
-    println!(
-        "tuned on training patients 0-19: best constant tilt under the PI regulator {:.0} deg (J mean {:.1} s); best constant action (position {:.2}, tilt {:.0} deg) J mean {:.1} s",
-        best_tilt.1.to_degrees(),
-        best_tilt.0,
-        best_const.1[0],
-        task.tilt_of_action(best_const.1[1]).to_degrees(),
-        best_const.0
-    );
 
     rows.push((
-        "pressure PI, blade square".into(),
+        C::PiSquare,
         score(&mut env, &mut PressureRegulator::tuned(g)),
         None,
-    ));
-    rows.push((
-        format!(
-            "pressure PI, best constant tilt ({:.0} deg)",
-            best_tilt.1.to_degrees()
-        ),
-        score(
-            &mut env,
-            &mut TiltEvener::holding(PressureRegulator::tuned(g), best_tilt.1, &task),
-        ),
         None,
     ));
     rows.push((
-        "pressure PI + tilt evener, 0.1 rad/s".into(),
+        C::PiConstantTilt,
         score(
             &mut env,
-            &mut TiltEvener::new(PressureRegulator::tuned(g), 0.1, &task),
+            &mut TiltEvener::holding(PressureRegulator::tuned(g), best_tilt, &task),
         ),
+        None,
+        None,
+    ));
+    rows.push((
+        C::PiEvener,
+        score(
+            &mut env,
+            &mut TiltEvener::new(PressureRegulator::tuned(g), EVENER_GAIN_RAD_S, &task),
+        ),
+        None,
         None,
     ));
     let oracle: Vec<Rollout> = held_out
         .iter()
         .map(|&s| told(&mut env, &task, PressureRegulator::tuned(g), s))
         .collect();
+    rows.push((C::PiOracle, oracle, None, None));
     rows.push((
-        "pressure PI, each patient's incline (oracle)".into(),
-        oracle,
-        None,
-    ));
-    rows.push((
-        format!(
-            "best constant action (position {:.2}, tilt {:.0} deg)",
-            best_const.1[0],
-            task.tilt_of_action(best_const.1[1]).to_degrees()
-        ),
+        C::BestConstant,
         score(
             &mut env,
             &mut Constant {
                 task: task.clone(),
-                a: best_const.1,
+                a: best_const,
             },
         ),
+        None,
         None,
     ));
 
     rows.push((
-        format!("hold at position {:.2}, blade square", best_hold.1),
+        C::HoldSquare,
         score(&mut env, &mut hold.clone()),
+        None,
         None,
     ));
     rows.push((
-        format!(
-            "hold at position {:.2} + tilt evener, 0.1 rad/s",
-            best_hold.1
+        C::HoldEvener,
+        score(
+            &mut env,
+            &mut TiltEvener::new(hold.clone(), EVENER_GAIN_RAD_S, &task),
         ),
-        score(&mut env, &mut TiltEvener::new(hold.clone(), 0.1, &task)),
+        None,
         None,
     ));
     let oracle_hold: Vec<Rollout> = held_out
         .iter()
         .map(|&s| told(&mut env, &task, hold.clone(), s))
         .collect();
-    rows.push((
-        format!(
-            "hold at position {:.2}, each patient's incline (oracle tilt)",
-            best_hold.1
-        ),
-        oracle_hold,
-        None,
-    ));
+    rows.push((C::HoldOracle, oracle_hold, None, None));
 
     // Each held-out patient's own best constant action, told its incline.
     let oracle_grid: Vec<Rollout> = held_out
@@ -307,11 +347,7 @@ pub fn main() -> anyhow::Result<()> {
             best.expect("a grid")
         })
         .collect();
-    rows.push((
-        "each patient's best constant action, told its incline (holds 0.50-0.70, tilts within 2 deg of minus the incline)".into(),
-        oracle_grid,
-        None,
-    ));
+    rows.push((C::PatientBestConstant, oracle_grid, None, None));
 
     // The optimum's family without releases, tuned on training patients
     // with each one's own incline, then with the evener and the oracle.
@@ -333,37 +369,38 @@ pub fn main() -> anyhow::Result<()> {
             }
         }
     }
-    let mut best_schedule = (f64::INFINITY, grid[0]);
+    let mut schedule_sweep = Vec::new();
     for &k in &grid {
         let j = train_mean(&mut env, |s| {
             TiltEvener::holding(schedule(k), -task.incline_for_seed(s), &task)
         });
-        if j < best_schedule.0 {
-            best_schedule = (j, k);
-        }
+        schedule_sweep.push(SchedulePoint {
+            pressure_mmhg: k.0,
+            speed_mm_s: k.1,
+            offset_mm: k.2,
+            train_j_mean_s: j,
+        });
     }
-    let (bp, bv, boff) = best_schedule.1;
-    println!(
-        "best schedule told each training patient's incline: ride {bp} mmHg at up to {bv} mm/s, hold {boff} mm under the exposure (J mean {:.1} s on training patients)",
-        best_schedule.0
-    );
+    let best_schedule = grid[pick(
+        &schedule_sweep
+            .iter()
+            .map(|p| p.train_j_mean_s)
+            .collect::<Vec<_>>(),
+    )];
     rows.push((
-        format!("schedule ({bp} mmHg, {bv} mm/s, {boff} mm) + tilt evener, 0.1 rad/s"),
+        C::ScheduleEvener,
         score(
             &mut env,
-            &mut TiltEvener::new(schedule(best_schedule.1), 0.1, &task),
+            &mut TiltEvener::new(schedule(best_schedule), EVENER_GAIN_RAD_S, &task),
         ),
+        None,
         None,
     ));
     let runs = held_out
         .iter()
-        .map(|&s| told(&mut env, &task, schedule(best_schedule.1), s))
+        .map(|&s| told(&mut env, &task, schedule(best_schedule), s))
         .collect();
-    rows.push((
-        format!("schedule ({bp} mmHg, {bv} mm/s, {boff} mm), each patient's incline (oracle tilt)"),
-        runs,
-        None,
-    ));
+    rows.push((C::ScheduleOracle, runs, None, None));
     let runs = held_out
         .iter()
         .map(|&s| {
@@ -373,11 +410,7 @@ pub fn main() -> anyhow::Result<()> {
                 .expect("a grid")
         })
         .collect();
-    rows.push((
-        "each patient's best schedule of the grid, told its incline".into(),
-        runs,
-        None,
-    ));
+    rows.push((C::PatientBestSchedule, runs, None, None));
 
     // The reference optimum with releases, on the fold the oracle tilt
     // sees (no incline): one search serves every patient.
@@ -386,36 +419,24 @@ pub fn main() -> anyhow::Result<()> {
     let mut flat_env = KinematicEnv::new(flat, config.tissue.build()?);
     let opt = clinical_optimum(&mut flat_env, config.tissue.area_m2, 3, 4, 0)
         .ok_or_else(|| anyhow::anyhow!("the clinical task has an optimum"))?;
-    println!(
-        "the reference optimum on the fold without its incline: J {:.1} s with {} releases (best by number of releases: {})",
-        opt.j_opt,
-        opt.best.releases.len(),
-        opt.j_by_releases
-            .iter()
-            .map(|j| format!("{j:.1}"))
-            .collect::<Vec<_>>()
-            .join(", ")
-    );
     rows.push((
-        "the optimum's schedule + tilt evener, 0.1 rad/s".into(),
+        C::OptimumEvener,
         score(
             &mut env,
-            &mut TiltEvener::new(opt.best.controller(g), 0.1, &task),
+            &mut TiltEvener::new(opt.best.controller(g), EVENER_GAIN_RAD_S, &task),
         ),
+        None,
         None,
     ));
     let runs = held_out
         .iter()
         .map(|&s| told(&mut env, &task, opt.best.controller(g), s))
         .collect();
-    rows.push((
-        "the optimum's schedule, each patient's incline (the oracle)".into(),
-        runs,
-        None,
-    ));
+    rows.push((C::OptimumOracle, runs, None, None));
+    let yardsticks_wall_s = t_run.elapsed().as_secs_f64();
 
     let out_dir = crate::args()
-        .position(|a| a == "--out")
+        .position(|a| a == "--agents")
         .and_then(|i| crate::args().nth(i + 1))
         .map(std::path::PathBuf::from);
     let reuse = crate::args().any(|a| a == "--reuse");
@@ -457,11 +478,7 @@ pub fn main() -> anyhow::Result<()> {
             h.reset(o.features());
             init.activate_at(h.input(o.features()));
             let mut p = Policy::of(&init, &task);
-            rows.push((
-                "DDPG as initialised (seed 0)".into(),
-                score(&mut env, &mut p),
-                None,
-            ));
+            rows.push((C::DdpgInitialised, score(&mut env, &mut p), None, None));
         }
         let saved = out_dir
             .as_ref()
@@ -471,7 +488,7 @@ pub fn main() -> anyhow::Result<()> {
                 let actor = checkpoint::load_actor(path)?;
                 let mut a = init.clone();
                 a.actor = actor;
-                (a, "saved".to_string(), None)
+                (a, None, None)
             }
             _ => {
                 let t0 = std::time::Instant::now();
@@ -480,60 +497,56 @@ pub fn main() -> anyhow::Result<()> {
                 if let Some(path) = &saved {
                     checkpoint::save(out.kept(), path)?;
                 }
-                (
-                    out.kept().clone(),
-                    format!("{} episodes", out.summary.episodes),
-                    Some(wall),
-                )
+                (out.kept().clone(), Some(out.summary.episodes), Some(wall))
             }
         };
         let mut p = Policy::of(&kept, &task);
-        rows.push((
-            format!(
-                "DDPG, speed and tilt{}, seed {seed} ({episodes})",
-                if cfg.agent.history.steps > 0 {
-                    format!(
-                        ", window of {} samples {} s apart",
-                        cfg.agent.history.steps,
-                        cfg.agent.history.stride as f64 * task.ts_s
-                    )
-                } else {
-                    String::new()
-                }
-            ),
-            score(&mut env, &mut p),
-            wall,
-        ));
+        rows.push((C::Ddpg { seed }, score(&mut env, &mut p), episodes, wall));
     }
 
-    println!("| controller | J mean (s) | J p50 (s) | J p95 (s) | success | lost time mean (s) | infarct probability mean | hold at the end mean (mm) | tilt at the end minus the incline's, mean abs (deg) | training (s) |");
-    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
-    for (name, runs, wall) in &rows {
-        let j: Vec<f64> = runs.iter().map(|r| r.j).collect();
-        let (mean, p50, p95) = stats(&j);
-        let success = runs.iter().filter(|r| r.success).count() as f64 / runs.len() as f64;
-        let tilt_err = runs
+    let report = TiltLearnerReport {
+        provenance,
+        harm_cell_m: 4e-3,
+        tilt_max_rad: TILT_MAX_RAD,
+        incline_range_rad: [-max_incline, max_incline],
+        ts_s: task.ts_s,
+        training_patients: 20,
+        held_out_seeds: held_out.clone(),
+        evener_gain_rad_s: EVENER_GAIN_RAD_S,
+        max_episodes,
+        history_steps: cfg.agent.history.steps,
+        history_stride: cfg.agent.history.stride,
+        tilt_sweep,
+        constant_sweep,
+        hold_sweep,
+        schedule_sweep,
+        optimum: Optimum {
+            j_s: opt.j_opt,
+            j_by_releases_s: opt.j_by_releases.clone(),
+            open_mmhg: opt.best.open_mmhg,
+            open_speed_mm_s: opt.best.open_speed_mm_s,
+            hold_offset_mm: opt.best.hold_offset_mm,
+            depth_mm: opt.best.depth_mm,
+            releases_s: opt.best.releases.iter().map(|&(a, b)| [a, b]).collect(),
+        },
+        rows: rows
             .iter()
-            .zip(&held_out)
-            .map(|(r, &s)| {
-                let last = r.steps.last().map_or(0.0, |st| st.tilt_rad);
-                (last + task.incline_for_seed(s)).abs().to_degrees()
+            .map(|(c, runs, episodes, wall)| LearnerRow {
+                controller: *c,
+                outcomes: runs
+                    .iter()
+                    .zip(&held_out)
+                    .map(|(r, &s)| outcome(&task, r, s))
+                    .collect(),
+                episodes: *episodes,
+                training_wall_s: *wall,
             })
-            .sum::<f64>()
-            / runs.len() as f64;
-        let avg = |f: &dyn Fn(&Rollout) -> f64| runs.iter().map(f).sum::<f64>() / runs.len() as f64;
-        let lost = avg(&|r| r.clinical.as_ref().map_or(f64::NAN, |c| c.lost_time_s));
-        let infarct = avg(&|r| {
-            r.clinical
-                .as_ref()
-                .map_or(f64::NAN, |c| c.infarct_probability)
-        });
-        let x_end = avg(&|r| r.x_end_m) * 1e3;
-        println!(
-            "| {name} | {mean:.1} | {p50:.1} | {p95:.1} | {:.0}% | {lost:.1} | {infarct:.4} | {x_end:.2} | {tilt_err:.2} | {} |",
-            100.0 * success,
-            wall.map_or(String::new(), |w| format!("{w:.0}"))
-        );
-    }
+            .collect(),
+        yardsticks_wall_s,
+        wall_s: t_run.elapsed().as_secs_f64(),
+    };
+    print!("{}", tilt::render_learner(&report, json, "tilt_learner"));
+    neuroretract::bench::results::write(&out_path, &report, force, "--out")?;
+    println!("wrote {}", out_path.display());
     Ok(())
 }

@@ -13,6 +13,7 @@ pub mod shield;
 pub mod speed;
 pub mod surgery_arm;
 pub mod surgery_need;
+pub mod tilt;
 
 use std::path::{Path, PathBuf};
 
@@ -206,6 +207,11 @@ pub const PAGES: &[Page] = &[
         file: "surgery_need_deep.md",
         title: "Does the surgery benchmark need a learner? The deep variant",
         render: surgery_need::page_deep,
+    },
+    Page {
+        file: "tilt.md",
+        title: "The blade's tilt: control and learner",
+        render: tilt::page,
     },
 ];
 
