@@ -6,21 +6,41 @@
 //! an oracle that holds the incline, on the clinical task (the tuned
 //! pressure PI regulator for the displacement, the worst region's harm on
 //! 2 mm cells scored) and through the rapier arm (Eq. 1 on `variational`).
-//! The evener's one gain is chosen by a printed sweep.
+//! The evener's one gain is chosen by a printed sweep. Then the same
+//! patient on 2 mm harm cells, `eval`'s figures over 20 drawn
+//! `clinical-robust` patients with and without the evener (through the
+//! library's `run::eval::eval`), and patients whose incline is drawn.
 //!
 //! `cargo run --release -p experiments -- tilt_control [--incline-deg D]
-//! [--harm-cell-mm C] [--no-arm]` (default 3 deg, 2 mm).
+//! [--harm-cell-mm C] [--no-arm] [--out FILE] [--force]` (default 3 deg,
+//! 2 mm). The report (`bench::results::tilt::TiltControlReport`) goes to
+//! `--out` (default `bench/results/tilt_control.json`; an existing file is
+//! refused without `--force`); the tables are printed as the page shows
+//! them.
 
+use neuroretract::bench::results::tilt::{
+    self, ArmRow, DrawnInclines, DrawnRow, DrawnRule, EvalFigures, OverPatients, SingleRow,
+    SingleRun, TiltControlReport, TiltPoint, TiltRule,
+};
 use neuroretract::config::Config;
 use neuroretract::control::{
     rollout, ClinicalGeometry, Controller, Eq1, PressureRegulator, Rollout, TiltEvener,
 };
 use neuroretract::env::KinematicEnv;
+use neuroretract::run::eval::{self as evaluation, ControllerKind, ReportBody};
 use neuroretract::task::{Preset, TiltSpec};
-use neuroretract::tissue::pa_to_mmhg;
 
 /// The largest tilt the control may command, rad (5 deg).
 const TILT_MAX_RAD: f64 = 0.087_266_462_599_716_48;
+
+/// The evener's gains swept on the single patient, rad/s.
+const GAINS_RAD_S: [f64; 7] = [0.001, 0.003, 0.01, 0.03, 0.1, 0.3, 1.0];
+
+/// The finer harm cell the single patient is also scored on, mm.
+const FINE_CELL_MM: f64 = 2.0;
+
+/// The patients of `eval`'s over-patients figures (seeds 0 on).
+const EVAL_EPISODES: u64 = 20;
 
 fn arg(name: &str) -> Option<String> {
     let args: Vec<String> = crate::args().collect();
@@ -29,8 +49,8 @@ fn arg(name: &str) -> Option<String> {
         .and_then(|i| args.get(i + 1).cloned())
 }
 
-/// Peak cell over the episode (mmHg), its mean over the steps in contact
-/// (mmHg), the last step's tilt (deg) and end-row imbalance.
+/// Peak cell over the episode (Pa), its mean over the steps in contact
+/// (Pa), the last step's tilt (rad) and end-row imbalance.
 fn figures(r: &Rollout) -> (f64, f64, f64, f64) {
     let peaks: Vec<f64> = r
         .steps
@@ -42,12 +62,97 @@ fn figures(r: &Rollout) -> (f64, f64, f64, f64) {
     let mean = peaks.iter().sum::<f64>() / peaks.len().max(1) as f64;
     let last = r.steps.last().map_or(0.0, |s| s.tilt_rad);
     let imbalance = r.steps.last().and_then(|s| s.end_imbalance).unwrap_or(0.0);
-    (
-        pa_to_mmhg(peak),
-        pa_to_mmhg(mean),
-        last.to_degrees(),
-        imbalance,
-    )
+    (peak, mean, last, imbalance)
+}
+
+/// The single-patient row of `rule` from its rollout.
+fn single_row(rule: TiltRule, r: &Rollout) -> SingleRow {
+    let (peak, mean, tilt, imbalance) = figures(r);
+    SingleRow {
+        rule,
+        j_s: r.j,
+        peak_cell_max_pa: peak,
+        peak_cell_mean_pa: mean,
+        tilt_end_rad: tilt,
+        imbalance_end: imbalance,
+    }
+}
+
+/// The clinical task on the nominal tissue, its harm on cells of side
+/// `harm_cell_mm`, the fold inclined `incline_rad`, with the tilt control.
+fn inclined_clinical(harm_cell_mm: f64, incline_rad: f64) -> anyhow::Result<Config> {
+    let mut config = Config::preset(Preset::Clinical);
+    if let Some(c) = &mut config.task.clinical {
+        c.harm_cell_m = Some(harm_cell_mm * 1e-3);
+    }
+    config.task.tilt = Some(TiltSpec {
+        surface_incline_rad: Some(incline_rad),
+        ..TiltSpec::new(TILT_MAX_RAD)
+    });
+    config.validate()?;
+    Ok(config)
+}
+
+/// Patient 0 under the square blade, the oracle and the evener at each of
+/// `gains_rad_s`.
+fn single(config: &Config, incline_rad: f64, gains_rad_s: &[f64]) -> anyhow::Result<SingleRun> {
+    let mut env = KinematicEnv::new(config.task.clone(), config.tissue.build()?);
+    let g = ClinicalGeometry::of(&config.task, config.tissue.area_m2)
+        .ok_or_else(|| anyhow::anyhow!("the clinical task has a geometry"))?;
+    let mut rows = vec![
+        single_row(
+            TiltRule::Square,
+            &rollout(&mut env, &mut PressureRegulator::tuned(g), 0),
+        ),
+        single_row(
+            TiltRule::Oracle,
+            &rollout(
+                &mut env,
+                &mut TiltEvener::holding(PressureRegulator::tuned(g), -incline_rad, &config.task),
+                0,
+            ),
+        ),
+    ];
+    for &gain in gains_rad_s {
+        let r = rollout(
+            &mut env,
+            &mut TiltEvener::new(PressureRegulator::tuned(g), gain, &config.task),
+            0,
+        );
+        rows.push(single_row(TiltRule::Evener { gain_rad_s: gain }, &r));
+    }
+    let harm_cell_m = config
+        .task
+        .clinical
+        .as_ref()
+        .and_then(|c| c.harm_cell_m)
+        .unwrap_or(f64::NAN);
+    Ok(SingleRun { harm_cell_m, rows })
+}
+
+/// `eval`'s aggregate figures of `config` over [`EVAL_EPISODES`] drawn
+/// patients with the pressure PI regulator, the evener at `gain` if any.
+fn eval_figures(config: &Config, gain: Option<f64>) -> anyhow::Result<EvalFigures> {
+    let mut request = evaluation::Request::new(ControllerKind::Pressure);
+    request.episodes = EVAL_EPISODES;
+    request.randomize = true;
+    request.tilt_gain = gain;
+    let e = evaluation::eval(config.clone(), &request)?;
+    let ReportBody::Aggregate(a) = &e.report.body else {
+        anyhow::bail!("eval over {EVAL_EPISODES} episodes gives an aggregate");
+    };
+    let clinical = a
+        .clinical
+        .as_ref()
+        .ok_or_else(|| anyhow::anyhow!("a clinical task has clinical books"))?;
+    Ok(EvalFigures {
+        j_mean_s: a.j_mean,
+        j_p50_s: a.j_p50,
+        j_p95_s: a.j_p95,
+        peak_cell_max_pa: a.map.peak_cell_pressure_pa,
+        worst_region_infarct_probability_mean: clinical.worst_region.infarct_probability_mean,
+        success_rate: a.success_rate,
+    })
 }
 
 /// A displacement controller whose blade turns towards `tilt_rad` from
@@ -91,76 +196,87 @@ pub fn main() -> anyhow::Result<()> {
             .map_err(|_| anyhow::anyhow!("--harm-cell-mm: `{s}` is not a number"))?,
     };
 
-    // The clinical task, its harm on the worst 2 mm cell, with the tilt.
-    let mut config = Config::preset(Preset::Clinical);
-    if let Some(c) = &mut config.task.clinical {
-        c.harm_cell_m = Some(harm_cell_mm * 1e-3);
-    }
-    config.task.tilt = Some(TiltSpec {
-        surface_incline_rad: Some(incline),
-        ..TiltSpec::new(TILT_MAX_RAD)
-    });
-    config.validate()?;
+    let (out_path, force, provenance) = crate::report_target(tilt::CONTROL_JSON)?;
+    let t_run = std::time::Instant::now();
+
+    // The clinical task, its harm on the worst cell, with the tilt.
+    let config = inclined_clinical(harm_cell_mm, incline)?;
     let t0 = std::time::Instant::now();
-    let mut env = KinematicEnv::new(config.task.clone(), config.tissue.build()?);
+    let one = single(&config, incline, &GAINS_RAD_S)?;
     println!(
-"clinical, fold inclined {incline_deg} deg, harm on the worst {harm_cell_mm} mm cell (tilt table solved in {:.1} s)",
+        "clinical, fold inclined {incline_deg} deg, harm on the worst {harm_cell_mm} mm cell ({:.1} s with the tilt tables)",
         t0.elapsed().as_secs_f64()
     );
-    let g = ClinicalGeometry::of(&config.task, config.tissue.area_m2)
-        .ok_or_else(|| anyhow::anyhow!("the clinical task has a geometry"))?;
-    println!(
-        "| controller | J (s) | peak cell max (mmHg) | peak cell mean in contact (mmHg) | tilt at the end (deg) | imbalance at the end |"
-    );
-    println!("|---|---:|---:|---:|---:|---:|");
-    let row = |name: String, c: &mut dyn Controller, env: &mut KinematicEnv| {
-        let r = rollout(env, c, 0);
-        let (peak, mean, tilt, imb) = figures(&r);
-        println!(
-            "| {name} | {:.1} | {peak:.1} | {mean:.1} | {tilt:.3} | {imb:+.4} |",
-            r.j
-        );
-        (mean, peak)
-    };
-    row(
-        "pressure PI, blade square".into(),
-        &mut PressureRegulator::tuned(g),
-        &mut env,
-    );
-    row(
-        format!(
-            "pressure PI, blade held at minus the incline ({} deg; the oracle)",
-            -incline_deg
-        ),
-        &mut TiltEvener::holding(PressureRegulator::tuned(g), -incline, &config.task),
-        &mut env,
-    );
+    print!("{}", tilt::single_table(&one, incline));
     // The gain by the peak cell's mean over the retraction (the worst
     // region's harm follows it; J moves little once that region infarcts),
     // then its maximum.
-    let mut best = ((f64::INFINITY, f64::INFINITY), 0.0);
-    for gain in [0.001, 0.003, 0.01, 0.03, 0.1, 0.3, 1.0] {
-        let (mean, peak) = row(
-            format!("pressure PI + tilt evener, gain {gain} rad/s"),
-            &mut TiltEvener::new(PressureRegulator::tuned(g), gain, &config.task),
-            &mut env,
-        );
-        // Equal to 0.1 mmHg is a tie, settled by the maximum.
-        let key = ((mean * 10.0).round(), peak);
-        if key < best.0 {
-            best = (key, gain);
-        }
+    let best_gain = one
+        .best_gain_rad_s()
+        .ok_or_else(|| anyhow::anyhow!("a sweep of gains"))?;
+    println!("best gain by the peak cell's mean (then its maximum): {best_gain} rad/s");
+
+    let fine = if (harm_cell_mm - FINE_CELL_MM).abs() > 1e-9 {
+        let fine = single(
+            &inclined_clinical(FINE_CELL_MM, incline)?,
+            incline,
+            &[best_gain],
+        )?;
+        println!("\nthe same patient, harm on the worst {FINE_CELL_MM} mm cell");
+        print!("{}", tilt::single_table(&fine, incline));
+        Some(fine)
+    } else {
+        None
+    };
+
+    // Over drawn clinical-robust patients, the fold inclined the same.
+    let mut robust = Config::preset(Preset::ClinicalRobust);
+    if let Some(c) = &mut robust.task.clinical {
+        c.harm_cell_m = Some(harm_cell_mm * 1e-3);
     }
+    robust.task.tilt = Some(TiltSpec {
+        surface_incline_rad: Some(incline),
+        ..TiltSpec::new(TILT_MAX_RAD)
+    });
+    robust.validate()?;
+    let over_patients = OverPatients {
+        episodes: EVAL_EPISODES,
+        harm_cell_m: harm_cell_mm * 1e-3,
+        gain_rad_s: best_gain,
+        square: eval_figures(&robust, None)?,
+        evener: eval_figures(&robust, Some(best_gain))?,
+    };
     println!(
-        "best gain by the peak cell's mean (then its maximum): {} rad/s",
-        best.1
+        "\neval over {EVAL_EPISODES} clinical-robust patients, fold inclined {incline_deg} deg: J mean {:.1} -> {:.1} s with the evener",
+        over_patients.square.j_mean_s, over_patients.evener.j_mean_s
     );
 
-    drawn_inclines(harm_cell_mm)?;
+    let drawn = drawn_inclines(harm_cell_mm, best_gain)?;
 
-    if no_arm {
-        return Ok(());
-    }
+    let arm = if no_arm {
+        None
+    } else {
+        Some(arm_rows(best_gain)?)
+    };
+    let report = TiltControlReport {
+        provenance,
+        incline_rad: incline,
+        tilt_max_rad: TILT_MAX_RAD,
+        single: one,
+        fine,
+        over_patients,
+        drawn,
+        arm,
+        wall_s: t_run.elapsed().as_secs_f64(),
+    };
+    neuroretract::bench::results::write(&out_path, &report, force, "--out")?;
+    println!("wrote {}", out_path.display());
+    Ok(())
+}
+
+/// Eq. 1 through the arm on `variational`, square, with the evener at
+/// `gain_rad_s`, and with a tilt asked for.
+fn arm_rows(gain_rad_s: f64) -> anyhow::Result<Vec<ArmRow>> {
     // Through the arm: Eq. 1 on the seed's task. The arm's fold is a box
     // square to the retraction axis (an inclined one is not built), so the
     // evener must keep the blade square, and a tilt the controller asks for
@@ -171,19 +287,16 @@ pub fn main() -> anyhow::Result<()> {
     arm_cfg.validate()?;
     let mut arm = neuroretract::env::build::arm(&arm_cfg, None)?;
     println!("\nthrough the arm: Eq. 1 on `variational` (10 mm, 4 s), a square fold");
-    println!("| controller | J | J / J (square) | success | blade face centre at the end (mm) | fold at the end (mm) | peak cell max (mmHg) | tilt at the end (deg) | measured minus held (deg) | imbalance at the end |");
-    println!("|---|---:|---:|---|---:|---:|---:|---:|---:|---:|");
-    let mut square_j = None;
     let ctls: Vec<(String, Box<dyn Controller>)> = vec![
         (
             "Eq. 1, blade square".into(),
             Box::new(Eq1::for_task(&arm_cfg.task)),
         ),
         (
-            format!("Eq. 1 + tilt evener, gain {} rad/s", best.1),
+            format!("Eq. 1 + tilt evener, gain {gain_rad_s} rad/s"),
             Box::new(TiltEvener::new(
                 Eq1::for_task(&arm_cfg.task),
-                best.1,
+                gain_rad_s,
                 &arm_cfg.task,
             )),
         ),
@@ -198,27 +311,27 @@ pub fn main() -> anyhow::Result<()> {
             }),
         ),
     ];
+    let mut rows = Vec::new();
     for (name, mut c) in ctls {
         let r = rollout(&mut arm, c.as_mut(), 0);
         let (peak, _, tilt, imb) = figures(&r);
-        let held = arm.world().held_tilt_rad().0.to_degrees();
+        let held = arm.world().held_tilt_rad().0;
         let sn = *arm.world().sensing();
-        let sq = *square_j.get_or_insert(r.j);
-        println!(
-            "| {name} | {:.4e} | {:.4} | {} | {:.3} | {:.3} | {peak:.2} | {tilt:.3} | {:.4} | {imb:+.4} |",
-            r.j,
-            r.j / sq,
-            match r.termination {
-                None if r.success => "yes".to_string(),
-                None => "no".to_string(),
-                Some(t) => format!("no ({t:?})"),
-            },
-            sn.x_true_m * 1e3,
-            sn.fold_x_m * 1e3,
-            tilt - held
-        );
+        rows.push(ArmRow {
+            name,
+            j: r.j,
+            success: r.success,
+            termination: r.termination.map(|t| format!("{t:?}")),
+            face_centre_end_m: sn.x_true_m,
+            fold_end_m: sn.fold_x_m,
+            peak_cell_max_pa: peak,
+            tilt_end_rad: tilt,
+            tilt_tracking_error_rad: tilt - held,
+            imbalance_end: imb,
+        });
     }
-    Ok(())
+    print!("{}", tilt::arm_table(&rows));
+    Ok(rows)
 }
 
 /// Patients whose fold inclines differently: `clinical-robust` tissues and
@@ -226,7 +339,7 @@ pub fn main() -> anyhow::Result<()> {
 /// chosen on training patients (seeds 0-19) from a 1-deg grid and scored,
 /// with the square blade, the evener and the oracle (minus each patient's
 /// incline), on 20 held-out patients (seeds 1000-1019).
-fn drawn_inclines(harm_cell_mm: f64) -> anyhow::Result<()> {
+fn drawn_inclines(harm_cell_mm: f64, gain_rad_s: f64) -> anyhow::Result<DrawnInclines> {
     let max_incline = 4f64.to_radians();
     let mut c = Config::preset(Preset::ClinicalRobust);
     if let Some(cl) = &mut c.task.clinical {
@@ -250,34 +363,38 @@ fn drawn_inclines(harm_cell_mm: f64) -> anyhow::Result<()> {
             train_j[k] += rollout(&mut env, &mut ctl, seed).j / 20.0;
         }
     }
-    let (best_k, _) = train_j
-        .iter()
-        .enumerate()
-        .min_by(|a, b| a.1.total_cmp(b.1))
-        .expect("a grid");
-    let best = grid[best_k];
+    let mut d = DrawnInclines {
+        incline_range_rad: [-max_incline, max_incline],
+        harm_cell_m: harm_cell_mm * 1e-3,
+        training_patients: 20,
+        tilt_sweep: grid
+            .iter()
+            .zip(&train_j)
+            .map(|(&t, &j)| TiltPoint {
+                tilt_rad: t,
+                train_j_mean_s: j,
+            })
+            .collect(),
+        held_out_seeds: (1000..1020).collect(),
+        evener_gain_rad_s: gain_rad_s,
+        rows: Vec::new(),
+    };
+    let best = d
+        .best_tilt()
+        .ok_or_else(|| anyhow::anyhow!("a grid of tilts"))?
+        .tilt_rad;
     println!(
         "\npatients with drawn inclines (clinical-robust, incline uniform in [-4, 4] deg, harm on the worst {harm_cell_mm} mm cell)"
     );
-    println!(
-        "constant tilts on training patients 0-19, mean J (s): {}",
-        grid.iter()
-            .zip(&train_j)
-            .map(|(t, j)| format!("{:.0} deg {j:.1}", t.to_degrees()))
-            .collect::<Vec<_>>()
-            .join(", ")
-    );
-    println!("| controller (held-out patients 1000-1019) | J mean (s) | J p50 (s) | peak cell mean of the episode maxima (mmHg) |");
-    println!("|---|---:|---:|---:|");
-    let names = [
-        "blade square".to_string(),
-        format!("best constant tilt ({:.0} deg)", best.to_degrees()),
-        "tilt evener, 0.1 rad/s".to_string(),
-        "oracle (minus each patient's incline)".to_string(),
+    let rules = [
+        DrawnRule::Square,
+        DrawnRule::BestConstantTilt,
+        DrawnRule::Evener,
+        DrawnRule::Oracle,
     ];
-    let mut js = vec![Vec::new(); names.len()];
-    let mut peaks = vec![0.0; names.len()];
-    for seed in 1000..1020u64 {
+    let mut js = vec![Vec::new(); rules.len()];
+    let mut peaks = vec![Vec::new(); rules.len()];
+    for &seed in &d.held_out_seeds {
         let incline = c.task.incline_for_seed(seed);
         for (k, js_k) in js.iter_mut().enumerate() {
             let mut ctl: Box<dyn Controller> = match k {
@@ -287,7 +404,11 @@ fn drawn_inclines(harm_cell_mm: f64) -> anyhow::Result<()> {
                     best,
                     &c.task,
                 )),
-                2 => Box::new(TiltEvener::new(PressureRegulator::tuned(g), 0.1, &c.task)),
+                2 => Box::new(TiltEvener::new(
+                    PressureRegulator::tuned(g),
+                    gain_rad_s,
+                    &c.task,
+                )),
                 _ => Box::new(TiltEvener::holding(
                     PressureRegulator::tuned(g),
                     -incline,
@@ -295,17 +416,20 @@ fn drawn_inclines(harm_cell_mm: f64) -> anyhow::Result<()> {
                 )),
             };
             let r = rollout(&mut env, ctl.as_mut(), seed);
-            peaks[k] += figures(&r).0 / 20.0;
+            peaks[k].push(figures(&r).0);
             js_k.push(r.j);
         }
     }
-    for ((name, j), peak) in names.iter().zip(&mut js).zip(&peaks) {
-        j.sort_by(f64::total_cmp);
-        let mean = j.iter().sum::<f64>() / j.len() as f64;
-        println!(
-            "| {name} | {mean:.1} | {:.1} | {peak:.1} |",
-            0.5 * (j[9] + j[10])
-        );
-    }
-    Ok(())
+    d.rows = rules
+        .iter()
+        .zip(js)
+        .zip(peaks)
+        .map(|((&rule, j_s), peak_cell_max_pa)| DrawnRow {
+            rule,
+            j_s,
+            peak_cell_max_pa,
+        })
+        .collect();
+    print!("{}", tilt::drawn_table(&d));
+    Ok(d)
 }

@@ -123,6 +123,10 @@ fn train_mean<C: Controller>(env: &mut KinematicEnv, mut make: impl FnMut(u64) -
         / 20.0
 }
 
+/// A row in the making: the controller, its held-out rollouts, and (DDPG)
+/// its training episodes and wall time, s.
+type Row = (C, Vec<Rollout>, Option<usize>, Option<f64>);
+
 /// Rollout `r` of held-out patient `seed` as the report keeps it.
 fn outcome(task: &Task, r: &Rollout, seed: u64) -> PatientOutcome {
     PatientOutcome {
@@ -173,7 +177,7 @@ pub fn main() -> anyhow::Result<()> {
     let score = |env: &mut KinematicEnv, c: &mut dyn Controller| -> Vec<Rollout> {
         held_out.iter().map(|&s| rollout(env, c, s)).collect()
     };
-    let mut rows: Vec<(C, Vec<Rollout>, Option<usize>, Option<f64>)> = Vec::new();
+    let mut rows: Vec<Row> = Vec::new();
 
     // Constants chosen on training patients 0-19.
     let tilts: Vec<f64> = (-5..=5).map(|d| f64::from(d).to_radians()).collect();
