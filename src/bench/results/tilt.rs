@@ -421,7 +421,7 @@ pub fn render_control(r: &TiltControlReport) -> String {
          {} deg, the worst region's harm on {} mm cells; the tuned pressure PI regulator sets \
          the displacement. The evener's gain is swept and chosen by the peak cell's mean over \
          the steps in contact (to {GAIN_TIE_MMHG} mmHg), then its maximum. The whole run took \
-         {:.0} min.\n",
+         {:.1} min.\n",
         sig(deg(r.incline_rad), 3),
         sig(deg(r.tilt_max_rad), 3),
         sig(one.harm_cell_m * 1e3, 3),
@@ -987,7 +987,7 @@ pub fn render_learner(r: &TiltLearnerReport, json: &str, title: &str) -> String 
          the observation carries the blade's tilt and its end rows' imbalance). Every yardstick \
          is tuned on training patients 0-{}, and all are scored on {} held-out patients (seeds \
          {first}-{last}). DDPG sets the blade's position and its tilt, {seeds} training seeds of \
-         at most {} episodes{}. Yardsticks {:.0} min, whole run {:.0} min.\n",
+         at most {} episodes{}. The yardsticks took {:.0} s, the whole run {:.1} min.\n",
         sig(r.harm_cell_m * 1e3, 3),
         sig(deg(r.tilt_max_rad), 3),
         sig(deg(r.incline_range_rad[0]), 3),
@@ -1004,7 +1004,7 @@ pub fn render_learner(r: &TiltLearnerReport, json: &str, title: &str) -> String 
         } else {
             String::new()
         },
-        r.yardsticks_wall_s / 60.0,
+        r.yardsticks_wall_s,
         r.wall_s / 60.0,
     );
     // The tuning.
