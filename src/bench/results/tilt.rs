@@ -402,7 +402,7 @@ pub fn arm_table(rows: &[ArmRow]) -> String {
 }
 
 fn percent_change(from: f64, to: f64) -> String {
-    format!("{:.0}%", 100.0 * (to / from - 1.0))
+    format!("{:+.0}%", 100.0 * (to / from - 1.0))
 }
 
 /// The control report's section of the page.
@@ -1184,8 +1184,8 @@ pub fn render_learner(r: &TiltLearnerReport, json: &str, title: &str) -> String 
                 .collect();
             let _ = writeln!(
                 s,
-                "- As initialised the policy scores {:.1} s mean. Training kept the agents of \
-                 {} episodes, at most {w:.0} s of training each.",
+                "- As initialised the policy scores {:.1} s mean. The training runs took {} \
+                 episodes (each keeps its best-evaluated agent), at most {w:.0} s each.",
                 init.j_mean_s,
                 eps.join(", ")
             );
