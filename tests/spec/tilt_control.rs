@@ -189,7 +189,7 @@ fn through_the_arm_the_tilt_is_tracked_and_the_map_follows_the_pose() {
     );
     // The same episode as Eq. 1's up to the arm's own tilt (5e-9 rad square),
     // which the evener reads.
-    // Measured 4.4e-6.
+    // The measured figure is in the arm table of docs/results/tilt.md.
     assert!(
         (even.j / square.j - 1.0).abs() < 1e-5,
         "{} vs {}",
@@ -379,8 +379,8 @@ fn robust_tilted(incline: impl FnOnce(&mut TiltSpec)) -> (Config, KinematicEnv, 
 
 #[test]
 fn over_drawn_patients_the_evener_reads_each_map() {
-    // The fold inclined 3 deg on every patient. The README's 20-patient
-    // figures come from `eval`.
+    // The fold inclined 3 deg on every patient. The 20-patient
+    // figures (docs/results/tilt.md) come from `eval`.
     let incline = 3f64.to_radians();
     let (c, mut env, g) = robust_tilted(|t| t.surface_incline_rad = Some(incline));
     let (mut square_j, mut even_j) = (0.0, 0.0);
