@@ -15,6 +15,7 @@ pub mod shield;
 pub mod speed;
 pub mod surgery_arm;
 pub mod surgery_need;
+pub mod tilt;
 
 use std::path::{Path, PathBuf};
 
@@ -218,6 +219,11 @@ pub const PAGES: &[Page] = &[
         file: "clinical_arm.md",
         title: "The clinical episode through the arm",
         render: clinical_arm::page,
+    },
+    Page {
+        file: "tilt.md",
+        title: "The blade's tilt: control and learner",
+        render: tilt::page,
     },
 ];
 
