@@ -460,8 +460,20 @@ pub fn rollout<E: Env + ?Sized, C: Controller + ?Sized>(
     });
     match driven {
         Ok((r, _)) => r,
-        Err(never) => match never {},
+        Err(never) => match never.why {},
     }
+}
+
+/// An episode that `drive` ended early ([`rollout_driven`]): why, and the
+/// steps it ran before (its books as they stood: not `done`, so neither
+/// `success` nor a termination).
+#[derive(Debug)]
+pub struct Interrupted<X> {
+    /// `drive`'s error.
+    pub why: X,
+    /// The episode up to the step before the error (boxed: an episode's
+    /// books are large beside the usual `Ok`).
+    pub partial: Box<Rollout>,
 }
 
 /// The one episode loop: one episode of `env` from `reset(seed)`, each
@@ -469,13 +481,13 @@ pub fn rollout<E: Env + ?Sized, C: Controller + ?Sized>(
 /// the environment, the observation and the step that led to it (None at
 /// the first call, right after the environment's reset: where a
 /// controller resets). Returns the episode and its last step. An error of
-/// `drive` ends the episode early and is returned (a command that never
-/// came).
+/// `drive` ends the episode early and is returned with the steps run so
+/// far (a command that never came).
 pub fn rollout_driven<E, F, X>(
     env: &mut E,
     seed: u64,
     mut drive: F,
-) -> Result<(Rollout, crate::env::Step), X>
+) -> Result<(Rollout, crate::env::Step), Interrupted<X>>
 where
     E: Env + ?Sized,
     F: FnMut(&mut E, &Obs, Option<&crate::env::Step>) -> Result<(f64, Option<f64>), X>,
@@ -491,7 +503,14 @@ where
             .weights
             .eq1_speed_m_s(obs.x_d_m - obs.x_m, obs.force_n)
             .min(task.v_max_m_s);
-        let (action, tilt) = drive(env, &obs, last.as_ref())?;
+        let (action, tilt) = match drive(env, &obs, last.as_ref()) {
+            Ok(command) => command,
+            Err(why) => {
+                let procedure = env.core().procedure().cloned();
+                let partial = Box::new(books.into_rollout(x_d_m, steps, procedure));
+                return Err(Interrupted { why, partial });
+            }
+        };
         let step = match tilt {
             Some(tilt) => env.step_tilted(action, tilt),
             None => env.step(action),

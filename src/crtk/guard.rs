@@ -121,6 +121,6 @@ pub fn guarded_rollout(env: &mut dyn Env, controller: &mut dyn Controller, seed:
     });
     match driven {
         Ok((r, _)) => r,
-        Err(never) => match never {},
+        Err(never) => match never.why {},
     }
 }

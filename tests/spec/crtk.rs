@@ -266,6 +266,19 @@ fn the_watchdog_stops_the_blade_within_one_control_period_of_silence() {
         "obeyed a command {oldest} s old (period {ts} s, lateness {late} s)"
     );
     assert!(device["stopped"].as_str().unwrap().contains("no servo_cv"));
+    // The episode the stop cut short is reported as far as it ran: every
+    // step of the 2 s of stops, under the limit, neither done nor a success.
+    let cut = &device["stopped_episode"];
+    assert!(cut["steps"].as_u64().unwrap() >= stopped_steps, "{device}");
+    assert_eq!(cut["limit_breaches"], 0, "{device}");
+    assert!(
+        cut["peak_pressure_pa"].as_f64().unwrap() <= cut["pressure_limit_pa"].as_f64().unwrap()
+    );
+    assert_eq!(
+        (cut["success"].as_bool(), cut["termination"].as_str()),
+        (Some(false), None)
+    );
+    assert_eq!(device["episodes"].as_array().unwrap().len(), 0, "{device}");
 }
 
 #[test]

@@ -136,6 +136,10 @@ pub struct DeviceReport {
     /// Why the device stopped before its last episode ended (the blade was
     /// stopped), if it did.
     pub stopped: Option<String>,
+    /// The episode that stop cut short, as far as it ran (its steps, peak
+    /// pressure, breaches and shield interventions; `j` counts those steps
+    /// only, and it neither succeeded nor terminated).
+    pub stopped_episode: Option<DeviceEpisode>,
 }
 
 fn episode_of(seed: u64, r: &crate::control::Rollout, limit_pa: f64) -> DeviceEpisode {
@@ -211,6 +215,7 @@ pub fn run_device(config: &Config, options: &DeviceOptions) -> Result<DeviceRepo
         silence_to_stop_s: Vec::new(),
         max_lateness_s: None,
         stopped: None,
+        stopped_episode: None,
     };
     let publishing = Publishing { layout, ts_s };
     let axis = publishing.layout.axis;
@@ -345,8 +350,10 @@ pub fn run_device(config: &Config, options: &DeviceOptions) -> Result<DeviceRepo
                 t0_s += (r.steps.len() + 1) as f64 * ts_s;
                 report.episodes.push(episode_of(seed, &r, limit_pa));
             }
-            Err(why) => {
+            Err(stop) => {
+                let why = stop.why;
                 report.stopped = Some(format!("episode {k} (seed {seed}), step {step}: {why}"));
+                report.stopped_episode = Some(episode_of(seed, &stop.partial, limit_pa));
                 break;
             }
         }
