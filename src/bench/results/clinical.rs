@@ -463,15 +463,7 @@ mod tests {
             success: true,
         };
         let r = ClinicalReport {
-            provenance: Provenance {
-                command: "c".into(),
-                commit: "x".into(),
-                date_utc: "d".into(),
-                machine: super::super::Machine {
-                    cores: 2,
-                    cpu: "cpu".into(),
-                },
-            },
+            provenance: Provenance::fixture("c"),
             j_opt_s: 100.0,
             j_opt_by_releases_s: vec![100.0, 120.0],
             j_opt_restarts_s: vec![vec![100.0, 100.04, 110.0], vec![1e6 + 130.0, 120.0, 125.0]],

@@ -154,15 +154,7 @@ mod tests {
     #[test]
     fn the_page_says_whether_the_default_is_within_the_aim() {
         let report = |default_j_s: f64| ClinicalArmReport {
-            provenance: Provenance {
-                command: "c".into(),
-                commit: "x".into(),
-                date_utc: "d".into(),
-                machine: super::super::Machine {
-                    cores: 2,
-                    cpu: "cpu".into(),
-                },
-            },
+            provenance: Provenance::fixture("c"),
             kinematic_j_s: 100.0,
             settings: vec![episode("default", default_j_s), episode("reference", 110.0)],
         };

@@ -173,15 +173,7 @@ mod tests {
     #[test]
     fn the_page_derives_its_shares_from_the_counts() {
         let r = ClinicalBoundsReport {
-            provenance: Provenance {
-                command: "c".into(),
-                commit: "x".into(),
-                date_utc: "d".into(),
-                machine: super::super::Machine {
-                    cores: 2,
-                    cpu: "cpu".into(),
-                },
-            },
+            provenance: Provenance::fixture("c"),
             patients: 200,
             horizon_steps: 2400,
             baselines: vec![BaselineSuccesses {

@@ -66,6 +66,21 @@ impl Machine {
 }
 
 impl Provenance {
+    /// A fixed provenance for the renderers' unit tests (no clock, no
+    /// machine, no git).
+    #[cfg(test)]
+    pub(crate) fn fixture(command: &str) -> Self {
+        Provenance {
+            command: command.into(),
+            commit: "abc".into(),
+            date_utc: "2026-01-01 00:00".into(),
+            machine: Machine {
+                cores: 2,
+                cpu: "cpu".into(),
+            },
+        }
+    }
+
     /// The provenance of a report `command` writes now, here.
     pub fn here(command: impl Into<String>) -> Self {
         Provenance {

@@ -267,7 +267,6 @@ pub fn page_deep(dir: &Path) -> Result<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::bench::results::Machine;
 
     fn row(name: &str, j: f64, ratio: Option<f64>) -> ControllerRow {
         ControllerRow {
@@ -290,15 +289,7 @@ mod tests {
 
     fn report(weights: &[f64]) -> SurgeryNeedReport {
         SurgeryNeedReport {
-            provenance: Provenance {
-                command: "surgery_need".into(),
-                commit: "abc".into(),
-                date_utc: "2026-01-01 00:00".into(),
-                machine: Machine {
-                    cores: 2,
-                    cpu: "cpu".into(),
-                },
-            },
+            provenance: Provenance::fixture("surgery_need"),
             variant: "default".into(),
             training_patients: 100,
             held_out_first_seed: 1_000_000,
