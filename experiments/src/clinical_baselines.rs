@@ -206,12 +206,7 @@ pub fn main() -> anyhow::Result<()> {
     let started = std::time::Instant::now();
     let o = clinical_reference(&config)?;
     let optimum_wall_s = started.elapsed().as_secs_f64();
-    let per = o.j_restarts.len() / o.j_by_releases.len().max(1);
-    let j_opt_restarts_s: Vec<Vec<f64>> = o
-        .j_restarts
-        .chunks(per.max(1))
-        .map(<[f64]>::to_vec)
-        .collect();
+    let j_opt_restarts_s: Vec<Vec<f64>> = o.restarts_by_releases().map(<[f64]>::to_vec).collect();
     eprintln!(
         "J_opt {:.3} s (0-3 releases: {:?}; restarts {:?}; {optimum_wall_s:.1} s)",
         o.j_opt, o.j_by_releases, j_opt_restarts_s

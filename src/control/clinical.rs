@@ -330,10 +330,20 @@ pub struct ClinicalOptimum {
     pub j_by_releases: Vec<f64>,
     /// Best score of each restart, s: its `J`, plus
     /// [`INADMISSIBLE_PENALTY_S`] when it found no admissible schedule (the
-    /// spread is the evidence of convergence).
+    /// spread is the evidence of convergence). In the order searched: the
+    /// same number of restarts for each number of releases, 0 first.
     pub j_restarts: Vec<f64>,
     /// Episodes run.
     pub evaluations: usize,
+}
+
+impl ClinicalOptimum {
+    /// [`Self::j_restarts`] grouped by the number of releases searched (0,
+    /// 1, 2, ...), one slice of restarts each.
+    pub fn restarts_by_releases(&self) -> impl Iterator<Item = &[f64]> {
+        let per = self.j_restarts.len() / self.j_by_releases.len().max(1);
+        self.j_restarts.chunks(per.max(1))
+    }
 }
 
 /// Bounds of the schedule search: opening pressure (mmHg; 20 rides the

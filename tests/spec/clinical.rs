@@ -55,8 +55,9 @@ fn no_controller_beats_the_reference_optimum() {
     let horizon_s = config.task.horizon_steps as f64 * config.task.ts_s;
     // Convergence evidence: independent restarts without releases agree
     // (measured: 3 of 4 within 0.003%).
-    let restarts = o.j_restarts.len() / o.j_by_releases.len();
-    let agreeing = o.j_restarts[..restarts]
+    let without_releases = o.restarts_by_releases().next().unwrap();
+    let restarts = without_releases.len();
+    let agreeing = without_releases
         .iter()
         .filter(|&&j| j <= o.j_opt * 1.0005)
         .count();

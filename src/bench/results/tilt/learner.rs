@@ -184,6 +184,18 @@ impl PatientOutcome {
 }
 
 impl TiltLearnerReport {
+    /// The agents' memory window in words (`window of N samples S s
+    /// apart`), if they had one.
+    pub fn window(&self) -> Option<String> {
+        (self.history_steps > 0).then(|| {
+            format!(
+                "window of {} samples {} s apart",
+                self.history_steps,
+                self.history_stride as f64 * self.ts_s
+            )
+        })
+    }
+
     /// The constant tilt chosen for the PI regulator.
     pub fn best_tilt(&self) -> Option<&TiltPoint> {
         first_min(&self.tilt_sweep, |p| p.train_j_mean_s)
@@ -270,15 +282,7 @@ impl TiltLearnerReport {
             }
             LearnerController::DdpgInitialised => "DDPG as initialised (seed 0)".into(),
             LearnerController::Ddpg { seed } => {
-                let window = if self.history_steps > 0 {
-                    format!(
-                        ", window of {} samples {} s apart",
-                        self.history_steps,
-                        self.history_stride as f64 * self.ts_s
-                    )
-                } else {
-                    String::new()
-                };
+                let window = self.window().map_or(String::new(), |w| format!(", {w}"));
                 let eps = self
                     .row(c)
                     .and_then(|r| r.episodes)
@@ -384,15 +388,8 @@ pub fn render_learner(r: &TiltLearnerReport, json: &str, title: &str) -> String 
         r.training_patients.saturating_sub(1),
         r.held_out_seeds.len(),
         r.max_episodes,
-        if r.history_steps > 0 {
-            format!(
-                ", a memory window of {} samples {} s apart",
-                r.history_steps,
-                r.history_stride as f64 * r.ts_s
-            )
-        } else {
-            String::new()
-        },
+        r.window()
+            .map_or(String::new(), |w| format!(", a memory {w}")),
         r.yardsticks_wall_s,
         r.wall_s / 60.0,
     );
