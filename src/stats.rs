@@ -17,9 +17,35 @@ pub fn percentile(v: &[f64], q: f64) -> f64 {
     s[i]
 }
 
+/// The mean of `v`; 0 when `v` is empty.
+pub fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len().max(1) as f64
+}
+
+/// The median of `v`: the middle value of a sorted copy, or the mean of the
+/// two middle values of an even count; NaN when `v` is empty.
+pub fn median(v: &[f64]) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    match s.len() {
+        0 => f64::NAN,
+        n if n % 2 == 1 => s[n / 2],
+        n => 0.5 * (s[n / 2 - 1] + s[n / 2]),
+    }
+}
+
 #[cfg(test)]
 mod tests {
-    use super::percentile;
+    use super::{mean, median, percentile};
+
+    #[test]
+    fn the_mean_and_the_median_of_odd_even_and_empty_samples() {
+        assert_eq!(mean(&[1.0, 2.0, 6.0]), 3.0);
+        assert_eq!(mean(&[]), 0.0);
+        assert_eq!(median(&[5.0, 1.0, 4.0]), 4.0);
+        assert_eq!(median(&[4.0, 1.0, 3.0, 2.0]), 2.5);
+        assert!(median(&[]).is_nan());
+    }
 
     #[test]
     fn nearest_rank_of_a_sorted_copy() {

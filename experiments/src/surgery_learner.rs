@@ -22,6 +22,7 @@ use std::time::Instant;
 
 use neuroretract::agent::{Ddpg, HistoryConfig, Policy};
 use neuroretract::env::Env;
+use neuroretract::stats::mean;
 use neuroretract::surgery::residual::Residual;
 use neuroretract::surgery::rules::{
     tune, tune_hold, tune_mpc, ConstantPosition, Mpc, ReactiveRule, RuleParams, Search,
@@ -307,10 +308,6 @@ fn arg<T: std::str::FromStr>(name: &str, default: T) -> T {
         .and_then(|i| args.get(i + 1))
         .and_then(|v| v.parse().ok())
         .unwrap_or(default)
-}
-
-fn mean(v: &[f64]) -> f64 {
-    v.iter().sum::<f64>() / v.len().max(1) as f64
 }
 
 /// Two-sided 95% Student t quantile for `dof` degrees of freedom.

@@ -12,6 +12,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use super::Provenance;
+use crate::stats::median;
 use crate::Result;
 
 /// The report's file name in `bench/results/`.
@@ -56,27 +57,19 @@ pub struct OurSetting {
     pub episode_ms: f64,
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n == 0 {
-        return f64::NAN;
-    }
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
-}
-
 /// The page, from `arm_speed.json` in `dir`.
 pub fn page(dir: &Path) -> Result<String> {
     let r: ArmSpeed = super::load(&dir.join(JSON))?;
     let mut s = String::from("# The arm episode against MuJoCo\n\n");
     let _ = writeln!(s, "{}\n", r.provenance.line("bench/results/arm_speed.json"));
     let mj: Vec<f64> = r.rounds.iter().map(|x| x.mujoco_resolved_rate_ms).collect();
-    let mj_held = median(r.rounds.iter().map(|x| x.mujoco_held_still_ms).collect());
-    let mj_med = median(mj.clone());
+    let mj_held = median(
+        &r.rounds
+            .iter()
+            .map(|x| x.mujoco_held_still_ms)
+            .collect::<Vec<_>>(),
+    );
+    let mj_med = median(&mj);
     let _ = writeln!(
         s,
         "The 4 s Eq. 1 episode of `benches/arm_episode.rs` (the project URDF, the \
@@ -116,7 +109,7 @@ pub fn page(dir: &Path) -> Result<String> {
             .collect();
         let lo = ratios.iter().copied().fold(f64::INFINITY, f64::min);
         let hi = ratios.iter().copied().fold(0.0, f64::max);
-        let med = median(ours);
+        let med = median(&ours);
         let _ = writeln!(
             s,
             "| {} ms | {} | {:.1} | {:.0} | {:.2} [{:.2}, {:.2}] |",
@@ -128,7 +121,7 @@ pub fn page(dir: &Path) -> Result<String> {
             },
             med,
             4000.0 / med,
-            median(ratios),
+            median(&ratios),
             lo,
             hi
         );

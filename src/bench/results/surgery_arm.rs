@@ -15,7 +15,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use super::Provenance;
-use crate::stats::percentile;
+use crate::stats::{mean, percentile};
 use crate::surgery::rules::RuleParams;
 use crate::surgery::SurgeryOutcome;
 use crate::Result;
@@ -81,10 +81,6 @@ pub struct ArmController {
     /// Wall time per procedure through the arm, s (two procedures ran at
     /// once: twice the elapsed time over the patients).
     pub arm_wall_per_procedure_s: f64,
-}
-
-fn mean(v: &[f64]) -> f64 {
-    v.iter().sum::<f64>() / v.len().max(1) as f64
 }
 
 /// Which of two procedures did better: -1 the first, 1 the second, 0 a tie

@@ -21,7 +21,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use super::{sig, Provenance};
-use crate::stats::percentile;
+use crate::stats::{mean, median, percentile};
 use crate::tissue::pa_to_mmhg;
 use crate::Result;
 
@@ -41,22 +41,6 @@ pub const LEARNER_HISTORY_JSON: &str = "tilt_learner_history.json";
 /// settled by the peak cell's maximum (modelling choice: 0.1 mmHg is the
 /// tables' resolution).
 pub const GAIN_TIE_MMHG: f64 = 0.1;
-
-fn mean(v: &[f64]) -> f64 {
-    v.iter().sum::<f64>() / v.len().max(1) as f64
-}
-
-/// The median of `v`: the middle value, or the mean of the two middle
-/// values of an even count (NaN when empty).
-fn median(v: &[f64]) -> f64 {
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    match s.len() {
-        0 => f64::NAN,
-        n if n % 2 == 1 => s[n / 2],
-        n => 0.5 * (s[n / 2 - 1] + s[n / 2]),
-    }
-}
 
 fn deg(rad: f64) -> f64 {
     rad.to_degrees()
